@@ -1,0 +1,3 @@
+from markercl.cli import main
+
+main()

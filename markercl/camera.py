@@ -1,0 +1,386 @@
+"""Calibrated camera: pixels to unit rays and back, with lens distortion.
+
+Convention (``docs/conventions.md``): the camera frame is OpenCV's, x right,
+y down, z forward along the optical axis, origin at the centre of
+projection. Pixel coordinates are raw (distorted) image coordinates with the
+origin at the *centre* of the top-left pixel, ``u`` to the right and ``v``
+down, as in OpenCV.
+
+Two distortion models:
+
+``radtan``
+    OpenCV's pinhole model (``plumb_bob`` in ROS, ``radtan`` in Kalibr,
+    ``rational_polynomial`` with 8 coefficients), coefficients
+    ``k1, k2, p1, p2[, k3[, k4, k5, k6[, s1, s2, s3, s4]]]``.
+``fisheye``
+    OpenCV's ``cv::fisheye`` model, the equidistant model of ROS and Kalibr,
+    coefficients ``k1, k2, k3, k4`` on the angle from the optical axis.
+
+Undistortion (pixels to rays) is solved to machine precision: an initial
+value from ``cv2.undistortPoints`` with explicit termination criteria (its
+default of five fixed iterations is off by pixels at strong distortion),
+then Newton steps on the analytic Jacobian of the forward model. Pixels that
+no ray projects to (outside the part of the image where the radial
+distortion is monotonic) come back as NaN rays, never as a wrong ray.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from markercl.geometry import as_points
+
+__all__ = ["Camera", "MODELS"]
+
+MODELS = ("radtan", "fisheye")
+
+# Termination criteria for cv2.undistortPoints: iterate to convergence (the
+# default is five fixed iterations with no convergence test).
+_CV_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+_NEWTON_STEPS = 8
+# A pixel whose re-projection misses it by more than this is declared
+# outside the invertible part of the image.
+_ROUNDTRIP_TOL_PX = 1e-6
+
+
+def _radtan_coeffs(dist: np.ndarray) -> np.ndarray:
+    """Pad OpenCV radtan coefficients to 12 (k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4)."""
+    d = np.zeros(12)
+    d[: min(len(dist), 12)] = dist[:12]
+    return d
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    """A calibrated camera.
+
+    Attributes:
+        K: ``(3, 3)`` intrinsic matrix (``fx, fy, cx, cy`` and an optional skew).
+        dist: distortion coefficients, 1-D, in the order of the model's
+            OpenCV function (see the module docstring).
+        model: ``"radtan"`` or ``"fisheye"``.
+        width, height: image size in pixels (``None`` where the calibration
+            file does not say).
+        name: a label, for messages and logs.
+        source: the file it was loaded from, if any.
+    """
+
+    K: np.ndarray
+    dist: np.ndarray
+    model: str = "radtan"
+    width: int | None = None
+    height: int | None = None
+    name: str = ""
+    source: str | None = None
+    _max_radius: float = field(default=np.inf, init=False, repr=False)
+
+    def __post_init__(self):
+        K = np.array(self.K, dtype=np.float64).reshape(3, 3)
+        dist = np.array(self.dist, dtype=np.float64).reshape(-1)
+        if self.model not in MODELS:
+            raise ValueError(f"unknown camera model {self.model!r}; expected one of {MODELS}")
+        if not np.all(np.isfinite(K)) or not np.all(np.isfinite(dist)):
+            raise ValueError("camera parameters must be finite")
+        if K[0, 0] <= 0 or K[1, 1] <= 0 or K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:
+            raise ValueError(f"not an intrinsic matrix (need fx, fy > 0 and last row 0 0 1): {K.tolist()}")
+        if self.model == "fisheye":
+            if dist.size not in (0, 4):
+                raise ValueError(f"the fisheye model takes 4 distortion coefficients, got {dist.size}")
+            dist = np.pad(dist, (0, 4 - dist.size))
+        else:
+            if dist.size not in (0, 4, 5, 8, 12, 14):
+                raise ValueError(f"radtan takes 4, 5, 8, 12 or 14 distortion coefficients, got {dist.size}")
+            if dist.size == 14 and np.any(dist[12:] != 0):
+                raise ValueError("the tilted-sensor model (tau_x, tau_y != 0) is not supported")
+        for attr in ("width", "height"):
+            v = getattr(self, attr)
+            if v is not None and (int(v) != v or v <= 0):
+                raise ValueError(f"{attr} must be a positive integer, got {v!r}")
+        K.setflags(write=False)
+        dist.setflags(write=False)
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "dist", dist)
+        if self.width is not None:
+            object.__setattr__(self, "width", int(self.width))
+        if self.height is not None:
+            object.__setattr__(self, "height", int(self.height))
+        object.__setattr__(self, "_max_radius", self._compute_max_radius())
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def fx(self) -> float:
+        return float(self.K[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.K[1, 1])
+
+    @property
+    def cx(self) -> float:
+        return float(self.K[0, 2])
+
+    @property
+    def cy(self) -> float:
+        return float(self.K[1, 2])
+
+    @property
+    def size(self) -> tuple[int, int] | None:
+        """``(width, height)`` or ``None``."""
+        if self.width is None or self.height is None:
+            return None
+        return (self.width, self.height)
+
+    @property
+    def max_radius(self) -> float:
+        """Largest undistorted normalised radius (tan of the angle off axis for
+        radtan, the angle itself for fisheye) up to which the distortion is
+        invertible; ``inf`` where it always is."""
+        return self._max_radius
+
+    def with_name(self, name: str) -> "Camera":
+        return replace(self, name=name)
+
+    def __repr__(self) -> str:
+        size = f"{self.width}x{self.height}" if self.size else "size unknown"
+        return (f"Camera({self.name or 'unnamed'}: {self.model}, fx={self.fx:.2f} fy={self.fy:.2f} "
+                f"cx={self.cx:.2f} cy={self.cy:.2f}, dist={np.round(self.dist, 6).tolist()}, {size})")
+
+    def diagonal_fov(self) -> float:
+        """Diagonal field of view in radians from the image corners (needs the size)."""
+        if self.size is None:
+            raise ValueError("diagonal_fov needs the image size")
+        w, h = self.size
+        rays = self.rays_from_pixels(np.array([[-0.5, -0.5], [w - 0.5, h - 0.5]]))
+        return float(np.arccos(np.clip(np.dot(rays[0], rays[1]), -1, 1)))
+
+    # ----------------------------------------------------------- forward model
+    def _pixels_from_distorted(self, xy_d: np.ndarray) -> np.ndarray:
+        K = self.K
+        u = K[0, 0] * xy_d[..., 0] + K[0, 1] * xy_d[..., 1] + K[0, 2]
+        v = K[1, 1] * xy_d[..., 1] + K[1, 2]
+        return np.stack([u, v], axis=-1)
+
+    def _distorted_from_pixels(self, uv: np.ndarray) -> np.ndarray:
+        K = self.K
+        y = (uv[..., 1] - K[1, 2]) / K[1, 1]
+        x = (uv[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+        return np.stack([x, y], axis=-1)
+
+    def distort_normalized(self, xy, jacobian: bool = False):
+        """Radtan: normalised pinhole coordinates ``(x/z, y/z)`` to distorted ones.
+
+        Shapes ``(..., 2) -> (..., 2)``; with ``jacobian=True`` also the
+        ``(..., 2, 2)`` derivative. Only for the radtan model (the fisheye
+        model is defined on rays, see :meth:`pixels_from_rays`).
+        """
+        if self.model != "radtan":
+            raise ValueError("distort_normalized is defined for the radtan model only")
+        xy = as_points(xy, "xy", dim=2)
+        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = _radtan_coeffs(self.dist)
+        x, y = xy[..., 0], xy[..., 1]
+        r2 = x * x + y * y
+        r4 = r2 * r2
+        r6 = r4 * r2
+        num = 1 + k1 * r2 + k2 * r4 + k3 * r6
+        den = 1 + k4 * r2 + k5 * r4 + k6 * r6
+        rad = num / den
+        xd = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x) + s1 * r2 + s2 * r4
+        yd = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y + s3 * r2 + s4 * r4
+        out = np.stack([xd, yd], axis=-1)
+        if not jacobian:
+            return out
+        dnum = k1 + 2 * k2 * r2 + 3 * k3 * r4  # d num / d r2
+        dden = k4 + 2 * k5 * r2 + 3 * k6 * r4
+        drad = (dnum * den - num * dden) / (den * den)  # d rad / d r2
+        # d r2/dx = 2x, d r2/dy = 2y
+        J = np.empty(xy.shape[:-1] + (2, 2))
+        J[..., 0, 0] = rad + x * drad * 2 * x + 2 * p1 * y + p2 * 6 * x + (s1 + 2 * s2 * r2) * 2 * x
+        J[..., 0, 1] = x * drad * 2 * y + 2 * p1 * x + p2 * 2 * y + (s1 + 2 * s2 * r2) * 2 * y
+        J[..., 1, 0] = y * drad * 2 * x + p1 * 2 * x + 2 * p2 * y + (s3 + 2 * s4 * r2) * 2 * x
+        J[..., 1, 1] = rad + y * drad * 2 * y + p1 * 6 * y + 2 * p2 * x + (s3 + 2 * s4 * r2) * 2 * y
+        return out, J
+
+    def _fisheye_theta_d(self, theta, derivative: bool = False):
+        k1, k2, k3, k4 = self.dist
+        t2 = theta * theta
+        poly = 1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4)))
+        td = theta * poly
+        if not derivative:
+            return td
+        dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
+        return td, dtd
+
+    def pixels_from_rays(self, rays, jacobian: bool = False):
+        """Project directions or points in the camera frame to raw pixels.
+
+        Args:
+            rays: ``(..., 3)`` directions or points (need not be unit).
+            jacobian: also return ``d uv / d ray``, ``(..., 2, 3)``.
+
+        Returns:
+            ``(..., 2)`` pixel coordinates; NaN where the point does not
+            project into the model's valid domain (behind a pinhole camera,
+            beyond the radius where the distortion folds back).
+        """
+        X = as_points(rays, "rays")
+        x, y, z = X[..., 0], X[..., 1], X[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if self.model == "radtan":
+                zs = np.where(z > 0, z, np.nan)
+                xy = np.stack([x / zs, y / zs], axis=-1)
+                r = np.hypot(xy[..., 0], xy[..., 1])
+                valid = (z > 0) & (r <= self._max_radius)
+                if jacobian:
+                    xy_d, Jd = self.distort_normalized(xy, jacobian=True)
+                else:
+                    xy_d = self.distort_normalized(xy)
+            else:
+                rho = np.hypot(x, y)
+                theta = np.arctan2(rho, z)
+                valid = (theta <= self._max_radius) & (np.abs(X).sum(axis=-1) > 0)
+                if jacobian:
+                    td, dtd = self._fisheye_theta_d(theta, derivative=True)
+                else:
+                    td = self._fisheye_theta_d(theta)
+                small = rho < 1e-12 * np.maximum(np.abs(z), 1e-300)
+                rs = np.where(small, 1.0, rho)
+                g = np.where(small, 1.0 / np.where(z > 0, z, np.nan), td / rs)
+                xy_d = np.stack([g * x, g * y], axis=-1)
+            uv = self._pixels_from_distorted(xy_d)
+            uv = np.where(valid[..., None], uv, np.nan)
+            if not jacobian:
+                return uv
+            A = self.K[:2, :2]
+            if self.model == "radtan":
+                # d xy / d X
+                Jp = np.zeros(X.shape[:-1] + (2, 3))
+                Jp[..., 0, 0] = 1 / zs
+                Jp[..., 1, 1] = 1 / zs
+                Jp[..., 0, 2] = -x / (zs * zs)
+                Jp[..., 1, 2] = -y / (zs * zs)
+                J = A @ Jd @ Jp
+            else:
+                n2 = rho * rho + z * z
+                dth = np.stack([z * x / (rs * n2), z * y / (rs * n2), -rho / n2], axis=-1)
+                # g = td / rho ; dg = (dtd * dth * rho - td * drho) / rho^2
+                drho = np.stack([x / rs, y / rs, np.zeros_like(x)], axis=-1)
+                dg = (dtd[..., None] * dth * rs[..., None] - td[..., None] * drho) / (rs * rs)[..., None]
+                Jxy = np.empty(X.shape[:-1] + (2, 3))
+                Jxy[..., 0, :] = x[..., None] * dg
+                Jxy[..., 1, :] = y[..., None] * dg
+                Jxy[..., 0, 0] += g
+                Jxy[..., 1, 1] += g
+                # on the axis the model is a pinhole to first order
+                zz = np.where(z > 0, z, np.nan)
+                Jax = np.zeros(X.shape[:-1] + (2, 3))
+                Jax[..., 0, 0] = 1 / zz
+                Jax[..., 1, 1] = 1 / zz
+                Jxy = np.where(small[..., None, None], Jax, Jxy)
+                J = A @ Jxy
+            J = np.where(valid[..., None, None], J, np.nan)
+            return uv, J
+
+    project_points = pixels_from_rays
+
+    # ----------------------------------------------------------- inverse model
+    def rays_from_pixels(self, uv_px) -> np.ndarray:
+        """Unit rays ``(..., 3)`` in the camera frame from raw pixels ``(..., 2)``.
+
+        NaN (and a NaN ray) for non-finite pixels and for pixels outside the
+        part of the image the model can invert. Accurate to machine precision
+        (round trip pixel -> ray -> pixel well below 1e-6 px).
+        """
+        uv = as_points(uv_px, "uv_px", dim=2)
+        shape = uv.shape[:-1]
+        flat = uv.reshape(-1, 2)
+        out = np.full((flat.shape[0], 3), np.nan)
+        finite = np.all(np.isfinite(flat), axis=1)
+        if np.any(finite):
+            out[finite] = self._rays_finite(flat[finite])
+        return out.reshape(shape + (3,))
+
+    def normalized_from_pixels(self, uv_px) -> np.ndarray:
+        """Undistorted normalised coordinates ``(x/z, y/z)``, ``(..., 2)``; NaN where invalid."""
+        r = self.rays_from_pixels(uv_px)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.where(r[..., 2] > 0, r[..., 2], np.nan)
+            return r[..., :2] / z[..., None]
+
+    def _rays_finite(self, uv: np.ndarray) -> np.ndarray:
+        xy_d = self._distorted_from_pixels(uv)
+        if self.model == "radtan":
+            if np.any(self.dist != 0):
+                init = cv2.undistortPoints(uv.reshape(-1, 1, 2), self.K, self.dist, criteria=_CV_CRITERIA)
+                xy = init.reshape(-1, 2).astype(np.float64)
+                bad = ~np.all(np.isfinite(xy), axis=1)
+                xy[bad] = xy_d[bad]
+                for _ in range(_NEWTON_STEPS):
+                    f, J = self.distort_normalized(xy, jacobian=True)
+                    res = f - xy_d
+                    with np.errstate(invalid="ignore", divide="ignore"):
+                        step = np.linalg.solve(J, res[..., None])[..., 0]
+                    step = np.where(np.isfinite(step), step, 0.0)
+                    xy = xy - step
+                    if np.all(np.abs(step) < 1e-15 * (1 + np.abs(xy))):
+                        break
+            else:
+                xy = xy_d
+            rays = np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
+            rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+            r = np.hypot(xy[:, 0], xy[:, 1])
+            ok = r <= self._max_radius
+        else:
+            rd = np.hypot(xy_d[:, 0], xy_d[:, 1])
+            theta = self._fisheye_solve_theta(rd)
+            ok = np.isfinite(theta) & (theta <= self._max_radius)
+            theta = np.where(ok, theta, 0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                scale = np.where(rd > 0, np.sin(theta) / np.where(rd > 0, rd, 1.0), 1.0)
+            rays = np.stack([xy_d[:, 0] * scale, xy_d[:, 1] * scale, np.cos(theta)], axis=1)
+            # on the axis, sin(theta)/rd -> 1 (theta_d ~ theta); keep unit norm
+            rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        # verify: re-project and compare with the input pixel
+        back = self.pixels_from_rays(rays)
+        err = np.linalg.norm(back - uv, axis=1)
+        ok = ok & (err < _ROUNDTRIP_TOL_PX)
+        rays[~ok] = np.nan
+        return rays
+
+    def _fisheye_solve_theta(self, rd: np.ndarray) -> np.ndarray:
+        """Solve theta_d(theta) = rd for theta in [0, max_radius] (Newton, bracketed)."""
+        theta = np.minimum(rd, self._max_radius if np.isfinite(self._max_radius) else np.pi)
+        for _ in range(50):
+            td, dtd = self._fisheye_theta_d(theta, derivative=True)
+            step = (td - rd) / np.where(dtd > 1e-12, dtd, 1e-12)
+            theta_new = np.clip(theta - step, 0.0, np.pi)
+            if np.all(np.abs(theta_new - theta) < 1e-16 * (1 + theta)):
+                theta = theta_new
+                break
+            theta = theta_new
+        return theta
+
+    def _compute_max_radius(self) -> float:
+        """Where the radial map stops increasing (first zero of its derivative)."""
+        if self.model == "radtan":
+            k1, k2, p1, p2, k3, k4, k5, k6 = _radtan_coeffs(self.dist)[:8]
+            if not np.any([k1, k2, k3, k4, k5, k6]):
+                return np.inf
+            r = np.linspace(0.0, 20.0, 200001)[1:]
+            r2 = r * r
+            num = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+            den = 1 + k4 * r2 + k5 * r2**2 + k6 * r2**3
+            f = r * num / den
+            with np.errstate(invalid="ignore"):
+                bad = (np.diff(f) <= 0) | (den[1:] <= 0)
+            if not np.any(bad):
+                return np.inf
+            return float(r[np.argmax(bad)])
+        theta = np.linspace(0.0, np.pi, 100001)[1:]
+        td = self._fisheye_theta_d(theta)
+        bad = np.diff(td) <= 0
+        if not np.any(bad):
+            return float(np.pi)
+        return float(theta[np.argmax(bad)])

@@ -1,0 +1,67 @@
+"""The ``markercl`` command line.
+
+Each command lives in its own module ``markercl/cli/cmd_<name>.py`` that
+defines a click command named ``command``; the group finds them by file name
+and imports a module only when its command runs, so ``markercl --help`` stays
+fast and a command never pulls in what it does not use (rerun, matplotlib).
+
+A command parses its options, calls one library function and writes the
+result; it does no math. Errors caused by the input
+(:class:`~markercl.errors.MarkerclError`) become one line on stderr and exit
+code 1.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+
+import click
+
+from markercl import __version__
+from markercl.errors import MarkerclError
+
+_PREFIX = "cmd_"
+
+
+class _LazyGroup(click.Group):
+    def list_commands(self, ctx):
+        import markercl.cli as pkg
+
+        names = [m.name[len(_PREFIX):] for m in pkgutil.iter_modules(pkg.__path__) if m.name.startswith(_PREFIX)]
+        return sorted(names)
+
+    def get_command(self, ctx, name):
+        if name not in self.list_commands(ctx):
+            return None
+        mod = importlib.import_module(f"markercl.cli.{_PREFIX}{name}")
+        return mod.command
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except MarkerclError as exc:
+            click.echo(f"markercl: error: {exc}", err=True)
+            ctx.exit(1)
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, "-V", "--version", prog_name="markercl")
+def cli():
+    """markercl: 6-DoF relative pose of two robots that watch each other.
+
+    Each rig carries one camera and two LEDs (L, R). From a pair of images
+    taken at the same moment, markercl finds the LEDs, solves the
+    mutual-bearing problem (Dugas et al.) and reports the pose of rig B in
+    rig A's camera frame. Conventions: docs/conventions.md.
+    """
+
+
+def main(argv=None):
+    """Console-script entry point."""
+    try:
+        return cli.main(args=argv, prog_name="markercl", standalone_mode=True)
+    except MarkerclError as exc:  # raised outside a command's invoke
+        click.echo(f"markercl: error: {exc}", err=True)
+        sys.exit(1)

@@ -1,0 +1,219 @@
+"""Pose trajectories on disk: markercl's poses CSV and TUM files.
+
+Poses CSV (the output of ``markercl solve``, and the simulator's ground
+truth)::
+
+    frame,status,x,y,z,qx,qy,qz,qw[,timestamp,...more columns]
+
+One row per frame pair. ``x,y,z`` is ``t_ab`` (B's camera centre in A's
+camera frame, metres), ``qx..qw`` the quaternion of ``R_ab``, scalar last
+(``docs/conventions.md``). ``status`` is ``ok`` or a short reason; the pose
+cells are empty where there is no pose.
+
+TUM: ``timestamp tx ty tz qx qy qz qw`` separated by spaces, ``#`` comments.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from markercl.errors import InputFileError
+from markercl.geometry import matrix_from_quat_xyzw, quat_xyzw_from_matrix
+
+__all__ = ["PoseTable", "POSE_COLUMNS", "read_poses", "write_poses_csv", "write_tum", "atomic_write_text",
+           "format_float"]
+
+POSE_COLUMNS = ("frame", "status", "x", "y", "z", "qx", "qy", "qz", "qw")
+
+
+def format_float(x: float | None, digits: int = 9) -> str:
+    """Compact text for a float: empty for None/NaN, ``repr``-like precision otherwise."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return ""
+    return f"{float(x):.{digits}g}"
+
+
+@dataclass
+class PoseTable:
+    """A trajectory of poses ``(R_ab, t_ab)``; rows without a pose hold NaN.
+
+    Attributes:
+        frame: frame names (file stems), ``(N,)``.
+        status: ``"ok"`` or a failure reason, ``(N,)``.
+        t_ab: ``(N, 3)`` positions of B in A (metres).
+        quat_xyzw: ``(N, 4)`` quaternions of ``R_ab``.
+        timestamp: ``(N,)`` seconds, NaN where unknown.
+        columns: the other columns of the file, by name, as text.
+    """
+
+    frame: list[str]
+    status: list[str]
+    t_ab: np.ndarray
+    quat_xyzw: np.ndarray
+    timestamp: np.ndarray
+    columns: dict[str, list[str]] = field(default_factory=dict)
+    source: str | None = None
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    @property
+    def R_ab(self) -> np.ndarray:
+        """``(N, 3, 3)``; NaN for rows without a pose."""
+        return matrix_from_quat_xyzw(np.where(np.isnan(self.quat_xyzw), 0.0, self.quat_xyzw)) * np.where(
+            np.isnan(self.quat_xyzw[:, :1, None]), np.nan, 1.0)
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Boolean mask of rows with status ``ok`` and a finite pose."""
+        return np.array([s == "ok" for s in self.status], dtype=bool) & np.all(
+            np.isfinite(self.t_ab), axis=1) & np.all(np.isfinite(self.quat_xyzw), axis=1)
+
+    @classmethod
+    def from_arrays(cls, frame: Sequence[str], R_ab: np.ndarray, t_ab: np.ndarray,
+                    timestamp: np.ndarray | None = None, status: Sequence[str] | None = None) -> "PoseTable":
+        n = len(frame)
+        q = quat_xyzw_from_matrix(np.asarray(R_ab, dtype=np.float64))
+        ts = np.full(n, np.nan) if timestamp is None else np.asarray(timestamp, dtype=np.float64)
+        st = ["ok"] * n if status is None else list(status)
+        return cls(frame=list(frame), status=st, t_ab=np.asarray(t_ab, dtype=np.float64).reshape(n, 3),
+                   quat_xyzw=q.reshape(n, 4), timestamp=ts.reshape(n))
+
+
+def _float_cell(path, lineno, name, s: str) -> float:
+    s = s.strip()
+    if s == "":
+        return math.nan
+    try:
+        return float(s)
+    except ValueError:
+        raise InputFileError(path, f"line {lineno}: column {name!r}: {s!r} is not a number") from None
+
+
+def read_poses(path: str | os.PathLike) -> PoseTable:
+    """Read a poses CSV (detected by its header) or a TUM trajectory.
+
+    Raises:
+        InputFileError: missing file, unknown layout, a cell that is not a number.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputFileError(p, "file not found")
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputFileError(p, f"cannot read: {exc}") from None
+    lines = text.splitlines()
+    first = next((ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")), "")
+    if first.split(",")[:2] == ["frame", "status"]:
+        return _read_csv(p, lines)
+    return _read_tum(p, lines)
+
+
+def _read_csv(p: Path, lines: list[str]) -> PoseTable:
+    reader = csv.reader(lines)
+    header = [h.strip() for h in next(reader)]
+    if tuple(header[: len(POSE_COLUMNS)]) != POSE_COLUMNS:
+        raise InputFileError(p, f"expected the header to begin with {','.join(POSE_COLUMNS)}, got {','.join(header)}")
+    idx = {h: i for i, h in enumerate(header)}
+    frames, status, t, q, ts = [], [], [], [], []
+    extra = {h: [] for h in header[len(POSE_COLUMNS):] if h != "timestamp"}
+    for lineno, row in enumerate(reader, start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) < len(POSE_COLUMNS):
+            raise InputFileError(p, f"line {lineno}: {len(row)} cells, expected at least {len(POSE_COLUMNS)}")
+        row = row + [""] * (len(header) - len(row))
+        frames.append(row[0].strip())
+        status.append(row[1].strip())
+        t.append([_float_cell(p, lineno, c, row[idx[c]]) for c in ("x", "y", "z")])
+        q.append([_float_cell(p, lineno, c, row[idx[c]]) for c in ("qx", "qy", "qz", "qw")])
+        ts.append(_float_cell(p, lineno, "timestamp", row[idx["timestamp"]]) if "timestamp" in idx else math.nan)
+        for h in extra:
+            extra[h].append(row[idx[h]])
+    n = len(frames)
+    return PoseTable(frame=frames, status=status, t_ab=np.array(t, dtype=np.float64).reshape(n, 3),
+                     quat_xyzw=np.array(q, dtype=np.float64).reshape(n, 4), timestamp=np.array(ts, dtype=np.float64),
+                     columns=extra, source=str(p))
+
+
+def _read_tum(p: Path, lines: list[str]) -> PoseTable:
+    rows = []
+    for lineno, ln in enumerate(lines, start=1):
+        s = ln.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = s.replace(",", " ").split()
+        if len(parts) != 8:
+            raise InputFileError(p, f"line {lineno}: not a poses CSV (header frame,status,...) nor a TUM "
+                                    f"trajectory (8 numbers per line): {s[:80]!r}")
+        try:
+            rows.append([float(x) for x in parts])
+        except ValueError:
+            raise InputFileError(p, f"line {lineno}: TUM lines hold 8 numbers: {s[:80]!r}") from None
+    a = np.array(rows, dtype=np.float64).reshape(-1, 8)
+    n = a.shape[0]
+    return PoseTable(frame=[format_float(x, 17) for x in a[:, 0]], status=["ok"] * n, t_ab=a[:, 1:4],
+                     quat_xyzw=a[:, 4:8], timestamp=a[:, 0], source=str(p))
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` to a temporary file beside ``path`` and rename it into place."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="." + p.name + ".", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return p
+
+
+def pose_row(frame: str, status: str, t_ab=None, quat_xyzw=None) -> list[str]:
+    """The first nine cells of a poses CSV row."""
+    if t_ab is None or quat_xyzw is None or not (np.all(np.isfinite(t_ab)) and np.all(np.isfinite(quat_xyzw))):
+        return [frame, status] + [""] * 7
+    return [frame, status] + [format_float(v, 12) for v in t_ab] + [format_float(v, 12) for v in quat_xyzw]
+
+
+def write_poses_csv(path: str | os.PathLike, table: PoseTable, extra_columns: Iterable[str] = ()) -> Path:
+    """Write a :class:`PoseTable` as a poses CSV, atomically; ``timestamp`` is written when known."""
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    has_ts = bool(np.any(np.isfinite(table.timestamp)))
+    extra = [c for c in extra_columns if c in table.columns]
+    w.writerow(list(POSE_COLUMNS) + (["timestamp"] if has_ts else []) + extra)
+    for i in range(len(table)):
+        row = pose_row(table.frame[i], table.status[i], table.t_ab[i], table.quat_xyzw[i])
+        if has_ts:
+            row.append(format_float(table.timestamp[i], 17))
+        row += [table.columns[c][i] for c in extra]
+        w.writerow(row)
+    return atomic_write_text(path, buf.getvalue())
+
+
+def write_tum(path: str | os.PathLike, table: PoseTable) -> Path:
+    """Write the rows with a pose as a TUM trajectory (timestamp, or the row index where unknown)."""
+    lines = ["# timestamp tx ty tz qx qy qz qw  (markercl: pose of B's camera in A's camera frame)"]
+    ok = table.ok
+    for i in np.flatnonzero(ok):
+        t = table.timestamp[i] if np.isfinite(table.timestamp[i]) else float(i)
+        vals = [t, *table.t_ab[i], *table.quat_xyzw[i]]
+        lines.append(" ".join(format_float(v, 17 if k == 0 else 12) for k, v in enumerate(vals)))
+    return atomic_write_text(path, "\n".join(lines) + "\n")

@@ -1,0 +1,115 @@
+"""Camera model: projection against OpenCV, exact undistortion, Jacobians."""
+
+import cv2
+import numpy as np
+import pytest
+
+from markercl.camera import Camera
+from tests.tolerances import JACOBIAN_REL, ROUNDTRIP_PX
+
+
+def full_image_grid(w, h, n=81):
+    u, v = np.meshgrid(np.linspace(-0.5, w - 0.5, n), np.linspace(-0.5, h - 0.5, n))
+    return np.stack([u.ravel(), v.ravel()], axis=1)
+
+
+STRONG = [
+    # k1 = -0.45 alone: the focal length keeps the corners inside the invertible radius
+    Camera(K=[[1800.0, 0, 799.5], [0, 1800.0, 599.5], [0, 0, 1]], dist=[-0.45, 0, 0, 0, 0], width=1600, height=1200),
+    # k1 = -0.45 with k2, tangential terms and a wide field of view
+    Camera(K=[[1000.0, 0, 801.3], [0, 1002.0, 597.1], [0, 0, 1]], dist=[-0.45, 0.2, 0.001, -0.001, 0.0],
+           width=1600, height=1200),
+    # the rational model
+    Camera(K=[[700.0, 0, 640], [0, 700, 360], [0, 0, 1]], dist=[-0.45, 0.1, 0.0005, 0.0002, 0.01, 0.02, 0.01, 0.002],
+           width=1280, height=720),
+]
+
+
+@pytest.mark.parametrize("cam", STRONG, ids=["k1only", "k1k2pt", "rational"])
+def test_round_trip_pixel_ray_pixel_whole_image_strong_distortion(cam):
+    uv = full_image_grid(cam.width, cam.height)
+    rays = cam.rays_from_pixels(uv)
+    assert np.all(np.isfinite(rays)), "every pixel of these images is invertible"
+    np.testing.assert_allclose(np.linalg.norm(rays, axis=1), 1.0, atol=1e-14)
+    back = cam.pixels_from_rays(rays)
+    assert np.max(np.linalg.norm(back - uv, axis=1)) < ROUNDTRIP_PX
+
+
+def test_opencv_default_undistortion_is_not_good_enough():
+    """The reason for the criteria and the Newton steps: cv2's default is off by pixels."""
+    cam = STRONG[1]
+    uv = full_image_grid(cam.width, cam.height, 21)
+    xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), cam.K, cam.dist).reshape(-1, 2)
+    back = cam.pixels_from_rays(np.c_[xy, np.ones(len(xy))])
+    assert np.nanmax(np.linalg.norm(back - uv, axis=1)) > 1.0
+
+
+def test_fisheye_round_trip_and_wide_angles():
+    cam = Camera(K=[[450.0, 0, 639.5], [0, 450, 479.5], [0, 0, 1]], dist=[0.05, -0.02, 0.004, -0.0008],
+                 model="fisheye", width=1280, height=960)
+    uv = full_image_grid(1280, 960)
+    rays = cam.rays_from_pixels(uv)
+    assert np.all(np.isfinite(rays))
+    assert np.max(np.linalg.norm(cam.pixels_from_rays(rays) - uv, axis=1)) < ROUNDTRIP_PX
+    # this lens sees beyond 90 degrees off axis at the corners: rays with z < 0
+    assert rays[:, 2].min() < 0
+
+
+def test_projection_matches_opencv(rng):
+    X = rng.normal(size=(200, 3))
+    X[:, 2] = np.abs(X[:, 2]) + 1.0
+    for cam in STRONG:
+        ours = cam.pixels_from_rays(X)
+        ok = np.isfinite(ours[:, 0])
+        cv, _ = cv2.projectPoints(X[ok], np.zeros(3), np.zeros(3), cam.K, cam.dist)
+        np.testing.assert_allclose(ours[ok], cv.reshape(-1, 2), atol=1e-9)
+    fe = Camera(K=[[400.0, 0, 320], [0, 400, 240], [0, 0, 1]], dist=[0.05, -0.01, 0.002, -0.0005], model="fisheye")
+    cv, _ = cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), fe.K, fe.dist)
+    np.testing.assert_allclose(fe.pixels_from_rays(X), cv.reshape(-1, 2), atol=1e-9)
+
+
+@pytest.mark.parametrize("model", ["radtan", "fisheye"])
+def test_projection_jacobian_matches_finite_differences(rng, model):
+    if model == "radtan":
+        cam = Camera(K=[[900, 0.3, 640], [0, 910, 480], [0, 0, 1]],
+                     dist=[-0.3, 0.1, 0.001, 0.002, -0.02, 0.01, 0.002, 0.001, 0.001, 0.0005, 0.0003, 0.0001])
+    else:
+        cam = Camera(K=[[400.0, 0, 320], [0, 400, 240], [0, 0, 1]], dist=[0.05, -0.01, 0.002, -0.0005], model="fisheye")
+    X = rng.normal(size=(100, 3))
+    X[:, 2] = np.abs(X[:, 2]) + 1.0
+    X = X[np.isfinite(cam.pixels_from_rays(X)[:, 0])]
+    assert len(X) > 50
+    _, J = cam.pixels_from_rays(X, jacobian=True)
+    h = 1e-6
+    Jn = np.stack([(cam.pixels_from_rays(X + h * e) - cam.pixels_from_rays(X - h * e)) / (2 * h) for e in np.eye(3)],
+                  axis=-1)
+    np.testing.assert_allclose(J, Jn, rtol=JACOBIAN_REL, atol=1e-3 * JACOBIAN_REL * np.abs(J).max())
+
+
+def test_invalid_inputs_give_nan_not_wrong_rays():
+    cam = Camera(K=[[500.0, 0, 320], [0, 500, 240], [0, 0, 1]], dist=[-0.45, 0, 0, 0, 0], width=640, height=480)
+    # the corner at r_d = 0.8 is beyond the fold-back of r (1 - 0.45 r^2) (max 0.574): no ray projects there
+    rays = cam.rays_from_pixels([[-0.5, -0.5], [320, 240], [np.nan, 3.0]])
+    assert np.all(np.isnan(rays[0])) and np.all(np.isfinite(rays[1])) and np.all(np.isnan(rays[2]))
+    # behind the camera
+    assert np.all(np.isnan(cam.pixels_from_rays([[0.0, 0.0, -1.0]])))
+    assert cam.max_radius == pytest.approx(np.sqrt(1 / (3 * 0.45)), abs=1e-3)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(K=[[0, 0, 1], [0, 1, 1], [0, 0, 1]], dist=[]), "intrinsic"),
+    (dict(K=np.eye(3), dist=[0.1, 0.2, 0.3]), "4, 5, 8"),
+    (dict(K=np.eye(3), dist=[0.1], model="fisheye"), "4 distortion"),
+    (dict(K=np.eye(3), dist=[], model="kb8"), "unknown camera model"),
+    (dict(K=np.eye(3), dist=[np.nan, 0, 0, 0]), "finite"),
+])
+def test_bad_parameters_are_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Camera(**kwargs)
+
+
+def test_fov_of_a_paper_like_camera():
+    # C905-like: 1600x1200, about 75 degrees diagonal
+    f = 1000.0 / np.tan(np.radians(37.5))
+    cam = Camera(K=[[f, 0, 799.5], [0, f, 599.5], [0, 0, 1]], dist=[], width=1600, height=1200)
+    assert np.degrees(cam.diagonal_fov()) == pytest.approx(75.0, abs=0.1)
