@@ -28,7 +28,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-import cv2
 import numpy as np
 
 from markercl.geometry import as_points
@@ -39,7 +38,9 @@ MODELS = ("radtan", "fisheye")
 
 # Termination criteria for cv2.undistortPoints: iterate to convergence (the
 # default is five fixed iterations with no convergence test).
-_CV_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+# (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, max iterations, epsilon); cv2 is imported
+# lazily so that importing the camera model (e.g. from the solvers) does not load OpenCV.
+_CV_CRITERIA = (1 + 2, 200, 1e-12)
 _NEWTON_STEPS = 8
 # A pixel whose re-projection misses it by more than this is declared
 # outside the invertible part of the image.
@@ -313,6 +314,8 @@ class Camera:
         xy_d = self._distorted_from_pixels(uv)
         if self.model == "radtan":
             if np.any(self.dist != 0):
+                import cv2
+
                 init = cv2.undistortPoints(uv.reshape(-1, 1, 2), self.K, self.dist, criteria=_CV_CRITERIA)
                 xy = init.reshape(-1, 2).astype(np.float64)
                 bad = ~np.all(np.isfinite(xy), axis=1)
