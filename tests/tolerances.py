@@ -9,3 +9,4 @@ ROT_EXACT = 1e-12            # rotation conversions, radians
 POSE_EXACT_M = 1e-9          # noise-free pose recovery, metres
 POSE_EXACT_RAD = 1e-9        # noise-free pose recovery, radians
 JACOBIAN_REL = 1e-5          # analytic vs central finite differences, relative
+SIM_CENTROID_PX = 0.01       # centroid of a rendered isolated noise-free spot vs its centre (sim brief)
