@@ -20,33 +20,20 @@ docs. Unknown keys, wrong types and missing files are
 
 from __future__ import annotations
 
-import csv
 import math
 import os
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from markercl.errors import CalibrationError, DatasetError
+from markercl.errors import DatasetError
 from markercl.io.calibration import load_camera
 from markercl.rig import Rig
 
-__all__ = [
-    "Dataset",
-    "RigSource",
-    "Pairing",
-    "FramePair",
-    "load_dataset",
-    "list_images",
-    "read_timestamps",
-    "pair_by_stem",
-    "IMAGE_EXTENSIONS",
-    "VIDEO_EXTENSIONS",
-    "DATASET_FILE",
-]
+__all__ = ["Dataset", "RigSource", "Pairing", "load_dataset", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS",
+           "DATASET_FILE"]
 
 DATASET_FILE = "dataset.yaml"
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm", ".pnm")
@@ -54,7 +41,8 @@ VIDEO_EXTENSIONS = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mjpeg", "
 
 _TOP_KEYS = {"rigs", "pairing", "groundtruth", "mocap", "description", "name", "simulation"}
 _RIG_KEYS = {"camera", "camera_name", "images", "markers", "timestamps", "mocap_body"}
-_PAIRING_KEYS = {"by", "tolerance"}
+_PAIRING_KEYS = {"by", "tolerance", "unit"}
+_TIME_UNITS = ("auto", "s", "ms", "us", "ns")
 _PAIRING_MODES = ("stem", "timestamp", "index")
 
 
@@ -69,6 +57,7 @@ class Pairing:
 
     by: str = "stem"
     tolerance: float = 0.005
+    unit: str = "auto"  # unit of timestamps parsed from file names: s, ms, us, ns or auto
 
 
 @dataclass(frozen=True)
@@ -109,17 +98,6 @@ class Dataset:
     @property
     def rig_b(self) -> Rig:
         return self.b.rig
-
-
-@dataclass(frozen=True)
-class FramePair:
-    """One frame of the dataset: A's and B's image (either may be missing)."""
-
-    frame: str
-    image_a: Path | None
-    image_b: Path | None
-    timestamp: float | None = None
-    skew: float | None = None  # t_b - t_a in seconds, when both are known
 
 
 # ------------------------------------------------------------------ loading
@@ -210,12 +188,10 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
         tol = pv.get("tolerance", Pairing.tolerance)
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not tol >= 0:
             raise _err(p, "pairing.tolerance", f"expected a non-negative number of seconds, got {tol!r}")
-        pairing = Pairing(by=by, tolerance=float(tol))
-        if by == "timestamp":
-            for name in ("A", "B"):
-                if sources[name].timestamps is None and not sources[name].is_video:
-                    raise _err(p, f"rigs.{name}.timestamps",
-                               "pairing by timestamp needs a timestamps file for each image folder")
+        unit = pv.get("unit", "auto")
+        if unit not in _TIME_UNITS:
+            raise _err(p, "pairing.unit", f"expected one of {', '.join(_TIME_UNITS)}, got {unit!r}")
+        pairing = Pairing(by=by, tolerance=float(tol), unit=unit)
     gt = _file(p, "groundtruth", doc["groundtruth"]) if doc.get("groundtruth") is not None else None
     mocap = _file(p, "mocap", doc["mocap"]) if doc.get("mocap") is not None else None
     desc = doc.get("description", "") or ""
@@ -261,78 +237,3 @@ def _load_rig(p: Path, name: str, node: Any) -> RigSource:
     if body is not None and not isinstance(body, str):
         raise _err(p, f"{where}.mocap_body", f"expected a rigid body name, got {body!r}")
     return RigSource(rig=rig, images=images, timestamps=ts, mocap_body=body)
-
-
-# ------------------------------------------------------------------ frames
-_NUM = re.compile(r"(\d+)")
-
-
-def natural_key(s: str):
-    """Sort key that orders ``frame2`` before ``frame10``."""
-    return [int(t) if t.isdigit() else t.lower() for t in _NUM.split(s)]
-
-
-def list_images(folder: Path) -> dict[str, Path]:
-    """Image files of a folder by stem, naturally sorted.
-
-    Raises:
-        DatasetError: two images share a stem (``0001.png`` and ``0001.jpg``).
-    """
-    out: dict[str, Path] = {}
-    with os.scandir(folder) as it:
-        entries = sorted((e for e in it if not e.name.startswith(".")), key=lambda e: natural_key(e.name))
-    for e in entries:
-        ext = os.path.splitext(e.name)[1].lower()
-        if ext not in IMAGE_EXTENSIONS or not e.is_file():
-            continue
-        stem = os.path.splitext(e.name)[0]
-        if stem in out:
-            raise DatasetError(folder, f"two images with the stem {stem!r}: {out[stem].name} and {e.name}")
-        out[stem] = Path(e.path)
-    return dict(sorted(out.items(), key=lambda kv: natural_key(kv[0])))
-
-
-def read_timestamps(path: Path) -> dict[str, float]:
-    """A timestamps file: CSV with header ``frame,timestamp`` (seconds); frame = file stem."""
-    out: dict[str, float] = {}
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            reader = csv.reader(f)
-            header = next(reader, None)
-            if header is None or [h.strip() for h in header[:2]] != ["frame", "timestamp"]:
-                raise DatasetError(path, f"expected the header 'frame,timestamp', got {header!r}")
-            for lineno, row in enumerate(reader, start=2):
-                if not row or all(not c.strip() for c in row):
-                    continue
-                if len(row) < 2:
-                    raise DatasetError(path, f"line {lineno}: expected frame,timestamp, got {row!r}")
-                try:
-                    t = float(row[1])
-                except ValueError:
-                    raise DatasetError(path, f"line {lineno}: timestamp {row[1]!r} is not a number") from None
-                if not math.isfinite(t):
-                    raise DatasetError(path, f"line {lineno}: timestamp {row[1]!r} is not finite")
-                out[row[0].strip()] = t
-    except OSError as exc:
-        raise DatasetError(path, f"cannot read: {exc}") from None
-    return out
-
-
-def pair_by_stem(ds: Dataset) -> list[FramePair]:
-    """Pair A's and B's images by identical file stem.
-
-    Every stem present in either folder yields a pair, with ``None`` for the
-    missing partner, so that a run can report it instead of dropping it.
-    """
-    imgs_a = list_images(ds.a.images)
-    imgs_b = list_images(ds.b.images)
-    ts_a = read_timestamps(ds.a.timestamps) if ds.a.timestamps else {}
-    ts_b = read_timestamps(ds.b.timestamps) if ds.b.timestamps else {}
-    stems = sorted(set(imgs_a) | set(imgs_b), key=natural_key)
-    pairs = []
-    for s in stems:
-        ta, tb = ts_a.get(s), ts_b.get(s)
-        t = ta if ta is not None else tb
-        skew = (tb - ta) if (ta is not None and tb is not None) else None
-        pairs.append(FramePair(frame=s, image_a=imgs_a.get(s), image_b=imgs_b.get(s), timestamp=t, skew=skew))
-    return pairs

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from markercl.camera import Camera
-from markercl.dataset import list_images, load_dataset, pair_by_stem
+from markercl.dataset import load_dataset
+from markercl.frames import list_images, pair_frames
 from markercl.errors import CalibrationError, DatasetError
 from markercl.io.calibration import save_camera
 from markercl.rig import Rig
@@ -84,7 +85,7 @@ def test_minimal_dataset_is_accepted_exactly_as_written(ds_dir):
 
 
 def test_pairing_by_stem_keeps_unmatched_frames_in_natural_order(ds_dir):
-    pairs = pair_by_stem(load_dataset(ds_dir))
+    pairs = pair_frames(load_dataset(ds_dir)).pairs
     assert [p.frame for p in pairs] == ["frame1", "frame2", "frame3", "frame10"]
     assert pairs[2].image_a is None and pairs[2].image_b is not None
     assert pairs[3].image_b is None
@@ -136,10 +137,16 @@ def test_invalid_yaml(ds_dir):
 def test_duplicate_stems_are_refused(ds_dir):
     (ds_dir / "a" / "frame1.jpg").write_bytes(b"")
     with pytest.raises(DatasetError, match="frame1"):
-        pair_by_stem(load_dataset(ds_dir))
+        pair_frames(load_dataset(ds_dir))
 
 
-def test_timestamp_pairing_needs_timestamps(ds_dir):
-    (ds_dir / "dataset.yaml").write_text(MINIMAL + "pairing: {by: timestamp, tolerance: 0.01}\n")
-    with pytest.raises(DatasetError, match="timestamps"):
+@pytest.mark.parametrize("pairing,key", [
+    ("pairing: {by: time}", "pairing.by"),
+    ("pairing: {by: timestamp, tolerance: -1}", "pairing.tolerance"),
+    ("pairing: {by: timestamp, unit: fortnights}", "pairing.unit"),
+    ("pairing: {by: timestamp, slack: 1}", "pairing.slack"),
+])
+def test_bad_pairing(ds_dir, pairing, key):
+    (ds_dir / "dataset.yaml").write_text(MINIMAL + pairing + "\n")
+    with pytest.raises(DatasetError, match=key.replace(".", r"\.")):
         load_dataset(ds_dir)

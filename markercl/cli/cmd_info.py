@@ -11,7 +11,8 @@ import click
 @click.argument("path", type=click.Path(path_type=Path))
 def command(path: Path):
     """Describe a dataset (folder or dataset.yaml) or a camera calibration file."""
-    from markercl.dataset import DATASET_FILE, load_dataset, pair_by_stem
+    from markercl.dataset import DATASET_FILE, load_dataset
+    from markercl.frames import pair_frames
     from markercl.io.calibration import load_camera
 
     if path.is_dir() or path.name == DATASET_FILE:
@@ -22,12 +23,7 @@ def command(path: Path):
         for src in (ds.a, ds.b):
             click.echo(f"{src.rig!r}")
             click.echo(f"  images: {src.images}")
-        if ds.pairing.by == "stem" and not (ds.a.is_video or ds.b.is_video):
-            pairs = pair_by_stem(ds)
-            both = sum(1 for p in pairs if p.image_a and p.image_b)
-            click.echo(f"frames: {len(pairs)} ({both} with both images)")
-        else:
-            click.echo(f"pairing: by {ds.pairing.by}, tolerance {ds.pairing.tolerance} s")
+        click.echo(f"frames: {pair_frames(ds).summary()}")
         if ds.groundtruth:
             click.echo(f"ground truth: {ds.groundtruth}")
         if ds.mocap:

@@ -336,8 +336,9 @@ def _opencv_text(cam: Camera) -> str:
     if cam.name:
         lines.append(f'camera_name: "{cam.name}"')
     lines.append(f'distortion_model: "{"fisheye" if cam.model == "fisheye" else "radtan"}"')
+    dist = cam.dist if cam.dist.size else np.zeros(5)
     body = "\n".join(lines) + "\n" + mat("camera_matrix", cam.K) + mat("distortion_coefficients",
-                                                                        cam.dist.reshape(-1, 1))
+                                                                        dist.reshape(-1, 1))
     return body
 
 

@@ -1,0 +1,423 @@
+"""Frames of a dataset: listing, timestamps, pairing A with B, reading images and videos.
+
+Pairing (``dataset.yaml`` ``pairing``, ``docs/datasets.md``):
+
+``stem`` (default)
+    ``a/000123.png`` pairs with ``b/000123.png``. A stem present in one folder
+    only still yields a pair with the partner missing.
+``timestamp``
+    Each A frame pairs with the B frame nearest in time, one to one, when
+    they are within ``tolerance`` seconds. Timestamps come from the rig's
+    ``timestamps`` file (``frame,timestamp``), from a video's frame times,
+    or from the file names (the last number in the stem, in ``unit``).
+``index``
+    The k-th frame of A with the k-th frame of B (sorted by name; the usual
+    choice for two videos started together).
+
+Reading: images in PNG, JPEG, TIFF, BMP, PNM, 8 or 16 bit, grey or colour;
+videos through OpenCV's ``VideoCapture``. Problems are reported as a
+:class:`FrameReadError` whose ``status`` is the machine-readable reason that
+goes into the output (``missing_image``, ``unreadable_image``,
+``empty_image``, ``wrong_image_size``), never as an exception that stops a run.
+"""
+
+from __future__ import annotations
+
+import bisect
+import csv
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from markercl.dataset import IMAGE_EXTENSIONS, Dataset, RigSource
+from markercl.errors import DatasetError
+
+__all__ = [
+    "FrameRef",
+    "FramePair",
+    "PairingReport",
+    "FrameReadError",
+    "natural_key",
+    "list_images",
+    "read_timestamps",
+    "timestamp_from_stem",
+    "pair_frames",
+    "read_image",
+    "VideoReader",
+]
+
+
+# ------------------------------------------------------------------ listing
+_NUM = re.compile(r"(\d+)")
+
+
+def natural_key(s: str):
+    """Sort key that orders ``frame2`` before ``frame10``."""
+    return [(0, int(t), "") if t.isdigit() else (1, 0, t.lower()) for t in _NUM.split(s)]
+
+
+def list_images(folder: Path) -> dict[str, Path]:
+    """Image files of a folder by stem, naturally sorted.
+
+    Raises:
+        DatasetError: two images share a stem (``0001.png`` and ``0001.jpg``).
+    """
+    out: dict[str, Path] = {}
+    with os.scandir(folder) as it:
+        entries = [e for e in it if not e.name.startswith(".")]
+    for e in entries:
+        stem, ext = os.path.splitext(e.name)
+        if ext.lower() not in IMAGE_EXTENSIONS or not e.is_file():
+            continue
+        if stem in out:
+            raise DatasetError(folder, f"two images with the stem {stem!r}: {out[stem].name} and {e.name}")
+        out[stem] = Path(e.path)
+    return dict(sorted(out.items(), key=lambda kv: natural_key(kv[0])))
+
+
+def read_timestamps(path: Path) -> dict[str, float]:
+    """A timestamps file: CSV with header ``frame,timestamp`` (seconds); ``frame`` = file stem
+    (or frame index for a video)."""
+    out: dict[str, float] = {}
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if header is None or [h.strip() for h in header[:2]] != ["frame", "timestamp"]:
+                raise DatasetError(path, f"expected the header 'frame,timestamp', got {header!r}")
+            for lineno, row in enumerate(reader, start=2):
+                if not row or all(not c.strip() for c in row):
+                    continue
+                if len(row) < 2:
+                    raise DatasetError(path, f"line {lineno}: expected frame,timestamp, got {row!r}")
+                try:
+                    t = float(row[1])
+                except ValueError:
+                    raise DatasetError(path, f"line {lineno}: timestamp {row[1]!r} is not a number") from None
+                if not math.isfinite(t):
+                    raise DatasetError(path, f"line {lineno}: timestamp {row[1]!r} is not finite")
+                key = row[0].strip()
+                if key in out:
+                    raise DatasetError(path, f"line {lineno}: frame {key!r} appears twice")
+                out[key] = t
+    except OSError as exc:
+        raise DatasetError(path, f"cannot read: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise DatasetError(path, f"not a text file: {exc}") from None
+    return out
+
+
+_FLOAT = re.compile(r"\d+(?:\.\d+)?")
+_UNIT_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+
+
+def timestamp_from_stem(stem: str, unit: str = "auto") -> float | None:
+    """Seconds from the last number in a file stem, or ``None`` if there is none.
+
+    ``unit="auto"``: a number with a decimal point is seconds; an integer with
+    19 digits is nanoseconds, 16 microseconds, 13 milliseconds (Unix epoch
+    times as cameras and ROS write them), anything else seconds.
+    """
+    nums = _FLOAT.findall(stem)
+    if not nums:
+        return None
+    s = nums[-1]
+    if unit == "auto":
+        if "." in s:
+            unit = "s"
+        else:
+            n = len(s.lstrip("0")) or 1
+            unit = "ns" if n >= 18 else "us" if n >= 15 else "ms" if n >= 12 else "s"
+    if "." not in s and unit != "s":
+        return int(s) * _UNIT_SCALE[unit]  # exact integer arithmetic before scaling
+    return float(s) * _UNIT_SCALE[unit]
+
+
+# ------------------------------------------------------------------ pairing
+@dataclass(frozen=True)
+class FrameRef:
+    """Where one camera frame comes from: an image file, or frame ``index`` of a video."""
+
+    path: Path
+    stem: str
+    index: int | None = None  # video frame index
+    timestamp: float | None = None
+
+    @property
+    def is_video(self) -> bool:
+        return self.index is not None
+
+
+@dataclass(frozen=True)
+class FramePair:
+    """One row of a run: A's and B's frame (either may be missing)."""
+
+    frame: str
+    a: FrameRef | None
+    b: FrameRef | None
+    timestamp: float | None = None
+    skew: float | None = None  # t_b - t_a (seconds) when both are known
+
+    @property
+    def image_a(self) -> Path | None:
+        return None if self.a is None else self.a.path
+
+    @property
+    def image_b(self) -> Path | None:
+        return None if self.b is None else self.b.path
+
+
+@dataclass
+class PairingReport:
+    """The pairs, and what could not be paired."""
+
+    pairs: list[FramePair]
+    mode: str
+    unmatched_a: list[str] = field(default_factory=list)
+    unmatched_b: list[str] = field(default_factory=list)
+    tolerance: float | None = None
+
+    @property
+    def n_complete(self) -> int:
+        return sum(1 for p in self.pairs if p.a is not None and p.b is not None)
+
+    def skew_stats(self) -> dict | None:
+        """Median and largest absolute pairing skew (seconds), when timestamps are known."""
+        s = np.array([abs(p.skew) for p in self.pairs if p.skew is not None])
+        if s.size == 0:
+            return None
+        return {"median_abs_s": float(np.median(s)), "max_abs_s": float(np.max(s)), "n": int(s.size)}
+
+    def summary(self) -> str:
+        parts = [f"{len(self.pairs)} frames by {self.mode}, {self.n_complete} with both images"]
+        if self.unmatched_a or self.unmatched_b:
+            parts.append(f"unmatched: {len(self.unmatched_a)} of A, {len(self.unmatched_b)} of B")
+        st = self.skew_stats()
+        if st is not None:
+            parts.append(f"pairing skew median {st['median_abs_s'] * 1e3:.3f} ms, max {st['max_abs_s'] * 1e3:.3f} ms")
+        return "; ".join(parts)
+
+
+def _refs(src: RigSource, unit: str) -> list[FrameRef]:
+    """The frames of one camera, in order, with their timestamps where known."""
+    ts = read_timestamps(src.timestamps) if src.timestamps else {}
+    if src.is_video:
+        times = VideoReader.frame_times(src.images)
+        refs = []
+        for k, t in enumerate(times):
+            stem = f"{k:06d}"
+            t_file = ts.get(stem, ts.get(str(k)))
+            refs.append(FrameRef(path=src.images, stem=stem, index=k, timestamp=t_file if t_file is not None else t))
+        return refs
+    refs = []
+    for stem, path in list_images(src.images).items():
+        refs.append(FrameRef(path=path, stem=stem, timestamp=ts.get(stem)))
+    return refs
+
+
+def _with_stem_times(refs: list[FrameRef], unit: str, where: str) -> list[FrameRef]:
+    out = []
+    for r in refs:
+        if r.timestamp is not None:
+            out.append(r)
+            continue
+        t = timestamp_from_stem(r.stem, unit)
+        if t is None:
+            raise DatasetError(where, f"pairing by timestamp: no timestamp for frame {r.stem!r} "
+                                      "(no timestamps file entry and no number in the file name)")
+        out.append(FrameRef(path=r.path, stem=r.stem, index=r.index, timestamp=t))
+    return out
+
+
+def pair_frames(ds: Dataset) -> PairingReport:
+    """Pair A's and B's frames as ``ds.pairing`` says. See the module docstring."""
+    mode = ds.pairing.by
+    refs_a, refs_b = _refs(ds.a, ds.pairing.unit), _refs(ds.b, ds.pairing.unit)
+    if mode == "stem":
+        if ds.a.is_video or ds.b.is_video:
+            mode = "index"
+        else:
+            da, db = {r.stem: r for r in refs_a}, {r.stem: r for r in refs_b}
+            stems = sorted(set(da) | set(db), key=natural_key)
+            pairs = [_pair(s, da.get(s), db.get(s)) for s in stems]
+            return PairingReport(pairs=pairs, mode="stem", unmatched_a=[s for s in da if s not in db],
+                                 unmatched_b=[s for s in db if s not in da])
+    if mode == "index":
+        n = max(len(refs_a), len(refs_b))
+        pairs = []
+        for k in range(n):
+            ra = refs_a[k] if k < len(refs_a) else None
+            rb = refs_b[k] if k < len(refs_b) else None
+            name = ra.stem if ra is not None else rb.stem
+            pairs.append(_pair(name, ra, rb))
+        return PairingReport(pairs=pairs, mode="index",
+                             unmatched_a=[r.stem for r in refs_a[len(refs_b):]],
+                             unmatched_b=[r.stem for r in refs_b[len(refs_a):]])
+    # by timestamp
+    refs_a = _with_stem_times(refs_a, ds.pairing.unit, str(ds.a.timestamps or ds.a.images))
+    refs_b = _with_stem_times(refs_b, ds.pairing.unit, str(ds.b.timestamps or ds.b.images))
+    return _pair_by_time(refs_a, refs_b, ds.pairing.tolerance)
+
+
+def _pair(name: str, ra: FrameRef | None, rb: FrameRef | None) -> FramePair:
+    ta = ra.timestamp if ra is not None else None
+    tb = rb.timestamp if rb is not None else None
+    skew = (tb - ta) if (ta is not None and tb is not None) else None
+    return FramePair(frame=name, a=ra, b=rb, timestamp=ta if ta is not None else tb, skew=skew)
+
+
+def _pair_by_time(refs_a: list[FrameRef], refs_b: list[FrameRef], tol: float) -> PairingReport:
+    """One-to-one nearest-time pairing within ``tol``: candidate pairs are taken
+    in order of increasing time difference (greedy optimal for 1-D nearest matching)."""
+    a = sorted(refs_a, key=lambda r: r.timestamp)
+    b = sorted(refs_b, key=lambda r: r.timestamp)
+    tb = [r.timestamp for r in b]
+    cands = []
+    for i, r in enumerate(a):
+        k = bisect.bisect_left(tb, r.timestamp - tol)
+        while k < len(b) and tb[k] <= r.timestamp + tol:
+            cands.append((abs(tb[k] - r.timestamp), i, k))
+            k += 1
+    cands.sort()
+    match_a: dict[int, int] = {}
+    used_b: set[int] = set()
+    for _, i, k in cands:
+        if i in match_a or k in used_b:
+            continue
+        match_a[i] = k
+        used_b.add(k)
+    pairs = []
+    for i, r in enumerate(a):
+        pairs.append(_pair(r.stem, r, b[match_a[i]] if i in match_a else None))
+    names = {p.frame for p in pairs}
+    for k, r in enumerate(b):
+        if k not in used_b:
+            name = r.stem if r.stem not in names else f"B:{r.stem}"
+            pairs.append(_pair(name, None, r))
+    pairs.sort(key=lambda p: p.timestamp)
+    return PairingReport(pairs=pairs, mode="timestamp", tolerance=tol,
+                         unmatched_a=[r.stem for i, r in enumerate(a) if i not in match_a],
+                         unmatched_b=[r.stem for k, r in enumerate(b) if k not in used_b])
+
+
+# ------------------------------------------------------------------ reading
+class FrameReadError(Exception):
+    """A frame that cannot be used; ``status`` goes into the output row."""
+
+    def __init__(self, status: str, message: str):
+        self.status = status
+        super().__init__(message)
+
+
+def read_image(path: Path, expected_size: tuple[int, int] | None = None) -> np.ndarray:
+    """Read an image file as it is stored (8 or 16 bit, grey ``(H, W)`` or colour ``(H, W, 3)`` BGR).
+
+    An alpha channel is dropped. ``expected_size`` is ``(width, height)`` from
+    the calibration.
+
+    Raises:
+        FrameReadError: ``missing_image``, ``empty_image``, ``unreadable_image``
+            (corrupt, truncated, not an image, unsupported depth) or
+            ``wrong_image_size``.
+    """
+    import cv2
+
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise FrameReadError("missing_image", f"{p}: file not found") from None
+    except OSError as exc:
+        raise FrameReadError("unreadable_image", f"{p}: {exc}") from None
+    if size == 0:
+        raise FrameReadError("empty_image", f"{p}: empty file")
+    try:
+        data = np.fromfile(str(p), dtype=np.uint8)
+    except OSError as exc:
+        raise FrameReadError("unreadable_image", f"{p}: {exc}") from None
+    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    if img is None or img.size == 0:
+        raise FrameReadError("unreadable_image", f"{p}: not a readable image (corrupt, truncated or unknown format)")
+    return check_image(img, p, expected_size)
+
+
+def check_image(img: np.ndarray, where, expected_size: tuple[int, int] | None) -> np.ndarray:
+    """Normalise channels (drop alpha) and check depth and size; see :func:`read_image`."""
+    if img.dtype not in (np.uint8, np.uint16):
+        if img.dtype == np.float32 or img.dtype == np.float64:
+            pass  # float TIFFs: accepted as they are (linear intensities)
+        else:
+            raise FrameReadError("unreadable_image", f"{where}: unsupported pixel type {img.dtype}")
+    if img.ndim == 3:
+        if img.shape[2] == 4:
+            img = img[:, :, :3]
+        elif img.shape[2] == 1:
+            img = img[:, :, 0]
+        elif img.shape[2] != 3:
+            raise FrameReadError("unreadable_image", f"{where}: {img.shape[2]} channels")
+    elif img.ndim != 2:
+        raise FrameReadError("unreadable_image", f"{where}: not a 2-D image (shape {img.shape})")
+    if expected_size is not None:
+        w, h = expected_size
+        if img.shape[1] != w or img.shape[0] != h:
+            raise FrameReadError("wrong_image_size", f"{where}: image is {img.shape[1]}x{img.shape[0]}, "
+                                                     f"the calibration is for {w}x{h}")
+    return img
+
+
+class VideoReader:
+    """Sequential reading of a video file (one per camera) with OpenCV."""
+
+    def __init__(self, path: Path):
+        import cv2
+
+        self.path = Path(path)
+        self._cap = cv2.VideoCapture(str(self.path))
+        if not self._cap.isOpened():
+            raise DatasetError(self.path, "OpenCV cannot open this video")
+        self._next = 0
+
+    @staticmethod
+    def frame_times(path: Path) -> list[float | None]:
+        """Timestamps (seconds) of every frame, from the container; ``None`` where unknown.
+
+        This decodes the whole video once (grab only, no conversion)."""
+        import cv2
+
+        cap = cv2.VideoCapture(str(path))
+        if not cap.isOpened():
+            raise DatasetError(path, "OpenCV cannot open this video")
+        times = []
+        try:
+            while cap.grab():
+                ms = cap.get(cv2.CAP_PROP_POS_MSEC)
+                times.append(ms / 1000.0 if ms is not None and ms >= 0 else None)
+        finally:
+            cap.release()
+        if not times:
+            raise DatasetError(path, "the video has no readable frames")
+        return times
+
+    def read(self, index: int) -> np.ndarray:
+        """Frame ``index``; frames must be requested in increasing order (skips forward)."""
+        import cv2
+
+        if index < self._next:
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+            self._next = index
+        while self._next < index:
+            if not self._cap.grab():
+                raise FrameReadError("unreadable_image", f"{self.path}: frame {index} is beyond the end")
+            self._next += 1
+        ok, img = self._cap.read()
+        self._next += 1
+        if not ok or img is None:
+            raise FrameReadError("unreadable_image", f"{self.path}: cannot decode frame {index}")
+        return img
+
+    def close(self):
+        self._cap.release()
