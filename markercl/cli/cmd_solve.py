@@ -1,0 +1,82 @@
+"""``markercl solve``: image pairs to relative poses."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+
+@click.command("solve")
+@click.argument("dataset", type=click.Path(path_type=Path))
+@click.option("--out", "-o", type=click.Path(path_type=Path), default=None,
+              help="Output file. Default: poses.csv (or poses.tum with --format tum) in the current folder.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "tum"]), default="csv", show_default=True,
+              help="csv: one row per frame pair with status; tum: TUM trajectory of the frames with a pose.")
+@click.option("--centroids", type=click.Path(path_type=Path), default=None,
+              help="Solve from labelled centroids (markercl detect output) instead of detecting LEDs.")
+@click.option("--rrd", type=click.Path(path_type=Path), default=None, help="Save a rerun recording to this file.")
+@click.option("--spawn", is_flag=True, help="Open the rerun viewer and stream to it.")
+@click.option("--connect", "connect_addr", default=None, metavar="ADDR",
+              help="Stream to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
+@click.option("--workers", "-j", type=int, default=None, help="Parallel worker processes. Default: all cores.")
+@click.option("--sigma-px", type=float, default=None,
+              help="Pixel noise (std, px) for refinement weights and covariance. Default: the detector's per-LED "
+                   "estimate (0.3 px with --centroids).")
+@click.option("--no-refine", is_flag=True, help="Report the closed form without refinement.")
+@click.option("--threshold", type=float, default=None,
+              help="Fixed detection threshold (grey level). Default: automatic from the histogram.")
+@click.option("--resume", is_flag=True, help="Continue an interrupted run; finished frames are not redone.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
+def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sigma_px, no_refine, threshold, resume,
+            overwrite, quiet):
+    """Estimate the pose of rig B in rig A's frame for every frame pair of DATASET.
+
+    DATASET is a folder with dataset.yaml (docs/datasets.md). Every frame pair
+    gets one output row; failed frames get a status instead of a pose
+    (docs/solve.md). The run streams its rows to OUT.partial and renames it at
+    the end, so an interrupted run keeps what it wrote and --resume continues it.
+    """
+    from markercl.dataset import load_dataset
+    from markercl.io.centroids import read_centroids
+    from markercl.pipeline import SolveOptions, solve_dataset
+
+    ds = load_dataset(dataset)
+    if out is None:
+        out = Path("poses.tum" if fmt == "tum" else "poses.csv")
+    table = read_centroids(centroids) if centroids is not None else None
+    detector = None
+    if threshold is not None:
+        from markercl.detect import DetectorConfig
+
+        detector = DetectorConfig(threshold=threshold)
+    logger = None
+    if rrd is not None or spawn or connect_addr is not None:
+        from markercl.rerun_log import RerunLogger
+
+        logger = RerunLogger(ds.rig_a, ds.rig_b, rrd=rrd, spawn=spawn, connect=connect_addr,
+                             name=ds.path.parent.name)
+    options = SolveOptions(workers=workers, sigma_px=sigma_px, refine=not no_refine, detector=detector,
+                           encode_images=logger is not None)
+    show = not quiet and sys.stderr.isatty()
+    bar = None
+    progress = None
+    if show:
+        bar = click.progressbar(length=1, label="solving", file=sys.stderr, show_eta=True, show_pos=True)
+        bar.__enter__()
+
+        def progress(done, total):
+            bar.length = total
+            bar.update(done - bar.pos)
+    try:
+        summary = solve_dataset(ds, out, centroids=table, options=options, fmt=fmt, resume=resume,
+                                overwrite=overwrite, logger=logger, progress=progress)
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+        if logger is not None:
+            logger.close()
+    if not quiet:
+        click.echo(summary.text(), err=True)

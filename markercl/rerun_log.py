@@ -1,0 +1,213 @@
+"""Logging to the rerun viewer: the only module of markercl that talks to rerun.
+
+It walks the results the pipeline and the evaluation already computed
+(:class:`markercl.pipeline.FrameResult`, the evaluation result) and never
+does math beyond placing things for display.
+
+Entity paths (constants below) mirror the scene, in rig A's camera frame
+(OpenCV: x right, y down, z forward; ``docs/conventions.md``)::
+
+    world                              view coordinates RDF
+    world/rig_a                        rig A at the origin (static)
+    world/rig_a/camera                 pinhole from A's calibration (static)
+    world/rig_a/camera/image           A's image (shows B's LEDs)
+    world/rig_a/camera/image/blobs     every candidate blob found in it
+    world/rig_a/camera/image/leds      the chosen two, labelled B.L / B.R
+    world/rig_a/rod                    A's rod and LEDs (static)
+    world/rig_b                        rig B at the estimated pose (R_ab, t_ab) per frame
+    world/rig_b/camera, .../image ...  as for A
+    world/rays/a, world/rays/b         the four rays to the LEDs
+    world/trajectory                   B's camera centre, every frame (shown as the path so far)
+    world/truth/...                    ground truth (evaluation)
+    metrics/residual_px, metrics/sigma_pos_m, metrics/sigma_rot_rad, metrics/range_m,
+    metrics/ok                         time series
+    log/status                         per-frame status text
+
+Timelines: ``frame`` (sequence: the row number) and, where timestamps exist,
+``time`` (seconds).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from markercl.rig import Rig
+
+__all__ = ["RerunLogger", "ENTITY", "APP_ID"]
+
+APP_ID = "markercl"
+
+ENTITY = {
+    "world": "world",
+    "rig_a": "world/rig_a",
+    "rig_b": "world/rig_b",
+    "cam_a": "world/rig_a/camera",
+    "cam_b": "world/rig_b/camera",
+    "img_a": "world/rig_a/camera/image",
+    "img_b": "world/rig_b/camera/image",
+    "blobs_a": "world/rig_a/camera/image/blobs",
+    "blobs_b": "world/rig_b/camera/image/blobs",
+    "leds_a": "world/rig_a/camera/image/leds",
+    "leds_b": "world/rig_b/camera/image/leds",
+    "rod_a": "world/rig_a/rod",
+    "rod_b": "world/rig_b/rod",
+    "rays_a": "world/rays/a",
+    "rays_b": "world/rays/b",
+    "trajectory": "world/trajectory",
+    "truth_traj": "world/truth/trajectory",
+    "truth_rig_b": "world/truth/rig_b",
+    "residual": "metrics/residual_px",
+    "sigma_pos": "metrics/sigma_pos_m",
+    "sigma_rot": "metrics/sigma_rot_rad",
+    "range": "metrics/range_m",
+    "ok": "metrics/ok",
+    "status": "log/status",
+    "err_pos": "errors/position_m",
+    "err_rot": "errors/orientation_rad",
+}
+
+_COL_A = (66, 135, 245)
+_COL_B = (245, 130, 48)
+_COL_L = (230, 50, 50)
+_COL_R = (40, 200, 70)
+_COL_BLOB = (180, 180, 180)
+_COL_TRUTH = (120, 120, 255)
+
+
+def blueprint() -> rrb.Blueprint:
+    """The layout: both images on the left, the 3D scene in the middle, time series on the right."""
+    past = rrb.VisibleTimeRange("frame", start=rrb.TimeRangeBoundary.infinite(),
+                                end=rrb.TimeRangeBoundary.cursor_relative(seq=0))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin=ENTITY["img_a"], name="camera A (sees B)"),
+                rrb.Spatial2DView(origin=ENTITY["img_b"], name="camera B (sees A)"),
+            ),
+            rrb.Spatial3DView(origin=ENTITY["world"], name="scene (rig A frame)",
+                              overrides={ENTITY["trajectory"]: rrb.VisibleTimeRanges(past),
+                                         ENTITY["truth_traj"]: rrb.VisibleTimeRanges(past)}),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="metrics/residual_px", name="residual (px)"),
+                rrb.TimeSeriesView(contents=["metrics/sigma_pos_m", "metrics/range_m"], name="range, sigma (m)"),
+                rrb.TimeSeriesView(origin="metrics/sigma_rot_rad", name="sigma orientation (rad)"),
+                rrb.TextLogView(origin="log", name="status"),
+            ),
+            column_shares=[1, 2, 1],
+        ),
+        collapse_panels=False,
+    )
+
+
+class RerunLogger:
+    """Streams a run to rerun: to an ``.rrd`` file, a spawned viewer, and/or a running viewer.
+
+    Args:
+        rig_a, rig_b: the rigs (logged once, static).
+        rrd: save the recording to this file.
+        spawn: start a viewer and stream to it.
+        connect: stream to a running viewer at this address (``rerun+http://host:port/proxy``).
+        name: the recording's name.
+    """
+
+    def __init__(self, rig_a: Rig, rig_b: Rig, *, rrd: str | Path | None = None, spawn: bool = False,
+                 connect: str | None = None, name: str = "markercl"):
+        self.rig_a, self.rig_b = rig_a, rig_b
+        self.rec = rr.RecordingStream(APP_ID, recording_id=None)
+        self.rec.send_recording_name(name)
+        sinks = []
+        if rrd is not None:
+            Path(rrd).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(rrd)))
+        if spawn:
+            self.rec.spawn(connect=False)
+            sinks.append(rr.GrpcSink())
+        if connect is not None:
+            sinks.append(rr.GrpcSink(connect))
+        if not sinks:
+            raise ValueError("RerunLogger needs at least one of rrd, spawn, connect")
+        self.rec.set_sinks(*sinks)
+        self.rec.send_blueprint(blueprint())
+        self._row = 0
+        self._log_static()
+
+    # ------------------------------------------------------------- static
+    def _log_rig(self, rig: Rig, ent_cam: str, ent_rod: str, colour) -> None:
+        cam = rig.camera
+        w, h = cam.size if cam.size is not None else (int(round(2 * cam.cx + 1)), int(round(2 * cam.cy + 1)))
+        self.rec.log(ent_cam, rr.Pinhole(image_from_camera=cam.K, resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF,
+                                         image_plane_distance=0.3, color=colour), static=True)
+        F = rig.foot_point
+        strips = [np.stack([rig.L, rig.R])]
+        if not rig.is_collinear:
+            strips.append(np.stack([F, np.zeros(3)]))  # the camera's offset from the rod
+        self.rec.log(ent_rod, rr.LineStrips3D(strips, colors=[colour] * len(strips), radii=0.008), static=True)
+        self.rec.log(f"{ent_rod}/leds", rr.Points3D(np.stack([rig.L, rig.R]), colors=[_COL_L, _COL_R], radii=0.025,
+                                                    labels=[f"{rig.name}.L", f"{rig.name}.R"]), static=True)
+
+    def _log_static(self) -> None:
+        self.rec.log(ENTITY["world"], rr.ViewCoordinates.RDF, static=True)
+        self._log_rig(self.rig_a, ENTITY["cam_a"], ENTITY["rod_a"], _COL_A)
+        self._log_rig(self.rig_b, ENTITY["cam_b"], ENTITY["rod_b"], _COL_B)
+        self.rec.log(ENTITY["trajectory"], rr.Points3D(np.zeros((0, 3))), static=True)
+        for ent, name in ((ENTITY["residual"], "residual px"), (ENTITY["sigma_pos"], "sigma position m"),
+                          (ENTITY["sigma_rot"], "sigma orientation rad"), (ENTITY["range"], "range m"),
+                          (ENTITY["err_pos"], "position error m"), (ENTITY["err_rot"], "orientation error rad")):
+            self.rec.log(ent, rr.SeriesLines(names=name), static=True)
+
+    # ------------------------------------------------------------- per frame
+    def _set_time(self, row: int, timestamp: float | None) -> None:
+        self.rec.set_time("frame", sequence=row)
+        if timestamp is not None and np.isfinite(timestamp):
+            self.rec.set_time("time", duration=float(timestamp))
+
+    def log_frame(self, res) -> None:
+        """Log one :class:`markercl.pipeline.FrameResult`."""
+        self._set_time(self._row, res.timestamp)
+        self._row += 1
+        for jpeg, ent in ((res.jpeg_a, ENTITY["img_a"]), (res.jpeg_b, ENTITY["img_b"])):
+            if jpeg:
+                self.rec.log(ent, rr.EncodedImage(contents=jpeg, media_type="image/jpeg"))
+        for blobs, ent in ((res.blobs_a, ENTITY["blobs_a"]), (res.blobs_b, ENTITY["blobs_b"])):
+            if blobs is not None:
+                self.rec.log(ent, rr.Points2D(np.asarray(blobs).reshape(-1, 2), colors=_COL_BLOB, radii=6.0))
+        for uv, ent, other in ((res.uv_a, ENTITY["leds_a"], "B"), (res.uv_b, ENTITY["leds_b"], "A")):
+            if uv is None:
+                self.rec.log(ent, rr.Clear(recursive=False))
+                continue
+            uv = np.asarray(uv, dtype=np.float64).reshape(2, 2)
+            keep = np.all(np.isfinite(uv), axis=1)
+            self.rec.log(ent, rr.Points2D(uv[keep], colors=[c for c, k in zip((_COL_L, _COL_R), keep) if k],
+                                          labels=[f"{other}.{m}" for m, k in zip("LR", keep) if k], radii=4.0,
+                                          show_labels=True))
+        level = "INFO" if res.ok else "WARN"
+        text = f"{res.frame}: {res.status}" + (f" ({res.detail})" if res.detail else "")
+        self.rec.log(ENTITY["status"], rr.TextLog(text, level=level))
+        self.rec.log(ENTITY["ok"], rr.Scalars(1.0 if res.ok else 0.0))
+        if not res.ok:
+            return
+        R, t = np.asarray(res.R_ab), np.asarray(res.t_ab)
+        self.rec.log(ENTITY["rig_b"], rr.Transform3D(translation=t, mat3x3=R))
+        self.rec.log(ENTITY["trajectory"], rr.Points3D(t[None], colors=_COL_B, radii=0.02))
+        rng = float(np.linalg.norm(t))
+        self.rec.log(ENTITY["range"], rr.Scalars(rng))
+        if res.residual_px is not None:
+            self.rec.log(ENTITY["residual"], rr.Scalars(res.residual_px))
+        if res.sigma_pos_m is not None:
+            self.rec.log(ENTITY["sigma_pos"], rr.Scalars(res.sigma_pos_m))
+        if res.sigma_rot_rad is not None:
+            self.rec.log(ENTITY["sigma_rot"], rr.Scalars(res.sigma_rot_rad))
+        # rays from each camera to the other rig's LEDs, drawn to the estimated LEDs
+        leds_b_in_a = (R @ self.rig_b.markers.T).T + t
+        self.rec.log(ENTITY["rays_a"], rr.LineStrips3D([[np.zeros(3), p] for p in leds_b_in_a],
+                                                       colors=[_COL_L, _COL_R], radii=0.004))
+        self.rec.log(ENTITY["rays_b"], rr.LineStrips3D([[t, p] for p in self.rig_a.markers],
+                                                       colors=[_COL_L, _COL_R], radii=0.004))
+
+    def close(self) -> None:
+        self.rec.flush()
+        self.rec.disconnect()
