@@ -15,7 +15,8 @@ Format 1.21 leaves the labels of the header rows empty (``,,Rigid Body``)
 and names the time column ``Time``; 1.24 adds a ``TimeCode`` column after
 the time; 1.25 adds a ``,Parent`` row. Cells are blank where a body was not
 tracked. The writer here produces 1.21 and 1.23 layouts (the simulator's
-mocap files).
+mocap files); the reader (:func:`read_motive_csv`) takes every 1.2x variant
+listed in ``docs/evaluation.md`` and keys on the header rows' labels.
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ import numpy as np
 
 from markercl.io.poses import atomic_write_text
 
-__all__ = ["MotiveBody", "write_motive_csv", "LENGTH_UNITS"]
+__all__ = ["MotiveBody", "write_motive_csv", "LENGTH_UNITS", "MotiveTake", "read_motive_csv", "read_motive_body",
+           "METRES_PER_UNIT", "EULER_ORDERS"]
 
 LENGTH_UNITS = {"Meters": 1.0, "Centimeters": 100.0, "Millimeters": 1000.0}
 
@@ -147,3 +149,347 @@ def write_motive_csv(path: str | Path, times: np.ndarray, bodies: list[MotiveBod
                     cells += [_num(v, scale) for v in mp] + ["1.000000"]
         buf.write(",".join(cells) + eol)
     return atomic_write_text(path, buf.getvalue())
+
+
+# ---------------------------------------------------------------------------------------------
+# Reader
+# ---------------------------------------------------------------------------------------------
+
+#: Length units a Motive export may state, in metres per unit.
+METRES_PER_UNIT = {"meters": 1.0, "centimeters": 0.01, "millimeters": 0.001, "inches": 0.0254}
+#: The Euler orders Motive offers (``Rotation Type`` in the first row).
+EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+_HEADER_LABELS = ("type", "name", "id", "parent")
+_MAX_HEADER_ROWS = 30
+
+
+@dataclass(frozen=True)
+class MotiveTake:
+    """What :func:`read_motive_csv` found in a Motive export.
+
+    Attributes:
+        path: the file.
+        version: ``Format Version`` (e.g. ``"1.23"``).
+        metadata: the first row's key/value pairs, as text.
+        length_units: the file's ``Length Units`` (positions are converted to metres).
+        rotation_type: ``"Quaternion"`` or an Euler order such as ``"XYZ"``.
+        n_rows: data rows in the file.
+        bodies: the 6-DoF assets (rigid bodies, bones) by name, as
+            :class:`~markercl.io.mocap.BodyTrajectory` in the mocap world.
+        body_types: each body's ``Type`` cell (``Rigid Body``, ``Bone``...).
+        markers: names of the position-only assets (markers, rigid body markers).
+        warnings: things the reader assumed or skipped.
+    """
+
+    path: str
+    version: str
+    metadata: dict
+    length_units: str
+    rotation_type: str
+    n_rows: int
+    bodies: dict
+    body_types: dict
+    markers: tuple
+    warnings: tuple = ()
+
+    def describe_bodies(self) -> str:
+        if self.bodies:
+            return "the rigid bodies in this file are: " + ", ".join(repr(n) for n in self.bodies)
+        what = (f"only {len(self.markers)} position-only markers" if self.markers
+                else "no assets at all (only Frame and Time columns)")
+        return (f"this file has no rigid bodies: it holds {what}; export the take from Motive with "
+                "'Rigid Bodies' enabled")
+
+    def body(self, name: str):
+        """The trajectory of the body ``name``.
+
+        Raises:
+            MocapFormatError: no such body; the message lists the bodies there are.
+        """
+        from markercl.errors import MocapFormatError
+
+        if name in self.bodies:
+            return self.bodies[name]
+        close = [n for n in self.bodies if n.strip().lower() == str(name).strip().lower()]
+        hint = f" (did you mean {close[0]!r}? names are case-sensitive)" if close else ""
+        if name in self.markers:
+            hint = f" ({name!r} is a marker: it has a position but no orientation)"
+        raise MocapFormatError(self.path, f"no rigid body named {name!r}{hint}; {self.describe_bodies()}")
+
+
+def _csv_cells(line: str) -> list[str]:
+    if '"' in line:
+        import csv
+
+        return next(csv.reader([line]))
+    return line.split(",")
+
+
+def _euler_order(value: str) -> str | None:
+    import re
+
+    m = re.fullmatch(r"\s*(?:euler\s*)?([xyzXYZ]{3})\s*", value or "")
+    if not m:
+        return None
+    order = m.group(1).upper()
+    return order if order in EULER_ORDERS else None
+
+
+def read_motive_csv(path: str | Path) -> MotiveTake:
+    """Read an OptiTrack Motive CSV export (format versions 1.2x).
+
+    The header is keyed on its labels, not on fixed offsets: the first row's
+    key/value pairs (``Format Version``, ``Rotation Type``, ``Length Units``...),
+    the ``Type``/``Name``/``ID``/``Parent`` rows (labelled from 1.23 on; in 1.21
+    they are unlabelled and come in that order), the row of measurement kinds
+    (``Rotation``, ``Position``, ...) and the ``Frame,Time,...`` row of axes.
+    Columns the axes row marks as ``TimeCode`` (1.24) or that have no asset are
+    ignored. A body is any asset with both ``Rotation`` and ``Position`` columns
+    (rigid bodies; skeleton bones too); markers are listed, not read.
+
+    Conventions (``docs/evaluation.md``): positions are converted to metres from
+    ``Length Units``; quaternions are read from the columns labelled
+    ``X, Y, Z, W`` (any sign); Euler angles (``Rotation Type`` ``XYZ`` ...) are
+    degrees about the columns labelled ``X, Y, Z``, composed as Motive
+    documents them: *relative* (intrinsic) rotations in the stated order, e.g.
+    ``XYZ`` gives ``R = Rx(x) Ry(y) Rz(z)``. Rows where any of a body's cells are
+    blank (tracking lost) are not samples of that body: they are counted and
+    their times kept in ``untracked_time_s``, never read as zeros.
+
+    Raises:
+        MocapFormatError: not a Motive export, a header that cannot be
+            understood, a cell that is not a number (with its line and column).
+    """
+    from markercl.errors import MocapFormatError
+    from markercl.io.mocap import make_trajectory
+
+    p = Path(path)
+    if not p.is_file():
+        raise MocapFormatError(p, "file not found")
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise MocapFormatError(p, f"cannot read: {exc}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")  # a locale-specific start time or take name
+    lines = text.splitlines()  # LF, CRLF and CR alike
+    if not lines:
+        raise MocapFormatError(p, "empty file")
+    row0 = [c.strip() for c in _csv_cells(lines[0])]
+    if not row0 or row0[0] != "Format Version":
+        raise MocapFormatError(p, "not an OptiTrack Motive CSV export: its first row does not begin with "
+                                  "'Format Version' (a Motive export with 'Header Information' on does)")
+    meta = {}
+    for k in range(0, len(row0) - 1, 2):
+        if row0[k]:
+            meta[row0[k]] = row0[k + 1]
+    version = meta.get("Format Version", "")
+    warnings: list[str] = []
+
+    # --- header rows -------------------------------------------------------------------------
+    axis_at = None
+    for i in range(1, min(len(lines), _MAX_HEADER_ROWS)):
+        first = lines[i].split(",", 1)[0].strip().strip('"')
+        if first.lower() == "frame":
+            axis_at = i
+            break
+    if axis_at is None:
+        raise MocapFormatError(p, f"Motive export (format {version}) without its column row "
+                                  f"'Frame,Time,...' in the first {_MAX_HEADER_ROWS} rows")
+    axes = [c.strip() for c in _csv_cells(lines[axis_at])]
+    labelled: dict[str, list[str]] = {}
+    unlabelled: list[list[str]] = []
+    for i in range(1, axis_at):
+        if not lines[i].strip():
+            continue
+        cells = [c.strip() for c in _csv_cells(lines[i])]
+        label = ""
+        if len(cells) > 1 and cells[0] == "" and cells[1].lower() in _HEADER_LABELS:
+            label = cells[1].lower()
+        elif cells[0].lower() in _HEADER_LABELS:
+            label = cells[0].lower()
+        if label:
+            labelled[label] = cells
+        else:
+            unlabelled.append(cells)
+    if not unlabelled:
+        if len(axes) <= 2:
+            kinds = []
+        else:
+            raise MocapFormatError(p, "no row of measurement kinds (Rotation, Position, ...) above the "
+                                      "'Frame,Time,...' row")
+    else:
+        kinds = unlabelled[-1]  # the row right above the axes (',,Rotation,...'), unlabelled in every version
+    rest = unlabelled[:-1]
+    order = [k for k in ("type", "name", "id") if k not in labelled]
+    for k, cells in zip(order, rest):  # format 1.21: unlabelled Type, Name, ID rows, in that order
+        labelled[k] = cells
+    ncols = len(axes)
+    if ncols > 2 and ("type" not in labelled or "name" not in labelled):
+        raise MocapFormatError(p, f"cannot find the Type and Name rows of this Motive export (format {version})")
+
+    def cell(row, j):
+        return row[j] if row is not None and j < len(row) else ""
+
+    lower_axes = [a.lower() for a in axes]
+    time_col = next((j for j, a in enumerate(lower_axes) if a == "time" or a.startswith("time (")
+                     or a.startswith("time(")), None)
+    frame_col = 0
+    if time_col is None:
+        raise MocapFormatError(p, f"no Time column in the row {lines[axis_at][:80]!r}")
+    time_scale = 1.0
+    if "millisecond" in lower_axes[time_col]:
+        time_scale = 1e-3
+    elif "(" in lower_axes[time_col] and "second" not in lower_axes[time_col]:
+        raise MocapFormatError(p, f"unknown time unit in column {axes[time_col]!r}")
+
+    # --- units and rotation type ---------------------------------------------------------------
+    units = meta.get("Length Units", "")
+    if units:
+        if units.lower() not in METRES_PER_UNIT:
+            raise MocapFormatError(p, f"Length Units {units!r} not understood (known: Meters, Centimeters, "
+                                      "Millimeters, Inches)", key="Length Units")
+        to_m = METRES_PER_UNIT[units.lower()]
+    else:
+        units, to_m = "Meters", 1.0
+        warnings.append("no 'Length Units' in the header: positions taken as metres")
+    rot_type_text = meta.get("Rotation Type", "")
+    euler = None
+    if rot_type_text:
+        if rot_type_text.lower() != "quaternion":
+            euler = _euler_order(rot_type_text)
+            if euler is None:
+                raise MocapFormatError(p, f"Rotation Type {rot_type_text!r} not understood (Quaternion or an Euler "
+                                          f"order: {', '.join(EULER_ORDERS)})", key="Rotation Type")
+    rotation_type = euler or "Quaternion"
+
+    # --- group the columns by asset ------------------------------------------------------------
+    types, names, ids = labelled.get("type"), labelled.get("name"), labelled.get("id")
+    parents = labelled.get("parent")
+    groups: dict[tuple[str, str], dict] = {}
+    for j in range(ncols):
+        if j in (frame_col, time_col) or lower_axes[j].startswith("timecode"):
+            continue
+        t, n = cell(types, j), cell(names, j)
+        if not t and not n:
+            continue  # e.g. the TimeCode column's empty header cells
+        g = groups.setdefault((t, n), {"cols": {}, "id": cell(ids, j), "parent": cell(parents, j)})
+        key = (cell(kinds, j).lower(), axes[j].upper())
+        g["cols"].setdefault(key, j)
+    bodies_cols = {}
+    body_types = {}
+    markers = []
+    for (t, n), g in groups.items():
+        c = g["cols"]
+        has_rot = any(k == "rotation" for k, _ in c)
+        has_pos = all(("position", a) in c for a in "XYZ")
+        if has_rot and has_pos:
+            if n in bodies_cols:
+                raise MocapFormatError(p, f"two assets named {n!r} ({body_types[n]} and {t})")
+            if euler is None:
+                need = ("X", "Y", "Z", "W")
+                if not all(("rotation", a) in c for a in need):
+                    if rot_type_text:
+                        raise MocapFormatError(p, f"{t} {n!r}: Rotation Type is Quaternion but its rotation "
+                                                  "columns are not labelled X, Y, Z, W")
+                    raise MocapFormatError(p, f"{t} {n!r}: rotation columns without W and no Rotation Type in "
+                                              "the header: cannot tell the Euler order")
+                rot = [c[("rotation", a)] for a in need]
+            else:
+                if ("rotation", "W") in c or not all(("rotation", a) in c for a in "XYZ"):
+                    raise MocapFormatError(p, f"{t} {n!r}: Rotation Type is {rot_type_text} but the rotation "
+                                              "columns are not labelled X, Y, Z")
+                rot = [c[("rotation", a)] for a in "XYZ"]
+            bodies_cols[n] = (rot, [c[("position", a)] for a in "XYZ"])
+            body_types[n] = t
+        elif has_pos:
+            markers.append(n)
+
+    # --- data rows -----------------------------------------------------------------------------
+    wanted = sorted({j for rot, pos in bodies_cols.values() for j in rot + pos})
+    times, frames, values, linenos = [], [], [], []
+    for lineno in range(axis_at + 2, len(lines) + 1):
+        ln = lines[lineno - 1]
+        if not ln.strip():
+            continue
+        cells = _csv_cells(ln)
+        if len(cells) <= time_col:
+            raise MocapFormatError(p, f"line {lineno}: {len(cells)} cells, no Time")
+        try:
+            times.append(float(cells[time_col]))
+        except ValueError:
+            raise MocapFormatError(p, f"line {lineno}: Time {cells[time_col]!r} is not a number") from None
+        frames.append(cells[frame_col].strip())
+        values.append([cells[j].strip() if j < len(cells) else "" for j in wanted])
+        linenos.append(lineno)
+    n_rows = len(times)
+    time_s = np.array(times, dtype=np.float64) * time_scale
+    if not np.all(np.isfinite(time_s)):
+        k = int(np.flatnonzero(~np.isfinite(time_s))[0])
+        raise MocapFormatError(p, f"line {linenos[k]}: Time is not finite")
+    try:
+        frame_no = np.array([int(f) for f in frames], dtype=np.int64)
+    except ValueError:
+        frame_no = None
+        warnings.append("the Frame column is not all integers: frame numbers ignored")
+    if wanted:
+        arr = np.array(values, dtype=str).reshape(n_rows, len(wanted))
+        blank = arr == ""
+        try:
+            num = np.where(blank, "nan", arr).astype(np.float64)
+        except ValueError:
+            for r in range(n_rows):
+                for k, s in enumerate(arr[r]):
+                    if s:
+                        try:
+                            float(s)
+                        except ValueError:
+                            j = wanted[k]
+                            raise MocapFormatError(p, f"line {linenos[r]}: column {j + 1} ({cell(names, j)} "
+                                                      f"{cell(kinds, j)} {axes[j]}): {s!r} is not a number") from None
+            raise
+        col_of = {j: k for k, j in enumerate(wanted)}
+    bodies = {}
+    for n, (rot, pos) in bodies_cols.items():
+        r = num[:, [col_of[j] for j in rot]]
+        t = num[:, [col_of[j] for j in pos]] * to_m
+        tracked = np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(t), axis=1)
+        partial = ~tracked & (np.any(np.isfinite(r), axis=1) | np.any(np.isfinite(t), axis=1))
+        if np.any(partial):
+            warnings.append(f"{n!r}: {int(partial.sum())} rows with some but not all cells blank: untracked")
+        if euler is None:
+            q = r
+            norm = np.linalg.norm(np.where(tracked[:, None], q, 1.0), axis=1)
+            bad = tracked & ((norm < 0.5) | (norm > 1.5))
+            if np.any(bad):
+                warnings.append(f"{n!r}: {int(bad.sum())} rows with a quaternion far from unit norm "
+                                "(e.g. all zeros): untracked")
+                tracked &= ~bad
+        else:
+            from scipy.spatial.transform import Rotation
+
+            q = np.full((n_rows, 4), np.nan)
+            if np.any(tracked):
+                by_axis = {a: r[tracked, k] for k, a in enumerate("XYZ")}
+                angles = np.stack([by_axis[a] for a in euler], axis=1)
+                q[tracked] = Rotation.from_euler(euler, angles, degrees=True).as_quat()
+        t = np.where(tracked[:, None], t, np.nan)
+        q = np.where(tracked[:, None], q, np.nan)
+        space = meta.get("Coordinate Space", "Global")
+        bodies[n] = make_trajectory(n, time_s, t, q, frame=frame_no, source=p,
+                                    reference=f"Motive world ({space})", kind=body_types[n] or "Rigid Body")
+    return MotiveTake(path=str(p), version=version, metadata=meta, length_units=units, rotation_type=rotation_type,
+                      n_rows=n_rows, bodies=bodies, body_types=body_types, markers=tuple(markers),
+                      warnings=tuple(warnings))
+
+
+def read_motive_body(path: str | Path, name: str):
+    """The trajectory of the rigid body ``name`` in a Motive export (see :func:`read_motive_csv`).
+
+    Raises:
+        MocapFormatError: as :func:`read_motive_csv`, or no such body (the
+            message lists the rigid bodies in the file).
+    """
+    return read_motive_csv(path).body(name)
