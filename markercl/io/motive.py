@@ -28,9 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from markercl.io.poses import atomic_write_text
 
-__all__ = ["MotiveBody", "write_motive_csv", "LENGTH_UNITS", "MotiveTake", "read_motive_csv", "read_motive_body",
+__all__ = ["MotiveBody", "write_motive_csv", "write_motive_csv_chunks", "LENGTH_UNITS", "MotiveTake", "read_motive_csv", "read_motive_body",
            "METRES_PER_UNIT", "EULER_ORDERS"]
 
 LENGTH_UNITS = {"Meters": 1.0, "Centimeters": 100.0, "Millimeters": 1000.0}
@@ -78,16 +77,67 @@ def write_motive_csv(path: str | Path, times: np.ndarray, bodies: list[MotiveBod
         length_units: ``Meters``, ``Centimeters`` or ``Millimeters``.
         crlf: Windows line endings, as Motive on Windows writes them.
     """
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    return write_motive_csv_chunks(path, times.size, [(times, bodies)], version=version, frame_rate=frame_rate,
+                                   length_units=length_units, take_name=take_name, start_time=start_time,
+                                   start_frame=start_frame, crlf=crlf)
+
+
+def write_motive_csv_chunks(path: str | Path, n: int, chunks, *, version: str = "1.23", frame_rate: float = 120.0,
+                            length_units: str = "Meters", take_name: str = "markercl simulation",
+                            start_time: str = "2026-01-01 10.00.00.000 AM", start_frame: int = 0,
+                            crlf: bool = False) -> Path:
+    """:func:`write_motive_csv`, streamed: ``chunks`` yields ``(times, bodies)`` pieces of the take.
+
+    Every chunk has the same bodies (names, ids, marker counts) in the same
+    order; ``n`` is the total number of rows (the header states it). The file
+    is written to a temporary name and renamed into place, so memory stays
+    flat however long the take.
+    """
+    import os
+    import tempfile
+
     if version not in ("1.21", "1.23"):
         raise ValueError("version must be '1.21' or '1.23'")
     if length_units not in LENGTH_UNITS:
         raise ValueError(f"length_units must be one of {list(LENGTH_UNITS)}")
     scale = LENGTH_UNITS[length_units]
-    times = np.asarray(times, dtype=np.float64).reshape(-1)
-    n = times.size
+    eol = "\r\n" if crlf else "\n"
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="." + p.name + ".", suffix=".tmp", dir=p.parent)
+    written = 0
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            header_done = False
+            for times, bodies in chunks:
+                times = np.asarray(times, dtype=np.float64).reshape(-1)
+                if not header_done:
+                    f.write(eol.join(_motive_header(n, bodies, version, frame_rate, length_units, take_name,
+                                                    start_time, start_frame)) + eol)
+                    header_done = True
+                buf = io.StringIO()
+                _motive_rows(buf, times, bodies, start_frame + written, scale, eol)
+                f.write(buf.getvalue())
+                written += times.size
+            if not header_done:
+                f.write(eol.join(_motive_header(n, [], version, frame_rate, length_units, take_name,
+                                                start_time, start_frame)) + eol)
+            f.flush()
+            os.fsync(f.fileno())
+        if written != n:
+            raise ValueError(f"write_motive_csv_chunks: the header says {n} rows but {written} were given")
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return p
+
+
+def _motive_header(n, bodies, version, frame_rate, length_units, take_name, start_time, start_frame) -> list[str]:
     labelled = version != "1.21"
     err_name = "Mean Marker Error" if labelled else "Error Per Marker"
-
     meta = ["Format Version", version, "Take Name", take_name]
     if labelled:
         meta += ["Take Notes", ""]
@@ -105,17 +155,29 @@ def write_motive_csv(path: str | Path, times: np.ndarray, bodies: list[MotiveBod
         ids += [b.id] * 8
         kinds += ["Rotation"] * 4 + ["Position"] * 3 + [err_name]
         axes += ["X", "Y", "Z", "W", "X", "Y", "Z", ""]
+    # as in real exports: the rigid body's markers ("Rigid Body Marker", named
+    # <body>_<k>, with a quality column), then the markers themselves
+    # ("Marker", named <body>:Marker<k>)
     for b in bodies:
         if b.markers is None:
             continue
         for m in range(b.markers.shape[1]):
             types += ["Rigid Body Marker"] * 4
-            names += [f"{b.name}:Marker{m + 1}"] * 4
+            names += [f"{b.name}_{m + 1}"] * 4
             ids += [b.id] * 4
             kinds += ["Position"] * 3 + ["Marker Quality"]
             axes += ["X", "Y", "Z", ""]
+    for b in bodies:
+        if b.markers is None:
+            continue
+        for m in range(b.markers.shape[1]):
+            types += ["Marker"] * 3
+            names += [f"{b.name}:Marker{m + 1}"] * 3
+            ids += [b.id] * 3
+            kinds += ["Position"] * 3
+            axes += ["X", "Y", "Z"]
     lead = ["", "Type"] if labelled else ["", ""]
-    rows = [
+    return [
         ",".join(meta),
         "",
         ",".join(lead + types),
@@ -124,11 +186,11 @@ def write_motive_csv(path: str | Path, times: np.ndarray, bodies: list[MotiveBod
         ",".join(["", ""] + kinds),
         ",".join(["Frame", "Time (Seconds)" if labelled else "Time"] + axes),
     ]
-    buf = io.StringIO()
-    eol = "\r\n" if crlf else "\n"
-    buf.write(eol.join(rows) + eol)
-    for k in range(n):
-        cells = [str(start_frame + k), f"{times[k]:.6f}"]
+
+
+def _motive_rows(buf, times, bodies, first_frame: int, scale: float, eol: str) -> None:
+    for k in range(times.size):
+        cells = [str(first_frame + k), f"{times[k]:.6f}"]
         for b in bodies:
             p = b.position[k]
             if not np.all(np.isfinite(p)):
@@ -137,6 +199,7 @@ def write_motive_csv(path: str | Path, times: np.ndarray, bodies: list[MotiveBod
             q = b.quat_xyzw[k]
             err = b.mean_error[k] if b.mean_error is not None else 0.0
             cells += [_num(v) for v in q] + [_num(v, scale) for v in p] + [_num(err, scale)]
+        marker_cells = []
         for b in bodies:
             if b.markers is None:
                 continue
@@ -145,10 +208,11 @@ def write_motive_csv(path: str | Path, times: np.ndarray, bodies: list[MotiveBod
                 mp = b.markers[k, m]
                 if not tracked or not np.all(np.isfinite(mp)):
                     cells += [""] * 4
+                    marker_cells += [""] * 3
                 else:
                     cells += [_num(v, scale) for v in mp] + ["1.000000"]
-        buf.write(",".join(cells) + eol)
-    return atomic_write_text(path, buf.getvalue())
+                    marker_cells += [_num(v, scale) for v in mp]
+        buf.write(",".join(cells + marker_cells) + eol)
 
 
 # ---------------------------------------------------------------------------------------------
