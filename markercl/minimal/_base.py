@@ -1,0 +1,38 @@
+"""Helpers shared by the solver adapters: check a base-form problem, read its data."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from markercl.minimal.problem import Problem, ProblemError
+from markercl.minimal.taxonomy import base_system, paper_notation
+
+
+def check_base_form(problem: Problem, system: int) -> None:
+    """Raise unless ``problem`` is exactly base system ``system`` at steps 0, 1, ...
+
+    Use :func:`markercl.minimal.reduce.reduce_problem` (or
+    :func:`markercl.minimal.solve_minimal`) for any other minimal combination.
+    """
+    want = base_system(system).combination
+    if problem.steps != tuple(range(len(want))) or problem.combination != want:
+        raise ProblemError(problem.source, f"expected System {system} {paper_notation(want)} at steps "
+                           f"0..{len(want) - 1}, got {paper_notation(problem.combination)} at steps "
+                           f"{list(problem.steps)}; reduce it first (markercl.minimal.reduce_problem)",
+                           "measurements")
+
+
+def bearing1_initial(problem: Problem, i: int) -> np.ndarray:
+    """Robot 1's bearing of measurement ``i`` in robot 1's initial frame: ``b_i := {}^1_iC {}^ib_j``."""
+    m = problem.measurements[i]
+    return problem.R1_k[m.step] @ m.b1
+
+
+def bearing2_initial(problem: Problem, i: int) -> np.ndarray:
+    """Robot 2's bearing of measurement ``i`` in robot 2's initial frame: ``b_j := {}^2_jC {}^jb_i``."""
+    m = problem.measurements[i]
+    return problem.R2_k[m.step] @ m.b2
+
+
+def finite(*xs) -> bool:
+    return all(np.all(np.isfinite(np.asarray(x, dtype=np.float64))) for x in xs)
