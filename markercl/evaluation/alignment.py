@@ -1,0 +1,604 @@
+"""Aligning motion-capture ground truth with rig A's camera frame.
+
+The ground truth of what markercl estimates is (``docs/conventions.md``,
+"Motion capture")::
+
+    T_ab(t) = X · M(t) · Y,     X = T_a_ref,  Y = T_bodyb_b
+
+with ``M(t) = T_w_bodyb(t)`` (reference ``world``: rig A static in the mocap
+world) or ``M(t) = T_w_bodya(t)^-1 T_w_bodyb(t)`` (reference ``body_a``: rig A's
+body tracked too). ``X`` and ``Y`` are fixed and unknown. The methods:
+
+``handeye``
+    Both ``X`` and ``Y`` from ``T_ab(t_i) Y^-1 = X M(t_i)``, the robot-world /
+    hand-eye form ``A_i Z' = Z B_i`` that :func:`cv2.calibrateRobotWorldHandEye`
+    solves (Shah 2013): its "world to camera" is ``T_ab`` (rig B's camera to rig
+    A's camera), "base to gripper" is ``M`` (rig B's body to the reference), and it
+    returns "base to world" ``= Y^-1`` and "gripper to camera" ``= X``. Then a joint
+    nonlinear refinement of ``X`` and ``Y`` (``scipy.optimize.least_squares``,
+    Huber loss on residuals scaled by their robust spread, two passes and a
+    restart from the inliers) so that outlier frames do not pull the fit.
+    Needs rotation about two different axes: with one axis (or none) part of
+    ``X``/``Y`` is unobservable and the fit is refused.
+``umeyama``
+    Position-only, with correspondences: ``X`` minimising
+    ``sum |t_ab(t_i) - X p(t_i)|^2`` over rigid motions (Umeyama 1991, no scale),
+    ``Y = I``; what ``evo_ape ... -a`` does. Right only when the body origin is
+    the camera centre; orientation errors then include the body-to-camera
+    rotation.
+``icp``
+    Position-only, without correspondences (for unsynchronised data, as Dugas
+    et al. did): trimmed point-to-point ICP between the estimated positions and
+    the whole mocap path, from the principal-axes alignment of the two clouds
+    (four proper sign choices), the best fit kept; refused when another start
+    fits about as well (a symmetric path).
+``none``
+    ``X = Y = I``: the ground truth is already ``T_ab`` (e.g. the simulator's
+    ``groundtruth.csv``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from markercl.errors import GeometryError, InputFileError
+from markercl.geometry import (invert_pose, matrix_from_quat_xyzw, project_to_so3, quat_xyzw_from_matrix,
+                               rotation_distance, so3_exp, so3_log)
+
+__all__ = ["Alignment", "METHODS", "REFERENCES", "fit_handeye", "fit_umeyama", "fit_icp", "identity_alignment",
+           "umeyama", "rotation_spread", "position_extent", "check_rotation_excitation",
+           "check_position_excitation", "save_alignment", "load_alignment", "MIN_ROTATION_SPREAD_RAD",
+           "MIN_EXTENT_M", "MIN_LINE_RATIO"]
+
+METHODS = ("handeye", "umeyama", "icp", "none")
+REFERENCES = ("world", "body_a")
+
+#: handeye needs at least this RMS rotation (radians) about two different axes.
+MIN_ROTATION_SPREAD_RAD = math.radians(2.0)
+#: position-only alignment needs at least this RMS extent of the positions (metres) ...
+MIN_EXTENT_M = 0.01
+#: ... and a second principal extent at least this fraction of the first (not a straight line).
+MIN_LINE_RATIO = 0.02
+_HUBER_K = 1.345          # Huber threshold in units of the robust residual spread (95 % efficiency)
+_CHI2_6_999 = 22.4577     # chi-square, 6 dof, 99.9 %: per-frame outlier threshold
+_FORMAT = "markercl-alignment/1"
+
+
+@dataclass(frozen=True, eq=False)
+class Alignment:
+    """The fixed transforms that map mocap poses onto ``T_ab``: ``T_ab = X M Y``.
+
+    Attributes:
+        method: ``handeye``, ``umeyama``, ``icp`` or ``none``.
+        reference: ``world`` (``M = T_w_bodyb``) or ``body_a`` (``M = T_bodya_bodyb``).
+        R_a_ref, t_a_ref: ``X``, the reference frame in rig A's camera frame, ``(3, 3)``, ``(3,)`` m.
+        R_bodyb_b, t_bodyb_b: ``Y``, rig B's camera in rig B's body frame (identity
+            for the position-only methods).
+        source: ``estimated``, ``identity`` or ``file <path>``.
+        n_frames: frames (or, for ``icp``, estimated positions) the fit used.
+        n_inliers: frames within the 99.9 % residual bound (handeye) or kept by
+            the trimming (icp); ``n_frames`` otherwise.
+        inlier: ``(n_frames,)`` mask, or None.
+        sigma_position_m, sigma_rotation_rad: robust spread of the fit's residuals.
+        std_rot_a_ref_rad, std_t_a_ref_m, std_rot_bodyb_b_rad, std_t_bodyb_b_m: ``(3,)``
+            standard deviations of ``X`` and ``Y`` (rotation as a small rotation
+            vector on the left) from the fit's Gauss-Newton covariance; NaN when
+            not estimated.
+        rotation_spread_rad: ``(3,)`` RMS rotation of ``M`` about its principal axes.
+        position_extent_m: ``(3,)`` RMS extent of the positions used, principal axes.
+        body_b, body_a: the mocap bodies it was estimated with.
+        time_offset_s: the clock offset in use when it was estimated (informative).
+        warnings: what to be careful about.
+    """
+
+    method: str
+    reference: str
+    R_a_ref: np.ndarray
+    t_a_ref: np.ndarray
+    R_bodyb_b: np.ndarray = field(default_factory=lambda: np.eye(3))
+    t_bodyb_b: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    source: str = "estimated"
+    n_frames: int = 0
+    n_inliers: int = 0
+    inlier: np.ndarray | None = None
+    sigma_position_m: float = math.nan
+    sigma_rotation_rad: float = math.nan
+    std_rot_a_ref_rad: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    std_t_a_ref_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    std_rot_bodyb_b_rad: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    std_t_bodyb_b_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    rotation_spread_rad: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    position_extent_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    body_b: str | None = None
+    body_a: str | None = None
+    time_offset_s: float = 0.0
+    warnings: tuple = ()
+
+    @property
+    def estimates_body_to_camera(self) -> bool:
+        """True when ``Y`` was estimated (handeye) rather than assumed to be the identity."""
+        return self.method == "handeye" or (self.source.startswith("file") and not (
+            np.allclose(self.R_bodyb_b, np.eye(3)) and np.allclose(self.t_bodyb_b, 0.0)))
+
+    def apply(self, R_ref_bodyb, t_ref_bodyb) -> tuple[np.ndarray, np.ndarray]:
+        """``T_ab = X M Y``: ``(N, 3, 3), (N, 3) -> (N, 3, 3), (N, 3)``; ``R`` NaN where ``M`` has no rotation."""
+        R_m = np.asarray(R_ref_bodyb, dtype=np.float64)
+        t_m = np.asarray(t_ref_bodyb, dtype=np.float64)
+        R_ab = self.R_a_ref @ R_m @ self.R_bodyb_b
+        if np.any(self.t_bodyb_b != 0):
+            t_body = np.einsum("...ij,j->...i", R_m, self.t_bodyb_b) + t_m
+        else:
+            t_body = t_m
+        t_ab = np.einsum("ij,...j->...i", self.R_a_ref, t_body) + self.t_a_ref
+        return R_ab, t_ab
+
+    def to_dict(self) -> dict:
+        def pose(R, t):
+            return {"quat_xyzw": _floats(quat_xyzw_from_matrix(R)), "t_m": _floats(t)}
+
+        return {
+            "method": self.method, "reference": self.reference, "source": self.source,
+            "T_a_ref": pose(self.R_a_ref, self.t_a_ref), "T_bodyb_b": pose(self.R_bodyb_b, self.t_bodyb_b),
+            "body_b_to_camera_estimated": self.estimates_body_to_camera,
+            "n_frames": self.n_frames, "n_inliers": self.n_inliers,
+            "sigma_position_m": _float(self.sigma_position_m), "sigma_rotation_rad": _float(self.sigma_rotation_rad),
+            "std": {"rot_a_ref_rad": _floats(self.std_rot_a_ref_rad), "t_a_ref_m": _floats(self.std_t_a_ref_m),
+                    "rot_bodyb_b_rad": _floats(self.std_rot_bodyb_b_rad),
+                    "t_bodyb_b_m": _floats(self.std_t_bodyb_b_m)},
+            "rotation_spread_rad": _floats(self.rotation_spread_rad),
+            "position_extent_m": _floats(self.position_extent_m),
+            "body_b": self.body_b, "body_a": self.body_a, "time_offset_s": self.time_offset_s,
+            "warnings": list(self.warnings),
+        }
+
+
+def _float(x) -> float | None:
+    x = float(x)
+    return None if math.isnan(x) else x
+
+
+def _floats(a) -> list:
+    return [_float(v) for v in np.asarray(a, dtype=np.float64).reshape(-1)]
+
+
+def identity_alignment(reference: str = "world") -> Alignment:
+    """``X = Y = I`` (``--align none``)."""
+    return Alignment(method="none", reference=reference, R_a_ref=np.eye(3), t_a_ref=np.zeros(3), source="identity")
+
+
+# --- excitation ----------------------------------------------------------------------------------
+
+def rotation_spread(R) -> tuple[np.ndarray, np.ndarray]:
+    """RMS rotation about the principal axes of a set of rotations.
+
+    ``(N, 3, 3) -> (3,)`` radians, decreasing, and ``(3, 3)`` axes (rows) in the
+    rotations' outer frame: the singular values of the rotation vectors of
+    ``R_i R_mean^T`` divided by ``sqrt(N)``.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    R_mean = project_to_so3(R.sum(axis=0))
+    w = so3_log(R @ R_mean.T)
+    _, s, vt = np.linalg.svd(w / math.sqrt(max(len(w), 1)), full_matrices=False)
+    s = np.concatenate([s, np.zeros(3 - s.size)])
+    return s, vt
+
+
+def position_extent(t) -> tuple[np.ndarray, np.ndarray]:
+    """RMS extent of points along their principal axes: ``(N, 3) -> (3,)`` metres, decreasing, and axes."""
+    t = np.asarray(t, dtype=np.float64)
+    c = t - t.mean(axis=0)
+    _, s, vt = np.linalg.svd(c / math.sqrt(max(len(c), 1)), full_matrices=False)
+    s = np.concatenate([s, np.zeros(3 - s.size)])
+    return s, vt
+
+
+def _axis_text(v) -> str:
+    return "[" + ", ".join(f"{x:+.2f}" for x in v) + "]"
+
+
+def check_rotation_excitation(R_ref_bodyb, reference: str = "world",
+                              min_spread_rad: float = MIN_ROTATION_SPREAD_RAD) -> np.ndarray:
+    """Refuse ``M`` rotations that cannot fix ``X`` and ``Y``; returns the spread ``(3,)``.
+
+    ``X M Y = X' M Y'`` for every ``M`` in the data exactly when ``X^-1 X'`` commutes
+    with all relative motions ``M_j M_i^-1``: with rotation about two different
+    axes only the identity does; with rotation about one axis a screw about that
+    axis remains (and a translation along it for parallel axes, a planar robot);
+    without rotation any translation does.
+
+    Raises:
+        GeometryError: the RMS rotation about the first or second principal axis
+            is below ``min_spread_rad``.
+    """
+    s, vt = rotation_spread(R_ref_bodyb)
+    rel = "the mocap world" if reference == "world" else "rig A's body"
+    fix = ("record rig B turning about two different axes (e.g. pan and tilt) for the alignment, or use "
+           "--align umeyama (position only), or --alignment FILE from such a run")
+    if s[0] < min_spread_rad:
+        raise GeometryError(f"degenerate data for --align handeye: rig B's body hardly rotates relative to {rel} "
+                            f"(RMS {math.degrees(s[0]):.2f} deg), so the body-to-camera offset and the mocap-to-camera "
+                            f"transform cannot be told apart; {fix}")
+    if s[1] < min_spread_rad:
+        raise GeometryError(f"degenerate data for --align handeye: rig B's body rotates about one axis only "
+                            f"(RMS {math.degrees(s[0]):.1f} deg about {_axis_text(vt[0])} in {rel}, "
+                            f"{math.degrees(s[1]):.2f} deg about any other axis), which leaves a rotation about and a "
+                            f"shift along that axis unobservable; {fix}")
+    return s
+
+
+def check_position_excitation(t, what: str = "the mocap positions", min_extent_m: float = MIN_EXTENT_M,
+                              min_line_ratio: float = MIN_LINE_RATIO) -> np.ndarray:
+    """Refuse static or straight-line positions for a position-only alignment; returns the extents ``(3,)``.
+
+    Raises:
+        GeometryError: RMS extent below ``min_extent_m`` (static), or second
+            principal extent below ``min_line_ratio`` of the first (a line: the
+            rotation about it is free).
+    """
+    e, vt = position_extent(t)
+    if e[0] < min_extent_m:
+        raise GeometryError(f"degenerate data for a position-only alignment: {what} are static "
+                            f"(RMS extent {e[0] * 100:.2f} cm); move rig B around, or use --align handeye")
+    if e[1] < max(min_line_ratio * e[0], 0.2 * min_extent_m):
+        raise GeometryError(f"degenerate data for a position-only alignment: {what} lie on a straight line "
+                            f"(RMS extent {e[0]:.3f} m along {_axis_text(vt[0])}, {e[1] * 100:.2f} cm across), so the "
+                            "rotation about that line is free; move rig B off the line")
+    return e
+
+
+# --- handeye -------------------------------------------------------------------------------------
+
+def _opencv_handeye(R_m, t_m, R_ab, t_ab, cv_method: str):
+    import cv2
+
+    meth = {"shah": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH, "li": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI}[cv_method]
+    # OpenCV: cTw(i) wTb = cTg gTb(i). Ours: T_ab(i) T_b_bodyb = T_a_ref M(i), so
+    # world2cam = T_ab (B's camera -> A's camera), base2gripper = M (body B -> reference),
+    # base2world = T_b_bodyb = Y^-1, gripper2cam = T_a_ref = X. Translations as (3, 1).
+    try:
+        R_bw, t_bw, R_gc, t_gc = cv2.calibrateRobotWorldHandEye(
+            [np.ascontiguousarray(R) for R in R_ab], [np.asarray(t, np.float64).reshape(3, 1) for t in t_ab],
+            [np.ascontiguousarray(R) for R in R_m], [np.asarray(t, np.float64).reshape(3, 1) for t in t_m],
+            method=meth)
+    except cv2.error as exc:
+        raise GeometryError(f"cv2.calibrateRobotWorldHandEye failed: {str(exc).strip().splitlines()[-1]}") from None
+    R_X = project_to_so3(np.asarray(R_gc, np.float64))
+    t_X = np.asarray(t_gc, np.float64).reshape(3)
+    R_Y, t_Y = invert_pose(project_to_so3(np.asarray(R_bw, np.float64)), np.asarray(t_bw, np.float64).reshape(3))
+    if not (np.all(np.isfinite(R_X)) and np.all(np.isfinite(t_X)) and np.all(np.isfinite(R_Y))
+            and np.all(np.isfinite(t_Y))):
+        raise GeometryError("cv2.calibrateRobotWorldHandEye returned a non-finite solution")
+    return R_X, t_X, R_Y, t_Y
+
+
+def _predict(R_X, t_X, R_Y, t_Y, R_m, t_m):
+    R = R_X @ R_m @ R_Y
+    t = np.einsum("ij,nj->ni", R_X, np.einsum("nij,j->ni", R_m, t_Y) + t_m) + t_X
+    return R, t
+
+
+def _residuals(R_X, t_X, R_Y, t_Y, R_m, t_m, R_ab, t_ab):
+    R, t = _predict(R_X, t_X, R_Y, t_Y, R_m, t_m)
+    return t - t_ab, so3_log(R_ab @ np.swapaxes(R, -1, -2))
+
+
+def _robust_sigma(r, floor: float) -> float:
+    return max(1.4826 * float(np.median(np.abs(r))), floor)
+
+
+def _unpack(p, X0, Y0):
+    R_X = so3_exp(p[0:3]) @ X0[0]
+    t_X = X0[1] + p[3:6]
+    R_Y = so3_exp(p[6:9]) @ Y0[0]
+    t_Y = Y0[1] + p[9:12]
+    return R_X, t_X, R_Y, t_Y
+
+
+def _refine(R_m, t_m, R_ab, t_ab, X0, Y0, sp, sr, robust):
+    from scipy.optimize import least_squares
+
+    def fun(p):
+        r_t, r_R = _residuals(*_unpack(p, X0, Y0), R_m, t_m, R_ab, t_ab)
+        return np.concatenate([r_t / sp, r_R / sr], axis=1).ravel()
+
+    res = least_squares(fun, np.zeros(12), jac="3-point", method="trf", loss="huber" if robust else "linear",
+                        f_scale=_HUBER_K, x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    R_X, t_X, R_Y, t_Y = _unpack(res.x, X0, Y0)
+    return (R_X, t_X), (R_Y, t_Y), res
+
+
+def _jacobian(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, h: float = 1e-6) -> np.ndarray:
+    """Central-difference Jacobian ``(6N, 12)`` of the scaled residuals at ``(X, Y)``."""
+    cols = []
+    for k in range(12):
+        e = np.zeros(12)
+        e[k] = h
+        f = []
+        for p in (e, -e):
+            r_t, r_R = _residuals(*_unpack(p, X, Y), R_m, t_m, R_ab, t_ab)
+            f.append(np.concatenate([r_t / sp, r_R / sr], axis=1).ravel())
+        cols.append((f[0] - f[1]) / (2 * h))
+    return np.stack(cols, axis=1)
+
+
+def _huber_cost(z2: np.ndarray) -> float:
+    z = np.sqrt(z2)
+    k = _HUBER_K
+    return float(np.sum(np.where(z <= k, 0.5 * z2, k * z - 0.5 * k * k)))
+
+
+def fit_handeye(R_ref_bodyb, t_ref_bodyb, R_ab, t_ab, *, reference: str = "world", robust: bool = True,
+                cv_method: str = "shah", min_rotation_spread_rad: float = MIN_ROTATION_SPREAD_RAD) -> Alignment:
+    """Estimate ``X = T_a_ref`` and ``Y = T_bodyb_b`` from ``T_ab(t_i) = X M(t_i) Y``.
+
+    Args:
+        R_ref_bodyb, t_ref_bodyb: ``(N, 3, 3), (N, 3)`` the mocap poses ``M(t_i)``.
+        R_ab, t_ab: ``(N, 3, 3), (N, 3)`` the estimates at the same times.
+        robust: Huber loss and outlier restart (else plain least squares).
+        cv_method: ``shah`` or ``li`` for the OpenCV initialisation.
+
+    Returns:
+        An :class:`Alignment` with the inlier mask, the residual spread and the
+        standard deviations of ``X`` and ``Y``.
+
+    Raises:
+        GeometryError: fewer than 5 frames, rotation about fewer than two axes
+            (:func:`check_rotation_excitation`), or a singular fit.
+    """
+    R_m = np.asarray(R_ref_bodyb, dtype=np.float64)
+    t_m = np.asarray(t_ref_bodyb, dtype=np.float64)
+    R_ab = np.asarray(R_ab, dtype=np.float64)
+    t_ab = np.asarray(t_ab, dtype=np.float64)
+    n = R_m.shape[0]
+    if R_m.shape != (n, 3, 3) or t_m.shape != (n, 3) or R_ab.shape != (n, 3, 3) or t_ab.shape != (n, 3):
+        raise ValueError("fit_handeye: expected (N, 3, 3), (N, 3), (N, 3, 3), (N, 3)")
+    if n < 5:
+        raise GeometryError(f"--align handeye needs at least 5 associated frames, got {n}")
+    spread = check_rotation_excitation(R_m, reference, min_rotation_spread_rad)
+    extent, _ = position_extent(t_m)
+
+    X, Y = (lambda r: ((r[0], r[1]), (r[2], r[3])))(_opencv_handeye(R_m, t_m, R_ab, t_ab, cv_method))
+    r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
+    sp, sr = _robust_sigma(r_t, 1e-9), _robust_sigma(r_R, 1e-9)
+    res = None
+    for _ in range(2):
+        X, Y, res = _refine(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, robust)
+        r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
+        sp, sr = _robust_sigma(r_t, 1e-9), _robust_sigma(r_R, 1e-9)
+
+    def score(X_, Y_):
+        a, b = _residuals(*X_, *Y_, R_m, t_m, R_ab, t_ab)
+        z2 = np.sum((a / sp) ** 2, axis=1) + np.sum((b / sr) ** 2, axis=1)
+        return z2
+
+    z2 = score(X, Y)
+    inlier = z2 <= _CHI2_6_999
+    if robust and not np.all(inlier) and inlier.sum() >= 5:
+        try:
+            X2, Y2 = (lambda r: ((r[0], r[1]), (r[2], r[3])))(
+                _opencv_handeye(R_m[inlier], t_m[inlier], R_ab[inlier], t_ab[inlier], cv_method))
+            X2, Y2, res2 = _refine(R_m, t_m, R_ab, t_ab, X2, Y2, sp, sr, robust)
+            if _huber_cost(score(X2, Y2)) < _huber_cost(z2):
+                X, Y, res = X2, Y2, res2
+                r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
+                sp, sr = _robust_sigma(r_t, 1e-9), _robust_sigma(r_R, 1e-9)
+                z2 = score(X, Y)
+                inlier = z2 <= _CHI2_6_999
+        except GeometryError:
+            pass
+    # Gauss-Newton covariance of the 12 parameters from the inlier frames, residuals scaled to unit variance
+    J = _jacobian(R_m[inlier], t_m[inlier], R_ab[inlier], t_ab[inlier], X, Y, sp, sr)
+    JTJ = J.T @ J
+    w = np.linalg.eigvalsh(JTJ)
+    if not (w[0] > 1e-12 * w[-1]):
+        raise GeometryError("degenerate data for --align handeye: the refinement's normal equations are singular "
+                            "(part of the alignment is not fixed by these frames)")
+    sd = np.sqrt(np.clip(np.diag(np.linalg.inv(JTJ)), 0.0, None))
+    warnings = []
+    n_in = int(inlier.sum())
+    if n_in < 0.5 * n:
+        warnings.append(f"only {n_in} of {n} frames are inliers of the hand-eye fit: check the time association")
+    if np.max(sd[3:6]) > 0.5 * sp or np.max(sd[9:12]) > 0.5 * sp or np.max(sd[0:3]) > 0.5 * sr \
+            or np.max(sd[6:9]) > 0.5 * sr:
+        warnings.append("the alignment is loosely constrained by these frames (its standard deviation exceeds half "
+                        "the per-frame residual spread): more frames or more varied rotations would fix it better")
+    return Alignment(method="handeye", reference=reference, R_a_ref=X[0], t_a_ref=X[1], R_bodyb_b=Y[0],
+                     t_bodyb_b=Y[1], source="estimated", n_frames=n, n_inliers=n_in, inlier=inlier,
+                     sigma_position_m=sp, sigma_rotation_rad=sr, std_rot_a_ref_rad=sd[0:3],
+                     std_t_a_ref_m=sd[3:6], std_rot_bodyb_b_rad=sd[6:9], std_t_bodyb_b_m=sd[9:12],
+                     rotation_spread_rad=spread, position_extent_m=extent, warnings=tuple(warnings))
+
+
+# --- position only -------------------------------------------------------------------------------
+
+def umeyama(src, dst) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid ``(R, t)`` minimising ``sum |dst_i - (R src_i + t)|^2`` (Umeyama 1991, eqs. 38-41, no scale).
+
+    Shapes: ``(N, 3), (N, 3) -> (3, 3), (3,)``; points first, unlike evo's ``(3, N)``.
+    """
+    src = np.asarray(src, dtype=np.float64)
+    dst = np.asarray(dst, dtype=np.float64)
+    if src.shape != dst.shape or src.ndim != 2 or src.shape[1] != 3 or src.shape[0] < 3:
+        raise ValueError(f"umeyama: expected two (N, 3) arrays with N >= 3, got {src.shape} and {dst.shape}")
+    mu_s = src.mean(axis=0)
+    mu_d = dst.mean(axis=0)
+    S = (dst - mu_d).T @ (src - mu_s) / src.shape[0]
+    U, _, Vt = np.linalg.svd(S)
+    D = np.eye(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        D[2, 2] = -1.0
+    R = U @ D @ Vt
+    return R, mu_d - R @ mu_s
+
+
+def fit_umeyama(t_ref_bodyb, t_ab, *, reference: str = "world") -> Alignment:
+    """``X`` from positions with correspondences, ``Y = I`` (evo's ``-a``).
+
+    Shapes: ``(N, 3), (N, 3)``: the mocap body positions and the estimated
+    positions at the same times.
+
+    Raises:
+        GeometryError: fewer than 3 frames, static or straight-line positions.
+    """
+    t_m = np.asarray(t_ref_bodyb, dtype=np.float64)
+    t_ab = np.asarray(t_ab, dtype=np.float64)
+    if t_m.shape[0] < 3:
+        raise GeometryError(f"--align umeyama needs at least 3 associated frames, got {t_m.shape[0]}")
+    ext = check_position_excitation(t_m, "rig B's mocap positions")
+    R, t = umeyama(t_m, t_ab)
+    r = np.linalg.norm(t_m @ R.T + t - t_ab, axis=1)
+    return Alignment(method="umeyama", reference=reference, R_a_ref=R, t_a_ref=t, source="estimated",
+                     n_frames=int(t_m.shape[0]), n_inliers=int(t_m.shape[0]),
+                     sigma_position_m=float(np.sqrt(np.mean(r * r) / 3.0)), position_extent_m=ext,
+                     warnings=("position-only alignment: rig B's body frame is taken as its camera frame",))
+
+
+def _icp_from(R, t, tree, ref, est, trim, max_iter):
+    d = None
+    prev = math.inf
+    keep = None
+    for _ in range(max_iter):
+        x = (est - t) @ R              # estimates in the reference frame: R^T (p - t)
+        d, j = tree.query(x)
+        cut = np.quantile(d, trim)
+        keep = d <= cut
+        R, t = umeyama(ref[j[keep]], est[keep])
+        cost = float(np.sqrt(np.mean(d[keep] ** 2)))
+        if prev - cost <= 1e-10 * max(prev, 1e-12):
+            break
+        prev = cost
+    x = (est - t) @ R
+    d, j = tree.query(x)
+    cut = np.quantile(d, trim)
+    keep = d <= cut
+    return R, t, float(np.sqrt(np.mean(d[keep] ** 2))), keep
+
+
+def fit_icp(t_ref_path, t_ab, *, reference: str = "world", trim: float = 0.9, max_iter: int = 100,
+            max_ref_points: int = 50_000) -> Alignment:
+    """``X`` without correspondences: trimmed ICP of the estimated positions onto the mocap path; ``Y = I``.
+
+    Args:
+        t_ref_path: ``(M, 3)`` the mocap positions of rig B's body (the whole path).
+        t_ab: ``(N, 3)`` the estimated positions (any order, no timestamps needed).
+        trim: fraction of nearest pairs kept each iteration.
+
+    Raises:
+        GeometryError: too few points, static or straight-line clouds, or an
+            ambiguous fit (another start fits within 10 %: a symmetric path).
+    """
+    from scipy.spatial import cKDTree
+
+    ref = np.asarray(t_ref_path, dtype=np.float64)
+    est = np.asarray(t_ab, dtype=np.float64)
+    if est.shape[0] < 6 or ref.shape[0] < 6:
+        raise GeometryError(f"--align icp needs at least 6 estimated and 6 mocap positions, got {est.shape[0]} "
+                            f"and {ref.shape[0]}")
+    ext = check_position_excitation(ref, "rig B's mocap positions")
+    check_position_excitation(est, "the estimated positions")
+    if ref.shape[0] > max_ref_points:
+        ref = ref[np.linspace(0, ref.shape[0] - 1, max_ref_points).astype(int)]
+    tree = cKDTree(ref)
+    _, ve = position_extent(est)
+    _, vr = position_extent(ref)
+    Ue, Ur = ve.T, vr.T
+    if np.linalg.det(Ue) < 0:
+        Ue[:, 2] *= -1
+    if np.linalg.det(Ur) < 0:
+        Ur[:, 2] *= -1
+    fits = []
+    for signs in ((1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)):
+        R0 = Ue @ np.diag(signs) @ Ur.T
+        t0 = est.mean(axis=0) - R0 @ ref.mean(axis=0)
+        fits.append(_icp_from(R0, t0, tree, ref, est, trim, max_iter))
+    fits.sort(key=lambda f: f[2])
+    R, t, cost, keep = fits[0]
+    for R2, _, c2, _ in fits[1:]:
+        if c2 <= 1.1 * cost + 1e-9 and float(rotation_distance(R, R2)) > math.radians(10.0):
+            raise GeometryError(f"ambiguous --align icp: two alignments {math.degrees(float(rotation_distance(R, R2))):.0f} "
+                                f"deg apart fit the path equally well ({cost:.3f} m vs {c2:.3f} m RMS): the path is too "
+                                "symmetric; use time correspondences (--align umeyama or handeye)")
+    return Alignment(method="icp", reference=reference, R_a_ref=R, t_a_ref=t, source="estimated",
+                     n_frames=int(est.shape[0]), n_inliers=int(keep.sum()), inlier=keep,
+                     sigma_position_m=cost / math.sqrt(3.0), position_extent_m=ext,
+                     warnings=("position-only alignment without correspondences: rig B's body frame is taken as its "
+                               "camera frame",))
+
+
+# --- files ---------------------------------------------------------------------------------------
+
+def save_alignment(path: str | os.PathLike, alignment: Alignment, **provenance) -> Path:
+    """Write an alignment as YAML (atomically), to be applied to another run with :func:`load_alignment`."""
+    import yaml
+
+    from markercl.io.poses import atomic_write_text
+
+    d = alignment.to_dict()
+    doc = {"format": _FORMAT, "method": d["method"], "reference": d["reference"],
+           "body_b": alignment.body_b, "body_a": alignment.body_a,
+           "T_a_ref": d["T_a_ref"], "T_bodyb_b": d["T_bodyb_b"], "time_offset_s": alignment.time_offset_s,
+           "fit": {k: d[k] for k in ("n_frames", "n_inliers", "sigma_position_m", "sigma_rotation_rad", "std",
+                                     "rotation_spread_rad", "position_extent_m", "warnings")}}
+    if provenance:
+        doc["estimated_from"] = {k: str(v) for k, v in provenance.items()}
+    head = ("# markercl alignment (docs/evaluation.md): T_ab(t) = T_a_ref * M(t) * T_bodyb_b,\n"
+            "# M(t) = T_w_bodyb(t) (reference: world) or T_w_bodya(t)^-1 T_w_bodyb(t) (reference: body_a).\n")
+    return atomic_write_text(path, head + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+
+
+def _read_pose(p, doc, key):
+    node = doc.get(key)
+    if not isinstance(node, dict):
+        raise InputFileError(p, "missing or not a mapping", key=key)
+    try:
+        if "matrix" in node:
+            T = np.asarray(node["matrix"], dtype=np.float64)
+            if T.shape != (4, 4):
+                raise ValueError("matrix must be 4x4")
+            R, t = T[:3, :3], T[:3, 3]
+        else:
+            q = np.asarray(node["quat_xyzw"], dtype=np.float64)
+            t = np.asarray(node.get("t_m", node.get("t")), dtype=np.float64)
+            if q.shape != (4,) or t.shape != (3,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) == 0:
+                raise ValueError("quat_xyzw must be 4 numbers, t_m 3 numbers")
+            R = matrix_from_quat_xyzw(q)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputFileError(p, f"expected quat_xyzw: [qx, qy, qz, qw] and t_m: [x, y, z] (or matrix: 4x4): {exc}",
+                             key=key) from None
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
+        raise InputFileError(p, "not a rotation", key=key)
+    return project_to_so3(R), t.astype(np.float64)
+
+
+def load_alignment(path: str | os.PathLike) -> Alignment:
+    """Read an alignment written by :func:`save_alignment`.
+
+    Raises:
+        InputFileError: missing file, not YAML, missing or malformed keys.
+    """
+    import yaml
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputFileError(p, "file not found")
+    try:
+        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise InputFileError(p, f"not a YAML alignment file: {str(exc).splitlines()[0]}") from None
+    if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
+        raise InputFileError(p, f"not a markercl alignment file (expected 'format: {_FORMAT}')")
+    ref = doc.get("reference", "world")
+    if ref not in REFERENCES:
+        raise InputFileError(p, f"expected one of {', '.join(REFERENCES)}, got {ref!r}", key="reference")
+    R_X, t_X = _read_pose(p, doc, "T_a_ref")
+    R_Y, t_Y = _read_pose(p, doc, "T_bodyb_b")
+    method = str(doc.get("method", "handeye"))
+    off = doc.get("time_offset_s", 0.0)
+    return Alignment(method=method, reference=ref, R_a_ref=R_X, t_a_ref=t_X, R_bodyb_b=R_Y, t_bodyb_b=t_Y,
+                     source=f"file {p}", body_b=doc.get("body_b"), body_a=doc.get("body_a"),
+                     time_offset_s=float(off) if isinstance(off, (int, float)) else 0.0)
