@@ -512,7 +512,7 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
                         except ValueError:
                             j = wanted[k]
                             raise MocapFormatError(p, f"line {linenos[r]}: column {j + 1} ({cell(names, j)} "
-                                                      f"{cell(kinds, j)} {axes[j]}): {s!r} is not a number") from None
+                                                      f"{cell(kinds, j)} {axes[j]}): {str(s)!r} is not a number") from None
             raise
         col_of = {j: k for k, j in enumerate(wanted)}
     bodies = {}
