@@ -10,3 +10,15 @@ POSE_EXACT_M = 1e-9          # noise-free pose recovery, metres
 POSE_EXACT_RAD = 1e-9        # noise-free pose recovery, radians
 JACOBIAN_REL = 1e-5          # analytic vs central finite differences, relative
 SIM_CENTROID_PX = 0.01       # centroid of a rendered isolated noise-free spot vs its centre (sim brief)
+SIM_IMAGE_CENTROID_PX = 0.1  # centroid of a simulated LED in a default (noisy) image vs truth (issue #2)
+SIM_MOCAP_M = 0.002          # simulated mocap composed with the true fixed transforms vs ground truth:
+SIM_MOCAP_RAD = 0.005        #   noise 0.2 mm / 0.05 deg per axis plus 6-decimal rounding, far below this
+SIM_MOCAP_EXACT_M = 1e-4     # noise-free simulated mocap vs ground truth: 6 decimals in the file, x 5 m lever
+SIM_MOCAP_EXACT_RAD = 1e-5
+MINIMAL_RESIDUAL = 1e-10     # noise-free minimal solutions in their measurement equations, m and rad (issue #7)
+
+# mutual-bearing solver (issue #3)
+CLOSED_FORM_EXACT = 1e-11    # exact closed form, noise-free, 3.5-30 m: metres and radians (~1e3 eps * range)
+CONSTRAINT_EXACT = 1e-12     # every returned candidate satisfies its defining equations (radians, unit rays)
+GRADIENT_AT_TRUTH = 1e-9     # |J^T r| at the truth, relative to |J| (noise-free, weighted residuals)
+NEES_SIGMAS = 5.0            # mean normalised estimation error squared within this many of its std
