@@ -1,0 +1,128 @@
+"""Component-array ("structure of arrays") helpers for the batched solvers.
+
+Internally the solvers keep a batch of 3-vectors as one ``(3, N)`` array and a
+batch of 3x3 matrices as one ``(3, 3, N)`` array, so that every component is a
+contiguous ``(N,)`` row and a dot product is five vectorised multiplications
+and additions. On this machine ``np.cross`` on ``(N, 3)`` arrays costs about
+ten times more than the same product written out on ``(3, N)`` rows; the
+closed form reaches its speed (``scripts/bench_solver.py``) this way.
+
+Rig constants broadcast as ``(3, 1)``. Nothing here is public; the public
+functions take and return batch-first arrays (``docs/conventions.md``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def soa(x: np.ndarray) -> np.ndarray:
+    """``(N, 3) -> (3, N)`` contiguous copy."""
+    return np.ascontiguousarray(np.moveaxis(np.asarray(x, dtype=np.float64), -1, 0))
+
+
+def aos(v: np.ndarray) -> np.ndarray:
+    """``(3, N) -> (N, 3)``."""
+    return np.ascontiguousarray(np.moveaxis(v, 0, -1))
+
+
+def mat_aos(M: np.ndarray) -> np.ndarray:
+    """``(3, 3, N) -> (N, 3, 3)``."""
+    return np.ascontiguousarray(np.moveaxis(M, -1, 0))
+
+
+def mat_soa(M: np.ndarray) -> np.ndarray:
+    """``(N, 3, 3) -> (3, 3, N)``."""
+    return np.ascontiguousarray(np.moveaxis(np.asarray(M, dtype=np.float64), 0, -1))
+
+
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def norm(a):
+    return np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def cross(a, b):
+    n = np.broadcast_shapes(np.shape(a[0]), np.shape(b[0]))
+    out = np.empty((3,) + n)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+def unit(a):
+    """Unit vectors; zero vectors give NaN (never a silent wrong direction)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return a / norm(a)
+
+
+def matvec(M, v):
+    """``M @ v`` for ``M`` (3, 3, N|1) and ``v`` (3, N|1)."""
+    return M[:, 0] * v[0] + M[:, 1] * v[1] + M[:, 2] * v[2]
+
+
+def matTvec(M, v):
+    """``M^T @ v``."""
+    return M[0] * v[0] + M[1] * v[1] + M[2] * v[2]
+
+
+def matmul(A, B):
+    """``A @ B`` for (3, 3, N) matrices."""
+    out = np.empty(np.broadcast_shapes(A.shape, B.shape))
+    for i in range(3):
+        out[i] = A[i, 0][None] * B[0] + A[i, 1][None] * B[1] + A[i, 2][None] * B[2]
+    return out
+
+
+def outer_sum(pairs, n):
+    """``sum_k x_k y_k^T`` for a list of ``(x, y)`` (3, N) pairs -> (3, 3, N)."""
+    out = np.zeros((3, 3, n))
+    for x, y in pairs:
+        out += x[:, None] * y[None, :]
+    return out
+
+
+def frame_from_pair(x, y):
+    """Orthonormal frame ``[e1 e2 e3]`` (3, 3, N) from two unit vectors ``x``, ``y``.
+
+    ``e1`` bisects them, ``e2`` is along ``x - y``, ``e3 = e1 x e2``; for two
+    pairs with the same angle, ``F(v1, v2) F(b1, b2)^T`` maps ``b_i`` exactly
+    onto ``v_i`` (the symmetric TRIAD).
+    """
+    e1 = unit(x + y)
+    e2 = unit(x - y)
+    e3 = cross(e1, e2)
+    return np.stack([e1, e2, e3], axis=1)  # columns e1 e2 e3
+
+
+def rodrigues(axis_unit, angle):
+    """Eq. (12) of Dugas et al.: ``I + [e]x sin(t) + (1 - cos(t)) (e e^T - I)``. -> (3, 3, N)."""
+    e = axis_unit
+    s = np.sin(angle)
+    c1 = 1.0 - np.cos(angle)
+    n = np.broadcast_shapes(np.shape(e[0]), np.shape(angle))
+    M = np.empty((3, 3) + n)
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = c1 * (e[i] * e[j] - (1.0 if i == j else 0.0)) + (1.0 if i == j else 0.0)
+    M[0, 1] -= s * e[2]
+    M[0, 2] += s * e[1]
+    M[1, 0] += s * e[2]
+    M[1, 2] -= s * e[0]
+    M[2, 0] -= s * e[1]
+    M[2, 1] += s * e[0]
+    return M
+
+
+def chord_angle(x, y):
+    """Angle between unit vectors from their chord, accurate for small angles."""
+    c = norm(x - y)
+    return 2.0 * np.arcsin(np.minimum(0.5 * c, 1.0))
+
+
+def vec_angle(x, y):
+    """Angle between (not necessarily unit) vectors, ``atan2(|x^y|, x.y)``."""
+    return np.arctan2(norm(cross(x, y)), dot(x, y))

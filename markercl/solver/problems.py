@@ -1,0 +1,120 @@
+"""Random, seeded mutual-observation problems for tests, studies and benchmarks.
+
+PoseLib's way of testing solvers: draw a ground-truth configuration, make
+the observations it implies, and check that the solver returns the truth.
+Nothing here reads files or depends on the image simulator.
+
+Convention (``docs/conventions.md``): poses ``(R_ab, t_ab)`` of B in A; rig
+frames are OpenCV camera frames; rays are unit vectors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from markercl.geometry import normalize, rotation_about_axis
+from markercl.solver.rigs import RigGeometry
+
+__all__ = ["MutualProblem", "random_rigs", "random_poses", "observe", "random_problems", "cap_directions"]
+
+
+@dataclass(frozen=True, eq=False)
+class MutualProblem:
+    """Ground truth and its noise-free observations.
+
+    ``R_ab`` (N, 3, 3), ``t_ab`` (N, 3); ``rays_a`` (N, 2, 3) A's rays to
+    [B's L, B's R]; ``rays_b`` (N, 2, 3) B's rays to [A's L, A's R];
+    ``rig_a``, ``rig_b`` the geometries (per problem or shared).
+    """
+
+    R_ab: np.ndarray
+    t_ab: np.ndarray
+    rays_a: np.ndarray
+    rays_b: np.ndarray
+    rig_a: RigGeometry
+    rig_b: RigGeometry
+
+    @property
+    def n(self) -> int:
+        return int(self.t_ab.shape[0])
+
+
+def cap_directions(rng: np.random.Generator, n: int, axis, half_angle: float) -> np.ndarray:
+    """(n, 3) unit vectors uniform on the spherical cap of ``half_angle`` around ``axis`` (3,) or (n, 3)."""
+    axis = normalize(np.broadcast_to(np.asarray(axis, dtype=np.float64), (n, 3)))
+    cos_t = rng.uniform(np.cos(half_angle), 1.0, n)
+    phi = rng.uniform(0.0, 2 * np.pi, n)
+    sin_t = np.sqrt(1.0 - cos_t**2)
+    # a basis perpendicular to each axis
+    helper = np.where(np.abs(axis[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
+    e1 = normalize(np.cross(axis, helper))
+    e2 = np.cross(axis, e1)
+    return cos_t[:, None] * axis + sin_t[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
+
+
+def random_rigs(rng: np.random.Generator, n: int, baseline: float = 0.8, *, max_offset: float = 0.0,
+                foot_range=(0.5, 0.5), axis_tilt: float = 0.0) -> RigGeometry:
+    """One random rig per problem.
+
+    Args:
+        baseline: ``d`` (metres).
+        max_offset: camera offset from the L-R line, uniform in ``[0, max_offset] * d``,
+            random direction perpendicular to the rod.
+        foot_range: ``d_L / d`` uniform in this range (``(0.5, 0.5)``: camera midway;
+            values outside [0, 1] put the camera beyond an LED).
+        axis_tilt: the rod axis is the camera's x axis tilted by up to this angle (radians).
+    """
+    u = cap_directions(rng, n, [1.0, 0.0, 0.0], axis_tilt) if axis_tilt > 0 else np.tile([1.0, 0.0, 0.0], (n, 1))
+    S = normalize(np.cross(u, rng.normal(size=(n, 3))))
+    S *= (rng.uniform(0.0, max_offset, n) * baseline)[:, None]
+    dL = rng.uniform(foot_range[0], foot_range[1], n) * baseline
+    dR = baseline - dL
+    F = -S
+    return RigGeometry.from_markers(F - dL[:, None] * u, F + dR[:, None] * u)
+
+
+def random_poses(rng: np.random.Generator, n: int, distance=(3.5, 6.5), *, cone_a: float = np.radians(30),
+                 cone_b: float = np.radians(30), roll: float = np.pi) -> tuple[np.ndarray, np.ndarray]:
+    """Poses of B in A with each camera looking at the other.
+
+    B's camera is at a distance uniform in ``distance`` in a direction within
+    ``cone_a`` of A's optical axis; B's optical axis points within ``cone_b``
+    of A's camera; B's roll about its optical axis is uniform in ``[-roll, roll]``
+    (0: upright, facing A). Returns ``R_ab`` (n, 3, 3), ``t_ab`` (n, 3).
+    """
+    l = rng.uniform(distance[0], distance[1], n)
+    t = cap_directions(rng, n, [0.0, 0.0, 1.0], cone_a) * l[:, None]
+    z = cap_directions(rng, n, -t, cone_b)
+    x0 = np.array([-1.0, 0.0, 0.0]) - z[:, :1] * 0.0
+    x0 = normalize(x0 - np.sum(x0 * z, axis=1, keepdims=True) * z)
+    y0 = np.cross(z, x0)
+    R = np.stack([x0, y0, z], axis=2)
+    Rz = rotation_about_axis(np.tile([0.0, 0.0, 1.0], (n, 1)), rng.uniform(-roll, roll, n))
+    return R @ Rz, t
+
+
+def observe(R_ab, t_ab, rig_a: RigGeometry, rig_b: RigGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free rays: ``rays_a`` (N, 2, 3) to [B's L, B's R], ``rays_b`` (N, 2, 3) to [A's L, A's R]."""
+    R_ab = np.asarray(R_ab, dtype=np.float64)
+    t_ab = np.asarray(t_ab, dtype=np.float64)
+    LB, RB = rig_b.L_m, rig_b.R_m
+    LA, RA = rig_a.L_m, rig_a.R_m
+    XL = np.einsum("nij,nj->ni", R_ab, np.broadcast_to(LB, t_ab.shape)) + t_ab
+    XR = np.einsum("nij,nj->ni", R_ab, np.broadcast_to(RB, t_ab.shape)) + t_ab
+    YL = np.einsum("nji,nj->ni", R_ab, LA - t_ab)
+    YR = np.einsum("nji,nj->ni", R_ab, RA - t_ab)
+    return normalize(np.stack([XL, XR], axis=1)), normalize(np.stack([YL, YR], axis=1))
+
+
+def random_problems(rng: np.random.Generator, n: int, *, distance=(3.5, 6.5), baselines=(0.831, 0.757),
+                    max_offset: float = 0.0, foot_range=(0.5, 0.5), axis_tilt: float = 0.0,
+                    cone_a: float = np.radians(30), cone_b: float = np.radians(30),
+                    roll: float = np.pi) -> MutualProblem:
+    """Random rigs (one per problem), random poses and their noise-free rays."""
+    ga = random_rigs(rng, n, baselines[0], max_offset=max_offset, foot_range=foot_range, axis_tilt=axis_tilt)
+    gb = random_rigs(rng, n, baselines[1], max_offset=max_offset, foot_range=foot_range, axis_tilt=axis_tilt)
+    R, t = random_poses(rng, n, distance, cone_a=cone_a, cone_b=cone_b, roll=roll)
+    ra, rb = observe(R, t, ga, gb)
+    return MutualProblem(R_ab=R, t_ab=t, rays_a=ra, rays_b=rb, rig_a=ga, rig_b=gb)
