@@ -1,0 +1,263 @@
+"""From raw LED pixels to the refined pose of rig B in rig A, with status and covariance.
+
+``solve`` = pixels -> calibrated rays (``Camera.rays_from_pixels``, exact
+undistortion) -> every closed-form candidate (:func:`closed_form`) ->
+Levenberg-Marquardt on the reprojection error of the four LED observations
+in raw pixels for every candidate (:mod:`markercl.solver.refine`) -> the
+candidate with the smallest refined residual, its 6x6 covariance and a
+status per pose.
+
+Convention (``docs/conventions.md``): ``uv_a`` (N, 2, 2) raw pixels in A's
+image of [B's L, B's R], ``uv_b`` (N, 2, 2) in B's image of [A's L, A's R];
+the result is ``X_a = R_ab X_b + t_ab``. The covariance is that of the
+6-vector ``(dtheta, dt)``: a left rotation-vector perturbation in A's frame,
+``R_true = exp([dtheta]x) R_ab``, then the translation error ``t_true - t_ab``
+in A's frame (radians, metres).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from markercl.geometry import quat_xyzw_from_matrix
+from markercl.solver.closed_form import MAX_BETA_RAD, ClosedFormResult, Hypotheses, closed_form
+from markercl.solver.refine import CameraModel, refine as _refine
+from markercl.solver.rigs import RigGeometry
+from markercl.solver.status import FINITE_POSE
+
+__all__ = ["solve", "MutualPoseResult", "as_pixel_pairs", "as_sigma"]
+
+MIN_SEPARATION_PX = 2.0    # LED images closer than this (pixels) are one blob: degenerate
+MAX_RESIDUAL_PX = 3.0      # RMS reprojection residual above this: the observations do not fit one pose
+MAX_REL_SIGMA = 0.1        # predicted position std above this fraction of the range: ill-conditioned
+
+
+@dataclass(frozen=True, eq=False)
+class MutualPoseResult:
+    """The pose of B in A for a batch of observation pairs (see :func:`solve`).
+
+    Shapes (N = batch size):
+
+    * ``R_ab`` (N, 3, 3), ``t_ab`` (N, 3): the pose, ``X_a = R_ab X_b + t_ab``;
+      NaN exactly where ``status`` is not in
+      :data:`markercl.solver.status.FINITE_POSE`.
+    * ``status`` (N,) str, ``detail`` (N,) str (human-readable reason, "" for ok).
+    * ``residual_px`` (N,): RMS reprojection residual over the 8 coordinates (pixels).
+    * ``covariance`` (N, 6, 6): of ``(dtheta, dt)`` (module docstring), from ``sigma_px``.
+    * ``iterations`` (N,): refinement steps of the chosen candidate.
+    * ``hypotheses``: every candidate after refinement (``score`` = residual_px), best first.
+    * ``closed_form``: the closed-form result (candidates before refinement).
+    * ``R_ab_init``, ``t_ab_init``: the closed-form pose the chosen candidate started from.
+    * ``rays_a``, ``rays_b`` (N, 2, 3): the calibrated rays; ``sigma_px`` (N, 2, 2)
+      ``[image A/B, LED L/R]``.
+    """
+
+    R_ab: np.ndarray
+    t_ab: np.ndarray
+    status: np.ndarray
+    detail: np.ndarray
+    residual_px: np.ndarray
+    covariance: np.ndarray
+    iterations: np.ndarray
+    hypotheses: Hypotheses
+    closed_form: ClosedFormResult
+    R_ab_init: np.ndarray
+    t_ab_init: np.ndarray
+    rays_a: np.ndarray
+    rays_b: np.ndarray
+    sigma_px: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.status.shape[0])
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == "ok"
+
+    @property
+    def quat_xyzw(self) -> np.ndarray:
+        """(N, 4) ``qx, qy, qz, qw`` of ``R_ab`` (``qw >= 0``; NaN rows stay NaN)."""
+        q = np.full((self.n, 4), np.nan)
+        f = np.all(np.isfinite(self.R_ab), axis=(1, 2))
+        if np.any(f):
+            q[f] = quat_xyzw_from_matrix(self.R_ab[f])
+        return q
+
+    @property
+    def sigma_position(self) -> np.ndarray:
+        """(N,) ``sqrt(trace)`` of the translation block (metres)."""
+        return np.sqrt(np.einsum("nii->n", self.covariance[:, 3:, 3:]))
+
+    @property
+    def sigma_rotation(self) -> np.ndarray:
+        """(N,) ``sqrt(trace)`` of the rotation block (radians)."""
+        return np.sqrt(np.einsum("nii->n", self.covariance[:, :3, :3]))
+
+
+def as_pixel_pairs(uv, name: str) -> np.ndarray:
+    """``(N, 2, 2)`` or ``(2, 2)`` pixels -> ``(N, 2, 2)`` float64."""
+    a = np.asarray(uv, dtype=np.float64)
+    if a.ndim == 2:
+        a = a[None]
+    if a.ndim != 3 or a.shape[1:] != (2, 2):
+        raise ValueError(f"{name}: expected shape (N, 2, 2) or (2, 2) [LED L/R, u/v], got {np.shape(uv)}")
+    return a
+
+
+def as_sigma(sigma_px, n: int) -> np.ndarray:
+    """Pixel noise to (N, 2, 2) ``[image A/B, LED L/R]``: scalar, (N,), (2, 2) or (N, 2, 2)."""
+    s = np.asarray(sigma_px, dtype=np.float64)
+    if s.ndim == 1 and s.shape[0] == n and n != 2:
+        s = s[:, None, None]
+    elif s.ndim == 1 and s.shape[0] == n:
+        raise ValueError("sigma_px of shape (2,) is ambiguous; pass a scalar, (N, 1, 1), (2, 2) or (N, 2, 2)")
+    try:
+        s = np.broadcast_to(s, (n, 2, 2))
+    except ValueError:
+        raise ValueError(f"sigma_px: expected a scalar, (N,), (2, 2) or (N, 2, 2) [image A/B, LED L/R]; "
+                         f"got shape {np.shape(sigma_px)} for N = {n}") from None
+    if not (np.all(np.isfinite(s)) and np.all(s > 0)):
+        raise ValueError("sigma_px must be finite and positive")
+    return s
+
+
+def _pixel_residual(R, t, uv_a, uv_b, rig_a, rig_b, ga, gb):
+    """RMS reprojection residual (N,) of given poses; NaN where a point does not project."""
+    from markercl.solver.refine import residuals
+
+    n = R.shape[0]
+    XB = np.stack([gb.L_m, gb.R_m], axis=1)
+    XA = np.stack([ga.L_m, ga.R_m], axis=1)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        r = residuals(R, t, XB, XA, CameraModel(rig_a.camera), CameraModel(rig_b.camera), uv_a, uv_b,
+                      np.ones((n, 2)), np.ones((n, 2)), jacobian=False)
+        return np.sqrt(np.mean(r * r, axis=1))
+
+
+def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method: str = "exact",
+          min_separation_px: float = MIN_SEPARATION_PX, max_residual_px: float = MAX_RESIDUAL_PX,
+          max_rel_sigma: float = MAX_REL_SIGMA, max_beta: float = MAX_BETA_RAD, max_iter: int = 20,
+          tol: float = 1e-12) -> MutualPoseResult:
+    """The pose of rig B in rig A from the LED pixels of one or N image pairs.
+
+    Args:
+        uv_a: (N, 2, 2) or (2, 2) raw (distorted) pixels in A's image of [B's L, B's R].
+        uv_b: (N, 2, 2) or (2, 2) raw pixels in B's image of [A's L, A's R].
+        rig_a, rig_b: :class:`markercl.rig.Rig` (camera and LED positions).
+        sigma_px: pixel noise std: scalar, (N,), (2, 2) or (N, 2, 2) ``[image A/B, LED L/R]``
+            (isotropic per observation); weights the refinement and scales the covariance.
+        refine: False returns the closed form (with its residual; the covariance is then
+            the bound at the closed-form pose, i.e. what refinement would reach).
+        method: closed form used to start (``"exact"``, ``"paper"``, ``"paper_eq26"``).
+        min_separation_px: LED images of one camera closer than this: ``"degenerate"``.
+        max_residual_px: refined RMS residual above this: ``"inconsistent"``.
+        max_rel_sigma: predicted position std above this fraction of the range: ``"ill_conditioned"``.
+        max_beta: the closed form's sharp-beta limit (used when ``refine`` is False).
+        max_iter, tol: refinement limits (:func:`markercl.solver.refine.refine`).
+
+    Returns:
+        :class:`MutualPoseResult` (always with the batch axis; N = 1 for (2, 2) inputs).
+        Statuses (:data:`markercl.solver.status.STATUSES`): ``ok``, ``ill_conditioned``,
+        ``not_converged``, ``inconsistent`` (finite pose), ``invalid_input``, ``degenerate``,
+        ``behind_camera``, ``no_solution`` (NaN pose).
+    """
+    uv_a = as_pixel_pairs(uv_a, "uv_a")
+    uv_b = as_pixel_pairs(uv_b, "uv_b")
+    if uv_a.shape[0] != uv_b.shape[0]:
+        raise ValueError(f"uv_a has {uv_a.shape[0]} rows, uv_b {uv_b.shape[0]}")
+    n = uv_a.shape[0]
+    sig = as_sigma(sigma_px, n)
+    ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
+    rays_a = rig_a.camera.rays_from_pixels(uv_a)
+    rays_b = rig_b.camera.rays_from_pixels(uv_b)
+    cf = closed_form(rays_a, rays_b, ga, gb, method, min_separation=0.0, max_beta=max_beta)
+    status = cf.status.astype(object).copy()
+    detail = cf.detail.astype(object).copy()
+    # pixel separation of the two LED images (degenerate below min_separation_px)
+    with np.errstate(invalid="ignore"):
+        sep_a = np.linalg.norm(uv_a[:, 0] - uv_a[:, 1], axis=1)
+        sep_b = np.linalg.norm(uv_b[:, 0] - uv_b[:, 1], axis=1)
+    close = np.isin(status, ["ok", "ill_conditioned", "no_solution", "behind_camera"]) & \
+        ((sep_a < min_separation_px) | (sep_b < min_separation_px))
+    status[close] = "degenerate"
+    detail[close] = [f"LED images {min(x, y):.2f} px apart in {'A' if x <= y else 'B'}'s image "
+                     f"(limit {min_separation_px:g} px)" for x, y in zip(sep_a[close], sep_b[close])]
+    H = cf.hypotheses
+    nh = H.valid.shape[1]
+    R_h = np.full((n, nh, 3, 3), np.nan)
+    t_h = np.full((n, nh, 3), np.nan)
+    res_h = np.full((n, nh), np.inf)
+    cov_h = np.full((n, nh, 6, 6), np.nan)
+    it_h = np.zeros((n, nh), dtype=np.int64)
+    conv_h = np.zeros((n, nh), dtype=bool)
+    live = H.valid & np.isin(status, list(FINITE_POSE))[:, None]
+    rows, hs = np.nonzero(live)
+    if rows.size:
+        w_a = 1.0 / sig[rows, 0]
+        w_b = 1.0 / sig[rows, 1]
+        if refine:
+            rr = _refine(H.R_ab[rows, hs], H.t_ab[rows, hs], uv_a[rows], uv_b[rows], ga, gb,
+                         CameraModel(rig_a.camera), CameraModel(rig_b.camera), w_a, w_b, max_iter=max_iter, tol=tol)
+            R_h[rows, hs], t_h[rows, hs] = rr.R_ab, rr.t_ab
+            res_h[rows, hs] = np.where(rr.finite, rr.residual, np.inf)
+            cov_h[rows, hs] = rr.covariance
+            it_h[rows, hs] = rr.iterations
+            conv_h[rows, hs] = rr.converged
+        else:
+            from markercl.solver.crlb import pose_covariance
+
+            R0, t0 = H.R_ab[rows, hs], H.t_ab[rows, hs]
+            R_h[rows, hs], t_h[rows, hs] = R0, t0
+            res = _pixel_residual(R0, t0, uv_a[rows], uv_b[rows], rig_a, rig_b, ga, gb)
+            res_h[rows, hs] = np.where(np.isfinite(res), res, np.inf)
+            cov_h[rows, hs] = pose_covariance(R0, t0, ga, gb, CameraModel(rig_a.camera), CameraModel(rig_b.camera),
+                                              sig[rows])
+            conv_h[rows, hs] = True
+    # best candidate after refinement first
+    order = np.argsort(res_h, axis=1, kind="stable")
+    tk = lambda x: np.take_along_axis(x, order.reshape(order.shape + (1,) * (x.ndim - 2)), axis=1)
+    R_h, t_h, res_h, cov_h, it_h, conv_h = (tk(x) for x in (R_h, t_h, res_h, cov_h, it_h, conv_h))
+    R0_h, t0_h = tk(H.R_ab), tk(H.t_ab)
+    valid_h = np.isfinite(res_h)
+    R_h[~valid_h] = np.nan
+    t_h[~valid_h] = np.nan
+    hyp = Hypotheses(R_ab=R_h, t_ab=t_h, score=res_h, valid=valid_h)
+    # statuses after refinement
+    had = np.isin(status, list(FINITE_POSE))
+    lost = had & ~valid_h[:, 0]
+    status[lost] = "no_solution"
+    detail[lost] = "the closed-form pose puts an LED outside a camera's model domain"
+    got = had & valid_h[:, 0]
+    rng_m = np.linalg.norm(t_h[:, 0], axis=1)
+    with np.errstate(invalid="ignore"):
+        sig_pos = np.sqrt(np.einsum("nii->n", cov_h[:, 0, 3:, 3:]))
+    if refine:
+        st = np.full(n, "ok", dtype=object)
+        dt = np.full(n, "", dtype=object)
+        bad_cond = ~(sig_pos <= max_rel_sigma * rng_m)
+        st[bad_cond] = "ill_conditioned"
+        dt[bad_cond] = [f"predicted position std {s:.3g} m at range {r:.3g} m (limit {max_rel_sigma:g} of the range)"
+                        for s, r in zip(sig_pos[bad_cond], rng_m[bad_cond])]
+        incons = res_h[:, 0] > max_residual_px
+        st[incons] = "inconsistent"
+        dt[incons] = [f"RMS residual {x:.3g} px (limit {max_residual_px:g} px)" for x in res_h[incons, 0]]
+        nc = ~conv_h[:, 0]
+        st[nc] = "not_converged"
+        dt[nc] = [f"refinement stopped after {k} steps" for k in it_h[nc, 0]]
+        status[got] = st[got]
+        detail[got] = dt[got]
+    status = status.astype(str)
+    detail = detail.astype(str)
+    finite = np.isin(status, list(FINITE_POSE))
+    R_best = np.where(finite[:, None, None], R_h[:, 0], np.nan)
+    t_best = np.where(finite[:, None], t_h[:, 0], np.nan)
+    return MutualPoseResult(R_ab=R_best, t_ab=t_best, status=status, detail=detail,
+                            residual_px=np.where(finite, res_h[:, 0], np.nan),
+                            covariance=np.where(finite[:, None, None], cov_h[:, 0], np.nan),
+                            iterations=np.where(finite, it_h[:, 0], 0), hypotheses=hyp, closed_form=cf,
+                            R_ab_init=np.where(finite[:, None, None], R0_h[:, 0], np.nan),
+                            t_ab_init=np.where(finite[:, None], t0_h[:, 0], np.nan),
+                            rays_a=rays_a, rays_b=rays_b, sigma_px=np.array(sig))
