@@ -22,3 +22,9 @@ CLOSED_FORM_EXACT = 1e-11    # exact closed form, noise-free, 3.5-30 m: metres a
 CONSTRAINT_EXACT = 1e-12     # every returned candidate satisfies its defining equations (radians, unit rays)
 GRADIENT_AT_TRUTH = 1e-9     # |J^T r| at the truth, relative to |J| (noise-free, weighted residuals)
 NEES_SIGMAS = 5.0            # mean normalised estimation error squared within this many of its std
+# evaluation against mocap (issue #6)
+EVAL_INTERP_M = 1e-4         # slerp/linear interpolation of a smooth 100 Hz mocap path vs the truth (~1e-5 here)
+EVAL_INTERP_RAD = 1e-4
+EVAL_STD_FACTOR = 5.0        # fitted alignment vs truth, in the fit's own standard deviations, per component
+EVAL_SE_FACTOR = 4.0         # reported mean error vs the injected noise's expected mean, in standard errors
+EVAL_TIME_OFFSET_S = 0.002   # refined clock offset vs truth (a quarter of a 120 Hz mocap interval)

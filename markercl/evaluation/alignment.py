@@ -403,10 +403,6 @@ def fit_handeye(R_ref_bodyb, t_ref_bodyb, R_ab, t_ab, *, reference: str = "world
     n_in = int(inlier.sum())
     if n_in < 0.5 * n:
         warnings.append(f"only {n_in} of {n} frames are inliers of the hand-eye fit: check the time association")
-    if np.max(sd[3:6]) > 0.5 * sp or np.max(sd[9:12]) > 0.5 * sp or np.max(sd[0:3]) > 0.5 * sr \
-            or np.max(sd[6:9]) > 0.5 * sr:
-        warnings.append("the alignment is loosely constrained by these frames (its standard deviation exceeds half "
-                        "the per-frame residual spread): more frames or more varied rotations would fix it better")
     return Alignment(method="handeye", reference=reference, R_a_ref=X[0], t_a_ref=X[1], R_bodyb_b=Y[0],
                      t_bodyb_b=Y[1], source="estimated", n_frames=n, n_inliers=n_in, inlier=inlier,
                      sigma_position_m=sp, sigma_rotation_rad=sr, std_rot_a_ref_rad=sd[0:3],
@@ -575,11 +571,17 @@ def _read_pose(p, doc, key):
     return project_to_so3(R), t.astype(np.float64)
 
 
-def load_alignment(path: str | os.PathLike) -> Alignment:
-    """Read an alignment written by :func:`save_alignment`.
+def load_alignment(path: str | os.PathLike, reference: str | None = None) -> Alignment:
+    """Read an alignment written by :func:`save_alignment`, or a simulator's ``mocap_truth.yaml``.
+
+    A ``mocap_truth.yaml`` (``markercl simulate``) holds the true ``T_a_w``,
+    ``T_a_bodya`` and ``T_bodyb_b``: it gives the ``world`` alignment (or, with
+    ``reference="body_a"`` or when rig A moves, the ``body_a`` one), to evaluate
+    with the true transforms.
 
     Raises:
-        InputFileError: missing file, not YAML, missing or malformed keys.
+        InputFileError: missing file, not YAML, missing or malformed keys, or a
+            reference the file cannot give.
     """
     import yaml
 
@@ -590,6 +592,8 @@ def load_alignment(path: str | os.PathLike) -> Alignment:
         doc = yaml.safe_load(p.read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError) as exc:
         raise InputFileError(p, f"not a YAML alignment file: {str(exc).splitlines()[0]}") from None
+    if isinstance(doc, dict) and doc.get("format") != _FORMAT and "T_bodyb_b" in doc and "convention" in doc:
+        return _from_mocap_truth(p, doc, reference)
     if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
         raise InputFileError(p, f"not a markercl alignment file (expected 'format: {_FORMAT}')")
     ref = doc.get("reference", "world")
@@ -602,3 +606,23 @@ def load_alignment(path: str | os.PathLike) -> Alignment:
     return Alignment(method=method, reference=ref, R_a_ref=R_X, t_a_ref=t_X, R_bodyb_b=R_Y, t_bodyb_b=t_Y,
                      source=f"file {p}", body_b=doc.get("body_b"), body_a=doc.get("body_a"),
                      time_offset_s=float(off) if isinstance(off, (int, float)) else 0.0)
+
+
+def _from_mocap_truth(p: Path, doc: dict, reference: str | None) -> Alignment:
+    if reference not in (None,) + REFERENCES:
+        raise ValueError(f"reference must be one of {REFERENCES}")
+    if reference is None:
+        reference = "world" if doc.get("T_a_w") else "body_a"
+    if reference == "world":
+        if not doc.get("T_a_w"):
+            raise InputFileError(p, "rig A moves in this simulation, so there is no fixed T_a_w: evaluate with "
+                                    "--body-a", key="T_a_w")
+        R_X, t_X = _read_pose(p, doc, "T_a_w")
+    else:
+        R_X, t_X = _read_pose(p, doc, "T_a_bodya")
+    R_Y, t_Y = _read_pose(p, doc, "T_bodyb_b")
+    bodies = doc.get("bodies") if isinstance(doc.get("bodies"), dict) else {}
+    off = doc.get("clock_offset", 0.0)
+    return Alignment(method="truth", reference=reference, R_a_ref=R_X, t_a_ref=t_X, R_bodyb_b=R_Y, t_bodyb_b=t_Y,
+                     source=f"file {p}", body_b=bodies.get("B"), body_a=bodies.get("A") if reference == "body_a"
+                     else None, time_offset_s=-float(off) if isinstance(off, (int, float)) else 0.0)

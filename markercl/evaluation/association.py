@@ -436,7 +436,8 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
         raise GeometryError(f"no clear time offset: the angle mismatch at the best offset ({math.degrees(c_grid):.2f} deg) "
                             f"is not well below its median over the search ({math.degrees(med):.2f} deg); the motion "
                             "may be too uniform; give --time-offset")
-    # another deep valley elsewhere (periodic motion) makes the answer ambiguous
+    # another valley elsewhere as deep as this one, within the statistical noise of the cost (periodic motion),
+    # makes the answer ambiguous
     level = c_grid + 0.5 * (med - c_grid)
     left = b
     while left > 0 and np.isfinite(cost[left - 1]) and cost[left - 1] < level:
@@ -446,7 +447,7 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
         right += 1
     outside = np.ones(n_grid, dtype=bool)
     outside[left:right + 1] = False
-    rival = outside & np.isfinite(cost) & (cost < c_grid + 0.2 * (med - c_grid))
+    rival = outside & np.isfinite(cost) & (cost < c_grid * (1.0 + max(0.1, 3.0 / math.sqrt(ii.size))))
     if np.any(rival):
         k = int(np.flatnonzero(rival)[np.argmin(cost[rival])])
         raise GeometryError(f"ambiguous time offset: {best:.4f} s and {grid[k]:.4f} s fit the rotations almost "

@@ -375,7 +375,8 @@ def evaluate_files(poses_path: str | os.PathLike, mocap_path: str | os.PathLike,
         raise MocapFormatError(mocap_path, f"--body-a and --body-b both name {body_a!r}")
     mocap_b = read_mocap(mocap_path, body_b)
     mocap_a = read_mocap(mocap_path, body_a) if body_a is not None else None
-    alignment = load_alignment(alignment_path) if alignment_path is not None else None
+    alignment = (load_alignment(alignment_path, reference="body_a" if body_a is not None else "world")
+                 if alignment_path is not None else None)
     return evaluate(poses, mocap_b, mocap_a, alignment=alignment, **options)
 
 
