@@ -17,7 +17,8 @@ import numpy as np
 from markercl.geometry import normalize, rotation_about_axis
 from markercl.solver.rigs import RigGeometry
 
-__all__ = ["MutualProblem", "random_rigs", "random_poses", "observe", "random_problems", "cap_directions"]
+__all__ = ["MutualProblem", "random_rigs", "random_poses", "observe", "random_problems", "cap_directions", "project",
+           "in_image", "take", "visible_problems", "c905_like_camera"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,3 +119,75 @@ def random_problems(rng: np.random.Generator, n: int, *, distance=(3.5, 6.5), ba
     R, t = random_poses(rng, n, distance, cone_a=cone_a, cone_b=cone_b, roll=roll)
     ra, rb = observe(R, t, ga, gb)
     return MutualProblem(R_ab=R, t_ab=t, rays_a=ra, rays_b=rb, rig_a=ga, rig_b=gb)
+
+
+def project(P: MutualProblem, camera_a, camera_b) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free raw pixels of a problem: ``uv_a`` (N, 2, 2) in A's image of [B's L, B's R],
+    ``uv_b`` (N, 2, 2) in B's image of [A's L, A's R] (NaN where a point does not project)."""
+    LB, RB = np.broadcast_to(P.rig_b.L_m, P.t_ab.shape), np.broadcast_to(P.rig_b.R_m, P.t_ab.shape)
+    LA, RA = np.broadcast_to(P.rig_a.L_m, P.t_ab.shape), np.broadcast_to(P.rig_a.R_m, P.t_ab.shape)
+    Xa = np.einsum("nij,nkj->nki", P.R_ab, np.stack([LB, RB], axis=1)) + P.t_ab[:, None]
+    Xb = np.einsum("nji,nkj->nki", P.R_ab, np.stack([LA, RA], axis=1) - P.t_ab[:, None])
+    return camera_a.pixels_from_rays(Xa), camera_b.pixels_from_rays(Xb)
+
+
+def in_image(uv, camera, margin_px: float = 0.0) -> np.ndarray:
+    """(N,) True where every pixel of ``uv`` (N, K, 2) is at least ``margin_px`` inside the image."""
+    w, h = camera.size
+    return np.all(np.isfinite(uv), axis=(1, 2)) & np.all(
+        (uv[..., 0] >= margin_px - 0.5) & (uv[..., 0] <= w - 0.5 - margin_px)
+        & (uv[..., 1] >= margin_px - 0.5) & (uv[..., 1] <= h - 0.5 - margin_px), axis=1)
+
+
+def take(P: MutualProblem, idx) -> MutualProblem:
+    """The problems ``idx`` of ``P``."""
+    return MutualProblem(R_ab=P.R_ab[idx], t_ab=P.t_ab[idx], rays_a=P.rays_a[idx], rays_b=P.rays_b[idx],
+                         rig_a=P.rig_a.take(idx), rig_b=P.rig_b.take(idx))
+
+
+def visible_problems(rng: np.random.Generator, n: int, rig_a, rig_b, *, margin_px: float = 10.0,
+                     **pose_kw) -> tuple[MutualProblem, np.ndarray, np.ndarray]:
+    """``n`` random poses of two :class:`markercl.rig.Rig` with all four LEDs inside both images.
+
+    Draws poses with :func:`random_poses` (keyword arguments passed on) and
+    keeps those whose LEDs project at least ``margin_px`` inside both images.
+    Returns the problem (shared rig geometry) and its noise-free pixels
+    ``uv_a``, ``uv_b`` (n, 2, 2).
+    """
+    ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
+    keep_R, keep_t = [], []
+    got = 0
+    for _ in range(1000):
+        R, t = random_poses(rng, max(2 * (n - got), 64), **pose_kw)
+        ra, rb = observe(R, t, ga, gb)
+        P = MutualProblem(R_ab=R, t_ab=t, rays_a=ra, rays_b=rb, rig_a=ga, rig_b=gb)
+        uv_a, uv_b = project(P, rig_a.camera, rig_b.camera)
+        ok = in_image(uv_a, rig_a.camera, margin_px) & in_image(uv_b, rig_b.camera, margin_px)
+        keep_R.append(R[ok])
+        keep_t.append(t[ok])
+        got += int(ok.sum())
+        if got >= n:
+            break
+    else:
+        raise RuntimeError("could not draw enough visible configurations; widen the cones or the images")
+    R = np.concatenate(keep_R)[:n]
+    t = np.concatenate(keep_t)[:n]
+    ra, rb = observe(R, t, ga, gb)
+    P = MutualProblem(R_ab=R, t_ab=t, rays_a=ra, rays_b=rb, rig_a=ga, rig_b=gb)
+    uv_a, uv_b = project(P, rig_a.camera, rig_b.camera)
+    return P, uv_a, uv_b
+
+
+def c905_like_camera(distortion: bool = True, name: str = "C905-like"):
+    """A camera like the Logitech C905 of Dugas et al. (Section 4): 1600 x 1200 px, 75 deg diagonal.
+
+    Pinhole focal length for a 75-degree diagonal (1303.2 px) and, with
+    ``distortion``, a mild barrel distortion (k1 = -0.05, k2 = 0.02) typical
+    of such webcams; principal point at the image centre.
+    """
+    from markercl.camera import Camera
+
+    f = 1000.0 / np.tan(np.radians(37.5))
+    dist = [-0.05, 0.02, 0.0, 0.0, 0.0] if distortion else [0.0] * 5
+    return Camera(K=[[f, 0.0, 799.5], [0.0, f, 599.5], [0.0, 0.0, 1.0]], dist=dist, width=1600, height=1200,
+                  name=name)
