@@ -35,4 +35,4 @@ def bearing2_initial(problem: Problem, i: int) -> np.ndarray:
 
 
 def finite(*xs) -> bool:
-    return all(np.all(np.isfinite(np.asarray(x, dtype=np.float64))) for x in xs)
+    return bool(np.isfinite(np.concatenate([np.ravel(np.asarray(x, dtype=np.float64)) for x in xs])).all())

@@ -38,11 +38,16 @@ import math
 import numpy as np
 
 __all__ = ["MutualBasis", "mutual_basis", "rotation_family", "rotation_euler", "solve_alpha_linear",
-           "B2X_ZERO_TOL"]
+           "B2X_ZERO_TOL", "cross3"]
 
 #: |b_2x| below which the configuration is reported as the singular b_2x = 0 of eq. 12.
 B2X_ZERO_TOL = 1e-9
 _PARALLEL_TOL = 1e-12
+
+
+def cross3(a, b) -> np.ndarray:
+    """Cross product of two (3,) vectors (np.cross is slow on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _rx(c, s):
@@ -83,15 +88,15 @@ def mutual_basis(b1, b2) -> MutualBasis:
     """Eqs. 9-13: ``E = [e1 e2 e3]`` from ``b1`` (frame {1}) and ``b2`` (frame {2}), unit (3,)."""
     e1 = -np.asarray(b1, dtype=np.float64)
     b2 = np.asarray(b2, dtype=np.float64)
-    c = np.cross(b2, e1)
+    c = cross3(b2, e1)
     n = float(np.linalg.norm(c))
     parallel = n < _PARALLEL_TOL
     if parallel:  # any axis perpendicular to e1 parametrises the same family
         helper = np.array([1.0, 0.0, 0.0]) if abs(e1[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        c = np.cross(e1, helper)
+        c = cross3(e1, helper)
         n = float(np.linalg.norm(c))
     e2 = c / n
-    e3 = np.cross(e1, e2)
+    e3 = cross3(e1, e2)
     E = np.column_stack([e1, e2, e3])
     b2x = float(b2 @ e1)
     b2z = float(b2 @ e3)

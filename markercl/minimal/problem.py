@@ -209,7 +209,7 @@ def _rotation(x, source, key) -> np.ndarray:
     if err > ROTATION_TOL or det <= 0:
         _fail(source, key, f"not a rotation matrix (max |R^T R - I| = {err:.2g}, det = {det:.4g}; "
                            f"tolerance {ROTATION_TOL:g}, det must be +1)")
-    return project_to_so3(R)
+    return R if err <= 1e-14 else project_to_so3(R)  # leave valid input bit for bit
 
 
 def _unit(x, source, key) -> np.ndarray:
@@ -218,7 +218,7 @@ def _unit(x, source, key) -> np.ndarray:
     if abs(n - 1.0) > UNIT_TOL:
         _fail(source, key, f"a bearing must be a unit vector, got norm {n:.6g} "
                            f"(tolerance {UNIT_TOL:g}; normalise the ray first)")
-    return b / n
+    return b if abs(n - 1.0) <= 1e-15 else b / n
 
 
 def _poses(x, source, key):
@@ -417,8 +417,7 @@ def measurement_errors(problem: Problem, R_12, t_12, up_to_sign: bool = False) -
         if k == "d":
             errs.append(abs(got - meas))
         else:
-            c = float(np.dot(got, meas))
-            s = float(np.linalg.norm(np.cross(got, meas)))
-            a = math.atan2(s, c)
+            # angle between unit vectors, stable everywhere: 2 atan2(|a - b|, |a + b|)
+            a = 2.0 * math.atan2(float(np.linalg.norm(got - meas)), float(np.linalg.norm(got + meas)))
             errs.append(min(a, math.pi - a) if up_to_sign else a)
     return np.array(errs)

@@ -64,13 +64,20 @@ class Estimator(Protocol):
 
 @dataclass(frozen=True)
 class RansacOptions:
-    """``threshold``: inlier residual bound; ``success_prob``: for the adaptive stop."""
+    """RANSAC settings.
+
+    ``threshold``: inlier residual bound; ``success_prob``: for the adaptive
+    stop; ``refine_rounds``: refits on the inliers of the best model;
+    ``lo_factor``: the first refit takes the data within ``lo_factor *
+    threshold`` (LO-RANSAC's iterative least squares, Lebeda et al. 2012).
+    """
 
     threshold: float = 3.0
     max_iterations: int = 10000
     min_iterations: int = 20
     success_prob: float = 0.9999
     refine_rounds: int = 5
+    lo_factor: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -129,20 +136,25 @@ def ransac(estimator: Estimator, rng: np.random.Generator, options: RansacOption
                 needed = _needed(w, estimator.sample_size, options.success_prob)
     if best is None:
         return RansacResult(None, np.zeros(estimator.num_data, bool), math.inf, it, n_models, "no_model")
-    inliers = best_res <= t
-    for _ in range(options.refine_rounds):
+    # local optimisation: refit on the inliers, first those within lo_factor * threshold (so that data
+    # the minimal model predicts too poorly, e.g. bearings at short range, can join), then within the
+    # threshold until the inlier set settles; a refit is kept only when it lowers the MSAC score
+    stages = ([options.lo_factor * t] if options.lo_factor > 1 else []) + [t] * options.refine_rounds
+    last = None
+    for thr in stages:
+        inliers = best_res <= thr
+        if thr == t and last is not None and np.array_equal(inliers, last):
+            break
         cand = estimator.refine(best, inliers)
-        if cand is None:
-            break
-        res = np.asarray(estimator.residuals(cand), dtype=np.float64)
-        score = _msac(res, t)
-        if not score < best_score:
-            break
-        new_inliers = res <= t
-        best, best_score, best_res = cand, score, res
-        if np.array_equal(new_inliers, inliers):
-            break
-        inliers = new_inliers
+        if cand is not None:
+            res = np.asarray(estimator.residuals(cand), dtype=np.float64)
+            score = _msac(res, t)
+            if score < best_score:
+                best, best_score, best_res = cand, score, res
+            elif thr == t:
+                break
+        if thr == t:
+            last = inliers
     return RansacResult(best, best_res <= t, best_score, it, n_models)
 
 

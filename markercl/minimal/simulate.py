@@ -9,6 +9,7 @@ with standard deviation ``sigma_d`` (the paper uses ``sigma_d = 10 sigma_b``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +18,7 @@ from markercl.geometry import matrix_from_quat_xyzw
 from markercl.minimal.problem import Measurement, Problem
 
 __all__ = ["Scenario", "random_rotation", "random_unit", "random_scenario", "perturb_in_cone", "measure",
-           "measure_combination"]
+           "measure_combination", "pose_error", "closest_solution"]
 
 
 @dataclass(frozen=True)
@@ -119,3 +120,28 @@ def measure_combination(sc: Scenario, combination, steps=None, **kw) -> Problem:
     """:func:`measure` for a combination (tuple of step sets) placed at ``steps`` (default 0, 1, ...)."""
     steps = range(len(combination)) if steps is None else steps
     return measure(sc, dict(zip(steps, combination)), **kw)
+
+
+def pose_error(R_12, t_12, sc: Scenario) -> tuple[float, float]:
+    """``(rotation error (rad), position error (m))`` of a pose against the truth.
+
+    The rotation error is the angle of ``R_true R_est^T``, i.e. ``|delta theta|`` of
+    the paper's eqs. 30-31 (exact rather than small-angle).
+    """
+    # |R_a - R_b|_F = 2 sqrt(2) sin(theta / 2): exact, and accurate for tiny angles
+    f = float(np.linalg.norm(np.asarray(R_12) - sc.R_12))
+    theta = 2.0 * math.asin(min(1.0, f / (2.0 * math.sqrt(2.0))))
+    return theta, float(np.linalg.norm(np.asarray(t_12) - sc.t_12))
+
+
+def closest_solution(solutions, sc: Scenario):
+    """The solution closest to the truth (footnote 6 of the paper), or None; ``-> (solution, (rot, pos))``.
+
+    "Closest" is the larger of the rotation error (rad) and position error (m).
+    """
+    best, best_err = None, None
+    for s in solutions:
+        e = pose_error(s.R_12, s.t_12, sc)
+        if best is None or max(e) < max(best_err):
+            best, best_err = s, e
+    return best, best_err

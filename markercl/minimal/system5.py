@@ -20,7 +20,8 @@ Eq. 26 solves for ``(c_alpha, s_alpha)``; ``c^2 + s^2 = 1`` gives the quartic::
 
     (l22 l13 - l12 l23)^2 + (l11 l23 - l21 l13)^2 - (l11 l22 - l12 l21)^2 = 0
 
-whose real roots ``d12`` each give one solution (eq. 26 back-substituted);
+whose real roots ``d12`` each give one solution (eq. 26 back-substituted,
+then polished by Newton steps on eqs. 22-23, which matters for close roots);
 the second branch (eqs. 27-29) repeats the same rotations (eq. 21). The
 determinant ``l11 l22 - l12 l21 = 0`` is reported (``l_det_zero``), not
 divided by: it happens for instance when both robots drive in straight lines
@@ -33,7 +34,7 @@ import numpy as np
 from numpy.polynomial import polynomial as P
 
 from markercl.minimal._base import check_base_form, finite
-from markercl.minimal.mutual import mutual_basis, rotation_family
+from markercl.minimal.mutual import cross3, mutual_basis, rotation_family
 from markercl.minimal.problem import Problem
 from markercl.minimal.result import Solution, SolverResult
 
@@ -61,12 +62,47 @@ def _polish(coef, x, iterations=3):
         g = P.polyval(x, dcoef)
         if g == 0 or not np.isfinite(f / g):
             break
-        step = f / g
-        x_new = x - step
+        x_new = x - f / g
         if abs(P.polyval(x_new, coef)) >= abs(f):
             break
         x = x_new
     return x
+
+
+def _newton_eqs_22_23(basis, b1, data, d12, alpha, iterations=4):
+    """Newton on eqs. 22-23 themselves in ``(d12, alpha)``.
+
+    Two roots of the quartic close together (a near-double root) lose
+    digits in the polynomial; one or two Newton steps on the distance
+    equations restore them. A step is kept only when it lowers the residual.
+    """
+    e1 = -b1
+
+    def f_and_j(d, a):
+        C = rotation_family(basis, np.cos(a), np.sin(a))
+        f = np.empty(2)
+        J = np.empty((2, 2))
+        for k, (r, q, dist) in enumerate(data):
+            Cq = C @ q
+            w = d * b1 + Cq - r
+            f[k] = w @ w - dist * dist
+            J[k] = (2.0 * (w @ b1), 2.0 * (w @ cross3(e1, Cq)))  # d(Cq)/d(alpha) = e1 x Cq
+        return f, J
+
+    f, J = f_and_j(d12, alpha)
+    tiny = 16 * np.finfo(float).eps * max(dist * dist for _, _, dist in data)
+    for _ in range(iterations):
+        if np.max(np.abs(f)) <= tiny:
+            break
+        try:
+            step = np.linalg.solve(J, -f)
+        except np.linalg.LinAlgError:
+            break
+        fn, Jn = f_and_j(d12 + step[0], alpha + step[1])
+        if not np.linalg.norm(fn) < np.linalg.norm(f):
+            break
+        d12, alpha, f, J = d12 + step[0], alpha + step[1], fn, Jn
+    return d12, alpha
 
 
 def solve_system5(b1, b2, p1_3, p2_4, d34: float, p1_5, p2_6, d56: float) -> SolverResult:
@@ -106,13 +142,14 @@ def solve_system5(b1, b2, p1_3, p2_4, d34: float, p1_5, p2_6, d56: float) -> Sol
     roots = P.polyroots(quartic) if len(quartic) > 1 else np.array([])
     details.update(quartic=quartic, roots=roots)
     real = [z.real for z in roots if abs(z.imag) <= REAL_ROOT_TOL * max(1.0, abs(z))]
+    data = ((p1_3, p2_4, d34), (p1_5, p2_6, d56))
     sols = []
     for d12 in sorted(real):
         d12 = float(_polish(quartic, d12))
         c = P.polyval(d12, nc) / det
         s = P.polyval(d12, ns) / det
-        n = np.hypot(c, s)
-        C = rotation_family(basis, c / n, s / n)
+        d12, alpha = _newton_eqs_22_23(basis, b1, data, d12, np.arctan2(s, c))
+        C = rotation_family(basis, np.cos(alpha), np.sin(alpha))
         sols.append(Solution(C, d12 * b1, d12 > 0, (d12, d34, d56)))
     if not sols:
         return SolverResult(5, "no_real_root", (), details)

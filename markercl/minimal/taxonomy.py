@@ -188,7 +188,7 @@ def parse_paper_notation(text: str) -> tuple:
     if body.startswith("{") and body.endswith("}"):
         body = body[1:-1]
     body = body.replace("_", "").replace("{", "").replace("}", "").replace(" ", "")
-    body = re.sub(r"d(\d),(\d\d)", r"d\1\2", body)  # d9,10 -> d910 before splitting on commas
+    body = re.sub(r"d(\d{1,2}),(\d{1,2})(?=[;,]|$)", r"d\1\2", body)  # d9,10 -> d910 before splitting
     comb = []
     for t, part in enumerate(body.split(";"), start=1):
         i, j = 2 * t - 1, 2 * t
