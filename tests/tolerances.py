@@ -28,4 +28,3 @@ EVAL_INTERP_RAD = 1e-4
 EVAL_STD_FACTOR = 5.0        # fitted alignment vs truth, in the fit's own standard deviations, per component
 EVAL_SE_FACTOR = 4.0         # reported mean error vs the injected noise's expected mean, in standard errors
 EVAL_TIME_OFFSET_S = 0.002   # refined clock offset vs truth (a quarter of a 120 Hz mocap interval)
-MINIMAL_RESIDUAL = 1e-10     # minimal solutions in their own measurement equations, m and rad (issue #7; observed <= 4e-13)
