@@ -25,12 +25,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from markercl.solver.closed_form import (METHODS, N_HYPOTHESES, ClosedFormResult, Hypotheses, closed_form,
+from markercl.solver.closedform import (METHODS, N_HYPOTHESES, ClosedFormResult, Hypotheses, closed_form,
                                          consistency_score)
 from markercl.solver.crlb import fisher_information, pose_covariance, rms_bounds
-from markercl.solver.refine import BearingModel, CameraModel, RefineResult, refine
+from markercl.solver.refinement import BearingModel, CameraModel, RefineResult, refine
 from markercl.solver.rigs import RigGeometry
-from markercl.solver.solve import MutualPoseResult, solve
+from markercl.solver.from_pixels import MutualPoseResult, solve
 from markercl.solver.status import FINITE_POSE, STATUSES
 
 __all__ = ["closed_form", "solve", "consistency_score", "refine", "fisher_information", "pose_covariance",

@@ -3,7 +3,7 @@
 With independent Gaussian noise of std ``sigma`` on each of the 8 measured
 coordinates (raw pixels, or ray angles with :class:`BearingModel`), the
 Fisher information of the pose is ``F = J^T J`` of the sigma-weighted
-Jacobian of :func:`markercl.solver.refine.residuals` at the true pose, and
+Jacobian of :func:`markercl.solver.refinement.residuals` at the true pose, and
 any unbiased estimator has covariance at least ``F^-1``. The parameterisation
 is the refinement's: left rotation vector in A, then translation in A
 (radians, metres). The bound on the RMS position error over a set of
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from markercl.solver.refine import _spd_inverse, residuals
+from markercl.solver.refinement import _spd_inverse, residuals
 from markercl.solver.rigs import RigGeometry
 
 __all__ = ["fisher_information", "pose_covariance", "rms_bounds"]

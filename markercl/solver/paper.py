@@ -1,6 +1,6 @@
 """The closed form of Dugas, Giguere & Rekleitis as printed (Section 3, Section 6).
 
-This is the reference the exact method (:mod:`markercl.solver.closed_form`)
+This is the reference the exact method (:mod:`markercl.solver.closedform`)
 is compared with; call it as ``closed_form(..., method="paper")`` or
 ``method="paper_eq26"``.
 
@@ -113,7 +113,7 @@ def paper_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, correction: 
 
     ``a1, a2``: A's rays to B's L, R; ``b1, b2``: B's rays to A's L, R.
     Returns one dict per root of the distance equation (see
-    :func:`markercl.solver.closed_form.exact_core`).
+    :func:`markercl.solver.closedform.exact_core`).
     """
     n = a1.shape[1]
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -3,7 +3,7 @@
 ``solve`` = pixels -> calibrated rays (``Camera.rays_from_pixels``, exact
 undistortion) -> every closed-form candidate (:func:`closed_form`) ->
 Levenberg-Marquardt on the reprojection error of the four LED observations
-in raw pixels for every candidate (:mod:`markercl.solver.refine`) -> the
+in raw pixels for every candidate (:mod:`markercl.solver.refinement`) -> the
 candidate with the smallest refined residual, its 6x6 covariance and a
 status per pose.
 
@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from markercl.geometry import quat_xyzw_from_matrix
-from markercl.solver.closed_form import MAX_BETA_RAD, ClosedFormResult, Hypotheses, closed_form
-from markercl.solver.refine import CameraModel, refine as _refine
+from markercl.solver.closedform import MAX_BETA_RAD, ClosedFormResult, Hypotheses, closed_form
+from markercl.solver.refinement import CameraModel, refine as _refine
 from markercl.solver.rigs import RigGeometry
 from markercl.solver.status import FINITE_POSE
 
@@ -126,7 +126,7 @@ def as_sigma(sigma_px, n: int) -> np.ndarray:
 
 def _pixel_residual(R, t, uv_a, uv_b, rig_a, rig_b, ga, gb):
     """RMS reprojection residual (N,) of given poses; NaN where a point does not project."""
-    from markercl.solver.refine import residuals
+    from markercl.solver.refinement import residuals
 
     n = R.shape[0]
     XB = np.stack([gb.L_m, gb.R_m], axis=1)
@@ -156,7 +156,7 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
         max_residual_px: refined RMS residual above this: ``"inconsistent"``.
         max_rel_sigma: predicted position std above this fraction of the range: ``"ill_conditioned"``.
         max_beta: the closed form's sharp-beta limit (used when ``refine`` is False).
-        max_iter, tol: refinement limits (:func:`markercl.solver.refine.refine`).
+        max_iter, tol: refinement limits (:func:`markercl.solver.refinement.refine`).
 
     Returns:
         :class:`MutualPoseResult` (always with the batch axis; N = 1 for (2, 2) inputs).
