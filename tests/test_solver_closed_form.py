@@ -12,7 +12,7 @@ import pytest
 from markercl.geometry import rotation_about_axis, rotation_distance
 from markercl.solver import FINITE_POSE, SOLVERS, STATUSES, RigGeometry, closed_form, consistency_score
 from markercl.solver import _vec as V
-from markercl.solver.closed_form import distance_roots
+from markercl.solver.closedform import distance_roots
 from markercl.solver.paper import eq8, general_triangle
 from markercl.solver.problems import observe, random_poses, random_problems
 from tests.tolerances import CLOSED_FORM_EXACT, CONSTRAINT_EXACT

@@ -16,7 +16,7 @@ from markercl.solver import (FINITE_POSE, STATUSES, BearingModel, CameraModel, R
                              solve)
 from markercl.solver.crlb import pose_covariance
 from markercl.solver.problems import c905_like_camera, random_problems, visible_problems
-from markercl.solver.refine import residuals
+from markercl.solver.refinement import residuals
 from tests.tolerances import GRADIENT_AT_TRUTH, JACOBIAN_REL, NEES_SIGMAS, POSE_EXACT_M, POSE_EXACT_RAD
 
 CAM = c905_like_camera()
