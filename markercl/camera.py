@@ -47,6 +47,19 @@ _NEWTON_STEPS = 8
 _ROUNDTRIP_TOL_PX = 1e-6
 
 
+def _cv_undistort(uv: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """``cv2.undistortPoints`` iterated to convergence, in OpenCV 5.x and 4.x.
+
+    OpenCV 5 takes ``criteria`` in ``undistortPoints`` (and dropped
+    ``undistortPointsIter``); OpenCV 4 needs ``undistortPointsIter`` for it.
+    """
+    import cv2
+
+    if hasattr(cv2, "undistortPointsIter"):
+        return cv2.undistortPointsIter(uv, K, dist, None, None, _CV_CRITERIA)
+    return cv2.undistortPoints(uv, K, dist, criteria=_CV_CRITERIA)
+
+
 def _radtan_coeffs(dist: np.ndarray) -> np.ndarray:
     """Pad OpenCV radtan coefficients to 12 (k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4)."""
     d = np.zeros(12)
@@ -314,9 +327,7 @@ class Camera:
         xy_d = self._distorted_from_pixels(uv)
         if self.model == "radtan":
             if np.any(self.dist != 0):
-                import cv2
-
-                init = cv2.undistortPoints(uv.reshape(-1, 1, 2), self.K, self.dist, criteria=_CV_CRITERIA)
+                init = _cv_undistort(uv.reshape(-1, 1, 2), self.K, self.dist)
                 xy = init.reshape(-1, 2).astype(np.float64)
                 bad = ~np.all(np.isfinite(xy), axis=1)
                 xy[bad] = xy_d[bad]
