@@ -1,0 +1,171 @@
+"""Board corners in one image, refined to sub-pixel accuracy.
+
+Checkerboard: the corners are *found* with OpenCV's sector-based detector
+``cv2.findChessboardCornersSB`` (robust to blur, noise and strong
+distortion), falling back to the classic ``cv2.findChessboardCorners``;
+either way they are *refined* with ``cv2.cornerSubPix`` in a window sized
+from the local corner spacing. On rendered views with exact ground truth
+(``scripts/study_calibrate.py``) the refinement matters: SB's own sub-pixel
+positions are off by 0.1-0.7 px RMS on tilted boards with 12-30 px squares,
+the refined ones by about 0.02-0.04 px (``docs/calibrate.md``).
+
+ChArUco: ``cv2.aruco.CharucoDetector`` finds the markers, interpolates the
+chessboard corners between them and refines them with windows that stay
+clear of the markers (OpenCV >= 4.7 API). A second refinement with the
+checkerboard's windows would reach into the markers and is worse (measured:
+0.26-0.33 px RMS against OpenCV's 0.16 px at 9-30 px squares); ChArUco
+corners are therefore less accurate than checkerboard corners at the same
+square size in pixels.
+
+Pixel convention (``docs/conventions.md``): the centre of the top-left pixel
+is ``(0, 0)``, as in OpenCV.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from markercl.calibration.boards import Board
+
+__all__ = ["BoardDetection", "DETECTORS", "corner_spacing_px", "detect_board", "refine_corners"]
+
+DETECTORS = ("auto", "sb", "classic")
+# cornerSubPix: half window = this fraction of the distance to the nearest neighbouring corner
+_WIN_FRACTION = 0.4
+_WIN_MIN, _WIN_MAX = 2, 12
+_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
+# ChArUco: fewest corners a view must show to be used
+MIN_CHARUCO_CORNERS = 6
+
+
+@dataclass(frozen=True)
+class BoardDetection:
+    """The board corners found in one image.
+
+    Attributes:
+        status: ``"ok"``, ``"not_found"`` or ``"too_few_corners"`` (ChArUco).
+        uv_px: ``(N, 2)`` corner pixels (``N = 0`` unless ``ok``).
+        corner_ids: ``(N,)`` indices into :attr:`Board.object_points`.
+        method: which detector found them (``"sb"``, ``"classic"``, ``"charuco"``).
+        reason: why not, where not ``ok``.
+    """
+
+    status: str
+    uv_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    corner_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    method: str = ""
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def refine_corners(gray: np.ndarray, uv_px: np.ndarray, neighbours_px: np.ndarray) -> np.ndarray:
+    """``cv2.cornerSubPix`` on each corner with a window scaled to its neighbours.
+
+    Args:
+        gray: ``(H, W)`` uint8 image.
+        uv_px: ``(N, 2)`` initial corners.
+        neighbours_px: ``(N,)`` distance from each corner to its nearest
+            neighbouring corner, pixels; the half window is 40 % of it
+            (2 to 12 px), so that no other corner falls inside the window.
+
+    Returns:
+        ``(N, 2)`` float64 refined corners.
+    """
+    uv = np.asarray(uv_px, dtype=np.float32).reshape(-1, 1, 2).copy()
+    half = np.clip(np.floor(_WIN_FRACTION * np.asarray(neighbours_px)), _WIN_MIN, _WIN_MAX).astype(int)
+    for w in np.unique(half):
+        sel = np.flatnonzero(half == w)
+        pts = np.ascontiguousarray(uv[sel])
+        uv[sel] = cv2.cornerSubPix(gray, pts, (int(w), int(w)), (-1, -1), _SUBPIX_CRITERIA)
+    return uv.reshape(-1, 2).astype(np.float64)
+
+
+def corner_spacing_px(uv_px: np.ndarray, corner_ids: np.ndarray, cols: int) -> np.ndarray:
+    """Local corner spacing in pixels: for each corner, the smallest pixel distance to
+    another detected corner divided by their distance on the board grid (in squares).
+
+    Shapes: ``(N, 2), (N,) -> (N,)``. Missing neighbours (ChArUco) do not
+    inflate it, so a window scaled to it never reaches another corner.
+    """
+    uv = np.asarray(uv_px, dtype=np.float64)
+    ids = np.asarray(corner_ids)
+    g = np.stack([ids % cols, ids // cols], axis=1).astype(np.float64)
+    d_px = np.linalg.norm(uv[:, None, :] - uv[None, :, :], axis=-1)
+    d_grid = np.linalg.norm(g[:, None, :] - g[None, :, :], axis=-1)
+    np.fill_diagonal(d_grid, 1.0)
+    ratio = d_px / d_grid
+    np.fill_diagonal(ratio, np.inf)
+    return ratio.min(axis=1)
+
+
+def detect_board(gray: np.ndarray, board: Board, detector: str = "auto") -> BoardDetection:
+    """Find and refine the corners of ``board`` in one grey image.
+
+    Args:
+        gray: ``(H, W)`` uint8 image.
+        board: the board.
+        detector: checkerboard only: ``"auto"`` (SB, then classic),
+            ``"sb"`` or ``"classic"``.
+
+    Returns:
+        A :class:`BoardDetection`; a board that is not found is a status,
+        not an exception.
+    """
+    if detector not in DETECTORS:
+        raise ValueError(f"unknown detector {detector!r}; expected one of {DETECTORS}")
+    gray = np.ascontiguousarray(gray)
+    if gray.ndim != 2 or gray.dtype != np.uint8:
+        raise ValueError(f"expected an (H, W) uint8 image, got {gray.shape} {gray.dtype}")
+    if board.kind == "charuco":
+        return _detect_charuco(gray, board)
+    size = board.pattern_size
+    found, corners, method = False, None, ""
+    if detector in ("auto", "sb"):
+        flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
+        found, corners = cv2.findChessboardCornersSB(gray, size, flags=flags)
+        method = "sb"
+    if not found and detector in ("auto", "classic"):
+        flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+        found, corners = cv2.findChessboardCorners(gray, size, flags=flags)
+        method = "classic"
+    if not found or corners is None or len(corners) != board.n_corners:
+        tried = {"auto": "SB and classic detectors", "sb": "SB detector", "classic": "classic detector"}[detector]
+        return BoardDetection("not_found", reason=f"no {board.cols}x{board.rows} inner-corner checkerboard found "
+                                                  f"({tried})")
+    uv = corners.reshape(-1, 2).astype(np.float64)
+    ids = np.arange(board.n_corners)
+    uv = refine_corners(gray, uv, corner_spacing_px(uv, ids, board.cols))
+    return BoardDetection("ok", uv, ids, method)
+
+
+def _detect_charuco(gray: np.ndarray, board: Board) -> BoardDetection:
+    cv_board = board.cv_charuco_board()
+    det = cv2.aruco.CharucoDetector(cv_board)
+    corners, ids, marker_corners, marker_ids = det.detectBoard(gray)
+    n_markers = 0 if marker_ids is None else len(marker_ids)
+    if corners is None or ids is None or len(ids) == 0:
+        if n_markers == 0:
+            return BoardDetection("not_found", reason=f"no {board.dictionary} markers found")
+        return BoardDetection("not_found", reason=(
+            f"{n_markers} {board.dictionary} markers found but no ChArUco corners: check --cols/--rows "
+            f"(inner corners; this board has {board.squares[0]}x{board.squares[1]} squares) and the legacy "
+            f"layout switch"))
+    ids = ids.reshape(-1).astype(np.intp)
+    uv = corners.reshape(-1, 2).astype(np.float64)
+    if len(ids) < MIN_CHARUCO_CORNERS:
+        return BoardDetection("too_few_corners", reason=f"only {len(ids)} ChArUco corners "
+                                                        f"(need {MIN_CHARUCO_CORNERS})", method="charuco")
+    if cv_board.checkCharucoCornersCollinear(ids.reshape(-1, 1).astype(np.int32)):
+        return BoardDetection("too_few_corners", reason=f"the {len(ids)} ChArUco corners found lie on one line",
+                              method="charuco")
+    order = np.argsort(ids)
+    ids, uv = ids[order], uv[order]
+    # no second refinement: the window of cornerSubPix must stay inside the white gap between a
+    # corner and the nearest markers, which OpenCV's detector already sizes per corner
+    return BoardDetection("ok", uv, ids, "charuco")
