@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from markercl.cli import cli
 from markercl.dataset import load_dataset
 from markercl.frames import pair_frames, read_timestamps
-from markercl.geometry import (compose_poses, invert_pose, matrix_from_quat_xyzw, rotation_distance,
+from markercl.geometry import (compose_poses, invert_pose, rotation_distance,
                                transform_points)
 from markercl.io.calibration import load_camera
 from markercl.io.motive import read_motive_csv
@@ -338,3 +338,12 @@ def test_refuses_a_non_empty_folder_without_overwrite(tmp_path):
     _simulate(tmp_path / "p", "-n", "3", "--resolution", "160x120", "--no-mocap")
     _simulate(tmp_path / "p", "-n", "1", "--resolution", "160x120", "--no-mocap", "--overwrite")
     assert len(list((tmp_path / "p" / "a").iterdir())) == 1
+
+
+def test_calibration_without_image_size_needs_resolution(tmp_path, formats_dir):
+    calib = formats_dir / "opencv-filestorage-camera.yml"
+    r = CliRunner().invoke(cli, ["simulate", str(tmp_path / "o"), "-n", "1", "--calib", str(calib)])
+    assert r.exit_code == 1 and "--resolution" in r.output and calib.name in r.output
+    assert not (tmp_path / "o").exists()  # nothing written before the options are known to work
+    _simulate(tmp_path / "o", "-n", "1", "--calib", str(calib), "--resolution", "640x480", "--no-mocap")
+    assert load_dataset(tmp_path / "o").rig_b.camera.size == (640, 480)
