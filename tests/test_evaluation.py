@@ -44,14 +44,15 @@ def look_at(eye, target):
 def make_scenario(seed: int = SEED, *, duration: float = 60.0, est_rate: float = 5.0, mocap_rate: float = 100.0,
                   sigma_m: float = 0.01, sigma_rad: float = 0.01, clock_offset: float = 0.25,
                   a_moving: bool = False, n_failed: int = 8, n_outliers: int = 0, gap=(20.0, 20.8),
-                  yaw_deg: float = 25.0, pitch_deg: float = 15.0, roll_deg: float = 10.0, phase: float = 0.0):
+                  yaw_deg: float = 25.0, pitch_deg: float = 15.0, roll_deg: float = 10.0, motion_seed: int | None = None):
     """A seeded evaluation problem with known ``X = T_a_w`` (or ``T_a_bodya``) and ``Y = T_bodyb_b``.
 
     Mocap time runs from 0 to ``duration``; the estimates' clock is
     ``t_poses = t_mocap - clock_offset`` (so ``time_offset_s = clock_offset``).
     Estimates: true ``T_ab`` with per-axis Gaussian noise ``sigma_m`` on the
     position and ``sigma_rad`` on a left rotation vector; ``n_failed`` rows have
-    a failure status, ``n_outliers`` rows a wrong pose.
+    a failure status, ``n_outliers`` rows a wrong pose. ``motion_seed`` draws another
+    motion (and noise) with the same fixed transforms (a second run of one setup).
     """
     rng = np.random.default_rng(seed)
     c_a = np.array([0.3, 1.1, -0.2])
@@ -61,8 +62,10 @@ def make_scenario(seed: int = SEED, *, duration: float = 60.0, est_rate: float =
     t_bodyb_b = rng.uniform(0.05, 0.15, 3) * rng.choice([-1, 1], 3)
     R_bodya_a = rotation_about_axis(rng.normal(size=3), math.radians(rng.uniform(10, 40)))
     t_bodya_a = rng.uniform(0.05, 0.15, 3) * rng.choice([-1, 1], 3)
+    if motion_seed is not None:
+        rng = np.random.default_rng([seed, motion_seed])
     f = rng.uniform(0.04, 0.2, 6)
-    ph = rng.uniform(0, 2 * np.pi, 6) + phase
+    ph = rng.uniform(0, 2 * np.pi, 6)
 
     def cam_a(t):
         n = t.size

@@ -299,17 +299,52 @@ def _unpack(p, X0, Y0):
     return R_X, t_X, R_Y, t_Y
 
 
-def _refine(R_m, t_m, R_ab, t_ab, X0, Y0, sp, sr, robust):
-    from scipy.optimize import least_squares
+def _refine(R_m, t_m, R_ab, t_ab, X0, Y0, sp, sr, robust, max_iter: int = 60):
+    """Levenberg-Marquardt on ``(X, Y)`` (left increments), Huber-weighted (IRLS) when ``robust``.
 
-    def fun(p):
-        r_t, r_R = _residuals(*_unpack(p, X0, Y0), R_m, t_m, R_ab, t_ab)
+    Residuals are scaled to unit spread (``sp`` metres, ``sr`` radians) and the
+    Huber threshold is :data:`_HUBER_K` in those units. Solving the 12x12 normal
+    equations keeps it fast (no SVD of the tall Jacobian).
+    """
+    def scaled(X, Y):
+        r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
         return np.concatenate([r_t / sp, r_R / sr], axis=1).ravel()
 
-    res = least_squares(fun, np.zeros(12), jac="3-point", method="trf", loss="huber" if robust else "linear",
-                        f_scale=_HUBER_K, x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
-    R_X, t_X, R_Y, t_Y = _unpack(res.x, X0, Y0)
-    return (R_X, t_X), (R_Y, t_Y), res
+    def cost(r):
+        return _huber_cost(r * r) if robust else 0.5 * float(r @ r)
+
+    X, Y = X0, Y0
+    r = scaled(X, Y)
+    c = cost(r)
+    lam = 1e-3
+    for _ in range(max_iter):
+        J = _jacobian(R_m, t_m, R_ab, t_ab, X, Y, sp, sr)
+        w = np.minimum(1.0, _HUBER_K / np.maximum(np.abs(r), 1e-300)) if robust else np.ones_like(r)
+        A = J.T @ (w[:, None] * J)
+        g = J.T @ (w * r)
+        D = np.diag(np.maximum(np.diag(A), 1e-12))
+        accepted = False
+        for _ in range(12):
+            try:
+                step = np.linalg.solve(A + lam * D, -g)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            Xn, Yn = (lambda u: ((u[0], u[1]), (u[2], u[3])))(_unpack(step, X, Y))
+            rn = scaled(Xn, Yn)
+            cn = cost(rn)
+            if cn <= c:
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted:
+            break
+        done = (c - cn) <= 1e-15 * max(c, 1e-300) or float(np.max(np.abs(step))) < 1e-13
+        X, Y, r, c = Xn, Yn, rn, cn
+        lam = max(lam / 10.0, 1e-12)
+        if done:
+            break
+    return X, Y, None
 
 
 def _jacobian(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, h: float = 1e-6) -> np.ndarray:

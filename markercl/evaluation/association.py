@@ -290,7 +290,7 @@ class TimeOffsetEstimate:
         offset_s: the estimate.
         search_lo_s, search_hi_s, step_s: the grid searched before refinement.
         n_pairs: estimate pairs whose relative rotation angles were compared.
-        cost_rad: RMS (trimmed to the best 80 %) angle mismatch at ``offset_s``.
+        cost_rad: RMS angle mismatch at ``offset_s`` (each pair capped at 10 deg).
         cost_median_rad: the median of that cost over the grid, for scale.
         grid_offset_s, grid_cost_rad: the cost curve (for plots and checks).
         angle_offset_s: the offset from the rotation angles alone; ``offset_s``
@@ -317,18 +317,15 @@ class TimeOffsetEstimate:
                 "cost_median_rad": self.cost_median_rad}
 
 
-_TRIM = 0.8
+_TRUNC_RAD = math.radians(10.0)
 
 
-def _trimmed_rms(r2: np.ndarray, valid: np.ndarray, min_valid: int) -> np.ndarray:
-    """Per row: RMS of the smallest 80 % of the valid squared residuals; NaN with too few valid."""
-    r2 = np.where(valid, r2, np.inf)
+def _truncated_rms(r2: np.ndarray, valid: np.ndarray, min_valid: int) -> np.ndarray:
+    """Per row: RMS of the valid squared residuals, each capped at (10 deg)^2 so that outlier
+    estimates cannot dominate; NaN with fewer than ``min_valid`` valid entries."""
     nv = valid.sum(axis=1)
-    s = np.sort(r2, axis=1)
-    keep = np.maximum((nv * _TRIM).astype(int), 1)
-    cs = np.cumsum(np.where(np.isfinite(s), s, 0.0), axis=1)
-    tot = cs[np.arange(s.shape[0]), keep - 1]
-    out = np.sqrt(tot / keep)
+    tot = np.sum(np.where(valid, np.minimum(r2, _TRUNC_RAD ** 2), 0.0), axis=1)
+    out = np.sqrt(tot / np.maximum(nv, 1))
     return np.where(nv >= min_valid, out, np.nan)
 
 
@@ -395,12 +392,13 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
         step = (hi - lo) / 200_000
         n_grid = 200_001
     grid = lo + step * np.arange(n_grid)
-    min_valid = max(10, int(0.5 * ii.size)) if max_offset_s is None else max(10, int(0.25 * ii.size))
+    frac = 0.5 if max_offset_s is None else 0.25
+    min_valid = max(10, int(frac * ii.size))
     gate = max(tolerance_s, step)
 
-    def coarse(offsets):
-        t_i = te[ii][None, :] + offsets[:, None]
-        t_j = te[jj][None, :] + offsets[:, None]
+    def coarse(offsets, sel):
+        t_i = te[ii[sel]][None, :] + offsets[:, None]
+        t_j = te[jj[sel]][None, :] + offsets[:, None]
         out = []
         for tq in (t_i, t_j):
             h = np.clip(np.searchsorted(T, tq), 1, T.size - 1)
@@ -409,14 +407,24 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
         (ni, vi), (nj, vj) = out
         d = np.abs(np.sum(Q[ni] * Q[nj], axis=-1))
         theta_m = 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
-        return _trimmed_rms((theta_e[None, :] - theta_m) ** 2, vi & vj, min_valid)
+        return _truncated_rms((theta_e[sel][None, :] - theta_m) ** 2, vi & vj, max(10, int(frac * sel.size)))
 
-    chunk = max(1, 2_000_000 // max(ii.size, 1))
-    cost = np.concatenate([coarse(grid[s:s + chunk]) for s in range(0, n_grid, chunk)])
+    # the whole range with at most 500 pairs, then all pairs around the best of it
+    sub = np.unique(np.linspace(0, ii.size - 1, min(ii.size, 500)).astype(int))
+    chunk = max(1, 2_000_000 // sub.size)
+    cost = np.concatenate([coarse(grid[s:s + chunk], sub) for s in range(0, n_grid, chunk)])
     if not np.any(np.isfinite(cost)):
         raise GeometryError("no offset in the search range puts enough estimates inside the mocap take")
     b = int(np.nanargmin(cost))
     med = float(np.nanmedian(cost))
+    allp = np.arange(ii.size)
+    near_b = np.arange(max(0, b - 10), min(n_grid, b + 11))
+    local = coarse(grid[near_b], allp)
+    if np.any(np.isfinite(local)):
+        b_all = int(near_b[np.nanargmin(local)])
+    else:
+        b_all = b
+    n_sub = sub.size
 
     def fine(o):
         s_i = sample_trajectory(ref, te[ii] + o, "interpolate", gate, explain=False)
@@ -424,12 +432,12 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
         v = s_i.ok & s_j.ok
         d = np.abs(np.sum(np.where(v[:, None], s_i.q * s_j.q, 0.0), axis=-1))
         theta_m = 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
-        c = _trimmed_rms(((theta_e - theta_m) ** 2)[None, :], v[None, :], min_valid)[0]
+        c = _truncated_rms(((theta_e - theta_m) ** 2)[None, :], v[None, :], min_valid)[0]
         return c if np.isfinite(c) else 1e9
 
-    res = minimize_scalar(fine, bounds=(grid[b] - 2 * step, grid[b] + 2 * step), method="bounded",
+    res = minimize_scalar(fine, bounds=(grid[b_all] - 2 * step, grid[b_all] + 2 * step), method="bounded",
                           options={"xatol": 1e-6})
-    best = float(res.x) if res.fun <= fine(grid[b]) else float(grid[b])
+    best = float(res.x) if res.fun <= fine(grid[b_all]) else float(grid[b_all])
     c_best = float(fine(best))
     c_grid = float(cost[b])
     if not (c_grid < 0.5 * med):
@@ -447,7 +455,7 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
         right += 1
     outside = np.ones(n_grid, dtype=bool)
     outside[left:right + 1] = False
-    rival = outside & np.isfinite(cost) & (cost < c_grid * (1.0 + max(0.1, 3.0 / math.sqrt(ii.size))))
+    rival = outside & np.isfinite(cost) & (cost < c_grid * (1.0 + max(0.1, 3.0 / math.sqrt(n_sub))))
     if np.any(rival):
         k = int(np.flatnonzero(rival)[np.argmin(cost[rival])])
         raise GeometryError(f"ambiguous time offset: {best:.4f} s and {grid[k]:.4f} s fit the rotations almost "
