@@ -1,7 +1,9 @@
 """The ``markercl`` command line.
 
 Each command lives in its own module ``markercl/cli/cmd_<name>.py`` that
-defines a click command named ``command``; the group finds them by file name
+defines a click command named ``command`` (underscores in ``<name>`` are
+hyphens on the command line: ``cmd_simulate_board.py`` is
+``markercl simulate-board``); the group finds them by file name
 and imports a module only when its command runs, so ``markercl --help`` stays
 fast and a command never pulls in what it does not use (rerun, matplotlib).
 
@@ -29,13 +31,15 @@ class _LazyGroup(click.Group):
     def list_commands(self, ctx):
         import markercl.cli as pkg
 
-        names = [m.name[len(_PREFIX):] for m in pkgutil.iter_modules(pkg.__path__) if m.name.startswith(_PREFIX)]
+        # an underscore in the module name is a hyphen in the command: cmd_simulate_board -> simulate-board
+        names = [m.name[len(_PREFIX):].replace("_", "-") for m in pkgutil.iter_modules(pkg.__path__)
+                 if m.name.startswith(_PREFIX)]
         return sorted(names)
 
     def get_command(self, ctx, name):
         if name not in self.list_commands(ctx):
             return None
-        mod = importlib.import_module(f"markercl.cli.{_PREFIX}{name}")
+        mod = importlib.import_module(f"markercl.cli.{_PREFIX}{name.replace('-', '_')}")
         return mod.command
 
     def invoke(self, ctx):
