@@ -25,7 +25,8 @@ from markercl.geometry import (compose_poses, invert_pose, matrix_from_quat_xyzw
                                rotation_about_axis, rotation_distance, so3_exp, so3_log)
 from markercl.io.mocap import make_trajectory
 from markercl.io.poses import PoseTable
-from tests.tolerances import EVAL_INTERP_M, EVAL_INTERP_RAD, EVAL_STD_FACTOR, POSE_EXACT_M, POSE_EXACT_RAD, ROT_EXACT
+from tests.tolerances import (EVAL_INTERP_M, EVAL_INTERP_RAD, EVAL_SOLVER_AGREE, EVAL_STD_FACTOR, POSE_EXACT_M,
+                              POSE_EXACT_RAD, ROT_EXACT)
 
 SEED = 20260107
 
@@ -361,3 +362,27 @@ def test_orientation_error_is_the_angle_of_R_est_R_true_T(rng):
     R_nan[2] = np.nan
     e = orientation_errors(left, R_nan)
     assert math.isnan(e[2]) and np.allclose(np.delete(e, 2), np.delete(ang, 2))
+
+
+def test_handeye_refinement_reaches_the_scipy_least_squares_optimum():
+    """Our Huber LM on the normal equations and scipy's least_squares(loss='huber') agree."""
+    from scipy.optimize import least_squares
+
+    from markercl.evaluation import alignment as A
+
+    sc = make_scenario(n_outliers=10, duration=30.0)
+    a, R_est, t_est = _assoc_truth(sc)
+    X0 = (so3_exp(np.array([0.03, -0.02, 0.01])) @ sc.R_a_w, sc.t_a_w + 0.05)
+    Y0 = (so3_exp(np.array([-0.02, 0.0, 0.03])) @ sc.R_bodyb_b, sc.t_bodyb_b - 0.03)
+    sp, sr = sc.sigma_m, sc.sigma_rad
+    X, Y, _ = A._refine(a.R_ref_bodyb, a.t_ref_bodyb, R_est, t_est, X0, Y0, sp, sr, True)
+
+    def fun(p):
+        r_t, r_R = A._residuals(*A._unpack(p, X0, Y0), a.R_ref_bodyb, a.t_ref_bodyb, R_est, t_est)
+        return np.concatenate([r_t / sp, r_R / sr], axis=1).ravel()
+
+    ref = least_squares(fun, np.zeros(12), loss="huber", f_scale=A._HUBER_K, x_scale="jac", xtol=1e-14,
+                        ftol=1e-14, gtol=1e-14)
+    R_X, t_X, R_Y, t_Y = A._unpack(ref.x, X0, Y0)
+    assert float(rotation_distance(X[0], R_X)) < EVAL_SOLVER_AGREE and np.linalg.norm(X[1] - t_X) < EVAL_SOLVER_AGREE
+    assert float(rotation_distance(Y[0], R_Y)) < EVAL_SOLVER_AGREE and np.linalg.norm(Y[1] - t_Y) < EVAL_SOLVER_AGREE

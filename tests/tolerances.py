@@ -28,3 +28,4 @@ EVAL_INTERP_RAD = 1e-4
 EVAL_STD_FACTOR = 5.0        # fitted alignment vs truth, in the fit's own standard deviations, per component
 EVAL_SE_FACTOR = 4.0         # reported mean error vs the injected noise's expected mean, in standard errors
 EVAL_TIME_OFFSET_S = 0.002   # refined clock offset vs truth (a quarter of a 120 Hz mocap interval)
+EVAL_SOLVER_AGREE = 1e-6     # our Huber LM vs scipy least_squares(loss="huber") optimum, rad and m
