@@ -103,6 +103,19 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
                  f"{errs.size} LEDs, default 1600x1200 images, +-3 px window vs truth"))
     rows.append(("sim_led_centroid_err_max_px", float(errs.max()), "same"))
 
+    # hand-eye conditioning: spread of B's relative rotations between the default static poses
+    from markercl.geometry import so3_log
+
+    scene = build_scene(SimConfig(frames=40), ca, cb, np.random.default_rng(5))
+    R_ab, _ = scene.trajectory.relative_at(scene.frame_times)
+    i, j = np.triu_indices(len(R_ab), 1)
+    rv = so3_log(np.swapaxes(R_ab[i], 1, 2) @ R_ab[j])
+    sv = np.linalg.svd(rv, compute_uv=False) / np.sqrt(len(rv))
+    rows.append(("sim_relative_rotation_median_deg", float(np.degrees(np.median(np.linalg.norm(rv, axis=1)))),
+                 "between pairs of 40 default static poses of B"))
+    rows.append(("sim_relative_rotation_weakest_axis_deg", float(np.degrees(sv[-1])),
+                 "rms rotation about the least-excited axis (hand-eye conditioning)"))
+
     # smooth motion: how often an LED leaves the view between control poses
     n = 300 if quick else 3000
     cfg = SimConfig(frames=n, motion="smooth", fps=15.0)
