@@ -31,7 +31,6 @@ from their starting points (``1p5 || 1p3`` and ``2p6 || 2p4``).
 from __future__ import annotations
 
 import numpy as np
-from numpy.polynomial import polynomial as P
 
 from markercl.minimal._base import check_base_form, finite
 from markercl.minimal.mutual import cross3, mutual_basis, rotation_family
@@ -54,18 +53,27 @@ def _coefficients(basis, r_world, q_world, d):
     return l1, l2, l3
 
 
+def _horner(coef, x):
+    """Value of the polynomial ``coef`` (low -> high) at ``x``."""
+    y = 0.0
+    for c in coef[::-1]:
+        y = y * x + c
+    return y
+
+
 def _polish(coef, x, iterations=3):
     """Newton steps on the real polynomial ``coef`` (low -> high) from ``x``."""
-    dcoef = P.polyder(coef)
+    dcoef = coef[1:] * np.arange(1, len(coef))
+    f = _horner(coef, x)
     for _ in range(iterations):
-        f = P.polyval(x, coef)
-        g = P.polyval(x, dcoef)
+        g = _horner(dcoef, x)
         if g == 0 or not np.isfinite(f / g):
             break
         x_new = x - f / g
-        if abs(P.polyval(x_new, coef)) >= abs(f):
+        f_new = _horner(coef, x_new)
+        if abs(f_new) >= abs(f):
             break
-        x = x_new
+        x, f = x_new, f_new
     return x
 
 
@@ -135,19 +143,21 @@ def solve_system5(b1, b2, p1_3, p2_4, d34: float, p1_5, p2_6, d56: float) -> Sol
     if not abs(det) > _DET_TOL * np.hypot(l11, l12) * np.hypot(l21, l22):
         return SolverResult(5, "l_det_zero", (), details)
     # det * [c, s] = -adj(L) [l13, l23]   (eq. 26), polynomials in d12
-    nc = -P.polysub(l22 * l13, l12 * l23)
-    ns = -P.polysub(l11 * l23, l21 * l13)
-    quartic = P.polysub(P.polyadd(P.polymul(nc, nc), P.polymul(ns, ns)), [det * det])
-    quartic = P.polytrim(quartic, 0.0)
-    roots = P.polyroots(quartic) if len(quartic) > 1 else np.array([])
+    nc = l12 * l23 - l22 * l13                                       # (3,) low -> high
+    ns = l21 * l13 - l11 * l23
+    quartic = np.convolve(nc, nc) + np.convolve(ns, ns)
+    quartic[0] -= det * det
+    nz = np.flatnonzero(quartic)
+    quartic = quartic[: nz[-1] + 1] if len(nz) else quartic[:1]
+    roots = np.roots(quartic[::-1]) if len(quartic) > 1 else np.array([], dtype=complex)
     details.update(quartic=quartic, roots=roots)
     real = [z.real for z in roots if abs(z.imag) <= REAL_ROOT_TOL * max(1.0, abs(z))]
     data = ((p1_3, p2_4, d34), (p1_5, p2_6, d56))
     sols = []
     for d12 in sorted(real):
         d12 = float(_polish(quartic, d12))
-        c = P.polyval(d12, nc) / det
-        s = P.polyval(d12, ns) / det
+        c = _horner(nc, d12) / det
+        s = _horner(ns, d12) / det
         d12, alpha = _newton_eqs_22_23(basis, b1, data, d12, np.arctan2(s, c))
         C = rotation_family(basis, np.cos(alpha), np.sin(alpha))
         sols.append(Solution(C, d12 * b1, d12 > 0, (d12, d34, d56)))
