@@ -29,3 +29,10 @@ EVAL_STD_FACTOR = 5.0        # fitted alignment vs truth, in the fit's own stand
 EVAL_SE_FACTOR = 4.0         # reported mean error vs the injected noise's expected mean, in standard errors
 EVAL_TIME_OFFSET_S = 0.002   # refined clock offset vs truth (a quarter of a 120 Hz mocap interval)
 EVAL_SOLVER_AGREE = 1e-6     # our Huber LM vs scipy least_squares(loss="huber") optimum, rad and m
+# camera calibration from board images (issue #8)
+CALIB_INTRINSICS_REL = 3e-3  # recovered fx, fy, cx, cy vs the simulating camera, relative (acceptance criterion)
+CALIB_RMS_PX = 0.2           # reprojection RMS on simulated views (acceptance criterion; measured ~0.03)
+CALIB_CORNER_RMS_PX = 0.1    # refined checkerboard corners vs the rendered truth (measured 0.03-0.06)
+CALIB_STD_MATCH_REL = 1e-4   # our Jacobian standard deviations vs cv2.calibrateCameraExtended (float32 inputs)
+CALIB_STD_FACTOR = 5.0       # recovered intrinsics vs truth, in the fit's own standard deviations
+BOX_FILTER_EXACT = 1e-12     # closed-form box filter of the checker vs numerical integration
