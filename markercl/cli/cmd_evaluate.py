@@ -48,7 +48,7 @@ def command(poses, mocap, body_b, body_a, out, align, alignment_path, save_align
     See docs/evaluation.md.
     """
     from markercl.errors import NotSupportedError
-    from markercl.evaluation.evaluate import evaluate_files, write_evaluation
+    from markercl.evaluation.pipeline import evaluate_files, write_evaluation
 
     if tolerance_s <= 0:
         raise click.BadParameter("must be positive", param_hint="--tolerance")

@@ -36,7 +36,7 @@ from markercl.io.mocap import BodyTrajectory, make_trajectory
 from markercl.io.poses import PoseTable
 
 __all__ = ["Association", "TimeOffsetEstimate", "associate", "sample_trajectory", "relative_trajectory",
-           "estimate_time_offset", "slerp", "ASSOCIATION_MODES", "REASON_OK"]
+           "estimate_time_offset", "slerp", "smoothed", "ASSOCIATION_MODES", "REASON_OK"]
 
 ASSOCIATION_MODES = ("interpolate", "nearest")
 REASON_OK = "associated"
@@ -280,6 +280,50 @@ def relative_trajectory(mocap_b: BodyTrajectory, mocap_a: BodyTrajectory | None 
                            source=mocap_b.source, reference=f"rig A's body {mocap_a.name!r}", kind=mocap_b.kind)
 
 
+def smoothed(traj: BodyTrajectory, window_s: float = 0.04) -> BodyTrajectory:
+    """A centred moving average of ``traj`` over about ``window_s`` (odd sample count), within tracked runs.
+
+    Used only to refine the clock offset: interpolating between two noisy samples
+    halves the noise variance midway between them, so a cost on interpolated
+    mocap ripples with the sampling period and pulls the offset by up to half an
+    interval when mocap noise dominates (e.g. rig A's orientation noise times the
+    distance to rig B); averaging a few samples first flattens that ripple.
+    Quaternions are sign-aligned to the centre sample, averaged and normalised.
+    """
+    n = len(traj)
+    dt = traj.median_interval_s
+    if n < 3 or not np.isfinite(dt):
+        return traj
+    k = int(round(window_s / dt))
+    k = k + 1 if k % 2 == 0 else k
+    if k < 3 or n < k:
+        return traj
+    half = k // 2
+    T = traj.time_s
+    run = np.concatenate([[0], np.cumsum(np.diff(T) > 1.5 * dt)])
+    idx = np.arange(n)
+    full = np.ones(n, dtype=bool)
+    P = np.zeros((n, 3))
+    Qs = np.zeros((n, 4))
+    has_q = traj.has_orientation
+    for d in range(-half, half + 1):
+        j = np.clip(idx + d, 0, n - 1)
+        full &= (idx + d >= 0) & (idx + d < n) & (run[j] == run)
+        P += traj.t_w_body[j]
+        if has_q:
+            qj = traj.quat_xyzw[j]
+            sgn = np.where(np.sum(qj * traj.quat_xyzw, axis=1) < 0, -1.0, 1.0)
+            Qs += sgn[:, None] * qj
+    t = np.where(full[:, None], P / k, traj.t_w_body)
+    if has_q:
+        qn = Qs / np.linalg.norm(Qs, axis=1, keepdims=True)
+        q = np.where(full[:, None], qn, traj.quat_xyzw)
+    else:
+        q = traj.quat_xyzw
+    return BodyTrajectory(name=traj.name, time_s=T, t_w_body=t, quat_xyzw=q, untracked_time_s=traj.untracked_time_s,
+                          frame=traj.frame, source=traj.source, reference=traj.reference, kind=traj.kind)
+
+
 # --- clock offset --------------------------------------------------------------------------------
 
 @dataclass(frozen=True, eq=False)
@@ -331,11 +375,12 @@ def _truncated_rms(r2: np.ndarray, valid: np.ndarray, min_valid: int) -> np.ndar
 
 def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: BodyTrajectory | None = None, *,
                          initial_s: float = 0.0, max_offset_s: float | None = None, tolerance_s: float = 0.01,
-                         max_pair_dt_s: float = 1.0, pairs_per_frame: int = 5) -> TimeOffsetEstimate:
+                         max_pair_dt_s: float = 2.0) -> TimeOffsetEstimate:
     """Find ``offset`` such that ``t_mocap = t_poses + offset`` from rotation angles alone.
 
-    For pairs of estimates ``(i, j)`` up to ``pairs_per_frame`` apart and at most
-    ``max_pair_dt_s`` apart in time, the angle of ``R_ab(t_i)^T R_ab(t_j)`` is
+    For pairs of estimates ``(i, j)`` 1, 2, 3, 4, 6, 8, 11, 16, ... rows apart (steps
+    growing by about sqrt(2)) and at most ``max_pair_dt_s`` apart in time (pairs far
+    apart see large rotations, which beat the estimates' noise), the angle of ``R_ab(t_i)^T R_ab(t_j)`` is
     compared with the angle of ``R_M(t_i + o)^T R_M(t_j + o)``: a grid search at
     the mocap sampling interval over ``[initial_s - max_offset_s, initial_s +
     max_offset_s]`` (default: every offset where the two recordings overlap by at
@@ -360,7 +405,8 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
     if n < 10:
         raise GeometryError(f"estimating the time offset needs at least 10 estimates with a pose and a timestamp, got {n}")
     ii, jj = [], []
-    for k in range(1, pairs_per_frame + 1):
+    seps = np.unique(np.round(np.sqrt(2.0) ** np.arange(0, 2 * math.log2(max(n, 2)) + 1)).astype(int))
+    for k in seps[seps < n]:
         i = np.arange(n - k)
         j = i + k
         keep = (te[j] - te[i] <= max_pair_dt_s) & (te[j] > te[i])

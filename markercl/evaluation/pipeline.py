@@ -29,7 +29,7 @@ from markercl.errors import GeometryError, InputFileError, MocapFormatError, Not
 from markercl.evaluation.alignment import (METHODS, Alignment, fit_handeye, fit_icp, fit_umeyama,
                                            identity_alignment, load_alignment, save_alignment)
 from markercl.evaluation.association import (ASSOCIATION_MODES, REASON_OK, Association, TimeOffsetEstimate,
-                                             associate, estimate_time_offset, relative_trajectory)
+                                             associate, estimate_time_offset, relative_trajectory, smoothed)
 from markercl.evaluation.metrics import ErrorStats, error_stats, orientation_errors, position_errors
 from markercl.geometry import matrix_from_quat_xyzw
 from markercl.io.mocap import BodyTrajectory, read_mocap
@@ -137,12 +137,13 @@ class EvaluationResult:
         off = self.association.time_offset_s
         lines.append(f"time offset: {off:+.6f} s" + (" (estimated)" if self.time_offset is not None else ""))
         p = self.position
-        lines.append(f"position error [m]: mean {p.mean:.4f}  median {p.median:.4f}  rmse {p.rmse:.4f}  "
-                     f"max {p.max:.4f}")
+        lines.append(f"position error [mm]: mean {p.mean * 1e3:.3f}  median {p.median * 1e3:.3f}  "
+                     f"rmse {p.rmse * 1e3:.3f}  p95 {p.p95 * 1e3:.3f}  max {p.max * 1e3:.3f}")
         if self.orientation.n:
             r = self.orientation
-            lines.append(f"orientation error [rad]: mean {r.mean:.4f}  median {r.median:.4f}  rmse {r.rmse:.4f}  "
-                         f"max {r.max:.4f}  (mean {math.degrees(r.mean):.2f} deg)")
+            d = math.degrees
+            lines.append(f"orientation error [deg]: mean {d(r.mean):.3f}  median {d(r.median):.3f}  "
+                         f"rmse {d(r.rmse):.3f}  p95 {d(r.p95):.3f}  max {d(r.max):.3f}  (mean {r.mean:.5f} rad)")
         for w in al.warnings:
             lines.append(f"note: {w}")
         return "\n".join(lines)
@@ -171,13 +172,19 @@ def _no_association_error(poses: PoseTable, mocap_b: BodyTrajectory, assoc: Asso
 
 def _refine_offset(poses, mocap_b, mocap_a, al: Alignment, offset: float, mode: str, tolerance_s: float, *,
                    half_width_s: float, use_rotation: bool) -> float | None:
-    """The offset in ``offset +- half_width_s`` minimising the robust aligned pose residuals (X, Y fixed)."""
+    """The offset in ``offset +- half_width_s`` minimising the robust aligned pose residuals (X, Y fixed).
+
+    The mocap is lightly smoothed first and always interpolated (a nearest-sample
+    cost would be piecewise constant), see :func:`~markercl.evaluation.association.smoothed`.
+    """
     from scipy.optimize import minimize_scalar
 
     R_est_all = poses.R_ab
+    mb = smoothed(mocap_b)
+    ma = None if mocap_a is None else smoothed(mocap_a)
 
     def residuals(o):
-        a = associate(poses, mocap_b, mocap_a, mode=mode, tolerance_s=tolerance_s, time_offset_s=o)
+        a = associate(poses, mb, ma, mode="interpolate", tolerance_s=tolerance_s, time_offset_s=o)
         if a.n_associated < 5:
             return None
         R, t = al.apply(a.R_ref_bodyb, a.t_ref_bodyb)
@@ -255,6 +262,14 @@ def evaluate(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: BodyTrajectory 
         raise NotSupportedError(f"--align {method} needs correspondences in time; --association space matches "
                                 "positions after an icp, none or saved alignment")
 
+    ok_rows = np.flatnonzero(poses.ok)
+    if ok_rows.size == 0:
+        from collections import Counter
+
+        counts = Counter(f"status {s or '(empty)'}" if s != "ok" else "no pose" for s in poses.status)
+        raise InputFileError(poses.source, "no row has status ok and a pose, nothing to evaluate ("
+                             + ", ".join(f"{v} {k}" for k, v in counts.most_common()) + ")")
+
     offset_est = None
     if estimate_offset:
         if association == "space":
@@ -264,7 +279,6 @@ def evaluate(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: BodyTrajectory 
         time_offset_s = offset_est.offset_s
 
     ref_path = relative_trajectory(mocap_b, mocap_a, tolerance_s=tolerance_s)
-    ok_rows = np.flatnonzero(poses.ok)
     R_est_all = poses.R_ab
 
     def fit(assoc):

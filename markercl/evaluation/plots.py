@@ -32,7 +32,7 @@ def _bins(n: int) -> int:
 
 
 def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Path]:
-    """Draw the figures of an :class:`~markercl.evaluation.evaluate.EvaluationResult` into ``out_dir``.
+    """Draw the figures of an :class:`~markercl.evaluation.pipeline.EvaluationResult` into ``out_dir``.
 
     Orientation figures are skipped when the evaluation has no orientation errors.
 
