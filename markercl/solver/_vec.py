@@ -54,9 +54,11 @@ def cross(a, b):
 
 
 def unit(a):
-    """Unit vectors; zero vectors give NaN (never a silent wrong direction)."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return a / norm(a)
+    """Unit vectors; zero vectors give NaN (never a silent wrong direction).
+
+    Callers run under ``np.errstate(invalid="ignore", divide="ignore")``.
+    """
+    return a / norm(a)
 
 
 def matvec(M, v):

@@ -43,6 +43,7 @@ observations do not belong to one pose (:func:`consistency_score`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -57,6 +58,8 @@ METHODS = ("exact", "paper", "paper_eq26")
 N_HYPOTHESES = 2
 
 #: default thresholds of :func:`closed_form`
+CHUNK = 8192                # rows per block inside closed_form
+STATUS_DTYPE = "<U15"        # the longest status, "ill_conditioned"
 MIN_SEPARATION_RAD = 1e-3   # about 1 px for f = 1000 px: two LED images closer than this are one blob
 MAX_BETA_RAD = np.radians(85.0)
 MAX_ITER = 60
@@ -73,23 +76,23 @@ class Hypotheses:
 
     Shapes: ``R_ab`` (N, H, 3, 3), ``t_ab`` (N, H, 3), ``score`` (N, H),
     ``valid`` (N, H) bool. Invalid slots hold NaN poses and ``score = inf``.
-    ``score`` is the RMS ray angle (radians) for the closed form and the RMS
-    reprojection residual (pixels) after refinement. The optional arrays are
-    the closed form's intermediate products: ``distance`` (N, H) = |t_ab|,
-    ``beta`` (N, H) eq. 6's angle (radians), ``camera_point_a`` (N, H, 3)
-    unit ray of A towards B's camera, ``camera_point_b`` (N, H, 3) unit ray
-    of B towards A's camera, ``iterations`` (N, H) camera-point iterations,
-    ``in_front`` (N, H) every LED in front of the camera that sees it.
+    ``score`` is the RMS ray angle (radians, from the chords) for the closed
+    form and the RMS reprojection residual (pixels) after refinement. The
+    optional arrays are the closed form's intermediate products: ``beta``
+    (N, H) eq. 6's angle (radians), ``camera_point_a`` (N, H, 3) the unit
+    ray of A towards B's camera (the exact camera point), ``iterations``
+    (N, H) camera-point iterations, ``in_front`` (N, H) every LED in front of
+    the camera that sees it. ``distance`` (N, H) = |t_ab| and
+    ``camera_point_b`` (N, H, 3) = -R_ab^T t_ab / |t_ab| (B's unit ray towards
+    A's camera) are computed on first access.
     """
 
     R_ab: np.ndarray
     t_ab: np.ndarray
     score: np.ndarray
     valid: np.ndarray
-    distance: np.ndarray | None = None
     beta: np.ndarray | None = None
     camera_point_a: np.ndarray | None = None
-    camera_point_b: np.ndarray | None = None
     iterations: np.ndarray | None = None
     in_front: np.ndarray | None = None
 
@@ -97,6 +100,15 @@ class Hypotheses:
     def count(self) -> np.ndarray:
         """(N,) number of valid candidates."""
         return self.valid.sum(axis=1)
+
+    @cached_property
+    def distance(self) -> np.ndarray:
+        return np.linalg.norm(self.t_ab, axis=-1)
+
+    @cached_property
+    def camera_point_b(self) -> np.ndarray:
+        v = -np.einsum("nhji,nhj->nhi", self.R_ab, self.t_ab)
+        return v / self.distance[..., None]
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,16 +184,13 @@ def distance_roots(c, cot_alpha, ga: RigGeometry):
         C = -ga.d_L * ga.d_R + 0.0 * cu
     else:
         sig = V.dot(c, ga.S)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            sig_s = np.where(s > 0, sig / np.where(s > 0, s, 1.0), 0.0)
+        sig_s = np.where(s > 0, sig / np.where(s > 0, s, 1.0), 0.0)
         B = 2.0 * (cu * e + sig) - ga.d * s * cot_alpha
         C = e * e + V.dot(ga.S, ga.S) - ga.d * cot_alpha * sig_s - 0.25 * ga.d * ga.d
     D = B * B - 4.0 * C
-    with np.errstate(invalid="ignore", divide="ignore"):
-        q = -0.5 * (B + np.copysign(np.sqrt(D), B))
-        r1 = q
-        r2 = C / q
-    return np.maximum(r1, r2), np.minimum(r1, r2)
+    q = -0.5 * (B + np.copysign(np.sqrt(D), B))
+    r2 = C / q
+    return np.maximum(q, r2), np.minimum(q, r2)
 
 
 def distance_newton(l, c, cot_alpha, ga: RigGeometry, steps: int = 3):
@@ -198,15 +207,14 @@ def distance_newton(l, c, cot_alpha, ga: RigGeometry, steps: int = 3):
     sig = V.dot(c, ga.S)
     SS = V.dot(ga.S, ga.S)
     err = np.full(np.shape(l), np.inf)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for _ in range(steps):
-            rho = np.sqrt(np.maximum(l * l * s2 + 2.0 * l * sig + SS, 0.0))
-            g = l * cu + e
-            h = g * g + l * l * s2 + 2.0 * l * sig + SS - ga.d * cot_alpha * rho - 0.25 * ga.d * ga.d
-            dh = 2.0 * cu * g + 2.0 * l * s2 + 2.0 * sig - ga.d * cot_alpha * (l * s2 + sig) / rho
-            step = h / dh
-            l = l - step
-            err = np.abs(step) / np.abs(l)
+    for _ in range(steps):
+        rho = np.sqrt(np.maximum(l * l * s2 + 2.0 * l * sig + SS, 0.0))
+        g = l * cu + e
+        h = g * g + l * l * s2 + 2.0 * l * sig + SS - ga.d * cot_alpha * rho - 0.25 * ga.d * ga.d
+        dh = 2.0 * cu * g + 2.0 * l * s2 + 2.0 * sig - ga.d * cot_alpha * (l * s2 + sig) / rho
+        step = h / dh
+        l = l - step
+        err = np.abs(step) / np.abs(l)
     return l, err
 
 
@@ -216,185 +224,379 @@ def _take(arrs: dict, idx) -> dict:
             for k, v in arrs.items()}
 
 
-def _exact_step(c, l_prev, D, ga, gb, root: int):
-    """One camera-point iteration: c -> (l, t, R, c_new, l_err). All (..., m) component arrays.
+def _distance(c, l_prev, D, ga, root: int, first: bool):
+    """The root ``root`` (0: larger, 1: smaller) of the distance equation along ``c``; and its Newton error.
 
     Offset rig A: the first iteration starts Newton from the quadratic's root,
     later ones from the previous distance (so each candidate keeps its root).
     """
     if ga.collinear:
         lb, ls = distance_roots(c, D["cot"], ga)
-        l = lb if root == 0 else ls
-        l_err = np.zeros_like(l)
-    elif l_prev is None:
+        return (lb if root == 0 else ls), None
+    if first:
         lb, ls = distance_roots(c, D["cot"], ga)
-        l, l_err = distance_newton(lb if root == 0 else ls, c, D["cot"], ga, steps=NEWTON_FIRST)
-    else:
-        l, l_err = distance_newton(l_prev, c, D["cot"], ga, steps=NEWTON_NEXT)
+        return distance_newton(lb if root == 0 else ls, c, D["cot"], ga, steps=NEWTON_FIRST)
+    return distance_newton(l_prev, c, D["cot"], ga, steps=NEWTON_NEXT)
+
+
+def _frame_a(t, ga):
+    """Columns of the orthonormal frame of the directions from C_B = t to A's LEDs (the TRIAD's A side)."""
+    v1 = V.unit(ga.L - t)
+    v2 = V.unit(ga.R - t)
+    e1 = V.unit(v1 + v2)
+    e2 = V.unit(v1 - v2)
+    return e1, e2, V.cross(e1, e2)
+
+
+def _b_coefficients(x, b1, b2, m, sb2):
+    """Coordinates ``k`` of B-frame vectors ``x`` in the basis ``(b1, b2, m = b1 x b2)``.
+
+    The rotation that maps ``b_i`` onto ``v_i`` maps ``m`` onto ``v1 x v2``,
+    so ``R x = k1 v1 + k2 v2 + k3 (v1 x v2)`` without forming ``R``.
+    """
+    p1 = V.dot(x, b1)
+    p2 = V.dot(x, b2)
+    g = V.dot(b1, b2)
+    return (p1 - g * p2) / sb2, (p2 - g * p1) / sb2, V.dot(x, m) / sb2
+
+
+def _exact_step(c, l_prev, D, ga, gb, root: int, first: bool):
+    """One camera-point iteration ``c -> (l, t, c_new, l_err)`` on (3, m) component arrays.
+
+    The rotation maps B's rays onto the directions from ``t`` to A's LEDs
+    (``b_i -> v_i``); B-frame vectors enter through their coordinates in the
+    basis ``(b1, b2, b1 x b2)`` (``ku``, ``kS``), so R is not formed here.
+    """
+    l, l_err = _distance(c, l_prev, D, ga, root, first)
     t = l * c
     v1 = V.unit(ga.L - t)
     v2 = V.unit(ga.R - t)
-    Ea = V.frame_from_pair(v1, v2)
-    Eb = D["Eb"]
-    # R = Ea Eb^T maps b1 -> v1, b2 -> v2 exactly (alpha is the same angle on both sides)
+    m = V.cross(v1, v2)
+    k1, k2, k3 = D["ku"]
+    w = k1 * v1 + k2 * v2 + k3 * m                    # R u_B: B's rod axis in A
+    # exact camera point in A's image: B's foot point from the measured rays at the
+    # estimated depths (eq. 1 without the linear approximation), plus B's offset
+    if gb.collinear:
+        X1 = t - gb.d_L * w
+        X2 = t + gb.d_R * w
+    else:
+        k1, k2, k3 = D["kS"]
+        sB = k1 * v1 + k2 * v2 + k3 * m              # R S_B
+        tF = t - sB                                    # B's foot point in A
+        X1 = tF - gb.d_L * w
+        X2 = tF + gb.d_R * w
+    a1, a2 = D["a1"], D["a2"]
+    lam1 = V.dot(a1, X1)
+    lam2 = V.dot(a2, X2)
+    F = (gb.d_R * lam1) * a1 + (gb.d_L * lam2) * a2
+    if not gb.collinear:
+        F = F / gb.d + sB
+    return l, t, V.unit(F), l_err
+
+
+def _exact_pose(c, l_prev, D, ga, root: int):
+    """The pose from a converged camera point: ``(l, t, R, l_err)``; R from the orthonormal TRIAD."""
+    l, l_err = _distance(c, l_prev, D, ga, root, l_prev is None)
+    t = l * c
+    e1, e2, e3 = _frame_a(t, ga)
+    Eb = V.frame_from_pair(D["b1"], D["b2"])
     R = np.empty((3, 3) + c.shape[1:])
     for i in range(3):
         for j in range(3):
-            R[i, j] = Ea[i, 0] * Eb[j, 0] + Ea[i, 1] * Eb[j, 1] + Ea[i, 2] * Eb[j, 2]
-    # exact camera point in A's image: B's foot point from the measured rays at the
-    # estimated depths, plus B's offset (eq. 1 without the linear approximation)
-    a1, a2 = D["a1"], D["a2"]
-    lam1 = V.dot(a1, V.matvec(R, gb.L) + t)
-    lam2 = V.dot(a2, V.matvec(R, gb.R) + t)
-    Fb = (gb.d_R * lam1 * a1 + gb.d_L * lam2 * a2) / gb.d
-    if not gb.collinear:
-        Fb = Fb + V.matvec(R, gb.S)
-    c_new = V.unit(Fb)
-    return l, t, R, c_new, l_err
+            R[i, j] = e1[i] * Eb[j, 0] + e2[i] * Eb[j, 1] + e3[i] * Eb[j, 2]
+    return l, t, R, l_err
+
+
+def _plane_step(st, l_prev, D, ga, gb, root: int, first: bool):
+    """:func:`_exact_step` for two collinear rigs, on dot products instead of 3-vectors.
+
+    The camera point stays on the great circle of B's two LED rays (B's
+    camera is on its rod), ``c = p a1 + q a2``; every 3-vector product of
+    :func:`_exact_step` is then a combination of a few per-row constants
+    (``g = a1.a2``, ``a_i.u_A``, ``tau = a1.(u_A x a2)``, B's coefficients
+    ``ku``), so one iteration costs about 90 scalar operations per pose
+    instead of about 160. Same fixed point (tested against the 3-vector form).
+    State ``st`` = (2, m) array ``(p, q)``.
+    """
+    p, q = st[0], st[1]
+    g = D["g"]
+    ac1 = p + q * g                      # a1.c
+    ac2 = p * g + q                      # a2.c
+    cu = p * D["ua1"] + q * D["ua2"]     # u_A.c
+    s = np.sqrt(np.maximum(1.0 - cu * cu, 0.0))
+    dLA, dRA = ga.d_L, ga.d_R
+    B = (dLA - dRA) * cu - D["dcot"] * s
+    sq = np.sqrt(B * B + 4.0 * dLA * dRA)
+    qq = -0.5 * (B + np.copysign(sq, B))
+    r2 = (-dLA * dRA) / qq
+    l = np.maximum(qq, r2) if root == 0 else np.minimum(qq, r2)
+    lcu = l * cu
+    ll = l * l
+    in1 = 1.0 / np.sqrt(dLA * dLA + 2.0 * dLA * lcu + ll)     # 1 / |L_A - t|
+    in2 = 1.0 / np.sqrt(dRA * dRA - 2.0 * dRA * lcu + ll)     # 1 / |R_A - t|
+    lac1 = l * ac1
+    lac2 = l * ac2
+    a1v1 = (D["Lua1"] - lac1) * in1
+    a2v1 = (D["Lua2"] - lac2) * in1
+    a1v2 = (D["Rua1"] - lac1) * in2
+    a2v2 = (D["Rua2"] - lac2) * in2
+    f = (ga.d * D["tau"]) * l * in1 * in2                  # v1 x v2 = d_A l (u_A x c) / (|L_A - t| |R_A - t|)
+    k1, k2, k3 = D["ku"][0], D["ku"][1], D["ku"][2]
+    a1w = k1 * a1v1 + k2 * a1v2 + k3 * (f * q)
+    a2w = k1 * a2v1 + k2 * a2v2 - k3 * (f * p)
+    P = gb.d_R * (lac1 - gb.d_L * a1w)                      # d_R lambda_1
+    Q = gb.d_L * (lac2 + gb.d_R * a2w)                      # d_L lambda_2
+    inv = 1.0 / np.sqrt(P * P + Q * Q + 2.0 * g * P * Q)
+    new = np.stack([P * inv, Q * inv])
+    dp = new[0] - p
+    dq = new[1] - q
+    return l, new, dp * dp + dq * dq + 2.0 * g * dp * dq, None
+
+
+def _vector_step(c, l_prev, D, ga, gb, root: int, first: bool):
+    l, t, c_new, l_err = _exact_step(c, l_prev, D, ga, gb, root, first)
+    dc = c_new - c
+    return l, c_new, V.dot(dc, dc), l_err
 
 
 def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: int = MAX_ITER, tol: float = TOL):
     """The exact closed form on component arrays (3, N). Returns one dict per hypothesis.
 
-    Each dict: ``R`` (3, 3, N), ``t`` (3, N), ``l`` (N,), ``c`` (3, N) the
-    camera point in A's image, ``iters`` (N,), ``ok`` (N,) computed and
-    converged.
+    Each dict (or ``None`` where no row has that root): ``R`` (3, 3, N),
+    ``t`` (3, N), ``l`` (N,), ``c`` (3, N) the camera point in A's image,
+    ``iters`` (N,), ``ok`` (N,) computed and converged.
+
+    Iteration k computes ``c_{k+1}`` from ``c_k``; a row stops when the
+    change ``delta_k`` times the observed contraction ``delta_k / delta_{k-1}``
+    (the predicted error of ``c_{k+1}``) is below ``tol``, or when ``delta_k``
+    itself is; its pose is then computed once from ``c_{k+1}``.
     """
     n = a1.shape[1]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cot = V.dot(b1, b2) / V.norm(V.cross(b1, b2))
-        Eb = V.frame_from_pair(b1, b2)
-        # start: equal ranges to B's two LEDs (the rod seen square-on)
-        c0 = V.unit(gb.d_R * a1 + gb.d_L * a2)
-        lb0, ls0 = distance_roots(c0, cot, ga)
-    full = dict(a1=a1, a2=a2, cot=cot, Eb=Eb)
+    mb = V.cross(b1, b2)
+    sb2 = V.dot(mb, mb)
+    cot = V.dot(b1, b2) / np.sqrt(sb2)
+    ku = np.stack(_b_coefficients(gb.u, b1, b2, mb, sb2))
+    # start: equal ranges to B's two LEDs (its rod seen square-on)
+    c0 = V.unit(gb.d_R * a1 + gb.d_L * a2)
+    lb0, ls0 = distance_roots(c0, cot, ga)
+    plane = ga.collinear and gb.collinear
+    if plane:
+        g = V.dot(a1, a2)
+        ua1, ua2 = V.dot(a1, ga.u), V.dot(a2, ga.u)
+        full = dict(g=g, ua1=ua1, ua2=ua2, Lua1=-ga.d_L * ua1, Lua2=-ga.d_L * ua2, Rua1=ga.d_R * ua1,
+                    Rua2=ga.d_R * ua2, tau=V.dot(a1, V.cross(ga.u, a2)), ku=ku, dcot=ga.d * cot)
+        P0, Q0 = gb.d_R + 0.0 * g, gb.d_L + 0.0 * g
+        st0 = np.stack([P0, Q0]) / np.sqrt(P0 * P0 + Q0 * Q0 + 2.0 * g * P0 * Q0)
+        step = _plane_step
+    else:
+        full = dict(a1=a1, a2=a2, cot=cot, ku=ku,
+                    kS=None if gb.collinear else np.stack(_b_coefficients(gb.S, b1, b2, mb, sb2)))
+        st0 = c0
+        step = _vector_step
+    pose_data = dict(b1=b1, b2=b2, cot=cot)
     out = []
     for root, l0 in ((0, lb0), (1, ls0)):
-        res = dict(R=np.full((3, 3, n), np.nan), t=np.full((3, n), np.nan), l=np.full(n, np.nan),
-                   c=np.full((3, n), np.nan), iters=np.zeros(n, dtype=np.int64), ok=np.zeros(n, dtype=bool))
         idx = np.flatnonzero(np.isfinite(l0) & (l0 > 0))
-        if idx.size:
-            D = _take(full, idx) if idx.size < n else full
-            ga_s, gb_s = ga.take(idx), gb.take(idx)
-            c = c0[:, idx] if idx.size < n else c0
-            l = None
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                prev = np.full(idx.size, np.inf)
-                for it in range(1, max_iter + 1):
-                    l, t, R, c_new, l_err = _exact_step(c, l, D, ga_s, gb_s, root)
-                    delta = V.norm(c_new - c)
-                    # converged: below tol, or stalled at the rounding floor
-                    conv = (delta <= tol) | ((delta >= prev) & (delta <= FLOOR_TOL))
-                    # failed: no distance root here, or the camera point is not contracting
-                    fail = ~np.isfinite(delta) | ~(l > 0) | ((it == 1) & (l_err > 1e-10)) | \
-                        ((it >= 4) & (delta >= prev) & (delta > FLOOR_TOL))
-                    done = conv | fail | (it == max_iter)
-                    if np.any(done):
-                        rows = idx[done]
-                        res["R"][:, :, rows] = R[:, :, done]
-                        res["t"][:, rows] = t[:, done]
-                        res["l"][rows] = l[done]
-                        res["c"][:, rows] = c[:, done]
-                        res["iters"][rows] = it
-                        res["ok"][rows] = ((conv[done] | (delta[done] <= ACCEPT_TOL)) & ~fail[done]
-                                           & (l_err[done] <= 1e-12))
-                        keep = ~done
-                        if not np.any(keep):
-                            break
-                        idx = idx[keep]
-                        D = _take(D, keep)
-                        ga_s, gb_s = ga_s.take(keep), gb_s.take(keep)
-                        c_new = c_new[:, keep]
-                        l = l[keep]
-                        delta = delta[keep]
-                    c = c_new
-                    prev = delta
-        out.append(res)
+        if idx.size == 0:
+            out.append(None)
+            continue
+        st_fin = np.full((st0.shape[0], n), np.nan)
+        l_fin = np.full(n, np.nan)
+        iters = np.zeros(n, dtype=np.int64)
+        ok = np.zeros(n, dtype=bool)
+        D = _take(full, idx) if idx.size < n else full
+        ga_s, gb_s = ga.take(idx), gb.take(idx)
+        st = st0[:, idx] if idx.size < n else st0
+        alive = np.ones(idx.size, dtype=bool)
+        l = None
+        prev = np.full(idx.size, np.nan)   # no contraction estimate before the second iteration
+        tol2, floor2, acc2 = tol * tol, FLOOR_TOL * FLOOR_TOL, ACCEPT_TOL * ACCEPT_TOL
+        for it in range(1, max_iter + 1):
+            l, st_new, delta, l_err = step(st, l, D, ga_s, gb_s, root, it == 1)
+            rate = delta / prev                 # squared contraction
+            # converged: the predicted error of the new point below tol, or stalled at the rounding floor
+            conv = (delta <= tol2) | ((rate < 0.25) & (delta * rate <= tol2)) | ((rate >= 1) & (delta <= floor2))
+            # failed: no distance root here, or the camera point is not contracting
+            fail = ~np.isfinite(delta) | ~(l > 0)
+            if l_err is not None and it == 1:
+                fail |= l_err > 1e-10
+            if it >= 4:
+                fail |= (rate >= 1) & (delta > floor2)
+            done = (conv | fail | (it == max_iter)) & alive
+            if np.any(done):
+                rows = idx[done]
+                st_fin[:, rows] = st_new[:, done]
+                if l_err is not None:
+                    l_fin[rows] = l[done]
+                iters[rows] = it
+                ok[rows] = (conv[done] | (delta[done] <= acc2)) & ~fail[done]
+                alive &= ~done
+                n_alive = int(alive.sum())
+                if n_alive == 0:
+                    break
+                if n_alive <= idx.size // 2:      # compact; otherwise finished rows ride along
+                    keep = np.flatnonzero(alive)
+                    idx = idx[keep]
+                    D = _take(D, keep)
+                    ga_s, gb_s = ga_s.take(keep), gb_s.take(keep)
+                    st_new, delta, alive = st_new[:, keep], delta[keep], alive[keep]
+                    l = l[keep]
+            st = st_new
+            prev = delta
+        # the poses, once, from the converged camera points
+        sel = np.flatnonzero(ok)
+        part = sel.size < n
+        pick = (lambda x: x[..., sel]) if part else (lambda x: x)
+        Dd = _take(pose_data, sel) if part else pose_data
+        ga_d = ga.take(sel) if part else ga
+        if plane:
+            sf = pick(st_fin)
+            cd = sf[0] * pick(a1) + sf[1] * pick(a2)
+        else:
+            cd = pick(st_fin)
+        ld, td, Rd, errd = _exact_pose(cd, None if ga.collinear else pick(l_fin), Dd, ga_d, root)
+        okd = ld > 0
+        if errd is not None:
+            okd &= errd <= 1e-12
+        ok[sel] = okd
+        if part:
+            R = np.full((3, 3, n), np.nan)
+            t = np.full((3, n), np.nan)
+            c_all = np.full((3, n), np.nan)
+            l_all = np.full(n, np.nan)
+            R[..., sel], t[:, sel], c_all[:, sel], l_all[sel] = Rd, td, cd, ld
+        else:
+            R, t, c_all, l_all = Rd, td, cd, ld
+        out.append(dict(R=R, t=t, l=l_all, c=c_all, iters=iters, ok=ok))
     return out
 
 
 # ------------------------------------------------------------------ driver
-def _finish(method, a1, a2, b1, b2, ga, gb, cores, pre_status, pre_detail, max_beta):
-    """Score every hypothesis, sort them, and set each row's status."""
+def _score(R, t, a1, a2, b1, b2, ga, gb, b_exact: bool):
+    """RMS angle (from chords) between the four measured rays and those ``(R, t)`` predicts; all in front?
+
+    ``b_exact``: B's rays are reproduced by construction (the exact method's
+    TRIAD, tested to 1e-12 rad), so only A's two enter the sum (as zeros for B's).
+    """
+    X1 = V.matvec(R, gb.L) + t
+    X2 = V.matvec(R, gb.R) + t
+    d1 = V.unit(X1) - a1
+    d2 = V.unit(X2) - a2
+    sq = V.dot(d1, d1) + V.dot(d2, d2)
+    front = (V.dot(a1, X1) > 0) & (V.dot(a2, X2) > 0)
+    if not b_exact:
+        Y1 = V.matTvec(R, ga.L - t)
+        Y2 = V.matTvec(R, ga.R - t)
+        e1 = V.unit(Y1) - b1
+        e2 = V.unit(Y2) - b2
+        sq = sq + V.dot(e1, e1) + V.dot(e2, e2)
+        front &= (V.dot(b1, Y1) > 0) & (V.dot(b2, Y2) > 0)
+    return np.sqrt(0.25 * sq), front
+
+
+def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, out=None):
+    """Score every hypothesis, order them best first, and set each row's status (in place).
+
+    ``out``: a :class:`Hypotheses` of preallocated block views to fill (else new arrays).
+    """
     n = a1.shape[1]
     H = len(cores)
-    Rh = np.full((n, H, 3, 3), np.nan)
-    th = np.full((n, H, 3), np.nan)
-    score = np.full((n, H), np.inf)
-    valid = np.zeros((n, H), dtype=bool)
-    front = np.zeros((n, H), dtype=bool)
-    dist = np.full((n, H), np.nan)
-    beta = np.full((n, H), np.nan)
-    cpa = np.full((n, H, 3), np.nan)
-    cpb = np.full((n, H, 3), np.nan)
-    iters = np.zeros((n, H), dtype=np.int64)
+    if out is None:
+        out = Hypotheses(R_ab=np.empty((n, H, 3, 3)), t_ab=np.empty((n, H, 3)), score=np.empty((n, H)),
+                         valid=np.empty((n, H), dtype=bool), beta=np.empty((n, H)),
+                         camera_point_a=np.empty((n, H, 3)), iterations=np.empty((n, H), dtype=np.int64),
+                         in_front=np.empty((n, H), dtype=bool))
+    Rh, th, score, valid, front = out.R_ab, out.t_ab, out.score, out.valid, out.in_front
+    beta, cpa, iters = out.beta, out.camera_point_a, out.iterations
+    for arr, v in ((Rh, np.nan), (th, np.nan), (score, np.inf), (valid, False), (front, False), (beta, np.nan),
+                   (cpa, np.nan), (iters, 0)):
+        arr.fill(v)
     computed = np.zeros((n, H), dtype=bool)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+    todo = status == ""
+    if True:
         for h, core in enumerate(cores):
-            R, t = core["R"], core["t"]
-            X1 = V.matvec(R, gb.L) + t
-            X2 = V.matvec(R, gb.R) + t
-            Y1 = V.matTvec(R, ga.L - t)
-            Y2 = V.matTvec(R, ga.R - t)
-            inf = (V.dot(a1, X1) > 0) & (V.dot(a2, X2) > 0) & (V.dot(b1, Y1) > 0) & (V.dot(b2, Y2) > 0)
-            sq = (V.chord_angle(V.unit(X1), a1) ** 2 + V.chord_angle(V.unit(X2), a2) ** 2
-                  + V.chord_angle(V.unit(Y1), b1) ** 2 + V.chord_angle(V.unit(Y2), b2) ** 2)
-            sc = np.sqrt(0.25 * sq)
-            fin = core["ok"] & np.all(np.isfinite(t), axis=0) & np.all(np.isfinite(R), axis=(0, 1)) \
-                & np.isfinite(sc) & (pre_status == "")
-            computed[:, h] = fin
-            ok = fin & inf
-            valid[:, h] = ok
-            front[:, h] = inf & fin
-            score[:, h] = np.where(ok, sc, np.inf)
-            Rh[:, h] = np.where(ok[:, None, None], V.mat_aos(R), np.nan)
-            th[:, h] = np.where(ok[:, None], V.aos(t), np.nan)
-            dist[:, h] = np.where(ok, V.norm(t), np.nan)
-            c = core["c"]
-            beta[:, h] = np.where(ok, np.arcsin(np.clip(V.dot(c, ga.u), -1.0, 1.0)), np.nan)
-            cpa[:, h] = np.where(ok[:, None], V.aos(c), np.nan)
-            cpb[:, h] = np.where(ok[:, None], V.aos(V.unit(V.matTvec(R, -t))), np.nan)
-            iters[:, h] = core["iters"]
+            if core is None:
+                continue
+            sel = np.flatnonzero(core["ok"] & todo)
+            if sel.size == 0:
+                continue
+            part = sel.size < n
+            pick = (lambda x: x[..., sel]) if part else (lambda x: x)
+            R, t, c = pick(core["R"]), pick(core["t"]), pick(core["c"])
+            ga_s, gb_s = (ga.take(sel), gb.take(sel)) if part else (ga, gb)
+            sc, fr = _score(R, t, pick(a1), pick(a2), pick(b1), pick(b2), ga_s, gb_s, b_exact)
+            fin = np.isfinite(sc)
+            computed[sel, h] = fin
+            ok = fin & fr
+            rows = sel[ok]
+            valid[rows, h] = True
+            front[sel, h] = fr & fin
+            score[rows, h] = sc[ok]
+            if ok.all():
+                Rs, ts, cs, us = R, t, c, ga_s.u
+            else:
+                Rs, ts, cs = R[..., ok], t[:, ok], c[:, ok]
+                us = ga_s.u if ga_s.size == 1 else ga_s.u[:, ok]
+            Rh[rows, h] = V.mat_aos(Rs)
+            th[rows, h] = V.aos(ts)
+            beta[rows, h] = np.arcsin(np.clip(V.dot(cs, us), -1, 1))
+            cpa[rows, h] = V.aos(cs)
+            iters[sel, h] = core["iters"][sel]
     # two roots that iterated to the same fixed point are one candidate
     for h in range(1, H):
         for k in range(h):
-            same = valid[:, h] & valid[:, k] & (
-                np.linalg.norm(th[:, h] - th[:, k], axis=1) <= 1e-9 * np.linalg.norm(th[:, k], axis=1)) & (
-                np.linalg.norm(Rh[:, h] - Rh[:, k], axis=(1, 2)) <= 1e-9)
-            if np.any(same):
-                valid[same, h] = False
-                score[same, h] = np.inf
-                for arr in (Rh, th, dist, beta, cpa, cpb):
-                    arr[same, h] = np.nan
-    # best first
-    order = np.argsort(score, axis=1, kind="stable")
-    take = lambda x: np.take_along_axis(x, order.reshape(order.shape + (1,) * (x.ndim - 2)), axis=1)
-    Rh, th, score, valid, front, dist, beta, cpa, cpb, iters, computed = (
-        take(x) for x in (Rh, th, score, valid, front, dist, beta, cpa, cpb, iters, computed))
-    hyp = Hypotheses(R_ab=Rh, t_ab=th, score=score, valid=valid, distance=dist, beta=beta, camera_point_a=cpa,
-                     camera_point_b=cpb, iterations=iters, in_front=front)
-    status = pre_status.astype(object)
-    detail = pre_detail.astype(object)
-    todo = pre_status == ""
+            both = np.flatnonzero(valid[:, h] & valid[:, k])
+            if both.size == 0:
+                continue
+            same = (np.linalg.norm(th[both, h] - th[both, k], axis=1) <= 1e-9 * np.linalg.norm(th[both, k], axis=1)) \
+                & (np.linalg.norm(Rh[both, h] - Rh[both, k], axis=(1, 2)) <= 1e-9)
+            rows = both[same]
+            valid[rows, h] = False
+            score[rows, h] = np.inf
+            for arr in (Rh, th, beta, cpa):
+                arr[rows, h] = np.nan
+    # best first (only rows whose order changes are touched)
+    swap = np.flatnonzero(np.any(score[:, 1:] < score[:, :-1], axis=1))
+    if swap.size:
+        order = np.argsort(score[swap], axis=1, kind="stable")
+        for arr in (Rh, th, score, valid, front, computed, beta, cpa, iters):
+            sub = arr[swap]
+            arr[swap] = np.take_along_axis(sub, order.reshape(order.shape + (1,) * (sub.ndim - 2)), axis=1)
+    hyp = out
     has = valid[:, 0]
     any_comp = np.any(computed, axis=1)
-    status[todo & ~has & any_comp] = "behind_camera"
-    detail[todo & ~has & any_comp] = "every candidate puts an LED behind a camera"
-    status[todo & ~any_comp] = "no_solution"
-    detail[todo & ~any_comp] = "the distance equation has no positive root (or the camera point did not converge)"
+    m = todo & ~has & any_comp
+    status[m] = "behind_camera"
+    detail[m] = "every candidate puts an LED behind a camera"
+    m = todo & ~any_comp
+    status[m] = "no_solution"
+    detail[m] = "the distance equation has no positive root (or the camera point did not converge)"
     sharp = todo & has & (np.abs(beta[:, 0]) > max_beta)
     status[sharp] = "ill_conditioned"
     detail[sharp] = [f"sharp beta: B seen {np.degrees(abs(b)):.1f} deg off the normal of A's rod "
                      f"(limit {np.degrees(max_beta):.1f})" for b in beta[sharp, 0]]
-    good = todo & has & ~sharp
-    status[good] = "ok"
-    detail[good] = ""
-    status = status.astype(str)
-    detail = detail.astype(str)
-    finite = np.isin(status, list(FINITE_POSE))
-    R_best = np.where(finite[:, None, None], Rh[:, 0], np.nan)
-    t_best = np.where(finite[:, None], th[:, 0], np.nan)
-    return hyp, status, detail, np.where(finite, score[:, 0], np.inf), R_best, t_best
+    status[todo & has & ~sharp] = "ok"
+    finite = (status == "ok") | (status == "ill_conditioned")
+    return hyp, finite
+
+
+def _rays_soa(rays, name):
+    """(N, 2, 3) or (2, 3) rays -> two unit (3, N) component arrays and a finite mask."""
+    r = np.asarray(rays, dtype=np.float64)
+    if r.ndim == 2:
+        r = r[None]
+    if r.ndim != 3 or r.shape[1:] != (2, 3):
+        raise ValueError(f"{name}: expected shape (N, 2, 3) or (2, 3) [rays to L, R], got {np.shape(rays)}")
+    out = []
+    ok = np.ones(r.shape[0], dtype=bool)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for k in range(2):
+            x = V.soa(r[:, k])
+            nx = V.norm(x)
+            good = np.isfinite(nx) & (nx > 0)
+            ok &= good
+            out.append(x / np.where(good, nx, np.nan))
+    return out[0], out[1], ok
 
 
 def closed_form(rays_a, rays_b, rig_a, rig_b, method: str = "exact", *,
@@ -415,7 +617,7 @@ def closed_form(rays_a, rays_b, rig_a, rig_b, method: str = "exact", *,
         max_beta: ``|beta|`` (eq. 6) above this makes the row
             ``"ill_conditioned"`` (B seen almost along A's rod).
         max_iter, tol: camera-point iteration of the exact method (``tol``
-            on the change of the unit ray).
+            on the predicted error of the unit camera-point ray).
 
     Returns:
         :class:`ClosedFormResult`; N = 1 for (2, 3) inputs. Statuses:
@@ -425,39 +627,63 @@ def closed_form(rays_a, rays_b, rig_a, rig_b, method: str = "exact", *,
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
-    ra = as_ray_pairs(rays_a, "rays_a")
-    rb = as_ray_pairs(rays_b, "rays_b")
-    if ra.shape[0] != rb.shape[0]:
-        raise ValueError(f"rays_a has {ra.shape[0]} rows, rays_b {rb.shape[0]}")
-    n = ra.shape[0]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        return _closed_form(rays_a, rays_b, rig_a, rig_b, method, min_separation, max_beta, max_iter, tol)
+
+
+def _closed_form(rays_a, rays_b, rig_a, rig_b, method, min_separation, max_beta, max_iter, tol):
+    a1, a2, fa = _rays_soa(rays_a, "rays_a")
+    b1, b2, fb = _rays_soa(rays_b, "rays_b")
+    if a1.shape[1] != b1.shape[1]:
+        raise ValueError(f"rays_a has {a1.shape[1]} rows, rays_b {b1.shape[1]}")
+    n = a1.shape[1]
     ga = as_geometry(rig_a, n, "rig_a")
     gb = as_geometry(rig_b, n, "rig_b")
-    a1, a2 = V.soa(ra[:, 0]), V.soa(ra[:, 1])
-    b1, b2 = V.soa(rb[:, 0]), V.soa(rb[:, 1])
-    pre_status = np.full(n, "", dtype=object)
-    pre_detail = np.full(n, "", dtype=object)
+    status = np.full(n, "", dtype=STATUS_DTYPE)
+    detail = np.full(n, "", dtype=object)
     with np.errstate(invalid="ignore"):
         sep_a = V.vec_angle(a1, a2)
         sep_b = V.vec_angle(b1, b2)
-        finite = np.all(np.isfinite(ra), axis=(1, 2)) & np.all(np.isfinite(rb), axis=(1, 2))
-    pre_status[~finite] = "invalid_input"
-    pre_detail[~finite] = "a ray is not finite (pixel outside the invertible image, or missing)"
-    close = finite & ((sep_a < min_separation) | (sep_b < min_separation))
-    pre_status[close] = "degenerate"
-    pre_detail[close] = [f"LED images {min(x, y):.2e} rad apart in {'A' if x <= y else 'B'}'s image "
+    finite = fa & fb
+    status[~finite] = "invalid_input"
+    detail[~finite] = "a ray is not finite or zero (pixel outside the invertible image, or missing)"
+    close = finite & ~((sep_a >= min_separation) & (sep_b >= min_separation))
+    if np.any(close):
+        status[close] = "degenerate"
+        detail[close] = [f"LED images {min(x, y):.2e} rad apart in {'A' if x <= y else 'B'}'s image "
                          f"(limit {min_separation:.1e})" for x, y in zip(sep_a[close], sep_b[close])]
     if method.startswith("paper"):
-        from markercl.solver.paper import paper_core
+        with np.errstate(invalid="ignore"):
+            fwd = (a1[2] > 0) & (a2[2] > 0) & (b1[2] > 0) & (b2[2] > 0)
+        bad = (status == "") & ~fwd
+        status[bad] = "degenerate"
+        detail[bad] = "the paper's image-plane interpolation (eqs. 1-2) needs rays in front of the camera"
+    # blocks of CHUNK rows: numpy temporaries of that size stay in cache and in malloc's
+    # free lists, which is about twice as fast as whole-batch arrays
+    H = N_HYPOTHESES
+    hyp = Hypotheses(R_ab=np.empty((n, H, 3, 3)), t_ab=np.empty((n, H, 3)), score=np.empty((n, H)),
+                     valid=np.empty((n, H), dtype=bool), beta=np.empty((n, H)), camera_point_a=np.empty((n, H, 3)),
+                     iterations=np.empty((n, H), dtype=np.int64), in_front=np.empty((n, H), dtype=bool))
+    finite = np.empty(n, dtype=bool)
+    for start in range(0, n, CHUNK):
+        blk = slice(start, min(start + CHUNK, n)) if n > CHUNK else slice(None)
+        xa1, xa2, xb1, xb2 = a1[:, blk], a2[:, blk], b1[:, blk], b2[:, blk]
+        ga_k, gb_k = (ga.take(blk), gb.take(blk)) if n > CHUNK else (ga, gb)
+        if method.startswith("paper"):
+            from markercl.solver.paper import paper_core
 
-        fwd = (a1[2] > 0) & (a2[2] > 0) & (b1[2] > 0) & (b2[2] > 0)
-        bad = (pre_status == "") & ~fwd
-        pre_status[bad] = "degenerate"
-        pre_detail[bad] = "the paper's image-plane interpolation (eqs. 1-2) needs rays in front of the camera"
-        cores = paper_core(a1, a2, b1, b2, ga, gb, correction=(method == "paper_eq26"))
-    else:
-        cores = exact_core(a1, a2, b1, b2, ga, gb, max_iter=max_iter, tol=tol)
-    hyp, status, detail, score, R_best, t_best = _finish(method, a1, a2, b1, b2, ga, gb, cores,
-                                                         pre_status.astype(str), pre_detail.astype(str), max_beta)
+            cores = paper_core(xa1, xa2, xb1, xb2, ga_k, gb_k, correction=(method == "paper_eq26"))
+        else:
+            cores = exact_core(xa1, xa2, xb1, xb2, ga_k, gb_k, max_iter=max_iter, tol=tol)
+        views = Hypotheses(**{k: getattr(hyp, k)[blk] for k in ("R_ab", "t_ab", "score", "valid", "beta",
+                                                                 "camera_point_a", "iterations", "in_front")})
+        _, finite[blk] = _finish(xa1, xa2, xb1, xb2, ga_k, gb_k, cores, status[blk], detail[blk], max_beta,
+                                 method == "exact", out=views)
+    R_best = hyp.R_ab[:, 0].copy()
+    t_best = hyp.t_ab[:, 0].copy()
+    R_best[~finite] = np.nan
+    t_best[~finite] = np.nan
+    score = np.where(finite, hyp.score[:, 0], np.inf)
     return ClosedFormResult(method=method, R_ab=R_best, t_ab=t_best, status=status, detail=detail, score=score,
                             alpha=sep_b, separation_a=sep_a, separation_b=sep_b, hypotheses=hyp)
 
