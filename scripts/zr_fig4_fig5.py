@@ -126,7 +126,8 @@ def run_level(system, sigma_b, sc, rng):
     b1 = cone(rng, u[:, 0], sigma_b)                                     # b_1 in {1}
     b2 = cone(rng, -np.einsum("nji,nj->ni", R, u[:, 0]), sigma_b)       # b_2 in {2}
     d = dist + (rng.normal(0.0, sigma_d, dist.shape) if sigma_d > 0 else 0.0)
-    clipped = int(np.count_nonzero(d < 1e-3))
+    used = {1: [0, 1], 2: [], 5: [1, 2]}[system]                         # the distances the system uses
+    clipped_pct = 100.0 * np.count_nonzero(d[:, used] < 1e-3) / max(1, d[:, used].size)
     d = np.maximum(d, 1e-3)
     b3 = cone(rng, u[:, 1], sigma_b) if system == 2 else None            # b_3 in {1}
     rot, pos, n_real = [], [], np.zeros(n, dtype=int)
@@ -147,7 +148,7 @@ def run_level(system, sigma_b, sc, rng):
     q = [25, 50, 75]
     return {
         "system": system, "sigma_b": sigma_b, "sigma_d": sigma_d, "trials": n,
-        "with_solution": int(len(rot)), "distance_clipped": clipped,
+        "with_solution": int(len(rot)), "distance_clipped_pct": float(clipped_pct),
         "rot_q25_50_75": np.percentile(rot, q).tolist() if len(rot) else [math.nan] * 3,
         "pos_q25_50_75": np.percentile(pos, q).tolist() if len(pos) else [math.nan] * 3,
         "real_pct": {str(k): 100.0 * np.count_nonzero(n_real == k) / n for k in (0, 1, 2, 3, 4)},

@@ -7,10 +7,11 @@ import pytest
 
 from markercl.errors import GeometryError
 from markercl.geometry import so3_exp, so3_log
-from markercl.minimal.problem import Measurement, Problem
 from markercl.minimal.ransac import (PoseEstimator, RansacOptions, estimate_pose, ransac, refine_pose,
                                      residuals_and_jacobian)
-from markercl.minimal.simulate import measure, pose_error, random_scenario, random_unit
+from markercl.minimal.problem import Measurement, Problem
+from markercl.minimal.simulate import (measure, pose_error, predicted_covariance, random_scenario, random_unit,
+                                       with_outliers)
 from tests.tolerances import JACOBIAN_REL, POSE_EXACT_M, POSE_EXACT_RAD
 
 
@@ -171,50 +172,13 @@ def test_refinement_converges_to_the_truth_noise_free():
 
 # --------------------------------------------------------------------------- RANSAC + LS on the relative pose
 
-def _with_outliers(rng, problem, fraction):
-    """Replace a random fraction of the atoms by outliers; returns the problem and the outlier mask."""
-    atoms = problem.atoms
-    bad = rng.random(len(atoms)) < fraction
-    ms = [dict(step=m.step, d=m.d, b1=m.b1, b2=m.b2) for m in problem.measurements]
-    for (i, k), is_bad in zip(atoms, bad):
-        if is_bad:
-            ms[i][k] = rng.uniform(0.5, 30.0) if k == "d" else random_unit(rng)
-    out = Problem(problem.R1_k, problem.p1_k, problem.R2_k, problem.p2_k,
-                  tuple(Measurement(**m) for m in ms))
-    return out, bad
-
-
-def _sandwich_covariance(problem, R, t, sigma_b, sigma_d, atoms):
-    """Covariance of the LS estimate under the simulator's noise.
-
-    The whitened residual of a bearing uniform in a cone of half-angle sigma_b
-    has variance 1/4 per tangent direction (uniform on a disc of radius 1),
-    a Gaussian distance variance 1.
-    """
-    r, J = residuals_and_jacobian(problem, R, t, sigma_b, sigma_d, atoms)
-    blocks = []
-    for (i, k) in atoms:
-        if k == "d":
-            blocks.append(np.eye(1))
-        else:
-            b = getattr(problem.measurements[i], k)
-            blocks.append(0.25 * (np.eye(3) - np.outer(b, b)))
-    S = np.zeros((len(r), len(r)))
-    o = 0
-    for B in blocks:
-        S[o:o + len(B), o:o + len(B)] = B
-        o += len(B)
-    Hinv = np.linalg.inv(J.T @ J)
-    return Hinv @ J.T @ S @ J @ Hinv
-
-
 @pytest.mark.parametrize("seed", range(6))
 def test_ransac_and_least_squares_on_noisy_data_with_outliers(seed):
     rng = np.random.default_rng(100 + seed)
     sigma_b, sigma_d = 0.002, 0.02
     sc = random_scenario(rng, 20)
     clean = measure(sc, {k: ("d", "b1", "b2") for k in range(20)}, rng=rng, sigma_b=sigma_b, sigma_d=sigma_d)
-    problem, bad = _with_outliers(rng, clean, 0.25)
+    problem, bad = with_outliers(rng, clean, 0.25)
     out = estimate_pose(problem, sigma_b, sigma_d, rng=rng, options=RansacOptions(threshold=3.0))
     assert out.status == "ok" and out.refined.status == "converged"
     # the inliers: the atoms within the threshold of the final estimate; no outlier that disagrees with
@@ -229,7 +193,7 @@ def test_ransac_and_least_squares_on_noisy_data_with_outliers(seed):
     oracle = refine_pose(problem, sc.R_12, sc.t_12, sigma_b, sigma_d, atoms)
     assert np.abs(out.R_12 - oracle.R_12).max() < 1e-7 and np.abs(out.t_12 - oracle.t_12).max() < 1e-7
     # and its error is what the noise predicts: Mahalanobis^2 below the 99.9% chi^2(6) quantile
-    cov = _sandwich_covariance(problem, sc.R_12, sc.t_12, sigma_b, sigma_d, atoms)
+    cov = predicted_covariance(problem, sc.R_12, sc.t_12, sigma_b, sigma_d, atoms)
     err = np.concatenate([so3_log(out.R_12 @ sc.R_12.T), out.t_12 - sc.t_12])
     assert err @ np.linalg.solve(cov, err) < 22.46
 
@@ -240,3 +204,15 @@ def test_estimator_needs_a_mutual_bearing_step():
     problem = measure(sc, {k: ("d", "b1") for k in range(6)})
     with pytest.raises(GeometryError, match="no step has both bearings"):
         estimate_pose(problem, 0.01, 0.1, rng=rng)
+
+
+def test_a_model_only_its_own_sample_supports_is_not_returned():
+    """Every b1 an outlier: each minimal sample fits itself exactly, but nothing else confirms it."""
+    rng = np.random.default_rng(8)
+    sc = random_scenario(rng, 8)
+    clean = measure(sc, {k: ("d", "b1", "b2") for k in range(8)}, rng=rng, sigma_b=0.002, sigma_d=0.02)
+    ms = [Measurement(m.step, m.d, random_unit(rng), m.b2) for m in clean.measurements]
+    problem = Problem(clean.R1_k, clean.p1_k, clean.R2_k, clean.p2_k, tuple(ms))
+    out = estimate_pose(problem, 0.002, 0.02, rng=rng, options=RansacOptions(max_iterations=300))
+    assert out.status == "insufficient_support" and out.R_12 is None
+    assert out.ransac.model is not None and out.ransac.iterations == 300

@@ -368,7 +368,11 @@ class RobustResult:
 
     ``inliers`` is ``(n_atoms,) bool`` over ``atoms`` (``problem.atoms``);
     ``ransac`` the raw RANSAC result; ``refined`` the final least-squares fit
-    on the inliers. ``status``: ``"ok"`` or ``"no_model"``.
+    on the inliers. ``status``: ``"ok"``, ``"no_model"`` (no sample gave a
+    model) or ``"insufficient_support"`` (the best model's inliers give fewer
+    than ``6 + min_extra_constraints`` constraints: a minimal sample always
+    fits itself, so such a model is not confirmed by the data; the pose is
+    then None, the model is still in ``ransac.model``).
     """
 
     R_12: np.ndarray | None
@@ -381,11 +385,14 @@ class RobustResult:
 
 
 def estimate_pose(problem: Problem, sigma_b: float, sigma_d: float, rng: np.random.Generator | None = None,
-                  options: RansacOptions = RansacOptions(), systems=(1, 2, 5)) -> RobustResult:
+                  options: RansacOptions = RansacOptions(), systems=(1, 2, 5),
+                  min_extra_constraints: int = 6) -> RobustResult:
     """Relative pose from any number of measurements: RANSAC over minimal subsets, then LS on inliers.
 
     ``sigma_b`` (rad) and ``sigma_d`` (m) scale the residuals; ``options.threshold``
-    is in those units (default 3).
+    is in those units (default 3). The inliers must give at least
+    ``6 + min_extra_constraints`` constraints (a distance 1, a bearing 2),
+    else the status is ``"insufficient_support"``.
     """
     rng = np.random.default_rng() if rng is None else rng
     est = PoseEstimator(problem, sigma_b, sigma_d, systems)
@@ -393,5 +400,8 @@ def estimate_pose(problem: Problem, sigma_b: float, sigma_d: float, rng: np.rand
     if out.model is None:
         return RobustResult(None, None, out.inliers, est.atoms, out, None, "no_model")
     atoms = [a for a, keep in zip(est.atoms, out.inliers) if keep]
+    support = sum(1 if k == "d" else 2 for _, k in atoms)
+    if support < 6 + min_extra_constraints:
+        return RobustResult(None, None, out.inliers, est.atoms, out, None, "insufficient_support")
     ref = refine_pose(problem, out.model[0], out.model[1], sigma_b, sigma_d, atoms)
     return RobustResult(ref.R_12, ref.t_12, out.inliers, est.atoms, out, ref)

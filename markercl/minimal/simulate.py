@@ -18,7 +18,7 @@ from markercl.geometry import matrix_from_quat_xyzw
 from markercl.minimal.problem import Measurement, Problem
 
 __all__ = ["Scenario", "random_rotation", "random_unit", "random_scenario", "perturb_in_cone", "measure",
-           "measure_combination", "pose_error", "closest_solution"]
+           "measure_combination", "pose_error", "closest_solution", "with_outliers", "predicted_covariance"]
 
 
 @dataclass(frozen=True)
@@ -145,3 +145,47 @@ def closest_solution(solutions, sc: Scenario):
         if best is None or max(e) < max(best_err):
             best, best_err = s, e
     return best, best_err
+
+
+def with_outliers(rng: np.random.Generator, problem: Problem, fraction: float):
+    """Replace a random ``fraction`` of the single measurements by outliers.
+
+    An outlier distance is uniform in [0.5, 30] m, an outlier bearing a
+    uniform random unit vector. Returns ``(problem, mask)`` with ``mask``
+    ``(n_atoms,) bool`` over ``problem.atoms``, True for the outliers.
+    """
+    atoms = problem.atoms
+    bad = rng.random(len(atoms)) < fraction
+    ms = [dict(step=m.step, d=m.d, b1=m.b1, b2=m.b2) for m in problem.measurements]
+    for (i, k), is_bad in zip(atoms, bad):
+        if is_bad:
+            ms[i][k] = float(rng.uniform(0.5, 30.0)) if k == "d" else random_unit(rng)
+    out = Problem(problem.R1_k, problem.p1_k, problem.R2_k, problem.p2_k,
+                  tuple(Measurement(**m) for m in ms), problem.source)
+    return out, bad
+
+
+def predicted_covariance(problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float, atoms) -> np.ndarray:
+    """Covariance ``(6, 6)`` of the least-squares pose under this module's noise model.
+
+    First-order (sandwich) propagation through :func:`markercl.minimal.ransac.refine_pose`'s
+    whitened residuals: a bearing uniform in a cone of half-angle ``sigma_b``
+    has, whitened, variance 1/4 in each tangent direction (uniform on a disc of
+    radius 1), a Gaussian distance variance 1. Order ``(omega, t)``, with the
+    rotation error ``omega = log(R_est R_true^T)``.
+    """
+    from markercl.minimal.ransac import residuals_and_jacobian
+
+    r, J = residuals_and_jacobian(problem, R_12, t_12, sigma_b, sigma_d, atoms)
+    S = np.zeros((len(r), len(r)))
+    o = 0
+    for (i, k) in atoms:
+        if k == "d":
+            S[o, o] = 1.0
+            o += 1
+        else:
+            b = getattr(problem.measurements[i], k)
+            S[o:o + 3, o:o + 3] = 0.25 * (np.eye(3) - np.outer(b, b))
+            o += 3
+    Hinv = np.linalg.inv(J.T @ J)
+    return Hinv @ J.T @ S @ J @ Hinv
