@@ -474,6 +474,10 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
     # --- data rows -----------------------------------------------------------------------------
     wanted = sorted({j for rot, pos in bodies_cols.values() for j in rot + pos})
     times, frames, values, linenos = [], [], [], []
+    from operator import itemgetter
+
+    pick = itemgetter(*wanted) if wanted else (lambda cells: ())
+    last = max(wanted) if wanted else -1
     for lineno in range(axis_at + 2, len(lines) + 1):
         ln = lines[lineno - 1]
         if not ln.strip():
@@ -486,7 +490,10 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
         except ValueError:
             raise MocapFormatError(p, f"line {lineno}: Time {cells[time_col]!r} is not a number") from None
         frames.append(cells[frame_col].strip())
-        values.append([cells[j].strip() if j < len(cells) else "" for j in wanted])
+        if len(cells) > last:
+            values.append(pick(cells) if len(wanted) > 1 else (pick(cells),))
+        else:  # a short row (trailing cells left out): blank
+            values.append([cells[j] if j < len(cells) else "" for j in wanted])
         linenos.append(lineno)
     n_rows = len(times)
     time_s = np.array(times, dtype=np.float64) * time_scale
@@ -499,7 +506,7 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
         frame_no = None
         warnings.append("the Frame column is not all integers: frame numbers ignored")
     if wanted:
-        arr = np.array(values, dtype=str).reshape(n_rows, len(wanted))
+        arr = np.char.strip(np.array(values, dtype=str).reshape(n_rows, len(wanted)))
         blank = arr == ""
         try:
             num = np.where(blank, "nan", arr).astype(np.float64)
