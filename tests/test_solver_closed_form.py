@@ -265,3 +265,26 @@ def test_methods_and_shapes_are_checked():
         closed_form(np.ones((4, 3)), np.ones((1, 2, 3)), PAPER_A, PAPER_B)
     with pytest.raises(ValueError, match="rows"):
         closed_form(np.ones((2, 2, 3)), np.ones((3, 2, 3)), PAPER_A, PAPER_B)
+
+
+def test_dot_product_iteration_has_the_same_fixed_point_as_the_vector_one():
+    """Collinear rigs take the scalar form of the camera-point iteration; with noise it must
+    converge to the same candidate as the 3-vector form (it is the same map, re-expressed)."""
+    from markercl.solver.closedform import exact_core
+
+    rng = np.random.default_rng(13)
+    P = random_problems(rng, 2000, foot_range=(-0.3, 1.3))
+    ra = P.rays_a + rng.normal(scale=3e-4, size=P.rays_a.shape)
+    rb = P.rays_b + rng.normal(scale=3e-4, size=P.rays_b.shape)
+    ra /= np.linalg.norm(ra, axis=-1, keepdims=True)
+    rb /= np.linalg.norm(rb, axis=-1, keepdims=True)
+    args = (V.soa(ra[:, 0]), V.soa(ra[:, 1]), V.soa(rb[:, 0]), V.soa(rb[:, 1]), P.rig_a, P.rig_b)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fast = exact_core(*args)
+        slow = exact_core(*args, vector=True)
+    for f, s in zip(fast, slow):
+        np.testing.assert_array_equal(f["ok"], s["ok"])
+        ok = f["ok"]
+        assert ok.sum() > 100
+        np.testing.assert_allclose(f["t"][:, ok], s["t"][:, ok], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(f["R"][..., ok], s["R"][..., ok], rtol=0, atol=1e-12)

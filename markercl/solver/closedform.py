@@ -359,7 +359,8 @@ def _vector_step(c, l_prev, D, ga, gb, root: int, first: bool):
     return l, c_new, V.dot(dc, dc), l_err
 
 
-def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: int = MAX_ITER, tol: float = TOL):
+def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: int = MAX_ITER, tol: float = TOL,
+               vector: bool = False):
     """The exact closed form on component arrays (3, N). Returns one dict per hypothesis.
 
     Each dict (or ``None`` where no row has that root): ``R`` (3, 3, N),
@@ -369,7 +370,8 @@ def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: in
     Iteration k computes ``c_{k+1}`` from ``c_k``; a row stops when the
     change ``delta_k`` times the observed contraction ``delta_k / delta_{k-1}``
     (the predicted error of ``c_{k+1}``) is below ``tol``, or when ``delta_k``
-    itself is; its pose is then computed once from ``c_{k+1}``.
+    itself is; its pose is then computed once from ``c_{k+1}``. ``vector``
+    forces the 3-vector iteration also for collinear rigs (for tests).
     """
     n = a1.shape[1]
     mb = V.cross(b1, b2)
@@ -379,7 +381,7 @@ def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: in
     # start: equal ranges to B's two LEDs (its rod seen square-on)
     c0 = V.unit(gb.d_R * a1 + gb.d_L * a2)
     lb0, ls0 = distance_roots(c0, cot, ga)
-    plane = ga.collinear and gb.collinear
+    plane = ga.collinear and gb.collinear and not vector
     if plane:
         g = V.dot(a1, a2)
         ua1, ua2 = V.dot(a1, ga.u), V.dot(a2, ga.u)
