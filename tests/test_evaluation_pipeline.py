@@ -140,7 +140,7 @@ def test_icp_and_space_association_for_unsynchronised_data():
     res = evaluate(poses, sc.mocap_b, align="icp", association="space")
     assert res.association.mode == "space" and res.n_frames == len(sc.poses) - 8
     assert float(rotation_distance(res.alignment.R_a_ref, sc.R_a_w)) < math.radians(2.0)
-    with pytest.raises(Exception, match="no estimate could be associated"):
+    with pytest.raises(InputFileError, match="no estimate has a timestamp.*--association space"):
         evaluate(poses, sc.mocap_b, align="icp")
 
 
@@ -224,7 +224,7 @@ def test_cli_evaluate_end_to_end(tmp_path):
                                  "--time-offset", str(sc.clock_offset), "--tolerance", "0.011",
                                  "--save-alignment", str(tmp_path / "al.yaml")])
     assert r.exit_code == 0, r.output
-    assert "position error [m]: mean" in r.output and "alignment: handeye" in r.output
+    assert "position error [mm]: mean" in r.output and "alignment: handeye" in r.output
     m = json.loads((out / "metrics.json").read_text())
     assert _matches_noise(type("S", (), {"mean": m["position_error_m"]["mean"], "n": m["n_frames"]}),
                           sc.sigma_m) < EVAL_SE_FACTOR
@@ -287,3 +287,12 @@ def test_evaluate_files_reads_every_mocap_kind(tmp_path):
     b = evaluate_files(poses, gt_tum, time_offset_s=sc.clock_offset, tolerance_s=0.011)
     assert b.n_frames == a.n_frames
     assert b.position.mean == pytest.approx(a.position.mean, rel=1e-3)
+
+
+def test_evaluation_imports_neither_opencv_nor_matplotlib_nor_rerun():
+    import subprocess
+
+    code = ("import sys, markercl.evaluation, markercl.io.motive, markercl.io.mocap\n"
+            "print(','.join(k for k in ('cv2', 'matplotlib', 'rerun') if k in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "", r.stdout + r.stderr

@@ -196,6 +196,19 @@ def test_blank_cells_are_untracked_never_zero(formats_dir, tmp_path):
     assert any("some but not all" in w for w in take.warnings)
 
 
+def test_rows_may_stop_after_the_last_filled_cell(formats_dir, tmp_path):
+    rows = _rows(formats_dir / REAL_121)
+    rot, pos = _body_cols(rows)
+    last = max(rot + pos)
+    for k in range(7, len(rows)):
+        if rows[k]:
+            rows[k] = rows[k][:last + 1]           # markers' cells left out entirely
+    rows[7 + 20] = rows[7 + 20][:pos[0]]           # and this row stops inside the body: untracked
+    b = read_motive_body(_write(tmp_path / "m.csv", rows), BODY)
+    ref = _reference(formats_dir)
+    assert len(b) == 249 and np.allclose(b.untracked_time_s, ref.time_s[[20]])
+
+
 def test_quaternion_sign_is_arbitrary(formats_dir, tmp_path):
     rows = _rows(formats_dir / REAL_121)
     rot, _ = _body_cols(rows)

@@ -159,8 +159,11 @@ def _resolve_align(align: str, has_orientation: bool, alignment: Alignment | Non
     return align
 
 
-def _no_association_error(poses: PoseTable, mocap_b: BodyTrajectory, assoc: Association) -> MocapFormatError:
+def _no_association_error(poses: PoseTable, mocap_b: BodyTrajectory, assoc: Association):
     counts = {k: v for k, v in assoc.counts.items() if k != REASON_OK}
+    if not np.any(np.isfinite(poses.timestamp[poses.ok])):
+        return InputFileError(poses.source, "no estimate has a timestamp, so none can be matched with the mocap in "
+                                            "time; for unsynchronised data use --align icp --association space")
     ts = poses.timestamp[np.isfinite(poses.timestamp)]
     span_p = f"{ts.min():.3f}..{ts.max():.3f} s" if ts.size else "none"
     span_m = f"{mocap_b.time_s[0]:.3f}..{mocap_b.time_s[-1]:.3f} s" if len(mocap_b) else "none"
