@@ -31,7 +31,6 @@ from markercl.evaluation.alignment import (METHODS, Alignment, fit_handeye, fit_
 from markercl.evaluation.association import (ASSOCIATION_MODES, REASON_OK, Association, TimeOffsetEstimate,
                                              associate, estimate_time_offset, relative_trajectory, smoothed)
 from markercl.evaluation.metrics import ErrorStats, error_stats, orientation_errors, position_errors
-from markercl.geometry import matrix_from_quat_xyzw
 from markercl.io.mocap import BodyTrajectory, read_mocap
 from markercl.io.poses import PoseTable, atomic_write_text, format_float, read_poses
 
