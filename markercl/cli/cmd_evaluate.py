@@ -52,8 +52,9 @@ def command(poses, mocap, body_b, body_a, out, align, alignment_path, save_align
 
     if tolerance_s <= 0:
         raise click.BadParameter("must be positive", param_hint="--tolerance")
-    if max_time_offset_s is not None and max_time_offset_s <= 0:
-        raise click.BadParameter("must be positive", param_hint="--max-time-offset")
+    if max_time_offset_s is not None and (max_time_offset_s <= 0 or not estimate_offset):
+        raise click.BadParameter("must be positive, and only with --estimate-time-offset",
+                                 param_hint="--max-time-offset")
     if alignment_path is not None and align not in ("auto",):
         raise NotSupportedError("--alignment applies a saved alignment: do not combine it with --align")
     result = evaluate_files(poses, mocap, body_b=body_b, body_a=body_a, alignment_path=alignment_path, align=align,
