@@ -286,3 +286,13 @@ def test_random_rotation_is_a_rotation():
     R = random_rotation(np.random.default_rng(0), 10)
     assert np.allclose(R @ np.swapaxes(R, 1, 2), np.eye(3), atol=1e-12)
     assert np.allclose(np.linalg.det(R), 1)
+
+
+def test_registry_matches_the_taxonomy():
+    from markercl.minimal import base_systems, solver_table
+
+    assert sorted(SOLVERS) == [1, 2, 5]
+    for n, e in SOLVERS.items():
+        assert e.system == n and e.notation == base_system(n).notation
+    table = solver_table()
+    assert table.count("not supported yet") == len(base_systems()) - len(SOLVERS) == 11
