@@ -9,10 +9,17 @@ where the folder is absent. They are never copied into the project.
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
-import numpy as np
-import pytest
+# One BLAS thread: the suite runs small matrices, where a multi-threaded
+# OpenBLAS on a loaded 2-core machine is hundreds of times slower. Must be set
+# before numpy is first imported.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(os.environ.get("MARKERCL_FIXTURES", ROOT.parent / "shared" / "fixtures" / "formats"))
