@@ -15,14 +15,22 @@ code 1.
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
-import sys
+import os
 
-import click
+# markercl's linear algebra is many small matrices: one BLAS thread per
+# process is fastest, and --workers parallelises across frames instead.
+# (Set before numpy is imported; an explicit user setting wins.)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from markercl import __version__
-from markercl.errors import MarkerclError
+import importlib  # noqa: E402
+import pkgutil  # noqa: E402
+import sys  # noqa: E402
+
+import click  # noqa: E402
+
+from markercl import __version__  # noqa: E402
+from markercl.errors import MarkerclError  # noqa: E402
 
 _PREFIX = "cmd_"
 
