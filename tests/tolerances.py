@@ -36,3 +36,9 @@ CALIB_CORNER_RMS_PX = 0.1    # refined checkerboard corners vs the rendered trut
 CALIB_STD_MATCH_REL = 1e-4   # our Jacobian standard deviations vs cv2.calibrateCameraExtended (float32 inputs)
 CALIB_STD_FACTOR = 5.0       # recovered intrinsics vs truth, in the fit's own standard deviations
 BOX_FILTER_EXACT = 1e-12     # closed-form box filter of the checker vs numerical integration
+# LED detection (issue 4)
+CENTROID_MEAN_PX = 0.05      # paper-like spots: mean centroid error against the true projection (issue target)
+CENTROID_P95_PX = 0.15       # paper-like spots: 95th percentile (issue target)
+NOISEFREE_CENTROID_PX = 2e-3  # windowed centroid of an isolated noise-free spot, sigma >= 0.8 px (aliasing)
+CENTROID_CHI2_MEAN = (1.6, 2.5)  # mean of e^T C^-1 e over ~800 spots (2 dof: 2 +- 0.1 std), covariance check
+TOPHAT_TRUNCATION_PX = 6e-3  # plain weighted centroid of a noise-free spot: truncation of its window at 3 sigma

@@ -1,0 +1,243 @@
+"""LED blob detection: centroids, uncertainty, filters, thresholds (markercl.detect.blobs)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from markercl.detect import DetectorConfig, Roi, detect_blobs
+from markercl.detect.blobs import block_max, hue_from_bgr, image_statistics
+from markercl.sim.render import HotPixels, SensorNoise, Spots, render_image
+from tests.tolerances import (CENTROID_CHI2_MEAN, CENTROID_MEAN_PX, CENTROID_P95_PX, NOISEFREE_CENTROID_PX,
+                              TOPHAT_TRUNCATION_PX)
+
+# Paper-like LED spots (Dugas et al. Section 4, the simulator's defaults): blur sigma ~1 px
+# (optics 1.0 px and a 3 mm emitter at 5 m), peak 0.8 of full scale at 5 m falling as 1/d^2 over
+# 3.5-6.5 m (0.47 .. 1.6, the nearest saturated), ambient 1 %, 1.5 grey levels of read noise,
+# 2 of black level, 4000 e- full well, 8 bit.
+PAPER_NOISE = SensorNoise(full_well_e=4000.0, read_noise=1.5 / 255, black_level=2 / 255)
+
+
+def paper_spots(rng, n, width, height, spacing=40):
+    gx, gy = np.meshgrid(np.arange(spacing // 2 + 8, width - spacing // 2, spacing),
+                         np.arange(spacing // 2 + 8, height - spacing // 2, spacing))
+    grid = np.column_stack([gx.ravel(), gy.ravel()]).astype(float)[:n]
+    uv = grid + rng.uniform(-4, 4, grid.shape)
+    d = rng.uniform(3.5, 6.5, len(uv))
+    sigma = np.sqrt(1.0 + (0.5 * 0.003 * 1300 / d / 2) ** 2)
+    return Spots.make(uv, sigma, peak=0.8 * (5.0 / d) ** 2)
+
+
+def match(blobs, uv_true, tol=2.0):
+    """Index of the blob nearest each true centre (-1 if none within tol)."""
+    if len(blobs) == 0:
+        return np.full(len(uv_true), -1)
+    d = np.linalg.norm(blobs.uv[:, None, :] - uv_true[None, :, :], axis=2)
+    j = d.argmin(axis=0)
+    return np.where(d[j, np.arange(len(uv_true))] < tol, j, -1)
+
+
+def centroid_errors(method, seed=4, frames=40, **cfg):
+    rng = np.random.default_rng(seed)
+    errs, chi2 = [], []
+    config = DetectorConfig(centroid=method, **cfg)
+    for _ in range(frames):
+        sp = paper_spots(rng, 20, 240, 180)
+        img = render_image(240, 180, sp, background=0.01, noise=PAPER_NOISE, rng=rng)
+        b = detect_blobs(img, config)
+        j = match(b, sp.uv_px)
+        assert np.all(j >= 0), "every LED spot is detected"
+        e = b.uv[j] - sp.uv_px
+        errs.append(np.linalg.norm(e, axis=1))
+        chi2.append(np.einsum("ni,nij,nj->n", e, np.linalg.inv(b.cov[j]), e)[~b.saturated[j]])
+    return np.concatenate(errs), np.concatenate(chi2)
+
+
+def test_paper_like_centroid_error_meets_the_issue_targets():
+    e, _ = centroid_errors("windowed")
+    assert e.size >= 700
+    assert e.mean() < CENTROID_MEAN_PX, e.mean()
+    assert np.percentile(e, 95) < CENTROID_P95_PX, np.percentile(e, 95)
+
+
+def test_plain_weighted_centroid_also_meets_them_and_binary_is_clearly_worse():
+    e_w, _ = centroid_errors("weighted")
+    e_b, _ = centroid_errors("binary")
+    assert e_w.mean() < CENTROID_MEAN_PX and np.percentile(e_w, 95) < CENTROID_P95_PX
+    # the binary centroid of the same components is at least twice as far off (issue: "about three times")
+    assert e_b.mean() > 2.0 * e_w.mean(), (e_b.mean(), e_w.mean())
+
+
+def test_covariance_predicts_the_scatter():
+    _, chi2 = centroid_errors("windowed", seed=5, min_sigma_px=0.0)
+    assert chi2.size > 400
+    lo, hi = CENTROID_CHI2_MEAN
+    assert lo < chi2.mean() < hi, chi2.mean()
+
+
+@pytest.mark.parametrize("method", ["windowed", "weighted"])
+@pytest.mark.parametrize("sigma", [0.8, 1.2, 2.5])
+def test_noise_free_isolated_spot_is_exact(method, sigma):
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        uv = rng.uniform(30, 50, size=2)
+        img = render_image(80, 80, Spots.make(uv, sigma, peak=0.6), bit_depth=None)
+        b = detect_blobs(img, DetectorConfig(centroid=method, threshold=0.02))
+        assert len(b) == 1
+        tol = NOISEFREE_CENTROID_PX if method == "windowed" else TOPHAT_TRUNCATION_PX
+        assert np.max(np.abs(b.uv[0] - uv)) < tol
+
+
+def test_elongated_rotated_spot():
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        uv = rng.uniform(30, 50, size=2)
+        sp = Spots.make(uv, np.array([[2.0, 1.0]]), peak=0.6, angle=rng.uniform(0, np.pi))
+        b = detect_blobs(render_image(80, 80, sp, bit_depth=None), DetectorConfig(threshold=0.02))
+        assert len(b) == 1 and np.max(np.abs(b.uv[0] - uv)) < NOISEFREE_CENTROID_PX
+        assert b.elongation[0] == pytest.approx(2.0, rel=0.15)
+
+
+def test_saturated_and_bloomed_spots_are_kept_flagged_and_accurate():
+    rng = np.random.default_rng(8)
+    errs = []
+    for _ in range(20):
+        sp = Spots.make(rng.uniform(30, 50, size=(1, 2)), 1.0, peak=rng.uniform(3.0, 8.0))
+        img = render_image(80, 80, sp, background=0.01, noise=PAPER_NOISE, rng=rng, bloom=0.3)
+        b = detect_blobs(img)
+        assert len(b) == 1 and b.saturated[0]
+        errs.append(np.linalg.norm(b.uv[0] - sp.uv_px[0]))
+        infl = detect_blobs(img, DetectorConfig(min_sigma_px=0.0)).cov[0]
+        plain = detect_blobs(img, DetectorConfig(min_sigma_px=0.0, saturated_inflation=1.0)).cov[0]
+        np.testing.assert_allclose(infl, DetectorConfig().saturated_inflation * plain)  # inflated uncertainty
+    assert np.mean(errs) < CENTROID_MEAN_PX
+
+
+def test_hot_pixels_and_lamps_are_rejected_leds_found():
+    rng = np.random.default_rng(9)
+    leds = Spots.make([[100.3, 80.6], [160.2, 82.1]], 1.0, peak=0.7)
+    lamp = Spots.make([[60.0, 150.0]], np.array([[20.0, 16.0]]), peak=0.9)
+    hot = HotPixels.random(240, 200, 30, rng)
+    img = render_image(240, 200, Spots.concat(leds, lamp), background=0.01, noise=PAPER_NOISE, rng=rng,
+                       hot_pixels=hot)
+    b = detect_blobs(img)
+    assert np.all(match(b, leds.uv_px, tol=0.3) >= 0)
+    assert len(b) == 2, b.uv
+    assert "too_small" in b.rejected_reason
+    assert {"too_large", "too_wide"} & set(b.rejected_reason)
+
+
+def test_led_in_front_of_a_lamp_is_found_by_the_sharp_spot_search():
+    rng = np.random.default_rng(10)
+    errs = []
+    for _ in range(15):
+        led = Spots.make(rng.uniform(55, 65, size=(1, 2)), 1.0, peak=0.6)
+        lamp = Spots.make([[60.0 + rng.uniform(10, 25), 60.0]], 12.0, peak=0.5)
+        img = render_image(120, 120, Spots.concat(led, lamp), background=0.01, noise=PAPER_NOISE, rng=rng)
+        b = detect_blobs(img)
+        j = match(b, led.uv_px, tol=1.0)
+        assert j[0] >= 0
+        errs.append(np.linalg.norm(b.uv[j[0]] - led.uv_px[0]))
+    assert np.mean(errs) < CENTROID_MEAN_PX
+
+
+def test_background_slope_is_removed():
+    """A spot on a linear ramp: with a constant background the plain centroid is pulled up the slope
+    (by slope x sum_window x^2 / flux, ~0.07 px here); the plane fitted when the slope is significant
+    removes it."""
+    rng = np.random.default_rng(11)
+    ramp = (np.arange(60)[None, :] * (0.3 / 255)).repeat(60, axis=0)  # 0.3 grey levels per pixel
+    e_auto, e_const = [], []
+    for _ in range(30):
+        uv = rng.uniform(27, 33, size=(1, 2))
+        img = render_image(60, 60, Spots.make(uv, 1.0, peak=0.5), background=0.01 + ramp, noise=PAPER_NOISE,
+                           rng=rng)
+        for bg, acc in (("auto", e_auto), ("constant", e_const)):
+            b = detect_blobs(img, DetectorConfig(centroid="weighted", background=bg))
+            j = match(b, uv, tol=1.0)
+            assert j[0] >= 0
+            acc.append(b.uv[j[0], 0] - uv[0, 0])
+    assert abs(np.mean(e_auto)) < 0.015, np.mean(e_auto)
+    assert np.mean(e_const) > 0.04, np.mean(e_const)
+
+
+def test_roi_gives_full_image_coordinates_and_the_same_centroids():
+    rng = np.random.default_rng(12)
+    sp = Spots.make([[50.2, 40.7], [150.6, 120.3], [200.1, 30.4]], 1.1, peak=0.7)
+    img = render_image(240, 180, sp, background=0.01, noise=PAPER_NOISE, rng=rng)
+    full = detect_blobs(img)
+    part = detect_blobs(img, roi=Roi(120, 90, 240, 180))
+    assert len(full) == 3 and len(part) == 1
+    assert part.roi == Roi(120, 90, 240, 180)
+    j = match(full, part.uv)
+    np.testing.assert_allclose(part.uv[0], full.uv[j[0]], atol=0.05)
+
+
+def test_spot_at_the_border_is_flagged():
+    img = render_image(100, 80, Spots.make([[1.2, 40.0], [50.0, 40.0]], 1.0, peak=0.8), bit_depth=8)
+    b = detect_blobs(img, DetectorConfig(threshold=20))
+    edge = b.at_edge[match(b, np.array([[1.2, 40.0]]), tol=1.5)[0]]
+    assert edge and not b.at_edge[match(b, np.array([[50.0, 40.0]]))[0]]
+
+
+def test_blank_and_nan_images():
+    assert len(detect_blobs(np.zeros((60, 80), np.uint8))) == 0
+    f = np.zeros((60, 80))
+    f[10, 10] = np.nan
+    f += render_image(80, 60, Spots.make([[40.0, 30.0]], 1.0, peak=0.5), bit_depth=None)
+    b = detect_blobs(f)
+    assert len(b) == 1 and np.all(np.isfinite(b.uv)) and np.all(np.isfinite(b.cov))
+
+
+def test_bad_input_is_a_clear_error():
+    with pytest.raises(ValueError, match="shape"):
+        detect_blobs(np.zeros((10, 10, 2), np.uint8))
+    with pytest.raises(ValueError, match="int32"):
+        detect_blobs(np.zeros((10, 10), np.int32))
+    with pytest.raises(ValueError, match="centroid"):
+        DetectorConfig(centroid="median")
+
+
+def test_automatic_threshold_8_bit_16_bit_and_12_bit_in_16():
+    rng = np.random.default_rng(13)
+    sp = Spots.make([[60.0, 50.0]], 1.0, peak=0.6)
+    img8 = render_image(120, 100, sp, background=0.02, noise=PAPER_NOISE, rng=rng)
+    st8 = image_statistics(img8)
+    assert st8.full_scale == 255
+    assert st8.background == pytest.approx(0.02 * 255 + 2, abs=0.5)
+    assert st8.noise == pytest.approx(np.hypot(1.5, np.sqrt(0.02 * 4000) / 4000 * 255), rel=0.15)
+    img16 = render_image(120, 100, sp, background=0.02, noise=PAPER_NOISE, rng=rng, bit_depth=16)
+    img12 = (img16 >> 4).astype(np.uint16)  # a 12-bit sensor in a 16-bit file
+    for img, fs in ((img16, 65535), (img12, 4095)):
+        st = image_statistics(img)
+        assert st.full_scale == fs
+        b = detect_blobs(img)
+        assert len(b) == 1 and np.linalg.norm(b.uv[0] - sp.uv_px[0]) < 0.1
+    assert len(detect_blobs(img8, DetectorConfig(threshold=250))) == 0  # a fixed threshold above the spot
+
+
+def test_colour_image_blob_colour_and_centroid():
+    rng = np.random.default_rng(14)
+    red, green = (0.04, 0.12, 1.0), (0.15, 1.0, 0.12)
+    sp = Spots.make([[40.3, 40.6], [90.2, 41.1]], 1.0, peak=0.7, color_bgr=np.array([red, green]))
+    img = render_image(140, 80, sp, background=0.01, noise=PAPER_NOISE, rng=rng, color=True)
+    b = detect_blobs(img)
+    assert len(b) == 2 and b.color_bgr.shape == (2, 3)
+    j = match(b, sp.uv_px)
+    assert np.max(np.linalg.norm(b.uv[j] - sp.uv_px, axis=1)) < 0.1
+    hues = b.hue_deg[j]
+    assert abs((hues[0] + 180) % 360 - 180) < 15  # red
+    assert abs(hues[1] - 120) < 15  # green
+    np.testing.assert_allclose(hue_from_bgr([[1, 0, 0], [0, 1, 0], [0, 0, 1]]), [240, 120, 0])
+
+
+@pytest.mark.parametrize("shape", [(37, 53), (40, 64, 3), (9, 17)])
+def test_block_max_matches_numpy(shape, rng):
+    img = rng.integers(0, 255, size=shape).astype(np.uint8)
+    got = block_max(img, 8)
+    H, W = shape[:2]
+    ref = np.zeros(((H + 7) // 8, (W + 7) // 8), np.uint8)
+    for i in range(ref.shape[0]):
+        for j in range(ref.shape[1]):
+            ref[i, j] = img[8 * i:8 * i + 8, 8 * j:8 * j + 8].max()
+    np.testing.assert_array_equal(got, ref)
