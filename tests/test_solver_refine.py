@@ -232,8 +232,11 @@ def test_paper_start_refines_to_the_same_optimum():
     P, uv_a, uv_b = visible_problems(rng, 300, RIG_A_OFF, RIG_B_OFF, distance=(3.0, 8.0), **VIEW)
     na = uv_a + rng.normal(scale=0.3, size=uv_a.shape)
     nb = uv_b + rng.normal(scale=0.3, size=uv_b.shape)
-    ex = solve(na, nb, RIG_A_OFF, RIG_B_OFF, method="exact")
-    pa = solve(na, nb, RIG_A_OFF, RIG_B_OFF, method="paper")
+    ex = solve(na, nb, RIG_A_OFF, RIG_B_OFF, method="exact", tol=1e-24)
+    pa = solve(na, nb, RIG_A_OFF, RIG_B_OFF, method="paper", tol=1e-24)
     both = (ex.status == "ok") & (pa.status == "ok")
     assert both.mean() > 0.95
-    np.testing.assert_allclose(pa.t_ab[both], ex.t_ab[both], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(pa.t_ab[both], ex.t_ab[both], rtol=0, atol=POSE_EXACT_M)
+    # with the default tolerance both stop within a small fraction of the standard deviation
+    d = solve(na, nb, RIG_A_OFF, RIG_B_OFF)
+    assert np.max(np.linalg.norm(d.t_ab - ex.t_ab, axis=1) / d.sigma_position) < 1e-3

@@ -128,3 +128,70 @@ def chord_angle(x, y):
 def vec_angle(x, y):
     """Angle between (not necessarily unit) vectors, ``atan2(|x^y|, x.y)``."""
     return np.arctan2(norm(cross(x, y)), dot(x, y))
+
+
+# ------------------------------------------------------- small SPD systems
+def cholesky_soa(A):
+    """Cholesky factor of SPD matrices in component layout ``A`` (k, k, N): lower ``L`` (k, k, N).
+
+    Non-positive pivots give NaN rows (the caller treats them as singular).
+    About k^3/6 vectorised multiply-adds: for k = 6 several times faster than
+    ``np.linalg.solve`` on (N, 6, 6), which calls LAPACK once per matrix.
+    """
+    k = A.shape[0]
+    L = np.zeros_like(A)
+    for j in range(k):
+        s = A[j, j].copy()
+        for m in range(j):
+            s -= L[j, m] * L[j, m]
+        d = np.sqrt(np.where(s > 0, s, np.nan))
+        L[j, j] = d
+        inv = 1.0 / d
+        for i in range(j + 1, k):
+            s = A[i, j].copy()
+            for m in range(j):
+                s -= L[i, m] * L[j, m]
+            L[i, j] = s * inv
+    return L
+
+
+def cholesky_solve_soa(L, b):
+    """Solve ``L L^T x = b`` for ``L`` (k, k, N) from :func:`cholesky_soa` and ``b`` (k, N)."""
+    k = L.shape[0]
+    y = np.empty_like(b)
+    for i in range(k):
+        s = b[i].copy()
+        for m in range(i):
+            s -= L[i, m] * y[m]
+        y[i] = s / L[i, i]
+    x = np.empty_like(b)
+    for i in range(k - 1, -1, -1):
+        s = y[i].copy()
+        for m in range(i + 1, k):
+            s -= L[m, i] * x[m]
+        x[i] = s / L[i, i]
+    return x
+
+
+def cholesky_inverse_soa(L):
+    """``(L L^T)^-1`` (k, k, N) from the Cholesky factor ``L`` (k, k, N)."""
+    k = L.shape[0]
+    # M = L^-1 (lower triangular)
+    M = np.zeros_like(L)
+    for j in range(k):
+        M[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, k):
+            s = L[i, j] * M[j, j]
+            for m in range(j + 1, i):
+                s = s + L[i, m] * M[m, j]
+            M[i, j] = -s / L[i, i]
+    C = np.empty_like(L)
+    for i in range(k):
+        for j in range(i + 1):
+            m0 = max(i, j)
+            s = M[m0, i] * M[m0, j]
+            for m in range(m0 + 1, k):
+                s = s + M[m, i] * M[m, j]
+            C[i, j] = s
+            C[j, i] = s
+    return C

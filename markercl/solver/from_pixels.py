@@ -25,7 +25,6 @@ from markercl.geometry import quat_xyzw_from_matrix
 from markercl.solver.closedform import MAX_BETA_RAD, ClosedFormResult, Hypotheses, closed_form
 from markercl.solver.refinement import CameraModel, refine as _refine
 from markercl.solver.rigs import RigGeometry
-from markercl.solver.status import FINITE_POSE
 
 __all__ = ["solve", "MutualPoseResult", "as_pixel_pairs", "as_sigma"]
 
@@ -140,7 +139,7 @@ def _pixel_residual(R, t, uv_a, uv_b, rig_a, rig_b, ga, gb):
 def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method: str = "exact",
           min_separation_px: float = MIN_SEPARATION_PX, max_residual_px: float = MAX_RESIDUAL_PX,
           max_rel_sigma: float = MAX_REL_SIGMA, max_beta: float = MAX_BETA_RAD, max_iter: int = 20,
-          tol: float = 1e-12) -> MutualPoseResult:
+          tol: float = 1e-4) -> MutualPoseResult:
     """The pose of rig B in rig A from the LED pixels of one or N image pairs.
 
     Args:
@@ -174,90 +173,98 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
     rays_a = rig_a.camera.rays_from_pixels(uv_a)
     rays_b = rig_b.camera.rays_from_pixels(uv_b)
     cf = closed_form(rays_a, rays_b, ga, gb, method, min_separation=0.0, max_beta=max_beta)
-    status = cf.status.astype(object).copy()
-    detail = cf.detail.astype(object).copy()
+    status = cf.status.copy()
+    detail = cf.detail.copy()
     # pixel separation of the two LED images (degenerate below min_separation_px)
     with np.errstate(invalid="ignore"):
         sep_a = np.linalg.norm(uv_a[:, 0] - uv_a[:, 1], axis=1)
         sep_b = np.linalg.norm(uv_b[:, 0] - uv_b[:, 1], axis=1)
-    close = np.isin(status, ["ok", "ill_conditioned", "no_solution", "behind_camera"]) & \
-        ((sep_a < min_separation_px) | (sep_b < min_separation_px))
-    status[close] = "degenerate"
-    detail[close] = [f"LED images {min(x, y):.2f} px apart in {'A' if x <= y else 'B'}'s image "
-                     f"(limit {min_separation_px:g} px)" for x, y in zip(sep_a[close], sep_b[close])]
+    close = ((status == "ok") | (status == "ill_conditioned") | (status == "no_solution")
+             | (status == "behind_camera")) & ~((sep_a >= min_separation_px) & (sep_b >= min_separation_px))
+    if np.any(close):
+        status[close] = "degenerate"
+        detail[close] = [f"LED images {min(x, y):.2f} px apart in {'A' if x <= y else 'B'}'s image "
+                         f"(limit {min_separation_px:g} px)" for x, y in zip(sep_a[close], sep_b[close])]
     H = cf.hypotheses
     nh = H.valid.shape[1]
+    had = (status == "ok") | (status == "ill_conditioned")
+    live = H.valid & had[:, None]
+    rows, hs = np.nonzero(live)
+    k = rows.size
+    # results per live candidate (flat, k rows), then the best candidate per pose
+    R_k, t_k = H.R_ab[rows, hs], H.t_ab[rows, hs]
+    if k and refine:
+        rr = _refine(R_k, t_k, uv_a[rows], uv_b[rows], ga, gb, CameraModel(rig_a.camera), CameraModel(rig_b.camera),
+                     1.0 / sig[rows, 0], 1.0 / sig[rows, 1], max_iter=max_iter, tol=tol)
+        Rf, tf, res_k, cov_k, it_k, conv_k = (rr.R_ab, rr.t_ab, np.where(rr.finite, rr.residual, np.inf),
+                                              rr.covariance, rr.iterations, rr.converged)
+    elif k:
+        from markercl.solver.crlb import pose_covariance
+
+        Rf, tf = R_k, t_k
+        res_k = _pixel_residual(R_k, t_k, uv_a[rows], uv_b[rows], rig_a, rig_b, ga, gb)
+        res_k = np.where(np.isfinite(res_k), res_k, np.inf)
+        cov_k = pose_covariance(R_k, t_k, ga, gb, CameraModel(rig_a.camera), CameraModel(rig_b.camera), sig[rows])
+        it_k, conv_k = np.zeros(k, dtype=np.int64), np.ones(k, dtype=bool)
+    else:
+        Rf, tf, res_k = np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0)
+        cov_k, it_k, conv_k = np.zeros((0, 6, 6)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
+    flat = np.full((n, nh), -1, dtype=np.int64)
+    flat[rows, hs] = np.arange(k)
+    res_h = np.full((n, nh), np.inf)
+    res_h[rows, hs] = res_k
+    # candidates best first (only rows whose order changes are touched)
+    swap = np.flatnonzero(np.any(res_h[:, 1:] < res_h[:, :-1], axis=1))
+    if swap.size:
+        order = np.argsort(res_h[swap], axis=1, kind="stable")
+        res_h[swap] = np.take_along_axis(res_h[swap], order, axis=1)
+        flat[swap] = np.take_along_axis(flat[swap], order, axis=1)
+    valid_h = np.isfinite(res_h)
     R_h = np.full((n, nh, 3, 3), np.nan)
     t_h = np.full((n, nh, 3), np.nan)
-    res_h = np.full((n, nh), np.inf)
-    cov_h = np.full((n, nh, 6, 6), np.nan)
-    it_h = np.zeros((n, nh), dtype=np.int64)
-    conv_h = np.zeros((n, nh), dtype=bool)
-    live = H.valid & np.isin(status, list(FINITE_POSE))[:, None]
-    rows, hs = np.nonzero(live)
-    if rows.size:
-        w_a = 1.0 / sig[rows, 0]
-        w_b = 1.0 / sig[rows, 1]
-        if refine:
-            rr = _refine(H.R_ab[rows, hs], H.t_ab[rows, hs], uv_a[rows], uv_b[rows], ga, gb,
-                         CameraModel(rig_a.camera), CameraModel(rig_b.camera), w_a, w_b, max_iter=max_iter, tol=tol)
-            R_h[rows, hs], t_h[rows, hs] = rr.R_ab, rr.t_ab
-            res_h[rows, hs] = np.where(rr.finite, rr.residual, np.inf)
-            cov_h[rows, hs] = rr.covariance
-            it_h[rows, hs] = rr.iterations
-            conv_h[rows, hs] = rr.converged
-        else:
-            from markercl.solver.crlb import pose_covariance
-
-            R0, t0 = H.R_ab[rows, hs], H.t_ab[rows, hs]
-            R_h[rows, hs], t_h[rows, hs] = R0, t0
-            res = _pixel_residual(R0, t0, uv_a[rows], uv_b[rows], rig_a, rig_b, ga, gb)
-            res_h[rows, hs] = np.where(np.isfinite(res), res, np.inf)
-            cov_h[rows, hs] = pose_covariance(R0, t0, ga, gb, CameraModel(rig_a.camera), CameraModel(rig_b.camera),
-                                              sig[rows])
-            conv_h[rows, hs] = True
-    # best candidate after refinement first
-    order = np.argsort(res_h, axis=1, kind="stable")
-    tk = lambda x: np.take_along_axis(x, order.reshape(order.shape + (1,) * (x.ndim - 2)), axis=1)
-    R_h, t_h, res_h, cov_h, it_h, conv_h = (tk(x) for x in (R_h, t_h, res_h, cov_h, it_h, conv_h))
-    R0_h, t0_h = tk(H.R_ab), tk(H.t_ab)
-    valid_h = np.isfinite(res_h)
-    R_h[~valid_h] = np.nan
-    t_h[~valid_h] = np.nan
+    vr, vh = np.nonzero(valid_h)
+    R_h[vr, vh] = Rf[flat[vr, vh]]
+    t_h[vr, vh] = tf[flat[vr, vh]]
     hyp = Hypotheses(R_ab=R_h, t_ab=t_h, score=res_h, valid=valid_h)
-    # statuses after refinement
-    had = np.isin(status, list(FINITE_POSE))
+    best = flat[:, 0]
+    got = had & valid_h[:, 0]
     lost = had & ~valid_h[:, 0]
     status[lost] = "no_solution"
     detail[lost] = "the closed-form pose puts an LED outside a camera's model domain"
-    got = had & valid_h[:, 0]
-    rng_m = np.linalg.norm(t_h[:, 0], axis=1)
-    with np.errstate(invalid="ignore"):
-        sig_pos = np.sqrt(np.einsum("nii->n", cov_h[:, 0, 3:, 3:]))
-    if refine:
-        st = np.full(n, "ok", dtype=object)
-        dt = np.full(n, "", dtype=object)
+    g = np.flatnonzero(got)
+    bg = best[g]
+    cov = np.full((n, 6, 6), np.nan)
+    cov[g] = cov_k[bg]
+    iters = np.zeros(n, dtype=np.int64)
+    iters[g] = it_k[bg]
+    R0 = np.full((n, 3, 3), np.nan)
+    t0 = np.full((n, 3), np.nan)
+    R0[g], t0[g] = R_k[bg], t_k[bg]
+    if refine and g.size:
+        rng_m = np.linalg.norm(t_h[g, 0], axis=1)
+        with np.errstate(invalid="ignore"):
+            sig_pos = np.sqrt(np.einsum("nii->n", cov[g, 3:, 3:]))
+        st = np.full(g.size, "ok", dtype=status.dtype)
+        dt = np.full(g.size, "", dtype=object)
         bad_cond = ~(sig_pos <= max_rel_sigma * rng_m)
         st[bad_cond] = "ill_conditioned"
         dt[bad_cond] = [f"predicted position std {s:.3g} m at range {r:.3g} m (limit {max_rel_sigma:g} of the range)"
                         for s, r in zip(sig_pos[bad_cond], rng_m[bad_cond])]
-        incons = res_h[:, 0] > max_residual_px
+        incons = res_h[g, 0] > max_residual_px
         st[incons] = "inconsistent"
-        dt[incons] = [f"RMS residual {x:.3g} px (limit {max_residual_px:g} px)" for x in res_h[incons, 0]]
-        nc = ~conv_h[:, 0]
+        dt[incons] = [f"RMS residual {x:.3g} px (limit {max_residual_px:g} px)" for x in res_h[g, 0][incons]]
+        nc = ~conv_k[bg]
         st[nc] = "not_converged"
-        dt[nc] = [f"refinement stopped after {k} steps" for k in it_h[nc, 0]]
-        status[got] = st[got]
-        detail[got] = dt[got]
-    status = status.astype(str)
-    detail = detail.astype(str)
-    finite = np.isin(status, list(FINITE_POSE))
-    R_best = np.where(finite[:, None, None], R_h[:, 0], np.nan)
-    t_best = np.where(finite[:, None], t_h[:, 0], np.nan)
+        dt[nc] = [f"refinement stopped after {j} steps" for j in it_k[bg][nc]]
+        status[g] = st
+        detail[g] = dt
+    finite = (status == "ok") | (status == "ill_conditioned") | (status == "not_converged") | \
+        (status == "inconsistent")
+    R_best = R_h[:, 0].copy()
+    t_best = t_h[:, 0].copy()
+    nf = ~finite
+    R_best[nf], t_best[nf], cov[nf], R0[nf], t0[nf], iters[nf] = np.nan, np.nan, np.nan, np.nan, np.nan, 0
     return MutualPoseResult(R_ab=R_best, t_ab=t_best, status=status, detail=detail,
-                            residual_px=np.where(finite, res_h[:, 0], np.nan),
-                            covariance=np.where(finite[:, None, None], cov_h[:, 0], np.nan),
-                            iterations=np.where(finite, it_h[:, 0], 0), hypotheses=hyp, closed_form=cf,
-                            R_ab_init=np.where(finite[:, None, None], R0_h[:, 0], np.nan),
-                            t_ab_init=np.where(finite[:, None], t0_h[:, 0], np.nan),
-                            rays_a=rays_a, rays_b=rays_b, sigma_px=np.array(sig))
+                            residual_px=np.where(finite, res_h[:, 0], np.nan), covariance=cov, iterations=iters,
+                            hypotheses=hyp, closed_form=cf, R_ab_init=R0, t_ab_init=t0, rays_a=rays_a, rays_b=rays_b,
+                            sigma_px=np.array(sig))

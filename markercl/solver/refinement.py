@@ -31,12 +31,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from markercl.geometry import so3_exp
+from markercl.solver import _vec as V
 from markercl.solver.rigs import RigGeometry
 
 __all__ = ["refine", "RefineResult", "CameraModel", "BearingModel", "residuals", "MAX_ITER", "TOL"]
 
 MAX_ITER = 20
-TOL = 1e-12          # converged when the step's squared Mahalanobis length d^T (J^T J) d is below this
+# A step whose squared Mahalanobis length d^T (J^T J) d is below TOL (shorter than 1% of the
+# standard deviation) is taken without re-evaluating and ends the iteration: Gauss-Newton's
+# next step would be of the order of 1e-6 standard deviations (scripts/study_accuracy.py).
+TOL = 1e-4
 LAMBDA0 = 1e-6       # initial Marquardt damping (relative to diag(J^T J)): Gauss-Newton in practice
 
 
@@ -128,10 +132,11 @@ def residuals(R_ab, t_ab, XB, XA, model_a, model_b, obs_a, obs_b, w_a, w_b, jaco
     ``obs_b`` (N, 2, 2) in B's image; ``w_a``, ``w_b`` (N|1, 2) weights
     ``1 / sigma`` per LED. Rows: A's image L(u, v), R(u, v), then B's image.
     """
-    p = np.einsum("nij,nkj->nki", R_ab, np.broadcast_to(XB, (R_ab.shape[0],) + XB.shape[1:]))
+    RT = np.swapaxes(R_ab, 1, 2)
+    p = XB @ RT                              # (N, 2, 3): rows R_ab X_b
     P = p + t_ab[:, None, :]
     q = XA - t_ab[:, None, :]
-    Q = np.einsum("nji,nkj->nki", R_ab, q)
+    Q = q @ R_ab                             # rows R_ab^T (X_a - t_ab)
     n = R_ab.shape[0]
     if jacobian:
         uva, Ga = model_a(P, True)
@@ -149,7 +154,7 @@ def residuals(R_ab, t_ab, XB, XA, model_a, model_b, obs_a, obs_b, w_a, w_b, jaco
     Gb = Gb * w_b[..., None, None]
     J[:, :4, :3] = _cross_last(p[:, :, None, :], Ga).reshape(n, 4, 3)
     J[:, :4, 3:] = Ga.reshape(n, 4, 3)
-    h = Gb.reshape(n, 4, 3) @ np.swapaxes(R_ab, 1, 2)        # rows h^T = g^T R^T
+    h = Gb.reshape(n, 4, 3) @ RT                              # rows h^T = g^T R^T
     J[:, 4:, :3] = _cross_last(h, np.repeat(q, 2, axis=1))
     J[:, 4:, 3:] = -h
     return r, J
@@ -177,6 +182,9 @@ def _take(D, idx):
     return out
 
 
+CHUNK = 8192   # rows per block (see markercl.solver.closedform.CHUNK)
+
+
 def refine(R_ab, t_ab, obs_a, obs_b, rig_a: RigGeometry, rig_b: RigGeometry, model_a, model_b, w_a, w_b, *,
            max_iter: int = MAX_ITER, tol: float = TOL) -> RefineResult:
     """Levenberg-Marquardt from ``(R_ab, t_ab)`` (N, 3, 3), (N, 3) on the four observations.
@@ -187,13 +195,34 @@ def refine(R_ab, t_ab, obs_a, obs_b, rig_a: RigGeometry, rig_b: RigGeometry, mod
         model_a, model_b: projections (:class:`CameraModel`, :class:`BearingModel`).
         w_a, w_b: (N|1, 2) ``1 / sigma`` per LED observation.
         max_iter: at most this many steps per pose.
-        tol: stop when the step's squared Mahalanobis length is below ``tol``
-            (1e-12: the remaining change is a millionth of the standard deviation).
+        tol: a step whose squared Mahalanobis length is below ``tol`` is taken and
+            ends the row (default 1e-4: a step under 1% of the standard deviation;
+            the step after it would be ~1e-6 of it). Pass e.g. 1e-24 to iterate to
+            machine precision.
 
     Rows that converge leave the batch, so the cost follows the slowest rows
     only where they are. Poses that cannot be evaluated at the start come back
-    NaN with ``finite = False``.
+    NaN with ``finite = False``. Batches are processed in blocks of CHUNK rows.
     """
+    R_ab = np.asarray(R_ab, dtype=np.float64)
+    t_ab = np.asarray(t_ab, dtype=np.float64)
+    n = R_ab.shape[0]
+    if n <= CHUNK:
+        return _refine_block(R_ab, t_ab, obs_a, obs_b, rig_a, rig_b, model_a, model_b, w_a, w_b, max_iter, tol)
+    obs_a, obs_b = np.asarray(obs_a, dtype=np.float64), np.asarray(obs_b, dtype=np.float64)
+    w_a = np.broadcast_to(np.asarray(w_a, dtype=np.float64), (n, 2))
+    w_b = np.broadcast_to(np.asarray(w_b, dtype=np.float64), (n, 2))
+    parts = []
+    for start in range(0, n, CHUNK):
+        blk = slice(start, min(start + CHUNK, n))
+        idx = np.arange(blk.start, blk.stop)
+        parts.append(_refine_block(R_ab[blk], t_ab[blk], obs_a[blk], obs_b[blk], rig_a.take(blk), rig_b.take(blk),
+                                   model_a.take(idx), model_b.take(idx), w_a[blk], w_b[blk], max_iter, tol))
+    return RefineResult(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in
+                           ("R_ab", "t_ab", "cost", "residual", "covariance", "iterations", "converged", "finite")})
+
+
+def _refine_block(R_ab, t_ab, obs_a, obs_b, rig_a, rig_b, model_a, model_b, w_a, w_b, max_iter, tol):
     R_ab = np.array(R_ab, dtype=np.float64)
     t_ab = np.array(t_ab, dtype=np.float64)
     n = R_ab.shape[0]
@@ -225,11 +254,17 @@ def refine(R_ab, t_ab, obs_a, obs_b, rig_a: RigGeometry, rig_b: RigGeometry, mod
             JT = np.swapaxes(J, 1, 2)
             JTJ = JT @ J
             g = (JT @ r[..., None])[..., 0]
-            dg = np.einsum("nii->ni", JTJ)
-            A = JTJ + (lam[:, None] * np.maximum(dg, 1e-300))[..., None] * np.eye(6)
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                delta = -_solve(A, g)
-                m2 = np.einsum("ni,nij,nj->n", delta, JTJ, delta)
+                # (J^T J + lam diag(J^T J)) delta = -J^T r by a batched Cholesky (component layout)
+                As = np.ascontiguousarray(JTJ.transpose(1, 2, 0))
+                gs = np.ascontiguousarray(g.T)
+                damp = lam * np.maximum(np.stack([As[i, i] for i in range(6)]), 1e-300)
+                for i in range(6):
+                    As[i, i] += damp[i]
+                ds = -V.cholesky_solve_soa(V.cholesky_soa(As), gs)
+                # delta^T J^T J delta = -delta^T g - lam delta^T diag delta
+                m2 = -np.sum(ds * gs, axis=0) - np.sum(damp * ds * ds, axis=0)
+                delta = ds.T
                 R_new = so3_exp(delta[:, :3]) @ R
                 t_new = t + delta[:, 3:]
             # a step below tolerance is taken and ends the row (its residual is evaluated at the end)
@@ -281,31 +316,9 @@ def refine(R_ab, t_ab, obs_a, obs_b, rig_a: RigGeometry, rig_b: RigGeometry, mod
                         converged=out_conv & finite, finite=finite)
 
 
-def _solve(A, g):
-    """Batched 6x6 solves; rows that are singular get NaN steps (their cost then rejects them)."""
-    try:
-        return np.linalg.solve(A, g[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        out = np.full(g.shape, np.nan)
-        for i in range(A.shape[0]):
-            try:
-                out[i] = np.linalg.solve(A[i], g[i])
-            except np.linalg.LinAlgError:
-                pass
-        return out
-
-
 def _spd_inverse(A):
-    """Inverse of symmetric positive (semi)definite (N, 6, 6) matrices; NaN where singular."""
-    out = np.full(A.shape, np.nan)
-    ok = np.all(np.isfinite(A), axis=(1, 2))
-    if np.any(ok):
-        try:
-            out[ok] = np.linalg.inv(A[ok])
-        except np.linalg.LinAlgError:
-            for i in np.flatnonzero(ok):
-                try:
-                    out[i] = np.linalg.inv(A[i])
-                except np.linalg.LinAlgError:
-                    pass
-    return 0.5 * (out + np.swapaxes(out, 1, 2))
+    """Inverse of symmetric positive definite (N, 6, 6) matrices (batched Cholesky); NaN where singular."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        As = np.ascontiguousarray(np.asarray(A, dtype=np.float64).transpose(1, 2, 0))
+        C = V.cholesky_inverse_soa(V.cholesky_soa(As))
+        return np.ascontiguousarray(C.transpose(2, 0, 1))
