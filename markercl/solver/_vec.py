@@ -18,22 +18,22 @@ import numpy as np
 
 def soa(x: np.ndarray) -> np.ndarray:
     """``(N, 3) -> (3, N)`` contiguous copy."""
-    return np.ascontiguousarray(np.moveaxis(np.asarray(x, dtype=np.float64), -1, 0))
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64).T)
 
 
 def aos(v: np.ndarray) -> np.ndarray:
     """``(3, N) -> (N, 3)``."""
-    return np.ascontiguousarray(np.moveaxis(v, 0, -1))
+    return np.ascontiguousarray(v.T)
 
 
 def mat_aos(M: np.ndarray) -> np.ndarray:
     """``(3, 3, N) -> (N, 3, 3)``."""
-    return np.ascontiguousarray(np.moveaxis(M, -1, 0))
+    return np.ascontiguousarray(M.transpose(2, 0, 1))
 
 
 def mat_soa(M: np.ndarray) -> np.ndarray:
     """``(N, 3, 3) -> (3, 3, N)``."""
-    return np.ascontiguousarray(np.moveaxis(np.asarray(M, dtype=np.float64), 0, -1))
+    return np.ascontiguousarray(np.asarray(M, dtype=np.float64).transpose(1, 2, 0))
 
 
 def dot(a, b):

@@ -15,6 +15,7 @@ camera centre); ``d_L``, ``d_R`` the signed distances ``L -> F`` and
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,8 +83,17 @@ class RigGeometry:
 
     @classmethod
     def from_rig(cls, rig) -> "RigGeometry":
-        """From a :class:`markercl.rig.Rig`."""
-        return cls.from_markers(rig.L, rig.R)
+        """From a :class:`markercl.rig.Rig` (cached per rig object: rigs are immutable)."""
+        try:
+            return _CACHE[rig]
+        except (KeyError, TypeError):
+            pass
+        g = cls.from_markers(rig.L, rig.R)
+        try:
+            _CACHE[rig] = g
+        except TypeError:   # not weak-referenceable: no cache
+            pass
+        return g
 
     def take(self, idx) -> "RigGeometry":
         """The geometry of a subset of the batch (no-op for a shared rig)."""
@@ -92,6 +102,9 @@ class RigGeometry:
         return RigGeometry(L=self.L[:, idx], R=self.R[:, idx], u=self.u[:, idx], F=self.F[:, idx],
                            S=self.S[:, idx], d=self.d[idx], d_L=self.d_L[idx], d_R=self.d_R[idx],
                            collinear=self.collinear)
+
+
+_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def as_geometry(rig, n: int, name: str) -> RigGeometry:

@@ -1,0 +1,88 @@
+"""Solver part of ``scripts/bench.py``: closed form, refinement, full solve, batched and one by one.
+
+Geometry: the paper's rigs (baselines 0.831 / 0.757 m, cameras midway on the
+rod) with a C905-like camera (``markercl.solver.problems.c905_like_camera``),
+B at 3.5-6.5 m within 25 deg of each optical axis, roll within +-0.5 rad,
+0.3 px Gaussian pixel noise; and, for the offset metric, rigs whose cameras
+sit 35% of the baseline off their rods. Wall-clock medians over repetitions,
+in one process (``python scripts/bench.py solver``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from markercl.rig import Rig
+from markercl.solver import CameraModel, RigGeometry, closed_form, refine, solve
+from markercl.solver.problems import c905_like_camera, visible_problems
+
+SIGMA_PX = 0.3
+
+
+def _median_time(f, reps: int) -> float:
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def _problem(n, rig_a, rig_b, seed):
+    rng = np.random.default_rng(seed)
+    P, uv_a, uv_b = visible_problems(rng, n, rig_a, rig_b, distance=(3.5, 6.5), cone_a=np.radians(25),
+                                     cone_b=np.radians(25), roll=0.5)
+    uv_a = uv_a + rng.normal(scale=SIGMA_PX, size=uv_a.shape)
+    uv_b = uv_b + rng.normal(scale=SIGMA_PX, size=uv_b.shape)
+    return P, uv_a, uv_b, rig_a.camera.rays_from_pixels(uv_a), rig_b.camera.rays_from_pixels(uv_b)
+
+
+def run(quick: bool) -> list[tuple[str, float, str]]:
+    cam = c905_like_camera()
+    rig_a = Rig("A", cam, L=[-0.4155, 0, 0], R=[0.4155, 0, 0])
+    rig_b = Rig("B", cam, L=[-0.3785, 0, 0], R=[0.3785, 0, 0])
+    # cameras 35% of the baseline off their rods (0.29 and 0.26 m), upwards and backwards
+    off_a = Rig("A", cam, L=[-0.4155, 0.2, 0.2], R=[0.4155, 0.2, 0.2])
+    off_b = Rig("B", cam, L=[-0.3785, 0.19, 0.17], R=[0.3785, 0.19, 0.17])
+    ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
+    n_batch = 20_000 if quick else 100_000
+    n_loop = 300 if quick else 2000
+    reps = 3 if quick else 7
+    out = []
+
+    P, uv_a, uv_b, ra, rb = _problem(n_batch, rig_a, rig_b, 1)
+    cf = closed_form(ra, rb, ga, gb)
+    assert np.all(cf.status == "ok")
+    t = _median_time(lambda: closed_form(ra, rb, ga, gb), reps)
+    out.append(("solver_batch_poses_per_s", n_batch / t,
+                f"exact closed form, N={n_batch}, {np.mean(cf.hypotheses.iterations[:, 0]):.2f} camera-point "
+                f"iterations on average"))
+    t1 = _median_time(lambda: [closed_form(ra[i], rb[i], ga, gb) for i in range(n_loop)], max(1, reps // 2))
+    out.append(("solver_loop_poses_per_s", n_loop / t1, f"the same, called once per pose (N=1), {n_loop} poses"))
+    t = _median_time(lambda: closed_form(ra, rb, ga, gb, "paper"), reps)
+    out.append(("solver_paper_batch_poses_per_s", n_batch / t, f"the paper's eqs. 1-18, N={n_batch}"))
+
+    Po, uvo_a, uvo_b, rao, rbo = _problem(n_batch, off_a, off_b, 2)
+    go_a, go_b = RigGeometry.from_rig(off_a), RigGeometry.from_rig(off_b)
+    cfo = closed_form(rao, rbo, go_a, go_b)
+    t = _median_time(lambda: closed_form(rao, rbo, go_a, go_b), reps)
+    out.append(("solver_offsets_batch_poses_per_s", n_batch / t,
+                f"exact closed form, cameras 35% of d off the rods, N={n_batch}, "
+                f"{np.mean(cfo.hypotheses.iterations[:, 0]):.2f} iterations on average"))
+
+    w = np.full((n_batch, 2), 1.0 / SIGMA_PX)
+    model = CameraModel(cam)
+    rr = refine(cf.R_ab, cf.t_ab, uv_a, uv_b, ga, gb, model, model, w, w)
+    t = _median_time(lambda: refine(cf.R_ab, cf.t_ab, uv_a, uv_b, ga, gb, model, model, w, w), max(1, reps // 2))
+    out.append(("refine_poses_per_s", n_batch / t,
+                f"LM on 4 LED reprojections from the exact closed form incl. covariance, N={n_batch}, "
+                f"{np.mean(rr.iterations):.2f} steps on average"))
+
+    t = _median_time(lambda: solve(uv_a, uv_b, rig_a, rig_b, sigma_px=SIGMA_PX), max(1, reps // 2))
+    out.append(("solve_poses_per_s", n_batch / t,
+                f"solve(): pixels -> rays -> closed form -> refinement -> status, N={n_batch}"))
+    t1 = _median_time(lambda: [solve(uv_a[i], uv_b[i], rig_a, rig_b) for i in range(n_loop // 2)], 1)
+    out.append(("solve_loop_poses_per_s", (n_loop // 2) / t1, "solve() once per pose (N=1)"))
+    return out
