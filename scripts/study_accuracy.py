@@ -76,6 +76,17 @@ def accuracy(n: int, seed: int, sigma: float) -> str:
         rows.append((name, ok.mean(), 1e3 * np.sqrt(np.mean(ep[ok] ** 2)), 1e3 * np.sqrt(np.mean(b_pos2[ok])), rp, hp,
                      1e3 * np.sqrt(np.mean(er[ok] ** 2)), 1e3 * np.sqrt(np.mean(b_rot2[ok])), rr, hr,
                      1e3 * np.mean(ep[ok]), np.mean(er[ok]), 1e3 * np.max(e0)))
+    # the closed forms' own first-order covariance, at the noisy pixels
+    from markercl.solver.crlb import closed_form_covariance
+
+    pred = []
+    for name, m in (("(a) paper closed form, eqs. 1-18", "paper"), ("(b) exact closed form", "exact")):
+        res = results[name]
+        ok = res.status == "ok"
+        Cc = closed_form_covariance(na[ok], nb[ok], rig_a, rig_b, res.R_ab[ok], res.t_ab[ok], sigma, m)
+        pred.append(f"{name}: RMS predicted by its linearised covariance {1e3 * np.sqrt(np.mean(np.einsum('nii->n', Cc[:, 3:, 3:]))):.3f} mm, "
+                    f"{1e3 * np.sqrt(np.mean(np.einsum('nii->n', Cc[:, :3, :3]))):.4f} mrad (noise only, without the "
+                    f"method's own bias)")
     dist = np.linalg.norm(P.t_ab, axis=1)
     lines = [f"n = {n} configurations (seed {seed}), sigma = {sigma} px, range {dist.min():.2f}-{dist.max():.2f} m, "
              f"camera diagonal FOV {np.degrees(cam.diagonal_fov()):.1f} deg",
@@ -86,7 +97,7 @@ def accuracy(n: int, seed: int, sigma: float) -> str:
     for (name, ok, p, bp, rp, hp, r, br, rr, hr, mp, mr, e0) in rows:
         lines.append(f"| {name} | {ok:.4f} | {p:.3f} | {bp:.3f} | {rp:.4f} +- {hp:.4f} | {r:.4f} | {br:.4f} | "
                      f"{rr:.4f} +- {hr:.4f} | {mp:.3f} | {mr:.5f} | {e0:.2e} |")
-    return "\n".join(lines)
+    return "\n".join(lines + [""] + pred)
 
 
 def noise_free(families: int, per_family: int, seed: int) -> str:

@@ -166,6 +166,11 @@ def test_noisy_errors_follow_the_covariance():
     cf_err = np.concatenate([_rotvec_err(res.R_ab_init, P.R_ab), P.t_ab - res.t_ab_init], axis=1)
     cf_nees = np.einsum("ni,nij,nj->n", cf_err, np.linalg.inv(C), cf_err)
     assert np.mean(cf_nees) > 6.0 + NEES_SIGMAS * np.sqrt(12.0 / n)
+    # ... and its own linearised covariance (refine=False) describes it
+    cf = solve(na, nb, RIG_A, RIG_B, sigma_px=sigma, refine=False)
+    np.testing.assert_allclose(cf.t_ab, res.t_ab_init, rtol=0, atol=1e-12)
+    own = np.einsum("ni,nij,nj->n", cf_err, np.linalg.inv(cf.covariance), cf_err)
+    assert abs(np.mean(own) - 6.0) < NEES_SIGMAS * np.sqrt(12.0 / n), np.mean(own)
 
 
 def _rotvec_err(R_est, R_true):

@@ -18,7 +18,7 @@ import numpy as np
 from markercl.solver.refinement import _spd_inverse, residuals
 from markercl.solver.rigs import RigGeometry
 
-__all__ = ["fisher_information", "pose_covariance", "rms_bounds"]
+__all__ = ["fisher_information", "pose_covariance", "rms_bounds", "closed_form_covariance"]
 
 
 def fisher_information(R_ab, t_ab, rig_a: RigGeometry, rig_b: RigGeometry, model_a, model_b, sigma) -> np.ndarray:
@@ -51,3 +51,52 @@ def rms_bounds(cov) -> tuple[float, float]:
     pos = float(np.sqrt(np.mean(np.einsum("nii->n", cov[:, 3:, 3:]))))
     rot = float(np.sqrt(np.mean(np.einsum("nii->n", cov[:, :3, :3]))))
     return pos, rot
+
+
+def closed_form_covariance(uv_a, uv_b, rig_a, rig_b, R_ab, t_ab, sigma, method: str = "exact",
+                           h_px: float = 1e-3) -> np.ndarray:
+    """(N, 6, 6) first-order covariance of a closed-form pose from pixel noise ``sigma``.
+
+    The closed form is differentiated numerically with respect to the 8
+    measured pixel coordinates (central differences of ``h_px`` pixels, all
+    16 perturbations in one batched call) and ``J diag(sigma^2) J^T`` is
+    returned in the refinement's parameterisation (left rotation vector in A,
+    then translation). Unlike the Cramer-Rao bound this is the closed form's
+    own spread: it uses 6 of the 8 coordinates (``scripts/study_accuracy.py``
+    compares both with the Monte Carlo errors).
+
+    ``uv_a``, ``uv_b`` (N, 2, 2) raw pixels; ``rig_a``, ``rig_b``
+    :class:`markercl.rig.Rig`; ``R_ab``, ``t_ab`` the closed-form pose at
+    these pixels; ``sigma`` broadcastable to (N, 2, 2) ``[image A/B, LED L/R]``.
+    """
+    from markercl.geometry import so3_log
+    from markercl.solver.closedform import closed_form
+
+    uv_a = np.asarray(uv_a, dtype=np.float64)
+    uv_b = np.asarray(uv_b, dtype=np.float64)
+    n = uv_a.shape[0]
+    s = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, 2, 2))
+    # 16 perturbed copies: coordinate k = (image, LED, axis), sign +-
+    ka = np.zeros((16, n, 2, 2))
+    kb = np.zeros((16, n, 2, 2))
+    for k in range(8):
+        img, led, ax = k // 4, (k // 2) % 2, k % 2
+        for j, sgn in enumerate((1.0, -1.0)):
+            (ka if img == 0 else kb)[2 * k + j, :, led, ax] = sgn * h_px
+    pa = (uv_a[None] + ka).reshape(-1, 2, 2)
+    pb = (uv_b[None] + kb).reshape(-1, 2, 2)
+    res = closed_form(rig_a.camera.rays_from_pixels(pa), rig_b.camera.rays_from_pixels(pb), rig_a, rig_b, method)
+    H = res.hypotheses
+    t_ref = np.tile(np.asarray(t_ab, dtype=np.float64), (16, 1))
+    R_ref = np.tile(np.asarray(R_ab, dtype=np.float64), (16, 1, 1))
+    with np.errstate(invalid="ignore"):
+        d = np.linalg.norm(H.t_ab - t_ref[:, None], axis=-1)
+    d = np.where(H.valid, d, np.inf)
+    pick = np.argmin(d, axis=1)
+    rows = np.arange(pick.size)
+    Rp, tp = H.R_ab[rows, pick], H.t_ab[rows, pick]
+    delta = np.concatenate([so3_log(Rp @ np.swapaxes(R_ref, 1, 2)), tp - t_ref], axis=1).reshape(16, n, 6)
+    J = (delta[0::2] - delta[1::2]) / (2.0 * h_px)          # (8, N, 6): d pose / d coordinate k
+    w = np.stack([s[:, k // 4, (k // 2) % 2] for k in range(8)])   # (8, N) sigma per coordinate
+    Jw = J * w[..., None]
+    return np.einsum("kni,knj->nij", Jw, Jw)

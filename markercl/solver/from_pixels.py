@@ -148,8 +148,8 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
         rig_a, rig_b: :class:`markercl.rig.Rig` (camera and LED positions).
         sigma_px: pixel noise std: scalar, (N,), (2, 2) or (N, 2, 2) ``[image A/B, LED L/R]``
             (isotropic per observation); weights the refinement and scales the covariance.
-        refine: False returns the closed form (with its residual; the covariance is then
-            the bound at the closed-form pose, i.e. what refinement would reach).
+        refine: False returns the closed form, with its residual and its own first-order
+            covariance (:func:`markercl.solver.crlb.closed_form_covariance`).
         method: closed form used to start (``"exact"``, ``"paper"``, ``"paper_eq26"``).
         min_separation_px: LED images of one camera closer than this: ``"degenerate"``.
         max_residual_px: refined RMS residual above this: ``"inconsistent"``.
@@ -199,12 +199,12 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
         Rf, tf, res_k, cov_k, it_k, conv_k = (rr.R_ab, rr.t_ab, np.where(rr.finite, rr.residual, np.inf),
                                               rr.covariance, rr.iterations, rr.converged)
     elif k:
-        from markercl.solver.crlb import pose_covariance
+        from markercl.solver.crlb import closed_form_covariance
 
         Rf, tf = R_k, t_k
         res_k = _pixel_residual(R_k, t_k, uv_a[rows], uv_b[rows], rig_a, rig_b, ga, gb)
         res_k = np.where(np.isfinite(res_k), res_k, np.inf)
-        cov_k = pose_covariance(R_k, t_k, ga, gb, CameraModel(rig_a.camera), CameraModel(rig_b.camera), sig[rows])
+        cov_k = closed_form_covariance(uv_a[rows], uv_b[rows], rig_a, rig_b, R_k, t_k, sig[rows], method)
         it_k, conv_k = np.zeros(k, dtype=np.int64), np.ones(k, dtype=bool)
     else:
         Rf, tf, res_k = np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0)
