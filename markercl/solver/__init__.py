@@ -13,6 +13,7 @@ Public API::
     consistency_score(rays_a, rays_b, rig_a, rig_b) -> (N,) radians
     refine(R_ab, t_ab, obs_a, obs_b, geo_a, geo_b, model_a, model_b, w_a, w_b) -> RefineResult
     fisher_information(...), pose_covariance(...)       # Cramer-Rao bound
+    closed_form_covariance(uv_a, uv_b, rig_a, rig_b, R_ab, t_ab, sigma)   # the closed form's own
     SOLVERS                                             # registry of the closed forms
     STATUSES                                            # status -> meaning
 
@@ -27,16 +28,16 @@ from typing import Callable
 
 from markercl.solver.closedform import (METHODS, N_HYPOTHESES, ClosedFormResult, Hypotheses, closed_form,
                                          consistency_score)
-from markercl.solver.crlb import fisher_information, pose_covariance, rms_bounds
+from markercl.solver.crlb import closed_form_covariance, fisher_information, pose_covariance, rms_bounds
 from markercl.solver.refinement import BearingModel, CameraModel, RefineResult, refine
 from markercl.solver.rigs import RigGeometry
 from markercl.solver.from_pixels import MutualPoseResult, solve
 from markercl.solver.status import FINITE_POSE, STATUSES
 
 __all__ = ["closed_form", "solve", "consistency_score", "refine", "fisher_information", "pose_covariance",
-           "rms_bounds", "ClosedFormResult", "MutualPoseResult", "Hypotheses", "RefineResult", "RigGeometry",
-           "CameraModel", "BearingModel", "SOLVERS", "SolverInfo", "STATUSES", "FINITE_POSE", "METHODS",
-           "N_HYPOTHESES"]
+           "closed_form_covariance", "rms_bounds", "ClosedFormResult", "MutualPoseResult", "Hypotheses",
+           "RefineResult", "RigGeometry", "CameraModel", "BearingModel", "SOLVERS", "SolverInfo", "STATUSES",
+           "FINITE_POSE", "METHODS", "N_HYPOTHESES"]
 
 
 @dataclass(frozen=True)
