@@ -245,3 +245,42 @@ def test_paper_start_refines_to_the_same_optimum():
     # with the default tolerance both stop within a small fraction of the standard deviation
     d = solve(na, nb, RIG_A_OFF, RIG_B_OFF)
     assert np.max(np.linalg.norm(d.t_ab - ex.t_ab, axis=1) / d.sigma_position) < 1e-3
+
+
+def test_refinement_statuses_ill_conditioned_and_not_converged():
+    rng = np.random.default_rng(11)
+    P, uv_a, uv_b = visible_problems(rng, 50, RIG_A, RIG_B, **VIEW)
+    na = uv_a + rng.normal(scale=0.3, size=uv_a.shape)
+    nb = uv_b + rng.normal(scale=0.3, size=uv_b.shape)
+    ref = solve(na, nb, RIG_A, RIG_B)
+    assert np.all(ref.status == "ok")
+    # a covariance limit below what 0.3 px allows flags every pose, which keeps its pose
+    strict = solve(na, nb, RIG_A, RIG_B, max_rel_sigma=1e-5)
+    assert np.all(strict.status == "ill_conditioned") and np.all(np.isfinite(strict.t_ab))
+    assert all("predicted position std" in d for d in strict.detail)
+    np.testing.assert_array_equal(strict.t_ab, ref.t_ab)
+    # one step cannot meet a 1e-24 tolerance from a noisy start
+    short = solve(na, nb, RIG_A, RIG_B, max_iter=1, tol=1e-24)
+    assert np.all(short.status == "not_converged") and np.all(np.isfinite(short.t_ab))
+    assert np.all(short.iterations == 1)
+    # quaternions and standard deviations of the result
+    q = ref.quat_xyzw
+    assert q.shape == (50, 4) and np.all(q[:, 3] >= 0)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+    assert np.all((ref.sigma_position > 1e-4) & (ref.sigma_position < 0.1))
+
+
+def test_two_candidates_refined_and_the_truth_wins():
+    """A camera beyond its LEDs admits a second distance root; after refining both, the truth is first."""
+    cam = CAM
+    rig_a = Rig("A", cam, L=[0.15, 0, 0], R=[0.95, 0, 0])        # camera 0.15 m beyond L
+    rig_b = Rig("B", cam, L=[-0.9, 0, 0], R=[-0.1, 0, 0])       # camera 0.1 m beyond R
+    rng = np.random.default_rng(12)
+    P, uv_a, uv_b = visible_problems(rng, 300, rig_a, rig_b, distance=(2.0, 8.0), **VIEW)
+    res = solve(uv_a, uv_b, rig_a, rig_b)
+    assert np.all(res.status == "ok")
+    two = res.closed_form.hypotheses.count == 2
+    assert two.sum() > 10
+    assert np.max(np.linalg.norm(res.t_ab - P.t_ab, axis=1)) < POSE_EXACT_M
+    h = res.hypotheses
+    assert np.all(h.valid[two, 1]) and np.all(h.score[two, 1] > 1e3 * h.score[two, 0])

@@ -213,6 +213,15 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
     flat[rows, hs] = np.arange(k)
     res_h = np.full((n, nh), np.inf)
     res_h[rows, hs] = res_k
+    # candidates that refined to the same pose are one
+    for h in range(1, nh):
+        for j in range(h):
+            both = np.flatnonzero(np.isfinite(res_h[:, h]) & np.isfinite(res_h[:, j]))
+            if both.size:
+                ih, ij = flat[both, h], flat[both, j]
+                same = (np.linalg.norm(tf[ih] - tf[ij], axis=1) <= 1e-6 * np.linalg.norm(tf[ij], axis=1)) & \
+                    (np.linalg.norm(Rf[ih] - Rf[ij], axis=(1, 2)) <= 1e-6)
+                res_h[both[same], h] = np.inf
     # candidates best first (only rows whose order changes are touched)
     swap = np.flatnonzero(np.any(res_h[:, 1:] < res_h[:, :-1], axis=1))
     if swap.size:
