@@ -259,12 +259,13 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
         st[bad_cond] = "ill_conditioned"
         dt[bad_cond] = [f"predicted position std {s:.3g} m at range {r:.3g} m (limit {max_rel_sigma:g} of the range)"
                         for s, r in zip(sig_pos[bad_cond], rng_m[bad_cond])]
-        incons = res_h[g, 0] > max_residual_px
-        st[incons] = "inconsistent"
-        dt[incons] = [f"RMS residual {x:.3g} px (limit {max_residual_px:g} px)" for x in res_h[g, 0][incons]]
         nc = ~conv_k[bg]
         st[nc] = "not_converged"
         dt[nc] = [f"refinement stopped after {j} steps" for j in it_k[bg][nc]]
+        # a residual above the limit says more than a missed tolerance: it wins
+        incons = res_h[g, 0] > max_residual_px
+        st[incons] = "inconsistent"
+        dt[incons] = [f"RMS residual {x:.3g} px (limit {max_residual_px:g} px)" for x in res_h[g, 0][incons]]
         status[g] = st
         detail[g] = dt
     finite = (status == "ok") | (status == "ill_conditioned") | (status == "not_converged") | \
