@@ -128,9 +128,13 @@ class DetectorConfig:
         max_candidates: candidate blobs per image that enter the pairing
             (the most LED-like first).
         max_pairs: candidate pairs per image tried against the other image.
-        chi2_max: consistency test: largest chi-square (2 degrees of
-            freedom, refined reprojection residual in units of the blob
-            sigmas) of a geometrically consistent hypothesis.
+        consistency_sigma_px: accuracy (pixels) of the geometry itself in the
+            consistency test: calibration, rig measurements, synchronisation;
+            added in quadrature to the blobs' own sigmas.
+        chi2_max: consistency test: largest chi-square of a geometrically
+            consistent hypothesis (``4 (score f / sigma)^2``, the closed
+            form's RMS ray residual ``score`` over the four rays in pixels
+            and in units of the combined sigma; about 2 degrees of freedom).
         min_margin: smallest score margin (log-likelihood units) between the
             best and the second-best hypothesis for the choice to be
             ``ok``; below it the status is ``ambiguous``.
@@ -182,6 +186,7 @@ class DetectorConfig:
     flux_ratio_max: float = 4.0
     max_candidates: int = 8
     max_pairs: int = 8
+    consistency_sigma_px: float = 0.5
     chi2_max: float = 25.0
     min_margin: float = 6.0
     # identification
@@ -202,8 +207,9 @@ class DetectorConfig:
 
         if self.threshold is not None:
             pos("threshold", allow_zero=True)
-        for n in ("k_sigma", "window_sigmas", "hot_pixel_fraction", "max_elongation", "max_spot_sigma_px", "saturated_inflation", "flux_ratio_max", "chi2_max",
-                  "max_motion_fraction", "roi_margin_px"):
+        for n in ("k_sigma", "window_sigmas", "hot_pixel_fraction", "max_elongation", "max_spot_sigma_px",
+                  "saturated_inflation", "flux_ratio_max", "chi2_max", "max_motion_fraction", "roi_margin_px",
+                  "consistency_sigma_px"):
             pos(n)
         for n in ("min_contrast", "min_sigma_px", "min_margin", "upright_margin"):
             pos(n, allow_zero=True)
@@ -912,6 +918,7 @@ class _Ctx:
     gain: float
     found: list
     rejected: list
+    sharp_found: bool = False
 
 
 def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen: np.ndarray, f: int, y0: int,
@@ -1049,6 +1056,7 @@ def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int) -> None:
     ncomp, lab, st, cen = cv2.connectedComponentsWithStats(mask, connectivity=8)
     t_rel = max(cfg.k_sigma * stats.noise, t_abs, 1e-12 * stats.full_scale)
     for f in range(1, ncomp):
+        ctx.sharp_found = True
         _component(ctx, D, lab, st, cen, f, ya, xa, t_rel, sharp_search=False, background="plane")
 
 
@@ -1138,6 +1146,14 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
                     continue
             _component(ctx, seg, lab, st, cen, f, y0, x0, thr - stats.background, sharp_search=True)
     found = ctx.found
+    if len(found) > 1 and ctx.sharp_found:
+        # the sharp-spot search of a lamp's rectangle may find a spot also found on its own: keep the first
+        uniq = []
+        for item in found:
+            r = item[0]
+            if all(abs(r["u"] - q[0]["u"]) > 1.5 or abs(r["v"] - q[0]["v"]) > 1.5 for q in uniq):
+                uniq.append(item)
+        found = uniq
     # order by flux, cap
     kept = [(item, item[5], item[6], item[7]) for item in found]
     kept.sort(key=lambda t: -t[0][0]["flux"])

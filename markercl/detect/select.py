@@ -1,0 +1,337 @@
+"""Choosing the two LEDs in each image of a pair, and their L/R labels.
+
+:func:`choose_leds` takes all the blobs of A's image (rig B's LEDs and
+whatever else is bright) and of B's image, and returns the four labelled
+LED pixels, or a status that says why not. It uses everything known:
+
+1. **Each blob** (unary): compact and round unless saturated, not cut by
+   the image border; the brightest such blobs are the candidates
+   (``max_candidates`` per image).
+2. **Each pair in one image**: the two LEDs of one rig are alike (flux
+   ratio, a soft penalty ``-1/2 (ln ratio / sigma)^2`` with
+   ``sigma = ln(flux_ratio_max) / 2``; spot size likewise), and their
+   angular separation is what the other rig's baseline ``d`` can subtend
+   from a plausible distance (``distance_range_m``): between
+   ``d cos(80 deg) / l_max`` and ``2 atan(d / (2 l_min))``. The best
+   ``max_pairs`` pairs of each image go on.
+3. **The pair of pairs**: for every pair in A's image, every pair in B's
+   and each of the four labelings, the exact closed form of the
+   mutual-bearing solver (:func:`markercl.solver.closed_form`, one batched
+   call) gives a pose and the RMS angle ``score`` between the four
+   measured rays and the rays that pose predicts. The minimal construction
+   uses six of the eight ray coordinates, so a right choice scores at the
+   noise level and a wrong one (a reflection, a lamp, a swapped label in one
+   image) far above it. ``chi2 = 4 (score f / sigma)^2`` with ``f`` the
+   mean focal length and ``sigma`` the blobs' mean centroid sigma combined
+   with ``consistency_sigma_px``.
+
+The log-likelihood of a hypothesis is ``-chi2 / 2`` plus the two pairs'
+scores. The LED set (two blobs per image) with the best labeling wins; its
+**margin** is the log-likelihood gap to the best other LED set. Then the
+labels are decided among the set's consistent labelings by
+:func:`markercl.detect.identify.identify_labels` (upright prior by default,
+colour and temporal continuity as options).
+
+Statuses of :class:`LedSelection` (``SELECT_STATUSES``):
+
+=================  ===========================================================
+``ok``             four labelled LEDs, consistent, unambiguous
+``leds_not_found`` an image has no usable blob
+``one_led``        an image has exactly one usable blob (the other LED hidden,
+                   out of view, or both merged into one blob: ``leds_merged``)
+``leds_merged``    an image has one elongated blob: the two LEDs too close
+``inconsistent``   no choice of two blobs per image admits a mutual-bearing
+                   solution at the noise level (a hidden LED replaced by a
+                   reflection, wrong calibration or rig geometry, images not
+                   taken at the same instant)
+``ambiguous``      two LED choices fit about equally well (margin below
+                   ``min_margin``), or no identification rule decides the
+                   labels; ``uv_a``/``uv_b`` hold the best guess
+=================  ===========================================================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from markercl.detect.blobs import Blobs, DetectorConfig
+from markercl.detect.identify import LABELINGS, LabelDecision, identify_labels
+from markercl.rig import Rig
+
+__all__ = ["LedSelection", "choose_leds", "SELECT_STATUSES"]
+
+SELECT_STATUSES = {
+    "ok": "four labelled LEDs, consistent, unambiguous",
+    "leds_not_found": "an image has no usable blob",
+    "one_led": "an image has exactly one usable blob (the other LED hidden or out of view)",
+    "leds_merged": "an image has one elongated blob: the other rig's two LEDs too close to separate",
+    "inconsistent": "no choice of two blobs per image admits a mutual-bearing solution at the noise level",
+    "ambiguous": "two LED choices, or the two L/R labelings, fit about equally well (best guess given)",
+}
+
+_NAN22 = np.full((2, 2), np.nan)
+
+
+@dataclass(frozen=True, eq=False)
+class LedSelection:
+    """The chosen, labelled LEDs of one pair of images.
+
+    Attributes:
+        status, detail: see ``SELECT_STATUSES``; ``detail`` is one line.
+        uv_a: ``(2, 2)`` A's image of ``[B's L, B's R]``, raw pixels (NaN
+            where there is no choice).
+        uv_b: ``(2, 2)`` B's image of ``[A's L, A's R]``.
+        sigma_a, sigma_b: ``(2,)`` centroid standard deviation (px) of each.
+        cov_a, cov_b: ``(2, 2, 2)`` centroid covariances (px^2).
+        index_a, index_b: ``(2,)`` int, the chosen blobs (``[L, R]``) in
+            ``blobs_a`` / ``blobs_b``; ``-1`` where none.
+        labels_by: what decided the labels (``consistency``, ``upright``,
+            ``color``, ``temporal``; ``none`` if ambiguous; ``""`` without
+            a choice).
+        margin: log-likelihood gap between the chosen LED set and the best
+            other one (``inf`` when there is no other).
+        label_margin: the deciding rule's margin (see
+            :class:`~markercl.detect.identify.LabelDecision`).
+        chi2: consistency of the chosen hypothesis (``chi2_max`` is the limit).
+        residual_px: the closed form's RMS ray residual, in pixels.
+        R_ab, t_ab: ``(3, 3)``, ``(3,)`` the chosen hypothesis' closed-form
+            pose (NaN without one): a starting point, not refined.
+        n_candidates: ``(blobs considered in A, in B)``.
+        n_hypotheses: hypotheses tested (LED sets x 4 labelings).
+    """
+
+    status: str
+    detail: str = ""
+    uv_a: np.ndarray = field(default_factory=lambda: _NAN22.copy())
+    uv_b: np.ndarray = field(default_factory=lambda: _NAN22.copy())
+    sigma_a: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    sigma_b: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    cov_a: np.ndarray = field(default_factory=lambda: np.full((2, 2, 2), np.nan))
+    cov_b: np.ndarray = field(default_factory=lambda: np.full((2, 2, 2), np.nan))
+    index_a: np.ndarray = field(default_factory=lambda: np.full(2, -1))
+    index_b: np.ndarray = field(default_factory=lambda: np.full(2, -1))
+    labels_by: str = ""
+    margin: float = math.nan
+    label_margin: float = math.nan
+    chi2: float = math.nan
+    residual_px: float = math.nan
+    R_ab: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))
+    t_ab: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    n_candidates: tuple = (0, 0)
+    n_hypotheses: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def has_guess(self) -> bool:
+        """Four pixels are given (``ok`` or ``ambiguous``)."""
+        return bool(np.all(np.isfinite(self.uv_a)) and np.all(np.isfinite(self.uv_b)))
+
+    @property
+    def uv(self) -> np.ndarray:
+        """``(2, 2, 2)`` ``[camera A/B, marker L/R, u/v]`` (the centroids CSV layout)."""
+        return np.stack([self.uv_a, self.uv_b])
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """``(2, 2)`` ``[camera A/B, marker L/R]`` centroid sigma (px), the solver's ``sigma_px`` layout."""
+        return np.stack([self.sigma_a, self.sigma_b])
+
+
+# ------------------------------------------------------------------ scores
+def _unary(blobs: Blobs) -> np.ndarray:
+    """(M,) log-likelihood that a blob is an LED, from its own shape (<= 0)."""
+    el = blobs.elongation
+    shape = np.where(blobs.saturated, 0.0, -0.5 * ((np.maximum(el, 1.0) - 1.0) / 0.6) ** 2)
+    return shape - 4.0 * blobs.at_edge
+
+
+def _candidates(blobs: Blobs, unary: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` most LED-like blobs (bright and well-shaped first)."""
+    key = np.log(np.maximum(blobs.flux, 1e-300)) + unary
+    return np.argsort(-key, kind="stable")[:k]
+
+
+def _pairs(blobs: Blobs, idx: np.ndarray, rays: np.ndarray, unary: np.ndarray, baseline: float,
+           config: DetectorConfig, k: int):
+    """The best ``k`` unordered pairs of candidates of one image: ``(P, 2)`` blob indices, ``(P,)`` scores."""
+    m = idx.size
+    if m < 2:
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+    ii, jj = np.triu_indices(m, 1)
+    bi, bj = idx[ii], idx[jj]
+    with np.errstate(invalid="ignore"):
+        ang = np.arccos(np.clip(np.einsum("pk,pk->p", rays[ii], rays[jj]), -1.0, 1.0))
+    l_min, l_max = config.distance_range_m
+    a_max = 2.0 * math.atan(baseline / (2.0 * l_min))
+    a_min = baseline * math.cos(math.radians(80.0)) / l_max
+    ok = np.isfinite(ang) & (ang <= a_max) & (ang >= a_min)
+    s_flux = math.log(config.flux_ratio_max) / 2.0
+    lr = np.log(np.maximum(blobs.flux[bi], 1e-300) / np.maximum(blobs.flux[bj], 1e-300))
+    both_sat = blobs.saturated[bi] & blobs.saturated[bj]
+    size = np.log(np.maximum(blobs.sigma_px[bi, 0], 1e-3) / np.maximum(blobs.sigma_px[bj, 0], 1e-3))
+    score = (-0.5 * (lr / s_flux) ** 2 - np.where(both_sat, 0.0, 0.5 * (size / 0.4) ** 2)
+             + unary[bi] + unary[bj])
+    keep = np.flatnonzero(ok)
+    keep = keep[np.argsort(-score[keep], kind="stable")[:k]]
+    return np.stack([bi[keep], bj[keep]], axis=1), score[keep]
+
+
+def _color_cost(blobs: Blobs, index: np.ndarray, expected: np.ndarray) -> float:
+    """Mismatch of two blobs' colours with the expected ``[L, R]`` colours (log-likelihood units)."""
+    if blobs.color_bgr is None:
+        return 0.0
+    c = blobs.color_bgr[index]
+    c = c / np.maximum(np.linalg.norm(c, axis=1, keepdims=True), 1e-12)
+    e = expected / np.maximum(np.linalg.norm(expected, axis=1, keepdims=True), 1e-12)
+    return float(0.5 * np.sum((c - e) ** 2) / 0.15 ** 2)
+
+
+def _single(blobs: Blobs, which: str) -> tuple[str, str]:
+    if len(blobs) == 0:
+        return "leds_not_found", f"no usable blob in {which}'s image"
+    if len(blobs) == 1:
+        el = float(blobs.elongation[0])
+        if el > 1.6 and not blobs.saturated[0]:
+            return "leds_merged", f"one elongated blob in {which}'s image (elongation {el:.2f}): the LEDs merge"
+        return "one_led", f"one usable blob in {which}'s image"
+    return "", ""
+
+
+# ------------------------------------------------------------------ main
+def choose_leds(blobs_a: Blobs, blobs_b: Blobs, rig_a: Rig, rig_b: Rig, config: DetectorConfig = DetectorConfig(),
+                prior: LedSelection | None = None) -> LedSelection:
+    """The two LEDs of each image and their labels (module docstring).
+
+    Args:
+        blobs_a: all blobs of rig A's image (it shows rig B's LEDs).
+        blobs_b: all blobs of rig B's image (it shows rig A's LEDs).
+        rig_a, rig_b: the rigs (cameras and LED positions).
+        config: :class:`~markercl.detect.blobs.DetectorConfig` (selection
+            and identification fields).
+        prior: the previous frame's selection (used by the ``temporal`` rule
+            when its status was ``ok``).
+
+    Returns:
+        :class:`LedSelection`; ``uv_a`` is A's image of ``[B's L, B's R]``,
+        ``uv_b`` B's image of ``[A's L, A's R]``.
+    """
+    from markercl.solver import closed_form
+
+    nc = (len(blobs_a), len(blobs_b))
+    for blobs, which in ((blobs_a, "A"), (blobs_b, "B")):
+        st, why = _single(blobs, which)
+        if st:
+            other = _single(blobs_b if which == "A" else blobs_a, "B" if which == "A" else "A")
+            if other[0]:
+                why += "; " + other[1]
+            return LedSelection(status=st, detail=why, n_candidates=nc)
+    ua, ub = _unary(blobs_a), _unary(blobs_b)
+    ca = _candidates(blobs_a, ua, config.max_candidates)
+    cb = _candidates(blobs_b, ub, config.max_candidates)
+    rays_a_all = np.full((len(blobs_a), 3), np.nan)
+    rays_b_all = np.full((len(blobs_b), 3), np.nan)
+    rays_a_all[ca] = rig_a.camera.rays_from_pixels(blobs_a.uv[ca])
+    rays_b_all[cb] = rig_b.camera.rays_from_pixels(blobs_b.uv[cb])
+    ca = ca[np.all(np.isfinite(rays_a_all[ca]), axis=1)]
+    cb = cb[np.all(np.isfinite(rays_b_all[cb]), axis=1)]
+    # A's image shows B's rod (baseline of B), B's image shows A's
+    pa, sa = _pairs(blobs_a, ca, rays_a_all[ca], ua, rig_b.baseline, config, config.max_pairs)
+    pb, sb = _pairs(blobs_b, cb, rays_b_all[cb], ub, rig_a.baseline, config, config.max_pairs)
+    nc = (int(ca.size), int(cb.size))
+    if len(pa) == 0 or len(pb) == 0:
+        which = "A" if len(pa) == 0 else "B"
+        return LedSelection(status="inconsistent", n_candidates=nc,
+                            detail=f"no two blobs in {which}'s image are as far apart as the other rig's LEDs can "
+                                   f"be from {config.distance_range_m[0]:g}-{config.distance_range_m[1]:g} m")
+    # every (pair in A, pair in B, labeling): rows ordered set-major, labeling-minor
+    P, Q = len(pa), len(pb)
+    ia = np.repeat(np.arange(P), Q)
+    ib = np.tile(np.arange(Q), P)
+    idx_a = np.empty((P * Q, 4, 2), dtype=np.int64)  # [set, labeling, L/R] blob indices
+    idx_b = np.empty((P * Q, 4, 2), dtype=np.int64)
+    for k, (swap_a, swap_b) in enumerate(LABELINGS):
+        idx_a[:, k] = pa[ia][:, ::-1] if swap_a else pa[ia]
+        idx_b[:, k] = pb[ib][:, ::-1] if swap_b else pb[ib]
+    fa = idx_a.reshape(-1, 2)
+    fb = idx_b.reshape(-1, 2)
+    cf = closed_form(rays_a_all[fa], rays_b_all[fb], rig_a, rig_b)
+    score = np.where(np.isfinite(cf.score), cf.score, np.inf)
+    has_pose = np.all(np.isfinite(cf.R_ab), axis=(1, 2))
+    score = np.where(has_pose, score, np.inf)
+    f_mean = 0.25 * (rig_a.camera.fx + rig_a.camera.fy + rig_b.camera.fx + rig_b.camera.fy)
+    var_blob = 0.25 * (blobs_a.sigma[fa] ** 2).sum(axis=1) + 0.25 * (blobs_b.sigma[fb] ** 2).sum(axis=1)
+    sig2 = var_blob + config.consistency_sigma_px ** 2
+    chi2 = 4.0 * (score * f_mean) ** 2 / sig2
+    loglik = -0.5 * chi2 + (sa[ia] + sb[ib]).repeat(4)
+    L = loglik.reshape(P * Q, 4)
+    chi2_4 = chi2.reshape(P * Q, 4)
+    set_best = np.max(L, axis=1)
+    order = np.argsort(-set_best, kind="stable")
+    s0 = int(order[0])
+    margin = float(set_best[s0] - set_best[order[1]]) if order.size > 1 else math.inf
+    if not np.isfinite(set_best[s0]):
+        margin = math.nan
+    decision = _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior)
+    k = decision.labeling
+    row = s0 * 4 + k
+    i_a, i_b = idx_a[s0, k], idx_b[s0, k]
+    best_chi2 = float(chi2_4[s0, k])
+    status, detail = "ok", decision.detail
+    if not best_chi2 <= config.chi2_max:
+        status = "inconsistent"
+        detail = (f"best choice of LEDs leaves {score[row] * f_mean:.3g} px RMS (chi2 {best_chi2:.3g} > "
+                  f"{config.chi2_max:g})") if np.isfinite(best_chi2) else "no choice of LEDs has a mutual-bearing pose"
+    elif margin < config.min_margin:
+        other = int(order[1])
+        status = "ambiguous"
+        detail = (f"two LED choices fit about equally well (margin {margin:.2f} < {config.min_margin:g}): blobs "
+                  f"A{pa[s0 // Q].tolist()} B{pb[s0 % Q].tolist()} vs A{pa[other // Q].tolist()} "
+                  f"B{pb[other % Q].tolist()}")
+    elif decision.ambiguous:
+        status = "ambiguous"
+    got = status in ("ok", "ambiguous")
+    return LedSelection(
+        status=status, detail=detail,
+        uv_a=blobs_a.uv[i_a] if got else _NAN22.copy(), uv_b=blobs_b.uv[i_b] if got else _NAN22.copy(),
+        sigma_a=blobs_a.sigma[i_a] if got else np.full(2, np.nan),
+        sigma_b=blobs_b.sigma[i_b] if got else np.full(2, np.nan),
+        cov_a=blobs_a.cov[i_a] if got else np.full((2, 2, 2), np.nan),
+        cov_b=blobs_b.cov[i_b] if got else np.full((2, 2, 2), np.nan),
+        index_a=i_a.copy() if got else np.full(2, -1), index_b=i_b.copy() if got else np.full(2, -1),
+        labels_by=decision.labels_by if got else "", margin=margin, label_margin=float(decision.margin),
+        chi2=best_chi2, residual_px=float(score[row] * f_mean),
+        R_ab=np.array(cf.R_ab[row]) if got else np.full((3, 3), np.nan),
+        t_ab=np.array(cf.t_ab[row]) if got else np.full(3, np.nan),
+        n_candidates=nc, n_hypotheses=int(P * Q * 4))
+
+
+def _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior) -> LabelDecision:
+    """The labels of LED set ``s0`` (:func:`markercl.detect.identify.identify_labels`)."""
+    rows = s0 * 4 + np.arange(4)
+    color_cost = None
+    if config.led_colors is not None and blobs_a.color_bgr is not None and blobs_b.color_bgr is not None:
+        exp = np.asarray(config.led_colors, dtype=np.float64)  # [rig A/B, L/R, bgr]
+        # A's image shows B's LEDs, B's image A's
+        color_cost = np.array([_color_cost(blobs_a, idx_a[s0, k], exp[1]) + _color_cost(blobs_b, idx_b[s0, k], exp[0])
+                               for k in range(4)])
+    disp = sep = None
+    if prior is not None and getattr(prior, "status", "") == "ok" and "temporal" in config.identify:
+        pa_uv, pb_uv = np.asarray(prior.uv_a), np.asarray(prior.uv_b)
+        disp = np.empty((4, 4))
+        for k in range(4):
+            ua, ub = blobs_a.uv[idx_a[s0, k]], blobs_b.uv[idx_b[s0, k]]
+            disp[k, :2] = np.linalg.norm(ua - pa_uv, axis=1)
+            disp[k, 2:] = np.linalg.norm(ub - pb_uv, axis=1)
+        ua, ub = blobs_a.uv[idx_a[s0, 0]], blobs_b.uv[idx_b[s0, 0]]
+        sa, sb = float(np.linalg.norm(ua[0] - ua[1])), float(np.linalg.norm(ub[0] - ub[1]))
+        sep = np.array([sa, sa, sb, sb])
+    return identify_labels(chi2_4[s0], cf.R_ab[rows], config.identify, chi2_max=config.chi2_max,
+                           min_margin=config.min_margin, upright_margin=config.upright_margin,
+                           color_cost=color_cost, displacement=disp, separation=sep,
+                           max_motion_fraction=config.max_motion_fraction)
