@@ -51,8 +51,7 @@ from markercl.solver import _vec as V
 from markercl.solver.rigs import RigGeometry, as_geometry
 from markercl.solver.status import FINITE_POSE
 
-__all__ = ["closed_form", "consistency_score", "ClosedFormResult", "Hypotheses", "METHODS", "N_HYPOTHESES",
-           "as_ray_pairs"]
+__all__ = ["closed_form", "consistency_score", "ClosedFormResult", "Hypotheses", "METHODS", "N_HYPOTHESES"]
 
 METHODS = ("exact", "paper", "paper_eq26")
 N_HYPOTHESES = 2
@@ -143,19 +142,6 @@ class ClosedFormResult:
     def ok(self) -> np.ndarray:
         """(N,) bool: status ``"ok"``."""
         return self.status == "ok"
-
-
-# ----------------------------------------------------------------- input
-def as_ray_pairs(rays, name: str) -> np.ndarray:
-    """``(N, 2, 3)`` or ``(2, 3)`` float64 rays -> ``(N, 2, 3)``, normalised (zero/NaN stay NaN)."""
-    r = np.asarray(rays, dtype=np.float64)
-    if r.ndim == 2:
-        r = r[None]
-    if r.ndim != 3 or r.shape[1:] != (2, 3):
-        raise ValueError(f"{name}: expected shape (N, 2, 3) or (2, 3) [rays to L, R], got {np.shape(rays)}")
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n = np.linalg.norm(r, axis=-1, keepdims=True)
-        return np.where(n > 0, r / np.where(n > 0, n, 1.0), np.nan)
 
 
 # ------------------------------------------------------- distance equation
@@ -582,22 +568,26 @@ def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, ou
     return hyp, finite
 
 
-def _rays_soa(rays, name):
-    """(N, 2, 3) or (2, 3) rays -> two unit (3, N) component arrays and a finite mask."""
+def _ray_array(rays, name):
+    """Validate ``(N, 2, 3)`` or ``(2, 3)`` rays -> float64 ``(N, 2, 3)`` (not normalised yet)."""
     r = np.asarray(rays, dtype=np.float64)
     if r.ndim == 2:
         r = r[None]
     if r.ndim != 3 or r.shape[1:] != (2, 3):
         raise ValueError(f"{name}: expected shape (N, 2, 3) or (2, 3) [rays to L, R], got {np.shape(rays)}")
+    return r
+
+
+def _rays_soa(r):
+    """(m, 2, 3) rays -> two unit (3, m) component arrays and a finite mask."""
     out = []
     ok = np.ones(r.shape[0], dtype=bool)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for k in range(2):
-            x = V.soa(r[:, k])
-            nx = V.norm(x)
-            good = np.isfinite(nx) & (nx > 0)
-            ok &= good
-            out.append(x / np.where(good, nx, np.nan))
+    for k in range(2):
+        x = V.soa(r[:, k])
+        nx = V.norm(x)
+        good = np.isfinite(nx) & (nx > 0)
+        ok &= good
+        out.append(x / np.where(good, nx, np.nan))
     return out[0], out[1], ok
 
 
@@ -634,53 +624,55 @@ def closed_form(rays_a, rays_b, rig_a, rig_b, method: str = "exact", *,
 
 
 def _closed_form(rays_a, rays_b, rig_a, rig_b, method, min_separation, max_beta, max_iter, tol):
-    a1, a2, fa = _rays_soa(rays_a, "rays_a")
-    b1, b2, fb = _rays_soa(rays_b, "rays_b")
-    if a1.shape[1] != b1.shape[1]:
-        raise ValueError(f"rays_a has {a1.shape[1]} rows, rays_b {b1.shape[1]}")
-    n = a1.shape[1]
+    ra = _ray_array(rays_a, "rays_a")
+    rb = _ray_array(rays_b, "rays_b")
+    if ra.shape[0] != rb.shape[0]:
+        raise ValueError(f"rays_a has {ra.shape[0]} rows, rays_b {rb.shape[0]}")
+    n = ra.shape[0]
     ga = as_geometry(rig_a, n, "rig_a")
     gb = as_geometry(rig_b, n, "rig_b")
     status = np.full(n, "", dtype=STATUS_DTYPE)
     detail = np.full(n, "", dtype=object)
-    with np.errstate(invalid="ignore"):
-        sep_a = V.vec_angle(a1, a2)
-        sep_b = V.vec_angle(b1, b2)
-    finite = fa & fb
-    status[~finite] = "invalid_input"
-    detail[~finite] = "a ray is not finite or zero (pixel outside the invertible image, or missing)"
-    close = finite & ~((sep_a >= min_separation) & (sep_b >= min_separation))
-    if np.any(close):
-        status[close] = "degenerate"
-        detail[close] = [f"LED images {min(x, y):.2e} rad apart in {'A' if x <= y else 'B'}'s image "
-                         f"(limit {min_separation:.1e})" for x, y in zip(sep_a[close], sep_b[close])]
-    if method.startswith("paper"):
-        with np.errstate(invalid="ignore"):
-            fwd = (a1[2] > 0) & (a2[2] > 0) & (b1[2] > 0) & (b2[2] > 0)
-        bad = (status == "") & ~fwd
-        status[bad] = "degenerate"
-        detail[bad] = "the paper's image-plane interpolation (eqs. 1-2) needs rays in front of the camera"
-    # blocks of CHUNK rows: numpy temporaries of that size stay in cache and in malloc's
-    # free lists, which is about twice as fast as whole-batch arrays
+    sep_a = np.empty(n)
+    sep_b = np.empty(n)
     H = N_HYPOTHESES
     hyp = Hypotheses(R_ab=np.empty((n, H, 3, 3)), t_ab=np.empty((n, H, 3)), score=np.empty((n, H)),
                      valid=np.empty((n, H), dtype=bool), beta=np.empty((n, H)), camera_point_a=np.empty((n, H, 3)),
                      iterations=np.empty((n, H), dtype=np.int64), in_front=np.empty((n, H), dtype=bool))
     finite = np.empty(n, dtype=bool)
-    for start in range(0, n, CHUNK):
+    # blocks of CHUNK rows, from the input on: numpy temporaries of that size stay in cache
+    # and in malloc's free lists, about twice as fast as whole-batch arrays
+    for start in range(0, max(n, 1), CHUNK):
         blk = slice(start, min(start + CHUNK, n)) if n > CHUNK else slice(None)
-        xa1, xa2, xb1, xb2 = a1[:, blk], a2[:, blk], b1[:, blk], b2[:, blk]
+        a1, a2, fa = _rays_soa(ra[blk])
+        b1, b2, fb = _rays_soa(rb[blk])
         ga_k, gb_k = (ga.take(blk), gb.take(blk)) if n > CHUNK else (ga, gb)
+        st, de = status[blk], detail[blk]          # views: set in place
+        sa = sep_a[blk]
+        sb = sep_b[blk]
+        sa[:] = V.vec_angle(a1, a2)
+        sb[:] = V.vec_angle(b1, b2)
+        ok_in = fa & fb
+        st[~ok_in] = "invalid_input"
+        de[~ok_in] = "a ray is not finite or zero (pixel outside the invertible image, or missing)"
+        close = ok_in & ~((sa >= min_separation) & (sb >= min_separation))
+        if np.any(close):
+            st[close] = "degenerate"
+            de[close] = [f"LED images {min(x, y):.2e} rad apart in {'A' if x <= y else 'B'}'s image "
+                         f"(limit {min_separation:.1e})" for x, y in zip(sa[close], sb[close])]
         if method.startswith("paper"):
             from markercl.solver.paper import paper_core
 
-            cores = paper_core(xa1, xa2, xb1, xb2, ga_k, gb_k, correction=(method == "paper_eq26"))
+            fwd = (a1[2] > 0) & (a2[2] > 0) & (b1[2] > 0) & (b2[2] > 0)
+            bad = (st == "") & ~fwd
+            st[bad] = "degenerate"
+            de[bad] = "the paper's image-plane interpolation (eqs. 1-2) needs rays in front of the camera"
+            cores = paper_core(a1, a2, b1, b2, ga_k, gb_k, correction=(method == "paper_eq26"))
         else:
-            cores = exact_core(xa1, xa2, xb1, xb2, ga_k, gb_k, max_iter=max_iter, tol=tol)
+            cores = exact_core(a1, a2, b1, b2, ga_k, gb_k, max_iter=max_iter, tol=tol)
         views = Hypotheses(**{k: getattr(hyp, k)[blk] for k in ("R_ab", "t_ab", "score", "valid", "beta",
                                                                  "camera_point_a", "iterations", "in_front")})
-        _, finite[blk] = _finish(xa1, xa2, xb1, xb2, ga_k, gb_k, cores, status[blk], detail[blk], max_beta,
-                                 method == "exact", out=views)
+        _, finite[blk] = _finish(a1, a2, b1, b2, ga_k, gb_k, cores, st, de, max_beta, method == "exact", out=views)
     R_best = hyp.R_ab[:, 0].copy()
     t_best = hyp.t_ab[:, 0].copy()
     R_best[~finite] = np.nan
