@@ -60,7 +60,7 @@ N_HYPOTHESES = 2
 CHUNK = 8192                # rows per block inside closed_form
 STATUS_DTYPE = "<U15"        # the longest status, "ill_conditioned"
 MIN_SEPARATION_RAD = 1e-3   # about 1 px for f = 1000 px: two LED images closer than this are one blob
-MAX_BETA_RAD = np.radians(85.0)
+MAX_BETA_RAD = float(np.radians(85.0))
 MAX_ITER = 60
 TOL = 1e-14                 # on the change of the unit camera-point ray
 FLOOR_TOL = 1e-12           # a camera point that stops shrinking below this has reached the rounding floor

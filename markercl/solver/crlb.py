@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from markercl.solver.refinement import _spd_inverse, residuals
-from markercl.solver.rigs import RigGeometry
+from markercl.solver.rigs import RigGeometry, as_geometry
 
 __all__ = ["fisher_information", "pose_covariance", "rms_bounds", "closed_form_covariance"]
 
@@ -30,6 +30,7 @@ def fisher_information(R_ab, t_ab, rig_a: RigGeometry, rig_b: RigGeometry, model
     R_ab = np.asarray(R_ab, dtype=np.float64)
     t_ab = np.asarray(t_ab, dtype=np.float64)
     n = R_ab.shape[0]
+    rig_a, rig_b = as_geometry(rig_a, n, "rig_a"), as_geometry(rig_b, n, "rig_b")
     s = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n, 2, 2))
     XB = np.stack([rig_b.L_m, rig_b.R_m], axis=1)
     XA = np.stack([rig_a.L_m, rig_a.R_m], axis=1)

@@ -32,7 +32,7 @@ import numpy as np
 
 from markercl.geometry import so3_exp
 from markercl.solver import _vec as V
-from markercl.solver.rigs import RigGeometry
+from markercl.solver.rigs import RigGeometry, as_geometry
 
 __all__ = ["refine", "RefineResult", "CameraModel", "BearingModel", "residuals", "MAX_ITER", "TOL"]
 
@@ -191,7 +191,7 @@ def refine(R_ab, t_ab, obs_a, obs_b, rig_a: RigGeometry, rig_b: RigGeometry, mod
 
     Args:
         obs_a, obs_b: (N, 2, 2) measured pixels (or the models' observations).
-        rig_a, rig_b: :class:`RigGeometry` (shared or one per problem).
+        rig_a, rig_b: :class:`markercl.rig.Rig` or :class:`RigGeometry` (shared or one per problem).
         model_a, model_b: projections (:class:`CameraModel`, :class:`BearingModel`).
         w_a, w_b: (N|1, 2) ``1 / sigma`` per LED observation.
         max_iter: at most this many steps per pose.
@@ -207,6 +207,7 @@ def refine(R_ab, t_ab, obs_a, obs_b, rig_a: RigGeometry, rig_b: RigGeometry, mod
     R_ab = np.asarray(R_ab, dtype=np.float64)
     t_ab = np.asarray(t_ab, dtype=np.float64)
     n = R_ab.shape[0]
+    rig_a, rig_b = as_geometry(rig_a, n, "rig_a"), as_geometry(rig_b, n, "rig_b")
     if n <= CHUNK:
         return _refine_block(R_ab, t_ab, obs_a, obs_b, rig_a, rig_b, model_a, model_b, w_a, w_b, max_iter, tol)
     obs_a, obs_b = np.asarray(obs_a, dtype=np.float64), np.asarray(obs_b, dtype=np.float64)
