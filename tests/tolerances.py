@@ -42,3 +42,5 @@ CENTROID_P95_PX = 0.15       # paper-like spots: 95th percentile (issue target)
 NOISEFREE_CENTROID_PX = 2e-3  # windowed centroid of an isolated noise-free spot, sigma >= 0.8 px (aliasing)
 CENTROID_CHI2_MEAN = (1.6, 2.5)  # mean of e^T C^-1 e over ~800 spots (2 dof: 2 +- 0.1 std), covariance check
 TOPHAT_TRUNCATION_PX = 6e-3  # plain weighted centroid of a noise-free spot: truncation of its window at 3 sigma
+CALIB_NOISE_FREE_PX = 1e-4   # noise-free views: reprojection RMS where OpenCV's LM stops (measured 4e-6 px)
+CALIB_NOISE_FREE_REL = 1e-6  #   and the intrinsics, relative

@@ -7,7 +7,12 @@ either way they are *refined* with ``cv2.cornerSubPix`` in a window sized
 from the local corner spacing. On rendered views with exact ground truth
 (``scripts/study_calibrate.py``) the refinement matters: SB's own sub-pixel
 positions are off by 0.1-0.7 px RMS on tilted boards with 12-30 px squares,
-the refined ones by about 0.02-0.04 px (``docs/calibrate.md``).
+the refined ones by about 0.02-0.04 px (``docs/calibrate.md``). On small
+squares (under about 10 px) SB occasionally returns a corner several
+pixels off that the refinement cannot pull back; every refined corner is
+therefore checked (:func:`validate_corners`: a corner must look the same
+turned by 180 degrees, and must not coincide with another) and dropped if
+it fails, leaving a partial view.
 
 ChArUco: ``cv2.aruco.CharucoDetector`` finds the markers, interpolates the
 chessboard corners between them and refines them with windows that stay
@@ -30,15 +35,19 @@ import numpy as np
 
 from markercl.calibration.boards import Board
 
-__all__ = ["BoardDetection", "DETECTORS", "corner_spacing_px", "detect_board", "refine_corners"]
+__all__ = ["BoardDetection", "DETECTORS", "corner_spacing_px", "detect_board", "refine_corners", "symmetry_score",
+           "validate_corners"]
 
 DETECTORS = ("auto", "sb", "classic")
 # cornerSubPix: half window = this fraction of the distance to the nearest neighbouring corner
 _WIN_FRACTION = 0.4
 _WIN_MIN, _WIN_MAX = 2, 12
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
-# ChArUco: fewest corners a view must show to be used
+# fewest corners a view must show to be used (ChArUco, or a checkerboard after validation)
 MIN_CHARUCO_CORNERS = 6
+MIN_CORNERS = MIN_CHARUCO_CORNERS
+# corners less point-symmetric than this are dropped (see symmetry_score)
+MAX_SYMMETRY_SCORE = 0.2
 
 
 @dataclass(frozen=True)
@@ -51,6 +60,7 @@ class BoardDetection:
         corner_ids: ``(N,)`` indices into :attr:`Board.object_points`.
         method: which detector found them (``"sb"``, ``"classic"``, ``"charuco"``).
         reason: why not, where not ``ok``.
+        n_dropped: corners found but dropped by :func:`validate_corners`.
     """
 
     status: str
@@ -58,6 +68,7 @@ class BoardDetection:
     corner_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     method: str = ""
     reason: str = ""
+    n_dropped: int = 0
 
     @property
     def ok(self) -> bool:
@@ -84,6 +95,50 @@ def refine_corners(gray: np.ndarray, uv_px: np.ndarray, neighbours_px: np.ndarra
         pts = np.ascontiguousarray(uv[sel])
         uv[sel] = cv2.cornerSubPix(gray, pts, (int(w), int(w)), (-1, -1), _SUBPIX_CRITERIA)
     return uv.reshape(-1, 2).astype(np.float64)
+
+
+def symmetry_score(gray: np.ndarray, uv_px: np.ndarray, half_px: np.ndarray) -> np.ndarray:
+    """How far each corner's neighbourhood is from point symmetry, ``(N,)``.
+
+    A checkerboard corner (an X junction) looks the same turned by 180
+    degrees about itself, under any local affine map (perspective, lens
+    distortion); a point on an edge looks inverted. The score is
+    ``sum (P - rot180(P))^2 / sum (P - mean P)^2`` over the ``(2h+1)^2``
+    patch ``P`` around the corner (bilinear samples): about 0 at a corner,
+    about 2 on an edge. Measured on rendered views (``scripts/study_calibrate.py``):
+    at most 0.04 for corners within 0.3 px of the truth, 0.24 and more for
+    corners left 4-8 px off on an edge. (The centre of a square is
+    point-symmetric too; such a corner, rarer still, is left to the
+    calibration's corner rejection.)
+    """
+    f = gray.astype(np.float32)
+    out = np.empty(len(uv_px))
+    for k, ((u, v), h) in enumerate(zip(np.asarray(uv_px, dtype=np.float64), np.asarray(half_px))):
+        g = np.arange(-int(h), int(h) + 1, dtype=np.float32)
+        X, Y = np.meshgrid(g, g)
+        P = cv2.remap(f, (u + X).astype(np.float32), (v + Y).astype(np.float32), cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+        den = np.sum((P - P.mean()) ** 2)
+        out[k] = np.sum((P - P[::-1, ::-1]) ** 2) / den if den > 0 else np.inf
+    return out
+
+
+def validate_corners(gray: np.ndarray, uv_px: np.ndarray, corner_ids: np.ndarray, cols: int) -> np.ndarray:
+    """Mask of the corners to keep: point-symmetric (:func:`symmetry_score` below
+    :data:`MAX_SYMMETRY_SCORE`) and not coinciding with another detected corner
+    (closer than half the median corner spacing, which happens when the detector
+    assigns one image corner to two grid positions; both are dropped)."""
+    uv = np.asarray(uv_px, dtype=np.float64)
+    if len(uv) < 2:
+        return np.ones(len(uv), dtype=bool)
+    spacing = corner_spacing_px(uv, corner_ids, cols)
+    d = np.linalg.norm(uv[:, None, :] - uv[None, :, :], axis=-1)
+    np.fill_diagonal(d, np.inf)
+    dup = d.min(axis=1) < 0.5 * np.median(spacing)
+    # the duplicates shrink their own spacing estimate; size windows from the median of the rest
+    ref = np.where(dup, np.median(spacing[~dup]) if np.any(~dup) else np.median(spacing), spacing)
+    half = np.clip(np.floor(_WIN_FRACTION * ref), _WIN_MIN, _WIN_MAX)
+    return ~dup & (symmetry_score(gray, uv, half) <= MAX_SYMMETRY_SCORE)
 
 
 def corner_spacing_px(uv_px: np.ndarray, corner_ids: np.ndarray, cols: int) -> np.ndarray:
@@ -131,7 +186,8 @@ def detect_board(gray: np.ndarray, board: Board, detector: str = "auto") -> Boar
         found, corners = cv2.findChessboardCornersSB(gray, size, flags=flags)
         method = "sb"
     if not found and detector in ("auto", "classic"):
-        flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+        # FAST_CHECK: a failed search costs 0.01 s instead of 1-4 s (measured on 800x600 fisheye views)
+        flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
         found, corners = cv2.findChessboardCorners(gray, size, flags=flags)
         method = "classic"
     if not found or corners is None or len(corners) != board.n_corners:
@@ -141,7 +197,15 @@ def detect_board(gray: np.ndarray, board: Board, detector: str = "auto") -> Boar
     uv = corners.reshape(-1, 2).astype(np.float64)
     ids = np.arange(board.n_corners)
     uv = refine_corners(gray, uv, corner_spacing_px(uv, ids, board.cols))
-    return BoardDetection("ok", uv, ids, method)
+    keep = validate_corners(gray, uv, ids, board.cols)
+    n_bad = int((~keep).sum())
+    if n_bad:
+        uv, ids = uv[keep], ids[keep]
+        if len(ids) < max(MIN_CORNERS, board.n_corners // 2):
+            return BoardDetection("too_few_corners", reason=f"{n_bad} of {board.n_corners} corners failed "
+                                                            f"validation (not an X junction or found twice)",
+                                  method=method, n_dropped=n_bad)
+    return BoardDetection("ok", uv, ids, method, n_dropped=n_bad)
 
 
 def _detect_charuco(gray: np.ndarray, board: Board) -> BoardDetection:

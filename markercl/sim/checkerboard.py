@@ -39,7 +39,7 @@ from markercl.camera import Camera
 from markercl.geometry import quat_xyzw_from_matrix, rotation_about_axis
 
 __all__ = [
-    "BoardRenderer", "BoardView", "SimulatedBoardSet", "PRESET_CAMERAS", "preset_camera",
+    "BoardRenderer", "BoardView", "SimulatedBoardSet", "PRESET_CAMERAS", "PRESET_POSES", "preset_camera",
     "random_board_poses", "simulate_board_views", "write_board_views",
 ]
 
@@ -53,10 +53,10 @@ _ROWS_PER_CHUNK = 64  # sample rows processed at once (bounds the memory)
 def preset_camera(name: str, width: int = 800, height: int = 600) -> Camera:
     """A known camera for simulations, scaled to ``width x height``.
 
-    ``"radtan"``: about 66 x 52 degrees, ``k1 = -0.30`` (strong barrel
-    distortion: 13 % at the image corners), ``k2 = 0.09`` and small
-    tangential terms. ``"fisheye"``: the equidistant model, about 150 degrees
-    across the diagonal.
+    ``"radtan"``: 74 x 55 degrees (92 across the diagonal), ``k1 = -0.30``,
+    ``k2 = 0.09`` and small tangential terms: strong barrel distortion that
+    pulls the image corners in by 21 %. ``"fisheye"``: the equidistant model,
+    153 x 116 degrees (168 across the diagonal).
     """
     sx = width / 800.0
     sy = height / 600.0
@@ -72,6 +72,11 @@ def preset_camera(name: str, width: int = 800, height: int = 600) -> Camera:
 
 
 PRESET_CAMERAS = ("radtan", "fisheye")
+# board placement that suits each preset: close to a fisheye, a tilted board bends and foreshortens
+# until no detector finds it; smaller, less tilted boards keep most views detectable (measured over
+# 48 views: 39 found against 31 with the radtan placement)
+PRESET_POSES = {"radtan": {"fill": (0.35, 0.65), "tilt_deg": (10.0, 50.0)},
+                "fisheye": {"fill": (0.3, 0.55), "tilt_deg": (5.0, 35.0)}}
 
 
 # --------------------------------------------------------------- filters
@@ -294,7 +299,7 @@ def _grads(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # ----------------------------------------------------------------- poses
 def random_board_poses(camera: Camera, board: Board, n: int, rng: np.random.Generator, *,
                        fill: tuple[float, float] = (0.35, 0.65), tilt_deg: tuple[float, float] = (10.0, 50.0),
-                       margin_px: float = 8.0, push: bool = True,
+                       margin_px: float = 8.0, push: bool = True, min_spacing_px: float = 10.0,
                        max_tries: int = 2000) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n`` random poses ``(R_cb, t_cb)`` that keep the whole board (with its white border) in view.
 
@@ -306,8 +311,11 @@ def random_board_poses(camera: Camera, board: Board, n: int, rng: np.random.Gene
     ``k``; with ``push``, a board of an outer cell is then slid towards the
     image border (bisection) as far as it stays in view, so that the views
     together cover the image, corners included. Poses whose board outline
-    leaves the image (less ``margin_px``) or the lens model's domain are
-    drawn again.
+    leaves the image (less ``margin_px``) or the lens model's domain, or
+    whose squares shrink below ``min_spacing_px`` between neighbouring
+    corners (a fisheye squeezes boards at the periphery until no detector
+    finds them, and no one calibrating would keep such a view), are drawn
+    again.
     """
     if camera.size is None:
         raise ValueError("the camera needs its image size")
@@ -346,6 +354,12 @@ def random_board_poses(camera: Camera, board: Board, n: int, rng: np.random.Gene
             if (outline[:, 0].min() < margin_px - 0.5 or outline[:, 0].max() > w - 0.5 - margin_px
                     or outline[:, 1].min() < margin_px - 0.5 or outline[:, 1].max() > h - 0.5 - margin_px):
                 return None
+            if min_spacing_px > 0:
+                uv_c = camera.pixels_from_rays(board.object_points @ R_cb.T + t).reshape(board.rows, board.cols, 2)
+                spacing = min(np.linalg.norm(np.diff(uv_c, axis=0), axis=-1).min(),
+                              np.linalg.norm(np.diff(uv_c, axis=1), axis=-1).min())
+                if not spacing >= min_spacing_px:
+                    return None
             return t
 
         t_cb = place(uv)
