@@ -4,8 +4,9 @@ Geometry: the paper's rigs (baselines 0.831 / 0.757 m, cameras midway on the
 rod) with a C905-like camera (``markercl.solver.problems.c905_like_camera``),
 B at 3.5-6.5 m within 25 deg of each optical axis, roll within +-0.5 rad,
 0.3 px Gaussian pixel noise; and, for the offset metric, rigs whose cameras
-sit 35% of the baseline off their rods. Wall-clock medians over repetitions,
-in one process (``python scripts/bench.py solver``).
+sit 35% of the baseline off their rods. Medians over repetitions of this
+process's CPU time (one core's worth; the 2-core machine is shared), the main
+two also in wall-clock time, in one process (``python scripts/bench.py solver``).
 """
 
 from __future__ import annotations
@@ -21,12 +22,14 @@ from markercl.solver.problems import c905_like_camera, visible_problems
 SIGMA_PX = 0.3
 
 
-def _median_time(f, reps: int) -> float:
+def _median_time(f, reps: int, clock=time.process_time) -> float:
+    """Median over ``reps`` runs of ``f``; by default CPU time of this process (one core's worth:
+    the machine is shared, and wall time would also count the other jobs' time slices)."""
     ts = []
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0 = clock()
         f()
-        ts.append(time.perf_counter() - t0)
+        ts.append(clock() - t0)
     return float(np.median(ts))
 
 
@@ -58,7 +61,9 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
     t = _median_time(lambda: closed_form(ra, rb, ga, gb), reps)
     out.append(("solver_batch_poses_per_s", n_batch / t,
                 f"exact closed form, N={n_batch}, {np.mean(cf.hypotheses.iterations[:, 0]):.2f} camera-point "
-                f"iterations on average"))
+                f"iterations on average (CPU time)"))
+    t = _median_time(lambda: closed_form(ra, rb, ga, gb), reps, clock=time.perf_counter)
+    out.append(("solver_batch_poses_per_s_wall", n_batch / t, "the same, wall-clock time"))
     t1 = _median_time(lambda: [closed_form(ra[i], rb[i], ga, gb) for i in range(n_loop)], max(1, reps // 2))
     out.append(("solver_loop_poses_per_s", n_loop / t1, f"the same, called once per pose (N=1), {n_loop} poses"))
     t = _median_time(lambda: closed_form(ra, rb, ga, gb, "paper"), reps)
@@ -78,7 +83,10 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
     t = _median_time(lambda: refine(cf.R_ab, cf.t_ab, uv_a, uv_b, ga, gb, model, model, w, w), max(1, reps // 2))
     out.append(("refine_poses_per_s", n_batch / t,
                 f"LM on 4 LED reprojections from the exact closed form incl. covariance, N={n_batch}, "
-                f"{np.mean(rr.iterations):.2f} steps on average"))
+                f"{np.mean(rr.iterations):.2f} steps on average (CPU time)"))
+    t = _median_time(lambda: refine(cf.R_ab, cf.t_ab, uv_a, uv_b, ga, gb, model, model, w, w), max(1, reps // 2),
+                     clock=time.perf_counter)
+    out.append(("refine_poses_per_s_wall", n_batch / t, "the same, wall-clock time"))
 
     t = _median_time(lambda: solve(uv_a, uv_b, rig_a, rig_b, sigma_px=SIGMA_PX), max(1, reps // 2))
     out.append(("solve_poses_per_s", n_batch / t,

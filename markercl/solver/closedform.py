@@ -466,8 +466,13 @@ def _score(R, t, a1, a2, b1, b2, ga, gb, b_exact: bool):
     ``b_exact``: B's rays are reproduced by construction (the exact method's
     TRIAD, tested to 1e-12 rad), so only A's two enter the sum (as zeros for B's).
     """
-    X1 = V.matvec(R, gb.L) + t
-    X2 = V.matvec(R, gb.R) + t
+    if gb.collinear:                       # L_B = -d_L u_B, R_B = d_R u_B
+        w = V.matvec(R, gb.u)
+        X1 = t - gb.d_L * w
+        X2 = t + gb.d_R * w
+    else:
+        X1 = V.matvec(R, gb.L) + t
+        X2 = V.matvec(R, gb.R) + t
     d1 = V.unit(X1) - a1
     d2 = V.unit(X2) - a2
     sq = V.dot(d1, d1) + V.dot(d2, d2)
