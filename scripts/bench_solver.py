@@ -88,6 +88,9 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
                      clock=time.perf_counter)
     out.append(("refine_poses_per_s_wall", n_batch / t, "the same, wall-clock time"))
 
+    t = _median_time(lambda: (cam.rays_from_pixels(uv_a), cam.rays_from_pixels(uv_b)), max(1, reps // 2))
+    out.append(("rays_from_pixels_poses_per_s", n_batch / t,
+                "Camera.rays_from_pixels for the 4 LEDs of a pose (part of solve; camera model, not the solver)"))
     t = _median_time(lambda: solve(uv_a, uv_b, rig_a, rig_b, sigma_px=SIGMA_PX), max(1, reps // 2))
     out.append(("solve_poses_per_s", n_batch / t,
                 f"solve(): pixels -> rays -> closed form -> refinement -> status, N={n_batch}"))

@@ -15,7 +15,9 @@ information of the 8 pixel coordinates at the true pose,
 ``markercl.solver.crlb``), the ratio with a 2-sigma interval of the Monte
 Carlo estimate, and the mean errors (the paper's statistic). A second part
 checks noise-free recovery for random rigs with camera offsets up to 35% of
-the baseline, d_L != d_R and tilted rods.
+the baseline, d_L != d_R and tilted rods; then the paper's camera-point bias
+at 10 m, the convergence of the camera-point iteration and of the refinement,
+and the consistency score and residual for right and swapped L/R labels.
 
     python scripts/study_accuracy.py            # 50000 configurations (a few seconds)
     python scripts/study_accuracy.py --n 5000   # quicker
@@ -135,6 +137,123 @@ def noise_free(families: int, per_family: int, seed: int) -> str:
             f"  refined:           max position error {worst[0]:.2e} m, max rotation error {worst[1]:.2e} rad")
 
 
+def convergence(seed: int) -> str:
+    """Contraction of the camera-point iteration, iteration counts, and the refinement's step sizes."""
+    from markercl.solver import _vec as V
+    from markercl.solver.closedform import _exact_step
+    from markercl.solver.problems import random_problems
+
+    rng = np.random.default_rng(seed)
+    lines = ["camera-point iteration (noise-free, 2000 random configurations each): ratio of successive changes "
+             "|c_{k+1} - c_k| / |c_k - c_{k-1}|, iterations of the exact closed form"]
+    for name, kw in (("paper rigs, 3.5-6.5 m", dict()), ("offsets up to 35% of d, 3.5-6.5 m", dict(max_offset=0.35)),
+                     ("paper rigs, 10-30 m", dict(distance=(10.0, 30.0))),
+                     ("offsets up to 35%, 1.5 m", dict(distance=(1.5, 1.5), max_offset=0.35)),
+                     ("offsets up to 35%, 6.5 m", dict(distance=(6.5, 6.5), max_offset=0.35))):
+        P = random_problems(rng, 2000, **kw)
+        a1, a2 = V.soa(P.rays_a[:, 0]), V.soa(P.rays_a[:, 1])
+        b1, b2 = V.soa(P.rays_b[:, 0]), V.soa(P.rays_b[:, 1])
+        ga, gb = P.rig_a, P.rig_b
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mb = V.cross(b1, b2)
+            sb2 = V.dot(mb, mb)
+            from markercl.solver.closedform import _b_coefficients
+
+            D = dict(a1=a1, a2=a2, cot=V.dot(b1, b2) / np.sqrt(sb2), ku=np.stack(_b_coefficients(gb.u, b1, b2, mb, sb2)),
+                     kS=None if gb.collinear else np.stack(_b_coefficients(gb.S, b1, b2, mb, sb2)))
+            c = V.unit(gb.d_R * a1 + gb.d_L * a2)
+            l = None
+            deltas = []
+            for it in range(6):
+                l, _, c_new, _ = _exact_step(c, l, D, ga, gb, 0, it == 0)
+                deltas.append(V.norm(c_new - c))
+                c = c_new
+            d = np.array(deltas)
+            rate = d[2:5] / d[1:4]
+        rate = rate[np.isfinite(rate) & (d[1:4] > 1e-13)]
+        it = closed_form(P.rays_a, P.rays_b, ga, gb).hypotheses.iterations[:, 0]
+        lines.append(f"  {name:36s} ratio median {np.median(rate):.1e}, max {np.max(rate):.1e}; "
+                     f"iterations mean {it.mean():.2f}, max {it.max()}")
+    # refinement: squared Mahalanobis length of successive Gauss-Newton steps from the exact closed form
+    from markercl.geometry import so3_exp
+    from markercl.solver.refinement import residuals
+
+    cam = c905_like_camera()
+    rig_a = Rig("A", cam, L=[-0.4155, 0, 0], R=[0.4155, 0, 0])
+    rig_b = Rig("B", cam, L=[-0.3785, 0, 0], R=[0.3785, 0, 0])
+    P, uv_a, uv_b = visible_problems(rng, 5000, rig_a, rig_b, distance=(3.5, 6.5), cone_a=np.radians(25),
+                                     cone_b=np.radians(25), roll=0.5)
+    uv_a = uv_a + rng.normal(scale=0.3, size=uv_a.shape)
+    uv_b = uv_b + rng.normal(scale=0.3, size=uv_b.shape)
+    ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
+    cf = closed_form(cam.rays_from_pixels(uv_a), cam.rays_from_pixels(uv_b), ga, gb)
+    R, t = cf.R_ab, cf.t_ab
+    XB, XA = np.stack([gb.L_m, gb.R_m], 1), np.stack([ga.L_m, ga.R_m], 1)
+    w = np.full((P.n, 2), 1 / 0.3)
+    lines.append("Gauss-Newton from the exact closed form (5000 poses, 0.3 px): squared Mahalanobis step length "
+                 "d^T J^T J d")
+    for k in range(4):
+        r, J = residuals(R, t, XB, XA, CameraModel(cam), CameraModel(cam), uv_a, uv_b, w, w)
+        JTJ = np.swapaxes(J, 1, 2) @ J
+        d = -np.linalg.solve(JTJ, np.einsum("nki,nk->ni", J, r)[..., None])[..., 0]
+        m2 = np.einsum("ni,nij,nj->n", d, JTJ, d)
+        lines.append(f"  step {k + 1}: median {np.median(m2):.1e}, 99% {np.percentile(m2, 99):.1e}, max {m2.max():.1e}")
+        R, t = so3_exp(d[:, :3]) @ R, t + d[:, 3:]
+    return "\n".join(lines)
+
+
+def labels(seed: int) -> str:
+    """Consistency score and refined residual for right and swapped L/R labels; the both-swapped pose."""
+    from markercl.geometry import rotation_about_axis
+    from markercl.solver import consistency_score
+
+    cam = c905_like_camera()
+    out = ["L/R labels (5000 poses, 3.5-6.5 m, 0.3 px): | rigs | labels | score median (mrad) | score 99% | "
+           "residual median (px) | residual 99% | ok |"]
+    for name, rigs in (("paper", (Rig("A", cam, L=[-0.4155, 0, 0], R=[0.4155, 0, 0]),
+                                  Rig("B", cam, L=[-0.3785, 0, 0], R=[0.3785, 0, 0]))),
+                       ("asymmetric d_L/d = 0.36, 0.33", (Rig("A", cam, L=[-0.3, 0, 0], R=[0.531, 0, 0]),
+                                                          Rig("B", cam, L=[-0.25, 0, 0], R=[0.507, 0, 0])))):
+        rng = np.random.default_rng(seed)
+        P, ua, ub = visible_problems(rng, 5000, *rigs, distance=(3.5, 6.5), cone_a=np.radians(25),
+                                     cone_b=np.radians(25), roll=0.5)
+        na = ua + rng.normal(scale=0.3, size=ua.shape)
+        nb = ub + rng.normal(scale=0.3, size=ub.shape)
+        for lab, (a, b) in (("right", (na, nb)), ("swapped in A's image", (na[:, ::-1], nb)),
+                            ("swapped in B's image", (na, nb[:, ::-1])), ("swapped in both", (na[:, ::-1], nb[:, ::-1]))):
+            sc = consistency_score(cam.rays_from_pixels(a), cam.rays_from_pixels(b), *rigs)
+            r = solve(a, b, *rigs)
+            out.append(f"  | {name} | {lab} | {1e3 * np.median(sc):.3g} | {1e3 * np.percentile(sc, 99):.3g} | "
+                       f"{np.nanmedian(r.residual_px):.3g} | {np.nanpercentile(r.residual_px, 99):.3g} | "
+                       f"{np.mean(r.status == 'ok'):.3f} ({', '.join(sorted(set(r.status)))}) |")
+        if name == "paper":
+            both = closed_form(P.rays_a[:, ::-1], P.rays_b[:, ::-1], *rigs)
+            flipped = rotation_about_axis(P.t_ab, np.pi) @ P.R_ab
+            dr = np.degrees(rotation_distance(both.R_ab, flipped))
+            dt = np.linalg.norm(both.t_ab - P.t_ab, axis=1)
+            out.append(f"  both swapped, noise-free, paper rigs: pose vs B turned 180 deg about the line of sight: "
+                       f"rotation median {np.median(dr):.2f} deg, max {dr.max():.2f} deg; position median "
+                       f"{100 * np.median(dt):.2f} cm, max {100 * dt.max():.2f} cm")
+    return "\n".join(out)
+
+
+def paper_bias_at_10m(seed: int) -> str:
+    """Section 3 quotes 0.57 cm and 0.05 deg of extra error from eqs. 1-2 at about 10 m."""
+    from markercl.solver.problems import observe, random_poses
+
+    rng = np.random.default_rng(seed)
+    ga = RigGeometry.from_markers([-0.4155, 0, 0], [0.4155, 0, 0])
+    gb = RigGeometry.from_markers([-0.3785, 0, 0], [0.3785, 0, 0])
+    out = ["noise-free error of the paper's closed form (eqs. 1-2 interpolate the camera point), 9.5-10.5 m:"]
+    for cone in (0.0, 10.0, 30.0):
+        R, t = random_poses(rng, 4000, (9.5, 10.5), cone_b=np.radians(cone) + 1e-9, roll=0.3)
+        res = closed_form(*observe(R, t, ga, gb), ga, gb, "paper")
+        ep = np.linalg.norm(res.t_ab - t, axis=1)
+        er = np.degrees(rotation_distance(res.R_ab, R))
+        out.append(f"  B's axis within {cone:4.0f} deg of A's camera: mean {100 * ep.mean():.2f} cm, {er.mean():.3f} deg")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=50000, help="configurations (default 50000)")
@@ -144,6 +263,12 @@ def main(argv=None) -> int:
     print(accuracy(args.n, args.seed, args.sigma))
     print()
     print(noise_free(40, max(args.n // 100, 50), args.seed + 1))
+    print()
+    print(paper_bias_at_10m(args.seed + 2))
+    print()
+    print(convergence(args.seed + 3))
+    print()
+    print(labels(args.seed + 4))
     return 0
 
 
