@@ -146,17 +146,20 @@ class DetectorConfig:
             ``y`` axes agree, ``R_ab[1, 1] > 0``), ``temporal`` (continuity
             with the previous frame's labels), ``color`` (LED hues; needs
             ``led_colors``).
-        upright_margin: ``upright`` is decisive only when
-            ``|R_ab[1, 1]|`` exceeds this (``sin(10 deg)`` by default): the
-            relative roll of the rigs is at least 10 degrees away from 90.
+        upright_margin: ``upright`` is decisive only when the two
+            consistent labelings' ``R_ab[1, 1]`` differ by more than twice
+            this (``sin(20 deg)`` by default: a relative roll of the rigs
+            within about +-70 degrees).
         led_colors: expected BGR colour of each rig's LEDs,
             ``((A.L, A.R), (B.L, B.R))``, each a BGR triple (maximum 1), for
             the ``color`` rule; ``None``: not used.
-        max_motion_fraction: ``temporal``: an LED may move by at most this
-            fraction of the LED separation between frames for continuity to
-            decide.
+        max_motion_fraction: ``temporal``: continuity decides when every
+            LED moved by less than this fraction of the LEDs' image separation
+            since the prior and the swapped labels would have moved one by
+            more than ``1 - max_motion_fraction`` (the two cannot be confused
+            below 0.5).
         use_roi: with a prior, look first in a region around the previous
-            LEDs (:func:`markercl.detect.detect_with_prior`).
+            LEDs (:func:`markercl.detect.detect_pair`).
         roi_margin_px: margin of that region.
     """
 
@@ -191,9 +194,9 @@ class DetectorConfig:
     min_margin: float = 6.0
     # identification
     identify: tuple = ("upright",)
-    upright_margin: float = 0.17
+    upright_margin: float = 0.34
     led_colors: tuple | None = None
-    max_motion_fraction: float = 0.25
+    max_motion_fraction: float = 0.4
     use_roi: bool = False
     roi_margin_px: float = 40.0
 

@@ -21,11 +21,13 @@ Between the remaining (consistent) labelings the rules of
     each image) agree, ``R_ab[1, 1] = y_a . (R_ab y_b) > 0``. The
     180-degree twin has ``R_ab[1, 1]`` of the opposite sign (for a
     line of sight near horizontal). Decisive when the two differ by more
-    than ``2 * upright_margin`` (default margin ``sin(10 deg)``): the
-    relative roll of the rigs is at least about 10 degrees away from 90.
-    For rigs facing each other this is the familiar rule "in A's image
-    B's L is the blob on the right (larger ``u``), and in B's image A's
-    L is on the right", valid for any relative roll within +-80 degrees.
+    than ``2 * upright_margin`` (default margin ``sin(20 deg)``): a
+    relative roll of the rigs within about +-70 degrees; between 70 and
+    110 degrees the labels are ``ambiguous``; beyond 110 degrees the rigs
+    are not "upright" and the rule gives the wrong labels (use ``color``
+    or ``temporal``). For rigs facing each other this is the familiar rule
+    "in A's image B's L is the blob on the right (larger ``u``), and in
+    B's image A's L is on the right".
 ``color``
     LEDs of distinct hues (``led_colors``, colour images): the labeling
     whose measured blob colours match the expected ones. Decisive when the
@@ -33,8 +35,10 @@ Between the remaining (consistent) labelings the rules of
 ``temporal``
     Continuity with the previous frame's labelled LEDs (``prior``): the
     labeling with the smallest displacement, decisive when every LED moved
-    less than ``max_motion_fraction`` of its image separation and the
-    other labeling would have moved them more.
+    less than ``max_motion_fraction`` (0.4) of its image separation and
+    the other labeling would have moved one by more than
+    ``1 - max_motion_fraction``. Continuity only carries labels forward:
+    the first frame's labels come from the next rule.
 
 If no rule is decisive the labels are the upright rule's guess and the
 status is ``ambiguous``.
@@ -142,7 +146,7 @@ def _temporal(disp: np.ndarray, sep: np.ndarray, cand: list[int], frac: float):
 def identify_labels(chi2: np.ndarray, R_ab: np.ndarray, rules: tuple, *, chi2_max: float, min_margin: float,
                     upright_margin: float, color_cost: np.ndarray | None = None,
                     displacement: np.ndarray | None = None, separation: np.ndarray | None = None,
-                    max_motion_fraction: float = 0.25) -> LabelDecision:
+                    max_motion_fraction: float = 0.4) -> LabelDecision:
     """Choose among the four labelings of one LED set (module docstring).
 
     Args:

@@ -2,8 +2,9 @@
 
 :func:`detect_dataset` is the one library call behind the command. It pairs
 the frames (:func:`markercl.frames.pair_frames`), reads each pair, runs
-:func:`markercl.detect.detect_pair` with the previous frame's selection as
-prior (temporal rule, ROI), and streams the rows to the output: exactly the
+:func:`markercl.detect.detect_pair` with the last ``ok`` selection of the
+previous ``PRIOR_MAX_AGE`` (3) frames as prior (temporal rule, ROI), and
+streams the rows to the output: exactly the
 centroids format of :mod:`markercl.io.centroids` (``frame,camera,marker,u,v``)
 followed by the extra columns ``sigma_px,status,labels_by,margin,chi2``.
 One row per labelled LED; frames without an ``ok`` choice give no rows
@@ -36,6 +37,7 @@ from markercl.io.centroids import CENTROID_COLUMNS, centroid_rows
 __all__ = ["detect_dataset", "DetectSummary", "FrameProblem", "DETECT_COLUMNS"]
 
 DETECT_COLUMNS = CENTROID_COLUMNS + ("sigma_px", "status", "labels_by", "margin", "chi2")
+PRIOR_MAX_AGE = 3  # frames: the last ok selection is the prior (temporal rule, ROI) for this many frames
 
 
 @dataclass(frozen=True)
@@ -132,7 +134,7 @@ def detect_dataset(ds: Dataset, out: str | os.PathLike, config: DetectorConfig =
         with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
             w = csv.writer(f, lineterminator="\n")
             w.writerow(DETECT_COLUMNS)
-            prior = None
+            prior, prior_age = None, 0
             for k, pair in enumerate(pairs):
                 nblobs = ("", "")
                 try:
@@ -158,12 +160,16 @@ def detect_dataset(ds: Dataset, out: str | os.PathLike, config: DetectorConfig =
                         rows = _rows(pair.frame, sel)
                         w.writerows(rows)
                         n_rows += len(rows)
-                    prior = sel if sel.ok else None
+                    if sel.ok:
+                        prior, prior_age = sel, 0
                 except FrameReadError as exc:
-                    status, detail, prior = exc.status, str(exc), None
+                    status, detail = exc.status, str(exc)
                 except Exception as exc:  # one bad frame never stops a run
                     status = "error"
                     detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
+                # the last ok selection stays the prior through a few frames without one
+                prior_age += 1
+                if prior_age > PRIOR_MAX_AGE:
                     prior = None
                 statuses[status] += 1
                 if status != "ok":

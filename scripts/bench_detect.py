@@ -1,0 +1,132 @@
+#!/usr/bin/env python
+"""Detection benchmark (part of ``scripts/bench.py``): one 1600x1200 frame, one core.
+
+Metrics, medians over interleaved repetitions of the same frame in one run:
+
+* ``threshold_ms_per_frame``: one ``cv2.threshold`` pass over the frame
+  (the yardstick of "one pass of cheap whole-frame operations");
+* ``detect_ms_per_frame``: :func:`markercl.detect.detect_blobs`, full frame,
+  default configuration, on a paper-like frame (two LEDs, sensor noise);
+* ``detect_over_threshold``: their ratio (target: at most 3);
+* ``detect_clutter_ms_per_frame``: the same frame with three distractors
+  (a floor reflection, a lamp, a small bright blob) and ten hot pixels;
+* ``detect_roi_ms_per_frame``: detection in a region of interest around the
+  two LEDs (what ``use_roi`` does with a prior);
+* ``choose_leds_ms_per_pair``: LED choice and labels for one pair of frames
+  (two LEDs per image), including the solver's consistency test;
+* ``detect_pair_ms``: two detections plus the choice on a simulated pair
+  (the detection part of the per-pair latency budget of 5 ms).
+
+Run alone: ``python scripts/bench_detect.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # small matrices: one BLAS thread
+    os.environ.setdefault(_v, "1")
+
+import sys
+import time
+
+import numpy as np
+
+
+def _frames():
+    from markercl.sim.render import HotPixels, SensorNoise, Spots, render_image
+
+    rng = np.random.default_rng(7)
+    W, H = 1600, 1200
+    leds = Spots.make([[712.4, 588.3], [851.9, 596.7]], 1.05, peak=0.7)
+    noise = SensorNoise(read_noise=1.5 / 255, black_level=2 / 255)
+    clean = render_image(W, H, leds, background=0.01, noise=noise, rng=rng)
+    clutter_spots = Spots.concat(
+        leds,
+        Spots.make([[716.0, 660.0]], np.array([[3.0, 1.2]]), flux=0.1 * leds.flux[0], angle=np.pi / 2),  # reflection
+        Spots.make([[300.0, 250.0]], np.array([[25.0, 20.0]]), peak=0.8),  # lamp
+        Spots.make([[1200.0, 900.0]], 1.4, peak=0.5),  # small bright blob
+    )
+    hot = HotPixels.random(W, H, 10, rng)
+    clutter = render_image(W, H, clutter_spots, background=0.01, noise=noise, rng=rng, hot_pixels=hot)
+    return clean, clutter, leds.uv_px
+
+
+def _median_ms(times) -> float:
+    return 1e3 * float(np.median(times))
+
+
+def run(quick: bool = False) -> list[tuple[str, float, str]]:
+    import cv2
+
+    from markercl.detect import DetectorConfig, detect_blobs, roi_around
+
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        clean, clutter, uv = _frames()
+        cfg = DetectorConfig()
+        reps = 60 if quick else 400
+        for _ in range(20):  # warm up
+            detect_blobs(clean, cfg)
+            cv2.threshold(clean, 20, 255, cv2.THRESH_BINARY)
+        t_thr, t_det, t_clu, t_roi = [], [], [], []
+        roi = roi_around(uv, (clean.shape[1], clean.shape[0]), cfg.roi_margin_px)
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            cv2.threshold(clean, 20, 255, cv2.THRESH_BINARY)
+            t1 = time.perf_counter()
+            detect_blobs(clean, cfg)
+            t2 = time.perf_counter()
+            detect_blobs(clutter, cfg)
+            t3 = time.perf_counter()
+            detect_blobs(clean, cfg, roi=roi)
+            t4 = time.perf_counter()
+            t_thr.append(t1 - t0)
+            t_det.append(t2 - t1)
+            t_clu.append(t3 - t2)
+            t_roi.append(t4 - t3)
+        thr, det = _median_ms(t_thr), _median_ms(t_det)
+        rows = [
+            ("threshold_ms_per_frame", thr, "one cv2.threshold pass, 1600x1200 uint8, 1 thread"),
+            ("detect_ms_per_frame", det, "detect_blobs, full frame, 2 LEDs, 1 thread"),
+            ("detect_over_threshold", det / thr, "ratio, same run (target <= 3)"),
+            ("detect_clutter_ms_per_frame", _median_ms(t_clu), "3 distractors + 10 hot pixels"),
+            ("detect_roi_ms_per_frame", _median_ms(t_roi), "region of interest around the LEDs"),
+        ]
+        rows += _pair_rows(cfg, reps // 2)
+        return rows
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _pair_rows(cfg, reps):
+    """Choice of the LEDs, and the whole detection path, on a simulated 1600x1200 pair (markercl.sim)."""
+    from markercl.detect import choose_leds, detect_blobs, detect_pair
+    from markercl.sim.dataset import render_frame
+    from markercl.sim.scene import SimConfig, build_scene, make_camera
+
+    sc = SimConfig(frames=1, seed=3)
+    rng = np.random.default_rng(sc.seed)
+    cam_a, cam_b = make_camera(sc, "A", rng), make_camera(sc, "B", rng)
+    scene = build_scene(sc, cam_a, cam_b, rng)
+    fr = render_frame(scene, 0)
+    ba, bb = detect_blobs(fr.image_a, cfg), detect_blobs(fr.image_b, cfg)
+    for _ in range(5):
+        choose_leds(ba, bb, scene.rig_a, scene.rig_b, cfg)
+    t_sel, t_pair = [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        choose_leds(ba, bb, scene.rig_a, scene.rig_b, cfg)
+        t1 = time.perf_counter()
+        detect_pair(fr.image_a, fr.image_b, scene.rig_a, scene.rig_b, cfg)
+        t2 = time.perf_counter()
+        t_sel.append(t1 - t0)
+        t_pair.append(t2 - t1)
+    return [("choose_leds_ms_per_pair", _median_ms(t_sel), "2 blobs per image: consistency (closed form) + labels"),
+            ("detect_pair_ms", _median_ms(t_pair), "two 1600x1200 detections + choice (simulated pair)")]
+
+
+if __name__ == "__main__":
+    for name, value, note in run(quick="--quick" in sys.argv):
+        print(f"{name:<34} {value:>12.4f}  {note}")
