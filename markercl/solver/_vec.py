@@ -94,10 +94,15 @@ def frame_from_pair(x, y):
     pairs with the same angle, ``F(v1, v2) F(b1, b2)^T`` maps ``b_i`` exactly
     onto ``v_i`` (the symmetric TRIAD).
     """
+    F = np.empty((3, 3) + np.broadcast_shapes(np.shape(x[0]), np.shape(y[0])))
     e1 = unit(x + y)
     e2 = unit(x - y)
-    e3 = cross(e1, e2)
-    return np.stack([e1, e2, e3], axis=1)  # columns e1 e2 e3
+    F[:, 0] = e1
+    F[:, 1] = e2
+    F[0, 2] = e1[1] * e2[2] - e1[2] * e2[1]
+    F[1, 2] = e1[2] * e2[0] - e1[0] * e2[2]
+    F[2, 2] = e1[0] * e2[1] - e1[1] * e2[0]
+    return F  # columns e1 e2 e3
 
 
 def rodrigues(axis_unit, angle):

@@ -65,6 +65,7 @@ MAX_ITER = 60
 TOL = 1e-14                 # on the change of the unit camera-point ray
 FLOOR_TOL = 1e-12           # a camera point that stops shrinking below this has reached the rounding floor
 ACCEPT_TOL = 1e-12          # a camera point still moving more than this after MAX_ITER: no solution
+MIN_ITER = 3                # camera-point iterations before the first convergence check
 NEWTON_FIRST = 8            # Newton steps on the offset distance equation: first camera-point iteration
 NEWTON_NEXT = 2             # ... and later ones (warm start from the previous distance)
 
@@ -333,7 +334,9 @@ def _plane_step(st, l_prev, D, ga, gb, root: int, first: bool):
     P = gb.d_R * (lac1 - gb.d_L * a1w)                      # d_R lambda_1
     Q = gb.d_L * (lac2 + gb.d_R * a2w)                      # d_L lambda_2
     inv = 1.0 / np.sqrt(P * P + Q * Q + 2.0 * g * P * Q)
-    new = np.stack([P * inv, Q * inv])
+    new = np.empty((2,) + P.shape)
+    np.multiply(P, inv, out=new[0])
+    np.multiply(Q, inv, out=new[1])
     dp = new[0] - p
     dq = new[1] - q
     return l, new, dp * dp + dq * dq + 2.0 * g * dp * dq, None
@@ -392,43 +395,65 @@ def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: in
         l_fin = np.full(n, np.nan)
         iters = np.zeros(n, dtype=np.int64)
         ok = np.zeros(n, dtype=bool)
-        D = _take(full, idx) if idx.size < n else full
-        ga_s, gb_s = ga.take(idx), gb.take(idx)
-        st = st0[:, idx] if idx.size < n else st0
-        alive = np.ones(idx.size, dtype=bool)
+        # rows are those of the block (idx None) until few are left, then a compacted subset idx
+        whole = idx.size == n
+        if whole:
+            idx = None
+            D, ga_s, gb_s, st = full, ga, gb, st0
+        else:
+            D, ga_s, gb_s, st = _take(full, idx), ga.take(idx), gb.take(idx), st0[:, idx]
+        m = st.shape[1]
+        alive = np.ones(m, dtype=bool)
         l = None
-        prev = np.full(idx.size, np.nan)   # no contraction estimate before the second iteration
+        prev = np.full(m, np.nan)          # no contraction estimate before the second iteration
         tol2, floor2, acc2 = tol * tol, FLOOR_TOL * FLOOR_TOL, ACCEPT_TOL * ACCEPT_TOL
+        first_fail = None
         for it in range(1, max_iter + 1):
             l, st_new, delta, l_err = step(st, l, D, ga_s, gb_s, root, it == 1)
+            if it == 1 and l_err is not None:
+                first_fail = l_err > 1e-10      # Newton found no root from the quadratic's
+            if it < MIN_ITER:                   # no bookkeeping before the first check
+                st, prev = st_new, delta
+                continue
             rate = delta / prev                 # squared contraction
             # converged: the predicted error of the new point below tol, or stalled at the rounding floor
             conv = (delta <= tol2) | ((rate < 0.25) & (delta * rate <= tol2)) | ((rate >= 1) & (delta <= floor2))
             # failed: no distance root here, or the camera point is not contracting
             fail = ~np.isfinite(delta) | ~(l > 0)
-            if l_err is not None and it == 1:
-                fail |= l_err > 1e-10
+            if first_fail is not None:
+                fail |= first_fail
             if it >= 4:
                 fail |= (rate >= 1) & (delta > floor2)
             done = (conv | fail | (it == max_iter)) & alive
             if np.any(done):
-                rows = idx[done]
-                st_fin[:, rows] = st_new[:, done]
-                if l_err is not None:
-                    l_fin[rows] = l[done]
-                iters[rows] = it
-                ok[rows] = (conv[done] | (delta[done] <= acc2)) & ~fail[done]
+                good = (conv | (delta <= acc2)) & ~fail
+                if idx is None:                 # masked copies: cheaper than fancy indexing here
+                    np.copyto(st_fin, st_new, where=done)
+                    if l_err is not None:
+                        np.copyto(l_fin, l, where=done)
+                    iters[done] = it
+                    ok |= done & good
+                else:
+                    rows = idx[done]
+                    st_fin[:, rows] = st_new[:, done]
+                    if l_err is not None:
+                        l_fin[rows] = l[done]
+                    iters[rows] = it
+                    ok[rows] = good[done]
                 alive &= ~done
                 n_alive = int(alive.sum())
                 if n_alive == 0:
                     break
-                if n_alive <= idx.size // 2:      # compact; otherwise finished rows ride along
+                if n_alive <= m // 8:           # compact when few are left; until then they ride along
                     keep = np.flatnonzero(alive)
-                    idx = idx[keep]
+                    idx = keep if idx is None else idx[keep]
                     D = _take(D, keep)
                     ga_s, gb_s = ga_s.take(keep), gb_s.take(keep)
                     st_new, delta, alive = st_new[:, keep], delta[keep], alive[keep]
                     l = l[keep]
+                    if first_fail is not None:
+                        first_fail = first_fail[keep]
+                    m = keep.size
             st = st_new
             prev = delta
         # the poses, once, from the converged camera points
@@ -487,10 +512,11 @@ def _score(R, t, a1, a2, b1, b2, ga, gb, b_exact: bool):
     return np.sqrt(0.25 * sq), front
 
 
-def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, out=None):
+def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, out=None, todo=None):
     """Score every hypothesis, order them best first, and set each row's status (in place).
 
-    ``out``: a :class:`Hypotheses` of preallocated block views to fill (else new arrays).
+    ``out``: a :class:`Hypotheses` of preallocated block views to fill (else new arrays);
+    ``todo``: rows without a status yet (default: ``status == ""``).
     """
     n = a1.shape[1]
     H = len(cores)
@@ -505,7 +531,8 @@ def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, ou
                    (cpa, np.nan), (iters, 0)):
         arr.fill(v)
     computed = np.zeros((n, H), dtype=bool)
-    todo = status == ""
+    if todo is None:
+        todo = status == ""
     if True:
         for h, core in enumerate(cores):
             if core is None:
@@ -519,17 +546,25 @@ def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, ou
             ga_s, gb_s = (ga.take(sel), gb.take(sel)) if part else (ga, gb)
             sc, fr = _score(R, t, pick(a1), pick(a2), pick(b1), pick(b2), ga_s, gb_s, b_exact)
             fin = np.isfinite(sc)
-            computed[sel, h] = fin
             ok = fin & fr
+            if not part and ok.all():            # the usual case: plain slices, no fancy indexing
+                computed[:, h] = True
+                valid[:, h] = True
+                front[:, h] = True
+                score[:, h] = sc
+                Rh[:, h] = R.transpose(2, 0, 1)
+                th[:, h] = t.T
+                beta[:, h] = np.arcsin(np.clip(V.dot(c, ga_s.u), -1, 1))
+                cpa[:, h] = c.T
+                iters[:, h] = core["iters"]
+                continue
+            computed[sel, h] = fin
             rows = sel[ok]
             valid[rows, h] = True
             front[sel, h] = fr & fin
             score[rows, h] = sc[ok]
-            if ok.all():
-                Rs, ts, cs, us = R, t, c, ga_s.u
-            else:
-                Rs, ts, cs = R[..., ok], t[:, ok], c[:, ok]
-                us = ga_s.u if ga_s.size == 1 else ga_s.u[:, ok]
+            Rs, ts, cs = R[..., ok], t[:, ok], c[:, ok]
+            us = ga_s.u if ga_s.size == 1 else ga_s.u[:, ok]
             Rh[rows, h] = V.mat_aos(Rs)
             th[rows, h] = V.aos(ts)
             beta[rows, h] = np.arcsin(np.clip(V.dot(cs, us), -1, 1))
@@ -569,8 +604,7 @@ def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, ou
     detail[sharp] = [f"sharp beta: B seen {np.degrees(abs(b)):.1f} deg off the normal of A's rod "
                      f"(limit {np.degrees(max_beta):.1f})" for b in beta[sharp, 0]]
     status[todo & has & ~sharp] = "ok"
-    finite = (status == "ok") | (status == "ill_conditioned")
-    return hyp, finite
+    return hyp, todo & has
 
 
 def _ray_array(rays, name):
@@ -658,26 +692,31 @@ def _closed_form(rays_a, rays_b, rig_a, rig_b, method, min_separation, max_beta,
         sa[:] = V.vec_angle(a1, a2)
         sb[:] = V.vec_angle(b1, b2)
         ok_in = fa & fb
-        st[~ok_in] = "invalid_input"
-        de[~ok_in] = "a ray is not finite or zero (pixel outside the invertible image, or missing)"
+        todo = ok_in.copy()
+        if not ok_in.all():
+            st[~ok_in] = "invalid_input"
+            de[~ok_in] = "a ray is not finite or zero (pixel outside the invertible image, or missing)"
         close = ok_in & ~((sa >= min_separation) & (sb >= min_separation))
         if np.any(close):
             st[close] = "degenerate"
             de[close] = [f"LED images {min(x, y):.2e} rad apart in {'A' if x <= y else 'B'}'s image "
                          f"(limit {min_separation:.1e})" for x, y in zip(sa[close], sb[close])]
+            todo &= ~close
         if method.startswith("paper"):
             from markercl.solver.paper import paper_core
 
             fwd = (a1[2] > 0) & (a2[2] > 0) & (b1[2] > 0) & (b2[2] > 0)
-            bad = (st == "") & ~fwd
+            bad = todo & ~fwd
             st[bad] = "degenerate"
             de[bad] = "the paper's image-plane interpolation (eqs. 1-2) needs rays in front of the camera"
+            todo &= fwd
             cores = paper_core(a1, a2, b1, b2, ga_k, gb_k, correction=(method == "paper_eq26"))
         else:
             cores = exact_core(a1, a2, b1, b2, ga_k, gb_k, max_iter=max_iter, tol=tol)
         views = Hypotheses(**{k: getattr(hyp, k)[blk] for k in ("R_ab", "t_ab", "score", "valid", "beta",
                                                                  "camera_point_a", "iterations", "in_front")})
-        _, finite[blk] = _finish(a1, a2, b1, b2, ga_k, gb_k, cores, st, de, max_beta, method == "exact", out=views)
+        _, finite[blk] = _finish(a1, a2, b1, b2, ga_k, gb_k, cores, st, de, max_beta, method == "exact", out=views,
+                                 todo=todo)
     R_best = hyp.R_ab[:, 0].copy()
     t_best = hyp.t_ab[:, 0].copy()
     R_best[~finite] = np.nan

@@ -24,8 +24,10 @@ What the printed equations leave open, and how it is read here:
 * eq. 8 holds for a camera midway between its LEDs; it is replaced by the
   general triangle (:func:`general_triangle`), which equals eq. 8 when
   ``d_L = d_R`` (tested).
-* eq. 14-15 give angles by ``acos``, i.e. without sign; Rodrigues' formula
-  needs the signed angle about the axis, which is used (``atan2``).
+* eq. 15 gives R2's angle by ``acos``, i.e. without sign, about the fixed
+  axis n_A; Rodrigues' formula needs the signed angle, which is used
+  (``atan2``). (Eq. 14's unsigned angle is right: its axis n_B x n_A
+  already points the right way.)
 * eq. 26 is garbled in the text; it is read as
   ``R_eps^B T_eps T R_eps^A R_2 R_1 F'_B`` (NOTES.md) with the signs
   verified numerically in ``scripts/study_offsets.py --readings``: the
