@@ -79,14 +79,6 @@ def matmul(A, B):
     return out
 
 
-def outer_sum(pairs, n):
-    """``sum_k x_k y_k^T`` for a list of ``(x, y)`` (3, N) pairs -> (3, 3, N)."""
-    out = np.zeros((3, 3, n))
-    for x, y in pairs:
-        out += x[:, None] * y[None, :]
-    return out
-
-
 def frame_from_pair(x, y):
     """Orthonormal frame ``[e1 e2 e3]`` (3, 3, N) from two unit vectors ``x``, ``y``.
 

@@ -49,7 +49,6 @@ import numpy as np
 
 from markercl.solver import _vec as V
 from markercl.solver.rigs import RigGeometry, as_geometry
-from markercl.solver.status import FINITE_POSE
 
 __all__ = ["closed_form", "consistency_score", "ClosedFormResult", "Hypotheses", "METHODS", "N_HYPOTHESES"]
 
@@ -533,43 +532,42 @@ def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, ou
     computed = np.zeros((n, H), dtype=bool)
     if todo is None:
         todo = status == ""
-    if True:
-        for h, core in enumerate(cores):
-            if core is None:
-                continue
-            sel = np.flatnonzero(core["ok"] & todo)
-            if sel.size == 0:
-                continue
-            part = sel.size < n
-            pick = (lambda x: x[..., sel]) if part else (lambda x: x)
-            R, t, c = pick(core["R"]), pick(core["t"]), pick(core["c"])
-            ga_s, gb_s = (ga.take(sel), gb.take(sel)) if part else (ga, gb)
-            sc, fr = _score(R, t, pick(a1), pick(a2), pick(b1), pick(b2), ga_s, gb_s, b_exact)
-            fin = np.isfinite(sc)
-            ok = fin & fr
-            if not part and ok.all():            # the usual case: plain slices, no fancy indexing
-                computed[:, h] = True
-                valid[:, h] = True
-                front[:, h] = True
-                score[:, h] = sc
-                Rh[:, h] = R.transpose(2, 0, 1)
-                th[:, h] = t.T
-                beta[:, h] = np.arcsin(np.clip(V.dot(c, ga_s.u), -1, 1))
-                cpa[:, h] = c.T
-                iters[:, h] = core["iters"]
-                continue
-            computed[sel, h] = fin
-            rows = sel[ok]
-            valid[rows, h] = True
-            front[sel, h] = fr & fin
-            score[rows, h] = sc[ok]
-            Rs, ts, cs = R[..., ok], t[:, ok], c[:, ok]
-            us = ga_s.u if ga_s.size == 1 else ga_s.u[:, ok]
-            Rh[rows, h] = V.mat_aos(Rs)
-            th[rows, h] = V.aos(ts)
-            beta[rows, h] = np.arcsin(np.clip(V.dot(cs, us), -1, 1))
-            cpa[rows, h] = V.aos(cs)
-            iters[sel, h] = core["iters"][sel]
+    for h, core in enumerate(cores):
+        if core is None:
+            continue
+        sel = np.flatnonzero(core["ok"] & todo)
+        if sel.size == 0:
+            continue
+        part = sel.size < n
+        pick = (lambda x: x[..., sel]) if part else (lambda x: x)
+        R, t, c = pick(core["R"]), pick(core["t"]), pick(core["c"])
+        ga_s, gb_s = (ga.take(sel), gb.take(sel)) if part else (ga, gb)
+        sc, fr = _score(R, t, pick(a1), pick(a2), pick(b1), pick(b2), ga_s, gb_s, b_exact)
+        fin = np.isfinite(sc)
+        ok = fin & fr
+        if not part and ok.all():            # the usual case: plain slices, no fancy indexing
+            computed[:, h] = True
+            valid[:, h] = True
+            front[:, h] = True
+            score[:, h] = sc
+            Rh[:, h] = R.transpose(2, 0, 1)
+            th[:, h] = t.T
+            beta[:, h] = np.arcsin(np.clip(V.dot(c, ga_s.u), -1, 1))
+            cpa[:, h] = c.T
+            iters[:, h] = core["iters"]
+            continue
+        computed[sel, h] = fin
+        rows = sel[ok]
+        valid[rows, h] = True
+        front[sel, h] = fr & fin
+        score[rows, h] = sc[ok]
+        Rs, ts, cs = R[..., ok], t[:, ok], c[:, ok]
+        us = ga_s.u if ga_s.size == 1 else ga_s.u[:, ok]
+        Rh[rows, h] = V.mat_aos(Rs)
+        th[rows, h] = V.aos(ts)
+        beta[rows, h] = np.arcsin(np.clip(V.dot(cs, us), -1, 1))
+        cpa[rows, h] = V.aos(cs)
+        iters[sel, h] = core["iters"][sel]
     # two roots that iterated to the same fixed point are one candidate
     for h in range(1, H):
         for k in range(h):

@@ -88,7 +88,7 @@ def random_poses(rng: np.random.Generator, n: int, distance=(3.5, 6.5), *, cone_
     l = rng.uniform(distance[0], distance[1], n)
     t = cap_directions(rng, n, [0.0, 0.0, 1.0], cone_a) * l[:, None]
     z = cap_directions(rng, n, -t, cone_b)
-    x0 = np.array([-1.0, 0.0, 0.0]) - z[:, :1] * 0.0
+    x0 = np.broadcast_to([-1.0, 0.0, 0.0], z.shape)           # B's right is A's left when facing it
     x0 = normalize(x0 - np.sum(x0 * z, axis=1, keepdims=True) * z)
     y0 = np.cross(z, x0)
     R = np.stack([x0, y0, z], axis=2)
