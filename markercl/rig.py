@@ -11,9 +11,10 @@ Dugas et al. (Section 3) place the camera on the L-R line, at ``d_L`` from
 line. Here the camera may sit anywhere: the *foot point* ``F`` is the point
 of the L-R line nearest the camera centre, ``d_L`` and ``d_R`` are the signed
 distances of ``F`` from ``L`` and ``R`` along the rod (both positive when
-``F`` lies between the LEDs), and the *offset* ``S = C - F`` is the vector
-from the line to the camera centre (the paper's ``S_i``, zero for a
-collinear rig).
+``F`` lies between the LEDs), and the *offset* ``C - F`` is the vector from
+the line to the camera centre (zero for a collinear rig). The paper's
+``S_i`` in eqs. 19-25 points the other way, ``S_i = F - C``
+(``docs/solver.md``).
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ class Rig:
 
     @property
     def offset(self) -> np.ndarray:
-        """``S = C - F``: the camera centre's offset from the L-R line (Section 6's ``S_i``)."""
+        """``C - F``: the camera centre's offset from the L-R line (Section 6's ``S_i`` is its negative)."""
         return -self.foot_point
 
     @property
