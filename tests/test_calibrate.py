@@ -130,6 +130,7 @@ def test_too_few_views_is_a_clear_error(radtan_set, tmp_path):
     (["--model", "fisheye", "--coeffs", "5"], "--coeffs applies to --model radtan"),
     (["--marker", "0.02"], "apply to --board charuco only"),
     (["--board", "charuco", "--marker", "0.05"], "smaller than the square"),
+    (["--board", "charuco"], "needs the side of its markers"),
 ])
 def test_option_mistakes_are_usage_errors(tmp_path, args, message):
     r = run("calibrate", tmp_path, *BOARD_ARGS, "--out", tmp_path / "c.yaml", *args)
@@ -158,7 +159,8 @@ def test_fisheye_model_end_to_end_and_kalibr_output(fisheye_set, tmp_path):
 
 
 def test_charuco_board_end_to_end():
-    board = Board("charuco", 9, 6, 0.03, marker=0.0225, dictionary="DICT_5X5_100")
+    # markers of 0.6 square: larger ones crowd the corners (corner RMS 0.15 px at 0.75 against 0.05 px)
+    board = Board("charuco", 9, 6, 0.03, marker=0.018, dictionary="DICT_5X5_100")
     cam = preset_camera("radtan")
     views = simulate_board_views(cam, board, 14, seed=23, **PRESET_POSES["radtan"])
     dets = [(f"v{k}", detect_board(v.image, board)) for k, v in enumerate(views)]
@@ -170,3 +172,5 @@ def test_charuco_board_end_to_end():
     assert len(rep.used) >= 10
     assert_close_to_truth(rep.camera, cam)
     assert rep.rms_px < CALIB_RMS_PX
+    truth = np.array([cam.fx, cam.fy, cam.cx, cam.cy, cam.dist[0]])
+    assert np.all(np.abs(rep.fit.params[:5] - truth) < CALIB_STD_FACTOR * rep.fit.std[:5])

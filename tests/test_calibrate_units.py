@@ -42,8 +42,9 @@ def test_charuco_board_matches_opencv_corner_ids():
     (dict(kind="checkerboard", cols=9, rows=6, square=-1), "positive"),
     (dict(kind="checkerboard", cols=9, rows=6, marker=0.01), "ChArUco"),
     (dict(kind="charuco", cols=9, rows=6, square=0.03, marker=0.04), "smaller"),
-    (dict(kind="charuco", cols=9, rows=6, dictionary="DICT_NOPE"), "dictionary"),
-    (dict(kind="charuco", cols=19, rows=14, dictionary="DICT_4X4_50"), "needs 150 markers"),
+    (dict(kind="charuco", cols=9, rows=6, marker=0.01, dictionary="DICT_NOPE"), "dictionary"),
+    (dict(kind="charuco", cols=19, rows=14, marker=0.01, dictionary="DICT_4X4_50"), "needs 150 markers"),
+    (dict(kind="charuco", cols=9, rows=6), "needs the side of its markers"),
     (dict(kind="hexagons"), "unknown board"),
 ])
 def test_board_rejects_impossible_boards(kwargs, match):

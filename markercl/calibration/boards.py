@@ -54,7 +54,9 @@ class Board:
         cols: inner corners along the board's ``x`` axis (OpenCV's pattern width).
         rows: inner corners along the board's ``y`` axis (OpenCV's pattern height).
         square: side of one square, metres.
-        marker: ChArUco only, side of one ArUco marker, metres (``< square``).
+        marker: ChArUco only (required), side of one ArUco marker, metres (``< square``).
+            Markers of at most 0.6 of the square leave room for accurate corners
+            (``docs/calibrate.md``).
         dictionary: ChArUco only, the ArUco dictionary name (``DICT_5X5_100``, ...).
         legacy: ChArUco only, OpenCV's pre-4.6 layout for an even number of
             square rows (``CharucoBoard.setLegacyPattern``), as printed by
@@ -93,7 +95,7 @@ class Board:
                 raise ValueError("marker, dictionary and legacy apply to a ChArUco board only")
             return
         if self.marker is None:
-            object.__setattr__(self, "marker", 0.75 * self.square)
+            raise ValueError("a ChArUco board needs the side of its markers (marker, metres)")
         if not (np.isfinite(self.marker) and 0 < self.marker < self.square):
             raise ValueError(f"the marker side must be positive and smaller than the square "
                              f"({self.square} m), got {self.marker!r}")

@@ -20,7 +20,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from markercl.calibration.boards import Board
-from markercl.calibration.detect import BoardDetection, detect_board
+from markercl.calibration.detect import MIN_CORNERS, BoardDetection, detect_board
 from markercl.calibration.fit import FitError, fit_camera, projection_std_px
 from markercl.calibration.images import collect_images, read_gray
 from markercl.calibration import report as rp
@@ -67,7 +67,7 @@ def calibrate_images(images: Iterable[str | os.PathLike], board: Board, *, model
             ``CORNER_OUTLIER_FACTOR`` times the median error and
             ``CORNER_OUTLIER_MIN_PX``) and fit again, up to
             ``CORNER_REJECTION_ROUNDS`` times; a view that loses more than half
-            its corners is left out.
+            its corners, or keeps fewer than six, is left out.
         name: the camera's name.
         on_image: called as ``on_image(k, n, result)`` after each image is read
             and searched (progress reporting).
@@ -163,7 +163,7 @@ def _calibrate(results: list[ImageResult], board: Board, image_size: tuple[int, 
         if not reject(current, current_idx):
             break
         for k in current_idx:
-            if keep[k].mean() < rp.MIN_KEPT_CORNER_FRACTION:
+            if keep[k].mean() < rp.MIN_KEPT_CORNER_FRACTION or keep[k].sum() < MIN_CORNERS:
                 dropped[k] = (f"{int((~keep[k]).sum())} of {keep[k].size} corners far off the fit: "
                               f"the corners are wrong or the board is bent; left out")
         current_idx = [k for k in current_idx if k not in dropped]

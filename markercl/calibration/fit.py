@@ -238,8 +238,10 @@ def projection_std_px(fit: CameraFit, rays) -> np.ndarray:
     position error, with ``J`` the ``2 x P`` Jacobian of the pixel with
     respect to the intrinsics. Evaluated on the rays of the image border it
     says how well the calibration is pinned down where the board did not
-    reach (on simulated views it matches the true error there to within a
-    factor of 1.5, ``docs/calibrate.md``).
+    reach. It is a linearised 1-sigma figure that trusts the corners to be
+    unbiased: on simulated views the true error along the border was 0.4 to
+    1.9 times it for the radtan model and up to 3.8 times it for the fisheye
+    model (``docs/calibrate.md``); read it as the order of magnitude.
 
     Shapes: rays ``(N, 3)`` -> ``(N,)``; NaN for NaN rays.
     """

@@ -19,7 +19,7 @@ def _board_options(f):
                      help="INNER corners along a column (OpenCV's pattern height). ChArUco: squares = rows+1."),
         click.option("--square", type=float, required=True, metavar="METRES", help="Side of one square, metres."),
         click.option("--marker", type=float, metavar="METRES",
-                     help="ChArUco: side of one ArUco marker, metres [0.75 * square]."),
+                     help="ChArUco (required): side of one ArUco marker, metres."),
         click.option("--dictionary", metavar="NAME", help="ChArUco: ArUco dictionary [DICT_5X5_100]."),
         click.option("--legacy-pattern", is_flag=True,
                      help="ChArUco: OpenCV's pre-4.6 layout (boards with an even number of square rows printed "
@@ -80,7 +80,9 @@ def command(images, kind, cols, rows, square, marker, dictionary, legacy_pattern
     by the corners and warnings; writes OUT, the coverage heat map and, with
     --report, the report. Board conventions and the report: docs/calibrate.md.
 
-    Example: markercl calibrate calib/*.png --cols 9 --rows 6 --square 0.025 --out cam.yaml
+    \b
+    Example:
+      markercl calibrate calib/*.png --cols 9 --rows 6 --square 0.025 --out cam.yaml
     """
     import yaml
 

@@ -62,7 +62,9 @@ def command(out, views, seed, preset, resolution, calib, kind, cols, rows, squar
     Rendering is exact in the lens distortion (every sample's ray is
     undistorted exactly and intersected with the board): docs/calibrate.md.
 
-    Example: markercl simulate-board /tmp/board --views 20 --seed 1 --cols 9 --rows 6 --square 0.03
+    \b
+    Example:
+      markercl simulate-board /tmp/board --views 20 --seed 1 --cols 9 --rows 6 --square 0.03
     """
     from markercl.io.calibration import load_camera
     from markercl.sim.checkerboard import PRESET_POSES, preset_camera, write_board_views
