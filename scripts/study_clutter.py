@@ -109,6 +109,8 @@ def run_one(name: str, frames: int, seed: int) -> dict:
             right_visible += ok_leds
             if not ok_leds:
                 wrong_ok += 1
+                print(f"  {name} frame {k}: ok but wrong: errors {np.round(err, 2).tolist()} px, margin "
+                      f"{sel.margin:.3g}, labels by {sel.labels_by}", file=sys.stderr)
             r = solve(sel.uv_a, sel.uv_b, scene.rig_a, scene.rig_b, sigma_px=sel.sigma.reshape(1, 2, 2))
             if r.status[0] == "ok":
                 rot = float(np.degrees(rotation_distance(r.R_ab[0], fr.R_ab)))

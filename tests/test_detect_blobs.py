@@ -241,3 +241,26 @@ def test_block_max_matches_numpy(shape, rng):
         for j in range(ref.shape[1]):
             ref[i, j] = img[8 * i:8 * i + 8, 8 * j:8 * j + 8].max()
     np.testing.assert_array_equal(got, ref)
+
+
+def test_centroids_on_simulator_frames_meet_the_issue_targets():
+    """The simulator's own paper-like frames (markercl.sim, 640x480 crops of the default camera model):
+    every drawn LED is found, error against truth_centroids' projection within the issue's targets."""
+    from markercl.sim.dataset import render_frame
+    from markercl.sim.scene import SimConfig, build_scene, make_camera
+
+    cfg = SimConfig(frames=40, seed=8, width=640, height=480)
+    rng = np.random.default_rng(cfg.seed)
+    scene = build_scene(cfg, make_camera(cfg, "A", rng), make_camera(cfg, "B", rng), rng)
+    errs = []
+    for k in range(cfg.frames):
+        fr = render_frame(scene, k)
+        for ci, img in enumerate((fr.image_a, fr.image_b)):
+            truth = fr.uv_px[ci][fr.visible[ci]]
+            b = detect_blobs(img)
+            j = match(b, truth)
+            assert np.all(j >= 0)
+            errs.append(np.linalg.norm(b.uv[j] - truth, axis=1))
+    e = np.concatenate(errs)
+    assert e.size == 160
+    assert e.mean() < CENTROID_MEAN_PX and np.percentile(e, 95) < CENTROID_P95_PX, (e.mean(), np.percentile(e, 95))

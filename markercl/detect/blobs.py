@@ -48,6 +48,7 @@ pixel (``docs/conventions.md``).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields, replace
 
@@ -60,7 +61,8 @@ __all__ = ["DetectorConfig", "Blobs", "detect_blobs", "image_statistics", "block
 
 CENTROID_METHODS = ("windowed", "weighted", "binary", "contour")
 BACKGROUND_MODELS = ("auto", "constant", "plane")
-REJECT_REASONS = ("too_small", "too_sharp", "too_large", "too_wide", "elongated", "no_signal", "too_many")
+REJECT_REASONS = ("too_small", "too_sharp", "too_large", "too_wide", "elongated", "compound", "no_signal",
+                  "too_many")
 IDENTIFY_RULES = ("upright", "temporal", "color")
 
 
@@ -576,6 +578,7 @@ def _group_cells(cells: np.ndarray) -> np.ndarray:
 # window size. Window-local coordinates: x = column - j0, y = row - i0.
 
 
+@functools.lru_cache(maxsize=4096)
 def _psum(a: int, b: int) -> tuple[float, float, float, float]:
     """``sum_{x=a}^{b} x^p`` for ``p = 0..3`` (integers ``a <= b``, any sign)."""
 
@@ -984,13 +987,19 @@ def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen:
     elif not r["saturated"]:
         why = "too_wide" if s_maj > config.max_spot_sigma_px else \
             "elongated" if s_maj > config.max_elongation * max(s_min, 1e-6) else None
-    if why == "too_sharp":
-        ctx.rejected.append((r["u"], r["v"], why))
-        return
     if why is not None:
-            ctx.rejected.append((r["u"], r["v"], why))
-            if sharp_search:
-                _sharp_spots(ctx, y0 + top, y0 + top + hgt, x0 + left, x0 + left + w)
+        ctx.rejected.append((r["u"], r["v"], why))
+        if why != "too_sharp" and sharp_search:
+            _sharp_spots(ctx, y0 + top, y0 + top + hgt, x0 + left, x0 + left + w)
+        return
+    if sharp_search and not r["saturated"] and \
+            r["peak"] * 2.0 * math.pi * s_maj * s_min > COMPOUND_PEAK_EXCESS * r["flux"]:
+        # a sharp core on a broader base (an LED touching a reflection or another light): its peak is
+        # higher than a single spot of this flux and spread would have; look for the sharp spots in it
+        n_before = len(ctx.found)
+        _sharp_spots(ctx, y0 + top, y0 + top + hgt, x0 + left, x0 + left + w)
+        if len(ctx.found) > n_before:
+            ctx.rejected.append((r["u"], r["v"], "compound"))
             return
     cuv = (math.nan, math.nan)
     if config.centroid == "contour":
@@ -1027,6 +1036,9 @@ def _is_hot(ctx: _Ctx, r: dict, config: DetectorConfig) -> bool:
     return top2 > config.hot_pixel_fraction * tot
 
 
+# peak * 2 pi s_major s_minor / flux: about 0.92 for one pixel-integrated Gaussian spot of sigma 1 px (1 at
+# large sigma); above this a blob is a sharp core on a broader base and is searched for sharp spots
+COMPOUND_PEAK_EXCESS = 1.4
 SHARP_SIGMA_PX = 2.0  # high-pass of the sharp-spot search: image minus its Gaussian blur of this sigma
 
 

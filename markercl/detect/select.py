@@ -240,6 +240,11 @@ def choose_leds(blobs_a: Blobs, blobs_b: Blobs, rig_a: Rig, rig_b: Rig, config: 
     rays_b_all[cb] = rig_b.camera.rays_from_pixels(blobs_b.uv[cb])
     ca = ca[np.all(np.isfinite(rays_a_all[ca]), axis=1)]
     cb = cb[np.all(np.isfinite(rays_b_all[cb]), axis=1)]
+    for c, which in ((ca, "A"), (cb, "B")):
+        if c.size < 2:
+            return LedSelection(status="leds_not_found" if c.size == 0 else "one_led", n_candidates=(ca.size, cb.size),
+                                detail=f"{c.size} blob(s) of {which}'s image inside the part of the image the "
+                                       "camera model can invert")
     # A's image shows B's rod (baseline of B), B's image shows A's
     pa, sa = _pairs(blobs_a, ca, rays_a_all[ca], ua, rig_b.baseline, config, config.max_pairs)
     pb, sb = _pairs(blobs_b, cb, rays_b_all[cb], ub, rig_a.baseline, config, config.max_pairs)
