@@ -6,7 +6,7 @@ import pytest
 
 from markercl.calibration import Board, calibrate_detections
 from markercl.calibration.boards import aruco_dictionary_names
-from markercl.calibration.detect import BoardDetection, corner_spacing_px, validate_corners
+from markercl.calibration.detect import BoardDetection, corner_spacing_px, detect_board, validate_corners
 from markercl.calibration.fit import _project, fit_camera, projection_std_px
 from markercl.calibration.images import collect_images, read_gray
 from markercl.calibration.report import compute_coverage, find_outliers
@@ -249,3 +249,19 @@ def test_images_are_collected_and_bad_ones_explained(tmp_path):
     assert deep.dtype == np.uint8 and deep.max() == 255
     assert read_gray(tmp_path / "text.png") == (None, "not an image OpenCV can decode")
     assert read_gray(tmp_path / "empty.jpg") == (None, "empty file")
+
+
+def test_each_detector_finds_the_board_and_a_missing_board_is_a_status(one_view):
+    img, uv = one_view
+    for detector in ("sb", "classic", "auto"):
+        det = detect_board(img, BOARD, detector)
+        assert det.ok and det.method == ("classic" if detector == "classic" else "sb")
+        assert np.max(np.linalg.norm(det.uv_px[:, None] - uv[None], axis=-1).min(axis=1)) < 0.2
+    blank = np.full_like(img, 110)
+    det = detect_board(blank, BOARD)
+    assert det.status == "not_found" and "9x6" in det.reason and len(det.uv_px) == 0
+    charuco = Board("charuco", 9, 6, 0.03, marker=0.018)
+    det = detect_board(img, charuco)  # a checkerboard has no markers
+    assert det.status == "not_found" and "no DICT_5X5_100 markers" in det.reason
+    with pytest.raises(ValueError, match="detector"):
+        detect_board(img, BOARD, "magic")
