@@ -484,10 +484,14 @@ def _diff_noise(a: np.ndarray, b: np.ndarray, integer: bool) -> float:
     histogram of ``|a - b|`` (each level spread over its width).
     """
     if integer:
-        d = np.abs(a.astype(np.int32) - b.astype(np.int32)).reshape(-1)
-        hist = np.bincount(d)
+        if a.dtype == np.uint8:
+            import cv2
+
+            hist = cv2.calcHist([cv2.absdiff(a, b)], [0], None, [256], [0, 256]).reshape(-1)
+        else:
+            hist = np.bincount(np.abs(a.astype(np.int32) - b.astype(np.int32)).reshape(-1))
         c = np.cumsum(hist, dtype=np.float64)
-        half = 0.5 * d.size
+        half = 0.5 * a.size
         i = int(np.searchsorted(c, half, side="left"))
         prev = float(c[i - 1]) if i > 0 else 0.0
         lo = 0.0 if i == 0 else i - 0.5
@@ -502,17 +506,18 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
                      image_max: float | None = None) -> ImageStats:
     """Background, noise, full scale and threshold of one image (image units).
 
-    Uses a sparse sub-sample (about 10 000 pixels, every 13th row and
-    column of a 1600x1200 frame): the background is its median (of the
-    per-pixel channel maximum for colour images), the noise comes from the
-    differences between each sampled pixel and its right-hand neighbour
-    (:func:`_diff_noise`, per channel for colour images), known to about
-    2 %, and insensitive to smooth background gradients.
+    Uses a sparse sub-sample (whole rows, evenly spaced, about 20 000
+    pixels: every 92nd row of a 1600x1200 frame): the background is its
+    median (of the per-pixel channel maximum for colour images), the noise
+    comes from the differences between each sampled pixel and its right-hand
+    neighbour (:func:`_diff_noise`, per channel for colour images), known to
+    about 2 %, and insensitive to smooth background gradients.
     """
     H, W = image.shape[:2]
-    step = max(2, int(math.sqrt(H * W / 10000.0)))
-    sub = image[::step, :W - 1:step]
-    nbr = image[::step, 1::step][:, :sub.shape[1]]
+    # whole rows, evenly spaced (row-strided views: no copies), about 20 000 pixels
+    step = max(1, H // max(1, min(H, int(math.ceil(20000.0 / W)))))
+    sub = image[step // 2::step, :W - 1]
+    nbr = image[step // 2::step, 1:]
     integer = image.dtype.kind in "ui"
     if image_max is None:
         image_max = float(image.max())
@@ -847,8 +852,8 @@ def _windowed(S: np.ndarray, xs: np.ndarray, ys: np.ndarray, xc: float, yc: floa
         ex = xs - cx
         ey = ys - cy
         W = np.outer(np.exp(-0.5 * A22 * ey * ey), np.exp(-0.5 * A11 * ex * ex))
-        if abs(A12) > 1e-9:
-            W *= np.exp(-A12 * np.outer(ey, ex))
+        if abs(A12) > 0.1 * math.sqrt(A11 * A22):  # a tilted elongated spot (a round one: the window's tilt
+            W *= np.exp(-A12 * np.outer(ey, ex))   # changes only the convergence rate, not the fixed point)
         w00, w10, w01, w20, w11, w02 = _moments(S * W, xa, ya)
         if not w00 > 0:
             return None
