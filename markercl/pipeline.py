@@ -113,10 +113,16 @@ class FrameResult:
             return None
         return float(math.sqrt(max(np.trace(self.covariance[:3, :3]), 0.0)))
 
+    @property
+    def has_pose(self) -> bool:
+        """A finite pose: ``ok``, or a solver status that keeps its best estimate
+        (``ill_conditioned``, ``not_converged``, ``inconsistent``)."""
+        return self.t_ab is not None and self.R_ab is not None and bool(np.all(np.isfinite(self.t_ab)))
+
     def row(self) -> list[str]:
-        q = quat_xyzw_from_matrix(self.R_ab) if self.ok else None
-        cells = pose_row(self.frame, self.status, self.t_ab if self.ok else None, q)
-        rng = float(np.linalg.norm(self.t_ab)) if self.ok else None
+        q = quat_xyzw_from_matrix(self.R_ab) if self.has_pose else None
+        cells = pose_row(self.frame, self.status, self.t_ab if self.has_pose else None, q)
+        rng = float(np.linalg.norm(self.t_ab)) if self.has_pose else None
         cells += [format_float(self.timestamp, 17), format_float(self.residual_px, 6),
                   format_float(self.sigma_pos_m, 6), format_float(self.sigma_rot_rad, 6), format_float(rng, 9),
                   "" if self.n_hypotheses is None else str(self.n_hypotheses),
@@ -159,16 +165,6 @@ class RunSummary:
 
 
 # ----------------------------------------------------------------- per pair
-def _encode_jpeg(img: np.ndarray) -> bytes:
-    import cv2
-
-    if img.dtype != np.uint8:
-        scale = 255.0 / max(float(img.max()), 1.0)
-        img = np.clip(img * scale, 0, 255).astype(np.uint8)
-    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])
-    return buf.tobytes() if ok else b""
-
-
 def process_pair(img_a: np.ndarray, img_b: np.ndarray, rig_a: Rig, rig_b: Rig, options: SolveOptions = SolveOptions(),
                  prior=None, frame: str = "", timestamp: float | None = None) -> FrameResult:
     """One pair of images already in memory to a :class:`FrameResult`.
@@ -188,7 +184,9 @@ def process_pair(img_a: np.ndarray, img_b: np.ndarray, rig_a: Rig, rig_b: Rig, o
                 uv_a=getattr(sel, "uv_a", None), uv_b=getattr(sel, "uv_b", None),
                 labels_by=str(getattr(sel, "labels_by", "")), selection=sel)
     if options.encode_images:
-        base.update(jpeg_a=_encode_jpeg(img_a), jpeg_b=_encode_jpeg(img_b))
+        from markercl.rerun_log import display_jpeg
+
+        base.update(jpeg_a=display_jpeg(img_a), jpeg_b=display_jpeg(img_b))
     if sel.status != "ok":
         return FrameResult(status=sel.status, detail=getattr(sel, "detail", ""),
                            time_ms=1e3 * (time.perf_counter() - t0), **base)
@@ -210,13 +208,15 @@ def _solve_one(uv_a, uv_b, rig_a, rig_b, sigma, refine: bool) -> FrameResult:
               sigma_px=sig_arg, refine=refine)
     status = str(r.status[0])
     n_hyp = _n_hypotheses(r)
-    if status != "ok":
+    finite = bool(np.all(np.isfinite(r.t_ab[0])) and np.all(np.isfinite(r.R_ab[0])))
+    if not finite:
         return FrameResult(frame="", status=status, detail=_detail(r), n_hypotheses=n_hyp,
                            uv_a=np.asarray(uv_a), uv_b=np.asarray(uv_b))
-    cov = getattr(r, "covariance", None)
-    return FrameResult(frame="", status="ok", R_ab=np.array(r.R_ab[0]), t_ab=np.array(r.t_ab[0]),
-                       residual_px=float(r.residual_px[0]),
-                       covariance=None if cov is None else np.array(cov[0]),
+    # ok, or a status that keeps its best estimate (ill_conditioned, not_converged, inconsistent)
+    cov = r.covariance[0] if np.all(np.isfinite(r.covariance[0])) else None
+    res_px = float(r.residual_px[0]) if np.isfinite(r.residual_px[0]) else None
+    return FrameResult(frame="", status=status, detail=_detail(r) if status != "ok" else "",
+                       R_ab=np.array(r.R_ab[0]), t_ab=np.array(r.t_ab[0]), residual_px=res_px, covariance=cov,
                        n_hypotheses=n_hyp, uv_a=np.asarray(uv_a), uv_b=np.asarray(uv_b))
 
 

@@ -17,7 +17,8 @@ Entity paths (constants below) mirror the scene, in rig A's camera frame
     world/rig_b                        rig B at the estimated pose (R_ab, t_ab) per frame
     world/rig_b/camera, .../image ...  as for A
     world/rays/a, world/rays/b         the four rays to the LEDs
-    world/trajectory                   B's camera centre, every frame (shown as the path so far)
+    world/trajectory/<block>           B's camera centre so far: frames in blocks of 100, each block
+                                       re-logged as it grows, so the latest value shows the path so far
     world/truth/...                    ground truth (evaluation)
     metrics/residual_px, metrics/sigma_pos_m, metrics/sigma_rot_rad, metrics/range_m,
     metrics/ok                         time series
@@ -80,27 +81,38 @@ _COL_TRUTH = (120, 120, 255)
 
 def blueprint() -> rrb.Blueprint:
     """The layout: both images on the left, the 3D scene in the middle, time series on the right."""
-    past = rrb.VisibleTimeRange("frame", start=rrb.TimeRangeBoundary.infinite(),
-                                end=rrb.TimeRangeBoundary.cursor_relative(seq=0))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial2DView(origin=ENTITY["img_a"], name="camera A (sees B)"),
-                rrb.Spatial2DView(origin=ENTITY["img_b"], name="camera B (sees A)"),
+                rrb.Spatial2DView(origin=ENTITY["img_a"], name="camera A (sees B's LEDs)"),
+                rrb.Spatial2DView(origin=ENTITY["img_b"], name="camera B (sees A's LEDs)"),
             ),
-            rrb.Spatial3DView(origin=ENTITY["world"], name="scene (rig A frame)",
-                              overrides={ENTITY["trajectory"]: rrb.VisibleTimeRanges(past),
-                                         ENTITY["truth_traj"]: rrb.VisibleTimeRanges(past)}),
+            rrb.Spatial3DView(origin=ENTITY["world"], name="scene, rig A's camera frame"),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="metrics/residual_px", name="residual (px)"),
-                rrb.TimeSeriesView(contents=["metrics/sigma_pos_m", "metrics/range_m"], name="range, sigma (m)"),
-                rrb.TimeSeriesView(origin="metrics/sigma_rot_rad", name="sigma orientation (rad)"),
+                rrb.TimeSeriesView(origin=ENTITY["residual"], name="residual (px)"),
+                rrb.TimeSeriesView(origin=ENTITY["range"], name="range (m)"),
+                rrb.TimeSeriesView(contents=[ENTITY["sigma_pos"], ENTITY["sigma_rot"]], name="1-sigma (m, rad)"),
                 rrb.TextLogView(origin="log", name="status"),
             ),
             column_shares=[1, 2, 1],
         ),
-        collapse_panels=False,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        # follow the newest frame: a live run shows the latest, a saved one opens at its end
+        rrb.TimePanel(state="expanded", timeline="frame", play_state="following"),
     )
+
+
+def display_jpeg(img: np.ndarray) -> bytes:
+    """A JPEG for display: low-exposure LED images are stretched (gain to the
+    brightest pixel, gamma 0.5) so that the spots and the clutter show."""
+    import cv2
+
+    a = img.astype(np.float32)
+    top = float(a.max()) if a.size else 1.0
+    a = np.sqrt(np.clip(a / max(top, 1e-6), 0.0, 1.0)) * 255.0
+    ok, buf = cv2.imencode(".jpg", a.astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 90])
+    return buf.tobytes() if ok else b""
 
 
 class RerunLogger:
@@ -133,6 +145,7 @@ class RerunLogger:
         self.rec.set_sinks(*sinks)
         self.rec.send_blueprint(blueprint())
         self._row = 0
+        self._traj: dict[str, list[np.ndarray]] = {}
         self._log_static()
 
     # ------------------------------------------------------------- static
@@ -153,10 +166,8 @@ class RerunLogger:
         self.rec.log(ENTITY["world"], rr.ViewCoordinates.RDF, static=True)
         self._log_rig(self.rig_a, ENTITY["cam_a"], ENTITY["rod_a"], _COL_A)
         self._log_rig(self.rig_b, ENTITY["cam_b"], ENTITY["rod_b"], _COL_B)
-        self.rec.log(ENTITY["trajectory"], rr.Points3D(np.zeros((0, 3))), static=True)
         for ent, name in ((ENTITY["residual"], "residual px"), (ENTITY["sigma_pos"], "sigma position m"),
-                          (ENTITY["sigma_rot"], "sigma orientation rad"), (ENTITY["range"], "range m"),
-                          (ENTITY["err_pos"], "position error m"), (ENTITY["err_rot"], "orientation error rad")):
+                          (ENTITY["sigma_rot"], "sigma orientation rad"), (ENTITY["range"], "range m")):
             self.rec.log(ent, rr.SeriesLines(names=name), static=True)
 
     # ------------------------------------------------------------- per frame
@@ -192,7 +203,7 @@ class RerunLogger:
             return
         R, t = np.asarray(res.R_ab), np.asarray(res.t_ab)
         self.rec.log(ENTITY["rig_b"], rr.Transform3D(translation=t, mat3x3=R))
-        self.rec.log(ENTITY["trajectory"], rr.Points3D(t[None], colors=_COL_B, radii=0.02))
+        self._log_path(ENTITY["trajectory"], t, _COL_B)
         rng = float(np.linalg.norm(t))
         self.rec.log(ENTITY["range"], rr.Scalars(rng))
         if res.residual_px is not None:
@@ -207,6 +218,17 @@ class RerunLogger:
                                                        colors=[_COL_L, _COL_R], radii=0.004))
         self.rec.log(ENTITY["rays_b"], rr.LineStrips3D([[t, p] for p in self.rig_a.markers],
                                                        colors=[_COL_L, _COL_R], radii=0.004))
+
+    _BLOCK = 100
+
+    def _log_path(self, ent: str, p: np.ndarray, colour) -> None:
+        """Append ``p`` to the path at ``ent``: the current block of points is re-logged, so
+        at any time cursor the latest values of all blocks draw the path so far (points,
+        not lines: the simulator's and the paper's tripod poses do not form a path)."""
+        pts = self._traj.setdefault(ent, [])
+        pts.append(np.asarray(p, dtype=np.float64))
+        k = (len(pts) - 1) // self._BLOCK
+        self.rec.log(f"{ent}/{k:05d}", rr.Points3D(np.array(pts[k * self._BLOCK:]), colors=colour, radii=0.015))
 
     def close(self) -> None:
         self.rec.flush()

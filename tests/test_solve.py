@@ -1,0 +1,245 @@
+"""markercl solve: the whole path on simulated data, bad input, resume, workers, formats, rerun."""
+
+from __future__ import annotations
+
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from markercl.cli import cli
+from markercl.dataset import load_dataset
+from markercl.geometry import rotation_distance
+from markercl.io.poses import read_poses
+from markercl.pipeline import OUTPUT_COLUMNS, SolveOptions, solve_dataset
+from tests.conftest import ROOT
+
+SAMPLE = ROOT / "data" / "sample"
+
+
+def errors(poses, truth):
+    """Position (m) and orientation (rad) errors of the rows with a pose, by frame."""
+    t = {f: i for i, f in enumerate(truth.frame)}
+    idx = [i for i in range(len(poses)) if poses.ok[i]]
+    j = [t[poses.frame[i]] for i in idx]
+    dp = np.linalg.norm(poses.t_ab[idx] - truth.t_ab[j], axis=1)
+    dr = rotation_distance(poses.R_ab[idx], truth.R_ab[j])
+    return dp, dr
+
+
+def run(args, cwd=None):
+    r = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+    return r
+
+
+def small_copy(tmp_path, n=6):
+    """A copy of the first n frames of the sample dataset (calibrations included)."""
+    ds = tmp_path / "ds"
+    (ds / "a").mkdir(parents=True)
+    (ds / "b").mkdir()
+    for k in range(n):
+        for f in ("a", "b"):
+            shutil.copy(SAMPLE / f / f"{k:06d}.png", ds / f / f"{k:06d}.png")
+    text = (SAMPLE / "dataset.yaml").read_text().replace("../../calib/", str(ROOT / "calib") + "/")
+    for name in ("groundtruth.csv", "mocap.csv", "timestamps_a.csv", "timestamps_b.csv", "truth_centroids.csv",
+                 "mocap_truth.yaml"):
+        if (SAMPLE / name).exists():
+            shutil.copy(SAMPLE / name, ds / name)
+    (ds / "dataset.yaml").write_text(text)
+    return ds
+
+
+# ------------------------------------------------------------------ accuracy
+def test_whole_path_on_the_sample_dataset(tmp_path):
+    out = tmp_path / "poses.csv"
+    r = run(["solve", SAMPLE, "--out", out, "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    poses = read_poses(out)
+    truth = read_poses(SAMPLE / "groundtruth.csv")
+    assert poses.frame == truth.frame, "every frame accounted for, in order"
+    assert all(s == "ok" for s in poses.status)
+    dp, dr = errors(poses, truth)
+    assert np.median(dp) < 0.005 and np.median(dr) < 0.002
+    header = out.read_text().splitlines()[0].split(",")
+    assert tuple(header) == OUTPUT_COLUMNS and header[:9] == ["frame", "status", "x", "y", "z", "qx", "qy", "qz", "qw"]
+    assert "ok: 30" in r.output and "ms per frame pair" in r.output
+
+
+@pytest.mark.slow
+def test_whole_path_paper_resolution_with_clutter(tmp_path):
+    ds = tmp_path / "sim"
+    r = run(["simulate", ds, "--frames", "8", "--seed", "11", "--distractors", "1-2", "--roll", "-40,40", "-q",
+             "--no-mocap"])
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "poses.csv"
+    r = run(["solve", ds, "--out", out, "-q"])
+    assert r.exit_code == 0, r.output
+    poses, truth = read_poses(out), read_poses(ds / "groundtruth.csv")
+    assert poses.frame == truth.frame
+    dp, dr = errors(poses, truth)
+    assert poses.ok.sum() >= 7, poses.status
+    assert np.median(dp) < 0.005 and np.median(dr) < 0.002
+    # no confidently wrong pose
+    assert dp.max() < 0.05 and dr.max() < 0.02
+
+
+def test_centroids_input_skips_detection(tmp_path):
+    out = tmp_path / "p.csv"
+    r = run(["solve", SAMPLE, "--centroids", SAMPLE / "truth_centroids.csv", "--out", out])
+    assert r.exit_code == 0, r.output
+    poses, truth = read_poses(out), read_poses(SAMPLE / "groundtruth.csv")
+    dp, dr = errors(poses, truth)
+    assert poses.ok.all() and dp.max() < 1e-6 and dr.max() < 1e-6  # the true projections: exact
+
+
+def test_workers_give_the_same_rows_as_one_process(tmp_path):
+    ds = load_dataset(small_copy(tmp_path, 6))
+    a = solve_dataset(ds, tmp_path / "one.csv", options=SolveOptions(workers=1))
+    b = solve_dataset(ds, tmp_path / "two.csv", options=SolveOptions(workers=2, chunk=2))
+    assert a.n_ok == b.n_ok == 6
+    strip = lambda p: [ln.rsplit(",", 2)[0] for ln in p.read_text().splitlines()]  # noqa: E731  (drop timing)
+    assert strip(tmp_path / "one.csv") == strip(tmp_path / "two.csv")
+
+
+def test_tum_output(tmp_path):
+    ds = small_copy(tmp_path, 3)
+    out = tmp_path / "p.tum"
+    r = run(["solve", ds, "--format", "tum", "--out", out, "-q"])
+    assert r.exit_code == 0, r.output
+    lines = [ln for ln in out.read_text().splitlines() if not ln.startswith("#")]
+    assert len(lines) == 3 and all(len(ln.split()) == 8 for ln in lines)
+    assert not (tmp_path / "p.tum.partial").exists()
+
+
+# ------------------------------------------------------------------ bad input
+def test_bad_frames_get_a_status_and_the_run_goes_on(tmp_path):
+    ds = small_copy(tmp_path, 6)
+    (ds / "a" / "000000.png").write_bytes(b"")  # empty
+    (ds / "b" / "000001.png").write_bytes(b"\x89PNG\r\n\x1a\n corrupt")  # corrupt
+    data = (ds / "a" / "000002.png").read_bytes()
+    (ds / "a" / "000002.png").write_bytes(data[: len(data) // 3])  # truncated
+    (ds / "b" / "000003.png").unlink()  # missing partner
+    cv2.imwrite(str(ds / "a" / "000004.png"), np.zeros((100, 120), np.uint8))  # wrong size
+    img = cv2.imread(str(ds / "b" / "000005.png"), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(ds / "b" / "000005.png"), np.zeros_like(img))  # no LEDs
+    cv2.imwrite(str(ds / "a" / "000099.png"), np.zeros_like(img))  # only in A
+    out = tmp_path / "p.csv"
+    r = run(["solve", ds, "--out", out])
+    assert r.exit_code == 0, r.output
+    poses = read_poses(out)
+    st = dict(zip(poses.frame, poses.status))
+    assert st == {"000000": "empty_image", "000001": "unreadable_image", "000002": "unreadable_image",
+                  "000003": "missing_image", "000004": "wrong_image_size", "000005": "leds_not_found",
+                  "000099": "missing_image"}
+    # pose cells are empty where there is no pose
+    rows = [ln.split(",") for ln in out.read_text().splitlines()[1:]]
+    assert all(all(c == "" for c in row[2:9]) for row in rows)
+    assert "empty_image: 1" in r.output and "unreadable_image: 2" in r.output
+
+
+def test_three_leds_and_degenerate_centroids(tmp_path):
+    ds = small_copy(tmp_path, 2)
+    img = cv2.imread(str(ds / "a" / "000000.png"), cv2.IMREAD_UNCHANGED)
+    cv2.circle(img, (60, 80), 2, 255, -1)  # a third bright spot, far from the LEDs
+    cv2.imwrite(str(ds / "a" / "000000.png"), img)
+    out = tmp_path / "p.csv"
+    r = run(["solve", ds, "--out", out, "-q"])
+    assert r.exit_code == 0
+    p = read_poses(out)
+    assert p.status[0] == "ok"
+    # centroids that make the geometry collapse: both LEDs of one image at the same pixel
+    c = tmp_path / "c.csv"
+    c.write_text("frame,camera,marker,u,v\n"
+                 "000000,A,L,400,300\n000000,A,R,400,300\n000000,B,L,380,300\n000000,B,R,420,300\n"
+                 "000001,A,L,400,300\n")
+    out2 = tmp_path / "p2.csv"
+    r = run(["solve", ds, "--centroids", c, "--out", out2, "-q"])
+    assert r.exit_code == 0, r.output
+    p = read_poses(out2)
+    assert p.status == ["degenerate", "leds_not_found"]
+    assert np.all(np.isnan(p.t_ab))
+
+
+def test_unusable_dataset_is_a_clear_error(tmp_path):
+    r = CliRunner().invoke(cli, ["solve", str(tmp_path)])
+    assert r.exit_code == 1 and "no dataset.yaml" in r.output
+    ds = small_copy(tmp_path, 1)
+    (ds / "dataset.yaml").write_text((ds / "dataset.yaml").read_text().replace(str(ROOT / "calib") + "/cam_a.yaml",
+                                                                               "nope.yaml"))
+    r = CliRunner().invoke(cli, ["solve", str(ds)])
+    assert r.exit_code == 1 and "nope.yaml" in r.output and "Traceback" not in r.output
+
+
+def test_existing_output_is_not_overwritten_silently(tmp_path):
+    ds = small_copy(tmp_path, 1)
+    out = tmp_path / "p.csv"
+    out.write_text("precious\n")
+    r = CliRunner().invoke(cli, ["solve", str(ds), "--out", str(out)])
+    assert r.exit_code == 1 and "--resume" in r.output and out.read_text() == "precious\n"
+    r = CliRunner().invoke(cli, ["solve", str(ds), "--out", str(out), "--overwrite", "-q"])
+    assert r.exit_code == 0 and read_poses(out).status == ["ok"]
+
+
+# ------------------------------------------------------------------ resume
+class _Stop(Exception):
+    pass
+
+
+def test_interrupted_run_keeps_rows_and_resumes_without_redoing(tmp_path):
+    ds = load_dataset(small_copy(tmp_path, 6))
+    out = tmp_path / "p.csv"
+
+    def stop_after_3(done, total):
+        if done == 3:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        solve_dataset(ds, out, options=SolveOptions(workers=1), progress=stop_after_3)
+    partial = tmp_path / "p.csv.partial"
+    assert not out.exists() and len(partial.read_text().splitlines()) == 1 + 3
+
+    logged = []
+
+    class Logger:
+        def log_frame(self, res):
+            logged.append(res.frame)
+
+    s = solve_dataset(ds, out, options=SolveOptions(workers=1), resume=True, logger=Logger())
+    assert logged == ["000003", "000004", "000005"], "finished frames are not redone"
+    assert s.resumed == 3 and s.n_frames == 6
+    assert read_poses(out).frame == [f"{k:06d}" for k in range(6)]
+    assert not partial.exists()
+
+
+# ------------------------------------------------------------------ rerun
+def test_rerun_recording_reads_back_with_the_poses(tmp_path):
+    rr = pytest.importorskip("rerun")
+    pytest.importorskip("datafusion", reason="reading an .rrd back needs the rerun-sdk[catalog] extra")
+    ds = small_copy(tmp_path, 3)
+    out, rrd = tmp_path / "p.csv", tmp_path / "run.rrd"
+    r = run(["solve", ds, "--out", out, "--rrd", rrd, "-q", "--workers", "1"])
+    assert r.exit_code == 0, r.output
+    poses = read_poses(out)
+    with rr.server.Server(datasets={"run": [str(rrd)]}) as server:
+        client = server.client()  # keep the client and dataset alive while the query runs
+        dataset = client.get_dataset("run")
+        table = dataset.reader(index="frame").to_arrow_table()
+    cols = set(table.column_names)
+    for ent in ("/world/rig_b:Transform3D:translation", "/world/rig_b:Transform3D:mat3x3",
+                "/world/rig_a/camera/image:EncodedImage:blob", "/world/rig_b/camera/image:EncodedImage:blob",
+                "/world/rig_a/camera/image/leds:Points2D:positions", "/world/rig_a/camera/image/blobs:Points2D:positions",
+                "/world/rays/a:LineStrips3D:strips", "/metrics/residual_px:Scalars:scalars", "/log/status:TextLog:text",
+                "/world/rig_a/camera:Pinhole:image_from_camera"):
+        assert ent in cols, ent
+    frames = table.column("frame").to_pylist()
+    tr = table.column("/world/rig_b:Transform3D:translation").to_pylist()
+    got = {f: np.array(t[0]) for f, t in zip(frames, tr) if t is not None}
+    assert sorted(got) == [0, 1, 2]
+    for k in range(3):
+        np.testing.assert_allclose(got[k], poses.t_ab[k], atol=1e-5)  # float32 in the recording
+    texts = [t for t in table.column("/log/status:TextLog:text").to_pylist() if t]
+    assert any("000002: ok" in t[0] for t in texts)
+    labels = [x for x in table.column("/world/rig_a/camera/image/leds:Points2D:labels").to_pylist() if x]
+    assert labels[0] == ["B.L", "B.R"]
