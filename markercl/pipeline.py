@@ -402,7 +402,9 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
             total = len(report.pairs)
             workers = _n_workers(options.workers, len(pairs))
             video = ds.a.is_video or ds.b.is_video
-            chunk = max(1, options.chunk)
+            # chunks of consecutive frames (temporal continuity within a chunk), but at least
+            # ~4 chunks per worker so that short runs use every worker
+            chunk = max(1, min(options.chunk, -(-len(pairs) // (4 * workers))))
             payload_iter = _video_payloads(ds, pairs) if video else None
             ctx = {"rig_a": ds.rig_a, "rig_b": ds.rig_b, "options": options}
 

@@ -1,0 +1,92 @@
+"""Benchmark part (scripts/bench.py): the whole ``markercl solve`` path on 1600x1200 PNG pairs.
+
+Metrics, measured in one run on the same simulated pairs:
+
+``solve_pairs_per_s``      the whole ``solve_dataset`` path (read PNGs, detect, choose LEDs, solve,
+                           refine, write the CSV) with all cores (``--workers`` default)
+``solve_1proc_pairs_per_s`` the same with one process
+``decode_pairs_per_s``     only reading the same PNG pairs with ``cv2.imread``, one process
+``latency_ms_per_pair``    one pair already in memory: both detections, LED choice, solve,
+                           refine (``process_pair``), one core; median over pairs and repeats
+``solve_vs_decode``        solve_pairs_per_s / decode_pairs_per_s (target >= 1)
+
+Usage: ``python scripts/bench.py solve`` (``--quick`` for fewer frames).
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+
+def _simulate(out: Path, frames: int) -> None:
+    from markercl.sim.dataset import simulate_dataset
+    from markercl.sim.scene import SimConfig
+
+    simulate_dataset(out, SimConfig(frames=frames, seed=5, distractors=(0, 1), mocap=False), overwrite=True)
+
+
+def run(quick: bool = False):
+    import cv2
+
+    from markercl.dataset import load_dataset
+    from markercl.frames import pair_frames, read_image
+    from markercl.pipeline import SolveOptions, process_pair, solve_dataset
+
+    frames = 12 if quick else 48
+    reps = 1 if quick else 3
+    with tempfile.TemporaryDirectory(prefix="markercl-bench-") as tmp:
+        root = Path(tmp) / "ds"
+        _simulate(root, frames)
+        ds = load_dataset(root)
+        pairs = [p for p in pair_frames(ds).pairs]
+        size = cv2.imread(str(pairs[0].image_a), cv2.IMREAD_UNCHANGED).shape
+
+        # decode only, one process
+        t_dec = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            for p in pairs:
+                cv2.imread(str(p.image_a), cv2.IMREAD_UNCHANGED)
+                cv2.imread(str(p.image_b), cv2.IMREAD_UNCHANGED)
+            t_dec.append(time.perf_counter() - t0)
+        decode = len(pairs) / statistics.median(t_dec)
+
+        # the whole path
+        def whole(workers):
+            ts = []
+            for k in range(reps):
+                out = Path(tmp) / f"poses_{workers}_{k}.csv"
+                t0 = time.perf_counter()
+                s = solve_dataset(ds, out, options=SolveOptions(workers=workers), overwrite=True)
+                ts.append(time.perf_counter() - t0)
+                assert s.n_frames == len(pairs)
+            return len(pairs) / statistics.median(ts), s
+
+        solve_all, summary = whole(None)
+        solve_one, _ = whole(1)
+
+        # latency: one pair in memory, one core
+        imgs = [(read_image(p.image_a), read_image(p.image_b)) for p in pairs]
+        cv2.setNumThreads(1)
+        process_pair(*imgs[0], ds.rig_a, ds.rig_b)  # warm up
+        lat = []
+        for _ in range(reps):
+            for a, b in imgs:
+                t0 = time.perf_counter()
+                process_pair(a, b, ds.rig_a, ds.rig_b)
+                lat.append(1e3 * (time.perf_counter() - t0))
+        latency = statistics.median(lat)
+    ncpu = os.cpu_count()
+    return [
+        ("solve_pairs_per_s", solve_all, f"whole solve path, {size[1]}x{size[0]} PNG, {ncpu} workers, "
+                                         f"{summary.n_ok}/{summary.n_frames} ok"),
+        ("solve_1proc_pairs_per_s", solve_one, "the same, one process"),
+        ("decode_pairs_per_s", decode, "cv2.imread of both PNGs only, one process"),
+        ("solve_vs_decode", solve_all / decode, "target >= 1"),
+        ("latency_ms_per_pair", latency, "pair in memory: 2 detections + choice + solve + refine, one core "
+                                         "(target <= 5)"),
+    ]
