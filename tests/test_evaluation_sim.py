@@ -26,7 +26,7 @@ from markercl.io.poses import PoseTable, read_poses, write_poses_csv
 from tests.test_evaluation_pipeline import _matches_noise
 from tests.tolerances import EVAL_SE_FACTOR, EVAL_STD_FACTOR, EVAL_TIME_OFFSET_S
 
-CLOCK = 0.35            # camera clock minus mocap clock (s); markercl's offset is -CLOCK
+OFFSET = -0.35          # t_mocap = t_camera + OFFSET (s), the simulator's --mocap-time-offset
 SIGMA_M, SIGMA_RAD = 0.01, 0.01
 
 
@@ -34,7 +34,7 @@ SIGMA_M, SIGMA_RAD = 0.01, 0.01
 def sim(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim") / "run"
     args = ["simulate", str(out), "--frames", "240", "--seed", "11", "--motion", "smooth", "--resolution", "160x120",
-            "--margin", "1", "--mocap-clock-offset", str(CLOCK), "-q"]
+            "--margin", "1", "--mocap-time-offset", str(OFFSET), "-q"]
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 0, r.output
     gt = read_poses(out / "groundtruth.csv")
@@ -58,7 +58,7 @@ def _within_std(R, t, R_true, t_true, std_rot, std_t):
 
 def test_reported_errors_match_the_noise_added_to_the_simulated_truth(sim):
     out, truth = sim
-    res = evaluate_files(out / "noisy.csv", out / "mocap.csv", body_b="RigB", time_offset_s=-CLOCK)
+    res = evaluate_files(out / "noisy.csv", out / "mocap.csv", body_b="RigB", time_offset_s=OFFSET)
     assert res.n_frames >= 0.9 * 240 and res.alignment.method == "handeye"
     assert _matches_noise(res.position, SIGMA_M) < EVAL_SE_FACTOR
     assert _matches_noise(res.orientation, SIGMA_RAD) < EVAL_SE_FACTOR
@@ -68,7 +68,7 @@ def test_reported_errors_match_the_noise_added_to_the_simulated_truth(sim):
     assert _within_std(al.R_a_ref, al.t_a_ref, R_aw, t_aw, al.std_rot_a_ref_rad, al.std_t_a_ref_m)
     assert _within_std(al.R_bodyb_b, al.t_bodyb_b, R_y, t_y, al.std_rot_bodyb_b_rad, al.std_t_bodyb_b_m)
     # with the true transforms from mocap_truth.yaml: the same noise
-    true = evaluate_files(out / "noisy.csv", out / "mocap.csv", body_b="RigB", time_offset_s=-CLOCK,
+    true = evaluate_files(out / "noisy.csv", out / "mocap.csv", body_b="RigB", time_offset_s=OFFSET,
                           alignment_path=out / "mocap_truth.yaml")
     assert _matches_noise(true.position, SIGMA_M) < EVAL_SE_FACTOR
     assert _matches_noise(true.orientation, SIGMA_RAD) < EVAL_SE_FACTOR
@@ -76,7 +76,7 @@ def test_reported_errors_match_the_noise_added_to_the_simulated_truth(sim):
 
 def test_a_wrong_alignment_would_not_match(sim):
     out, truth = sim
-    kw = dict(body_b="RigB", time_offset_s=-CLOCK)
+    kw = dict(body_b="RigB", time_offset_s=OFFSET)
     # position only (evo -a): the body-to-camera rotation shows as a constant orientation error
     pos_only = evaluate_files(out / "noisy.csv", out / "mocap.csv", align="umeyama", **kw)
     R_y, _ = _pose(truth["T_bodyb_b"])
@@ -88,7 +88,7 @@ def test_a_wrong_alignment_would_not_match(sim):
 
     tilted = replace(al, R_a_ref=al.R_a_ref @ rotation_about_axis(np.array([0.0, 1.0, 0.0]), math.radians(1.0)))
     bad = evaluate(read_poses(out / "noisy.csv"), read_mocap(out / "mocap.csv", "RigB"), alignment=tilted,
-                   time_offset_s=-CLOCK)
+                   time_offset_s=OFFSET)
     assert _matches_noise(bad.position, SIGMA_M) > 10 * EVAL_SE_FACTOR
     # the simulator's clock offset ignored
     late = evaluate_files(out / "noisy.csv", out / "mocap.csv", body_b="RigB")
@@ -98,7 +98,7 @@ def test_a_wrong_alignment_would_not_match(sim):
 def test_clock_offset_and_moving_reference_on_simulated_files(sim):
     out, truth = sim
     res = evaluate_files(out / "noisy.csv", out / "mocap.csv", body_b="RigB", body_a="RigA", estimate_offset=True)
-    assert abs(res.association.time_offset_s - (-CLOCK)) < EVAL_TIME_OFFSET_S
+    assert abs(res.association.time_offset_s - OFFSET) < EVAL_TIME_OFFSET_S
     assert res.alignment.reference == "body_a"
     assert _matches_noise(res.position, SIGMA_M) < EVAL_SE_FACTOR
     R_abody, t_abody = _pose(truth["T_a_bodya"])
@@ -109,7 +109,7 @@ def test_clock_offset_and_moving_reference_on_simulated_files(sim):
 def test_cli_on_simulated_files_and_groundtruth_with_align_none(sim, tmp_path):
     out, _ = sim
     r = CliRunner().invoke(cli, ["evaluate", str(out / "noisy.csv"), str(out / "mocap.csv"), "--body-b", "RigB",
-                                 "--out", str(tmp_path / "e"), "--time-offset", str(-CLOCK), "--no-plots"])
+                                 "--out", str(tmp_path / "e"), "--time-offset", str(OFFSET), "--no-plots"])
     assert r.exit_code == 0, r.output
     m = json.loads((tmp_path / "e" / "metrics.json").read_text())
     assert m["association"]["n_rows"] == 240 and m["n_frames"] == m["association"]["n_associated"]

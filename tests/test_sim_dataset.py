@@ -155,11 +155,11 @@ def _mocap_vs_truth(out: Path, moving_a: bool) -> tuple[float, float, int]:
     body_b = take.body(ds.b.mocap_body)
     body_a = take.body(ds.a.mocap_body)
     R_bodyb_b, t_bodyb_b = _pose_of(truth["T_bodyb_b"])
-    offset = truth["clock_offset"]
+    offset = truth["time_offset_s"]
     worst_t = worst_r = 0.0
     n = 0
     for i in range(len(gt)):
-        t_m = gt.timestamp[i] - offset
+        t_m = gt.timestamp[i] + offset  # t_mocap = t_camera + time_offset_s
         k = int(np.argmin(np.abs(body_b.time_s - t_m)))
         assert abs(body_b.time_s[k] - t_m) < 1e-6
         if not (np.all(np.isfinite(body_b.t_w_body[k])) and np.all(np.isfinite(body_a.t_w_body[k]))):
@@ -188,10 +188,10 @@ def test_groundtruth_is_mocap_composed_with_the_fixed_transforms(ds_default):
 def test_smooth_motion_moving_a_clock_offset_mocap(tmp_path):
     out = tmp_path / "smooth"
     _simulate(out, "--frames", "8", "--seed", "3", "--resolution", "320x240", "--motion", "smooth", "--a-moving",
-              "--mocap-clock-offset", "0.25", "--mocap-version", "1.21", "--mocap-units", "Millimeters",
+              "--mocap-time-offset", "0.25", "--mocap-version", "1.21", "--mocap-units", "Millimeters",
               "--mocap-dropout", "0", "--mocap-noise", "0", "--mocap-noise-deg", "0")
     truth = yaml.safe_load((out / "mocap_truth.yaml").read_text())
-    assert truth["T_a_w"] is None and truth["clock_offset"] == 0.25
+    assert truth["T_a_w"] is None and truth["time_offset_s"] == 0.25
     # noise-free mocap: only the file's 6 decimals separate it from the truth (A's orientation error
     # is multiplied by the ~5 m distance, so the noisy case is checked with static A above)
     worst_t, worst_r, n = _mocap_vs_truth(out, moving_a=True)

@@ -77,7 +77,7 @@ simulation:
     mocap_noise: 0.0002
     mocap_noise_deg: 0.05
     mocap_dropout: 0.002
-    mocap_clock_offset: 0.0
+    mocap_time_offset: 0.0
     mocap_version: '1.23'
     mocap_units: Meters
   mocap_truth: mocap_truth.yaml

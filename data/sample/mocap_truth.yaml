@@ -1,10 +1,10 @@
 # True fixed transforms of this simulation (markercl simulate); for evaluation tests.
 convention: T_x_y maps frame-y coordinates into frame x (docs/conventions.md); T_ab(t) = T_a_w * T_w_bodyb(t)
-  * T_bodyb_b; t_camera = t_mocap + clock_offset
+  * T_bodyb_b; t_mocap = t_camera + time_offset_s
 world: mocap world, y up, floor at y = 0
 bodies: {A: RigA, B: RigB}
 rate_hz: 120.0
-clock_offset: 0.0
+time_offset_s: 0.0
 T_a_w:
   t: [-0.6247909153322477, 1.2587992115998885, 3.440172225322725]
   quat_xyzw: [0.04831116980993611, 0.03970509155571271, 0.998035872000166, 0.0037329314239920187]

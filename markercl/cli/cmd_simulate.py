@@ -104,8 +104,9 @@ def _opt(field: str) -> str:
 @click.option("--mocap-noise-deg", type=float, default=0.05, show_default=True, help="Orientation noise std, deg.")
 @click.option("--mocap-dropout", type=float, default=0.002, show_default=True,
               help="Probability per sample that a tracking gap (blank rows) starts.")
-@click.option("--mocap-clock-offset", type=float, default=0.0, show_default=True,
-              help="Camera clock minus mocap clock, s.")
+@click.option("--mocap-time-offset", type=float, default=0.0, show_default=True,
+              help="Mocap clock minus camera clock, s: t_mocap = t_camera + offset (what markercl evaluate "
+                   "--time-offset takes).")
 @click.option("--mocap-version", type=click.Choice(["1.21", "1.23"]), default="1.23", show_default=True,
               help="Motive CSV format version.")
 @click.option("--mocap-units", type=click.Choice(["Meters", "Centimeters", "Millimeters"]), default="Meters",
@@ -115,7 +116,7 @@ def command(out: Path, frames, seed, overwrite, calib_dir, quiet, resolution, fo
             distance, height_a, height_b, yaw, pitch, roll, margin, motion, fps, motion_period, a_moving,
             led_brightness, led_blur, led_size, led_viewing_angle, led_colors, color, bit_depth, image_format,
             background, read_noise, full_well, black_level, hot_pixels, bloom, distractors, distractor_kinds,
-            drop_prob, mocap, mocap_rate, mocap_noise, mocap_noise_deg, mocap_dropout, mocap_clock_offset,
+            drop_prob, mocap, mocap_rate, mocap_noise, mocap_noise_deg, mocap_dropout, mocap_time_offset,
             mocap_version, mocap_units):
     """Simulate a dataset into the folder OUT.
 
@@ -150,7 +151,7 @@ def command(out: Path, frames, seed, overwrite, calib_dir, quiet, resolution, fo
             bloom=bloom, distractors=distractors,
             distractor_kinds=tuple(k.strip() for k in distractor_kinds.split(",") if k.strip()),
             drop_prob=drop_prob, mocap=mocap, mocap_rate=mocap_rate, mocap_noise=mocap_noise,
-            mocap_noise_deg=mocap_noise_deg, mocap_dropout=mocap_dropout, mocap_clock_offset=mocap_clock_offset,
+            mocap_noise_deg=mocap_noise_deg, mocap_dropout=mocap_dropout, mocap_time_offset=mocap_time_offset,
             mocap_version=mocap_version, mocap_units=mocap_units)
     except SimOptionError as exc:
         raise click.BadParameter(exc.problem, param_hint=f"'{_opt(exc.option)}'") from None

@@ -657,7 +657,7 @@ def _from_mocap_truth(p: Path, doc: dict, reference: str | None) -> Alignment:
         R_X, t_X = _read_pose(p, doc, "T_a_bodya")
     R_Y, t_Y = _read_pose(p, doc, "T_bodyb_b")
     bodies = doc.get("bodies") if isinstance(doc.get("bodies"), dict) else {}
-    off = doc.get("clock_offset", 0.0)
+    off = doc.get("time_offset_s", 0.0)  # t_mocap = t_camera + time_offset_s, as --time-offset
     return Alignment(method="truth", reference=reference, R_a_ref=R_X, t_a_ref=t_X, R_bodyb_b=R_Y, t_bodyb_b=t_Y,
                      source=f"file {p}", body_b=bodies.get("B"), body_a=bodies.get("A") if reference == "body_a"
-                     else None, time_offset_s=-float(off) if isinstance(off, (int, float)) else 0.0)
+                     else None, time_offset_s=float(off) if isinstance(off, (int, float)) else 0.0)

@@ -287,14 +287,14 @@ def simulate_dataset(out: str | os.PathLike, cfg: SimConfig, *, calib_dir: str |
     if cfg.mocap:
         mrng = np.random.default_rng([cfg.seed, 6])
         mount_a, mount_b = random_mount(mrng), random_mount(mrng)
-        n_rows = mocap_sample_count(scene.frame_times, cfg.mocap_rate, cfg.mocap_clock_offset)
+        n_rows = mocap_sample_count(scene.frame_times, cfg.mocap_rate, cfg.mocap_time_offset)
         counts = [0, 0]
 
         def chunks():
             for times, bodies in simulate_mocap(scene.trajectory, mount_a, mount_b, frame_times=scene.frame_times,
                                                 rate=cfg.mocap_rate, noise_m=cfg.mocap_noise,
                                                 noise_deg=cfg.mocap_noise_deg, dropout=cfg.mocap_dropout,
-                                                clock_offset=cfg.mocap_clock_offset, seed=cfg.seed):
+                                                time_offset=cfg.mocap_time_offset, seed=cfg.seed):
                 for i, b in enumerate(bodies):
                     counts[i] += int(np.sum(~np.all(np.isfinite(b.position), axis=1)))
                 yield times, bodies
@@ -302,7 +302,7 @@ def simulate_dataset(out: str | os.PathLike, cfg: SimConfig, *, calib_dir: str |
         write_motive_csv_chunks(out / "mocap.csv", n_rows, chunks(), version=cfg.mocap_version,
                                 frame_rate=cfg.mocap_rate, length_units=cfg.mocap_units,
                                 take_name=f"markercl simulation seed {cfg.seed}")
-        truth = mocap_truth(scene.trajectory, mount_a, mount_b, clock_offset=cfg.mocap_clock_offset,
+        truth = mocap_truth(scene.trajectory, mount_a, mount_b, time_offset=cfg.mocap_time_offset,
                             rate=cfg.mocap_rate, a_moving=cfg.a_moving)
         atomic_write_text(out / "mocap_truth.yaml",
                           "# True fixed transforms of this simulation (markercl simulate); for evaluation tests.\n"

@@ -12,9 +12,10 @@ Model (``docs/conventions.md``, "Motion capture"):
 * the system samples ``T_w_bodyx(t) = T_w_x(t) T_x_bodyx`` at ``rate`` Hz
   with Gaussian position and orientation noise and a marker error column;
   tracking gaps (a few samples each) are left blank, as Motive does;
-* the mocap clock starts the take at 0 s; camera time ``t_cam = t_mocap +
-  clock_offset``; the take starts one second before the first frame and ends
-  one second after the last.
+* the mocap clock starts the take at 0 s; ``t_mocap = t_camera + time_offset``
+  (the convention of ``markercl evaluate --time-offset``, ``docs/conventions.md``);
+  the take starts one second before the first frame and ends one second after
+  the last.
 
 So ``T_ab(t) = T_a_w T_w_bodyb(t) T_bodyb_b`` with ``T_a_w`` fixed when rig A
 is static. :class:`MocapTruth` holds the true fixed transforms.
@@ -70,13 +71,13 @@ class MocapTruth:
     """The true fixed transforms of a simulation (4x4 homogeneous matrices).
 
     ``T_a_w`` is ``None`` when rig A moves (it is then not fixed).
-    ``clock_offset``: ``t_camera = t_mocap + clock_offset`` (seconds).
+    ``time_offset``: ``t_mocap = t_camera + time_offset`` (seconds).
     """
 
     T_a_w: np.ndarray | None
     T_bodyb_b: np.ndarray
     T_bodya_a: np.ndarray
-    clock_offset: float
+    time_offset: float
     rate: float
     bodies: tuple = BODY_NAMES
 
@@ -99,11 +100,11 @@ class MocapTruth:
 
         return {
             "convention": "T_x_y maps frame-y coordinates into frame x (docs/conventions.md); "
-                          "T_ab(t) = T_a_w * T_w_bodyb(t) * T_bodyb_b; t_camera = t_mocap + clock_offset",
+                          "T_ab(t) = T_a_w * T_w_bodyb(t) * T_bodyb_b; t_mocap = t_camera + time_offset_s",
             "world": "mocap world, y up, floor at y = 0",
             "bodies": {"A": self.bodies[0], "B": self.bodies[1]},
             "rate_hz": float(self.rate),
-            "clock_offset": float(self.clock_offset),
+            "time_offset_s": float(self.time_offset),
             "T_a_w": pose(self.T_a_w),
             "T_bodyb_b": pose(self.T_bodyb_b),
             "T_bodya_a": pose(self.T_bodya_a),
@@ -155,14 +156,14 @@ def _gaps(n: int, p: float, rng: np.random.Generator, carry: int = 0) -> tuple[n
     return mask, out
 
 
-def mocap_sample_count(frame_times: np.ndarray, rate: float, clock_offset: float) -> int:
+def mocap_sample_count(frame_times: np.ndarray, rate: float, time_offset: float) -> int:
     """Samples of a take from mocap time 0 to one second after the last frame."""
-    t_end = float(frame_times[-1]) - clock_offset + LEAD_S
+    t_end = float(frame_times[-1]) + time_offset + LEAD_S
     return int(math.floor(t_end * rate + 1e-9)) + 1
 
 
 def simulate_mocap(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount, *, frame_times: np.ndarray,
-                   rate: float, noise_m: float, noise_deg: float, dropout: float, clock_offset: float,
+                   rate: float, noise_m: float, noise_deg: float, dropout: float, time_offset: float,
                    seed: int):
     """Sample both rigid bodies over the camera time span, chunk by chunk.
 
@@ -173,7 +174,7 @@ def simulate_mocap(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount,
         rate: samples per second; noise_m: position noise std (m);
         noise_deg: orientation noise std (deg, per axis, body frame);
         dropout: probability per sample that a tracking gap starts (per body).
-        clock_offset: ``t_camera - t_mocap`` (s).
+        time_offset: ``t_mocap - t_camera`` (s).
         seed: chunk ``c`` of body ``i`` draws from ``default_rng([seed, 3, i, c])``.
 
     Yields:
@@ -182,14 +183,14 @@ def simulate_mocap(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount,
         :data:`CHUNK` samples at a time, for
         :func:`markercl.io.motive.write_motive_csv_chunks`.
     """
-    n = mocap_sample_count(frame_times, rate, clock_offset)
+    n = mocap_sample_count(frame_times, rate, time_offset)
     mounts = (mount_a, mount_b)
     prev_q = [None, None]
     carry = [0, 0]
     for c, k0 in enumerate(range(0, n, CHUNK)):
         k1 = min(k0 + CHUNK, n)
         t_mocap = np.arange(k0, k1) / rate
-        R_wa, t_wa, R_wb, t_wb = trajectory.poses_at(t_mocap + clock_offset)
+        R_wa, t_wa, R_wb, t_wb = trajectory.poses_at(t_mocap - time_offset)
         bodies = []
         for i, (R_w, t_w) in enumerate(((R_wa, t_wa), (R_wb, t_wb))):
             rng = np.random.default_rng([seed, 3, i, c])
@@ -212,7 +213,7 @@ def simulate_mocap(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount,
         yield t_mocap, bodies
 
 
-def mocap_truth(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount, *, clock_offset: float, rate: float,
+def mocap_truth(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount, *, time_offset: float, rate: float,
                 a_moving: bool) -> MocapTruth:
     """The true fixed transforms (``T_a_w`` from rig A's pose at the first frame; ``None`` if A moves)."""
     R_wa, t_wa, _, _ = trajectory.poses_at(np.array([trajectory.t0]))
@@ -221,4 +222,4 @@ def mocap_truth(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount, *,
         T_a_w=None if a_moving else _m4(R_aw, t_aw),
         T_bodyb_b=_m4(*invert_pose(mount_b.R_x_body, mount_b.t_x_body)),
         T_bodya_a=_m4(*invert_pose(mount_a.R_x_body, mount_a.t_x_body)),
-        clock_offset=clock_offset, rate=rate)
+        time_offset=time_offset, rate=rate)

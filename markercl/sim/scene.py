@@ -234,7 +234,7 @@ class SimConfig:
     mocap_noise: float = 0.0002         # position noise std, metres
     mocap_noise_deg: float = 0.05       # orientation noise std, degrees
     mocap_dropout: float = 0.002        # probability per sample that a tracking gap starts
-    mocap_clock_offset: float = 0.0     # t_camera = t_mocap + offset, seconds
+    mocap_time_offset: float = 0.0      # t_mocap = t_camera + offset, seconds (markercl evaluate --time-offset)
     mocap_version: str = "1.23"
     mocap_units: str = "Meters"
 
@@ -360,7 +360,7 @@ class SimConfig:
         num("mocap_noise", 0.0, 1.0)
         num("mocap_noise_deg", 0.0, 90.0)
         num("mocap_dropout", 0.0, 0.5)
-        num("mocap_clock_offset", -1e9, 1e9)
+        num("mocap_time_offset", -1e9, 1e9)
         if self.mocap_version not in ("1.21", "1.23"):
             raise SimOptionError("mocap_version", f"expected 1.21 or 1.23, got {self.mocap_version!r}")
         if self.mocap_units not in ("Meters", "Centimeters", "Millimeters"):
@@ -775,7 +775,7 @@ def build_scene(cfg: SimConfig, camera_a: Camera, camera_b: Camera, rng: np.rand
     fps = cfg.frame_rate
     dt = 1.0 / fps
     lead = 1.0  # the mocap take starts one second before the first frame
-    t0 = lead + cfg.mocap_clock_offset
+    t0 = lead - cfg.mocap_time_offset  # camera time of the first frame
     times = t0 + dt * np.arange(n)
     base_a = _sample_a(cfg, rng)
     if cfg.motion == "static":
