@@ -284,3 +284,25 @@ def test_two_candidates_refined_and_the_truth_wins():
     assert np.max(np.linalg.norm(res.t_ab - P.t_ab, axis=1)) < POSE_EXACT_M
     h = res.hypotheses
     assert np.all(h.valid[two, 1]) and np.all(h.score[two, 1] > 1e3 * h.score[two, 0])
+
+
+@pytest.mark.parametrize("rigs", [(RIG_A, RIG_B), (RIG_A_OFF, RIG_B_OFF)], ids=["paper", "offsets_fisheye"])
+def test_solve_from_a_given_closed_form_and_rays_equals_the_full_solve(rigs):
+    """The LED selection hands over its closed form and rays: the result must be the same."""
+    rng = np.random.default_rng(7)
+    P, uv_a, uv_b = visible_problems(rng, 40, *rigs, distance=(2.0, 8.0), **VIEW)
+    uv_a = uv_a + rng.normal(scale=0.3, size=uv_a.shape)
+    uv_b = uv_b + rng.normal(scale=0.3, size=uv_b.shape)
+    full = solve(uv_a, uv_b, *rigs, sigma_px=0.3)
+    # the selection computed a bigger batch; it passes the rows of the chosen observations
+    rays_a = rigs[0].camera.rays_from_pixels(uv_a)
+    rays_b = rigs[1].camera.rays_from_pixels(uv_b)
+    big = closed_form(np.concatenate([rays_a[::-1], rays_a]), np.concatenate([rays_b[::-1], rays_b]), *rigs)
+    rows = np.arange(P.n, 2 * P.n)
+    given = solve(uv_a, uv_b, *rigs, sigma_px=0.3, closed_form_init=big.take(rows), rays=(rays_a, rays_b))
+    assert list(given.status) == list(full.status)
+    np.testing.assert_allclose(given.t_ab, full.t_ab, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(given.R_ab, full.R_ab, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(given.covariance, full.covariance, rtol=1e-9, atol=1e-18)
+    with pytest.raises(ValueError, match="closed_form_init"):
+        solve(uv_a, uv_b, *rigs, closed_form_init=big)

@@ -109,6 +109,13 @@ class Hypotheses:
         v = -np.einsum("nhji,nhj->nhi", self.R_ab, self.t_ab)
         return v / self.distance[..., None]
 
+    def take(self, rows) -> "Hypotheses":
+        """The candidates of batch rows ``rows`` (an index array or slice)."""
+        opt = {k: None if getattr(self, k) is None else getattr(self, k)[rows]
+               for k in ("beta", "camera_point_a", "iterations", "in_front")}
+        return Hypotheses(R_ab=self.R_ab[rows], t_ab=self.t_ab[rows], score=self.score[rows],
+                          valid=self.valid[rows], **opt)
+
 
 @dataclass(frozen=True, eq=False)
 class ClosedFormResult:
@@ -142,6 +149,14 @@ class ClosedFormResult:
     def ok(self) -> np.ndarray:
         """(N,) bool: status ``"ok"``."""
         return self.status == "ok"
+
+    def take(self, rows) -> "ClosedFormResult":
+        """The batch rows ``rows`` (an index array or slice), e.g. the chosen LED labelling
+        among many tested, to hand to :func:`markercl.solver.solve` as ``closed_form_init``."""
+        return ClosedFormResult(method=self.method, R_ab=self.R_ab[rows], t_ab=self.t_ab[rows],
+                                status=self.status[rows], detail=self.detail[rows], score=self.score[rows],
+                                alpha=self.alpha[rows], separation_a=self.separation_a[rows],
+                                separation_b=self.separation_b[rows], hypotheses=self.hypotheses.take(rows))
 
 
 # ------------------------------------------------------- distance equation

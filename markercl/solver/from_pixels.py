@@ -139,7 +139,8 @@ def _pixel_residual(R, t, uv_a, uv_b, rig_a, rig_b, ga, gb):
 def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method: str = "exact",
           min_separation_px: float = MIN_SEPARATION_PX, max_residual_px: float = MAX_RESIDUAL_PX,
           max_rel_sigma: float = MAX_REL_SIGMA, max_beta: float = MAX_BETA_RAD, max_iter: int = 20,
-          tol: float = 1e-4) -> MutualPoseResult:
+          tol: float = 1e-4, closed_form_init: ClosedFormResult | None = None,
+          rays: tuple[np.ndarray, np.ndarray] | None = None) -> MutualPoseResult:
     """The pose of rig B in rig A from the LED pixels of one or N image pairs.
 
     Args:
@@ -156,6 +157,11 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
         max_rel_sigma: predicted position std above this fraction of the range: ``"ill_conditioned"``.
         max_beta: the closed form's sharp-beta limit (used when ``refine`` is False).
         max_iter, tol: refinement limits (:func:`markercl.solver.refinement.refine`).
+        closed_form_init: the closed form of these very observations, already computed
+            (e.g. by the LED selection, :meth:`ClosedFormResult.take` of the chosen rows);
+            skips the closed form. Must have been computed with ``method``.
+        rays: ``(rays_a, rays_b)`` (N, 2, 3) of these pixels, already computed; skips
+            the undistortion.
 
     Returns:
         :class:`MutualPoseResult` (always with the batch axis; N = 1 for (2, 2) inputs).
@@ -170,9 +176,18 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
     n = uv_a.shape[0]
     sig = as_sigma(sigma_px, n)
     ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
-    rays_a = rig_a.camera.rays_from_pixels(uv_a)
-    rays_b = rig_b.camera.rays_from_pixels(uv_b)
-    cf = closed_form(rays_a, rays_b, ga, gb, method, min_separation=0.0, max_beta=max_beta)
+    if rays is not None:
+        rays_a, rays_b = (np.asarray(r, dtype=np.float64).reshape(n, 2, 3) for r in rays)
+    else:
+        rays_a = rig_a.camera.rays_from_pixels(uv_a)
+        rays_b = rig_b.camera.rays_from_pixels(uv_b)
+    if closed_form_init is not None:
+        if closed_form_init.n != n or closed_form_init.method != method:
+            raise ValueError(f"closed_form_init has {closed_form_init.n} rows of method "
+                             f"{closed_form_init.method!r}; expected {n} of {method!r}")
+        cf = closed_form_init
+    else:
+        cf = closed_form(rays_a, rays_b, ga, gb, method, min_separation=0.0, max_beta=max_beta)
     status = cf.status.copy()
     detail = cf.detail.copy()
     # pixel separation of the two LED images (degenerate below min_separation_px)
