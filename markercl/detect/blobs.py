@@ -506,16 +506,16 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
                      image_max: float | None = None) -> ImageStats:
     """Background, noise, full scale and threshold of one image (image units).
 
-    Uses a sparse sub-sample (whole rows, evenly spaced, about 20 000
-    pixels: every 92nd row of a 1600x1200 frame): the background is its
+    Uses a sparse sub-sample (whole rows, evenly spaced, about 10 000
+    pixels: every 171st row of a 1600x1200 frame): the background is its
     median (of the per-pixel channel maximum for colour images), the noise
     comes from the differences between each sampled pixel and its right-hand
     neighbour (:func:`_diff_noise`, per channel for colour images), known to
     about 2 %, and insensitive to smooth background gradients.
     """
     H, W = image.shape[:2]
-    # whole rows, evenly spaced (row-strided views: no copies), about 20 000 pixels
-    step = max(1, H // max(1, min(H, int(math.ceil(20000.0 / W)))))
+    # whole rows, evenly spaced (row-strided views: no copies), about 10 000 pixels
+    step = max(1, H // max(1, min(H, int(math.ceil(10000.0 / W)))))
     sub = image[step // 2::step, :W - 1]
     nbr = image[step // 2::step, 1:]
     integer = image.dtype.kind in "ui"
@@ -539,40 +539,6 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
         thr = bg + max(config.k_sigma * noise, config.min_contrast * fs)
     return ImageStats(background=bg, noise=noise, full_scale=fs, saturation_level=sat, threshold=thr,
                       noise_channels=noise_ch)
-
-
-def _group_cells(cells: np.ndarray) -> np.ndarray:
-    """Labels of 8-connected groups of coarse cells ``(K, 2)`` (row, col); small ``K`` only."""
-    K = cells.shape[0]
-    if K <= 1:
-        return np.zeros(K, dtype=np.int64)
-    if K <= 16:  # union-find in plain Python: cheaper than numpy for a handful of cells
-        rc = cells.tolist()
-        parent = list(range(K))
-
-        def find(i):
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = parent[i]
-            return i
-
-        for i in range(K):
-            ri, ci = rc[i]
-            for j in range(i + 1, K):
-                rj, cj = rc[j]
-                if -1 <= ri - rj <= 1 and -1 <= ci - cj <= 1:
-                    a, b = find(i), find(j)
-                    if a != b:
-                        parent[max(a, b)] = min(a, b)
-        return np.array([find(i) for i in range(K)], dtype=np.int64)
-    lab = np.arange(K)
-    d = np.abs(cells[:, None, :] - cells[None, :, :]).max(axis=2) <= 1
-    while True:
-        new = np.where(d, lab[None, :], K).min(axis=1)
-        new = new[new]  # pointer jumping
-        if np.array_equal(new, lab):
-            return lab
-        lab = new
 
 
 # ------------------------------------------------------------------ centroids
@@ -652,6 +618,27 @@ def _robust_ring(Gb: np.ndarray, xa: int, ya: int, noise: float):
     return float(r[0]), float(r[1]), float(r[2]), Nk
 
 
+@functools.lru_cache(maxsize=512)
+def _ring_cached(n: int, m: int):
+    mask = np.zeros((n, m), dtype=bool)
+    mask[0, :] = mask[-1, :] = mask[:, 0] = mask[:, -1] = True
+    ys, xs = np.nonzero(mask)
+    xs, ys = xs.astype(np.float64), ys.astype(np.float64)
+    return mask, xs, ys
+
+
+@functools.lru_cache(maxsize=1024)
+def _ring(n: int, m: int, xa: int, ya: int):
+    """Border mask of an ``(n, m)`` frame whose first pixel is at ``(xa, ya)``, the border pixels'
+    coordinates (in mask order), and the normal matrix of a plane fit on them (nested lists)."""
+    mask, xs0, ys0 = _ring_cached(n, m)
+    xs, ys = xs0 + xa, ys0 + ya
+    k = float(xs.size)
+    sx, sy = float(xs.sum()), float(ys.sum())
+    sxx, syy, sxy = float(xs @ xs), float(ys @ ys), float(xs @ ys)
+    return mask, xs, ys, [[k, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]
+
+
 BACKGROUND_GAP_PX = 2  # the background ring lies this many pixels outside the centroid window
 
 
@@ -717,23 +704,19 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
         raw_max = g_max = float(P.max())
     saturated = raw_max >= stats.saturation_level
     M00, M10, M01, M20, M11, M02 = _moments(G, xa, ya)
-    F00, F10, F01, _, _, _ = _moments(Gb, bxa, bya)
-    I00, I10, I01, _, _, _ = _moments(Gb[1:-1, 1:-1], bxa + 1, bya + 1)
-    X, Y = _psum(xa, xb), _psum(ya, yb)  # window
-    BX, BY = _psum(bxa, bxb), _psum(bya, byb)  # background frame
-    IX, IY = _psum(bxa + 1, bxb - 1), _psum(bya + 1, byb - 1)  # its inside
-
-    def Gs(p, q):  # geometric sum over the window
-        return X[p] * Y[q]
-
-    def Rs(p, q):  # geometric sum over the background ring
-        return BX[p] * BY[q] - IX[p] * IY[q]
-
-    r0, r1, r2 = F00 - I00, F10 - I10, F01 - I01  # ring sums of I, I x, I y
-    N = [[Rs(0, 0), Rs(1, 0), Rs(0, 1)], [Rs(1, 0), Rs(2, 0), Rs(1, 1)], [Rs(0, 1), Rs(1, 1), Rs(0, 2)]]
+    X0, X1, X2, X3 = _psum(xa, xb)  # geometric sums over the window: sum x^p y^q = X[p] Y[q]
+    Y0, Y1, Y2, Y3 = _psum(ya, yb)
+    G00, G10, G01, G20, G11, G02 = X0 * Y0, X1 * Y0, X0 * Y1, X2 * Y0, X1 * Y1, X0 * Y2
+    G30, G21, G12, G03 = X3 * Y0, X2 * Y1, X1 * Y2, X0 * Y3
+    # the background ring: the border of the frame Gb, with its (cached) coordinates
+    rmask, rx, ry, N = _ring(Gb.shape[0], Gb.shape[1], bxa, bya)
+    ring = Gb[rmask]
+    if ring.ndim == 2:  # never: Gb is 2-D
+        ring = ring.reshape(-1)
+    r0, r1, r2 = float(ring.sum()), float(ring @ rx), float(ring @ ry)  # ring sums of I, I x, I y
     # outliers on the ring (a hot pixel, the edge of another light): the brightest ring pixel against the
     # ring mean; beyond 5 noise sigmas (plus what the largest plausible slope explains) clip them
-    ring_max = max(float(Gb[0].max()), float(Gb[-1].max()), float(Gb[:, 0].max()), float(Gb[:, -1].max()))
+    ring_max = float(ring.max())
     if ring_max - r0 / N[0][0] > 5.0 * noise + 0.25 * (ring_max - stats.background):
         got = _robust_ring(Gb, bxa, bya, noise)
         if got is not None:
@@ -754,34 +737,34 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
             if use:
                 beta, Ninv = sol, Ni
     b0, bx, by = beta
-    F = M00 - (b0 * Gs(0, 0) + bx * Gs(1, 0) + by * Gs(0, 1))
+    F = M00 - (b0 * G00 + bx * G10 + by * G01)
     if not F > 0:
         return None
-    Sx = M10 - (b0 * Gs(1, 0) + bx * Gs(2, 0) + by * Gs(1, 1))
-    Sy = M01 - (b0 * Gs(0, 1) + bx * Gs(1, 1) + by * Gs(0, 2))
-    Sxx = M20 - (b0 * Gs(2, 0) + bx * Gs(3, 0) + by * Gs(2, 1))
-    Syy = M02 - (b0 * Gs(0, 2) + bx * Gs(1, 2) + by * Gs(0, 3))
-    Sxy = M11 - (b0 * Gs(1, 1) + bx * Gs(2, 1) + by * Gs(1, 2))
+    Sx = M10 - (b0 * G10 + bx * G20 + by * G11)
+    Sy = M01 - (b0 * G01 + bx * G11 + by * G02)
+    Sxx = M20 - (b0 * G20 + bx * G30 + by * G21)
+    Syy = M02 - (b0 * G02 + bx * G12 + by * G03)
+    Sxy = M11 - (b0 * G11 + bx * G21 + by * G12)
     xc, yc = Sx / F, Sy / F
     mxx, myy, mxy = Sxx / F - xc * xc, Syy / F - yc * yc, Sxy / F - xc * yc
     n2 = noise * noise
     gsh = gain * shot * F
     # sum over the window of d d^T, d = x - c
-    dxx = Gs(2, 0) - 2 * xc * Gs(1, 0) + xc * xc * Gs(0, 0)
-    dyy = Gs(0, 2) - 2 * yc * Gs(0, 1) + yc * yc * Gs(0, 0)
-    dxy = Gs(1, 1) - xc * Gs(0, 1) - yc * Gs(1, 0) + xc * yc * Gs(0, 0)
+    dxx = G20 - 2 * xc * G10 + xc * xc * G00
+    dyy = G02 - 2 * yc * G01 + yc * yc * G00
+    dxy = G11 - xc * G01 - yc * G10 + xc * yc * G00
     cxx = n2 * dxx + gsh * mxx
     cyy = n2 * dyy + gsh * myy
     cxy = n2 * dxy + gsh * mxy
     # background fit error: noise^2 Q^T N^-1 Q
-    q = [(Gs(1, 0) - xc * Gs(0, 0), Gs(0, 1) - yc * Gs(0, 0))]
+    q = [(G10 - xc * G00, G01 - yc * G00)]
     if Ninv is None:
         cxx += n2 * q[0][0] ** 2 / N[0][0]
         cyy += n2 * q[0][1] ** 2 / N[0][0]
         cxy += n2 * q[0][0] * q[0][1] / N[0][0]
     else:
-        q.append((Gs(2, 0) - xc * Gs(1, 0), Gs(1, 1) - yc * Gs(1, 0)))
-        q.append((Gs(1, 1) - xc * Gs(0, 1), Gs(0, 2) - yc * Gs(0, 1)))
+        q.append((G20 - xc * G10, G11 - yc * G10))
+        q.append((G11 - xc * G01, G02 - yc * G01))
         for a in range(3):
             for b in range(3):
                 cxx += n2 * q[a][0] * Ninv[a][b] * q[b][0]
@@ -826,10 +809,11 @@ def _windowed(S: np.ndarray, xs: np.ndarray, ys: np.ndarray, xc: float, yc: floa
     step (``WINDOWED_EVALUATIONS``), whatever the starting error.
 
     Covariance by linearising the fixed-point condition ``sum w s e = 0``:
-    ``J = sum w s (I - e e^T Sw^-1)``,
-    ``C = J^-1 (sum w^2 var e e^T + noise^2 q q^T / n_ring) J^-T``, with
-    ``var = noise^2 + gain * s`` and ``q = sum w e`` (the constant-background
-    error); for a Gaussian spot ``J^-1 = f / sum w s``.
+    ``J = sum w s (I - e e^T Sw^-1)`` (from the measured moments),
+    ``C = J^-1 (sum w^2 var e e^T) J^-T`` with ``var = noise^2 + gain * s``,
+    the sums evaluated in closed form for the Gaussian window and a Gaussian
+    spot (see the code); a constant background error does not move the
+    fixed point (``sum w e = 0``); for a Gaussian spot ``J^-1 = f / sum w s``.
 
     ``S (n, m)`` has pixel coordinates ``xs (m,)``, ``ys (n,)``;
     ``mom = (sxx, syy, sxy)``. Returns ``(xc, yc, (cxx, cxy, cyy))`` or
@@ -872,22 +856,24 @@ def _windowed(S: np.ndarray, xs: np.ndarray, ys: np.ndarray, xc: float, yc: floa
     j12 = -(Mxx * A12 + Mxy * A22)
     j21 = -(Mxy * A11 + Myy * A12)
     j22 = w00 - (Mxy * A12 + Myy * A22)
-    W2 = W * W
-    a00, a10, a01, a20, a11, a02 = _moments(W2, xa, ya)
-    n2 = noise * noise
-    axx = n2 * (a20 - 2 * px * a10 + px * px * a00)
-    ayy = n2 * (a02 - 2 * py * a01 + py * py * a00)
-    axy = n2 * (a11 - px * a01 - py * a10 + px * py * a00)
-    if gain_shot > 0:
-        b00, b10, b01, b20, b11, b02 = _moments(W2 * np.maximum(S, 0.0), xa, ya)
-        axx += gain_shot * (b20 - 2 * px * b10 + px * px * b00)
-        ayy += gain_shot * (b02 - 2 * py * b01 + py * py * b00)
-        axy += gain_shot * (b11 - px * b01 - py * b10 + px * py * b00)
-    v00, v10, v01, _, _, _ = _moments(W, xa, ya)
-    qx, qy = v10 - px * v00, v01 - py * v00
-    axx += n2 * qx * qx / n_ring
-    ayy += n2 * qy * qy / n_ring
-    axy += n2 * qx * qy / n_ring
+    # noise of f = sum w s e at the evaluation point, from the Gaussian forms of the window and the spot
+    # (pixel sums of Gaussians of sigma >= 0.7 px equal their integrals to < 1e-4):
+    #   read:  noise^2 sum w^2 e e^T       = noise^2 pi sqrt|Sw| Sw / 2
+    #   shot:  gain sum w^2 s e e^T         = gain F sqrt(|P| / |Ss|) P,  P = (2 Sw^-1 + Ss^-1)^-1
+    #   background: sum w e ~ 0 about the centre (a constant background error does not move it)
+    sw11, sw22, sw12 = WINDOW_SPREAD * (l1 * ct * ct + l2 * st * st), WINDOW_SPREAD * (l1 * st * st + l2 * ct * ct), \
+        WINDOW_SPREAD * (l1 - l2) * ct * st  # Sw
+    det_w = sw11 * sw22 - sw12 * sw12
+    c_read = noise * noise * math.pi * math.sqrt(max(det_w, 0.0)) / 2.0
+    axx, ayy, axy = c_read * sw11, c_read * sw22, c_read * sw12
+    if gain_shot > 0 and w00 > 0:
+        # P = Ss * WINDOW_SPREAD / (WINDOW_SPREAD + 2) for Sw = WINDOW_SPREAD Ss; sqrt(|P|/|Ss|) = that factor
+        fac = WINDOW_SPREAD / (WINDOW_SPREAD + 2.0)
+        F_s = w00 * (1.0 + 1.0 / WINDOW_SPREAD)  # the spot's flux from the windowed one (Gaussian spot)
+        c_shot = gain_shot * F_s * fac * fac
+        axx += c_shot * sw11 / WINDOW_SPREAD
+        ayy += c_shot * sw22 / WINDOW_SPREAD
+        axy += c_shot * sw12 / WINDOW_SPREAD
     det = j11 * j22 - j12 * j21
     if not det > 0:
         return None
@@ -1117,31 +1103,20 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     pts = cv2.findNonZero(cm)
     if pts is None:
         return Blobs.empty((W, H), stats, roi, color=color)
-    cells = pts.reshape(-1, 2)[:, ::-1].astype(np.int64)  # (row, col)
-    if cells.shape[0] <= 48:
-        glab = _group_cells(cells)
-    else:
-        _, labimg = cv2.connectedComponents(cm, connectivity=8)
-        glab = labimg[cells[:, 0], cells[:, 1]].astype(np.int64)
-    order = np.argsort(glab, kind="stable")
-    gs = glab[order]
-    starts = [0] + (np.flatnonzero(gs[1:] != gs[:-1]) + 1).tolist()
-    ends = starts[1:] + [gs.size]
-    cell_group = None
+    # 8-connected groups of bright blocks: connected components of the crop of the block mask that holds them
+    cxy = pts.reshape(-1, 2)
+    gc0, gr0 = (int(x) for x in cxy.min(axis=0))
+    gc1, gr1 = (int(x) for x in cxy.max(axis=0))
+    _, glab, gst, _ = cv2.connectedComponentsWithStats(cm[gr0:gr1 + 1, gc0:gc1 + 1], connectivity=8)
     ctx = _Ctx(view=view, stats=stats, config=config, thr=thr,
                gain=0.0 if not config.full_well_e else stats.full_scale / float(config.full_well_e),
                found=[], rejected=rejected)
     max_ext = config.max_extent_px
-    for s0, s1 in zip(starts, ends):
-        g = int(gs[s0])
-        single = s1 - s0 == 1
-        if single:
-            r0 = r1 = int(cells[order[s0], 0])
-            c0 = c1 = int(cells[order[s0], 1])
-        else:
-            cg = cells[order[s0:s1]]
-            r0, c0 = cg.min(axis=0).tolist()
-            r1, c1 = cg.max(axis=0).tolist()
+    for g in range(1, gst.shape[0]):
+        left_g, top_g, w_g, h_g, ncell = gst[g].tolist()
+        c0, r0 = gc0 + left_g, gr0 + top_g
+        c1, r1 = c0 + w_g - 1, r0 + h_g - 1
+        single = ncell == 1
         y0, x0 = r0 * k, c0 * k
         y1, x1 = min((r1 + 1) * k, Hv), min((c1 + 1) * k, Wv)
         if max((r1 - r0 - 1) * k + 2, (c1 - c0 - 1) * k + 2) > max_ext:
@@ -1156,13 +1131,11 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
         mask = cv2.compare(seg, thr, cv2.CMP_GT)
         ncomp, lab, st, cen = cv2.connectedComponentsWithStats(mask, connectivity=8)
         for f in range(1, ncomp):
-            if not single:
-                # a component belongs to the coarse group of its first pixel (windows may overlap)
+            if not single and not (w_g * h_g == ncell):
+                # a component belongs to the coarse group of its first pixel (group windows may overlap)
                 left, top, w = int(st[f, 0]), int(st[f, 1]), int(st[f, 2])
-                if cell_group is None:
-                    cell_group = {(int(r), int(c)): int(q) for (r, c), q in zip(cells.tolist(), glab.tolist())}
                 jj = int(np.argmax(lab[top, left:left + w] == f))
-                if cell_group.get(((y0 + top) // k, (x0 + left + jj) // k)) != g:
+                if glab[(y0 + top) // k - gr0, (x0 + left + jj) // k - gc0] != g:
                     continue
             _component(ctx, seg, lab, st, cen, f, y0, x0, thr - stats.background, sharp_search=True)
     found = ctx.found
@@ -1184,30 +1157,25 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     rej_reason = tuple(x[2] for x in rejected)
     if not kept:
         return Blobs.empty((W, H), stats, roi, rej_uv, rej_reason, color=color)
-    rs = [t[0][0] for t in kept]
-    cov = np.array([[[c[0], c[1]], [c[1], c[2]]] for c in (r["cov"] for r in rs)], dtype=np.float64)
-    sat = np.array([r["saturated"] for r in rs], dtype=bool)
-    edge = np.array([r["at_edge"] for r in rs], dtype=bool)
-    cov[sat] *= config.saturated_inflation
-    cov[edge] *= 100.0
-    cov[:, 0, 0] += config.min_sigma_px ** 2
-    cov[:, 1, 1] += config.min_sigma_px ** 2
     method = config.centroid
-    if method in ("weighted", "windowed"):
-        uv = np.array([(r["u"], r["v"]) for r in rs], dtype=np.float64)
-    elif method == "binary":
-        uv = np.array([t[0][3] for t in kept], dtype=np.float64)
-    else:
-        uv = np.array([t[0][4] for t in kept], dtype=np.float64)
-    if ox or oy:
-        uv += (ox, oy)
-    scal = np.array([(r["flux"], r["peak"], r["background"], t[1], t[2], t[3]) for r, t in zip(rs, kept)],
-                    dtype=np.float64)
-    bbox = np.array([t[0][2] for t in kept], dtype=np.int64)
-    if ox or oy:
-        bbox += (ox, oy, ox, oy)
-    colour = np.array([r["color"] for r in rs], dtype=np.float64) if color else None
-    return Blobs(uv=uv, cov=cov, flux=scal[:, 0], peak=scal[:, 1],
-                 area=np.array([t[0][1] for t in kept], dtype=np.int64), saturated=sat, at_edge=edge,
-                 sigma_px=scal[:, 3:5], angle=scal[:, 5], background=scal[:, 2], bbox=bbox, color_bgr=colour,
-                 stats=stats, image_size=(W, H), roi=roi, rejected_uv=rej_uv, rejected_reason=rej_reason)
+    # one table, one array: u v cxx cxy cyy flux peak background s_maj s_min angle saturated edge area bbox
+    rows = []
+    for item, s_maj, s_min, ang in kept:
+        r = item[0]
+        u, v = (r["u"], r["v"]) if method in ("weighted", "windowed") else (item[3] if method == "binary" else item[4])
+        c = r["cov"]
+        rows.append((u + ox, v + oy, c[0], c[1], c[2], r["flux"], r["peak"], r["background"], s_maj, s_min, ang,
+                     r["saturated"], r["at_edge"], item[1], item[2][0] + ox, item[2][1] + oy, item[2][2] + ox,
+                     item[2][3] + oy))
+    T = np.array(rows, dtype=np.float64)
+    sat, edge = T[:, 11] > 0, T[:, 12] > 0
+    scale = np.where(sat, config.saturated_inflation, 1.0) * np.where(edge, 100.0, 1.0)
+    cov = np.empty((T.shape[0], 2, 2))
+    cov[:, 0, 0] = T[:, 2] * scale + config.min_sigma_px ** 2
+    cov[:, 0, 1] = cov[:, 1, 0] = T[:, 3] * scale
+    cov[:, 1, 1] = T[:, 4] * scale + config.min_sigma_px ** 2
+    colour = np.array([t[0][0]["color"] for t in kept], dtype=np.float64) if color else None
+    return Blobs(uv=T[:, 0:2], cov=cov, flux=T[:, 5], peak=T[:, 6], area=T[:, 13].astype(np.int64), saturated=sat,
+                 at_edge=edge, sigma_px=T[:, 8:10], angle=T[:, 10], background=T[:, 7],
+                 bbox=T[:, 14:18].astype(np.int64), color_bgr=colour, stats=stats, image_size=(W, H), roi=roi,
+                 rejected_uv=rej_uv, rejected_reason=rej_reason)
