@@ -190,3 +190,18 @@ def test_parse_led_colors():
             parse_led_colors(bad)
     with pytest.raises(ValueError, match="led_colors"):
         DetectorConfig(identify=("color",))
+
+
+def test_merged_leds_at_long_range():
+    """Two LED spots 3 px apart form one elongated blob: leds_merged, not a guess."""
+    from markercl.sim.render import SensorNoise, Spots, render_image
+
+    scene = make_scene(12, 1)
+    fr = render_frame(scene, 0)
+    rng = np.random.default_rng(12)
+    img_a = render_image(W, H, Spots.make([[300.0, 200.0], [303.0, 200.5]], 1.0, peak=0.6), background=0.01,
+                         noise=SensorNoise(), rng=rng)
+    ba, bb = detect_blobs(img_a), detect_blobs(fr.image_b)
+    assert len(ba) == 1 and ba.elongation[0] > 1.6
+    sel = choose_leds(ba, bb, scene.rig_a, scene.rig_b)
+    assert sel.status == "leds_merged" and not sel.has_guess
