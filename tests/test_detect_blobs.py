@@ -9,7 +9,7 @@ from markercl.detect import DetectorConfig, Roi, detect_blobs
 from markercl.detect.blobs import block_max, hue_from_bgr, image_statistics
 from markercl.sim.render import HotPixels, SensorNoise, Spots, render_image
 from tests.tolerances import (CENTROID_CHI2_MEAN, CENTROID_MEAN_PX, CENTROID_P95_PX, NOISEFREE_CENTROID_PX,
-                              TOPHAT_TRUNCATION_PX)
+                              SINGLE_SPOT_PX, SLOPE_BIAS_PX, TOPHAT_TRUNCATION_PX)
 
 # Paper-like LED spots (Dugas et al. Section 4, the simulator's defaults): blur sigma ~1 px
 # (optics 1.0 px and a 3 mm emitter at 5 m), peak 0.8 of full scale at 5 m falling as 1/d^2 over
@@ -157,8 +157,8 @@ def test_background_slope_is_removed():
             j = match(b, uv, tol=1.0)
             assert j[0] >= 0
             acc.append(b.uv[j[0], 0] - uv[0, 0])
-    assert abs(np.mean(e_auto)) < 0.015, np.mean(e_auto)
-    assert np.mean(e_const) > 0.04, np.mean(e_const)
+    assert abs(np.mean(e_auto)) < SLOPE_BIAS_PX, np.mean(e_auto)
+    assert np.mean(e_const) > 0.5 * 0.3 * 196 / (0.5 * 2 * np.pi * 255), np.mean(e_const)  # half the predicted bias
 
 
 def test_roi_gives_full_image_coordinates_and_the_same_centroids():
@@ -212,7 +212,7 @@ def test_automatic_threshold_8_bit_16_bit_and_12_bit_in_16():
         st = image_statistics(img)
         assert st.full_scale == fs
         b = detect_blobs(img)
-        assert len(b) == 1 and np.linalg.norm(b.uv[0] - sp.uv_px[0]) < 0.1
+        assert len(b) == 1 and np.linalg.norm(b.uv[0] - sp.uv_px[0]) < SINGLE_SPOT_PX
     assert len(detect_blobs(img8, DetectorConfig(threshold=250))) == 0  # a fixed threshold above the spot
 
 
@@ -224,7 +224,7 @@ def test_colour_image_blob_colour_and_centroid():
     b = detect_blobs(img)
     assert len(b) == 2 and b.color_bgr.shape == (2, 3)
     j = match(b, sp.uv_px)
-    assert np.max(np.linalg.norm(b.uv[j] - sp.uv_px, axis=1)) < 0.1
+    assert np.max(np.linalg.norm(b.uv[j] - sp.uv_px, axis=1)) < SINGLE_SPOT_PX
     hues = b.hue_deg[j]
     assert abs((hues[0] + 180) % 360 - 180) < 15  # red
     assert abs(hues[1] - 120) < 15  # green

@@ -10,6 +10,7 @@ from click.testing import CliRunner
 
 from markercl.cli import cli
 from markercl.io.centroids import read_centroids
+from tests.tolerances import RIGHT_LED_PX
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +44,7 @@ def test_detect_writes_exactly_the_centroids_format(simulated, tmp_path):
         uv = table.frame_uv(frame)
         for ci, cam in enumerate("AB"):
             for mi, mk in enumerate("LR"):
-                assert np.linalg.norm(uv[ci, mi] - tr[(frame, cam, mk)]) < 0.5
+                assert np.linalg.norm(uv[ci, mi] - tr[(frame, cam, mk)]) < RIGHT_LED_PX
     assert "frames: 5, ok: 5" in r.output
     rep = list(csv.DictReader(open(tmp_path / "r.csv")))
     assert [x["status"] for x in rep] == ["ok"] * 5

@@ -10,6 +10,7 @@ from markercl.detect import (LABELINGS, DetectorConfig, choose_leds, detect_blob
 from markercl.detect.blobs import Blobs
 from markercl.sim.dataset import render_frame
 from markercl.sim.scene import SimConfig, build_scene, make_camera
+from tests.tolerances import RIGHT_LED_PX
 
 W, H = 640, 480  # small frames keep the tests fast; the LED spots are the paper's (sigma ~1 px)
 
@@ -37,7 +38,7 @@ def run(scene, config=DetectorConfig(), frames=None):
     return out
 
 
-def right(fr, sel, tol=1.0):
+def right(fr, sel, tol=RIGHT_LED_PX):
     return bool(np.all(fr.visible) and np.all(np.linalg.norm(sel.uv - fr.uv_px, axis=2) < tol))
 
 

@@ -44,3 +44,6 @@ CENTROID_CHI2_MEAN = (1.6, 2.5)  # mean of e^T C^-1 e over ~800 spots (2 dof: 2 
 TOPHAT_TRUNCATION_PX = 6e-3  # plain weighted centroid of a noise-free spot: truncation of its window at 3 sigma
 CALIB_NOISE_FREE_PX = 1e-4   # noise-free views: reprojection RMS where OpenCV's LM stops (measured 4e-6 px)
 CALIB_NOISE_FREE_REL = 1e-6  #   and the intrinsics, relative
+SINGLE_SPOT_PX = 0.1         # one noisy paper-like spot (8/12/16 bit, colour) vs its centre: ~5 sigma of its error
+SLOPE_BIAS_PX = 0.015        # plane background on a 0.3 grey-level/px ramp: residual bias (constant model: ~0.07)
+RIGHT_LED_PX = 1.0           # a chosen LED is "right" when within this of the true projection of the right LED
