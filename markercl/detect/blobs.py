@@ -101,6 +101,8 @@ class DetectorConfig:
             than this fraction of the light of the 3 x 3 pixels around its
             peak is a hot pixel (or two): a spot of sigma 0.5 px has 0.62
             there, one of 1 px 0.35.
+        min_snr: least signal-to-noise ratio of a blob's flux in its centroid
+            window (``flux / (noise sqrt(pixels))``).
         min_window_px: smallest half-size of the (square) centroid window.
         window_sigmas: the centroid window's half-size is at least this many
             standard deviations of the spot (estimated from its area above
@@ -178,6 +180,7 @@ class DetectorConfig:
     max_elongation: float = 4.0
     max_spot_sigma_px: float = 6.0
     hot_pixel_fraction: float = 0.8
+    min_snr: float = 5.0
     min_window_px: int = 3
     window_sigmas: float = 3.0
     centroid: str = "windowed"
@@ -212,7 +215,7 @@ class DetectorConfig:
 
         if self.threshold is not None:
             pos("threshold", allow_zero=True)
-        for n in ("k_sigma", "window_sigmas", "hot_pixel_fraction", "max_elongation", "max_spot_sigma_px",
+        for n in ("k_sigma", "window_sigmas", "hot_pixel_fraction", "min_snr", "max_elongation", "max_spot_sigma_px",
                   "saturated_inflation", "flux_ratio_max", "chi2_max", "max_motion_fraction", "roi_margin_px",
                   "consistency_sigma_px"):
             pos(n)
@@ -781,7 +784,8 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
         if got is not None:
             xc, yc, cov = got
     return dict(u=cj + xc, v=ci + yc, cov=cov, flux=F, peak=peak, mom=(mxx, myy, mxy), saturated=saturated,
-                at_edge=at_edge, background=b0 + bx * xc + by * yc, color=colour)
+                at_edge=at_edge, background=b0 + bx * xc + by * yc, color=colour,
+                snr=F / (noise * math.sqrt(n * m)) if noise > 0 else math.inf)
 
 
 WINDOWED_EVALUATIONS = 1
@@ -972,6 +976,10 @@ def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen:
     mxx, myy, mxy = r["mom"]
     tr, dd = 0.5 * (mxx + myy), math.hypot(0.5 * (mxx - myy), mxy)
     s_maj, s_min = math.sqrt(max(tr + dd, 0.0)), math.sqrt(max(tr - dd, 0.0))
+    if r["snr"] < config.min_snr or not s_maj > 0:
+        # too little light in the window to be measured (e.g. a noise bump found on a lamp's slope)
+        ctx.rejected.append((r["u"], r["v"], "no_signal"))
+        return
     why = None
     if r["peak"] > 0.25 * r["flux"] and _is_hot(ctx, r, config):
         why = "too_sharp"  # hot pixels (even two side by side, saturated): no optics spreads light so little

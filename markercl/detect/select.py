@@ -23,7 +23,9 @@ LED pixels, or a status that says why not. It uses everything known:
    noise level and a wrong one (a reflection, a lamp, a swapped label in one
    image) far above it. ``chi2 = 4 (score f / sigma)^2`` with ``f`` the
    mean focal length and ``sigma`` the blobs' mean centroid sigma combined
-   with ``consistency_sigma_px``.
+   with ``consistency_sigma_px`` (each blob's sigma capped at
+   ``MAX_BLOB_SIGMA_PX``, so that a vague blob cannot make a hypothesis
+   look consistent).
 
 The log-likelihood of a hypothesis is ``-chi2 / 2`` plus the two pairs'
 scores. The LED set (two blobs per image) with the best labeling wins; its
@@ -73,6 +75,7 @@ SELECT_STATUSES = {
 }
 
 _NAN22 = np.full((2, 2), np.nan)
+MAX_BLOB_SIGMA_PX = 1.0  # cap of a blob's sigma in the consistency test
 
 
 @dataclass(frozen=True, eq=False)
@@ -270,7 +273,10 @@ def choose_leds(blobs_a: Blobs, blobs_b: Blobs, rig_a: Rig, rig_b: Rig, config: 
     has_pose = np.all(np.isfinite(cf.R_ab), axis=(1, 2))
     score = np.where(has_pose, score, np.inf)
     f_mean = 0.25 * (rig_a.camera.fx + rig_a.camera.fy + rig_b.camera.fx + rig_b.camera.fy)
-    var_blob = 0.25 * (blobs_a.sigma[fa] ** 2).sum(axis=1) + 0.25 * (blobs_b.sigma[fb] ** 2).sum(axis=1)
+    # the blobs' own sigmas, capped: a vague blob must not make any hypothesis look consistent
+    sa2 = np.minimum(blobs_a.sigma, MAX_BLOB_SIGMA_PX) ** 2
+    sb2 = np.minimum(blobs_b.sigma, MAX_BLOB_SIGMA_PX) ** 2
+    var_blob = 0.25 * sa2[fa].sum(axis=1) + 0.25 * sb2[fb].sum(axis=1)
     sig2 = var_blob + config.consistency_sigma_px ** 2
     chi2 = 4.0 * (score * f_mean) ** 2 / sig2
     loglik = -0.5 * chi2 + (sa[ia] + sb[ib]).repeat(4)
