@@ -95,8 +95,9 @@ class DetectorConfig:
             deviation of the intensity distribution (not applied to
             saturated spots, which bloom along the columns).
         max_spot_sigma_px: largest major standard deviation of an
-            unsaturated spot (a lamp or a wide reflection is wider; sharp
-            spots on it are still searched for).
+            unsaturated spot, and twice the largest minor one of a saturated
+            spot (a lamp or a wide reflection is wider; sharp spots on it are
+            still searched for).
         hot_pixel_fraction: a blob whose two brightest pixels hold more
             than this fraction of the light of the 3 x 3 pixels around its
             peak is a hot pixel (or two): a spot of sigma 0.5 px has 0.62
@@ -986,6 +987,10 @@ def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen:
     elif not r["saturated"]:
         why = "too_wide" if s_maj > config.max_spot_sigma_px else \
             "elongated" if s_maj > config.max_elongation * max(s_min, 1e-6) else None
+    elif s_min > 0.5 * config.max_spot_sigma_px:
+        # saturated and wide in every direction: a lamp, not an LED (a saturated LED's clipped plateau has
+        # a spread of at most ~3 px even at 1000x full well; blooming widens it along the columns only)
+        why = "too_wide"
     if why is not None:
         ctx.rejected.append((r["u"], r["v"], why))
         if why != "too_sharp" and sharp_search:
