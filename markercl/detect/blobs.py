@@ -226,7 +226,8 @@ class DetectorConfig:
             pos("saturation_level")
         if self.full_well_e is not None:
             pos("full_well_e", allow_zero=True)
-        for n in ("block", "min_window_px", "min_area", "max_area", "max_extent_px", "max_blobs", "max_candidates", "max_pairs"):
+        for n in ("block", "min_window_px", "min_area", "max_area", "max_extent_px", "max_blobs", "max_candidates",
+                  "max_pairs"):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"DetectorConfig.{n} must be a whole number >= 1, got {v!r}")
