@@ -31,7 +31,6 @@ module constants, documented in ``docs/calibrate.md``:
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,6 +40,7 @@ from markercl.calibration.boards import Board
 from markercl.calibration.detect import BoardDetection
 from markercl.calibration.fit import CameraFit
 from markercl.camera import Camera
+from markercl.io.files import atomic_write_bytes
 
 __all__ = [
     "CalibrationReport", "Coverage", "ImageResult", "compute_coverage", "coverage_image", "find_outliers",
@@ -348,15 +348,4 @@ def write_coverage_png(report: CalibrationReport, path: str | os.PathLike) -> Pa
     ok, buf = cv2.imencode(".png", coverage_image(report))
     if not ok:
         raise RuntimeError("PNG encoding failed")
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + p.name + ".", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.tobytes())
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return p
+    return atomic_write_bytes(path, buf.tobytes())

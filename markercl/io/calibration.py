@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +36,7 @@ import yaml
 
 from markercl.camera import Camera
 from markercl.errors import CalibrationError
+from markercl.io.files import atomic_write_text
 
 __all__ = ["load_camera", "save_camera", "detect_format", "FORMATS"]
 
@@ -309,12 +309,7 @@ def save_camera(cam: Camera, path: str | os.PathLike, fmt: str = "opencv") -> Pa
         text = _ros_text(cam)
     else:
         text = _kalibr_text(cam)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent)
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(text)
-    os.replace(tmp, p)
-    return p
+    return atomic_write_text(p, text)
 
 
 def _fmt(x: float) -> str:

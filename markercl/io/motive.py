@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from markercl.io.files import atomic_open
 
 __all__ = ["MotiveBody", "write_motive_csv", "write_motive_csv_chunks", "LENGTH_UNITS", "MotiveTake", "read_motive_csv", "read_motive_body",
            "METRES_PER_UNIT", "EULER_ORDERS"]
@@ -94,9 +95,6 @@ def write_motive_csv_chunks(path: str | Path, n: int, chunks, *, version: str = 
     is written to a temporary name and renamed into place, so memory stays
     flat however long the take.
     """
-    import os
-    import tempfile
-
     if version not in ("1.21", "1.23"):
         raise ValueError("version must be '1.21' or '1.23'")
     if length_units not in LENGTH_UNITS:
@@ -104,34 +102,24 @@ def write_motive_csv_chunks(path: str | Path, n: int, chunks, *, version: str = 
     scale = LENGTH_UNITS[length_units]
     eol = "\r\n" if crlf else "\n"
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + p.name + ".", suffix=".tmp", dir=p.parent)
     written = 0
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            header_done = False
-            for times, bodies in chunks:
-                times = np.asarray(times, dtype=np.float64).reshape(-1)
-                if not header_done:
-                    f.write(eol.join(_motive_header(n, bodies, version, frame_rate, length_units, take_name,
-                                                    start_time, start_frame)) + eol)
-                    header_done = True
-                buf = io.StringIO()
-                _motive_rows(buf, times, bodies, start_frame + written, scale, eol)
-                f.write(buf.getvalue())
-                written += times.size
+    with atomic_open(p, "w") as f:
+        header_done = False
+        for times, bodies in chunks:
+            times = np.asarray(times, dtype=np.float64).reshape(-1)
             if not header_done:
-                f.write(eol.join(_motive_header(n, [], version, frame_rate, length_units, take_name,
+                f.write(eol.join(_motive_header(n, bodies, version, frame_rate, length_units, take_name,
                                                 start_time, start_frame)) + eol)
-            f.flush()
-            os.fsync(f.fileno())
-        if written != n:
+                header_done = True
+            buf = io.StringIO()
+            _motive_rows(buf, times, bodies, start_frame + written, scale, eol)
+            f.write(buf.getvalue())
+            written += times.size
+        if not header_done:
+            f.write(eol.join(_motive_header(n, [], version, frame_rate, length_units, take_name,
+                                            start_time, start_frame)) + eol)
+        if written != n:  # raised inside the block: the partial file is removed
             raise ValueError(f"write_motive_csv_chunks: the header says {n} rows but {written} were given")
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return p
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -26,6 +25,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from markercl.errors import InputFileError
+from markercl.io.files import atomic_write_text
 from markercl.geometry import matrix_from_quat_xyzw, quat_xyzw_from_matrix
 
 __all__ = ["PoseTable", "POSE_COLUMNS", "read_poses", "write_poses_csv", "write_tum", "atomic_write_text",
@@ -163,24 +163,6 @@ def _read_tum(p: Path, lines: list[str]) -> PoseTable:
     n = a.shape[0]
     return PoseTable(frame=[format_float(x, 17) for x in a[:, 0]], status=["ok"] * n, t_ab=a[:, 1:4],
                      quat_xyzw=a[:, 4:8], timestamp=a[:, 0], source=str(p))
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write ``text`` to a temporary file beside ``path`` and rename it into place."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + p.name + ".", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return p
 
 
 def pose_row(frame: str, status: str, t_ab=None, quat_xyzw=None) -> list[str]:

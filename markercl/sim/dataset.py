@@ -43,7 +43,7 @@ from markercl.sim.mocap import BODY_NAMES, mocap_sample_count, mocap_truth, rand
 from markercl.sim.render import HotPixels, SensorNoise, Spots, random_distractors, render_image
 from markercl.sim.scene import (Scene, SimConfig, SimOptionError, build_scene, led_relative_intensity, make_camera,
                                 project_leds)
-from markercl.sim.writer import _file_mode, image_extension, write_image
+from markercl.sim.writer import image_extension, write_image
 
 __all__ = ["simulate_dataset", "SimulationResult", "render_frame", "FrameRender", "TRUTH_CENTROID_COLUMNS",
            "REFERENCE_DISTANCE_M"]
@@ -312,13 +312,9 @@ def simulate_dataset(out: str | os.PathLike, cfg: SimConfig, *, calib_dir: str |
     atomic_write_text(out / "dataset.yaml",
                       "# Simulated by markercl simulate; see docs/simulator.md\n"
                       + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
-    # the atomic writers create 0600 files (mkstemp): give them the ordinary mode
     written = [p for p in out.rglob("*") if p.is_file()]
     if calib_dir.resolve() != out.resolve():
         written += list(cam_paths)
-    mode = _file_mode()
-    for p in written:
-        os.chmod(p, mode)
     total = sum(p.stat().st_size for p in written)
     return SimulationResult(path=out, dataset_yaml=out / "dataset.yaml", frames=n, leds_visible=n_vis,
                             leds_dropped=n_drop, leds_out_of_view=n_out, mocap_samples=mocap_rows,

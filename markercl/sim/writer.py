@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import os
 import struct
-import tempfile
 import zlib
 from pathlib import Path
 
 import numpy as np
+
+from markercl.io.files import atomic_write_bytes
 
 __all__ = ["encode_png", "encode_pnm", "write_image", "image_extension"]
 
@@ -104,13 +105,6 @@ def image_extension(fmt: str, color: bool) -> str:
     raise ValueError(f"unknown image format {fmt!r}; expected png or pnm")
 
 
-def _file_mode() -> int:
-    """The mode an ordinary new file gets (0666 minus the umask); mkstemp makes 0600 files."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
 def write_image(path: str | os.PathLike, img: np.ndarray) -> Path:
     """Write ``img`` as PNG or PNM by the file's extension, atomically."""
     p = Path(path)
@@ -123,14 +117,4 @@ def write_image(path: str | os.PathLike, img: np.ndarray) -> Path:
         data = encode_pnm(img)
     else:
         raise ValueError(f"{p.name}: the simulator writes .png, .pgm or .ppm")
-    fd, tmp = tempfile.mkstemp(prefix="." + p.name + ".", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, _file_mode())
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return p
+    return atomic_write_bytes(p, data, fsync=False)
