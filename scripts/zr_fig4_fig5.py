@@ -39,6 +39,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from markercl.geometry import matrix_from_quat_xyzw  # noqa: E402
 from markercl.minimal import solve_system1, solve_system2, solve_system5  # noqa: E402
 
 SYSTEMS = (1, 2, 5)
@@ -55,20 +56,8 @@ def _unit(rng, shape):
 
 
 def _rotations(rng, shape):
-    q = rng.standard_normal(shape + (4,))
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    R = np.empty(shape + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - z * w)
-    R[..., 0, 2] = 2 * (x * z + y * w)
-    R[..., 1, 0] = 2 * (x * y + z * w)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - x * w)
-    R[..., 2, 0] = 2 * (x * z - y * w)
-    R[..., 2, 1] = 2 * (y * z + x * w)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    """Uniformly random rotations: normalised Gaussian quaternions."""
+    return matrix_from_quat_xyzw(rng.standard_normal(shape + (4,)))
 
 
 def scenarios(rng, n, k):

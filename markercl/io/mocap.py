@@ -38,6 +38,7 @@ import numpy as np
 
 from markercl.errors import InputFileError, MocapFormatError
 from markercl.geometry import matrix_from_quat_xyzw
+from markercl.io.poses import parse_tum
 
 __all__ = ["BodyTrajectory", "read_mocap", "list_bodies", "mocap_kind"]
 
@@ -265,24 +266,9 @@ def _read_poses_as_trajectory(p: Path) -> BodyTrajectory:
 
 
 def _read_tum(p: Path, text: str) -> BodyTrajectory:
-    rows = []
-    for lineno, ln in enumerate(text.splitlines(), start=1):
-        s = ln.strip()
-        if not s or s.startswith("#"):
-            continue
-        parts = s.replace(",", " ").split()
-        if len(parts) != 8:
-            raise MocapFormatError(p, f"line {lineno}: a TUM trajectory has 8 numbers per line "
-                                      f"(timestamp tx ty tz qx qy qz qw), got {len(parts)}: {s[:80]!r}")
-        try:
-            rows.append([float(x) for x in parts])
-        except ValueError:
-            raise MocapFormatError(p, f"line {lineno}: not a number in {s[:80]!r}") from None
-    if not rows:
+    a = parse_tum(p, text.splitlines(), error=MocapFormatError)
+    if not len(a):
         raise MocapFormatError(p, "no poses in this TUM trajectory")
-    a = np.array(rows, dtype=np.float64)
-    if np.any(np.linalg.norm(a[:, 4:8], axis=1) == 0):
-        raise MocapFormatError(p, "a zero quaternion: not a rotation")
     return make_trajectory("", a[:, 0], a[:, 1:4], a[:, 4:8], source=p, reference="the TUM file's frame",
                            kind="TUM")
 

@@ -28,7 +28,7 @@ from markercl.errors import InputFileError
 from markercl.io.files import atomic_write_text
 from markercl.geometry import matrix_from_quat_xyzw, quat_xyzw_from_matrix
 
-__all__ = ["PoseTable", "POSE_COLUMNS", "read_poses", "write_poses_csv", "write_tum", "atomic_write_text",
+__all__ = ["PoseTable", "POSE_COLUMNS", "read_poses", "parse_tum", "write_poses_csv", "write_tum", "atomic_write_text",
            "format_float"]
 
 POSE_COLUMNS = ("frame", "status", "x", "y", "z", "qx", "qy", "qz", "qw")
@@ -145,7 +145,13 @@ def _read_csv(p: Path, lines: list[str]) -> PoseTable:
                      columns=extra, source=str(p))
 
 
-def _read_tum(p: Path, lines: list[str]) -> PoseTable:
+def parse_tum(p: Path, lines: list[str], error=InputFileError) -> np.ndarray:
+    """The ``(N, 8)`` rows ``timestamp tx ty tz qx qy qz qw`` of a TUM trajectory.
+
+    ``#`` comments and blank lines are skipped; commas are accepted as
+    separators. A malformed line or a zero quaternion raises ``error(path, message)``
+    naming the line.
+    """
     rows = []
     for lineno, ln in enumerate(lines, start=1):
         s = ln.strip()
@@ -153,13 +159,20 @@ def _read_tum(p: Path, lines: list[str]) -> PoseTable:
             continue
         parts = s.replace(",", " ").split()
         if len(parts) != 8:
-            raise InputFileError(p, f"line {lineno}: not a poses CSV (header frame,status,...) nor a TUM "
-                                    f"trajectory (8 numbers per line): {s[:80]!r}")
+            raise error(p, f"line {lineno}: a TUM trajectory has 8 numbers per line "
+                           f"(timestamp tx ty tz qx qy qz qw), got {len(parts)}: {s[:80]!r}")
         try:
             rows.append([float(x) for x in parts])
         except ValueError:
-            raise InputFileError(p, f"line {lineno}: TUM lines hold 8 numbers: {s[:80]!r}") from None
+            raise error(p, f"line {lineno}: not a number in {s[:80]!r}") from None
     a = np.array(rows, dtype=np.float64).reshape(-1, 8)
+    if np.any(np.linalg.norm(a[:, 4:8], axis=1) == 0):
+        raise error(p, "a zero quaternion: not a rotation")
+    return a
+
+
+def _read_tum(p: Path, lines: list[str]) -> PoseTable:
+    a = parse_tum(p, lines)
     n = a.shape[0]
     return PoseTable(frame=[format_float(x, 17) for x in a[:, 0]], status=["ok"] * n, t_ab=a[:, 1:4],
                      quat_xyzw=a[:, 4:8], timestamp=a[:, 0], source=str(p))
