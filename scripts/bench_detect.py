@@ -12,6 +12,11 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
   (a floor reflection, a lamp, a small bright blob) and ten hot pixels;
 * ``detect_roi_ms_per_frame``: detection in a region of interest around the
   two LEDs (what ``use_roi`` does with a prior);
+* ``whole_frame_pass_ms``: the whole-frame part of detection alone (block
+  maximum + background/noise statistics), and its ratio to the threshold
+  pass; the rest is per-blob work in small windows;
+* ``detect_weighted_ms_per_frame``: detection with the plain intensity-
+  weighted centroid instead of the windowed one (the default);
 * ``choose_leds_ms_per_pair``: LED choice and labels for one pair of frames
   (two LEDs per image), including the solver's consistency test;
 * ``detect_pair_ms``: two detections plus the choice on a simulated pair
@@ -60,6 +65,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
     import cv2
 
     from markercl.detect import DetectorConfig, detect_blobs, roi_around
+    from markercl.detect.blobs import block_max, image_statistics
 
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
@@ -70,7 +76,8 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
         for _ in range(20):  # warm up
             detect_blobs(clean, cfg)
             cv2.threshold(clean, 20, 255, cv2.THRESH_BINARY)
-        t_thr, t_det, t_clu, t_roi = [], [], [], []
+        t_thr, t_det, t_clu, t_roi, t_pass, t_w = [], [], [], [], [], []
+        cfg_w = DetectorConfig(centroid="weighted")
         roi = roi_around(uv, (clean.shape[1], clean.shape[0]), cfg.roi_margin_px)
         for _ in range(reps):
             t0 = time.perf_counter()
@@ -82,10 +89,17 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             t3 = time.perf_counter()
             detect_blobs(clean, cfg, roi=roi)
             t4 = time.perf_counter()
+            c = block_max(clean, cfg.block)
+            image_statistics(clean, cfg, image_max=float(c.max()))
+            t5 = time.perf_counter()
+            detect_blobs(clean, cfg_w)
+            t6 = time.perf_counter()
             t_thr.append(t1 - t0)
             t_det.append(t2 - t1)
             t_clu.append(t3 - t2)
             t_roi.append(t4 - t3)
+            t_pass.append(t5 - t4)
+            t_w.append(t6 - t5)
         thr, det = _median_ms(t_thr), _median_ms(t_det)
         rows = [
             ("threshold_ms_per_frame", thr, "one cv2.threshold pass, 1600x1200 uint8, 1 thread"),
@@ -93,6 +107,9 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             ("detect_over_threshold", det / thr, "ratio, same run (target <= 3)"),
             ("detect_clutter_ms_per_frame", _median_ms(t_clu), "3 distractors + 10 hot pixels"),
             ("detect_roi_ms_per_frame", _median_ms(t_roi), "region of interest around the LEDs"),
+            ("whole_frame_pass_ms", _median_ms(t_pass), "block max + statistics (the whole-frame part)"),
+            ("whole_frame_pass_over_threshold", _median_ms(t_pass) / thr, "ratio, same run"),
+            ("detect_weighted_ms_per_frame", _median_ms(t_w), "plain weighted centroid instead of windowed"),
         ]
         rows += _pair_rows(cfg, reps // 2)
         return rows

@@ -447,38 +447,37 @@ def _full_scale(image: np.ndarray, config: DetectorConfig, image_max: float) -> 
     return 1.0
 
 
-def _robust_stats(values: np.ndarray, integer: bool) -> tuple[float, float]:
-    """Median and robust sigma (median minus the 15.87th percentile) of a sample.
+def _hist_quantile(hist, total: float, p: float, first_half_width: bool = False) -> float:
+    """The ``p`` quantile of integer data from their histogram (a list, bin ``i`` = value ``i``),
+    each level spread uniformly over its width ``[i - 1/2, i + 1/2]`` so that quantiles are continuous
+    (no half-level steps at 8 bits). ``first_half_width``: bin 0 covers ``[0, 1/2]`` (absolute values).
 
-    Integer data are treated as spread uniformly over each grey level, so
-    that the quantiles are continuous (no half-level steps at 8 bits). The
-    lower half of the distribution is used for the spread so that the LEDs
-    and other lights (the upper tail) do not inflate it.
+    Scans from the low end and stops at the quantile (backgrounds and noise are low values).
     """
-    n = values.size
-    if n == 0:
-        return 0.0, 0.0
+    target = p * total
+    acc = 0.0
+    for i, h in enumerate(hist):
+        if acc + h >= target and h > 0:
+            if i == 0 and first_half_width:
+                return 0.5 * (target - acc) / h
+            return i - 0.5 + (target - acc) / h
+        acc += h
+    return float(len(hist) - 1)
+
+
+def _median_level(values: np.ndarray, integer: bool) -> float:
+    """Median of a sample of pixel values (continuous for integer data, :func:`_hist_quantile`)."""
+    if values.size == 0:
+        return 0.0
     if integer:
         if values.dtype == np.uint8:
             import cv2
 
-            hist = cv2.calcHist([values], [0], None, [256], [0, 256]).reshape(-1)
+            hist = cv2.calcHist([values], [0], None, [256], [0, 256]).reshape(-1).tolist()
         else:
-            hist = np.bincount(values.reshape(-1).astype(np.int64, copy=False))
-        cdf = np.cumsum(hist, dtype=np.float64)
-        i_lo, i_med = np.searchsorted(cdf, (0.158655 * n, 0.5 * n), side="left").tolist()
-        cdf_l = cdf.tolist() if cdf.size <= 256 else None
-
-        def q(p, i):
-            c_i = cdf_l[i] if cdf_l is not None else float(cdf[i])
-            prev = (cdf_l[i - 1] if cdf_l is not None else float(cdf[i - 1])) if i > 0 else 0.0
-            return i - 0.5 + (p * n - prev) / max(c_i - prev, 1e-300)
-
-        med = q(0.5, i_med)
-        lo = q(0.158655, i_lo)
-        return med, max(med - lo, 0.0)
-    med, lo = np.percentile(values.reshape(-1), [50.0, 15.8655])
-    return float(med), float(max(med - lo, 0.0))
+            hist = np.bincount(values.reshape(-1).astype(np.int64, copy=False)).tolist()
+        return _hist_quantile(hist, float(values.size), 0.5)
+    return float(np.median(values.reshape(-1)))
 
 
 def _diff_noise(a: np.ndarray, b: np.ndarray, integer: bool) -> float:
@@ -492,16 +491,10 @@ def _diff_noise(a: np.ndarray, b: np.ndarray, integer: bool) -> float:
         if a.dtype == np.uint8:
             import cv2
 
-            hist = cv2.calcHist([cv2.absdiff(a, b)], [0], None, [256], [0, 256]).reshape(-1)
+            hist = cv2.calcHist([cv2.absdiff(a, b)], [0], None, [256], [0, 256]).reshape(-1).tolist()
         else:
-            hist = np.bincount(np.abs(a.astype(np.int32) - b.astype(np.int32)).reshape(-1))
-        c = np.cumsum(hist, dtype=np.float64)
-        half = 0.5 * a.size
-        i = int(np.searchsorted(c, half, side="left"))
-        prev = float(c[i - 1]) if i > 0 else 0.0
-        lo = 0.0 if i == 0 else i - 0.5
-        width = 0.5 if i == 0 else 1.0
-        med = lo + width * (half - prev) / max(float(hist[i]), 1e-300)
+            hist = np.bincount(np.abs(a.astype(np.int32) - b.astype(np.int32)).reshape(-1)).tolist()
+        med = _hist_quantile(hist, float(a.size), 0.5, first_half_width=True)
     else:
         med = float(np.median(np.abs(a.astype(np.float64) - b).reshape(-1)))
     return med / (0.674490 * math.sqrt(2.0))
@@ -531,11 +524,11 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
     q = 0.5 if integer else 0.0  # floor of the noise: quantisation, half a level
     noise_ch = ()
     if image.ndim == 3:
-        bg, _ = _robust_stats(np.ascontiguousarray(sub.max(axis=2)), integer)
+        bg = _median_level(np.ascontiguousarray(sub.max(axis=2)), integer)
         noise_ch = tuple(max(_diff_noise(sub[:, :, c], nbr[:, :, c], integer), q) for c in range(image.shape[2]))
         noise = max(noise_ch)
     else:
-        bg, _ = _robust_stats(sub, integer)
+        bg = _median_level(sub, integer)
         noise = _diff_noise(sub, nbr, integer)
     noise = max(noise, q, 1e-9 * fs)
     if config.threshold is not None:
