@@ -118,7 +118,8 @@ def make_scenario(seed: int = SEED, *, duration: float = 60.0, est_rate: float =
         status[k] = "no_detection"
     out_rows = np.setdiff1d(np.arange(n), failed)
     outliers = rng.choice(out_rows, n_outliers, replace=False) if n_outliers else np.zeros(0, int)
-    R_est[outliers] = Rotation.random(len(outliers), random_state=seed).as_matrix()
+    if len(outliers):  # (scipy < 1.14 cannot make zero random rotations)
+        R_est[outliers] = Rotation.random(len(outliers), random_state=seed).as_matrix()
     t_est[outliers] += rng.uniform(0.5, 1.5, (len(outliers), 3))
     poses = PoseTable.from_arrays([f"{k:06d}" for k in range(n)], R_est, t_est, timestamp=te_mocap - clock_offset,
                                   status=status)
