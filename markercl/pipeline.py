@@ -193,19 +193,28 @@ def process_pair(img_a: np.ndarray, img_b: np.ndarray, rig_a: Rig, rig_b: Rig, o
     sigma = options.sigma_px
     if sigma is None:
         sigma = np.stack([sel.sigma_a, sel.sigma_b])  # (2 cameras, 2 LEDs)
-    res = _solve_one(sel.uv_a, sel.uv_b, rig_a, rig_b, sigma, options.refine)
+    # the selection already has the rays and the closed form of the chosen LEDs: not redone
+    res = _solve_one(sel.uv_a, sel.uv_b, rig_a, rig_b, sigma, options.refine, selection=sel)
     return replace(res, time_ms=1e3 * (time.perf_counter() - t0), **{k: v for k, v in base.items() if k != "frame"},
                    frame=frame)
 
 
-def _solve_one(uv_a, uv_b, rig_a, rig_b, sigma, refine: bool) -> FrameResult:
-    """Solve one frame from labelled pixels; see :func:`solve_centroids_frame`."""
+def _solve_one(uv_a, uv_b, rig_a, rig_b, sigma, refine: bool, selection=None) -> FrameResult:
+    """Solve one frame from labelled pixels; see :func:`solve_centroids_frame`.
+
+    ``selection`` (a :class:`markercl.detect.LedSelection` of these pixels) hands its rays and
+    closed form to the solver, which then does not compute them again (same result).
+    """
     from markercl.solver import solve
 
     sig = np.asarray(sigma, dtype=np.float64)
     sig_arg = sig if sig.ndim == 0 else sig.reshape(1, 2, 2)
+    extra = {}
+    cf = getattr(selection, "closed_form", None)
+    if cf is not None and getattr(cf, "method", None) == "exact":
+        extra = dict(closed_form_init=cf, rays=(selection.rays_a[None], selection.rays_b[None]))
     r = solve(np.asarray(uv_a, dtype=np.float64)[None], np.asarray(uv_b, dtype=np.float64)[None], rig_a, rig_b,
-              sigma_px=sig_arg, refine=refine)
+              sigma_px=sig_arg, refine=refine, **extra)
     status = str(r.status[0])
     n_hyp = _n_hypotheses(r)
     finite = bool(np.all(np.isfinite(r.t_ab[0])) and np.all(np.isfinite(r.R_ab[0])))

@@ -243,3 +243,29 @@ def test_rerun_recording_reads_back_with_the_poses(tmp_path):
     assert any("000002: ok" in t[0] for t in texts)
     labels = [x for x in table.column("/world/rig_a/camera/image/leds:Points2D:labels").to_pylist() if x]
     assert labels[0] == ["B.L", "B.R"]
+
+
+def test_process_pair_reuses_the_selection_closed_form_with_the_same_result():
+    """process_pair hands the LED choice's rays and closed form to the solver; the pose, residual
+    and covariance must equal those of solving the chosen pixels from scratch."""
+    from markercl.frames import pair_frames, read_image
+    from markercl.pipeline import _solve_one, process_pair
+
+    ds = load_dataset(ROOT / "data" / "sample")
+    checked = 0
+    for p in pair_frames(ds).pairs[:5]:
+        res = process_pair(read_image(p.image_a), read_image(p.image_b), ds.rig_a, ds.rig_b)
+        assert res.status == "ok", res.detail
+        sel = res.selection
+        assert sel.closed_form is not None and sel.closed_form.n == 1
+        np.testing.assert_allclose(sel.rays_a, ds.rig_a.camera.rays_from_pixels(sel.uv_a), atol=1e-12)
+        np.testing.assert_allclose(sel.rays_b, ds.rig_b.camera.rays_from_pixels(sel.uv_b), atol=1e-12)
+        sigma = np.stack([sel.sigma_a, sel.sigma_b])
+        fresh = _solve_one(sel.uv_a, sel.uv_b, ds.rig_a, ds.rig_b, sigma, True)
+        assert fresh.status == res.status
+        np.testing.assert_allclose(res.t_ab, fresh.t_ab, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.R_ab, fresh.R_ab, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.residual_px, fresh.residual_px, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(res.covariance, fresh.covariance, rtol=1e-5, atol=1e-15)
+        checked += 1
+    assert checked == 5

@@ -104,6 +104,13 @@ class LedSelection:
             pose (NaN without one): a starting point, not refined.
         n_candidates: ``(blobs considered in A, in B)``.
         n_hypotheses: hypotheses tested (LED sets x 4 labelings).
+        rays_a, rays_b: ``(2, 3)`` the unit rays of ``uv_a`` / ``uv_b`` (NaN
+            without a choice).
+        closed_form: the one-row :class:`markercl.solver.ClosedFormResult`
+            (method ``"exact"``) of the chosen hypothesis, or ``None``; with
+            ``rays_a``/``rays_b`` it lets :func:`markercl.solver.solve` skip
+            the undistortion and the closed form it would repeat
+            (``closed_form_init=``, ``rays=``).
     """
 
     status: str
@@ -125,6 +132,9 @@ class LedSelection:
     t_ab: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     n_candidates: tuple = (0, 0)
     n_hypotheses: int = 0
+    rays_a: np.ndarray = field(default_factory=lambda: np.full((2, 3), np.nan))
+    rays_b: np.ndarray = field(default_factory=lambda: np.full((2, 3), np.nan))
+    closed_form: object | None = field(default=None, repr=False)
 
     @property
     def ok(self) -> bool:
@@ -319,7 +329,10 @@ def choose_leds(blobs_a: Blobs, blobs_b: Blobs, rig_a: Rig, rig_b: Rig, config: 
         chi2=best_chi2, residual_px=float(score[row] * f_mean),
         R_ab=np.array(cf.R_ab[row]) if got else np.full((3, 3), np.nan),
         t_ab=np.array(cf.t_ab[row]) if got else np.full(3, np.nan),
-        n_candidates=nc, n_hypotheses=int(P * Q * 4))
+        n_candidates=nc, n_hypotheses=int(P * Q * 4),
+        rays_a=rays_a_all[i_a] if got else np.full((2, 3), np.nan),
+        rays_b=rays_b_all[i_b] if got else np.full((2, 3), np.nan),
+        closed_form=cf.take(np.array([row])) if got else None)
 
 
 def _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior) -> LabelDecision:
