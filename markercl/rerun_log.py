@@ -19,7 +19,15 @@ Entity paths (constants below) mirror the scene, in rig A's camera frame
     world/rays/a, world/rays/b         the four rays to the LEDs
     world/trajectory/<block>           B's camera centre so far: frames in blocks of 100, each block
                                        re-logged as it grows, so the latest value shows the path so far
-    world/truth/...                    ground truth (evaluation)
+
+and, for ``markercl evaluate --rrd`` (:func:`log_evaluation`; rig A's frame after the alignment)::
+
+    world/truth/track                  the whole mocap trajectory of B's camera (static points)
+    world/truth/rig_b                  B at its true pose, per evaluated frame
+    world/estimate/rig_b               B at its estimated pose, per evaluated frame
+    world/estimate/trajectory/<block>  the estimated positions so far (blocks as above)
+    world/error                        a line from the true to the estimated position
+    errors/position_m, errors/orientation_rad, errors/distance_m, errors/inlier   time series
     metrics/residual_px, metrics/sigma_pos_m, metrics/sigma_rot_rad, metrics/range_m,
     metrics/ok                         time series
     log/status                         per-frame status text
@@ -38,7 +46,7 @@ import rerun.blueprint as rrb
 
 from markercl.rig import Rig
 
-__all__ = ["RerunLogger", "ENTITY", "APP_ID"]
+__all__ = ["RerunLogger", "ENTITY", "APP_ID", "log_evaluation", "evaluation_blueprint"]
 
 APP_ID = "markercl"
 
@@ -59,8 +67,11 @@ ENTITY = {
     "rays_a": "world/rays/a",
     "rays_b": "world/rays/b",
     "trajectory": "world/trajectory",
-    "truth_traj": "world/truth/trajectory",
+    "truth_track": "world/truth/track",
     "truth_rig_b": "world/truth/rig_b",
+    "est_rig_b": "world/estimate/rig_b",
+    "est_traj": "world/estimate/trajectory",
+    "error_line": "world/error",
     "residual": "metrics/residual_px",
     "sigma_pos": "metrics/sigma_pos_m",
     "sigma_rot": "metrics/sigma_rot_rad",
@@ -69,6 +80,8 @@ ENTITY = {
     "status": "log/status",
     "err_pos": "errors/position_m",
     "err_rot": "errors/orientation_rad",
+    "err_dist": "errors/distance_m",
+    "err_inlier": "errors/inlier",
 }
 
 _COL_A = (66, 135, 245)
@@ -115,6 +128,26 @@ def display_jpeg(img: np.ndarray) -> bytes:
     return buf.tobytes() if ok else b""
 
 
+def _recording(name: str, rrd, spawn: bool, connect: str | None, bp: rrb.Blueprint) -> rr.RecordingStream:
+    """A recording stream with its sinks (file, spawned viewer, running viewer) and layout."""
+    rec = rr.RecordingStream(APP_ID, recording_id=None)
+    rec.send_recording_name(name)
+    sinks = []
+    if rrd is not None:
+        Path(rrd).parent.mkdir(parents=True, exist_ok=True)
+        sinks.append(rr.FileSink(str(rrd)))
+    if spawn:
+        rec.spawn(connect=False)
+        sinks.append(rr.GrpcSink())
+    if connect is not None:
+        sinks.append(rr.GrpcSink(connect))
+    if not sinks:
+        raise ValueError("a rerun recording needs at least one of rrd, spawn, connect")
+    rec.set_sinks(*sinks)
+    rec.send_blueprint(bp)
+    return rec
+
+
 class RerunLogger:
     """Streams a run to rerun: to an ``.rrd`` file, a spawned viewer, and/or a running viewer.
 
@@ -129,21 +162,7 @@ class RerunLogger:
     def __init__(self, rig_a: Rig, rig_b: Rig, *, rrd: str | Path | None = None, spawn: bool = False,
                  connect: str | None = None, name: str = "markercl"):
         self.rig_a, self.rig_b = rig_a, rig_b
-        self.rec = rr.RecordingStream(APP_ID, recording_id=None)
-        self.rec.send_recording_name(name)
-        sinks = []
-        if rrd is not None:
-            Path(rrd).parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(str(rrd)))
-        if spawn:
-            self.rec.spawn(connect=False)
-            sinks.append(rr.GrpcSink())
-        if connect is not None:
-            sinks.append(rr.GrpcSink(connect))
-        if not sinks:
-            raise ValueError("RerunLogger needs at least one of rrd, spawn, connect")
-        self.rec.set_sinks(*sinks)
-        self.rec.send_blueprint(blueprint())
+        self.rec = _recording(name, rrd, spawn, connect, blueprint())
         self._row = 0
         self._traj: dict[str, list[np.ndarray]] = {}
         self._log_static()
@@ -233,3 +252,79 @@ class RerunLogger:
     def close(self) -> None:
         self.rec.flush()
         self.rec.disconnect()
+
+
+# ----------------------------------------------------------------- evaluation
+def evaluation_blueprint() -> rrb.Blueprint:
+    """The evaluation layout: the 3D scene (truth and estimate) left, error series right."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin=ENTITY["world"], name="truth (blue) and estimate (orange), rig A's frame"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin=ENTITY["err_pos"], name="position error (m)"),
+                rrb.TimeSeriesView(origin=ENTITY["err_rot"], name="orientation error (rad)"),
+                rrb.TimeSeriesView(origin=ENTITY["err_dist"], name="true distance (m)"),
+            ),
+            column_shares=[2, 1],
+        ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="expanded", timeline="frame", play_state="following"),
+    )
+
+
+def _axes(rec: rr.RecordingStream, ent: str, length: float) -> None:
+    rec.log(ent, rr.Arrows3D(vectors=np.eye(3) * length, colors=[(230, 50, 50), (40, 200, 70), (66, 135, 245)]),
+            static=True)
+
+
+def log_evaluation(result, *, rrd: str | Path | None = None, spawn: bool = False, connect: str | None = None,
+                   name: str = "markercl evaluate") -> None:
+    """Log an evaluation (:class:`markercl.evaluation.pipeline.EvaluationResult`) to rerun.
+
+    Everything is in rig A's camera frame after the alignment: the mocap track of
+    B's camera (static), and for every evaluated frame the true and the estimated
+    pose of B, the line between the two positions and the errors as time series,
+    on the ``frame`` timeline (the row of the POSES file, the same numbers as
+    ``markercl solve``'s recording) and, where the estimates have timestamps, ``time``.
+    """
+    rec = _recording(name, rrd, spawn, connect, evaluation_blueprint())
+    rec.log(ENTITY["world"], rr.ViewCoordinates.RDF, static=True)
+    track = np.asarray(result.track_t_ab, dtype=np.float64).reshape(-1, 3)
+    track = track[np.all(np.isfinite(track), axis=1)]
+    scale = float(np.median(np.linalg.norm(track, axis=1))) if len(track) else 1.0
+    axis_len = max(0.05, 0.05 * scale)
+    _axes(rec, ENTITY["rig_a"], axis_len)          # rig A's camera at the origin
+    _axes(rec, ENTITY["truth_rig_b"], axis_len)    # moved by the per-frame transforms below
+    _axes(rec, ENTITY["est_rig_b"], axis_len)
+    if len(track):  # points, not a line: a mocap track may jump (tripods moved between takes)
+        rec.log(ENTITY["truth_track"], rr.Points3D(track, colors=_COL_TRUTH, radii=0.006), static=True)
+    for ent, nm in ((ENTITY["err_pos"], "position error m"), (ENTITY["err_rot"], "orientation error rad"),
+                    (ENTITY["err_dist"], "true distance m"), (ENTITY["err_inlier"], "alignment inlier")):
+        rec.log(ent, rr.SeriesLines(names=nm), static=True)
+    est_pts: list[np.ndarray] = []
+    block = RerunLogger._BLOCK
+    for k in range(len(result.frame)):
+        rec.set_time("frame", sequence=int(result.row[k]))
+        ts = float(result.timestamp_s[k])
+        if np.isfinite(ts):
+            rec.set_time("time", duration=ts)
+        R_t, t_t = np.asarray(result.R_true[k]), np.asarray(result.t_true[k])
+        R_e, t_e = np.asarray(result.R_est[k]), np.asarray(result.t_est[k])
+        if np.all(np.isfinite(R_t)):
+            rec.log(ENTITY["truth_rig_b"], rr.Transform3D(translation=t_t, mat3x3=R_t))
+        else:  # mocap without orientation: position only
+            rec.log(ENTITY["truth_rig_b"], rr.Transform3D(translation=t_t))
+        rec.log(ENTITY["est_rig_b"], rr.Transform3D(translation=t_e, mat3x3=R_e))
+        rec.log(ENTITY["error_line"], rr.LineStrips3D([[t_t, t_e]], colors=(230, 50, 50), radii=0.003))
+        est_pts.append(t_e)
+        b = (len(est_pts) - 1) // block
+        rec.log(f"{ENTITY['est_traj']}/{b:05d}", rr.Points3D(np.array(est_pts[b * block:]), colors=_COL_B,
+                                                               radii=0.04))
+        rec.log(ENTITY["err_pos"], rr.Scalars(float(result.position_error_m[k])))
+        if np.isfinite(result.orientation_error_rad[k]):
+            rec.log(ENTITY["err_rot"], rr.Scalars(float(result.orientation_error_rad[k])))
+        rec.log(ENTITY["err_dist"], rr.Scalars(float(result.distance_m[k])))
+        rec.log(ENTITY["err_inlier"], rr.Scalars(1.0 if bool(result.inlier[k]) else 0.0))
+    rec.flush()
+    rec.disconnect()

@@ -296,3 +296,44 @@ def test_evaluation_imports_neither_opencv_nor_matplotlib_nor_rerun():
             "print(','.join(k for k in ('cv2', 'matplotlib', 'rerun') if k in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == "", r.stdout + r.stderr
+
+
+def test_cli_evaluate_rrd_reads_back_with_truth_estimates_and_errors(tmp_path):
+    rr = pytest.importorskip("rerun")
+    pytest.importorskip("datafusion", reason="reading an .rrd back needs the rerun-sdk[catalog] extra")
+    from markercl.evaluation.pipeline import evaluate_files
+
+    sc = make_scenario()
+    poses, mocap = _files(tmp_path, sc)
+    rrd = tmp_path / "eval.rrd"
+    args = ["--body-b", "RigB", "--time-offset", str(sc.clock_offset), "--tolerance", "0.011"]
+    r = CliRunner().invoke(cli, ["evaluate", str(poses), str(mocap), "--out", str(tmp_path / "o"), "--no-plots",
+                                 "--rrd", str(rrd), *args])
+    assert r.exit_code == 0, r.output
+    res = evaluate_files(poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset, tolerance_s=0.011)
+    with rr.server.Server(datasets={"ev": [str(rrd)]}) as server:
+        client = server.client()  # keep the client and dataset alive while the query runs
+        dataset = client.get_dataset("ev")
+        table = dataset.reader(index="frame").to_arrow_table()
+    cols = set(table.column_names)
+    for ent in ("/world/truth/rig_b:Transform3D:translation", "/world/estimate/rig_b:Transform3D:translation",
+                "/world/estimate/rig_b:Transform3D:mat3x3", "/errors/position_m:Scalars:scalars",
+                "/errors/orientation_rad:Scalars:scalars", "/world/error:LineStrips3D:strips",
+                "/world/truth/track:Points3D:positions"):
+        assert ent in cols, ent
+    frames = table.column("frame").to_pylist()
+    by_frame = {}
+    for col, key in (("/world/truth/rig_b:Transform3D:translation", "t_true"),
+                     ("/world/estimate/rig_b:Transform3D:translation", "t_est"),
+                     ("/errors/position_m:Scalars:scalars", "pos"),
+                     ("/errors/orientation_rad:Scalars:scalars", "rot")):
+        for f, v in zip(frames, table.column(col).to_pylist()):
+            if f is not None and v is not None:
+                by_frame.setdefault(f, {})[key] = np.array(v[0] if key.startswith("t_") else v, dtype=float)
+    assert sorted(by_frame) == sorted(int(x) for x in res.row)
+    for k, row in enumerate(res.row):
+        got = by_frame[int(row)]
+        np.testing.assert_allclose(got["t_true"], res.t_true[k], atol=1e-5)   # float32 in the recording
+        np.testing.assert_allclose(got["t_est"], res.t_est[k], atol=1e-5)
+        np.testing.assert_allclose(got["pos"].ravel()[0], res.position_error_m[k], rtol=1e-12)
+        np.testing.assert_allclose(got["rot"].ravel()[0], res.orientation_error_rad[k], rtol=1e-12)

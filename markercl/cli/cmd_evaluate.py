@@ -37,8 +37,13 @@ _ASSOC = ("interpolate", "nearest", "space")
               help="Search the offset within +-SECONDS of --time-offset (default: wherever the recordings overlap).")
 @click.option("--no-robust", is_flag=True, help="Plain least squares in the hand-eye refinement.")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG figures (matplotlib not needed).")
+@click.option("--rrd", type=click.Path(path_type=Path), default=None,
+              help="Save a rerun recording of the true and estimated trajectories and the errors.")
+@click.option("--spawn", is_flag=True, help="Open the rerun viewer and stream the evaluation to it.")
+@click.option("--connect", "connect_addr", default=None, metavar="ADDR",
+              help="Stream to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
 def command(poses, mocap, body_b, body_a, out, align, alignment_path, save_alignment_path, association, tolerance_s,
-            time_offset_s, estimate_offset, max_time_offset_s, no_robust, no_plots):
+            time_offset_s, estimate_offset, max_time_offset_s, no_robust, no_plots, rrd, spawn, connect_addr):
     """Evaluate POSES (a `markercl solve` CSV or a TUM file) against MOCAP.
 
     MOCAP is an OptiTrack Motive CSV export (name the bodies with --body-b and,
@@ -64,3 +69,9 @@ def command(poses, mocap, body_b, body_a, out, align, alignment_path, save_align
     click.echo(result.summary())
     written = write_evaluation(result, out, plots=not no_plots, save_alignment_path=save_alignment_path)
     click.echo(f"wrote {len(written)} files to {out}")
+    if rrd is not None or spawn or connect_addr is not None:
+        from markercl.rerun_log import log_evaluation
+
+        log_evaluation(result, rrd=rrd, spawn=spawn, connect=connect_addr)
+        if rrd is not None:
+            click.echo(f"wrote the rerun recording {rrd} (open it with: rerun {rrd})")
