@@ -90,6 +90,7 @@ class Camera:
     name: str = ""
     source: str | None = None
     _max_radius: float = field(default=np.inf, init=False, repr=False)
+    _coeffs: tuple = field(default=(), init=False, repr=False)  # radtan: 12 Python floats
 
     def __post_init__(self):
         K = np.array(self.K, dtype=np.float64).reshape(3, 3)
@@ -121,6 +122,7 @@ class Camera:
             object.__setattr__(self, "width", int(self.width))
         if self.height is not None:
             object.__setattr__(self, "height", int(self.height))
+        object.__setattr__(self, "_coeffs", tuple(float(c) for c in _radtan_coeffs(dist)))
         object.__setattr__(self, "_max_radius", self._compute_max_radius())
 
     # ------------------------------------------------------------------ basics
@@ -193,28 +195,49 @@ class Camera:
         if self.model != "radtan":
             raise ValueError("distort_normalized is defined for the radtan model only")
         xy = as_points(xy, "xy", dim=2)
-        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = _radtan_coeffs(self.dist)
+        # Python floats and no work for absent terms: this runs on a few points per call in the
+        # per-frame refinement, where numpy's per-operation overhead is the cost
+        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = self._coeffs
+        rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
+        prism = s1 != 0.0 or s2 != 0.0 or s3 != 0.0 or s4 != 0.0
         x, y = xy[..., 0], xy[..., 1]
-        r2 = x * x + y * y
-        r4 = r2 * r2
-        r6 = r4 * r2
-        num = 1 + k1 * r2 + k2 * r4 + k3 * r6
-        den = 1 + k4 * r2 + k5 * r4 + k6 * r6
-        rad = num / den
-        xd = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x) + s1 * r2 + s2 * r4
-        yd = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y + s3 * r2 + s4 * r4
+        xx, yy, xy_ = x * x, y * y, x * y
+        r2 = xx + yy
+        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        if rational:
+            den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
+            rad = num / den
+        else:
+            rad = num
+        xd = x * rad + (2.0 * p1) * xy_ + p2 * (r2 + 2.0 * xx)
+        yd = y * rad + p1 * (r2 + 2.0 * yy) + (2.0 * p2) * xy_
+        if prism:
+            r4 = r2 * r2
+            xd = xd + s1 * r2 + s2 * r4
+            yd = yd + s3 * r2 + s4 * r4
         out = np.stack([xd, yd], axis=-1)
         if not jacobian:
             return out
-        dnum = k1 + 2 * k2 * r2 + 3 * k3 * r4  # d num / d r2
-        dden = k4 + 2 * k5 * r2 + 3 * k6 * r4
-        drad = (dnum * den - num * dden) / (den * den)  # d rad / d r2
+        dnum = k1 + r2 * (2.0 * k2 + r2 * (3.0 * k3))  # d num / d r2
+        if rational:
+            dden = k4 + r2 * (2.0 * k5 + r2 * (3.0 * k6))
+            drad = (dnum * den - num * dden) / (den * den)  # d rad / d r2
+        else:
+            drad = dnum
         # d r2/dx = 2x, d r2/dy = 2y
         J = np.empty(xy.shape[:-1] + (2, 2))
-        J[..., 0, 0] = rad + x * drad * 2 * x + 2 * p1 * y + p2 * 6 * x + (s1 + 2 * s2 * r2) * 2 * x
-        J[..., 0, 1] = x * drad * 2 * y + 2 * p1 * x + p2 * 2 * y + (s1 + 2 * s2 * r2) * 2 * y
-        J[..., 1, 0] = y * drad * 2 * x + p1 * 2 * x + 2 * p2 * y + (s3 + 2 * s4 * r2) * 2 * x
-        J[..., 1, 1] = rad + y * drad * 2 * y + p1 * 6 * y + 2 * p2 * x + (s3 + 2 * s4 * r2) * 2 * y
+        off = 2.0 * xy_ * drad + (2.0 * p1) * x + (2.0 * p2) * y
+        J[..., 0, 0] = rad + 2.0 * xx * drad + (2.0 * p1) * y + (6.0 * p2) * x
+        J[..., 0, 1] = off
+        J[..., 1, 0] = off
+        J[..., 1, 1] = rad + 2.0 * yy * drad + (6.0 * p1) * y + (2.0 * p2) * x
+        if prism:
+            ga = 2.0 * (s1 + 2.0 * s2 * r2)
+            gb = 2.0 * (s3 + 2.0 * s4 * r2)
+            J[..., 0, 0] += ga * x
+            J[..., 0, 1] += ga * y
+            J[..., 1, 0] += gb * x
+            J[..., 1, 1] += gb * y
         return out, J
 
     def _fisheye_theta_d(self, theta, derivative: bool = False):

@@ -68,11 +68,13 @@ def test_projection_matches_opencv(rng):
     np.testing.assert_allclose(fe.pixels_from_rays(X), cv.reshape(-1, 2), atol=1e-9)
 
 
-@pytest.mark.parametrize("model", ["radtan", "fisheye"])
+@pytest.mark.parametrize("model", ["radtan", "radtan5", "fisheye"])
 def test_projection_jacobian_matches_finite_differences(rng, model):
-    if model == "radtan":
+    if model == "radtan":  # rational and thin-prism terms
         cam = Camera(K=[[900, 0.3, 640], [0, 910, 480], [0, 0, 1]],
                      dist=[-0.3, 0.1, 0.001, 0.002, -0.02, 0.01, 0.002, 0.001, 0.001, 0.0005, 0.0003, 0.0001])
+    elif model == "radtan5":  # plain Brown-Conrady (the code skips the absent terms)
+        cam = Camera(K=[[900, 0, 640], [0, 910, 480], [0, 0, 1]], dist=[-0.3, 0.1, 0.001, 0.002, -0.02])
     else:
         cam = Camera(K=[[400.0, 0, 320], [0, 400, 240], [0, 0, 1]], dist=[0.05, -0.01, 0.002, -0.0005], model="fisheye")
     X = rng.normal(size=(100, 3))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
@@ -53,6 +52,7 @@ def command(dataset, out, overwrite, threshold, centroid, rules, led_colors, roi
     from markercl.dataset import load_dataset
     from markercl.detect import DetectorConfig
     from markercl.detect.identify import parse_led_colors
+    from markercl.cli._progress import progress_bar
     from markercl.detect.run import detect_dataset
 
     kw = dict(centroid=centroid, use_roi=roi)
@@ -72,21 +72,8 @@ def command(dataset, out, overwrite, threshold, centroid, rules, led_colors, roi
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None
     ds = load_dataset(dataset)
-    show = not quiet and sys.stderr.isatty()
-    bar = None
-    progress = None
-    if show:
-        bar = click.progressbar(length=1, label="detecting", file=sys.stderr, show_eta=True, show_pos=True)
-        bar.__enter__()
-
-        def progress(done, total):
-            bar.length = total
-            bar.update(done - bar.pos)
-    try:
+    with progress_bar("detecting", quiet) as progress:
         summary = detect_dataset(ds, out, config, include_ambiguous=include_ambiguous, overwrite=overwrite,
                                  report=report, progress=progress)
-    finally:
-        if bar is not None:
-            bar.__exit__(None, None, None)
     if not quiet:
         click.echo(summary.text(), err=True)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
@@ -41,6 +40,7 @@ def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sig
     """
     from markercl.dataset import load_dataset
     from markercl.io.centroids import read_centroids
+    from markercl.cli._progress import progress_bar
     from markercl.pipeline import SolveOptions, solve_dataset
 
     ds = load_dataset(dataset)
@@ -60,22 +60,11 @@ def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sig
                              name=ds.path.parent.name)
     options = SolveOptions(workers=workers, sigma_px=sigma_px, refine=not no_refine, detector=detector,
                            encode_images=logger is not None)
-    show = not quiet and sys.stderr.isatty()
-    bar = None
-    progress = None
-    if show:
-        bar = click.progressbar(length=1, label="solving", file=sys.stderr, show_eta=True, show_pos=True)
-        bar.__enter__()
-
-        def progress(done, total):
-            bar.length = total
-            bar.update(done - bar.pos)
     try:
-        summary = solve_dataset(ds, out, centroids=table, options=options, fmt=fmt, resume=resume,
-                                overwrite=overwrite, logger=logger, progress=progress)
+        with progress_bar("solving", quiet) as progress:
+            summary = solve_dataset(ds, out, centroids=table, options=options, fmt=fmt, resume=resume,
+                                    overwrite=overwrite, logger=logger, progress=progress)
     finally:
-        if bar is not None:
-            bar.__exit__(None, None, None)
         if logger is not None:
             logger.close()
     if not quiet:
