@@ -100,6 +100,8 @@ def run_one(name: str, frames: int, seed: int) -> dict:
             prior = None
         stat[sel.status] += 1
         vis = bool(np.all(fr.visible))
+        if vis and not sel.ok:
+            print(f"  {name} frame {k}: all LEDs visible, {sel.status}: {sel.detail}", file=sys.stderr)
         all_visible += vis
         if sel.ok:
             by[sel.labels_by] += 1
