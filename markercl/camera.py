@@ -200,44 +200,42 @@ class Camera:
         k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = self._coeffs
         rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
         prism = s1 != 0.0 or s2 != 0.0 or s3 != 0.0 or s4 != 0.0
+        # the same expressions (and so the same rounding) as the full model; absent terms are exact zeros
         x, y = xy[..., 0], xy[..., 1]
-        xx, yy, xy_ = x * x, y * y, x * y
-        r2 = xx + yy
-        num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        r2 = x * x + y * y
+        r4 = r2 * r2
+        r6 = r4 * r2
+        num = 1 + k1 * r2 + k2 * r4 + k3 * r6
         if rational:
-            den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
+            den = 1 + k4 * r2 + k5 * r4 + k6 * r6
             rad = num / den
         else:
             rad = num
-        xd = x * rad + (2.0 * p1) * xy_ + p2 * (r2 + 2.0 * xx)
-        yd = y * rad + p1 * (r2 + 2.0 * yy) + (2.0 * p2) * xy_
+        xd = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        yd = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
         if prism:
-            r4 = r2 * r2
             xd = xd + s1 * r2 + s2 * r4
             yd = yd + s3 * r2 + s4 * r4
         out = np.stack([xd, yd], axis=-1)
         if not jacobian:
             return out
-        dnum = k1 + r2 * (2.0 * k2 + r2 * (3.0 * k3))  # d num / d r2
+        dnum = k1 + 2 * k2 * r2 + 3 * k3 * r4  # d num / d r2
         if rational:
-            dden = k4 + r2 * (2.0 * k5 + r2 * (3.0 * k6))
+            dden = k4 + 2 * k5 * r2 + 3 * k6 * r4
             drad = (dnum * den - num * dden) / (den * den)  # d rad / d r2
         else:
             drad = dnum
         # d r2/dx = 2x, d r2/dy = 2y
         J = np.empty(xy.shape[:-1] + (2, 2))
-        off = 2.0 * xy_ * drad + (2.0 * p1) * x + (2.0 * p2) * y
-        J[..., 0, 0] = rad + 2.0 * xx * drad + (2.0 * p1) * y + (6.0 * p2) * x
-        J[..., 0, 1] = off
-        J[..., 1, 0] = off
-        J[..., 1, 1] = rad + 2.0 * yy * drad + (6.0 * p1) * y + (2.0 * p2) * x
+        J[..., 0, 0] = rad + x * drad * 2 * x + 2 * p1 * y + p2 * 6 * x
+        J[..., 0, 1] = x * drad * 2 * y + 2 * p1 * x + p2 * 2 * y
+        J[..., 1, 0] = y * drad * 2 * x + p1 * 2 * x + 2 * p2 * y
+        J[..., 1, 1] = rad + y * drad * 2 * y + p1 * 6 * y + 2 * p2 * x
         if prism:
-            ga = 2.0 * (s1 + 2.0 * s2 * r2)
-            gb = 2.0 * (s3 + 2.0 * s4 * r2)
-            J[..., 0, 0] += ga * x
-            J[..., 0, 1] += ga * y
-            J[..., 1, 0] += gb * x
-            J[..., 1, 1] += gb * y
+            J[..., 0, 0] += (s1 + 2 * s2 * r2) * 2 * x
+            J[..., 0, 1] += (s1 + 2 * s2 * r2) * 2 * y
+            J[..., 1, 0] += (s3 + 2 * s4 * r2) * 2 * x
+            J[..., 1, 1] += (s3 + 2 * s4 * r2) * 2 * y
         return out, J
 
     def _fisheye_theta_d(self, theta, derivative: bool = False):
