@@ -172,14 +172,13 @@ def process_pair(img_a: np.ndarray, img_b: np.ndarray, rig_a: Rig, rig_b: Rig, o
     ``img_a`` is rig A's image (it shows B's LEDs), ``img_b`` rig B's.
     ``prior`` is the previous frame's result (temporal continuity).
     """
-    from markercl.detect import DetectorConfig, choose_leds, detect_blobs
+    from markercl.detect import DetectorConfig, detect_pair
 
     t0 = time.perf_counter()
     cfg = options.detector or DetectorConfig()
-    blobs_a = detect_blobs(img_a, cfg)
-    blobs_b = detect_blobs(img_b, cfg)
-    sel = choose_leds(blobs_a, blobs_b, rig_a, rig_b, cfg,
-                      prior=None if prior is None else prior.selection)
+    # both detections (in a region of interest around the previous LEDs with use_roi) and the choice
+    det = detect_pair(img_a, img_b, rig_a, rig_b, cfg, prior=None if prior is None else prior.selection)
+    blobs_a, blobs_b, sel = det.blobs_a, det.blobs_b, det.selection
     base = dict(frame=frame, timestamp=timestamp, blobs_a=blobs_a.uv, blobs_b=blobs_b.uv,
                 uv_a=getattr(sel, "uv_a", None), uv_b=getattr(sel, "uv_b", None),
                 labels_by=str(getattr(sel, "labels_by", "")), selection=sel)
@@ -286,15 +285,15 @@ def _read(ref, size, payload):
     return read_image(ref.path, size)
 
 
-def _process_task(task) -> list[FrameResult]:
-    """A chunk of consecutive frame pairs, processed in order (temporal continuity within the chunk)."""
+def _process_task(task, prior: FrameResult | None = None) -> list[FrameResult]:
+    """A chunk of consecutive frame pairs, processed in order (temporal continuity within the chunk;
+    ``prior`` is the frame before the chunk, when the caller has it)."""
     pairs, payloads = task
     ctx = _CTX
     rig_a: Rig = ctx["rig_a"]
     rig_b: Rig = ctx["rig_b"]
     options: SolveOptions = ctx["options"]
     out = []
-    prior = None
     for pair, payload in zip(pairs, payloads):
         t0 = time.perf_counter()
         try:
@@ -410,6 +409,10 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
             pairs = [p for p in report.pairs if p.frame not in stream.done]
             total = len(report.pairs)
             workers = _n_workers(options.workers, len(pairs))
+            if "temporal" in tuple(getattr(options.detector, "identify", ())):
+                # the temporal L/R rule carries the labels from frame to frame: one process, in order,
+                # so that no chunk starts without its previous frame (and falls back to another rule)
+                workers = 1
             video = ds.a.is_video or ds.b.is_video
             # chunks of consecutive frames (temporal continuity within a chunk), but at least
             # ~4 chunks per worker so that short runs use every worker
@@ -425,12 +428,15 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
             done = resumed
             if workers <= 1:
                 _init_worker(ctx)
-                results = (r for t in tasks() for r in _process_task(t))
-                for res in results:
-                    _emit(res, stream, statuses, logger)
-                    done += 1
-                    if progress:
-                        progress(done, total)
+                prior = None  # carried across chunks: one process sees every frame in order
+                for t in tasks():
+                    batch = _process_task(t, prior)
+                    for res in batch:
+                        _emit(res, stream, statuses, logger)
+                        done += 1
+                        if progress:
+                            progress(done, total)
+                    prior = batch[-1] if batch and batch[-1].ok else None
             else:
                 mpctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
                 with mpctx.Pool(workers, initializer=_init_worker, initargs=(ctx,)) as pool:

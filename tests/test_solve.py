@@ -269,3 +269,54 @@ def test_process_pair_reuses_the_selection_closed_form_with_the_same_result():
         np.testing.assert_allclose(res.covariance, fresh.covariance, rtol=1e-5, atol=1e-15)
         checked += 1
     assert checked == 5
+
+
+def _rolling_run(tmp_path, seed, **kw):
+    """A smooth run of rig B rolling through large angles about its line of sight to A."""
+    from markercl.sim.dataset import simulate_dataset
+    from markercl.sim.scene import SimConfig
+
+    root = tmp_path / f"roll{seed}"
+    simulate_dataset(root, SimConfig(frames=24, seed=seed, width=640, height=480, motion="smooth",
+                                     roll=(-180.0, 180.0), motion_period=1.0, mocap=False, **kw), overwrite=True)
+    return root, read_poses(root / "groundtruth.csv")
+
+
+def _labels(poses, truth):
+    """Per frame: 'o' ok and right, 'W' ok but turned by ~180 degrees (wrong L/R labels), 'a' not ok."""
+    err = np.degrees(rotation_distance(poses.R_ab, truth.R_ab))
+    return "".join("a" if s != "ok" else ("W" if e > 90 else "o") for s, e in zip(np.asarray(poses.status), err))
+
+
+def test_solve_temporal_rule_carries_labels_across_the_whole_run_with_workers(tmp_path):
+    """With --identify temporal the frames are solved in order in one process, so the labels found on
+    the first (upright) frame are carried through rolls where the upright rule alone cannot decide."""
+    root, truth = _rolling_run(tmp_path, 10)
+    out_u, out_t = tmp_path / "upright.csv", tmp_path / "temporal.csv"
+    r = run(["solve", root, "--out", out_u, "-q", "--workers", "2"])
+    assert r.exit_code == 0, r.output
+    upright = _labels(read_poses(out_u), truth)
+    assert "a" in upright and "W" not in upright  # the run reaches rolls the upright rule leaves ambiguous
+    r = run(["solve", root, "--out", out_t, "--workers", "2", "--identify", "temporal,upright"])
+    assert r.exit_code == 0, r.output
+    assert _labels(read_poses(out_t), truth) == "o" * 24
+    assert "(1 worker" in r.stderr  # said, not hidden
+
+
+def test_solve_colour_rule_identifies_any_roll(tmp_path):
+    root, truth = _rolling_run(tmp_path, 5, led_colors=("red", "green", "red", "green"))
+    out_u, out_c = tmp_path / "upright.csv", tmp_path / "color.csv"
+    r = run(["solve", root, "--out", out_u, "-q", "--workers", "2"])
+    assert r.exit_code == 0, r.output
+    assert "W" in _labels(read_poses(out_u), truth)  # B upside down: the upright rule's documented limit
+    r = run(["solve", root, "--out", out_c, "-q", "--workers", "2", "--identify", "color,upright",
+             "--led-colors", "red,green"])
+    assert r.exit_code == 0, r.output
+    assert _labels(read_poses(out_c), truth) == "o" * 24
+
+
+def test_solve_detector_options_are_checked(tmp_path):
+    r = run(["solve", ROOT / "data" / "sample", "--out", tmp_path / "p.csv", "--led-colors", "purple-ish"])
+    assert r.exit_code != 0 and "--led-colors" in r.output
+    r = run(["solve", ROOT / "data" / "sample", "--out", tmp_path / "p.csv", "--distance-range", "3"])
+    assert r.exit_code != 0 and "--distance-range" in r.output

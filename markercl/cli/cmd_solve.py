@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from markercl.cli._detector_options import detector_config, detector_options
+
 
 @click.command("solve")
 @click.argument("dataset", type=click.Path(path_type=Path))
@@ -24,13 +26,12 @@ import click
               help="Pixel noise (std, px) for refinement weights and covariance. Default: the detector's per-LED "
                    "estimate (0.3 px with --centroids).")
 @click.option("--no-refine", is_flag=True, help="Report the closed form without refinement.")
-@click.option("--threshold", type=float, default=None,
-              help="Fixed detection threshold (grey level). Default: automatic from the histogram.")
+@detector_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted run; finished frames are not redone.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
-def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sigma_px, no_refine, threshold, resume,
-            overwrite, quiet):
+def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sigma_px, no_refine, threshold, centroid,
+            rules, led_colors, roi, distance_range, resume, overwrite, quiet):
     """Estimate the pose of rig B in rig A's frame for every frame pair of DATASET.
 
     DATASET is a folder with dataset.yaml (docs/datasets.md). Every frame pair
@@ -47,11 +48,7 @@ def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sig
     if out is None:
         out = Path("poses.tum" if fmt == "tum" else "poses.csv")
     table = read_centroids(centroids) if centroids is not None else None
-    detector = None
-    if threshold is not None:
-        from markercl.detect import DetectorConfig
-
-        detector = DetectorConfig(threshold=threshold)
+    detector = detector_config(threshold, centroid, rules, led_colors, roi, distance_range)
     logger = None
     if rrd is not None or spawn or connect_addr is not None:
         from markercl.rerun_log import RerunLogger

@@ -1,0 +1,59 @@
+"""The LED detection options shared by ``markercl detect`` and ``markercl solve``."""
+
+from __future__ import annotations
+
+import click
+
+_CENTROIDS = ("windowed", "weighted", "binary", "contour")
+
+
+def _range(text: str) -> tuple[float, float]:
+    parts = [p for p in str(text).replace(":", ",").split(",") if p.strip()]
+    if len(parts) != 2:
+        raise click.BadParameter(f"expected MIN,MAX in metres, got {text!r}", param_hint="--distance-range")
+    try:
+        return float(parts[0]), float(parts[1])
+    except ValueError:
+        raise click.BadParameter(f"expected numbers MIN,MAX, got {text!r}", param_hint="--distance-range") from None
+
+
+def detector_options(f):
+    """Add ``--threshold --centroid --identify --led-colors --roi --distance-range`` to a command."""
+    opts = [
+        click.option("--threshold", type=float, default=None,
+                     help="Fixed detection threshold in grey levels. Default: automatic from the image histogram."),
+        click.option("--centroid", type=click.Choice(_CENTROIDS), default="windowed", show_default=True,
+                     help="Centroid estimator (docs/detection.md)."),
+        click.option("--identify", "rules", default="upright", show_default=True,
+                     help="L/R rules in order: upright, temporal, color (comma-separated)."),
+        click.option("--led-colors", default=None,
+                     help="LED colours for the color rule: L,R of both rigs (e.g. red,green) or A.L,A.R,B.L,B.R."),
+        click.option("--roi/--no-roi", default=False, show_default=True,
+                     help="Search first near the previous frame's LEDs (falls back to the whole frame)."),
+        click.option("--distance-range", default=None, metavar="MIN,MAX",
+                     help="Plausible camera-to-camera distances in metres (default 0.3,100)."),
+    ]
+    for opt in reversed(opts):
+        f = opt(f)
+    return f
+
+
+def detector_config(threshold, centroid, rules, led_colors, roi, distance_range):
+    """The :class:`markercl.detect.DetectorConfig` of those options (a usage error if they conflict)."""
+    from markercl.detect import DetectorConfig
+    from markercl.detect.identify import parse_led_colors
+
+    kw = dict(centroid=centroid, use_roi=roi, identify=tuple(r.strip() for r in rules.split(",") if r.strip()))
+    if threshold is not None:
+        kw["threshold"] = threshold
+    if led_colors is not None:
+        try:
+            kw["led_colors"] = parse_led_colors(led_colors)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="--led-colors") from None
+    if distance_range is not None:
+        kw["distance_range_m"] = _range(distance_range)
+    try:
+        return DetectorConfig(**kw)
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
