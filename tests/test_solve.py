@@ -313,6 +313,10 @@ def test_solve_colour_rule_identifies_any_roll(tmp_path):
              "--led-colors", "red,green"])
     assert r.exit_code == 0, r.output
     assert _labels(read_poses(out_c), truth) == "o" * 24
+    # the colours alone turn the colour rule on
+    r = run(["solve", root, "--out", out_c, "-q", "--overwrite", "--led-colors", "red,green"])
+    assert r.exit_code == 0, r.output
+    assert _labels(read_poses(out_c), truth) == "o" * 24
 
 
 def test_solve_detector_options_are_checked(tmp_path):

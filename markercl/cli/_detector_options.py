@@ -27,7 +27,8 @@ def detector_options(f):
         click.option("--identify", "rules", default="upright", show_default=True,
                      help="L/R rules in order: upright, temporal, color (comma-separated)."),
         click.option("--led-colors", default=None,
-                     help="LED colours for the color rule: L,R of both rigs (e.g. red,green) or A.L,A.R,B.L,B.R."),
+                     help="LED colours for the color rule: L,R of both rigs (e.g. red,green) or A.L,A.R,B.L,B.R. "
+                          "Puts 'color' first among the --identify rules if it is not there."),
         click.option("--roi/--no-roi", default=False, show_default=True,
                      help="Search first near the previous frame's LEDs (falls back to the whole frame)."),
         click.option("--distance-range", default=None, metavar="MIN,MAX",
@@ -43,7 +44,10 @@ def detector_config(threshold, centroid, rules, led_colors, roi, distance_range)
     from markercl.detect import DetectorConfig
     from markercl.detect.identify import parse_led_colors
 
-    kw = dict(centroid=centroid, use_roi=roi, identify=tuple(r.strip() for r in rules.split(",") if r.strip()))
+    ident = tuple(r.strip() for r in rules.split(",") if r.strip())
+    if led_colors is not None and "color" not in ident:
+        ident = ("color",) + ident  # colours given: the user wants them used
+    kw = dict(centroid=centroid, use_roi=roi, identify=ident)
     if threshold is not None:
         kw["threshold"] = threshold
     if led_colors is not None:
