@@ -36,3 +36,14 @@ def formats_dir() -> Path:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261213)
+
+
+def read_rrd(path, index: str = "frame"):
+    """A saved rerun recording as one arrow table (columns ``/entity:Archetype:field``), read back with
+    rerun's own server and catalog (the ``rerun-sdk[catalog]`` extra), or skip without it."""
+    rr = pytest.importorskip("rerun")
+    pytest.importorskip("datafusion", reason="reading an .rrd back needs the rerun-sdk[catalog] extra")
+    with rr.server.Server(datasets={"run": [str(path)]}) as server:
+        client = server.client()  # keep the client and the dataset alive while the query runs
+        dataset = client.get_dataset("run")
+        return dataset.reader(index=index).to_arrow_table()

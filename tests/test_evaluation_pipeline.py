@@ -27,6 +27,7 @@ from markercl.geometry import quat_xyzw_from_matrix, rotation_about_axis, rotati
 from markercl.io.mocap import make_trajectory
 from markercl.io.motive import MotiveBody, write_motive_csv
 from markercl.io.poses import PoseTable, write_poses_csv, write_tum
+from tests.conftest import read_rrd
 from tests.test_evaluation import make_scenario
 from tests.tolerances import EVAL_SE_FACTOR, EVAL_TIME_OFFSET_S
 
@@ -299,8 +300,7 @@ def test_evaluation_imports_neither_opencv_nor_matplotlib_nor_rerun():
 
 
 def test_cli_evaluate_rrd_reads_back_with_truth_estimates_and_errors(tmp_path):
-    rr = pytest.importorskip("rerun")
-    pytest.importorskip("datafusion", reason="reading an .rrd back needs the rerun-sdk[catalog] extra")
+    pytest.importorskip("rerun")
     from markercl.evaluation.pipeline import evaluate_files
 
     sc = make_scenario()
@@ -311,10 +311,7 @@ def test_cli_evaluate_rrd_reads_back_with_truth_estimates_and_errors(tmp_path):
                                  "--rrd", str(rrd), *args])
     assert r.exit_code == 0, r.output
     res = evaluate_files(poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset, tolerance_s=0.011)
-    with rr.server.Server(datasets={"ev": [str(rrd)]}) as server:
-        client = server.client()  # keep the client and dataset alive while the query runs
-        dataset = client.get_dataset("ev")
-        table = dataset.reader(index="frame").to_arrow_table()
+    table = read_rrd(rrd)
     cols = set(table.column_names)
     for ent in ("/world/truth/rig_b:Transform3D:translation", "/world/estimate/rig_b:Transform3D:translation",
                 "/world/estimate/rig_b:Transform3D:mat3x3", "/errors/position_m:Scalars:scalars",

@@ -14,7 +14,7 @@ from markercl.dataset import load_dataset
 from markercl.geometry import rotation_distance
 from markercl.io.poses import read_poses
 from markercl.pipeline import OUTPUT_COLUMNS, SolveOptions, solve_dataset
-from tests.conftest import ROOT
+from tests.conftest import ROOT, read_rrd
 
 SAMPLE = ROOT / "data" / "sample"
 
@@ -215,17 +215,13 @@ def test_interrupted_run_keeps_rows_and_resumes_without_redoing(tmp_path):
 
 # ------------------------------------------------------------------ rerun
 def test_rerun_recording_reads_back_with_the_poses(tmp_path):
-    rr = pytest.importorskip("rerun")
-    pytest.importorskip("datafusion", reason="reading an .rrd back needs the rerun-sdk[catalog] extra")
+    pytest.importorskip("rerun")
     ds = small_copy(tmp_path, 3)
     out, rrd = tmp_path / "p.csv", tmp_path / "run.rrd"
     r = run(["solve", ds, "--out", out, "--rrd", rrd, "-q", "--workers", "1"])
     assert r.exit_code == 0, r.output
     poses = read_poses(out)
-    with rr.server.Server(datasets={"run": [str(rrd)]}) as server:
-        client = server.client()  # keep the client and dataset alive while the query runs
-        dataset = client.get_dataset("run")
-        table = dataset.reader(index="frame").to_arrow_table()
+    table = read_rrd(rrd)
     cols = set(table.column_names)
     for ent in ("/world/rig_b:Transform3D:translation", "/world/rig_b:Transform3D:mat3x3",
                 "/world/rig_a/camera/image:EncodedImage:blob", "/world/rig_b/camera/image:EncodedImage:blob",
