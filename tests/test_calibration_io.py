@@ -131,6 +131,13 @@ def test_write_then_read_back(tmp_path, fmt, model):
     ("cam0:\n  camera_model: pinhole\n  distortion_model: radtan\n  distortion_coeffs: [0, 0, 0, 0]\n",
      "cam0.intrinsics"),
     ("cam0:\n  camera_model: omni\n  intrinsics: [1, 1, 1, 1, 1]\n", "cam0.camera_model"),
+    # FileStorage matrices whose rows x cols do not match their data (OpenCV asserts on these)
+    ("%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: 2\n   cols: 3\n   dt: d\n   data: [1,0,0,0,1,0,0,0,1]\n"
+     "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 4\n   dt: d\n   data: [0,0,0,0]\n",
+     "camera_matrix"),
+    ("%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [1,0,0,0,1,0,0,0,1]\n"
+     "distortion_coefficients: !!opencv-matrix\n   rows: 4\n   cols: 1\n   dt: d\n   data: [0,0,0,0,0]\n",
+     "distortion_coefficients"),
 ])
 def test_incomplete_files_name_file_and_key(tmp_path, text, key):
     p = tmp_path / "bad.yaml"

@@ -164,25 +164,36 @@ def _read_opencv(p: Path, text: str) -> dict:
                                   + (f": {detail[-1]}" if detail else "")) from None
     if not fs.isOpened():
         raise CalibrationError(p, "OpenCV cannot open this FileStorage file")
-    try:
-        def node(keys):
-            for k in keys:
-                n = fs.getNode(k)
-                if not n.empty():
-                    return k, n
-            return None, None
+    def node(keys):
+        for k in keys:
+            n = fs.getNode(k)
+            if not n.empty():
+                return k, n
+        return None, None
 
+    def mat(key, n):
+        try:
+            if n.isMap():
+                return n.mat()
+            if n.isSeq():
+                return np.asarray([n.at(i).real() for i in range(n.size())])
+        except (cv2.error, SystemError):  # e.g. rows x cols that do not match the data
+            raise CalibrationError(p, "not a valid matrix: do rows and cols match the number of data values?",
+                                   key) from None
+        return None
+
+    try:
         kk, kn = node(_K_KEYS)
         if kn is None:
             raise _missing(p, _K_KEYS)
-        K = kn.mat() if kn.isMap() else np.asarray([kn.at(i).real() for i in range(kn.size())]) if kn.isSeq() else None
+        K = mat(kk, kn)
         if K is None:
             raise CalibrationError(p, "not a matrix", kk)
         K = _matrix(p, kk, K, (3, 3))
         dk, dn = node(_D_KEYS)
         if dn is None:
             raise _missing(p, _D_KEYS)
-        D = dn.mat() if dn.isMap() else np.asarray([dn.at(i).real() for i in range(dn.size())]) if dn.isSeq() else None
+        D = mat(dk, dn)
         if D is None:
             raise CalibrationError(p, "not a matrix", dk)
         D = _matrix(p, dk, D).reshape(-1)
