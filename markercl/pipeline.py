@@ -40,7 +40,7 @@ from typing import Callable, Iterable, Iterator, Sequence
 import numpy as np
 
 from markercl.dataset import Dataset
-from markercl.errors import MarkerclError
+from markercl.errors import DatasetError, MarkerclError
 from markercl.frames import FramePair, FrameReadError, PairingReport, VideoReader, check_image, pair_frames, read_image
 from markercl.geometry import quat_xyzw_from_matrix
 from markercl.io.centroids import CentroidTable
@@ -265,6 +265,15 @@ def solve_centroids_frame(frame: str, uv: np.ndarray, rig_a: Rig, rig_b: Rig, op
 _CTX: dict = {}
 
 
+def _init_pool_worker(ctx: dict) -> None:
+    """A pool worker: Ctrl-C is the main process's to handle (it stops the pool, keeping the rows
+    written so far), so the workers ignore it instead of each printing a traceback."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker(ctx)
+
+
 def _init_worker(ctx: dict) -> None:
     global _CTX
     _CTX = ctx
@@ -371,6 +380,11 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
     out = Path(out)
     if fmt not in ("csv", "tum"):
         raise ValueError("fmt must be 'csv' or 'tum'")
+    if out.is_dir():
+        raise MarkerclError(f"{out} is a folder: the output needs a file name, e.g. {out / 'poses.csv'}")
+    if resume and fmt == "tum" and out.exists():
+        raise MarkerclError(f"{out} exists and a finished TUM output cannot be resumed (it keeps no failed "
+                            "frames): pass --overwrite, or use --format csv for runs to be resumed")
     if out.exists() and not (resume or overwrite):
         raise MarkerclError(f"{out} exists: pass --resume to continue that run or --overwrite to replace it")
     if not resume and partial_path(out).exists():
@@ -386,6 +400,9 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
     else:
         report = pair_frames(ds)
         frames = None
+        if not report.pairs:
+            raise DatasetError(ds.path, "no frames to solve: "
+                               + ("; ".join(f"rig {k}: no images in {src.images}" for k, src in (("A", ds.a), ("B", ds.b)))))
     stream = RowStream(out, OUTPUT_COLUMNS, resume=resume)
     statuses: Counter = Counter()
     resumed = 0
@@ -439,7 +456,7 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
                     prior = batch[-1] if batch and batch[-1].ok else None
             else:
                 mpctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-                with mpctx.Pool(workers, initializer=_init_worker, initargs=(ctx,)) as pool:
+                with mpctx.Pool(workers, initializer=_init_pool_worker, initargs=(ctx,)) as pool:
                     for batch in pool.imap(_process_task, tasks()):
                         for res in batch:
                             _emit(res, stream, statuses, logger)

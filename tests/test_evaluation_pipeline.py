@@ -334,3 +334,11 @@ def test_cli_evaluate_rrd_reads_back_with_truth_estimates_and_errors(tmp_path):
         np.testing.assert_allclose(got["t_est"], res.t_est[k], atol=1e-5)
         np.testing.assert_allclose(got["pos"].ravel()[0], res.position_error_m[k], rtol=1e-12)
         np.testing.assert_allclose(got["rot"].ravel()[0], res.orientation_error_rad[k], rtol=1e-12)
+
+
+def test_cli_evaluate_out_must_be_a_folder_checked_first(tmp_path):
+    sc = make_scenario()
+    poses, mocap = _files(tmp_path, sc)
+    r = CliRunner().invoke(cli, ["evaluate", str(poses), str(mocap), "--body-b", "RigB", "--out", str(poses),
+                                 "--time-offset", str(sc.clock_offset)])
+    assert r.exit_code == 2 and "--out" in r.output and "position error" not in r.output

@@ -172,6 +172,31 @@ def test_unusable_dataset_is_a_clear_error(tmp_path):
     assert r.exit_code == 1 and "nope.yaml" in r.output and "Traceback" not in r.output
 
 
+def test_bad_outputs_and_options_are_refused_before_any_work(tmp_path):
+    ds = small_copy(tmp_path, 2)
+    r = run(["solve", ds, "--out", tmp_path, "--overwrite"])  # a folder
+    assert r.exit_code == 1 and "is a folder" in r.output and not list(tmp_path.glob("*.partial"))
+    for bad in ("0", "-1", "nan"):
+        r = run(["solve", ds, "--out", tmp_path / "p.csv", "--sigma-px", bad])
+        assert r.exit_code == 2 and "--sigma-px" in r.output
+    r = run(["solve", ds, "--out", tmp_path / "p.csv", "--workers", "0"])
+    assert r.exit_code == 2 and "--workers" in r.output
+    # a finished CSV run resumed as TUM would lose its statuses: refused
+    assert run(["solve", ds, "--out", tmp_path / "p.csv", "-q"]).exit_code == 0
+    before = (tmp_path / "p.csv").read_text()
+    r = run(["solve", ds, "--out", tmp_path / "p.csv", "--resume", "--format", "tum"])
+    assert r.exit_code == 1 and "TUM" in r.output and (tmp_path / "p.csv").read_text() == before
+
+
+def test_dataset_without_any_image_is_an_error(tmp_path):
+    ds = small_copy(tmp_path, 1)
+    for cam in ("a", "b"):
+        for f in (ds / cam).iterdir():
+            f.unlink()
+    r = run(["solve", ds, "--out", tmp_path / "p.csv"])
+    assert r.exit_code == 1 and "no frames to solve" in r.output and "no images in" in r.output
+
+
 def test_existing_output_is_not_overwritten_silently(tmp_path):
     ds = small_copy(tmp_path, 1)
     out = tmp_path / "p.csv"

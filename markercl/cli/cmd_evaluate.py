@@ -60,6 +60,8 @@ def command(poses, mocap, body_b, body_a, out, align, alignment_path, save_align
     if max_time_offset_s is not None and (max_time_offset_s <= 0 or not estimate_offset):
         raise click.BadParameter("must be positive, and only with --estimate-time-offset",
                                  param_hint="--max-time-offset")
+    if out.exists() and not out.is_dir():
+        raise click.BadParameter(f"{out} is a file; --out takes a folder (created if needed)", param_hint="--out")
     if alignment_path is not None and align not in ("auto",):
         raise NotSupportedError("--alignment applies a saved alignment: do not combine it with --align")
     result = evaluate_files(poses, mocap, body_b=body_b, body_a=body_a, alignment_path=alignment_path, align=align,

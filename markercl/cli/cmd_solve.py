@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
 
 from markercl.cli._detector_options import detector_config, detector_options
+
+
+def _positive(ctx, param, value):
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise click.BadParameter(f"must be a positive number of pixels, got {value}")
+    return value
 
 
 @click.command("solve")
@@ -21,8 +28,9 @@ from markercl.cli._detector_options import detector_config, detector_options
 @click.option("--spawn", is_flag=True, help="Open the rerun viewer and stream to it.")
 @click.option("--connect", "connect_addr", default=None, metavar="ADDR",
               help="Stream to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
-@click.option("--workers", "-j", type=int, default=None, help="Parallel worker processes. Default: all cores.")
-@click.option("--sigma-px", type=float, default=None,
+@click.option("--workers", "-j", type=click.IntRange(min=1), default=None,
+              help="Parallel worker processes. Default: all cores.")
+@click.option("--sigma-px", type=float, default=None, callback=_positive,
               help="Pixel noise (std, px) for refinement weights and covariance. Default: the detector's per-LED "
                    "estimate (0.3 px with --centroids).")
 @click.option("--no-refine", is_flag=True, help="Report the closed form without refinement.")
@@ -41,6 +49,7 @@ def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sig
     """
     from markercl.dataset import load_dataset
     from markercl.io.centroids import read_centroids
+    from markercl.io.stream import partial_path
     from markercl.cli._progress import progress_bar
     from markercl.pipeline import SolveOptions, solve_dataset
 
@@ -61,6 +70,10 @@ def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sig
         with progress_bar("solving", quiet) as progress:
             summary = solve_dataset(ds, out, centroids=table, options=options, fmt=fmt, resume=resume,
                                     overwrite=overwrite, logger=logger, progress=progress)
+    except KeyboardInterrupt:
+        click.echo(f"\ninterrupted: the frames finished so far are kept in {partial_path(Path(out))}; run the "
+                   "same command with --resume to continue", err=True)
+        raise SystemExit(130) from None
     finally:
         if logger is not None:
             logger.close()
