@@ -219,7 +219,17 @@ def _refs(src: RigSource, unit: str) -> list[FrameRef]:
     return refs
 
 
-def _with_stem_times(refs: list[FrameRef], unit: str, where: str) -> list[FrameRef]:
+def _with_stem_times(refs: list[FrameRef], unit: str, where: str, timestamps_file=None) -> list[FrameRef]:
+    """Every frame with a timestamp: from the timestamps file when the rig has one (then every image
+    must be in it: mixing the file's clock with numbers in file names would pair wrongly), else from
+    the number in the file name."""
+    if timestamps_file is not None:
+        missing = [r.stem for r in refs if r.timestamp is None]
+        if missing:
+            more = f" and {len(missing) - 3} more" if len(missing) > 3 else ""
+            raise DatasetError(timestamps_file, f"pairing by timestamp: no line for image(s) "
+                                                f"{', '.join(missing[:3])}{more}; every image needs its timestamp")
+        return refs
     out = []
     for r in refs:
         if r.timestamp is not None:
@@ -258,8 +268,10 @@ def pair_frames(ds: Dataset) -> PairingReport:
                              unmatched_a=[r.stem for r in refs_a[len(refs_b):]],
                              unmatched_b=[r.stem for r in refs_b[len(refs_a):]])
     # by timestamp
-    refs_a = _with_stem_times(refs_a, ds.pairing.unit, str(ds.a.timestamps or ds.a.images))
-    refs_b = _with_stem_times(refs_b, ds.pairing.unit, str(ds.b.timestamps or ds.b.images))
+    refs_a = _with_stem_times(refs_a, ds.pairing.unit, str(ds.a.timestamps or ds.a.images),
+                              ds.a.timestamps if not ds.a.is_video else None)
+    refs_b = _with_stem_times(refs_b, ds.pairing.unit, str(ds.b.timestamps or ds.b.images),
+                              ds.b.timestamps if not ds.b.is_video else None)
     return _pair_by_time(refs_a, refs_b, ds.pairing.tolerance)
 
 

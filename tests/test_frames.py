@@ -158,3 +158,17 @@ def test_video_frames_and_times(tmp_path):
     with pytest.raises(FrameReadError):
         r.read(9)
     r.close()
+
+
+def test_image_missing_from_its_timestamps_file_is_an_error_not_a_guess(tmp_path):
+    """With a timestamps file, an image without a line there must not fall back to the number in its
+    file name (another clock): that paired cam_b_0005 with A's frame at t = 5 s."""
+    ta = {f"{k:06d}": 1.0 + k for k in range(8)}
+    tb = {f"cam_b_{k:04d}": 1.0 + k + 0.001 for k in range(8)}
+    del tb["cam_b_0005"]
+    ds = make(tmp_path, list(ta), [f"cam_b_{k:04d}" for k in range(8)], ta, tb,
+              "pairing: {by: timestamp, tolerance: 0.005}\n")
+    with pytest.raises(DatasetError) as ei:
+        pair_frames(ds)
+    msg = str(ei.value)
+    assert "t_b.csv" in msg and "cam_b_0005" in msg
