@@ -180,6 +180,7 @@ class PairingReport:
     unmatched_a: list[str] = field(default_factory=list)
     unmatched_b: list[str] = field(default_factory=list)
     tolerance: float | None = None
+    warnings: list[str] = field(default_factory=list)  # e.g. a video that decodes fewer frames than it announces
 
     @property
     def n_complete(self) -> int:
@@ -199,7 +200,7 @@ class PairingReport:
         st = self.skew_stats()
         if st is not None:
             parts.append(f"pairing skew median {st['median_abs_s'] * 1e3:.3f} ms, max {st['max_abs_s'] * 1e3:.3f} ms")
-        return "; ".join(parts)
+        return "; ".join(parts) + "".join(f"\nWARNING: {w}" for w in self.warnings)
 
 
 def _refs(src: RigSource, unit: str) -> list[FrameRef]:
@@ -243,10 +244,28 @@ def _with_stem_times(refs: list[FrameRef], unit: str, where: str, timestamps_fil
     return out
 
 
+def _video_warning(src: RigSource, n_decoded: int) -> list[str]:
+    """A video whose decoder drops damaged frames shifts every later frame: say so."""
+    if not src.is_video:
+        return []
+    announced = VideoReader.announced_frames(src.images)
+    if announced is None or announced <= n_decoded:
+        return []
+    return [f"{src.images}: its header announces {announced} frames but only {n_decoded} decode (damaged frames "
+            f"are dropped by the decoder): the frames after the damage may be paired with the wrong frames of "
+            f"the other camera; check the video, or pair by timestamps from a timestamps file"]
+
+
 def pair_frames(ds: Dataset) -> PairingReport:
     """Pair A's and B's frames as ``ds.pairing`` says. See the module docstring."""
-    mode = ds.pairing.by
     refs_a, refs_b = _refs(ds.a, ds.pairing.unit), _refs(ds.b, ds.pairing.unit)
+    report = _pair_refs(ds, refs_a, refs_b)
+    report.warnings.extend(_video_warning(ds.a, len(refs_a)) + _video_warning(ds.b, len(refs_b)))
+    return report
+
+
+def _pair_refs(ds: Dataset, refs_a: list[FrameRef], refs_b: list[FrameRef]) -> PairingReport:
+    mode = ds.pairing.by
     if mode == "stem":
         if ds.a.is_video or ds.b.is_video:
             mode = "index"
@@ -413,6 +432,18 @@ class VideoReader:
         if not times:
             raise DatasetError(path, "the video has no readable frames")
         return times
+
+    @staticmethod
+    def announced_frames(path: Path) -> int | None:
+        """The frame count the container's header gives, or ``None`` if it gives none."""
+        import cv2
+
+        cap = cv2.VideoCapture(str(path))
+        try:
+            n = cap.get(cv2.CAP_PROP_FRAME_COUNT) if cap.isOpened() else 0
+        finally:
+            cap.release()
+        return int(n) if n and n > 0 else None
 
     def read(self, index: int) -> np.ndarray:
         """Frame ``index``; frames must be requested in increasing order (skips forward)."""

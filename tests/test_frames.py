@@ -172,3 +172,30 @@ def test_image_missing_from_its_timestamps_file_is_an_error_not_a_guess(tmp_path
         pair_frames(ds)
     msg = str(ei.value)
     assert "t_b.csv" in msg and "cam_b_0005" in msg
+
+
+def _noise_video(path, n=20):
+    rng = np.random.default_rng(0)
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15, (64, 48), isColor=False)
+    for _ in range(n):
+        w.write((rng.random((48, 64)) * 255).astype(np.uint8))
+    w.release()
+
+
+def test_damaged_video_is_reported_with_its_pairing(tmp_path):
+    """A decoder drops damaged frames and renumbers the rest: index pairing would then shift silently."""
+    save_camera(CAM, tmp_path / "cam.yaml")
+    _noise_video(tmp_path / "a.avi")
+    _noise_video(tmp_path / "b.avi")
+    (tmp_path / "dataset.yaml").write_text(HEAD % ("a.avi", "", "b.avi", "") + "pairing: index\n")
+    ds = load_dataset(tmp_path)
+    assert pair_frames(ds).warnings == []
+    d = bytearray((tmp_path / "a.avi").read_bytes())
+    rng = np.random.default_rng(1)
+    k = int(0.4 * len(d))
+    d[k:k + 3000] = rng.integers(0, 256, 3000, dtype=np.uint8).tobytes()
+    (tmp_path / "a.avi").write_bytes(bytes(d))
+    rep = pair_frames(ds)
+    assert VideoReader.announced_frames(tmp_path / "a.avi") == 20 and len(VideoReader.frame_times(tmp_path / "a.avi")) < 20
+    assert len(rep.warnings) == 1 and "a.avi" in rep.warnings[0] and "announces 20 frames" in rep.warnings[0]
+    assert "WARNING" in rep.summary()

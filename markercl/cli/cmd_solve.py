@@ -79,3 +79,6 @@ def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sig
             logger.close()
     if not quiet:
         click.echo(summary.text(), err=True)
+    elif summary.pairing is not None:
+        for w in summary.pairing.warnings:  # not to be missed, even with --quiet
+            click.echo(f"WARNING: {w}", err=True)
