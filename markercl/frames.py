@@ -392,11 +392,32 @@ def check_image(img: np.ndarray, where, expected_size: tuple[int, int] | None) -
             raise FrameReadError("unreadable_image", f"{where}: {img.shape[2]} channels")
     elif img.ndim != 2:
         raise FrameReadError("unreadable_image", f"{where}: not a 2-D image (shape {img.shape})")
+    if img.ndim == 3:
+        img = _grey_if_channels_equal(img)
     if expected_size is not None:
         w, h = expected_size
         if img.shape[1] != w or img.shape[0] != h:
             raise FrameReadError("wrong_image_size", f"{where}: image is {img.shape[1]}x{img.shape[0]}, "
                                                      f"the calibration is for {w}x{h}")
+    return img
+
+
+def _grey_if_channels_equal(img: np.ndarray) -> np.ndarray:
+    """One channel of a grey picture stored with three equal channels (BMP, JPEG or PPM exports, most
+    decoded videos), so that detection does not count three copies of the same noise as three
+    independent measurements (which made its uncertainties too small). Colour images come back as they are.
+    A few rows are compared first, so a colour image costs almost nothing."""
+    rows = img[:: max(1, img.shape[0] // 16)]
+    if not (np.array_equal(rows[..., 0], rows[..., 1]) and np.array_equal(rows[..., 0], rows[..., 2])):
+        return img
+    if img.dtype in (np.uint8, np.uint16):
+        import cv2
+
+        b, g, r = cv2.split(img)
+        if cv2.norm(b, g, cv2.NORM_INF) == 0 and cv2.norm(b, r, cv2.NORM_INF) == 0:
+            return b
+    elif np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 0], img[..., 2]):
+        return np.ascontiguousarray(img[..., 0])
     return img
 
 

@@ -199,3 +199,26 @@ def test_damaged_video_is_reported_with_its_pairing(tmp_path):
     assert VideoReader.announced_frames(tmp_path / "a.avi") == 20 and len(VideoReader.frame_times(tmp_path / "a.avi")) < 20
     assert len(rep.warnings) == 1 and "a.avi" in rep.warnings[0] and "announces 20 frames" in rep.warnings[0]
     assert "WARNING" in rep.summary()
+
+
+def test_grey_stored_as_three_equal_channels_is_read_as_grey(tmp_path):
+    """A grey picture saved as BGR (BMP, JPEG, PPM, decoded video) must not look like a colour image:
+    detection would count its three copies of the same noise as independent."""
+    rng = np.random.default_rng(2)
+    for dtype, scale in ((np.uint8, 255), (np.uint16, 65535), (np.float32, 1.0)):
+        g = (rng.random((48, 64)) * scale).astype(dtype)
+        img = np.dstack([g, g, g])
+        out = check_image_for_test(img)
+        assert out.ndim == 2 and out.dtype == dtype and np.array_equal(out, g)
+        col = img.copy()
+        col[31, 10, 2] = col[31, 10, 2] + (1 if dtype != np.float32 else 0.01)  # one pixel off, in an unsampled row
+        assert check_image_for_test(col).ndim == 3
+    p = tmp_path / "grey.bmp"
+    cv2.imwrite(str(p), np.dstack([g.astype(np.uint8)] * 3))
+    assert read_image(p).ndim == 2
+
+
+def check_image_for_test(img):
+    from markercl.frames import check_image
+
+    return check_image(img, "test", None)
