@@ -55,6 +55,9 @@ OUTPUT_COLUMNS = POSE_COLUMNS + ("timestamp", "residual_px", "sigma_pos_m", "sig
                                  "n_hypotheses", "n_blobs_a", "n_blobs_b", "skew_s", "time_ms", "detail")
 
 
+DEFAULT_CENTROID_SIGMA_PX = 0.3  # pixel noise of given centroids without a sigma_px column
+
+
 @dataclass(frozen=True)
 class SolveOptions:
     """Options of a run (see ``markercl solve --help``)."""
@@ -249,15 +252,24 @@ def _detail(r) -> str:
 
 
 def solve_centroids_frame(frame: str, uv: np.ndarray, rig_a: Rig, rig_b: Rig, options: SolveOptions,
-                          timestamp: float | None = None) -> FrameResult:
-    """One frame from a centroids CSV: ``uv`` (2, 2, 2) ``[camera A/B, marker L/R, u/v]``."""
+                          timestamp: float | None = None, sigma: np.ndarray | None = None) -> FrameResult:
+    """One frame from a centroids CSV: ``uv`` (2, 2, 2) ``[camera A/B, marker L/R, u/v]``.
+
+    Pixel noise: ``options.sigma_px`` if set, else ``sigma`` (2, 2) per LED (the CSV's ``sigma_px``
+    column, as ``markercl detect`` writes it) where finite, else 0.3 px.
+    """
     t0 = time.perf_counter()
     missing = [f"{c}:{m}" for ci, c in enumerate("AB") for mi, m in enumerate("LR") if not np.all(np.isfinite(uv[ci, mi]))]
     if missing:
         return FrameResult(frame=frame, status="leds_not_found", detail="no centroid for " + ", ".join(missing),
                            timestamp=timestamp, uv_a=uv[0], uv_b=uv[1])
-    sigma = 0.3 if options.sigma_px is None else options.sigma_px
-    res = _solve_one(uv[0], uv[1], rig_a, rig_b, sigma, options.refine)
+    if options.sigma_px is not None:
+        sig = options.sigma_px
+    elif sigma is not None:
+        sig = np.where(np.isfinite(sigma), sigma, DEFAULT_CENTROID_SIGMA_PX)
+    else:
+        sig = DEFAULT_CENTROID_SIGMA_PX
+    res = _solve_one(uv[0], uv[1], rig_a, rig_b, sig, options.refine)
     return replace(res, frame=frame, timestamp=timestamp, time_ms=1e3 * (time.perf_counter() - t0))
 
 
@@ -416,7 +428,8 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
             total = len(frames)
             for k, (f, t) in enumerate(todo):
                 try:
-                    res = solve_centroids_frame(f, centroids.frame_uv(f), ds.rig_a, ds.rig_b, options, timestamp=t)
+                    res = solve_centroids_frame(f, centroids.frame_uv(f), ds.rig_a, ds.rig_b, options, timestamp=t,
+                                                sigma=centroids.frame_sigma(f))
                 except Exception as exc:
                     res = FrameResult(frame=f, status="error", detail=repr(exc), timestamp=t)
                 _emit(res, stream, statuses, logger)

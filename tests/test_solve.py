@@ -94,6 +94,38 @@ def test_centroids_input_skips_detection(tmp_path):
     assert poses.ok.all() and dp.max() < 1e-6 and dr.max() < 1e-6  # the true projections: exact
 
 
+def test_detect_then_solve_centroids_reproduces_the_image_solve(tmp_path):
+    """detect's sigma_px column is the per-LED noise of `solve --centroids`: same poses and uncertainties
+    as solving from the images."""
+    ds = small_copy(tmp_path, 4)
+    cen, p_img, p_cen = tmp_path / "c.csv", tmp_path / "img.csv", tmp_path / "cen.csv"
+    assert run(["detect", ds, "--out", cen, "-q"]).exit_code == 0
+    assert run(["solve", ds, "--out", p_img, "-q", "--workers", "1"]).exit_code == 0
+    r = run(["solve", ds, "--centroids", cen, "--out", p_cen, "-q"])
+    assert r.exit_code == 0, r.output
+    a, b = read_poses(p_img), read_poses(p_cen)
+    assert a.frame == b.frame and a.ok.all() and b.ok.all()
+    np.testing.assert_allclose(b.t_ab, a.t_ab, atol=1e-4)  # centroids round-tripped through text
+    ca = np.array([float(x) for x in a.columns["sigma_pos_m"]])
+    cb = np.array([float(x) for x in b.columns["sigma_pos_m"]])
+    np.testing.assert_allclose(cb, ca, rtol=0.01)
+
+
+def test_centroids_with_a_blank_led_give_that_frame_a_status(tmp_path):
+    lines = (SAMPLE / "truth_centroids.csv").read_text().splitlines()
+    head, rows = lines[0], lines[1:9]  # two frames
+    cells = rows[1].split(",")
+    cells[3] = cells[4] = ""  # the user's detector missed this LED
+    rows[1] = ",".join(cells)
+    cen = tmp_path / "c.csv"
+    cen.write_text("\n".join([head] + rows) + "\n")
+    out = tmp_path / "p.csv"
+    r = run(["solve", SAMPLE, "--centroids", cen, "--out", out, "-q"])
+    assert r.exit_code == 0, r.output
+    p = read_poses(out)
+    assert list(p.status) == ["leds_not_found", "ok"]
+
+
 def test_workers_give_the_same_rows_as_one_process(tmp_path):
     ds = load_dataset(small_copy(tmp_path, 6))
     a = solve_dataset(ds, tmp_path / "one.csv", options=SolveOptions(workers=1))

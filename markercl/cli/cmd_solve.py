@@ -32,7 +32,7 @@ def _positive(ctx, param, value):
               help="Parallel worker processes. Default: all cores.")
 @click.option("--sigma-px", type=float, default=None, callback=_positive,
               help="Pixel noise (std, px) for refinement weights and covariance. Default: the detector's per-LED "
-                   "estimate (0.3 px with --centroids).")
+                   "estimate (with --centroids: their sigma_px column, else 0.3 px).")
 @click.option("--no-refine", is_flag=True, help="Report the closed form without refinement.")
 @detector_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted run; finished frames are not redone.")

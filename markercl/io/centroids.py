@@ -52,6 +52,19 @@ class CentroidTable:
         """``(2, 2, 2)`` pixels of one frame (NaN-filled if the frame is absent)."""
         return self.uv.get(frame, np.full((2, 2, 2), np.nan))
 
+    def frame_sigma(self, frame: str) -> np.ndarray:
+        """``(2, 2)`` centroid standard deviations (px) ``[camera A/B, marker L/R]`` from a
+        ``sigma_px`` column (``markercl detect`` writes one); NaN where not given or not positive."""
+        out = np.full((2, 2), np.nan)
+        for (cam, mk), cols in self.extra.get(frame, {}).items():
+            try:
+                s = float(cols.get("sigma_px", "nan"))
+            except ValueError:
+                continue
+            if math.isfinite(s) and s > 0:
+                out[_CAMERAS.index(cam), _MARKERS.index(mk)] = s
+        return out
+
 
 def read_centroids(path: str | os.PathLike) -> CentroidTable:
     """Read a centroids CSV.
@@ -59,7 +72,9 @@ def read_centroids(path: str | os.PathLike) -> CentroidTable:
     Raises:
         InputFileError: missing file, a header that does not begin with
             ``frame,camera,marker,u,v``, an unknown camera or marker, a cell
-            that is not a number, the same LED given twice for a frame. The
+            that is not a number, the same LED given twice for a frame. A blank,
+            ``nan`` or infinite ``u``/``v`` means the LED was not found: the frame is
+            kept (it gets a status when solved). The
             message names the file and the line.
     """
     p = Path(path)
@@ -90,14 +105,15 @@ def read_centroids(path: str | os.PathLike) -> CentroidTable:
                 if mk not in _MARKERS:
                     raise InputFileError(p, f"line {lineno}: marker must be L or R, got {mk!r}")
                 try:
-                    u, v = float(row[3]), float(row[4])
+                    # blank, nan or inf: the LED was not found (the frame gets its status, the run goes on)
+                    u, v = (float(c) if c.strip() else math.nan for c in (row[3], row[4]))
                 except ValueError:
                     raise InputFileError(p, f"line {lineno}: u,v must be numbers, got {row[3]!r},{row[4]!r}") from None
-                if not (math.isfinite(u) and math.isfinite(v)):
-                    raise InputFileError(p, f"line {lineno}: u,v must be finite, got {row[3]!r},{row[4]!r}")
                 if frame not in uv:
                     uv[frame] = np.full((2, 2, 2), np.nan)
                     order.append(frame)
+                if not (math.isfinite(u) and math.isfinite(v)):
+                    continue
                 ci, mi = _CAMERAS.index(cam), _MARKERS.index(mk)
                 if not np.isnan(uv[frame][ci, mi, 0]):
                     raise InputFileError(p, f"line {lineno}: frame {frame!r} camera {cam} marker {mk} given twice")
