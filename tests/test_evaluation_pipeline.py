@@ -342,3 +342,16 @@ def test_cli_evaluate_out_must_be_a_folder_checked_first(tmp_path):
     r = CliRunner().invoke(cli, ["evaluate", str(poses), str(mocap), "--body-b", "RigB", "--out", str(poses),
                                  "--time-offset", str(sc.clock_offset)])
     assert r.exit_code == 2 and "--out" in r.output and "position error" not in r.output
+
+
+def test_large_errors_get_a_note_pointing_at_the_time_association(tmp_path):
+    """Estimates matched with the mocap at the wrong clock offset: the numbers are not the estimator's."""
+    sc = make_scenario()
+    poses, mocap = _files(tmp_path, sc)
+    good = evaluate_files(poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset, tolerance_s=0.011)
+    assert not any("time association" in n for n in good.notes())
+    bad = evaluate_files(poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset + 0.5, tolerance_s=0.011,
+                         align="umeyama")
+    notes = bad.notes()
+    assert any("--estimate-time-offset" in n for n in notes), notes
+    assert "note: the mean position error" in bad.summary() and bad.metrics()["notes"] == notes

@@ -39,6 +39,7 @@ __all__ = ["EvaluationResult", "evaluate", "evaluate_files", "write_evaluation",
 
 ALIGN_CHOICES = ("auto",) + METHODS
 ASSOCIATION_CHOICES = ASSOCIATION_MODES + ("space",)
+LARGE_ERROR_FRACTION = 0.05  # mean position error above this fraction of the distance gets a note
 
 
 def _ro(a):
@@ -105,6 +106,19 @@ class EvaluationResult:
     def n_frames(self) -> int:
         return int(self.row.shape[0])
 
+    def notes(self) -> list[str]:
+        """Warnings about the result itself: the alignment's, and errors too large to be the estimator's
+        (a pose method that works is well under LARGE_ERROR_FRACTION of the distance)."""
+        out = list(self.alignment.warnings)
+        dist = float(np.mean(self.distance_m)) if self.n_frames else math.nan
+        if self.n_frames and dist > 0 and self.position.mean > LARGE_ERROR_FRACTION * dist:
+            hint = ("the clock offset (--time-offset, or --estimate-time-offset to find it)"
+                    if self.time_offset is None else "the estimated clock offset")
+            out.append(f"the mean position error is {100 * self.position.mean / dist:.0f} % of the mean distance "
+                       f"({dist:.2f} m): check the time association ({hint}), the rigid-body names and the "
+                       "alignment before trusting these numbers")
+        return out
+
     def metrics(self) -> dict:
         """The content of ``metrics.json``."""
         o = self.orientation.to_dict() if self.orientation.n else None
@@ -122,6 +136,7 @@ class EvaluationResult:
             "alignment": self.alignment.to_dict(),
             "association": self.association.to_dict(),
             "time_offset": None if self.time_offset is None else self.time_offset.to_dict(),
+            "notes": self.notes(),
         }
 
     def summary(self) -> str:
@@ -143,7 +158,7 @@ class EvaluationResult:
             d = math.degrees
             lines.append(f"orientation error [deg]: mean {d(r.mean):.3f}  median {d(r.median):.3f}  "
                          f"rmse {d(r.rmse):.3f}  p95 {d(r.p95):.3f}  max {d(r.max):.3f}  (mean {r.mean:.5f} rad)")
-        for w in al.warnings:
+        for w in self.notes():
             lines.append(f"note: {w}")
         return "\n".join(lines)
 
