@@ -30,6 +30,7 @@ import yaml
 
 from markercl.errors import DatasetError
 from markercl.io.calibration import load_camera
+from markercl.io.files import read_user_text
 from markercl.rig import Rig
 
 __all__ = ["Dataset", "RigSource", "Pairing", "load_dataset", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS",
@@ -153,10 +154,9 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
     if not p.is_file():
         raise DatasetError(p, f"no {DATASET_FILE} here" if p.name == DATASET_FILE else "file not found")
     p = p.resolve()
+    text = read_user_text(p, DatasetError)
     try:
-        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DatasetError(p, f"cannot read: {exc}") from None
+        doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise DatasetError(p, f"invalid YAML: {exc}") from None
     if not isinstance(doc, dict):

@@ -36,7 +36,7 @@ import yaml
 
 from markercl.camera import Camera
 from markercl.errors import CalibrationError
-from markercl.io.files import atomic_write_text
+from markercl.io.files import atomic_write_text, read_user_text
 
 __all__ = ["load_camera", "save_camera", "detect_format", "FORMATS"]
 
@@ -89,10 +89,7 @@ def load_camera(path: str | os.PathLike, camera: str | None = None, name: str | 
     p = Path(path)
     if not p.is_file():
         raise CalibrationError(p, "calibration file not found" if not p.exists() else "not a file")
-    try:
-        text = p.read_text(encoding="utf-8", errors="strict")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CalibrationError(p, f"cannot read: {exc}") from None
+    text = read_user_text(p, CalibrationError)
     try:
         fmt = detect_format(text)
     except ValueError as exc:

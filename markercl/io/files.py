@@ -1,4 +1,5 @@
-"""Atomic file writes: a temporary file beside the target, renamed into place.
+"""Atomic file writes (a temporary file beside the target, renamed into place), and reading a
+text file the user gave with an error that says what is wrong with it.
 
 A reader never sees a half-written file, and an interrupted write leaves the
 previous version (or nothing). The file gets the mode an ordinary new file
@@ -13,7 +14,18 @@ import tempfile
 from pathlib import Path
 from typing import IO, Iterator
 
-__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_text", "new_file_mode"]
+__all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_text", "new_file_mode", "read_user_text"]
+
+
+def read_user_text(path: Path, error, encoding: str = "utf-8") -> str:
+    """The text of ``path``; ``error(path, problem)`` (an :class:`markercl.errors.InputFileError`
+    class) is raised for a file that cannot be read or is not text (an image given by mistake)."""
+    try:
+        return Path(path).read_text(encoding=encoding)
+    except UnicodeDecodeError:
+        raise error(path, "not a text file (binary content: an image or another binary file?)") from None
+    except OSError as exc:
+        raise error(path, f"cannot read: {exc.strerror or exc}") from None
 
 
 def new_file_mode() -> int:

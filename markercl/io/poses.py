@@ -25,7 +25,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from markercl.errors import InputFileError
-from markercl.io.files import atomic_write_text
+from markercl.io.files import atomic_write_text, read_user_text
 from markercl.geometry import matrix_from_quat_xyzw, quat_xyzw_from_matrix
 
 __all__ = ["PoseTable", "POSE_COLUMNS", "read_poses", "parse_tum", "write_poses_csv", "write_tum", "atomic_write_text",
@@ -107,10 +107,7 @@ def read_poses(path: str | os.PathLike) -> PoseTable:
     p = Path(path)
     if not p.is_file():
         raise InputFileError(p, "file not found")
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputFileError(p, f"cannot read: {exc}") from None
+    text = read_user_text(p, InputFileError, encoding="utf-8-sig")
     lines = text.splitlines()
     first = next((ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")), "")
     if first.split(",")[:2] == ["frame", "status"]:
