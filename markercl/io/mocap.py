@@ -221,8 +221,10 @@ def read_mocap(path: str | os.PathLike, body: str | None = None) -> BodyTrajecto
 
         take = read_motive_csv(p)
         if body is None:
-            raise MocapFormatError(p, f"a Motive export holds several assets: name the rigid body "
-                                      f"(--body-b/--body-a); {take.describe_bodies()}")
+            if not take.bodies:
+                raise MocapFormatError(p, take.describe_bodies())
+            raise MocapFormatError(p, f"name the rigid body of this Motive export (--body-b/--body-a): "
+                                      f"{take.describe_bodies()}")
         return take.body(body)
     if kind == "poses":
         return _read_poses_as_trajectory(p)
