@@ -306,3 +306,30 @@ def test_solve_from_a_given_closed_form_and_rays_equals_the_full_solve(rigs):
     np.testing.assert_allclose(given.covariance, full.covariance, rtol=1e-9, atol=1e-18)
     with pytest.raises(ValueError, match="closed_form_init"):
         solve(uv_a, uv_b, *rigs, closed_form_init=big)
+
+
+def test_small_spd_solvers_single_matrix_path_equals_the_batch_path(rng):
+    """The N = 1 Cholesky path (Python floats, used by one-pose refinements) gives the batch path's
+    results to the last bit, and the same NaN for a matrix that is not positive definite."""
+    from markercl.solver import _vec as V
+
+    for _ in range(20):
+        M = rng.normal(size=(6, 6))
+        A = M @ M.T + 1e-3 * np.eye(6)
+        b = rng.normal(size=6)
+        A2 = np.stack([A, A], axis=-1)             # batch of two: the vectorised path
+        b2 = np.stack([b, b], axis=-1)
+        L1, L2 = V.cholesky_soa(A[:, :, None]), V.cholesky_soa(A2)
+        assert np.array_equal(L1[:, :, 0], L2[:, :, 0])
+        x1, x2 = V.cholesky_solve_soa(L1, b[:, None]), V.cholesky_solve_soa(L2, b2)
+        assert np.array_equal(x1[:, 0], x2[:, 0])
+        np.testing.assert_allclose(A @ x1[:, 0], b, rtol=1e-9, atol=1e-9)
+        C1, C2 = V.cholesky_inverse_soa(L1), V.cholesky_inverse_soa(L2)
+        assert np.array_equal(C1[:, :, 0], C2[:, :, 0])
+        np.testing.assert_allclose(C1[:, :, 0] @ A, np.eye(6), atol=1e-6)
+    bad = np.diag([1.0, 2.0, -1.0, 3.0, 1.0, 1.0])
+    Lb1, Lb2 = V.cholesky_soa(bad[:, :, None]), V.cholesky_soa(np.stack([bad, bad], axis=-1))
+    assert np.array_equal(np.isnan(Lb1[:, :, 0]), np.isnan(Lb2[:, :, 0])) and np.isnan(Lb1[2, 2, 0])
+    xb1 = V.cholesky_solve_soa(Lb1, np.ones((6, 1)))
+    xb2 = V.cholesky_solve_soa(Lb2, np.ones((6, 2)))
+    assert np.array_equal(np.isnan(xb1[:, 0]), np.isnan(xb2[:, 0]))

@@ -13,6 +13,8 @@ functions take and return batch-first arrays (``docs/conventions.md``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -136,6 +138,8 @@ def cholesky_soa(A):
     ``np.linalg.solve`` on (N, 6, 6), which calls LAPACK once per matrix.
     """
     k = A.shape[0]
+    if A.shape[-1] == 1 and A.ndim == 3:
+        return _cholesky_one(A)
     L = np.zeros_like(A)
     for j in range(k):
         s = A[j, j].copy()
@@ -152,9 +156,33 @@ def cholesky_soa(A):
     return L
 
 
+def _cholesky_one(A):
+    """:func:`cholesky_soa` of a single matrix (N = 1) on Python floats: the same operations in the same
+    order (so the same result to the last bit) without numpy's per-operation overhead, which is
+    what a one-pose refinement spends its time on."""
+    k = A.shape[0]
+    a = A[:, :, 0].tolist()
+    L = [[0.0] * k for _ in range(k)]
+    for j in range(k):
+        s = a[j][j]
+        for m in range(j):
+            s -= L[j][m] * L[j][m]
+        d = math.sqrt(s) if s > 0 else math.nan
+        L[j][j] = d
+        inv = 1.0 / d if d == d else math.nan
+        for i in range(j + 1, k):
+            s = a[i][j]
+            for m in range(j):
+                s -= L[i][m] * L[j][m]
+            L[i][j] = s * inv
+    return np.array(L, dtype=A.dtype).reshape(k, k, 1)
+
+
 def cholesky_solve_soa(L, b):
     """Solve ``L L^T x = b`` for ``L`` (k, k, N) from :func:`cholesky_soa` and ``b`` (k, N)."""
     k = L.shape[0]
+    if L.ndim == 3 and L.shape[-1] == 1 and b.ndim == 2:
+        return _cholesky_solve_one(L, b)
     y = np.empty_like(b)
     for i in range(k):
         s = b[i].copy()
@@ -170,9 +198,55 @@ def cholesky_solve_soa(L, b):
     return x
 
 
+def _cholesky_solve_one(L, b):
+    """:func:`cholesky_solve_soa` for N = 1 on Python floats (same operations, same order)."""
+    k = L.shape[0]
+    Lf = L[:, :, 0].tolist()
+    bf = b[:, 0].tolist()
+    y = [0.0] * k
+    for i in range(k):
+        s = bf[i]
+        for m in range(i):
+            s -= Lf[i][m] * y[m]
+        y[i] = s / Lf[i][i] if Lf[i][i] != 0 else math.copysign(math.inf, s) if s != 0 else math.nan
+    x = [0.0] * k
+    for i in range(k - 1, -1, -1):
+        s = y[i]
+        for m in range(i + 1, k):
+            s -= Lf[m][i] * x[m]
+        x[i] = s / Lf[i][i] if Lf[i][i] != 0 else math.copysign(math.inf, s) if s != 0 else math.nan
+    return np.array(x, dtype=b.dtype).reshape(k, 1)
+
+
+def _cholesky_inverse_one(L):
+    """:func:`cholesky_inverse_soa` for N = 1 on Python floats (same operations, same order)."""
+    k = L.shape[0]
+    Lf = L[:, :, 0].tolist()
+    M = [[0.0] * k for _ in range(k)]
+    for j in range(k):
+        M[j][j] = 1.0 / Lf[j][j] if Lf[j][j] != 0 else math.inf
+        for i in range(j + 1, k):
+            s = Lf[i][j] * M[j][j]
+            for m in range(j + 1, i):
+                s = s + Lf[i][m] * M[m][j]
+            M[i][j] = -s / Lf[i][i] if Lf[i][i] != 0 else math.nan
+    C = [[0.0] * k for _ in range(k)]
+    for i in range(k):
+        for j in range(i + 1):
+            m0 = max(i, j)
+            s = M[m0][i] * M[m0][j]
+            for m in range(m0 + 1, k):
+                s = s + M[m][i] * M[m][j]
+            C[i][j] = s
+            C[j][i] = s
+    return np.array(C, dtype=L.dtype).reshape(k, k, 1)
+
+
 def cholesky_inverse_soa(L):
     """``(L L^T)^-1`` (k, k, N) from the Cholesky factor ``L`` (k, k, N)."""
     k = L.shape[0]
+    if L.ndim == 3 and L.shape[-1] == 1:
+        return _cholesky_inverse_one(L)
     # M = L^-1 (lower triangular)
     M = np.zeros_like(L)
     for j in range(k):
