@@ -421,7 +421,18 @@ def block_max(image: np.ndarray, block: int) -> np.ndarray:
     n = W * C
     nf = (n // cb) * cb
     cols = []
-    if nf:
+    if nf and cb > 1 and cb & (cb - 1) == 0:
+        # a power of two (grey images): halve pairs of neighbouring rows log2(cb) times, each pass one
+        # cv2.max over two halves of a reshaped, contiguous view (fewer, longer calls than cb - 1 strided ones)
+        h = t.shape[1]
+        m = t[0:nf]
+        g = 1
+        while g < cb:
+            m = np.ascontiguousarray(m).reshape(-1, 2 * h)
+            m = cv2.max(m[:, :h], m[:, h:])
+            g *= 2
+        cols.append(m)
+    elif nf:
         m = cv2.max(t[0:nf:cb], t[1:nf:cb]) if cb > 1 else t[0:nf].copy()
         for j in range(2, cb):
             cv2.max(m, t[j:nf:cb], dst=m)
@@ -1111,9 +1122,8 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     if pts is None:
         return Blobs.empty((W, H), stats, roi, color=color)
     # 8-connected groups of bright blocks: connected components of the crop of the block mask that holds them
-    cxy = pts.reshape(-1, 2)
-    gc0, gr0 = (int(x) for x in cxy.min(axis=0))
-    gc1, gr1 = (int(x) for x in cxy.max(axis=0))
+    gc0, gr0, gw, gh = cv2.boundingRect(pts)
+    gc1, gr1 = gc0 + gw - 1, gr0 + gh - 1
     _, glab, gst, _ = cv2.connectedComponentsWithStats(cm[gr0:gr1 + 1, gc0:gc1 + 1], connectivity=8)
     ctx = _Ctx(view=view, stats=stats, config=config, thr=thr,
                gain=0.0 if not config.full_well_e else stats.full_scale / float(config.full_well_e),
@@ -1165,24 +1175,25 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     if not kept:
         return Blobs.empty((W, H), stats, roi, rej_uv, rej_reason, color=color)
     method = config.centroid
-    # one table, one array: u v cxx cxy cyy flux peak background s_maj s_min angle saturated edge area bbox
+    # one table, one array: u v flux peak background s_maj s_min angle saturated edge area bbox (and the covariances)
     rows = []
+    covs = []
+    floor = config.min_sigma_px ** 2
     for item, s_maj, s_min, ang in kept:
         r = item[0]
         u, v = (r["u"], r["v"]) if method in ("weighted", "windowed") else (item[3] if method == "binary" else item[4])
         c = r["cov"]
-        rows.append((u + ox, v + oy, c[0], c[1], c[2], r["flux"], r["peak"], r["background"], s_maj, s_min, ang,
+        # saturated spots and spots cut by the image border: inflated; the floor for what the model does not know
+        scale = (config.saturated_inflation if r["saturated"] else 1.0) * (100.0 if r["at_edge"] else 1.0)
+        covs.append(((c[0] * scale + floor, c[1] * scale), (c[1] * scale, c[2] * scale + floor)))
+        rows.append((u + ox, v + oy, r["flux"], r["peak"], r["background"], s_maj, s_min, ang,
                      r["saturated"], r["at_edge"], item[1], item[2][0] + ox, item[2][1] + oy, item[2][2] + ox,
                      item[2][3] + oy))
     T = np.array(rows, dtype=np.float64)
-    sat, edge = T[:, 11] > 0, T[:, 12] > 0
-    scale = np.where(sat, config.saturated_inflation, 1.0) * np.where(edge, 100.0, 1.0)
-    cov = np.empty((T.shape[0], 2, 2))
-    cov[:, 0, 0] = T[:, 2] * scale + config.min_sigma_px ** 2
-    cov[:, 0, 1] = cov[:, 1, 0] = T[:, 3] * scale
-    cov[:, 1, 1] = T[:, 4] * scale + config.min_sigma_px ** 2
+    cov = np.array(covs, dtype=np.float64)
+    sat, edge = T[:, 8] > 0, T[:, 9] > 0
     colour = np.array([t[0][0]["color"] for t in kept], dtype=np.float64) if color else None
-    return Blobs(uv=T[:, 0:2], cov=cov, flux=T[:, 5], peak=T[:, 6], area=T[:, 13].astype(np.int64), saturated=sat,
-                 at_edge=edge, sigma_px=T[:, 8:10], angle=T[:, 10], background=T[:, 7],
-                 bbox=T[:, 14:18].astype(np.int64), color_bgr=colour, stats=stats, image_size=(W, H), roi=roi,
+    return Blobs(uv=T[:, 0:2], cov=cov, flux=T[:, 2], peak=T[:, 3], area=T[:, 10].astype(np.int64), saturated=sat,
+                 at_edge=edge, sigma_px=T[:, 5:7], angle=T[:, 7], background=T[:, 4],
+                 bbox=T[:, 11:15].astype(np.int64), color_bgr=colour, stats=stats, image_size=(W, H), roi=roi,
                  rejected_uv=rej_uv, rejected_reason=rej_reason)
