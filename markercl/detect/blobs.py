@@ -645,7 +645,8 @@ def _ring(n: int, m: int, xa: int, ya: int):
     k = float(xs.size)
     sx, sy = float(xs.sum()), float(ys.sum())
     sxx, syy, sxy = float(xs @ xs), float(ys @ ys), float(xs @ ys)
-    return mask, xs, ys, [[k, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]
+    basis = np.stack([np.ones_like(xs), xs, ys], axis=1)  # ring @ basis = (sum I, sum I x, sum I y) in one call
+    return mask, basis, [[k, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]
 
 
 BACKGROUND_GAP_PX = 2  # the background ring lies this many pixels outside the centroid window
@@ -718,11 +719,9 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
     G00, G10, G01, G20, G11, G02 = X0 * Y0, X1 * Y0, X0 * Y1, X2 * Y0, X1 * Y1, X0 * Y2
     G30, G21, G12, G03 = X3 * Y0, X2 * Y1, X1 * Y2, X0 * Y3
     # the background ring: the border of the frame Gb, with its (cached) coordinates
-    rmask, rx, ry, N = _ring(Gb.shape[0], Gb.shape[1], bxa, bya)
+    rmask, basis, N = _ring(Gb.shape[0], Gb.shape[1], bxa, bya)
     ring = Gb[rmask]
-    if ring.ndim == 2:  # never: Gb is 2-D
-        ring = ring.reshape(-1)
-    r0, r1, r2 = float(ring.sum()), float(ring @ rx), float(ring @ ry)  # ring sums of I, I x, I y
+    r0, r1, r2 = (ring @ basis).tolist()  # ring sums of I, I x, I y
     # outliers on the ring (a hot pixel, the edge of another light): the brightest ring pixel against the
     # ring mean; beyond 5 noise sigmas (plus what the largest plausible slope explains) clip them
     ring_max = float(ring.max())
