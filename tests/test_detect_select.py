@@ -128,6 +128,12 @@ def test_statuses_for_missing_and_extra_leds():
     merged = _only(bb, [0])
     merged = Blobs(**{**merged.__dict__, "sigma_px": np.array([[3.0, 1.0]])})
     assert choose_leds(ba, merged, *r).status == "leds_merged"
+    # a fixed threshold above what the image can hold: said, not just "no blob"
+    from markercl.detect import DetectorConfig
+
+    high = DetectorConfig(threshold=300.0)
+    s = choose_leds(detect_blobs(fr.image_a, high), detect_blobs(fr.image_b, high), *r, high)
+    assert s.status == "leds_not_found" and "saturation level 255" in s.detail
 
 
 def test_hidden_led_with_a_reflection_in_its_place_is_not_ok():

@@ -207,6 +207,10 @@ def _color_cost(blobs: Blobs, index: np.ndarray, expected: np.ndarray) -> float:
 
 def _single(blobs: Blobs, which: str) -> tuple[str, str]:
     if len(blobs) == 0:
+        st = getattr(blobs, "stats", None)
+        if st is not None and st.threshold >= st.saturation_level:
+            return "leds_not_found", (f"no usable blob in {which}'s image: the threshold {st.threshold:g} is at or "
+                                      f"above the image's saturation level {st.saturation_level:g}")
         return "leds_not_found", f"no usable blob in {which}'s image"
     if len(blobs) == 1:
         el = float(blobs.elongation[0])
