@@ -355,3 +355,15 @@ def test_large_errors_get_a_note_pointing_at_the_time_association(tmp_path):
     notes = bad.notes()
     assert any("--estimate-time-offset" in n for n in notes), notes
     assert "note: the mean position error" in bad.summary() and bad.metrics()["notes"] == notes
+
+
+def test_too_few_associated_frames_for_the_fit_says_why(tmp_path):
+    sc = make_scenario()
+    ts = sc.poses.timestamp.copy()
+    ts[3:] += 1000.0  # all but three estimates after the end of the mocap take
+    sc.poses = replace(sc.poses, timestamp=ts)
+    poses, mocap = _files(tmp_path, sc)
+    with pytest.raises(GeometryError) as ei:
+        evaluate_files(poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset, tolerance_s=0.011)
+    msg = str(ei.value)
+    assert "needs at least 5" in msg and "3 of" in msg and "after the mocap" in msg and "mocap times" in msg

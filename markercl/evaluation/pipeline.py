@@ -173,18 +173,23 @@ def _resolve_align(align: str, has_orientation: bool, alignment: Alignment | Non
     return align
 
 
-def _no_association_error(poses: PoseTable, mocap_b: BodyTrajectory, assoc: Association):
+def _association_context(poses: PoseTable, mocap_b: BodyTrajectory, assoc: Association) -> str:
+    """Why estimates were not associated, and the two time spans: ``(reasons); POSES times ..., mocap times ...``."""
     counts = {k: v for k, v in assoc.counts.items() if k != REASON_OK}
-    if not np.any(np.isfinite(poses.timestamp[poses.ok])):
-        return InputFileError(poses.source, "no estimate has a timestamp, so none can be matched with the mocap in "
-                                            "time; for unsynchronised data use --align icp --association space")
     ts = poses.timestamp[np.isfinite(poses.timestamp)]
     span_p = f"{ts.min():.3f}..{ts.max():.3f} s" if ts.size else "none"
     span_m = f"{mocap_b.time_s[0]:.3f}..{mocap_b.time_s[-1]:.3f} s" if len(mocap_b) else "none"
-    return MocapFormatError(mocap_b.source, "no estimate could be associated with a mocap sample ("
-                            + ", ".join(f"{v} {k}" for k, v in counts.items())
-                            + f"); POSES times {span_p} + offset {assoc.time_offset_s:+.3f} s, mocap times {span_m}: "
-                            "give --time-offset, --estimate-time-offset or a larger --tolerance")
+    return ("(" + ", ".join(f"{v} {k}" for k, v in counts.items())
+            + f"); POSES times {span_p} + offset {assoc.time_offset_s:+.3f} s, mocap times {span_m}")
+
+
+def _no_association_error(poses: PoseTable, mocap_b: BodyTrajectory, assoc: Association):
+    if not np.any(np.isfinite(poses.timestamp[poses.ok])):
+        return InputFileError(poses.source, "no estimate has a timestamp, so none can be matched with the mocap in "
+                                            "time; for unsynchronised data use --align icp --association space")
+    return MocapFormatError(mocap_b.source, "no estimate could be associated with a mocap sample "
+                            + _association_context(poses, mocap_b, assoc)
+                            + ": give --time-offset, --estimate-time-offset or a larger --tolerance")
 
 
 def _refine_offset(poses, mocap_b, mocap_a, al: Alignment, offset: float, mode: str, tolerance_s: float, *,
@@ -321,7 +326,14 @@ def evaluate(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: BodyTrajectory 
     assoc = None
     if association != "space":
         assoc = associate_at(time_offset_s)
-    al = fit(assoc)
+    try:
+        al = fit(assoc)
+    except GeometryError as exc:
+        if assoc is None or assoc.n_associated >= int(poses.ok.sum()):
+            raise
+        # too few frames for the fit: say which were left out and why
+        raise GeometryError(f"{exc}; {assoc.n_associated} of {int(poses.ok.sum())} estimates with a pose were "
+                            f"associated {_association_context(poses, mocap_b, assoc)}") from None
     if offset_est is not None and method != "icp":
         # the angles fix the offset to a few sampling intervals; the aligned pose residuals pin it down
         step = max(offset_est.step_s, 1e-4)
