@@ -94,5 +94,5 @@ class Rig:
 
     def __repr__(self) -> str:
         return (f"Rig({self.name}: L={self.L.tolist()}, R={self.R.tolist()}, d={self.baseline:.4f} m, "
-                f"d_L={self.d_L:.4f}, d_R={self.d_R:.4f}, offset={np.round(self.offset, 4).tolist()}, "
+                f"d_L={self.d_L:.4f}, d_R={self.d_R:.4f}, offset={(np.round(self.offset, 4) + 0.0).tolist()}, "
                 f"camera={self.camera!r})")
