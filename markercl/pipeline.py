@@ -45,6 +45,7 @@ from markercl.frames import FramePair, FrameReadError, PairingReport, VideoReade
 from markercl.geometry import quat_xyzw_from_matrix
 from markercl.io.centroids import CentroidTable
 from markercl.io.poses import POSE_COLUMNS, PoseTable, format_float, pose_row, read_poses, write_tum
+from markercl.io.files import atomic_write_text
 from markercl.io.stream import RowStream, partial_path
 from markercl.rig import Rig
 
@@ -404,6 +405,15 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
             raise MarkerclError(f"{partial_path(out)} holds an interrupted run: pass --resume to continue it "
                                 "or --overwrite to start again")
         partial_path(out).unlink()
+    settings = _settings_path(out)
+    fingerprint = _settings(options, centroids, fmt)
+    continuing = resume and partial_path(out).exists()
+    if continuing and settings.exists():
+        before = settings.read_text(encoding="utf-8")
+        if before != fingerprint:
+            raise MarkerclError(f"{partial_path(out)} was started with other settings "
+                                f"({_settings_diff(before, fingerprint)}): resume with the same options, or pass "
+                                "--overwrite to start again")
     t_start = time.perf_counter()
     if centroids is not None:
         report = None
@@ -415,6 +425,8 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
         if not report.pairs:
             raise DatasetError(ds.path, "no frames to solve: "
                                + ("; ".join(f"rig {k}: no images in {src.images}" for k, src in (("A", ds.a), ("B", ds.b)))))
+    if not continuing:
+        atomic_write_text(settings, fingerprint)
     stream = RowStream(out, OUTPUT_COLUMNS, resume=resume)
     statuses: Counter = Counter()
     resumed = 0
@@ -488,9 +500,35 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
         write_tum(out, table)
         stream.path.unlink()
         final = out
+    settings.unlink(missing_ok=True)  # it belongs to the .partial file, which is gone
     n = sum(statuses.values())
     return RunSummary(out=final, n_frames=n, statuses=statuses, seconds=seconds, pairing=report, resumed=resumed,
                       workers=workers)
+
+
+def _settings_path(out: Path) -> Path:
+    """Beside ``OUT.partial``: the settings of the interrupted run, so that ``--resume`` does not mix two."""
+    return out.with_name(out.name + ".partial.settings")
+
+
+def _settings(options: SolveOptions, centroids: CentroidTable | None, fmt: str) -> str:
+    """What decides a frame's row (not the number of workers): one ``key=value`` per line."""
+    from markercl.detect import DetectorConfig
+
+    det = options.detector if options.detector is not None else DetectorConfig()
+    lines = [f"format={fmt}", f"refine={options.refine}", f"sigma_px={options.sigma_px}",
+             f"centroids={None if centroids is None else centroids.source}", f"detector={det!r}"]
+    return "\n".join(lines) + "\n"
+
+
+def _settings_diff(before: str, now: str) -> str:
+    a = dict(line.split("=", 1) for line in before.splitlines() if "=" in line)
+    b = dict(line.split("=", 1) for line in now.splitlines() if "=" in line)
+    keys = [k for k in dict.fromkeys(list(a) + list(b)) if a.get(k) != b.get(k)]
+    if keys == ["detector"]:
+        return "other detection options"
+    return ", ".join(f"{k}: {a.get(k)} then, {b.get(k)} now" if k != "detector" else "detection options"
+                     for k in keys)
 
 
 def _emit(res: FrameResult, stream: RowStream, statuses: Counter, logger) -> None:

@@ -267,7 +267,27 @@ def test_interrupted_run_keeps_rows_and_resumes_without_redoing(tmp_path):
     assert logged == ["000003", "000004", "000005"], "finished frames are not redone"
     assert s.resumed == 3 and s.n_frames == 6
     assert read_poses(out).frame == [f"{k:06d}" for k in range(6)]
-    assert not partial.exists()
+    assert not partial.exists() and not list(tmp_path.glob("p.csv.partial*"))
+
+
+def test_resume_with_other_settings_is_refused(tmp_path):
+    """Resuming an interrupted run with other options would mix two kinds of rows in one file."""
+    ds = load_dataset(small_copy(tmp_path, 4))
+    out = tmp_path / "p.csv"
+
+    def stop_after_2(done, total):
+        if done == 2:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        solve_dataset(ds, out, options=SolveOptions(workers=1), progress=stop_after_2)
+    r = run(["solve", ds.path.parent, "--out", out, "--resume", "--no-refine", "-q"])
+    assert r.exit_code == 1 and "other settings" in r.output and "refine: True then, False now" in r.output
+    r = run(["solve", ds.path.parent, "--out", out, "--resume", "--centroid", "binary", "-q"])
+    assert r.exit_code == 1 and "detection options" in r.output
+    r = run(["solve", ds.path.parent, "--out", out, "--resume", "-q", "--workers", "2"])  # workers do not matter
+    assert r.exit_code == 0, r.output
+    assert read_poses(out).ok.all() and len(read_poses(out)) == 4
 
 
 # ------------------------------------------------------------------ rerun
