@@ -508,7 +508,8 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
 
 def _settings_path(out: Path) -> Path:
     """Beside ``OUT.partial``: the settings of the interrupted run, so that ``--resume`` does not mix two."""
-    return out.with_name(out.name + ".partial.settings")
+    p = partial_path(out)
+    return p.with_name(p.name + ".settings")
 
 
 def _settings(options: SolveOptions, centroids: CentroidTable | None, fmt: str) -> str:
@@ -517,7 +518,7 @@ def _settings(options: SolveOptions, centroids: CentroidTable | None, fmt: str) 
 
     det = options.detector if options.detector is not None else DetectorConfig()
     lines = [f"format={fmt}", f"refine={options.refine}", f"sigma_px={options.sigma_px}",
-             f"centroids={None if centroids is None else centroids.source}", f"detector={det!r}"]
+             f"centroids={None if centroids is None else Path(centroids.source).resolve()}", f"detector={det!r}"]
     return "\n".join(lines) + "\n"
 
 
@@ -525,8 +526,6 @@ def _settings_diff(before: str, now: str) -> str:
     a = dict(line.split("=", 1) for line in before.splitlines() if "=" in line)
     b = dict(line.split("=", 1) for line in now.splitlines() if "=" in line)
     keys = [k for k in dict.fromkeys(list(a) + list(b)) if a.get(k) != b.get(k)]
-    if keys == ["detector"]:
-        return "other detection options"
     return ", ".join(f"{k}: {a.get(k)} then, {b.get(k)} now" if k != "detector" else "detection options"
                      for k in keys)
 
