@@ -244,16 +244,20 @@ class _Stop(Exception):
     pass
 
 
-def test_interrupted_run_keeps_rows_and_resumes_without_redoing(tmp_path):
-    ds = load_dataset(small_copy(tmp_path, 6))
-    out = tmp_path / "p.csv"
-
-    def stop_after_3(done, total):
-        if done == 3:
+def _interrupt_after(ds, out, n):
+    """Start solving ``ds`` into ``out`` and stop it (as Ctrl-C would) after ``n`` frames."""
+    def stop(done, total):
+        if done == n:
             raise _Stop
 
     with pytest.raises(_Stop):
-        solve_dataset(ds, out, options=SolveOptions(workers=1), progress=stop_after_3)
+        solve_dataset(ds, out, options=SolveOptions(workers=1), progress=stop)
+
+
+def test_interrupted_run_keeps_rows_and_resumes_without_redoing(tmp_path):
+    ds = load_dataset(small_copy(tmp_path, 6))
+    out = tmp_path / "p.csv"
+    _interrupt_after(ds, out, 3)
     partial = tmp_path / "p.csv.partial"
     assert not out.exists() and len(partial.read_text().splitlines()) == 1 + 3
 
@@ -274,13 +278,7 @@ def test_resume_with_other_settings_is_refused(tmp_path):
     """Resuming an interrupted run with other options would mix two kinds of rows in one file."""
     ds = load_dataset(small_copy(tmp_path, 4))
     out = tmp_path / "p.csv"
-
-    def stop_after_2(done, total):
-        if done == 2:
-            raise _Stop
-
-    with pytest.raises(_Stop):
-        solve_dataset(ds, out, options=SolveOptions(workers=1), progress=stop_after_2)
+    _interrupt_after(ds, out, 2)
     r = run(["solve", ds.path.parent, "--out", out, "--resume", "--no-refine", "-q"])
     assert r.exit_code == 1 and "other settings" in r.output and "refine: True then, False now" in r.output
     r = run(["solve", ds.path.parent, "--out", out, "--resume", "--centroid", "binary", "-q"])
