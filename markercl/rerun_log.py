@@ -128,6 +128,18 @@ def display_jpeg(img: np.ndarray) -> bytes:
     return buf.tobytes() if ok else b""
 
 
+_BLOCK = 100  # points per entity of a path logged as it grows
+
+
+def _append_path(rec: rr.RecordingStream, pts: list, ent: str, p, colour, radius: float) -> None:
+    """Append ``p`` to the path ``pts`` logged at ``ent``: the current block of points is re-logged,
+    so at any time cursor the latest values of all blocks draw the path so far (points, not lines:
+    the simulator's and the paper's tripod poses do not form a path)."""
+    pts.append(np.asarray(p, dtype=np.float64))
+    k = (len(pts) - 1) // _BLOCK
+    rec.log(f"{ent}/{k:05d}", rr.Points3D(np.array(pts[k * _BLOCK:]), colors=colour, radii=radius))
+
+
 def _recording(name: str, rrd, spawn: bool, connect: str | None, bp: rrb.Blueprint) -> rr.RecordingStream:
     """A recording stream with its sinks (file, spawned viewer, running viewer) and layout."""
     rec = rr.RecordingStream(APP_ID, recording_id=None)
@@ -238,16 +250,8 @@ class RerunLogger:
         self.rec.log(ENTITY["rays_b"], rr.LineStrips3D([[t, p] for p in self.rig_a.markers],
                                                        colors=[_COL_L, _COL_R], radii=0.004))
 
-    _BLOCK = 100
-
     def _log_path(self, ent: str, p: np.ndarray, colour) -> None:
-        """Append ``p`` to the path at ``ent``: the current block of points is re-logged, so
-        at any time cursor the latest values of all blocks draw the path so far (points,
-        not lines: the simulator's and the paper's tripod poses do not form a path)."""
-        pts = self._traj.setdefault(ent, [])
-        pts.append(np.asarray(p, dtype=np.float64))
-        k = (len(pts) - 1) // self._BLOCK
-        self.rec.log(f"{ent}/{k:05d}", rr.Points3D(np.array(pts[k * self._BLOCK:]), colors=colour, radii=0.015))
+        _append_path(self.rec, self._traj.setdefault(ent, []), ent, p, colour, radius=0.015)
 
     def close(self) -> None:
         self.rec.flush()
@@ -303,7 +307,6 @@ def log_evaluation(result, *, rrd: str | Path | None = None, spawn: bool = False
                     (ENTITY["err_dist"], "true distance m"), (ENTITY["err_inlier"], "alignment inlier")):
         rec.log(ent, rr.SeriesLines(names=nm), static=True)
     est_pts: list[np.ndarray] = []
-    block = RerunLogger._BLOCK
     for k in range(len(result.frame)):
         rec.set_time("frame", sequence=int(result.row[k]))
         ts = float(result.timestamp_s[k])
@@ -317,10 +320,7 @@ def log_evaluation(result, *, rrd: str | Path | None = None, spawn: bool = False
             rec.log(ENTITY["truth_rig_b"], rr.Transform3D(translation=t_t))
         rec.log(ENTITY["est_rig_b"], rr.Transform3D(translation=t_e, mat3x3=R_e))
         rec.log(ENTITY["error_line"], rr.LineStrips3D([[t_t, t_e]], colors=(230, 50, 50), radii=0.003))
-        est_pts.append(t_e)
-        b = (len(est_pts) - 1) // block
-        rec.log(f"{ENTITY['est_traj']}/{b:05d}", rr.Points3D(np.array(est_pts[b * block:]), colors=_COL_B,
-                                                               radii=0.04))
+        _append_path(rec, est_pts, ENTITY["est_traj"], t_e, _COL_B, radius=0.04)
         rec.log(ENTITY["err_pos"], rr.Scalars(float(result.position_error_m[k])))
         if np.isfinite(result.orientation_error_rad[k]):
             rec.log(ENTITY["err_rot"], rr.Scalars(float(result.orientation_error_rad[k])))
