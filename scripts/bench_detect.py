@@ -12,9 +12,10 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
   (a floor reflection, a lamp, a small bright blob) and ten hot pixels;
 * ``detect_roi_ms_per_frame``: detection in a region of interest around the
   two LEDs (what ``use_roi`` does with a prior);
-* ``whole_frame_pass_ms``: the whole-frame part of detection alone (block
-  maximum + background/noise statistics), and its ratio to the threshold
-  pass; the rest is per-blob work in small windows;
+* ``whole_frame_pass_ms``: the whole-frame part of detection alone
+  (:func:`markercl.detect.blobs.bright_blocks`: band maxima, background and
+  noise statistics, the bright blocks), and its ratio to the threshold pass;
+  the rest is per-blob work in small windows;
 * ``detect_weighted_ms_per_frame``: detection with the plain intensity-
   weighted centroid instead of the windowed one (the default);
 * ``choose_leds_ms_per_pair``: LED choice and labels for one pair of frames
@@ -65,7 +66,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
     import cv2
 
     from markercl.detect import DetectorConfig, detect_blobs, roi_around
-    from markercl.detect.blobs import block_max, image_statistics
+    from markercl.detect.blobs import bright_blocks
 
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
@@ -89,8 +90,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             t3 = time.perf_counter()
             detect_blobs(clean, cfg, roi=roi)
             t4 = time.perf_counter()
-            c = block_max(clean, cfg.block)
-            image_statistics(clean, cfg, image_max=float(c.max()))
+            bright_blocks(clean, cfg)
             t5 = time.perf_counter()
             detect_blobs(clean, cfg_w)
             t6 = time.perf_counter()
@@ -107,7 +107,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             ("detect_over_threshold", det / thr, "ratio, same run (target <= 3)"),
             ("detect_clutter_ms_per_frame", _median_ms(t_clu), "3 distractors + 10 hot pixels"),
             ("detect_roi_ms_per_frame", _median_ms(t_roi), "region of interest around the LEDs"),
-            ("whole_frame_pass_ms", _median_ms(t_pass), "block max + statistics (the whole-frame part)"),
+            ("whole_frame_pass_ms", _median_ms(t_pass), "band maxima + statistics + bright blocks (the whole-frame part)"),
             ("whole_frame_pass_over_threshold", _median_ms(t_pass) / thr, "ratio, same run"),
             ("detect_weighted_ms_per_frame", _median_ms(t_w), "plain weighted centroid instead of windowed"),
         ]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from markercl.detect import DetectorConfig, Roi, detect_blobs
-from markercl.detect.blobs import block_max, hue_from_bgr, image_statistics
+from markercl.detect.blobs import block_max, bright_blocks, hue_from_bgr, image_statistics
 from markercl.sim.render import HotPixels, SensorNoise, Spots, render_image
 from tests.tolerances import (CENTROID_CHI2_MEAN, CENTROID_MEAN_PX, CENTROID_P95_PX, NOISEFREE_CENTROID_PX,
                               SINGLE_SPOT_PX, SLOPE_BIAS_PX, TOPHAT_TRUNCATION_PX)
@@ -229,6 +229,27 @@ def test_colour_image_blob_colour_and_centroid():
     assert abs((hues[0] + 180) % 360 - 180) < 15  # red
     assert abs(hues[1] - 120) < 15  # green
     np.testing.assert_allclose(hue_from_bgr([[1, 0, 0], [0, 1, 0], [0, 0, 1]]), [240, 120, 0])
+
+
+@pytest.mark.parametrize("block", [8, 4, 6, 16])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
+@pytest.mark.parametrize("shape,n_bright", [((37, 53), 3), ((40, 64, 3), 2), ((9, 17), 1), ((120, 96), 0),
+                                            ((120, 96), 40), ((61, 70, 3), 30)])
+def test_bright_blocks_equal_thresholded_block_max(shape, n_bright, dtype, block, rng):
+    """The gathered-bands pass gives the blocks whose maximum exceeds the threshold, for few bright
+    pixels (gathered bands, a partial last band) and many (the whole-frame path), grey and colour,
+    whole images and region-of-interest views."""
+    scale = {np.uint8: 1, np.uint16: 16, np.float32: 1 / 255}[dtype]
+    img = (rng.integers(0, 12, size=shape) * scale).astype(dtype)
+    flat = img.reshape(shape[0], -1)
+    for k in rng.choice(flat.size, n_bright, replace=False):
+        flat.flat[k] = np.asarray(200 * scale, dtype=dtype)
+    cfg = DetectorConfig(block=block, threshold=100 * scale)
+    for view in (img, img[3:, 2:]):
+        got, stats = bright_blocks(view, cfg)
+        assert stats.threshold == pytest.approx(100 * scale)
+        np.testing.assert_array_equal(got, (block_max(view, block) > stats.threshold).astype(np.uint8))
+        assert got.sum() > 0 or n_bright == 0
 
 
 @pytest.mark.parametrize("shape", [(37, 53), (40, 64, 3), (9, 17)])

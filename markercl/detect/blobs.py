@@ -56,7 +56,7 @@ import numpy as np
 
 from markercl.detect.roi import Roi
 
-__all__ = ["DetectorConfig", "Blobs", "detect_blobs", "image_statistics", "block_max", "ImageStats",
+__all__ = ["DetectorConfig", "Blobs", "detect_blobs", "image_statistics", "block_max", "bright_blocks", "ImageStats",
            "CENTROID_METHODS", "BACKGROUND_MODELS", "REJECT_REASONS"]
 
 CENTROID_METHODS = ("windowed", "weighted", "binary", "contour")
@@ -389,23 +389,17 @@ def hue_from_bgr(bgr) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ coarse pass
-def block_max(image: np.ndarray, block: int) -> np.ndarray:
-    """Maximum over ``block x block`` tiles of a 2-D image, ``(ceil(H/b), ceil(W/b))``.
+def _row_block_max(image: np.ndarray, block: int) -> np.ndarray:
+    """Maximum over groups of ``block`` rows, ``(ceil(H/b), W*C)`` (a colour image's channels side by side).
 
-    A colour image ``(H, W, 3)`` gives the maximum over the tile's pixels and
-    channels. Implemented as ``block - 1`` ``cv2.max`` calls on strided row
-    views (no copies), a transpose of the ``1/block``-sized result, and the
-    same again: about one read of the image.
+    ``block - 1`` ``cv2.max`` calls on strided row views of the image (no
+    copies) into one small accumulator: one read of the frame and a write of
+    ``1/block`` of it.
     """
     import cv2
 
-    if image.ndim == 3:
-        H, W, C = image.shape
-        img2 = image.reshape(H, W * C)
-        cb = block * C
-    else:
-        H, W = image.shape
-        img2, cb, C = image, block, 1
+    H = image.shape[0]
+    img2 = image.reshape(H, -1)
     k = block
     Hf = (H // k) * k
     rows = []
@@ -416,7 +410,23 @@ def block_max(image: np.ndarray, block: int) -> np.ndarray:
         rows.append(m)
     if Hf < H:
         rows.append(img2[Hf:].max(axis=0, keepdims=True))
-    r = rows[0] if len(rows) == 1 else np.concatenate(rows, axis=0)  # (ceil(H/k), W*C)
+    return rows[0] if len(rows) == 1 else np.concatenate(rows, axis=0)
+
+
+def block_max(image: np.ndarray, block: int) -> np.ndarray:
+    """Maximum over ``block x block`` tiles of a 2-D image, ``(ceil(H/b), ceil(W/b))``.
+
+    A colour image ``(H, W, 3)`` gives the maximum over the tile's pixels and
+    channels. The row groups by :func:`_row_block_max`, then the same on the
+    transposed result. (:func:`detect_blobs` thresholds the row-group maxima
+    before the column step, :func:`bright_blocks`, which is cheaper.)
+    """
+    import cv2
+
+    C = image.shape[2] if image.ndim == 3 else 1
+    W = image.shape[1]
+    cb = block * C
+    r = _row_block_max(image, block)  # (ceil(H/k), W*C)
     t = cv2.transpose(np.ascontiguousarray(r))  # (W*C, ceil(H/k))
     n = W * C
     nf = (n // cb) * cb
@@ -441,6 +451,63 @@ def block_max(image: np.ndarray, block: int) -> np.ndarray:
         cols.append(t[nf:].max(axis=0, keepdims=True))
     c = cols[0] if len(cols) == 1 else np.concatenate(cols, axis=0)  # (ceil(W/k), ceil(H/k))
     return cv2.transpose(c)
+
+
+def _block_any(mask: np.ndarray, rows: int, group: int) -> np.ndarray:
+    """``(R, ceil(n/group))`` bool: whether any byte of each block of ``rows`` consecutive rows and
+    ``group`` consecutive bytes of the ``(R * rows, n)`` uint8 ``mask`` is set (bytes read as words)."""
+    Rk, n = mask.shape
+    nbg = -(-n // group)
+    if nbg * group != n or not mask.flags.c_contiguous:
+        padded = np.zeros((Rk, nbg * group), dtype=np.uint8)
+        padded[:, :n] = mask
+        mask = padded
+    size = next(s for s in (8, 4, 2, 1) if group % s == 0)
+    words = mask.view(f"u{size}").reshape(Rk // rows, rows, nbg, group // size)
+    return words.max(axis=(1, 3)) != 0
+
+
+# above this fraction of bright bands the row-group maxima are taken over the whole frame, not gathered
+_GATHER_BANDS_FRACTION = 0.25
+
+
+def bright_blocks(image: np.ndarray, config: DetectorConfig = DetectorConfig()) -> tuple[np.ndarray, ImageStats]:
+    """The whole-frame pass of :func:`detect_blobs`: the image statistics and the blocks of
+    ``config.block x config.block`` pixels (a colour image: over its channels too) holding a pixel above
+    the threshold, ``(ceil(H/b), ceil(W/b))`` uint8 (1 where bright).
+
+    Equal to ``block_max(image, b) > threshold``, computed with one read of the frame: the maximum of
+    each band of ``b`` rows (a numpy reduction along contiguous rows, no writes); only the bands above
+    the threshold (a few, for LEDs on a dark background) are read again, gathered, thresholded, and
+    their blocks tested for a set byte. Where many bands are bright the row-group maxima of the whole
+    frame are thresholded instead (:func:`_row_block_max`).
+    """
+    import cv2
+
+    k = int(config.block)
+    H = image.shape[0]
+    C = image.shape[2] if image.ndim == 3 else 1
+    flat = image.reshape(H, -1)  # (H, W*C): a view, also of a region of interest
+    n = flat.shape[1]
+    nb, Hf = -(-H // k), (H // k) * k
+    if flat.flags.c_contiguous:  # bands as rows of a reshaped view: long contiguous reductions
+        band_max = flat[:Hf].reshape(Hf // k, k * n).max(axis=1)
+    else:
+        band_max = flat[:Hf].max(axis=1).reshape(Hf // k, k).max(axis=1)
+    if Hf < H:
+        band_max = np.append(band_max, flat[Hf:].max())
+    stats = image_statistics(image, config, image_max=float(band_max.max()))
+    thr = stats.threshold
+    bands = np.flatnonzero(band_max > thr).tolist()
+    g = k * C
+    if len(bands) > _GATHER_BANDS_FRACTION * nb:
+        return _block_any(cv2.compare(_row_block_max(image, k), thr, cv2.CMP_GT), 1, g).view(np.uint8), stats
+    cm = np.zeros((nb, -(-n // g)), dtype=np.uint8)
+    if bands:
+        # the bands' rows, a partial last band padded with copies of its last row (the maximum is the same)
+        rows = flat[[min(b * k + j, H - 1) for b in bands for j in range(k)]]
+        cm[bands] = _block_any(cv2.compare(rows, thr, cv2.CMP_GT), k, g)
+    return cm, stats
 
 
 def _full_scale(image: np.ndarray, config: DetectorConfig, image_max: float) -> float:
@@ -588,15 +655,25 @@ def _inv3(N):
     return [[A / det, B / det, C / det], [B / det, D / det, E / det], [C / det, E / det, F / det]]
 
 
-def _moments(img, xa: int, ya: int) -> tuple:
-    """``sum I``, ``sum I x``, ``sum I y``, ``sum I x^2``, ``sum I x y``, ``sum I y^2`` of a window
-    whose first pixel has coordinates ``(xa, ya)`` (cv2.moments counts from 0)."""
-    import cv2
+@functools.lru_cache(maxsize=1024)
+def _powers(a: int, n: int) -> np.ndarray:
+    """``(3, n)``: rows ``1, x, x^2`` of the ``n`` integer coordinates from ``a`` (read-only, cached)."""
+    x = np.arange(a, a + n, dtype=np.float64)
+    p = np.stack([np.ones(n), x, x * x])
+    p.flags.writeable = False
+    return p
 
-    m = cv2.moments(img)
-    m00, m10, m01 = m["m00"], m["m10"], m["m01"]
-    return (m00, m10 + xa * m00, m01 + ya * m00, m["m20"] + 2 * xa * m10 + xa * xa * m00,
-            m["m11"] + xa * m01 + ya * m10 + xa * ya * m00, m["m02"] + 2 * ya * m01 + ya * ya * m00)
+
+def _moments(img: np.ndarray, xa: int, ya: int, wx: np.ndarray | None = None, wy: np.ndarray | None = None) -> tuple:
+    """``sum I``, ``sum I x``, ``sum I y``, ``sum I x^2``, ``sum I x y``, ``sum I y^2`` of a float64 window
+    whose first pixel has coordinates ``(xa, ya)``, optionally weighted by the separable window
+    ``wy[i] wx[j]``: two small matrix products ``[1 y y^2] diag(wy) I diag(wx) [1 x x^2]^T``."""
+    n, m = img.shape
+    Px, Py = _powers(xa, m), _powers(ya, n)
+    if wx is not None:
+        Px, Py = Px * wx, Py * wy
+    M = (Py @ img @ Px.T).tolist()  # M[q][p] = sum I x^p y^q
+    return M[0][0], M[0][1], M[1][0], M[0][2], M[1][1], M[2][0]
 
 
 def _robust_ring(Gb: np.ndarray, xa: int, ya: int, noise: float):
@@ -708,7 +785,7 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
         g_max = float(G.max())
     else:
         colour = None
-        G = P if P.dtype != np.float32 else P.astype(np.float64)
+        G = P.astype(np.float64)
         Gb = Pb if Pb.dtype != np.float32 else Pb.astype(np.float64)
         noise, shot = stats.noise, 1.0
         raw_max = g_max = float(P.max())
@@ -844,10 +921,13 @@ def _windowed(S: np.ndarray, xs: np.ndarray, ys: np.ndarray, xc: float, yc: floa
     for _ in range(WINDOWED_EVALUATIONS):
         ex = xs - cx
         ey = ys - cy
-        W = np.outer(np.exp(-0.5 * A22 * ey * ey), np.exp(-0.5 * A11 * ex * ex))
+        wy, wx = np.exp(-0.5 * A22 * ey * ey), np.exp(-0.5 * A11 * ex * ex)
         if abs(A12) > 0.1 * math.sqrt(A11 * A22):  # a tilted elongated spot (a round one: the window's tilt
-            W *= np.exp(-A12 * np.outer(ey, ex))   # changes only the convergence rate, not the fixed point)
-        w00, w10, w01, w20, w11, w02 = _moments(S * W, xa, ya)
+            # changes only the convergence rate, not the fixed point)
+            W = np.outer(wy, wx) * np.exp(-A12 * np.outer(ey, ex))
+            w00, w10, w01, w20, w11, w02 = _moments(S * W, xa, ya)
+        else:  # separable
+            w00, w10, w01, w20, w11, w02 = _moments(S, xa, ya, wx, wy)
         if not w00 > 0:
             return None
         dx, dy = w10 / w00 - cx, w01 / w00 - cy
@@ -1112,11 +1192,9 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     Hv, Wv = view.shape[:2]
     color = view.ndim == 3
     k = int(config.block)
-    coarse = block_max(view, k)
-    stats = image_statistics(view, config, image_max=float(coarse.max()))
+    cm, stats = bright_blocks(view, config)
     thr = stats.threshold
     rejected: list = []  # (u, v, reason) in view coordinates
-    cm = cv2.compare(coarse, thr, cv2.CMP_GT)
     pts = cv2.findNonZero(cm)
     if pts is None:
         return Blobs.empty((W, H), stats, roi, color=color)
