@@ -23,6 +23,12 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
 * ``detect_pair_ms``: two detections plus the choice on a simulated pair
   (the detection part of the per-pair latency budget of 5 ms).
 
+Every timed call is preceded by copying its frame into the input buffer
+(what a decoder does just before detection), so that all operations start
+from the same cache state. Ratios are medians of the per-repetition ratios
+(the two calls timed a few hundred microseconds apart), which follow the
+machine's speed as it drifts during the run.
+
 Run alone: ``python scripts/bench_detect.py [--quick]``.
 """
 
@@ -74,42 +80,37 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
         clean, clutter, uv = _frames()
         cfg = DetectorConfig()
         reps = 60 if quick else 400
-        for _ in range(20):  # warm up
-            detect_blobs(clean, cfg)
-            cv2.threshold(clean, 20, 255, cv2.THRESH_BINARY)
-        t_thr, t_det, t_clu, t_roi, t_pass, t_w = [], [], [], [], [], []
         cfg_w = DetectorConfig(centroid="weighted")
         roi = roi_around(uv, (clean.shape[1], clean.shape[0]), cfg.roi_margin_px)
-        for _ in range(reps):
-            t0 = time.perf_counter()
-            cv2.threshold(clean, 20, 255, cv2.THRESH_BINARY)
-            t1 = time.perf_counter()
-            detect_blobs(clean, cfg)
-            t2 = time.perf_counter()
-            detect_blobs(clutter, cfg)
-            t3 = time.perf_counter()
-            detect_blobs(clean, cfg, roi=roi)
-            t4 = time.perf_counter()
-            bright_blocks(clean, cfg)
-            t5 = time.perf_counter()
-            detect_blobs(clean, cfg_w)
-            t6 = time.perf_counter()
-            t_thr.append(t1 - t0)
-            t_det.append(t2 - t1)
-            t_clu.append(t3 - t2)
-            t_roi.append(t4 - t3)
-            t_pass.append(t5 - t4)
-            t_w.append(t6 - t5)
-        thr, det = _median_ms(t_thr), _median_ms(t_det)
+        ops = {  # name: (source frame, operation on the freshly written input buffer)
+            "thr": (clean, lambda a: cv2.threshold(a, 20, 255, cv2.THRESH_BINARY)),
+            "det": (clean, lambda a: detect_blobs(a, cfg)),
+            "clu": (clutter, lambda a: detect_blobs(a, cfg)),
+            "roi": (clean, lambda a: detect_blobs(a, cfg, roi=roi)),
+            "pass": (clean, lambda a: bright_blocks(a, cfg)),
+            "w": (clean, lambda a: detect_blobs(a, cfg_w)),
+        }
+        buf = np.empty_like(clean)
+        t = {name: [] for name in ops}
+        for i in range(20 + reps):  # 20 warm-up repetitions
+            for name, (src, op) in ops.items():
+                np.copyto(buf, src)  # the frame just written, as by a decoder: the same cache state for all
+                t0 = time.perf_counter()
+                op(buf)
+                if i >= 20:
+                    t[name].append(time.perf_counter() - t0)
+        t = {name: np.asarray(v) for name, v in t.items()}
+        thr, det = _median_ms(t["thr"]), _median_ms(t["det"])
         rows = [
             ("threshold_ms_per_frame", thr, "one cv2.threshold pass, 1600x1200 uint8, 1 thread"),
             ("detect_ms_per_frame", det, "detect_blobs, full frame, 2 LEDs, 1 thread"),
-            ("detect_over_threshold", det / thr, "ratio, same run (target <= 3)"),
-            ("detect_clutter_ms_per_frame", _median_ms(t_clu), "3 distractors + 10 hot pixels"),
-            ("detect_roi_ms_per_frame", _median_ms(t_roi), "region of interest around the LEDs"),
-            ("whole_frame_pass_ms", _median_ms(t_pass), "band maxima + statistics + bright blocks (the whole-frame part)"),
-            ("whole_frame_pass_over_threshold", _median_ms(t_pass) / thr, "ratio, same run"),
-            ("detect_weighted_ms_per_frame", _median_ms(t_w), "plain weighted centroid instead of windowed"),
+            ("detect_over_threshold", float(np.median(t["det"] / t["thr"])),
+             "median of paired ratios, same run (target <= 3)"),
+            ("detect_clutter_ms_per_frame", _median_ms(t["clu"]), "3 distractors + 10 hot pixels"),
+            ("detect_roi_ms_per_frame", _median_ms(t["roi"]), "region of interest around the LEDs"),
+            ("whole_frame_pass_ms", _median_ms(t["pass"]), "band maxima + statistics + bright blocks (the whole-frame part)"),
+            ("whole_frame_pass_over_threshold", float(np.median(t["pass"] / t["thr"])), "median of paired ratios"),
+            ("detect_weighted_ms_per_frame", _median_ms(t["w"]), "plain weighted centroid instead of windowed"),
         ]
         rows += _pair_rows(cfg, reps // 2)
         return rows

@@ -672,7 +672,7 @@ def _moments(img: np.ndarray, xa: int, ya: int, wx: np.ndarray | None = None, wy
     Px, Py = _powers(xa, m), _powers(ya, n)
     if wx is not None:
         Px, Py = Px * wx, Py * wy
-    M = (Py @ img @ Px.T).tolist()  # M[q][p] = sum I x^p y^q
+    M = np.dot(np.dot(Py, img), Px.T).tolist()  # M[q][p] = sum I x^p y^q
     return M[0][0], M[0][1], M[1][0], M[0][2], M[1][1], M[2][0]
 
 
@@ -716,14 +716,16 @@ def _ring_cached(n: int, m: int):
 @functools.lru_cache(maxsize=1024)
 def _ring(n: int, m: int, xa: int, ya: int):
     """Border mask of an ``(n, m)`` frame whose first pixel is at ``(xa, ya)``, the border pixels'
-    coordinates (in mask order), and the normal matrix of a plane fit on them (nested lists)."""
+    coordinates (in mask order), the normal matrix of a plane fit on them (nested lists) and its
+    inverse (``None`` if singular)."""
     mask, xs0, ys0 = _ring_cached(n, m)
     xs, ys = xs0 + xa, ys0 + ya
     k = float(xs.size)
     sx, sy = float(xs.sum()), float(ys.sum())
     sxx, syy, sxy = float(xs @ xs), float(ys @ ys), float(xs @ ys)
     basis = np.stack([np.ones_like(xs), xs, ys], axis=1)  # ring @ basis = (sum I, sum I x, sum I y) in one call
-    return mask, basis, [[k, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]
+    N = [[k, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]
+    return mask, basis, N, _inv3(N)
 
 
 BACKGROUND_GAP_PX = 2  # the background ring lies this many pixels outside the centroid window
@@ -785,8 +787,8 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
         g_max = float(G.max())
     else:
         colour = None
-        G = P.astype(np.float64)
-        Gb = Pb if Pb.dtype != np.float32 else Pb.astype(np.float64)
+        Gb = Pb.astype(np.float64)
+        G = Gb[i0 - bi0:i1 - bi0, j0 - bj0:j1 - bj0]  # the window inside the background frame (a view)
         noise, shot = stats.noise, 1.0
         raw_max = g_max = float(P.max())
     saturated = raw_max >= stats.saturation_level
@@ -796,9 +798,9 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
     G00, G10, G01, G20, G11, G02 = X0 * Y0, X1 * Y0, X0 * Y1, X2 * Y0, X1 * Y1, X0 * Y2
     G30, G21, G12, G03 = X3 * Y0, X2 * Y1, X1 * Y2, X0 * Y3
     # the background ring: the border of the frame Gb, with its (cached) coordinates
-    rmask, basis, N = _ring(Gb.shape[0], Gb.shape[1], bxa, bya)
+    rmask, basis, N, Ni = _ring(Gb.shape[0], Gb.shape[1], bxa, bya)
     ring = Gb[rmask]
-    r0, r1, r2 = (ring @ basis).tolist()  # ring sums of I, I x, I y
+    r0, r1, r2 = np.dot(ring, basis).tolist()  # ring sums of I, I x, I y
     # outliers on the ring (a hot pixel, the edge of another light): the brightest ring pixel against the
     # ring mean; beyond 5 noise sigmas (plus what the largest plausible slope explains) clip them
     ring_max = float(ring.max())
@@ -806,10 +808,10 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
         got = _robust_ring(Gb, bxa, bya, noise)
         if got is not None:
             r0, r1, r2, N = got
+            Ni = _inv3(N)
     beta = (r0 / N[0][0], 0.0, 0.0)
     Ninv = None
     if background != "constant":
-        Ni = _inv3(N)
         if Ni is not None:
             sol = tuple(Ni[k][0] * r0 + Ni[k][1] * r1 + Ni[k][2] * r2 for k in range(3))
             use = background == "plane"
@@ -859,8 +861,7 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
     cov = (cxx * inv_f2, cxy * inv_f2, cyy * inv_f2)
     peak = g_max - (b0 + bx * xc + by * yc)
     if centroid == "windowed":
-        xs = np.arange(xa, xb + 1, dtype=np.float64)
-        ys = np.arange(ya, yb + 1, dtype=np.float64)
+        xs, ys = _powers(xa, m)[1], _powers(ya, n)[1]
         S = G - b0 if Ninv is None else G - (b0 + bx * xs[None, :] + by * ys[:, None])
         got = _windowed(S, xs, ys, xc, yc, (mxx, myy, mxy), h, noise, gain * shot, N[0][0])
         if got is not None:
@@ -986,7 +987,7 @@ def _check_image(image) -> np.ndarray:
         image = image[:, :, :3]
     if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
         raise ValueError(f"image must be (H, W) grey or (H, W, 3) BGR, got shape {image.shape}")
-    if image.dtype not in (np.uint8, np.uint16, np.float32, np.float64):
+    if image.dtype.char not in "BHfd" or not image.dtype.isnative:  # uint8, uint16, float32, float64
         raise ValueError(f"image must be uint8, uint16, float32 or float64, got {image.dtype}")
     if image.shape[0] < 3 or image.shape[1] < 3:
         raise ValueError(f"image too small: {image.shape}")
@@ -1022,7 +1023,8 @@ def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen:
 
     config = ctx.config
     left, top, w, hgt, area = st[f].tolist()
-    bu, bv = x0 + float(cen[f, 0]), y0 + float(cen[f, 1])
+    bu, bv = cen[f].tolist()
+    bu, bv = x0 + bu, y0 + bv
     if area < config.min_area:
         ctx.rejected.append((bu, bv, "too_small"))
         return
