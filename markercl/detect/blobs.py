@@ -664,15 +664,11 @@ def _powers(a: int, n: int) -> np.ndarray:
     return p
 
 
-def _moments(img: np.ndarray, xa: int, ya: int, wx: np.ndarray | None = None, wy: np.ndarray | None = None) -> tuple:
+def _moments(img: np.ndarray, xa: int, ya: int) -> tuple:
     """``sum I``, ``sum I x``, ``sum I y``, ``sum I x^2``, ``sum I x y``, ``sum I y^2`` of a float64 window
-    whose first pixel has coordinates ``(xa, ya)``, optionally weighted by the separable window
-    ``wy[i] wx[j]``: two small matrix products ``[1 y y^2] diag(wy) I diag(wx) [1 x x^2]^T``."""
+    whose first pixel has coordinates ``(xa, ya)``: two small matrix products ``[1 y y^2] I [1 x x^2]^T``."""
     n, m = img.shape
-    Px, Py = _powers(xa, m), _powers(ya, n)
-    if wx is not None:
-        Px, Py = Px * wx, Py * wy
-    M = np.dot(np.dot(Py, img), Px.T).tolist()  # M[q][p] = sum I x^p y^q
+    M = np.dot(np.dot(_powers(ya, n), img), _powers(xa, m).T).tolist()  # M[q][p] = sum I x^p y^q
     return M[0][0], M[0][1], M[1][0], M[0][2], M[1][1], M[2][0]
 
 
@@ -861,9 +857,11 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
     cov = (cxx * inv_f2, cxy * inv_f2, cyy * inv_f2)
     peak = g_max - (b0 + bx * xc + by * yc)
     if centroid == "windowed":
-        xs, ys = _powers(xa, m)[1], _powers(ya, n)[1]
-        S = G - b0 if Ninv is None else G - (b0 + bx * xs[None, :] + by * ys[:, None])
-        got = _windowed(S, xs, ys, xc, yc, (mxx, myy, mxy), h, noise, gain * shot, N[0][0])
+        if Ninv is None:
+            S = G - b0
+        else:
+            S = G - (b0 + bx * _powers(xa, m)[1][None, :] + by * _powers(ya, n)[1][:, None])
+        got = _windowed(S, xa, ya, xc, yc, (mxx, myy, mxy), h, noise, gain * shot, N[0][0])
         if got is not None:
             xc, yc, cov = got
     return dict(u=cj + xc, v=ci + yc, cov=cov, flux=F, peak=peak, mom=(mxx, myy, mxy), saturated=saturated,
@@ -877,7 +875,7 @@ WINDOWED_EVALUATIONS = 1
 WINDOW_SPREAD = 1.5
 
 
-def _windowed(S: np.ndarray, xs: np.ndarray, ys: np.ndarray, xc: float, yc: float, mom: tuple, h: int,
+def _windowed(S: np.ndarray, xa: int, ya: int, xc: float, yc: float, mom: tuple, h: int,
               noise: float, gain_shot: float, n_ring: float):
     """Gaussian-windowed intensity-weighted centroid of a background-subtracted window ``S (n, m)``.
 
@@ -902,12 +900,11 @@ def _windowed(S: np.ndarray, xs: np.ndarray, ys: np.ndarray, xc: float, yc: floa
     spot (see the code); a constant background error does not move the
     fixed point (``sum w e = 0``); for a Gaussian spot ``J^-1 = f / sum w s``.
 
-    ``S (n, m)`` has pixel coordinates ``xs (m,)``, ``ys (n,)``;
+    ``S (n, m)`` has pixel coordinates ``xa .. xa + m - 1`` (columns) and ``ya .. ya + n - 1`` (rows);
     ``mom = (sxx, syy, sxy)``. Returns ``(xc, yc, (cxx, cxy, cyy))`` or
     ``None`` if it fails (no signal under the window, a step of more than a
     pixel).
     """
-    xa, ya = int(xs[0]), int(ys[0])
     mxx, myy, mxy = mom
     # the spot's second-moment matrix, eigenvalues clipped (noise can make it odd), times WINDOW_SPREAD
     tr, dd = 0.5 * (mxx + myy), math.hypot(0.5 * (mxx - myy), mxy)
@@ -919,16 +916,16 @@ def _windowed(S: np.ndarray, xs: np.ndarray, ys: np.ndarray, xc: float, yc: floa
     A11, A22, A12 = i1 * ct * ct + i2 * st * st, i1 * st * st + i2 * ct * ct, (i1 - i2) * ct * st  # Sw^-1
     f = (1.0 + WINDOW_SPREAD) / WINDOW_SPREAD
     cx, cy = xc, yc
+    n, m = S.shape
+    Px, PyT = _powers(xa, m), _powers(ya, n).T
     for _ in range(WINDOWED_EVALUATIONS):
-        ex = xs - cx
-        ey = ys - cy
-        wy, wx = np.exp(-0.5 * A22 * ey * ey), np.exp(-0.5 * A11 * ex * ex)
-        if abs(A12) > 0.1 * math.sqrt(A11 * A22):  # a tilted elongated spot (a round one: the window's tilt
-            # changes only the convergence rate, not the fixed point)
-            W = np.outer(wy, wx) * np.exp(-A12 * np.outer(ey, ex))
-            w00, w10, w01, w20, w11, w02 = _moments(S * W, xa, ya)
-        else:  # separable
-            w00, w10, w01, w20, w11, w02 = _moments(S, xa, ya, wx, wy)
+        # the window's exponent -e^T Sw^-1 e / 2 as a polynomial sum_{p,q} C[q][p] x^p y^q, evaluated on the
+        # pixel grid by two small matrix products
+        C = [[-0.5 * (A11 * cx * cx + 2.0 * A12 * cx * cy + A22 * cy * cy), A11 * cx + A12 * cy, -0.5 * A11],
+             [A22 * cy + A12 * cx, -A12, 0.0],
+             [-0.5 * A22, 0.0, 0.0]]
+        W = np.exp(np.dot(np.dot(PyT, C), Px))
+        w00, w10, w01, w20, w11, w02 = _moments(S * W, xa, ya)
         if not w00 > 0:
             return None
         dx, dy = w10 / w00 - cx, w01 / w00 - cy
