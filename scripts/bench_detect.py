@@ -7,7 +7,8 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
   (the yardstick of "one pass of cheap whole-frame operations");
 * ``detect_ms_per_frame``: :func:`markercl.detect.detect_blobs`, full frame,
   default configuration, on a paper-like frame (two LEDs, sensor noise);
-* ``detect_over_threshold``: their ratio (target: at most 3);
+* ``detect_over_threshold``: their ratio (target: at most 3), and
+  ``detect_over_threshold_cold`` the same with the frame out of the cache;
 * ``detect_clutter_ms_per_frame``: the same frame with three distractors
   (a floor reflection, a lamp, a small bright blob) and ten hot pixels;
 * ``detect_roi_ms_per_frame``: detection in a region of interest around the
@@ -23,11 +24,17 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
 * ``detect_pair_ms``: two detections plus the choice on a simulated pair
   (the detection part of the per-pair latency budget of 5 ms).
 
-Every timed call is preceded by copying its frame into the input buffer
-(what a decoder does just before detection), so that all operations start
-from the same cache state. Ratios are medians of the per-repetition ratios
-(the two calls timed a few hundred microseconds apart), which follow the
-machine's speed as it drifts during the run.
+Every timed call starts from the same state: 8 MB of other data read
+through the cache, then the frame read once (in cache and clean, as after
+decoding). ``detect_over_threshold_cold`` repeats the two main calls with the
+frame out of the cache too (32 MB read before each). Ratios are medians of
+the per-repetition ratios (the two calls timed a few milliseconds apart),
+which follow the shared machine's speed as it drifts during the run.
+
+An earlier version timed the threshold pass right after a detection had read
+the frame, and the detection right after the threshold pass had written a
+1.9 MB result: that order favoured the threshold pass (the same detector
+measured 3.1-3.2 that way and 2.5 from equal starts, in one session).
 
 Run alone: ``python scripts/bench_detect.py [--quick]``.
 """
@@ -90,22 +97,35 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             "pass": (clean, lambda a: bright_blocks(a, cfg)),
             "w": (clean, lambda a: detect_blobs(a, cfg_w)),
         }
-        buf = np.empty_like(clean)
+        evict = np.ones(32 << 20, dtype=np.uint8)  # more than the L2 cache of any current CPU
         t = {name: [] for name in ops}
+        t_cold = {"thr": [], "det": []}
         for i in range(20 + reps):  # 20 warm-up repetitions
             for name, (src, op) in ops.items():
-                np.copyto(buf, src)  # the frame just written, as by a decoder: the same cache state for all
+                # the same start for every call: other data through the cache, then the frame read once
+                # (in cache and clean, as after decoding; no dirty lines left for the timed call to write back)
+                evict[:8 << 20].max()
+                src.max()
                 t0 = time.perf_counter()
-                op(buf)
+                op(src)
                 if i >= 20:
                     t[name].append(time.perf_counter() - t0)
+            for name in t_cold:  # the frame, too, out of the cache
+                evict.max()
+                t0 = time.perf_counter()
+                ops[name][1](ops[name][0])
+                if i >= 20:
+                    t_cold[name].append(time.perf_counter() - t0)
         t = {name: np.asarray(v) for name, v in t.items()}
+        t_cold = {name: np.asarray(v) for name, v in t_cold.items()}
         thr, det = _median_ms(t["thr"]), _median_ms(t["det"])
         rows = [
             ("threshold_ms_per_frame", thr, "one cv2.threshold pass, 1600x1200 uint8, 1 thread"),
             ("detect_ms_per_frame", det, "detect_blobs, full frame, 2 LEDs, 1 thread"),
             ("detect_over_threshold", float(np.median(t["det"] / t["thr"])),
              "median of paired ratios, same run (target <= 3)"),
+            ("detect_over_threshold_cold", float(np.median(t_cold["det"] / t_cold["thr"])),
+             "the same with the frame out of the cache"),
             ("detect_clutter_ms_per_frame", _median_ms(t["clu"]), "3 distractors + 10 hot pixels"),
             ("detect_roi_ms_per_frame", _median_ms(t["roi"]), "region of interest around the LEDs"),
             ("whole_frame_pass_ms", _median_ms(t["pass"]), "band maxima + statistics + bright blocks (the whole-frame part)"),

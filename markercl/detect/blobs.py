@@ -830,40 +830,42 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
     Sxy = M11 - (b0 * G11 + bx * G21 + by * G12)
     xc, yc = Sx / F, Sy / F
     mxx, myy, mxy = Sxx / F - xc * xc, Syy / F - yc * yc, Sxy / F - xc * yc
-    n2 = noise * noise
-    gsh = gain * shot * F
-    # sum over the window of d d^T, d = x - c
-    dxx = G20 - 2 * xc * G10 + xc * xc * G00
-    dyy = G02 - 2 * yc * G01 + yc * yc * G00
-    dxy = G11 - xc * G01 - yc * G10 + xc * yc * G00
-    cxx = n2 * dxx + gsh * mxx
-    cyy = n2 * dyy + gsh * myy
-    cxy = n2 * dxy + gsh * mxy
-    # background fit error: noise^2 Q^T N^-1 Q
-    q = [(G10 - xc * G00, G01 - yc * G00)]
-    if Ninv is None:
-        cxx += n2 * q[0][0] ** 2 / N[0][0]
-        cyy += n2 * q[0][1] ** 2 / N[0][0]
-        cxy += n2 * q[0][0] * q[0][1] / N[0][0]
-    else:
-        q.append((G20 - xc * G10, G11 - yc * G10))
-        q.append((G11 - xc * G01, G02 - yc * G01))
-        for a in range(3):
-            for b in range(3):
-                cxx += n2 * q[a][0] * Ninv[a][b] * q[b][0]
-                cyy += n2 * q[a][1] * Ninv[a][b] * q[b][1]
-                cxy += n2 * q[a][0] * Ninv[a][b] * q[b][1]
-    inv_f2 = 1.0 / (F * F)
-    cov = (cxx * inv_f2, cxy * inv_f2, cyy * inv_f2)
     peak = g_max - (b0 + bx * xc + by * yc)
+    got = None
     if centroid == "windowed":
         if Ninv is None:
             S = G - b0
         else:
             S = G - (b0 + bx * _powers(xa, m)[1][None, :] + by * _powers(ya, n)[1][:, None])
         got = _windowed(S, xa, ya, xc, yc, (mxx, myy, mxy), h, noise, gain * shot, N[0][0])
-        if got is not None:
-            xc, yc, cov = got
+    if got is not None:
+        xc, yc, cov = got
+    else:  # the plain centroid's covariance (the windowed one has its own)
+        n2 = noise * noise
+        gsh = gain * shot * F
+        # sum over the window of d d^T, d = x - c
+        dxx = G20 - 2 * xc * G10 + xc * xc * G00
+        dyy = G02 - 2 * yc * G01 + yc * yc * G00
+        dxy = G11 - xc * G01 - yc * G10 + xc * yc * G00
+        cxx = n2 * dxx + gsh * mxx
+        cyy = n2 * dyy + gsh * myy
+        cxy = n2 * dxy + gsh * mxy
+        # background fit error: noise^2 Q^T N^-1 Q
+        q = [(G10 - xc * G00, G01 - yc * G00)]
+        if Ninv is None:
+            cxx += n2 * q[0][0] ** 2 / N[0][0]
+            cyy += n2 * q[0][1] ** 2 / N[0][0]
+            cxy += n2 * q[0][0] * q[0][1] / N[0][0]
+        else:
+            q.append((G20 - xc * G10, G11 - yc * G10))
+            q.append((G11 - xc * G01, G02 - yc * G01))
+            for a in range(3):
+                for b in range(3):
+                    cxx += n2 * q[a][0] * Ninv[a][b] * q[b][0]
+                    cyy += n2 * q[a][1] * Ninv[a][b] * q[b][1]
+                    cxy += n2 * q[a][0] * Ninv[a][b] * q[b][1]
+        inv_f2 = 1.0 / (F * F)
+        cov = (cxx * inv_f2, cxy * inv_f2, cyy * inv_f2)
     return dict(u=cj + xc, v=ci + yc, cov=cov, flux=F, peak=peak, mom=(mxx, myy, mxy), saturated=saturated,
                 at_edge=at_edge, background=b0 + bx * xc + by * yc, color=colour,
                 snr=F / (noise * math.sqrt(n * m)) if noise > 0 else math.inf)
