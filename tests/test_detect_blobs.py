@@ -216,6 +216,42 @@ def test_automatic_threshold_8_bit_16_bit_and_12_bit_in_16():
     assert len(detect_blobs(img8, DetectorConfig(threshold=250))) == 0  # a fixed threshold above the spot
 
 
+@pytest.mark.parametrize("read_noise", [0.6, 1.5, 3.0])
+def test_the_same_data_in_coarser_grids_gives_the_same_statistics_and_centroids(read_noise, rng):
+    """8-bit data stored as 16 bit (x 257, << 8), as a 12-bit sensor's MSB-aligned values (x 16) and as
+    float / 255: the statistics are those of the 8-bit data scaled, the centroids the same. (Measured on
+    the raw levels the noise came out 30 % high at 1.5 levels.)"""
+    sp = Spots.make([[60.3, 50.6], [150.7, 90.2], [240.1, 40.8]], [1.0, 1.3, 0.9], peak=[0.6, 0.3, 0.9])
+    noise = SensorNoise(full_well_e=4000.0, read_noise=read_noise / 255, black_level=2 / 255)
+    img8 = render_image(320, 200, sp, background=0.02, noise=noise, rng=rng)
+    st8, b8 = image_statistics(img8), detect_blobs(img8)
+    assert len(b8) == 3
+    for img, unit in ((img8.astype(np.uint16) * 257, 257.0), (img8.astype(np.uint16) << 8, 256.0),
+                      (img8.astype(np.uint16) * 16, 16.0), (img8.astype(np.float32) / 255, 1 / 255)):
+        cfg = DetectorConfig()
+        st = image_statistics(img, cfg)
+        assert st.background / unit == pytest.approx(st8.background, rel=1e-6)
+        assert st.noise / unit == pytest.approx(st8.noise, rel=1e-6)
+        b = detect_blobs(img, cfg)
+        np.testing.assert_allclose(b.uv, b8.uv, atol=1e-6)
+        # the shot-noise gain is full scale / full well: 65535 and 4095 (x 16 fits 12 bits) are 257 and
+        # 16.06, not 256 and 16, times 255 (0.4 % apart)
+        np.testing.assert_allclose(b.sigma, b8.sigma, rtol=1e-6 if unit in (257.0, 1 / 255) else 5e-3)
+
+
+def test_a_noise_free_image_with_flat_levels_is_not_taken_for_coarse_data():
+    """A synthetic 16-bit image: flat background, no noise, LED plateaus in the sampled rows. Its few
+    level steps are not a quantisation grid: the noise stays at its floor and the LEDs are found."""
+    img = np.full((200, 320), 1000, np.uint16)
+    img[98:103, 100:105] = 40000  # row 100 is sampled (every 14th row from 7 on this image)
+    img[98:103, 200:206] = 30000
+    st = image_statistics(img)
+    assert st.noise == pytest.approx(0.5)
+    b = detect_blobs(img)
+    assert len(b) == 2
+    np.testing.assert_allclose(np.sort(b.uv[:, 0]), [102.0, 202.5], atol=1e-9)
+
+
 def test_colour_image_blob_colour_and_centroid():
     rng = np.random.default_rng(14)
     red, green = (0.04, 0.12, 1.0), (0.15, 1.0, 0.12)

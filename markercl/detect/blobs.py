@@ -3,14 +3,14 @@
 The algorithm (``docs/detection.md``) does one pass of cheap whole-frame
 operations and then works only in small windows:
 
-1. **Coarse pass.** The maximum over blocks of ``block x block`` pixels
-   (``cv2.max`` on strided row views, then on the transposed result: one read
-   of the frame, about the cost of one ``cv2.threshold``), and the background
+1. **Coarse pass** (:func:`bright_blocks`). The maximum of each band of
+   ``block`` rows (one read of the frame, no writes), and the background
    level and noise from the histogram of a sparse sub-sample of the frame.
 2. **Threshold**: ``config.threshold`` (image units), or automatically
-   ``background + max(k_sigma * noise, min_contrast * full_scale)``.
-   Blocks whose maximum exceeds it are grouped (8-connected); each group is
-   a window of the full-resolution image.
+   ``background + max(k_sigma * noise, min_contrast * full_scale)``. The
+   bands above it are read again and cut into ``block x block`` blocks;
+   bright blocks are grouped (8-connected); each group is a window of the
+   full-resolution image.
 3. **Segmentation** in each window: ``cv2.connectedComponentsWithStats`` on
    the thresholded window; components are filtered on area and extent
    (hot pixels are single pixels).
@@ -578,6 +578,34 @@ def _diff_noise(a: np.ndarray, b: np.ndarray, integer: bool) -> float:
     return med / (0.674490 * math.sqrt(2.0))
 
 
+def _value_grid(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float] | None:
+    """``(base, unit)`` when the sampled ``rows`` hold only values ``base + k unit`` (integer ``k``) with a
+    unit coarser than one level of the data type: 16-bit files of 8-bit data (``x 257``, ``<< 8``) or of
+    a 12-bit sensor written MSB-aligned (``<< 4``), float images of integer data (``/ 255``). ``None``
+    otherwise.
+
+    ``a``, ``b`` are neighbouring pixels of the sample; the unit is their smallest non-zero difference,
+    accepted when every sampled value lies on the grid it defines and neighbours differ by exactly one
+    unit often enough (at least 1 % of the pairs) for it to be the noise's quantisation, not the step
+    between a few flat levels of a noise-free image.
+    """
+    d = np.abs(a.astype(np.float64) - b)
+    pos = d[d > 0]
+    if pos.size < 3:
+        return None
+    unit = float(pos.min())
+    if rows.dtype.kind in "ui" and unit <= 1.0:
+        return None
+    if np.count_nonzero(np.abs(pos - unit) <= 1e-3 * unit) < max(3, 0.01 * d.size):
+        return None
+    v = rows.astype(np.float64)
+    base = float(v.min())
+    k = (v - base) / unit
+    if float(np.max(np.abs(k - np.rint(k)))) > 1e-3:
+        return None
+    return base, unit
+
+
 def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(),
                      image_max: float | None = None) -> ImageStats:
     """Background, noise, full scale and threshold of one image (image units).
@@ -588,6 +616,13 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
     comes from the differences between each sampled pixel and its right-hand
     neighbour (:func:`_diff_noise`, per channel for colour images), known to
     about 2 %, and insensitive to smooth background gradients.
+
+    16-bit and float images whose values lie on a coarser grid (8-bit data in
+    16-bit files, a 12-bit sensor's MSB-aligned values, 8-bit data divided by
+    255; :func:`_value_grid`) are measured in units of that grid, so that the
+    statistics are those of the original integer data (without it the
+    interpolated medians come out quantised: the noise 30 % off at 1.5
+    levels).
     """
     H, W = image.shape[:2]
     # whole rows, evenly spaced (row-strided views: no copies), about 10 000 pixels
@@ -599,6 +634,13 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
         image_max = float(image.max())
     fs = _full_scale(image, config, image_max)
     sat = float(config.saturation_level) if config.saturation_level is not None else fs
+    base, unit = 0.0, 1.0
+    if image.dtype != np.uint8:
+        grid = _value_grid(image[step // 2::step], sub, nbr)
+        if grid is not None:  # statistics of the levels of the grid, converted back below
+            base, unit = grid
+            lv = np.rint((image[step // 2::step].astype(np.float64) - base) / unit).astype(np.int64)
+            sub, nbr, integer = lv[:, :W - 1], lv[:, 1:], True
     q = 0.5 if integer else 0.0  # floor of the noise: quantisation, half a level
     noise_ch = ()
     if image.ndim == 3:
@@ -608,6 +650,9 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
     else:
         bg = _median_level(sub, integer)
         noise = _diff_noise(sub, nbr, integer)
+    if unit != 1.0 or base != 0.0:
+        bg, noise, q = base + unit * bg, unit * noise, unit * q
+        noise_ch = tuple(unit * c for c in noise_ch)
     noise = max(noise, q, 1e-9 * fs)
     if config.threshold is not None:
         thr = float(config.threshold)
@@ -619,10 +664,11 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
 
 # ------------------------------------------------------------------ centroids
 #
-# One blob at a time: the sums over a window are moments computed by
-# cv2.moments (compiled) and closed-form sums over the window's rectangle, so
-# that the Python overhead per blob is a few dozen operations whatever the
-# window size. Window-local coordinates: x = column - j0, y = row - i0.
+# One blob at a time: the sums over a window are moments computed by two
+# small matrix products with cached coordinate powers, and closed-form sums
+# over the window's rectangle, so that the Python overhead per blob is a few
+# dozen operations whatever the window size. Coordinates are relative to the
+# window's centre pixel.
 
 
 @functools.lru_cache(maxsize=4096)
