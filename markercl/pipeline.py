@@ -264,6 +264,18 @@ def solve_centroids_frame(frame: str, uv: np.ndarray, rig_a: Rig, rig_b: Rig, op
     if missing:
         return FrameResult(frame=frame, status="leds_not_found", detail="no centroid for " + ", ".join(missing),
                            timestamp=timestamp, uv_a=uv[0], uv_b=uv[1])
+    outside = []
+    for ci, (c, rig) in enumerate((("A", rig_a), ("B", rig_b))):
+        size = rig.camera.size
+        if size is None:
+            continue
+        for mi, m in enumerate("LR"):
+            u, v = (float(x) for x in uv[ci, mi])
+            if not (-0.5 <= u <= size[0] - 0.5 and -0.5 <= v <= size[1] - 0.5):
+                outside.append(f"{c}:{m} ({u:g}, {v:g}) outside the {size[0]}x{size[1]} image")
+    if outside:
+        return FrameResult(frame=frame, status="invalid_input", detail="; ".join(outside), timestamp=timestamp,
+                           uv_a=uv[0], uv_b=uv[1])
     if options.sigma_px is not None:
         sig = options.sigma_px
     elif sigma is not None:

@@ -126,6 +126,25 @@ def test_centroids_with_a_blank_led_give_that_frame_a_status(tmp_path):
     assert list(p.status) == ["leds_not_found", "ok"]
 
 
+def test_centroids_outside_the_image_give_that_frame_invalid_input(tmp_path):
+    """A centroid beyond the image (a user's detector that reports in another image size, or a typo) is
+    named in the frame's detail, not solved."""
+    lines = (SAMPLE / "truth_centroids.csv").read_text().splitlines()
+    head, rows = lines[0], lines[1:9]  # two frames
+    cells = rows[2].split(",")
+    camera, marker = cells[1], cells[2]
+    cells[3] = "5000.0"
+    rows[2] = ",".join(cells)
+    cen = tmp_path / "c.csv"
+    cen.write_text("\n".join([head] + rows) + "\n")
+    out = tmp_path / "p.csv"
+    r = run(["solve", SAMPLE, "--centroids", cen, "--out", out, "-q"])
+    assert r.exit_code == 0, r.output
+    p = read_poses(out)
+    assert list(p.status) == ["invalid_input", "ok"]
+    assert f"{camera}:{marker} (5000, " in p.columns["detail"][0] and "outside the" in p.columns["detail"][0]
+
+
 def test_workers_give_the_same_rows_as_one_process(tmp_path):
     ds = load_dataset(small_copy(tmp_path, 6))
     a = solve_dataset(ds, tmp_path / "one.csv", options=SolveOptions(workers=1))

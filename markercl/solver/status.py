@@ -23,7 +23,7 @@ STATUSES: dict[str, str] = {
                     "residual above max_residual_px (wrong LED or L/R labels, wrong rig geometry or "
                     "calibration, unsynchronised images)",
     "invalid_input": "no pose: a pixel or ray is not finite (e.g. outside the part of the image the "
-                     "camera model can invert)",
+                     "camera model can invert), or a given centroid lies outside the image",
     "degenerate": "no pose: the two LED images of one camera (nearly) coincide (angle between the rays "
                   "below min_separation), so the pair does not determine a pose",
     "behind_camera": "no pose: every candidate puts an LED behind a camera (along the opposite of its "
