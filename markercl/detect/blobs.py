@@ -462,7 +462,9 @@ def _block_any(mask: np.ndarray, rows: int, group: int) -> np.ndarray:
         padded = np.zeros((Rk, nbg * group), dtype=np.uint8)
         padded[:, :n] = mask
         mask = padded
-    size = next(s for s in (8, 4, 2, 1) if group % s == 0)
+    if group == 8:  # grey images, 8 x 8 blocks: one 64-bit word per block row
+        return mask.view(np.uint64).reshape(Rk // rows, rows, nbg).max(axis=1) != 0
+    size = 8 if group % 8 == 0 else 4 if group % 4 == 0 else 2 if group % 2 == 0 else 1
     words = mask.view(f"u{size}").reshape(Rk // rows, rows, nbg, group // size)
     return words.max(axis=(1, 3)) != 0
 
@@ -496,9 +498,10 @@ def bright_blocks(image: np.ndarray, config: DetectorConfig = DetectorConfig()) 
         band_max = flat[:Hf].max(axis=1).reshape(Hf // k, k).max(axis=1)
     if Hf < H:
         band_max = np.append(band_max, flat[Hf:].max())
-    stats = image_statistics(image, config, image_max=float(band_max.max()))
+    levels = band_max.tolist()
+    stats = image_statistics(image, config, image_max=float(max(levels)))
     thr = stats.threshold
-    bands = np.flatnonzero(band_max > thr).tolist()
+    bands = [i for i, v in enumerate(levels) if v > thr]
     g = k * C
     if len(bands) > _GATHER_BANDS_FRACTION * nb:
         return _block_any(cv2.compare(_row_block_max(image, k), thr, cv2.CMP_GT), 1, g).view(np.uint8), stats
@@ -1024,6 +1027,9 @@ def _windowed(S: np.ndarray, xa: int, ya: int, xc: float, yc: float, mom: tuple,
 
 # ------------------------------------------------------------------ main entry
 def _check_image(image) -> np.ndarray:
+    if type(image) is np.ndarray and image.ndim == 2 and image.dtype.char in "BHfd" and image.dtype.isnative \
+            and image.shape[0] >= 3 and image.shape[1] >= 3:
+        return image  # the common case: a grey image as it comes from a decoder
     if not isinstance(image, np.ndarray):
         raise TypeError(f"image must be a numpy array, got {type(image).__name__}")
     if image.ndim == 3 and image.shape[2] == 1:
