@@ -418,8 +418,9 @@ def block_max(image: np.ndarray, block: int) -> np.ndarray:
 
     A colour image ``(H, W, 3)`` gives the maximum over the tile's pixels and
     channels. The row groups by :func:`_row_block_max`, then the same on the
-    transposed result. (:func:`detect_blobs` thresholds the row-group maxima
-    before the column step, :func:`bright_blocks`, which is cheaper.)
+    transposed result. (:func:`detect_blobs` does not need the maxima, only
+    which blocks exceed its threshold: :func:`bright_blocks`, which is
+    cheaper.)
     """
     import cv2
 
