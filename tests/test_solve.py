@@ -111,38 +111,43 @@ def test_detect_then_solve_centroids_reproduces_the_image_solve(tmp_path):
     np.testing.assert_allclose(cb, ca, rtol=0.01)
 
 
-def test_centroids_with_a_blank_led_give_that_frame_a_status(tmp_path):
+def _solve_two_frames_of_edited_centroids(tmp_path, row: int, edit):
+    """Solve the sample's first two frames from its true centroids, row ``row`` (0-7) of them edited by
+    ``edit(cells)``; returns the poses read back."""
     lines = (SAMPLE / "truth_centroids.csv").read_text().splitlines()
     head, rows = lines[0], lines[1:9]  # two frames
-    cells = rows[1].split(",")
-    cells[3] = cells[4] = ""  # the user's detector missed this LED
-    rows[1] = ",".join(cells)
+    cells = rows[row].split(",")
+    edit(cells)
+    rows[row] = ",".join(cells)
     cen = tmp_path / "c.csv"
     cen.write_text("\n".join([head] + rows) + "\n")
     out = tmp_path / "p.csv"
     r = run(["solve", SAMPLE, "--centroids", cen, "--out", out, "-q"])
     assert r.exit_code == 0, r.output
-    p = read_poses(out)
+    return read_poses(out)
+
+
+def test_centroids_with_a_blank_led_give_that_frame_a_status(tmp_path):
+    def blank(cells):
+        cells[3] = cells[4] = ""  # the user's detector missed this LED
+
+    p = _solve_two_frames_of_edited_centroids(tmp_path, 1, blank)
     assert list(p.status) == ["leds_not_found", "ok"]
 
 
 def test_centroids_outside_the_image_give_that_frame_invalid_input(tmp_path):
     """A centroid beyond the image (a user's detector that reports in another image size, or a typo) is
     named in the frame's detail, not solved."""
-    lines = (SAMPLE / "truth_centroids.csv").read_text().splitlines()
-    head, rows = lines[0], lines[1:9]  # two frames
-    cells = rows[2].split(",")
-    camera, marker = cells[1], cells[2]
-    cells[3] = "5000.0"
-    rows[2] = ",".join(cells)
-    cen = tmp_path / "c.csv"
-    cen.write_text("\n".join([head] + rows) + "\n")
-    out = tmp_path / "p.csv"
-    r = run(["solve", SAMPLE, "--centroids", cen, "--out", out, "-q"])
-    assert r.exit_code == 0, r.output
-    p = read_poses(out)
+    seen = {}
+
+    def far(cells):
+        seen["led"] = f"{cells[1]}:{cells[2]}"
+        cells[3] = "5000.0"
+
+    p = _solve_two_frames_of_edited_centroids(tmp_path, 2, far)
     assert list(p.status) == ["invalid_input", "ok"]
-    assert f"{camera}:{marker} (5000, " in p.columns["detail"][0] and "outside the" in p.columns["detail"][0]
+    detail = p.columns["detail"][0]
+    assert f"{seen['led']} (5000, " in detail and "outside the" in detail
 
 
 def test_workers_give_the_same_rows_as_one_process(tmp_path):
