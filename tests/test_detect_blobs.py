@@ -267,6 +267,34 @@ def test_colour_image_blob_colour_and_centroid():
     np.testing.assert_allclose(hue_from_bgr([[1, 0, 0], [0, 1, 0], [0, 0, 1]]), [240, 120, 0])
 
 
+@pytest.mark.parametrize("color", [False, True])
+def test_windows_cut_from_bright_bands_find_what_block_groups_find(color, rng, monkeypatch):
+    """With few bright bands, detection cuts its windows from runs of bright bands and columns; with
+    many, from 8-connected groups of bright blocks. Both give the same blobs, bit for bit, on frames
+    with LEDs, a lamp, a reflection, small lights and hot pixels (the lamp's neighbourhood may add
+    rejected noise pixels, which is why only accepted blobs are compared)."""
+    import markercl.detect.blobs as blobs_mod
+
+    for _ in range(6):
+        n = int(rng.integers(2, 6))
+        uv = np.column_stack([rng.uniform(20, 460, n), rng.uniform(20, 300, n)])
+        spots = Spots.concat(
+            Spots.make(uv, rng.uniform(0.8, 1.6, n), peak=rng.uniform(0.2, 1.4, n), angle=rng.uniform(0, 3, n)),
+            Spots.make([rng.uniform(60, 420, 2)], np.array([[14.0, 10.0]]), peak=0.8),  # a lamp
+            Spots.make([uv[0] + [3.0, 30.0]], np.array([[3.0, 1.2]]), flux=0.05 * 2 * np.pi * 1.6, angle=1.5))
+        img = render_image(480, 800, spots, background=0.02, noise=PAPER_NOISE, rng=rng, color=color,
+                           hot_pixels=HotPixels.random(480, 800, 6, rng))
+        _, bright, _ = blobs_mod._bright_bands(img, DetectorConfig())
+        assert 0 < len(bright) and not blobs_mod._many_bands(bright, img, DetectorConfig())  # the band path
+        bands = detect_blobs(img)
+        monkeypatch.setattr(blobs_mod, "_GATHER_BANDS_FRACTION", 0.0)  # every frame takes the block path
+        groups = detect_blobs(img)
+        monkeypatch.undo()
+        assert len(bands) == len(groups) >= 2
+        for f in ("uv", "cov", "flux", "peak", "sigma_px", "area", "bbox", "saturated", "at_edge"):
+            np.testing.assert_array_equal(getattr(bands, f), getattr(groups, f), err_msg=f)
+
+
 @pytest.mark.parametrize("block", [8, 4, 6, 16])
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
 @pytest.mark.parametrize("shape,n_bright", [((37, 53), 3), ((40, 64, 3), 2), ((9, 17), 1), ((120, 96), 0),

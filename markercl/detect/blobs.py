@@ -3,14 +3,15 @@
 The algorithm (``docs/detection.md``) does one pass of cheap whole-frame
 operations and then works only in small windows:
 
-1. **Coarse pass** (:func:`bright_blocks`). The maximum of each band of
+1. **Coarse pass** (:func:`_bright_bands`). The maximum of each band of
    ``block`` rows (one read of the frame, no writes), and the background
    level and noise from the histogram of a sparse sub-sample of the frame.
 2. **Threshold**: ``config.threshold`` (image units), or automatically
    ``background + max(k_sigma * noise, min_contrast * full_scale)``. The
-   bands above it are read again and cut into ``block x block`` blocks;
-   bright blocks are grouped (8-connected); each group is a window of the
-   full-resolution image.
+   bands above it are read again: each run of consecutive bright bands is
+   cut at its dark columns into windows (:func:`_band_windows`). Where many
+   bands are bright, the frame's ``block x block`` blocks above it
+   (:func:`bright_blocks`) are grouped (8-connected) into windows instead.
 3. **Segmentation** in each window: ``cv2.connectedComponentsWithStats`` on
    the thresholded window; components are filtered on area and extent
    (hot pixels are single pixels).
@@ -474,25 +475,15 @@ def _block_any(mask: np.ndarray, rows: int, group: int) -> np.ndarray:
 _GATHER_BANDS_FRACTION = 0.25
 
 
-def bright_blocks(image: np.ndarray, config: DetectorConfig = DetectorConfig()) -> tuple[np.ndarray, ImageStats]:
-    """The whole-frame pass of :func:`detect_blobs`: the image statistics and the blocks of
-    ``config.block x config.block`` pixels (a colour image: over its channels too) holding a pixel above
-    the threshold, ``(ceil(H/b), ceil(W/b))`` uint8 (1 where bright).
-
-    Equal to ``block_max(image, b) > threshold``, computed with one read of the frame: the maximum of
-    each band of ``b`` rows (a numpy reduction along contiguous rows, no writes); only the bands above
-    the threshold (a few, for LEDs on a dark background) are read again, gathered, thresholded, and
-    their blocks tested for a set byte. Where many bands are bright the row-group maxima of the whole
-    frame are thresholded instead (:func:`_row_block_max`).
-    """
-    import cv2
-
+def _bright_bands(image: np.ndarray, config: DetectorConfig) -> tuple[ImageStats, list[int], np.ndarray]:
+    """The image statistics, the bands of ``config.block`` rows holding a pixel above the threshold
+    (sorted indices), and the image as ``(H, W*C)`` rows: the maximum of each band by one numpy
+    reduction along contiguous rows (one read of the frame, no writes)."""
     k = int(config.block)
     H = image.shape[0]
-    C = image.shape[2] if image.ndim == 3 else 1
     flat = image.reshape(H, -1)  # (H, W*C): a view, also of a region of interest
     n = flat.shape[1]
-    nb, Hf = -(-H // k), (H // k) * k
+    Hf = (H // k) * k
     if flat.flags.c_contiguous:  # bands as rows of a reshaped view: long contiguous reductions
         band_max = flat[:Hf].reshape(Hf // k, k * n).max(axis=1)
     else:
@@ -502,16 +493,72 @@ def bright_blocks(image: np.ndarray, config: DetectorConfig = DetectorConfig()) 
     levels = band_max.tolist()
     stats = image_statistics(image, config, image_max=float(max(levels)))
     thr = stats.threshold
-    bands = [i for i, v in enumerate(levels) if v > thr]
-    g = k * C
-    if len(bands) > _GATHER_BANDS_FRACTION * nb:
+    return stats, [i for i, v in enumerate(levels) if v > thr], flat
+
+
+def _many_bands(bands: list, image: np.ndarray, config: DetectorConfig) -> bool:
+    """More than ``_GATHER_BANDS_FRACTION`` of the bands are bright (a bright scene, big lights)."""
+    return len(bands) > _GATHER_BANDS_FRACTION * -(-image.shape[0] // int(config.block))
+
+
+def bright_blocks(image: np.ndarray, config: DetectorConfig = DetectorConfig()) -> tuple[np.ndarray, ImageStats]:
+    """The whole-frame pass of :func:`detect_blobs`: the image statistics and the blocks of
+    ``config.block x config.block`` pixels (a colour image: over its channels too) holding a pixel above
+    the threshold, ``(ceil(H/b), ceil(W/b))`` uint8 (1 where bright).
+
+    Equal to ``block_max(image, b) > threshold``, computed with one read of the frame: the maximum of
+    each band of ``b`` rows (:func:`_bright_bands`); only the bands above the threshold (a few, for
+    LEDs on a dark background) are read again, gathered, thresholded, and their blocks tested for a
+    set byte. Where many bands are bright the row-group maxima of the whole frame are thresholded
+    instead (:func:`_row_block_max`). (:func:`detect_blobs` uses the blocks only in that case; with
+    few bright bands it cuts them into windows directly.)
+    """
+    import cv2
+
+    k = int(config.block)
+    H = image.shape[0]
+    C = image.shape[2] if image.ndim == 3 else 1
+    stats, bands, flat = _bright_bands(image, config)
+    thr = stats.threshold
+    n, g = flat.shape[1], k * C
+    if _many_bands(bands, image, config):
         return _block_any(cv2.compare(_row_block_max(image, k), thr, cv2.CMP_GT), 1, g).view(np.uint8), stats
-    cm = np.zeros((nb, -(-n // g)), dtype=np.uint8)
+    cm = np.zeros((-(-H // k), -(-n // g)), dtype=np.uint8)
     if bands:
         # the bands' rows, a partial last band padded with copies of its last row (the maximum is the same)
         rows = flat[[min(b * k + j, H - 1) for b in bands for j in range(k)]]
         cm[bands] = _block_any(cv2.compare(rows, thr, cv2.CMP_GT), k, g)
     return cm, stats
+
+
+def _band_windows(flat: np.ndarray, bands: list, thr: float, k: int, C: int) -> list[tuple[int, int, int, int, int]]:
+    """Windows ``(y0, y1, x0, x1, band_rows)`` holding every pixel above ``thr``, each connected
+    component whole and in one window: for each run of consecutive bright bands, the runs of
+    consecutive columns with a pixel above ``thr`` in those rows (``band_rows``: the run's number of
+    bands). ``flat`` is the image as ``(H, W*C)`` rows."""
+    H = flat.shape[0]
+    runs, start = [], bands[0]
+    for a, b in zip(bands, bands[1:] + [None]):
+        if b != a + 1:
+            runs.append((start, a))
+            start = b
+    out = []
+    for b0, b1 in runs:
+        y0, y1 = b0 * k, min((b1 + 1) * k, H)
+        col = flat[y0:y1].max(axis=0)
+        if C > 1:
+            col = col.reshape(-1, C).max(axis=1)
+        cols = np.flatnonzero(col > thr).tolist()
+        if not cols:
+            continue
+        x0 = prev = cols[0]
+        for c in cols[1:]:
+            if c != prev + 1:
+                out.append((y0, y1, x0, prev + 1, b1 - b0 + 1))
+                x0 = c
+            prev = c
+        out.append((y0, y1, x0, prev + 1, b1 - b0 + 1))
+    return out
 
 
 def _full_scale(image: np.ndarray, config: DetectorConfig, image_max: float) -> float:
@@ -1217,6 +1264,29 @@ def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int) -> None:
         _component(ctx, D, lab, st, cen, f, ya, xa, t_rel, sharp_search=False, background="plane")
 
 
+def _segment_window(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, owner: tuple | None = None) -> None:
+    """Threshold the window ``[y0, y1) x [x0, x1)``, label it, and measure each component
+    (:func:`_component`). ``owner = (glab, g, gr0, gc0)``: keep only the components whose first pixel
+    lies in block group ``g`` of the block labels ``glab`` (whose origin is block ``(gr0, gc0)``)."""
+    import cv2
+
+    k = int(ctx.config.block)
+    win = ctx.view[y0:y1, x0:x1]
+    seg = win.max(axis=2) if win.ndim == 3 else win
+    if seg.dtype == np.float64:
+        seg = seg.astype(np.float32)
+    ncomp, lab, st, cen = cv2.connectedComponentsWithStats(cv2.compare(seg, ctx.thr, cv2.CMP_GT), connectivity=8)
+    t_rel = ctx.thr - ctx.stats.background
+    for f in range(1, ncomp):
+        if owner is not None:
+            glab, g, gr0, gc0 = owner
+            left, top, w = int(st[f, 0]), int(st[f, 1]), int(st[f, 2])
+            jj = int(np.argmax(lab[top, left:left + w] == f))
+            if glab[(y0 + top) // k - gr0, (x0 + left + jj) // k - gc0] != g:
+                continue
+        _component(ctx, seg, lab, st, cen, f, y0, x0, t_rel, sharp_search=True)
+
+
 def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), roi: Roi | None = None) -> Blobs:
     """All candidate LED blobs of one image (the module docstring gives the algorithm).
 
@@ -1246,46 +1316,44 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     Hv, Wv = view.shape[:2]
     color = view.ndim == 3
     k = int(config.block)
-    cm, stats = bright_blocks(view, config)
+    stats, bands, flat = _bright_bands(view, config)
     thr = stats.threshold
     rejected: list = []  # (u, v, reason) in view coordinates
-    pts = cv2.findNonZero(cm)
-    if pts is None:
+    if not bands:
         return Blobs.empty((W, H), stats, roi, color=color)
-    # 8-connected groups of bright blocks: connected components of the crop of the block mask that holds them
-    gc0, gr0, gw, gh = cv2.boundingRect(pts)
-    gc1, gr1 = gc0 + gw - 1, gr0 + gh - 1
-    _, glab, gst, _ = cv2.connectedComponentsWithStats(cm[gr0:gr1 + 1, gc0:gc1 + 1], connectivity=8)
     ctx = _Ctx(view=view, stats=stats, config=config, thr=thr,
                gain=0.0 if not config.full_well_e else stats.full_scale / float(config.full_well_e),
                found=[], rejected=rejected)
     max_ext = config.max_extent_px
-    for g in range(1, gst.shape[0]):
-        left_g, top_g, w_g, h_g, ncell = gst[g].tolist()
-        c0, r0 = gc0 + left_g, gr0 + top_g
-        c1, r1 = c0 + w_g - 1, r0 + h_g - 1
-        single = ncell == 1
-        y0, x0 = r0 * k, c0 * k
-        y1, x1 = min((r1 + 1) * k, Hv), min((c1 + 1) * k, Wv)
-        if max((r1 - r0 - 1) * k + 2, (c1 - c0 - 1) * k + 2) > max_ext:
-            # a lamp or a wide reflection: reject it, but look for sharp spots (an LED) on it
-            rejected.append((0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1), "too_large"))
-            _sharp_spots(ctx, y0, y1, x0, x1)
-            continue
-        win = view[y0:y1, x0:x1]
-        seg = win.max(axis=2) if color else win
-        if seg.dtype == np.float64:
-            seg = seg.astype(np.float32)
-        mask = cv2.compare(seg, thr, cv2.CMP_GT)
-        ncomp, lab, st, cen = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        for f in range(1, ncomp):
-            if not single and not (w_g * h_g == ncell):
-                # a component belongs to the coarse group of its first pixel (group windows may overlap)
-                left, top, w = int(st[f, 0]), int(st[f, 1]), int(st[f, 2])
-                jj = int(np.argmax(lab[top, left:left + w] == f))
-                if glab[(y0 + top) // k - gr0, (x0 + left + jj) // k - gc0] != g:
-                    continue
-            _component(ctx, seg, lab, st, cen, f, y0, x0, thr - stats.background, sharp_search=True)
+    if not _many_bands(bands, view, config):
+        # few bright bands (LEDs on a dark background): windows cut from them directly, disjoint
+        for y0, y1, x0, x1, nbands in _band_windows(flat, bands, thr, k, view.shape[2] if color else 1):
+            if max((nbands - 2) * k + 2, x1 - x0) > max_ext:
+                # a lamp or a wide reflection: reject it, but look for sharp spots (an LED) on it
+                rejected.append((0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1), "too_large"))
+                _sharp_spots(ctx, y0, y1, x0, x1)
+                continue
+            _segment_window(ctx, y0, y1, x0, x1)
+    else:
+        cm, _ = bright_blocks(view, config)
+        pts = cv2.findNonZero(cm)
+        # 8-connected groups of bright blocks: connected components of the crop of the block mask that holds them
+        gc0, gr0, gw, gh = cv2.boundingRect(pts)
+        gc1, gr1 = gc0 + gw - 1, gr0 + gh - 1
+        _, glab, gst, _ = cv2.connectedComponentsWithStats(cm[gr0:gr1 + 1, gc0:gc1 + 1], connectivity=8)
+        for g in range(1, gst.shape[0]):
+            left_g, top_g, w_g, h_g, ncell = gst[g].tolist()
+            c0, r0 = gc0 + left_g, gr0 + top_g
+            c1, r1 = c0 + w_g - 1, r0 + h_g - 1
+            y0, x0 = r0 * k, c0 * k
+            y1, x1 = min((r1 + 1) * k, Hv), min((c1 + 1) * k, Wv)
+            if max((r1 - r0 - 1) * k + 2, (c1 - c0 - 1) * k + 2) > max_ext:
+                rejected.append((0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1), "too_large"))
+                _sharp_spots(ctx, y0, y1, x0, x1)
+                continue
+            # a component belongs to the coarse group of its first pixel (group windows may overlap)
+            owner = None if ncell == 1 or w_g * h_g == ncell else (glab, g, gr0, gc0)
+            _segment_window(ctx, y0, y1, x0, x1, owner)
     found = ctx.found
     if len(found) > 1 and ctx.sharp_found:
         # the sharp-spot search of a lamp's rectangle may find a spot also found on its own: keep the first
