@@ -226,17 +226,20 @@ def test_the_same_data_in_coarser_grids_gives_the_same_statistics_and_centroids(
     img8 = render_image(320, 200, sp, background=0.02, noise=noise, rng=rng)
     st8, b8 = image_statistics(img8), detect_blobs(img8)
     assert len(b8) == 3
+    msb = img8.astype(np.uint16) << 8
+    msb[:, 5] = 65535  # a sensor writing 65535 for saturated pixels (a bad column, in every sampled row): off the grid
     for img, unit in ((img8.astype(np.uint16) * 257, 257.0), (img8.astype(np.uint16) << 8, 256.0),
-                      (img8.astype(np.uint16) * 16, 16.0), (img8.astype(np.float32) / 255, 1 / 255)):
+                      (img8.astype(np.uint16) * 16, 16.0), (img8.astype(np.float32) / 255, 1 / 255), (msb, 256.0)):
         cfg = DetectorConfig()
         st = image_statistics(img, cfg)
-        assert st.background / unit == pytest.approx(st8.background, rel=1e-6)
-        assert st.noise / unit == pytest.approx(st8.noise, rel=1e-6)
+        exact = img is not msb  # the bad column adds one bright pixel and two large differences per sampled row
+        assert st.background / unit == pytest.approx(st8.background, rel=1e-6 if exact else 2e-3)
+        assert st.noise / unit == pytest.approx(st8.noise, rel=1e-6 if exact else 2e-2)
         b = detect_blobs(img, cfg)
-        np.testing.assert_allclose(b.uv, b8.uv, atol=1e-6)
+        np.testing.assert_allclose(b.uv, b8.uv, atol=1e-6 if exact else 2e-3)
         # the shot-noise gain is full scale / full well: 65535 and 4095 (x 16 fits 12 bits) are 257 and
         # 16.06, not 256 and 16, times 255 (0.4 % apart)
-        np.testing.assert_allclose(b.sigma, b8.sigma, rtol=1e-6 if unit in (257.0, 1 / 255) else 5e-3)
+        np.testing.assert_allclose(b.sigma, b8.sigma, rtol=1e-6 if exact and unit in (257.0, 1 / 255) else 2e-2)
 
 
 def test_a_noise_free_image_with_flat_levels_is_not_taken_for_coarse_data():

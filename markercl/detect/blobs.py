@@ -636,9 +636,9 @@ def _value_grid(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, 
     otherwise.
 
     ``a``, ``b`` are neighbouring pixels of the sample; the unit is their smallest non-zero difference,
-    accepted when every sampled value lies on the grid it defines and neighbours differ by exactly one
-    unit often enough (at least 1 % of the pairs) for it to be the noise's quantisation, not the step
-    between a few flat levels of a noise-free image.
+    accepted when the sampled values lie on the grid it defines (all but 0.5 %) and neighbours differ
+    by exactly one unit often enough (at least 1 % of the pairs) for it to be the noise's
+    quantisation, not the step between a few flat levels of a noise-free image.
     """
     d = np.abs(a.astype(np.float64) - b)
     pos = d[d > 0]
@@ -652,7 +652,9 @@ def _value_grid(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, 
     v = rows.astype(np.float64)
     base = float(v.min())
     k = (v - base) / unit
-    if float(np.max(np.abs(k - np.rint(k)))) > 1e-3:
+    # all values on the grid, but for a few (0.5 %: a sensor that writes 65535 for saturated pixels
+    # whatever its bit depth, a hot pixel): the statistics are medians
+    if np.count_nonzero(np.abs(k - np.rint(k)) > 1e-3) > 0.005 * k.size:
         return None
     return base, unit
 
