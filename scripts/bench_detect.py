@@ -13,10 +13,11 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
   (a floor reflection, a lamp, a small bright blob) and ten hot pixels;
 * ``detect_roi_ms_per_frame``: detection in a region of interest around the
   two LEDs (what ``use_roi`` does with a prior);
-* ``whole_frame_pass_ms``: the whole-frame part of detection alone
-  (:func:`markercl.detect.blobs.bright_blocks`: band maxima, background and
-  noise statistics, the bright blocks), and its ratio to the threshold pass;
-  the rest is per-blob work in small windows;
+* ``whole_frame_pass_ms``: the whole-frame part of detection alone (the
+  maxima of the bands of 8 rows, the background and noise statistics, the
+  bright bands: ``markercl.detect.blobs._bright_bands``), and its ratio to
+  the threshold pass; the rest is work in small windows around the bright
+  pixels;
 * ``detect_weighted_ms_per_frame``: detection with the plain intensity-
   weighted centroid instead of the windowed one (the default);
 * ``choose_leds_ms_per_pair``: LED choice and labels for one pair of frames
@@ -79,7 +80,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
     import cv2
 
     from markercl.detect import DetectorConfig, detect_blobs, roi_around
-    from markercl.detect.blobs import bright_blocks
+    from markercl.detect.blobs import _bright_bands
 
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
@@ -94,7 +95,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             "det": (clean, lambda a: detect_blobs(a, cfg)),
             "clu": (clutter, lambda a: detect_blobs(a, cfg)),
             "roi": (clean, lambda a: detect_blobs(a, cfg, roi=roi)),
-            "pass": (clean, lambda a: bright_blocks(a, cfg)),
+            "pass": (clean, lambda a: _bright_bands(a, cfg)),
             "w": (clean, lambda a: detect_blobs(a, cfg_w)),
         }
         evict = np.ones(32 << 20, dtype=np.uint8)  # more than the L2 cache of any current CPU
@@ -128,7 +129,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
              "the same with the frame out of the cache"),
             ("detect_clutter_ms_per_frame", _median_ms(t["clu"]), "3 distractors + 10 hot pixels"),
             ("detect_roi_ms_per_frame", _median_ms(t["roi"]), "region of interest around the LEDs"),
-            ("whole_frame_pass_ms", _median_ms(t["pass"]), "band maxima + statistics + bright blocks (the whole-frame part)"),
+            ("whole_frame_pass_ms", _median_ms(t["pass"]), "band maxima + statistics (the whole-frame part)"),
             ("whole_frame_pass_over_threshold", float(np.median(t["pass"] / t["thr"])), "median of paired ratios"),
             ("detect_weighted_ms_per_frame", _median_ms(t["w"]), "plain weighted centroid instead of windowed"),
         ]
