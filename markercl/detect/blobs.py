@@ -471,7 +471,9 @@ def _block_any(mask: np.ndarray, rows: int, group: int) -> np.ndarray:
     return words.max(axis=(1, 3)) != 0
 
 
-# above this fraction of bright bands the row-group maxima are taken over the whole frame, not gathered
+# above this fraction of bright bands (a bright scene, big lights) the frame's bright blocks are found
+# from the row-group maxima of the whole frame, and detection groups them into windows; below it only the
+# bright bands are read again
 _GATHER_BANDS_FRACTION = 0.25
 
 
@@ -522,7 +524,7 @@ def bright_blocks(image: np.ndarray, config: DetectorConfig = DetectorConfig()) 
     thr = stats.threshold
     n, g = flat.shape[1], k * C
     if _many_bands(bands, image, config):
-        return _block_any(cv2.compare(_row_block_max(image, k), thr, cv2.CMP_GT), 1, g).view(np.uint8), stats
+        return _frame_blocks(image, thr, k), stats
     cm = np.zeros((-(-H // k), -(-n // g)), dtype=np.uint8)
     if bands:
         # the bands' rows, a partial last band padded with copies of its last row (the maximum is the same)
@@ -531,11 +533,41 @@ def bright_blocks(image: np.ndarray, config: DetectorConfig = DetectorConfig()) 
     return cm, stats
 
 
-def _band_windows(flat: np.ndarray, bands: list, thr: float, k: int, C: int) -> list[tuple[int, int, int, int, int]]:
-    """Windows ``(y0, y1, x0, x1, band_rows)`` holding every pixel above ``thr``, each connected
+def _frame_blocks(image: np.ndarray, thr: float, k: int) -> np.ndarray:
+    """``(ceil(H/k), ceil(W/k))`` uint8: the ``k x k`` blocks of the whole frame with a pixel above ``thr``."""
+    import cv2
+
+    C = image.shape[2] if image.ndim == 3 else 1
+    return _block_any(cv2.compare(_row_block_max(image, k), thr, cv2.CMP_GT), 1, k * C).view(np.uint8)
+
+
+def _block_windows(image: np.ndarray, thr: float, k: int) -> list[tuple]:
+    """Windows ``(y0, y1, x0, x1, extent, owner)`` of the 8-connected groups of the frame's bright
+    blocks (:func:`_frame_blocks`): each group's block rectangle, the least extent of its bright
+    pixels (px), and ``owner = (glab, g, gr0, gc0)`` for :func:`_segment_window` where windows of
+    other groups may overlap it (``None`` for a single block or a full rectangle)."""
+    import cv2
+
+    H, W = image.shape[:2]
+    cm = _frame_blocks(image, thr, k)
+    gc0, gr0, gw, gh = cv2.boundingRect(cv2.findNonZero(cm))
+    _, glab, gst, _ = cv2.connectedComponentsWithStats(cm[gr0:gr0 + gh, gc0:gc0 + gw], connectivity=8)
+    out = []
+    for g in range(1, gst.shape[0]):
+        left_g, top_g, w_g, h_g, ncell = gst[g].tolist()
+        c0, r0 = gc0 + left_g, gr0 + top_g
+        c1, r1 = c0 + w_g - 1, r0 + h_g - 1
+        extent = max((r1 - r0 - 1) * k + 2, (c1 - c0 - 1) * k + 2)
+        owner = None if ncell == 1 or w_g * h_g == ncell else (glab, g, gr0, gc0)
+        out.append((r0 * k, min((r1 + 1) * k, H), c0 * k, min((c1 + 1) * k, W), extent, owner))
+    return out
+
+
+def _band_windows(flat: np.ndarray, bands: list, thr: float, k: int, C: int) -> list[tuple]:
+    """Windows ``(y0, y1, x0, x1, extent, None)`` holding every pixel above ``thr``, each connected
     component whole and in one window: for each run of consecutive bright bands, the runs of
-    consecutive columns with a pixel above ``thr`` in those rows (``band_rows``: the run's number of
-    bands). ``flat`` is the image as ``(H, W*C)`` rows."""
+    consecutive columns with a pixel above ``thr`` in those rows (``extent``: the least extent of
+    their bright pixels, px). ``flat`` is the image as ``(H, W*C)`` rows."""
     H = flat.shape[0]
     runs, start = [], bands[0]
     for a, b in zip(bands, bands[1:] + [None]):
@@ -551,13 +583,13 @@ def _band_windows(flat: np.ndarray, bands: list, thr: float, k: int, C: int) -> 
         cols = np.flatnonzero(col > thr).tolist()
         if not cols:
             continue
+        rows = (b1 - b0 - 1) * k + 2  # the bright pixels span at least this many rows of the bands
         x0 = prev = cols[0]
-        for c in cols[1:]:
+        for c in cols[1:] + [None]:
             if c != prev + 1:
-                out.append((y0, y1, x0, prev + 1, b1 - b0 + 1))
+                out.append((y0, y1, x0, prev + 1, max(rows, prev + 1 - x0), None))
                 x0 = c
             prev = c
-        out.append((y0, y1, x0, prev + 1, b1 - b0 + 1))
     return out
 
 
@@ -1315,7 +1347,6 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
         view, ox, oy = image, 0, 0
     else:
         view, ox, oy = image[roi.y0:roi.y1, roi.x0:roi.x1], roi.x0, roi.y0
-    Hv, Wv = view.shape[:2]
     color = view.ndim == 3
     k = int(config.block)
     stats, bands, flat = _bright_bands(view, config)
@@ -1326,36 +1357,17 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     ctx = _Ctx(view=view, stats=stats, config=config, thr=thr,
                gain=0.0 if not config.full_well_e else stats.full_scale / float(config.full_well_e),
                found=[], rejected=rejected)
-    max_ext = config.max_extent_px
-    if not _many_bands(bands, view, config):
-        # few bright bands (LEDs on a dark background): windows cut from them directly, disjoint
-        for y0, y1, x0, x1, nbands in _band_windows(flat, bands, thr, k, view.shape[2] if color else 1):
-            if max((nbands - 2) * k + 2, x1 - x0) > max_ext:
-                # a lamp or a wide reflection: reject it, but look for sharp spots (an LED) on it
-                rejected.append((0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1), "too_large"))
-                _sharp_spots(ctx, y0, y1, x0, x1)
-                continue
-            _segment_window(ctx, y0, y1, x0, x1)
-    else:
-        cm, _ = bright_blocks(view, config)
-        pts = cv2.findNonZero(cm)
-        # 8-connected groups of bright blocks: connected components of the crop of the block mask that holds them
-        gc0, gr0, gw, gh = cv2.boundingRect(pts)
-        gc1, gr1 = gc0 + gw - 1, gr0 + gh - 1
-        _, glab, gst, _ = cv2.connectedComponentsWithStats(cm[gr0:gr1 + 1, gc0:gc1 + 1], connectivity=8)
-        for g in range(1, gst.shape[0]):
-            left_g, top_g, w_g, h_g, ncell = gst[g].tolist()
-            c0, r0 = gc0 + left_g, gr0 + top_g
-            c1, r1 = c0 + w_g - 1, r0 + h_g - 1
-            y0, x0 = r0 * k, c0 * k
-            y1, x1 = min((r1 + 1) * k, Hv), min((c1 + 1) * k, Wv)
-            if max((r1 - r0 - 1) * k + 2, (c1 - c0 - 1) * k + 2) > max_ext:
-                rejected.append((0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1), "too_large"))
-                _sharp_spots(ctx, y0, y1, x0, x1)
-                continue
-            # a component belongs to the coarse group of its first pixel (group windows may overlap)
-            owner = None if ncell == 1 or w_g * h_g == ncell else (glab, g, gr0, gc0)
-            _segment_window(ctx, y0, y1, x0, x1, owner)
+    if _many_bands(bands, view, config):  # a bright scene, big lights: windows from groups of bright blocks
+        windows = _block_windows(view, thr, k)
+    else:  # LEDs on a dark background: windows cut from the few bright bands, disjoint
+        windows = _band_windows(flat, bands, thr, k, view.shape[2] if color else 1)
+    for y0, y1, x0, x1, extent, owner in windows:
+        if extent > config.max_extent_px:
+            # a lamp or a wide reflection: reject it, but look for sharp spots (an LED) on it
+            rejected.append((0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1), "too_large"))
+            _sharp_spots(ctx, y0, y1, x0, x1)
+            continue
+        _segment_window(ctx, y0, y1, x0, x1, owner)
     found = ctx.found
     if len(found) > 1 and ctx.sharp_found:
         # the sharp-spot search of a lamp's rectangle may find a spot also found on its own: keep the first
