@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import importlib.util
 
+import cv2
+import numpy as np
+
 from markercl.dataset import load_dataset
 from markercl.frames import pair_frames
+from markercl.io.calibration import load_camera
 from markercl.io.motive import read_motive_csv
 from tests.conftest import ROOT
 
@@ -42,8 +46,15 @@ def test_sample_is_what_the_script_makes(tmp_path):
     mod = _make_sample_module()
     cfg = SimConfig(**{**mod.SAMPLE_CONFIG, "frames": 1, "mocap": False})
     simulate_dataset(tmp_path / "s", cfg, calib_dir=tmp_path / "calib")
+    # Values, not bytes: the shortest repr of a float and the PNG encoder's
+    # output differ between numpy / OpenCV releases while the data do not.
     for name in ("cam_a.yaml", "cam_b.yaml"):
-        assert (tmp_path / "calib" / name).read_bytes() == (ROOT / "calib" / name).read_bytes()
+        new, old = load_camera(tmp_path / "calib" / name), load_camera(ROOT / "calib" / name)
+        np.testing.assert_allclose(new.K, old.K, rtol=1e-13, atol=0, err_msg=name)
+        np.testing.assert_allclose(new.dist, old.dist, rtol=1e-13, atol=1e-15, err_msg=name)
+        assert (new.width, new.height, new.model, new.name) == (old.width, old.height, old.model, old.name)
     for cam in ("a", "b"):
-        assert (tmp_path / "s" / cam / "000000.png").read_bytes() == (SAMPLE / cam / "000000.png").read_bytes(), \
-            "data/sample is stale: run python scripts/make_sample.py"
+        new = cv2.imread(str(tmp_path / "s" / cam / "000000.png"), cv2.IMREAD_UNCHANGED)
+        old = cv2.imread(str(SAMPLE / cam / "000000.png"), cv2.IMREAD_UNCHANGED)
+        assert new.dtype == old.dtype and new.shape == old.shape
+        assert np.array_equal(new, old), "data/sample is stale: run python scripts/make_sample.py"

@@ -6,6 +6,8 @@ candidate satisfies the equations that define it, degenerate inputs get a
 status and never an "ok" NaN.
 """
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -57,7 +59,8 @@ def check_result_invariants(res, n):
 
 @pytest.mark.parametrize("family,kw", FAMILIES, ids=[f[0] for f in FAMILIES])
 def test_exact_solvers_recover_the_truth(family, kw):
-    rng = np.random.default_rng(abs(hash(family)) % 2**32)
+    # a seed from the family's name that is the same in every process (hash() of a str is not)
+    rng = np.random.default_rng(zlib.crc32(family.encode()))
     P = random_problems(rng, 1500, **kw)
     for name, info in SOLVERS.items():
         if not info.exact:
