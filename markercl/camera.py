@@ -156,13 +156,15 @@ class Camera:
         invertible; ``inf`` where it always is."""
         return self._max_radius
 
-    def with_name(self, name: str) -> "Camera":
+    def with_name(self, name: str) -> Camera:
         return replace(self, name=name)
 
     def __repr__(self) -> str:
         size = f"{self.width}x{self.height}" if self.size else "size unknown"
-        return (f"Camera({self.name or 'unnamed'}: {self.model}, fx={self.fx:.2f} fy={self.fy:.2f} "
-                f"cx={self.cx:.2f} cy={self.cy:.2f}, dist={np.round(self.dist, 6).tolist()}, {size})")
+        return (
+            f"Camera({self.name or 'unnamed'}: {self.model}, fx={self.fx:.2f} fy={self.fy:.2f} "
+            f"cx={self.cx:.2f} cy={self.cy:.2f}, dist={np.round(self.dist, 6).tolist()}, {size})"
+        )
 
     def diagonal_fov(self) -> float:
         """Diagonal field of view in radians from the image corners (needs the size)."""

@@ -33,8 +33,7 @@ from markercl.io.calibration import load_camera
 from markercl.io.files import read_user_text
 from markercl.rig import Rig
 
-__all__ = ["Dataset", "RigSource", "Pairing", "load_dataset", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS",
-           "DATASET_FILE"]
+__all__ = ["Dataset", "RigSource", "Pairing", "load_dataset", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS", "DATASET_FILE"]
 
 DATASET_FILE = "dataset.yaml"
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm", ".pnm")
@@ -198,8 +197,16 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
     if not isinstance(desc, str):
         raise _err(p, "description", "expected text")
     extra = {k: doc[k] for k in ("simulation", "name") if k in doc}
-    return Dataset(path=p, a=sources["A"], b=sources["B"], pairing=pairing, groundtruth=gt, mocap=mocap,
-                   description=desc, extra=extra)
+    return Dataset(
+        path=p,
+        a=sources["A"],
+        b=sources["B"],
+        pairing=pairing,
+        groundtruth=gt,
+        mocap=mocap,
+        description=desc,
+        extra=extra,
+    )
 
 
 def _load_rig(p: Path, name: str, node: Any) -> RigSource:
@@ -217,8 +224,11 @@ def _load_rig(p: Path, name: str, node: Any) -> RigSource:
     camera = load_camera(cam_path, camera=cam_name, name=name)  # CalibrationError names the file
     images = _file(p, f"{where}.images", node["images"], kind="file or folder")
     if images.is_file() and images.suffix.lower() not in VIDEO_EXTENSIONS:
-        raise _err(p, f"{where}.images", f"expected a folder of images or a video file "
-                                         f"({', '.join(VIDEO_EXTENSIONS)}), got {images}")
+        raise _err(
+            p,
+            f"{where}.images",
+            f"expected a folder of images or a video file ({', '.join(VIDEO_EXTENSIONS)}), got {images}",
+        )
     markers = node["markers"]
     if not isinstance(markers, dict):
         raise _err(p, f"{where}.markers", "expected a mapping {L: [x, y, z], R: [x, y, z]}")

@@ -228,8 +228,11 @@ def _with_stem_times(refs: list[FrameRef], unit: str, where: str, timestamps_fil
         missing = [r.stem for r in refs if r.timestamp is None]
         if missing:
             more = f" and {len(missing) - 3} more" if len(missing) > 3 else ""
-            raise DatasetError(timestamps_file, f"pairing by timestamp: no line for image(s) "
-                                                f"{', '.join(missing[:3])}{more}; every image needs its timestamp")
+            raise DatasetError(
+                timestamps_file,
+                f"pairing by timestamp: no line for image(s) "
+                f"{', '.join(missing[:3])}{more}; every image needs its timestamp",
+            )
         return refs
     out = []
     for r in refs:
@@ -238,8 +241,11 @@ def _with_stem_times(refs: list[FrameRef], unit: str, where: str, timestamps_fil
             continue
         t = timestamp_from_stem(r.stem, unit)
         if t is None:
-            raise DatasetError(where, f"pairing by timestamp: no timestamp for frame {r.stem!r} "
-                                      "(no timestamps file entry and no number in the file name)")
+            raise DatasetError(
+                where,
+                f"pairing by timestamp: no timestamp for frame {r.stem!r} "
+                "(no timestamps file entry and no number in the file name)",
+            )
         out.append(FrameRef(path=r.path, stem=r.stem, index=r.index, timestamp=t))
     return out
 
@@ -251,9 +257,11 @@ def _video_warning(src: RigSource, n_decoded: int) -> list[str]:
     announced = VideoReader.announced_frames(src.images)
     if announced is None or announced <= n_decoded:
         return []
-    return [f"{src.images}: its header announces {announced} frames but only {n_decoded} decode (damaged frames "
-            f"are dropped by the decoder): the frames after the damage may be paired with the wrong frames of "
-            f"the other camera; check the video, or pair by timestamps from a timestamps file"]
+    return [
+        f"{src.images}: its header announces {announced} frames but only {n_decoded} decode (damaged frames "
+        f"are dropped by the decoder): the frames after the damage may be paired with the wrong frames of "
+        f"the other camera; check the video, or pair by timestamps from a timestamps file"
+    ]
 
 
 def pair_frames(ds: Dataset) -> PairingReport:
@@ -273,8 +281,12 @@ def _pair_refs(ds: Dataset, refs_a: list[FrameRef], refs_b: list[FrameRef]) -> P
             da, db = {r.stem: r for r in refs_a}, {r.stem: r for r in refs_b}
             stems = sorted(set(da) | set(db), key=natural_key)
             pairs = [_pair(s, da.get(s), db.get(s)) for s in stems]
-            return PairingReport(pairs=pairs, mode="stem", unmatched_a=[s for s in da if s not in db],
-                                 unmatched_b=[s for s in db if s not in da])
+            return PairingReport(
+                pairs=pairs,
+                mode="stem",
+                unmatched_a=[s for s in da if s not in db],
+                unmatched_b=[s for s in db if s not in da],
+            )
     if mode == "index":
         n = max(len(refs_a), len(refs_b))
         pairs = []
@@ -283,14 +295,19 @@ def _pair_refs(ds: Dataset, refs_a: list[FrameRef], refs_b: list[FrameRef]) -> P
             rb = refs_b[k] if k < len(refs_b) else None
             name = ra.stem if ra is not None else rb.stem
             pairs.append(_pair(name, ra, rb))
-        return PairingReport(pairs=pairs, mode="index",
-                             unmatched_a=[r.stem for r in refs_a[len(refs_b):]],
-                             unmatched_b=[r.stem for r in refs_b[len(refs_a):]])
+        return PairingReport(
+            pairs=pairs,
+            mode="index",
+            unmatched_a=[r.stem for r in refs_a[len(refs_b) :]],
+            unmatched_b=[r.stem for r in refs_b[len(refs_a) :]],
+        )
     # by timestamp
-    refs_a = _with_stem_times(refs_a, ds.pairing.unit, str(ds.a.timestamps or ds.a.images),
-                              ds.a.timestamps if not ds.a.is_video else None)
-    refs_b = _with_stem_times(refs_b, ds.pairing.unit, str(ds.b.timestamps or ds.b.images),
-                              ds.b.timestamps if not ds.b.is_video else None)
+    refs_a = _with_stem_times(
+        refs_a, ds.pairing.unit, str(ds.a.timestamps or ds.a.images), ds.a.timestamps if not ds.a.is_video else None
+    )
+    refs_b = _with_stem_times(
+        refs_b, ds.pairing.unit, str(ds.b.timestamps or ds.b.images), ds.b.timestamps if not ds.b.is_video else None
+    )
     return _pair_by_time(refs_a, refs_b, ds.pairing.tolerance)
 
 
@@ -330,9 +347,13 @@ def _pair_by_time(refs_a: list[FrameRef], refs_b: list[FrameRef], tol: float) ->
             name = r.stem if r.stem not in names else f"B:{r.stem}"
             pairs.append(_pair(name, None, r))
     pairs.sort(key=lambda p: p.timestamp)
-    return PairingReport(pairs=pairs, mode="timestamp", tolerance=tol,
-                         unmatched_a=[r.stem for i, r in enumerate(a) if i not in match_a],
-                         unmatched_b=[r.stem for k, r in enumerate(b) if k not in used_b])
+    return PairingReport(
+        pairs=pairs,
+        mode="timestamp",
+        tolerance=tol,
+        unmatched_a=[r.stem for i, r in enumerate(a) if i not in match_a],
+        unmatched_b=[r.stem for k, r in enumerate(b) if k not in used_b],
+    )
 
 
 # ------------------------------------------------------------------ reading
@@ -397,8 +418,9 @@ def check_image(img: np.ndarray, where, expected_size: tuple[int, int] | None) -
     if expected_size is not None:
         w, h = expected_size
         if img.shape[1] != w or img.shape[0] != h:
-            raise FrameReadError("wrong_image_size", f"{where}: image is {img.shape[1]}x{img.shape[0]}, "
-                                                     f"the calibration is for {w}x{h}")
+            raise FrameReadError(
+                "wrong_image_size", f"{where}: image is {img.shape[1]}x{img.shape[0]}, the calibration is for {w}x{h}"
+            )
     return img
 
 

@@ -146,21 +146,49 @@ def quat_xyzw_from_matrix(R) -> np.ndarray:
     # case w largest
     s = np.sqrt(np.maximum(1.0 + tr, 0.0)) * 2.0
     s = np.where(s > 0, s, 1.0)
-    qw = np.stack([(R[..., 2, 1] - R[..., 1, 2]) / s, (R[..., 0, 2] - R[..., 2, 0]) / s,
-                   (R[..., 1, 0] - R[..., 0, 1]) / s, 0.25 * s], axis=-1)
+    qw = np.stack(
+        [
+            (R[..., 2, 1] - R[..., 1, 2]) / s,
+            (R[..., 0, 2] - R[..., 2, 0]) / s,
+            (R[..., 1, 0] - R[..., 0, 1]) / s,
+            0.25 * s,
+        ],
+        axis=-1,
+    )
     # case x largest
     s = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 0.0)) * 2.0
     s = np.where(s > 0, s, 1.0)
-    qx = np.stack([0.25 * s, (R[..., 0, 1] + R[..., 1, 0]) / s, (R[..., 0, 2] + R[..., 2, 0]) / s,
-                   (R[..., 2, 1] - R[..., 1, 2]) / s], axis=-1)
+    qx = np.stack(
+        [
+            0.25 * s,
+            (R[..., 0, 1] + R[..., 1, 0]) / s,
+            (R[..., 0, 2] + R[..., 2, 0]) / s,
+            (R[..., 2, 1] - R[..., 1, 2]) / s,
+        ],
+        axis=-1,
+    )
     s = np.sqrt(np.maximum(1.0 + m11 - m00 - m22, 0.0)) * 2.0
     s = np.where(s > 0, s, 1.0)
-    qy = np.stack([(R[..., 0, 1] + R[..., 1, 0]) / s, 0.25 * s, (R[..., 1, 2] + R[..., 2, 1]) / s,
-                   (R[..., 0, 2] - R[..., 2, 0]) / s], axis=-1)
+    qy = np.stack(
+        [
+            (R[..., 0, 1] + R[..., 1, 0]) / s,
+            0.25 * s,
+            (R[..., 1, 2] + R[..., 2, 1]) / s,
+            (R[..., 0, 2] - R[..., 2, 0]) / s,
+        ],
+        axis=-1,
+    )
     s = np.sqrt(np.maximum(1.0 + m22 - m00 - m11, 0.0)) * 2.0
     s = np.where(s > 0, s, 1.0)
-    qz = np.stack([(R[..., 0, 2] + R[..., 2, 0]) / s, (R[..., 1, 2] + R[..., 2, 1]) / s, 0.25 * s,
-                   (R[..., 1, 0] - R[..., 0, 1]) / s], axis=-1)
+    qz = np.stack(
+        [
+            (R[..., 0, 2] + R[..., 2, 0]) / s,
+            (R[..., 1, 2] + R[..., 2, 1]) / s,
+            0.25 * s,
+            (R[..., 1, 0] - R[..., 0, 1]) / s,
+        ],
+        axis=-1,
+    )
     kk = k[..., None]
     q = np.where(kk == 0, qw, np.where(kk == 1, qx, np.where(kk == 2, qy, qz)))
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)

@@ -33,9 +33,9 @@ import sys
 import time
 import traceback
 from collections import Counter
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -44,16 +44,34 @@ from markercl.errors import DatasetError, MarkerclError
 from markercl.frames import FramePair, FrameReadError, PairingReport, VideoReader, check_image, pair_frames, read_image
 from markercl.geometry import quat_xyzw_from_matrix
 from markercl.io.centroids import CentroidTable
-from markercl.io.poses import POSE_COLUMNS, PoseTable, format_float, pose_row, read_poses, write_tum
 from markercl.io.files import atomic_write_text
+from markercl.io.poses import POSE_COLUMNS, format_float, pose_row, read_poses, write_tum
 from markercl.io.stream import RowStream, partial_path
 from markercl.rig import Rig
 
-__all__ = ["SolveOptions", "FrameResult", "RunSummary", "OUTPUT_COLUMNS", "process_pair", "solve_dataset",
-           "solve_centroids_frame"]
+__all__ = [
+    "SolveOptions",
+    "FrameResult",
+    "RunSummary",
+    "OUTPUT_COLUMNS",
+    "process_pair",
+    "solve_dataset",
+    "solve_centroids_frame",
+]
 
-OUTPUT_COLUMNS = POSE_COLUMNS + ("timestamp", "residual_px", "sigma_pos_m", "sigma_rot_rad", "range_m",
-                                 "n_hypotheses", "n_blobs_a", "n_blobs_b", "skew_s", "time_ms", "detail")
+OUTPUT_COLUMNS = POSE_COLUMNS + (
+    "timestamp",
+    "residual_px",
+    "sigma_pos_m",
+    "sigma_rot_rad",
+    "range_m",
+    "n_hypotheses",
+    "n_blobs_a",
+    "n_blobs_b",
+    "skew_s",
+    "time_ms",
+    "detail",
+)
 
 
 DEFAULT_CENTROID_SIGMA_PX = 0.3  # pixel noise of given centroids without a sigma_px column
@@ -127,12 +145,19 @@ class FrameResult:
         q = quat_xyzw_from_matrix(self.R_ab) if self.has_pose else None
         cells = pose_row(self.frame, self.status, self.t_ab if self.has_pose else None, q)
         rng = float(np.linalg.norm(self.t_ab)) if self.has_pose else None
-        cells += [format_float(self.timestamp, 17), format_float(self.residual_px, 6),
-                  format_float(self.sigma_pos_m, 6), format_float(self.sigma_rot_rad, 6), format_float(rng, 9),
-                  "" if self.n_hypotheses is None else str(self.n_hypotheses),
-                  "" if self.blobs_a is None else str(len(self.blobs_a)),
-                  "" if self.blobs_b is None else str(len(self.blobs_b)),
-                  format_float(self.skew, 9), f"{self.time_ms:.3f}", self.detail.replace("\n", " ")[:300]]
+        cells += [
+            format_float(self.timestamp, 17),
+            format_float(self.residual_px, 6),
+            format_float(self.sigma_pos_m, 6),
+            format_float(self.sigma_rot_rad, 6),
+            format_float(rng, 9),
+            "" if self.n_hypotheses is None else str(self.n_hypotheses),
+            "" if self.blobs_a is None else str(len(self.blobs_a)),
+            "" if self.blobs_b is None else str(len(self.blobs_b)),
+            format_float(self.skew, 9),
+            f"{self.time_ms:.3f}",
+            self.detail.replace("\n", " ")[:300],
+        ]
         return cells
 
 
@@ -153,15 +178,19 @@ class RunSummary:
         return self.statuses.get("ok", 0)
 
     def text(self) -> str:
-        lines = [f"frames: {self.n_frames}" + (f" ({self.resumed} already done, resumed)" if self.resumed else ""),
-                 f"ok: {self.n_ok}"]
+        lines = [
+            f"frames: {self.n_frames}" + (f" ({self.resumed} already done, resumed)" if self.resumed else ""),
+            f"ok: {self.n_ok}",
+        ]
         for k, v in sorted(self.statuses.items(), key=lambda kv: (-kv[1], kv[0])):
             if k != "ok":
                 lines.append(f"{k}: {v}")
         done = self.n_frames - self.resumed
         if done > 0:
-            lines.append(f"time: {self.seconds:.2f} s, {1e3 * self.seconds / done:.2f} ms per frame pair "
-                         f"({self.workers} worker{'s' if self.workers != 1 else ''})")
+            lines.append(
+                f"time: {self.seconds:.2f} s, {1e3 * self.seconds / done:.2f} ms per frame pair "
+                f"({self.workers} worker{'s' if self.workers != 1 else ''})"
+            )
         if self.pairing is not None:
             lines.append(f"pairing: {self.pairing.summary()}")
         lines.append(f"output: {self.out}")
@@ -169,8 +198,16 @@ class RunSummary:
 
 
 # ----------------------------------------------------------------- per pair
-def process_pair(img_a: np.ndarray, img_b: np.ndarray, rig_a: Rig, rig_b: Rig, options: SolveOptions = SolveOptions(),
-                 prior=None, frame: str = "", timestamp: float | None = None) -> FrameResult:
+def process_pair(
+    img_a: np.ndarray,
+    img_b: np.ndarray,
+    rig_a: Rig,
+    rig_b: Rig,
+    options: SolveOptions = SolveOptions(),
+    prior=None,
+    frame: str = "",
+    timestamp: float | None = None,
+) -> FrameResult:
     """One pair of images already in memory to a :class:`FrameResult`.
 
     ``img_a`` is rig A's image (it shows B's LEDs), ``img_b`` rig B's.
@@ -183,23 +220,32 @@ def process_pair(img_a: np.ndarray, img_b: np.ndarray, rig_a: Rig, rig_b: Rig, o
     # both detections (in a region of interest around the previous LEDs with use_roi) and the choice
     det = detect_pair(img_a, img_b, rig_a, rig_b, cfg, prior=None if prior is None else prior.selection)
     blobs_a, blobs_b, sel = det.blobs_a, det.blobs_b, det.selection
-    base = dict(frame=frame, timestamp=timestamp, blobs_a=blobs_a.uv, blobs_b=blobs_b.uv,
-                uv_a=getattr(sel, "uv_a", None), uv_b=getattr(sel, "uv_b", None),
-                labels_by=str(getattr(sel, "labels_by", "")), selection=sel)
+    base = dict(
+        frame=frame,
+        timestamp=timestamp,
+        blobs_a=blobs_a.uv,
+        blobs_b=blobs_b.uv,
+        uv_a=getattr(sel, "uv_a", None),
+        uv_b=getattr(sel, "uv_b", None),
+        labels_by=str(getattr(sel, "labels_by", "")),
+        selection=sel,
+    )
     if options.encode_images:
         from markercl.rerun_log import display_jpeg
 
         base.update(jpeg_a=display_jpeg(img_a), jpeg_b=display_jpeg(img_b))
     if sel.status != "ok":
-        return FrameResult(status=sel.status, detail=getattr(sel, "detail", ""),
-                           time_ms=1e3 * (time.perf_counter() - t0), **base)
+        return FrameResult(
+            status=sel.status, detail=getattr(sel, "detail", ""), time_ms=1e3 * (time.perf_counter() - t0), **base
+        )
     sigma = options.sigma_px
     if sigma is None:
         sigma = np.stack([sel.sigma_a, sel.sigma_b])  # (2 cameras, 2 LEDs)
     # the selection already has the rays and the closed form of the chosen LEDs: not redone
     res = _solve_one(sel.uv_a, sel.uv_b, rig_a, rig_b, sigma, options.refine, selection=sel)
-    return replace(res, time_ms=1e3 * (time.perf_counter() - t0), **{k: v for k, v in base.items() if k != "frame"},
-                   frame=frame)
+    return replace(
+        res, time_ms=1e3 * (time.perf_counter() - t0), **{k: v for k, v in base.items() if k != "frame"}, frame=frame
+    )
 
 
 def _solve_one(uv_a, uv_b, rig_a, rig_b, sigma, refine: bool, selection=None) -> FrameResult:
@@ -216,20 +262,37 @@ def _solve_one(uv_a, uv_b, rig_a, rig_b, sigma, refine: bool, selection=None) ->
     cf = getattr(selection, "closed_form", None)
     if cf is not None and getattr(cf, "method", None) == "exact":
         extra = dict(closed_form_init=cf, rays=(selection.rays_a[None], selection.rays_b[None]))
-    r = solve(np.asarray(uv_a, dtype=np.float64)[None], np.asarray(uv_b, dtype=np.float64)[None], rig_a, rig_b,
-              sigma_px=sig_arg, refine=refine, **extra)
+    r = solve(
+        np.asarray(uv_a, dtype=np.float64)[None],
+        np.asarray(uv_b, dtype=np.float64)[None],
+        rig_a,
+        rig_b,
+        sigma_px=sig_arg,
+        refine=refine,
+        **extra,
+    )
     status = str(r.status[0])
     n_hyp = _n_hypotheses(r)
     finite = bool(np.all(np.isfinite(r.t_ab[0])) and np.all(np.isfinite(r.R_ab[0])))
     if not finite:
-        return FrameResult(frame="", status=status, detail=_detail(r), n_hypotheses=n_hyp,
-                           uv_a=np.asarray(uv_a), uv_b=np.asarray(uv_b))
+        return FrameResult(
+            frame="", status=status, detail=_detail(r), n_hypotheses=n_hyp, uv_a=np.asarray(uv_a), uv_b=np.asarray(uv_b)
+        )
     # ok, or a status that keeps its best estimate (ill_conditioned, not_converged, inconsistent)
     cov = r.covariance[0] if np.all(np.isfinite(r.covariance[0])) else None
     res_px = float(r.residual_px[0]) if np.isfinite(r.residual_px[0]) else None
-    return FrameResult(frame="", status=status, detail=_detail(r) if status != "ok" else "",
-                       R_ab=np.array(r.R_ab[0]), t_ab=np.array(r.t_ab[0]), residual_px=res_px, covariance=cov,
-                       n_hypotheses=n_hyp, uv_a=np.asarray(uv_a), uv_b=np.asarray(uv_b))
+    return FrameResult(
+        frame="",
+        status=status,
+        detail=_detail(r) if status != "ok" else "",
+        R_ab=np.array(r.R_ab[0]),
+        t_ab=np.array(r.t_ab[0]),
+        residual_px=res_px,
+        covariance=cov,
+        n_hypotheses=n_hyp,
+        uv_a=np.asarray(uv_a),
+        uv_b=np.asarray(uv_b),
+    )
 
 
 def _n_hypotheses(r) -> int | None:
@@ -252,18 +315,33 @@ def _detail(r) -> str:
         return str(d)
 
 
-def solve_centroids_frame(frame: str, uv: np.ndarray, rig_a: Rig, rig_b: Rig, options: SolveOptions,
-                          timestamp: float | None = None, sigma: np.ndarray | None = None) -> FrameResult:
+def solve_centroids_frame(
+    frame: str,
+    uv: np.ndarray,
+    rig_a: Rig,
+    rig_b: Rig,
+    options: SolveOptions,
+    timestamp: float | None = None,
+    sigma: np.ndarray | None = None,
+) -> FrameResult:
     """One frame from a centroids CSV: ``uv`` (2, 2, 2) ``[camera A/B, marker L/R, u/v]``.
 
     Pixel noise: ``options.sigma_px`` if set, else ``sigma`` (2, 2) per LED (the CSV's ``sigma_px``
     column, as ``markercl detect`` writes it) where finite, else 0.3 px.
     """
     t0 = time.perf_counter()
-    missing = [f"{c}:{m}" for ci, c in enumerate("AB") for mi, m in enumerate("LR") if not np.all(np.isfinite(uv[ci, mi]))]
+    missing = [
+        f"{c}:{m}" for ci, c in enumerate("AB") for mi, m in enumerate("LR") if not np.all(np.isfinite(uv[ci, mi]))
+    ]
     if missing:
-        return FrameResult(frame=frame, status="leds_not_found", detail="no centroid for " + ", ".join(missing),
-                           timestamp=timestamp, uv_a=uv[0], uv_b=uv[1])
+        return FrameResult(
+            frame=frame,
+            status="leds_not_found",
+            detail="no centroid for " + ", ".join(missing),
+            timestamp=timestamp,
+            uv_a=uv[0],
+            uv_b=uv[1],
+        )
     outside = []
     for ci, (c, rig) in enumerate((("A", rig_a), ("B", rig_b))):
         size = rig.camera.size
@@ -274,8 +352,9 @@ def solve_centroids_frame(frame: str, uv: np.ndarray, rig_a: Rig, rig_b: Rig, op
             if not (-0.5 <= u <= size[0] - 0.5 and -0.5 <= v <= size[1] - 0.5):
                 outside.append(f"{c}:{m} ({u:g}, {v:g}) outside the {size[0]}x{size[1]} image")
     if outside:
-        return FrameResult(frame=frame, status="invalid_input", detail="; ".join(outside), timestamp=timestamp,
-                           uv_a=uv[0], uv_b=uv[1])
+        return FrameResult(
+            frame=frame, status="invalid_input", detail="; ".join(outside), timestamp=timestamp, uv_a=uv[0], uv_b=uv[1]
+        )
     if options.sigma_px is not None:
         sig = options.sigma_px
     elif sigma is not None:
@@ -336,16 +415,29 @@ def _process_task(task, prior: FrameResult | None = None) -> list[FrameResult]:
                 raise FrameReadError("missing_image", f"no image from camera {which} for this frame")
             img_a = _read(pair.a, rig_a.camera.size, payload[0] if payload else None)
             img_b = _read(pair.b, rig_b.camera.size, payload[1] if payload else None)
-            res = process_pair(img_a, img_b, rig_a, rig_b, options, prior=prior, frame=pair.frame,
-                               timestamp=pair.timestamp)
+            res = process_pair(
+                img_a, img_b, rig_a, rig_b, options, prior=prior, frame=pair.frame, timestamp=pair.timestamp
+            )
             res = replace(res, skew=pair.skew)
         except FrameReadError as exc:
-            res = FrameResult(frame=pair.frame, status=exc.status, detail=str(exc), timestamp=pair.timestamp,
-                              skew=pair.skew, time_ms=1e3 * (time.perf_counter() - t0))
+            res = FrameResult(
+                frame=pair.frame,
+                status=exc.status,
+                detail=str(exc),
+                timestamp=pair.timestamp,
+                skew=pair.skew,
+                time_ms=1e3 * (time.perf_counter() - t0),
+            )
         except Exception as exc:  # one bad frame never stops a run
             tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
-            res = FrameResult(frame=pair.frame, status="error", detail=tb, timestamp=pair.timestamp,
-                              skew=pair.skew, time_ms=1e3 * (time.perf_counter() - t0))
+            res = FrameResult(
+                frame=pair.frame,
+                status="error",
+                detail=tb,
+                timestamp=pair.timestamp,
+                skew=pair.skew,
+                time_ms=1e3 * (time.perf_counter() - t0),
+            )
         prior = res if res.ok else None
         out.append(res)
     return out
@@ -353,7 +445,7 @@ def _process_task(task, prior: FrameResult | None = None) -> list[FrameResult]:
 
 def _chunks(seq: Sequence, n: int) -> Iterator[Sequence]:
     for i in range(0, len(seq), n):
-        yield seq[i:i + n]
+        yield seq[i : i + n]
 
 
 def _video_payloads(ds: Dataset, pairs: list[FramePair]) -> Iterator[tuple]:
@@ -380,10 +472,18 @@ def _video_payloads(ds: Dataset, pairs: list[FramePair]) -> Iterator[tuple]:
 
 
 # ----------------------------------------------------------------- the run
-def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = None,
-                  options: SolveOptions = SolveOptions(), fmt: str = "csv", resume: bool = False,
-                  overwrite: bool = False, logger=None,
-                  progress: Callable[[int, int], None] | None = None) -> RunSummary:
+def solve_dataset(
+    ds: Dataset,
+    out: Path,
+    *,
+    centroids: CentroidTable | None = None,
+    options: SolveOptions = SolveOptions(),
+    fmt: str = "csv",
+    resume: bool = False,
+    overwrite: bool = False,
+    logger=None,
+    progress: Callable[[int, int], None] | None = None,
+) -> RunSummary:
     """Solve every frame pair of ``ds`` and write ``out`` (poses CSV, or TUM with ``fmt="tum"``).
 
     Args:
@@ -408,14 +508,18 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
     if out.is_dir():
         raise MarkerclError(f"{out} is a folder: the output needs a file name, e.g. {out / 'poses.csv'}")
     if resume and fmt == "tum" and out.exists():
-        raise MarkerclError(f"{out} exists and a finished TUM output cannot be resumed (it keeps no failed "
-                            "frames): pass --overwrite, or use --format csv for runs to be resumed")
+        raise MarkerclError(
+            f"{out} exists and a finished TUM output cannot be resumed (it keeps no failed "
+            "frames): pass --overwrite, or use --format csv for runs to be resumed"
+        )
     if out.exists() and not (resume or overwrite):
         raise MarkerclError(f"{out} exists: pass --resume to continue that run or --overwrite to replace it")
     if not resume and partial_path(out).exists():
         if not overwrite:
-            raise MarkerclError(f"{partial_path(out)} holds an interrupted run: pass --resume to continue it "
-                                "or --overwrite to start again")
+            raise MarkerclError(
+                f"{partial_path(out)} holds an interrupted run: pass --resume to continue it "
+                "or --overwrite to start again"
+            )
         partial_path(out).unlink()
     settings = _settings_path(out)
     fingerprint = _settings(options, centroids, fmt)
@@ -423,9 +527,11 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
     if continuing and settings.exists():
         before = settings.read_text(encoding="utf-8")
         if before != fingerprint:
-            raise MarkerclError(f"{partial_path(out)} was started with other settings "
-                                f"({_settings_diff(before, fingerprint)}): resume with the same options, or pass "
-                                "--overwrite to start again")
+            raise MarkerclError(
+                f"{partial_path(out)} was started with other settings "
+                f"({_settings_diff(before, fingerprint)}): resume with the same options, or pass "
+                "--overwrite to start again"
+            )
     t_start = time.perf_counter()
     if centroids is not None:
         report = None
@@ -435,8 +541,11 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
         report = pair_frames(ds)
         frames = None
         if not report.pairs:
-            raise DatasetError(ds.path, "no frames to solve: "
-                               + ("; ".join(f"rig {k}: no images in {src.images}" for k, src in (("A", ds.a), ("B", ds.b)))))
+            raise DatasetError(
+                ds.path,
+                "no frames to solve: "
+                + ("; ".join(f"rig {k}: no images in {src.images}" for k, src in (("A", ds.a), ("B", ds.b)))),
+            )
     if not continuing:
         atomic_write_text(settings, fingerprint)
     stream = RowStream(out, OUTPUT_COLUMNS, resume=resume)
@@ -452,8 +561,15 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
             total = len(frames)
             for k, (f, t) in enumerate(todo):
                 try:
-                    res = solve_centroids_frame(f, centroids.frame_uv(f), ds.rig_a, ds.rig_b, options, timestamp=t,
-                                                sigma=centroids.frame_sigma(f))
+                    res = solve_centroids_frame(
+                        f,
+                        centroids.frame_uv(f),
+                        ds.rig_a,
+                        ds.rig_b,
+                        options,
+                        timestamp=t,
+                        sigma=centroids.frame_sigma(f),
+                    )
                 except Exception as exc:
                     res = FrameResult(frame=f, status="error", detail=repr(exc), timestamp=t)
                 _emit(res, stream, statuses, logger)
@@ -514,8 +630,9 @@ def solve_dataset(ds: Dataset, out: Path, *, centroids: CentroidTable | None = N
         final = out
     settings.unlink(missing_ok=True)  # it belongs to the .partial file, which is gone
     n = sum(statuses.values())
-    return RunSummary(out=final, n_frames=n, statuses=statuses, seconds=seconds, pairing=report, resumed=resumed,
-                      workers=workers)
+    return RunSummary(
+        out=final, n_frames=n, statuses=statuses, seconds=seconds, pairing=report, resumed=resumed, workers=workers
+    )
 
 
 def _settings_path(out: Path) -> Path:
@@ -529,8 +646,13 @@ def _settings(options: SolveOptions, centroids: CentroidTable | None, fmt: str) 
     from markercl.detect import DetectorConfig
 
     det = options.detector if options.detector is not None else DetectorConfig()
-    lines = [f"format={fmt}", f"refine={options.refine}", f"sigma_px={options.sigma_px}",
-             f"centroids={None if centroids is None else Path(centroids.source).resolve()}", f"detector={det!r}"]
+    lines = [
+        f"format={fmt}",
+        f"refine={options.refine}",
+        f"sigma_px={options.sigma_px}",
+        f"centroids={None if centroids is None else Path(centroids.source).resolve()}",
+        f"detector={det!r}",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -538,8 +660,7 @@ def _settings_diff(before: str, now: str) -> str:
     a = dict(line.split("=", 1) for line in before.splitlines() if "=" in line)
     b = dict(line.split("=", 1) for line in now.splitlines() if "=" in line)
     keys = [k for k in dict.fromkeys(list(a) + list(b)) if a.get(k) != b.get(k)]
-    return ", ".join(f"{k}: {a.get(k)} then, {b.get(k)} now" if k != "detector" else "detection options"
-                     for k in keys)
+    return ", ".join(f"{k}: {a.get(k)} then, {b.get(k)} now" if k != "detector" else "detection options" for k in keys)
 
 
 def _emit(res: FrameResult, stream: RowStream, statuses: Counter, logger) -> None:

@@ -137,7 +137,7 @@ def _append_path(rec: rr.RecordingStream, pts: list, ent: str, p, colour, radius
     the simulator's and the paper's tripod poses do not form a path)."""
     pts.append(np.asarray(p, dtype=np.float64))
     k = (len(pts) - 1) // _BLOCK
-    rec.log(f"{ent}/{k:05d}", rr.Points3D(np.array(pts[k * _BLOCK:]), colors=colour, radii=radius))
+    rec.log(f"{ent}/{k:05d}", rr.Points3D(np.array(pts[k * _BLOCK :]), colors=colour, radii=radius))
 
 
 def _recording(name: str, rrd, spawn: bool, connect: str | None, bp: rrb.Blueprint) -> rr.RecordingStream:
@@ -171,8 +171,16 @@ class RerunLogger:
         name: the recording's name.
     """
 
-    def __init__(self, rig_a: Rig, rig_b: Rig, *, rrd: str | Path | None = None, spawn: bool = False,
-                 connect: str | None = None, name: str = "markercl"):
+    def __init__(
+        self,
+        rig_a: Rig,
+        rig_b: Rig,
+        *,
+        rrd: str | Path | None = None,
+        spawn: bool = False,
+        connect: str | None = None,
+        name: str = "markercl",
+    ):
         self.rig_a, self.rig_b = rig_a, rig_b
         self.rec = _recording(name, rrd, spawn, connect, blueprint())
         self._row = 0
@@ -183,22 +191,43 @@ class RerunLogger:
     def _log_rig(self, rig: Rig, ent_cam: str, ent_rod: str, colour) -> None:
         cam = rig.camera
         w, h = cam.size if cam.size is not None else (int(round(2 * cam.cx + 1)), int(round(2 * cam.cy + 1)))
-        self.rec.log(ent_cam, rr.Pinhole(image_from_camera=cam.K, resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF,
-                                         image_plane_distance=0.3, color=colour), static=True)
+        self.rec.log(
+            ent_cam,
+            rr.Pinhole(
+                image_from_camera=cam.K,
+                resolution=[w, h],
+                camera_xyz=rr.ViewCoordinates.RDF,
+                image_plane_distance=0.3,
+                color=colour,
+            ),
+            static=True,
+        )
         F = rig.foot_point
         strips = [np.stack([rig.L, rig.R])]
         if not rig.is_collinear:
             strips.append(np.stack([F, np.zeros(3)]))  # the camera's offset from the rod
         self.rec.log(ent_rod, rr.LineStrips3D(strips, colors=[colour] * len(strips), radii=0.008), static=True)
-        self.rec.log(f"{ent_rod}/leds", rr.Points3D(np.stack([rig.L, rig.R]), colors=[_COL_L, _COL_R], radii=0.025,
-                                                    labels=[f"{rig.name}.L", f"{rig.name}.R"]), static=True)
+        self.rec.log(
+            f"{ent_rod}/leds",
+            rr.Points3D(
+                np.stack([rig.L, rig.R]),
+                colors=[_COL_L, _COL_R],
+                radii=0.025,
+                labels=[f"{rig.name}.L", f"{rig.name}.R"],
+            ),
+            static=True,
+        )
 
     def _log_static(self) -> None:
         self.rec.log(ENTITY["world"], rr.ViewCoordinates.RDF, static=True)
         self._log_rig(self.rig_a, ENTITY["cam_a"], ENTITY["rod_a"], _COL_A)
         self._log_rig(self.rig_b, ENTITY["cam_b"], ENTITY["rod_b"], _COL_B)
-        for ent, name in ((ENTITY["residual"], "residual px"), (ENTITY["sigma_pos"], "sigma position m"),
-                          (ENTITY["sigma_rot"], "sigma orientation rad"), (ENTITY["range"], "range m")):
+        for ent, name in (
+            (ENTITY["residual"], "residual px"),
+            (ENTITY["sigma_pos"], "sigma position m"),
+            (ENTITY["sigma_rot"], "sigma orientation rad"),
+            (ENTITY["range"], "range m"),
+        ):
             self.rec.log(ent, rr.SeriesLines(names=name), static=True)
 
     # ------------------------------------------------------------- per frame
@@ -223,9 +252,16 @@ class RerunLogger:
                 continue
             uv = np.asarray(uv, dtype=np.float64).reshape(2, 2)
             keep = np.all(np.isfinite(uv), axis=1)
-            self.rec.log(ent, rr.Points2D(uv[keep], colors=[c for c, k in zip((_COL_L, _COL_R), keep) if k],
-                                          labels=[f"{other}.{m}" for m, k in zip("LR", keep) if k], radii=4.0,
-                                          show_labels=True))
+            self.rec.log(
+                ent,
+                rr.Points2D(
+                    uv[keep],
+                    colors=[c for c, k in zip((_COL_L, _COL_R), keep) if k],
+                    labels=[f"{other}.{m}" for m, k in zip("LR", keep) if k],
+                    radii=4.0,
+                    show_labels=True,
+                ),
+            )
         level = "INFO" if res.ok else "WARN"
         text = f"{res.frame}: {res.status}" + (f" ({res.detail})" if res.detail else "")
         self.rec.log(ENTITY["status"], rr.TextLog(text, level=level))
@@ -245,10 +281,14 @@ class RerunLogger:
             self.rec.log(ENTITY["sigma_rot"], rr.Scalars(res.sigma_rot_rad))
         # rays from each camera to the other rig's LEDs, drawn to the estimated LEDs
         leds_b_in_a = (R @ self.rig_b.markers.T).T + t
-        self.rec.log(ENTITY["rays_a"], rr.LineStrips3D([[np.zeros(3), p] for p in leds_b_in_a],
-                                                       colors=[_COL_L, _COL_R], radii=0.004))
-        self.rec.log(ENTITY["rays_b"], rr.LineStrips3D([[t, p] for p in self.rig_a.markers],
-                                                       colors=[_COL_L, _COL_R], radii=0.004))
+        self.rec.log(
+            ENTITY["rays_a"],
+            rr.LineStrips3D([[np.zeros(3), p] for p in leds_b_in_a], colors=[_COL_L, _COL_R], radii=0.004),
+        )
+        self.rec.log(
+            ENTITY["rays_b"],
+            rr.LineStrips3D([[t, p] for p in self.rig_a.markers], colors=[_COL_L, _COL_R], radii=0.004),
+        )
 
     def _log_path(self, ent: str, p: np.ndarray, colour) -> None:
         _append_path(self.rec, self._traj.setdefault(ent, []), ent, p, colour, radius=0.015)
@@ -278,12 +318,19 @@ def evaluation_blueprint() -> rrb.Blueprint:
 
 
 def _axes(rec: rr.RecordingStream, ent: str, length: float) -> None:
-    rec.log(ent, rr.Arrows3D(vectors=np.eye(3) * length, colors=[(230, 50, 50), (40, 200, 70), (66, 135, 245)]),
-            static=True)
+    rec.log(
+        ent, rr.Arrows3D(vectors=np.eye(3) * length, colors=[(230, 50, 50), (40, 200, 70), (66, 135, 245)]), static=True
+    )
 
 
-def log_evaluation(result, *, rrd: str | Path | None = None, spawn: bool = False, connect: str | None = None,
-                   name: str = "markercl evaluate") -> None:
+def log_evaluation(
+    result,
+    *,
+    rrd: str | Path | None = None,
+    spawn: bool = False,
+    connect: str | None = None,
+    name: str = "markercl evaluate",
+) -> None:
     """Log an evaluation (:class:`markercl.evaluation.pipeline.EvaluationResult`) to rerun.
 
     Everything is in rig A's camera frame after the alignment: the mocap track of
@@ -298,13 +345,17 @@ def log_evaluation(result, *, rrd: str | Path | None = None, spawn: bool = False
     track = track[np.all(np.isfinite(track), axis=1)]
     scale = float(np.median(np.linalg.norm(track, axis=1))) if len(track) else 1.0
     axis_len = max(0.05, 0.05 * scale)
-    _axes(rec, ENTITY["rig_a"], axis_len)          # rig A's camera at the origin
-    _axes(rec, ENTITY["truth_rig_b"], axis_len)    # moved by the per-frame transforms below
+    _axes(rec, ENTITY["rig_a"], axis_len)  # rig A's camera at the origin
+    _axes(rec, ENTITY["truth_rig_b"], axis_len)  # moved by the per-frame transforms below
     _axes(rec, ENTITY["est_rig_b"], axis_len)
     if len(track):  # points, not a line: a mocap track may jump (tripods moved between takes)
         rec.log(ENTITY["truth_track"], rr.Points3D(track, colors=_COL_TRUTH, radii=0.006), static=True)
-    for ent, nm in ((ENTITY["err_pos"], "position error m"), (ENTITY["err_rot"], "orientation error rad"),
-                    (ENTITY["err_dist"], "true distance m"), (ENTITY["err_inlier"], "alignment inlier")):
+    for ent, nm in (
+        (ENTITY["err_pos"], "position error m"),
+        (ENTITY["err_rot"], "orientation error rad"),
+        (ENTITY["err_dist"], "true distance m"),
+        (ENTITY["err_inlier"], "alignment inlier"),
+    ):
         rec.log(ent, rr.SeriesLines(names=nm), static=True)
     est_pts: list[np.ndarray] = []
     for k in range(len(result.frame)):

@@ -93,6 +93,8 @@ class Rig:
         return bool(np.linalg.norm(self.offset) <= 1e-9 * self.baseline)
 
     def __repr__(self) -> str:
-        return (f"Rig({self.name}: L={self.L.tolist()}, R={self.R.tolist()}, d={self.baseline:.4f} m, "
-                f"d_L={self.d_L:.4f}, d_R={self.d_R:.4f}, offset={(np.round(self.offset, 4) + 0.0).tolist()}, "
-                f"camera={self.camera!r})")
+        return (
+            f"Rig({self.name}: L={self.L.tolist()}, R={self.R.tolist()}, d={self.baseline:.4f} m, "
+            f"d_L={self.d_L:.4f}, d_R={self.d_R:.4f}, offset={(np.round(self.offset, 4) + 0.0).tolist()}, "
+            f"camera={self.camera!r})"
+        )

@@ -32,7 +32,7 @@ HERE = Path(__file__).resolve().parent
 
 
 def parts() -> list[str]:
-    return sorted(p.stem[len("bench_"):] for p in HERE.glob("bench_*.py"))
+    return sorted(p.stem[len("bench_") :] for p in HERE.glob("bench_*.py"))
 
 
 def load(part: str):

@@ -51,10 +51,10 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
     r = sim.BoardRenderer(cam, 2)
     _ = r.rays  # the ray cache is built once per camera; not part of the per-view cost
     poses = sim.random_board_poses(cam, board, n, np.random.default_rng(1))
-    render = [_ms(lambda: r.render(board, R, t, blur_px=0.7), 1) for R, t in poses]
+    render = [_ms(lambda: r.render(board, R, t, blur_px=0.7), 1) for R, t in poses]  # noqa: B023
     rng = np.random.default_rng(2)
     images = [r.render(board, R, t, blur_px=0.7, noise=2.0, rng=rng) for R, t in poses]
-    detect = [_ms(lambda: detect_board(img, board), 1 if quick else 3) for img in images]
+    detect = [_ms(lambda: detect_board(img, board), 1 if quick else 3) for img in images]  # noqa: B023
     blank = np.clip(110 + rng.normal(0, 2, images[0].shape), 0, 255).astype(np.uint8)
     miss = _ms(lambda: detect_board(blank, board), 1 if quick else 3)
     dets = [(f"v{k}", detect_board(img, board)) for k, img in enumerate(images)]

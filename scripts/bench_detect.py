@@ -105,7 +105,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             for name, (src, op) in ops.items():
                 # the same start for every call: other data through the cache, then the frame read once
                 # (in cache and clean, as after decoding; no dirty lines left for the timed call to write back)
-                evict[:8 << 20].max()
+                evict[: 8 << 20].max()
                 src.max()
                 t0 = time.perf_counter()
                 op(src)
@@ -123,10 +123,16 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
         rows = [
             ("threshold_ms_per_frame", thr, "one cv2.threshold pass, 1600x1200 uint8, 1 thread"),
             ("detect_ms_per_frame", det, "detect_blobs, full frame, 2 LEDs, 1 thread"),
-            ("detect_over_threshold", float(np.median(t["det"] / t["thr"])),
-             "median of paired ratios, same run (target <= 3)"),
-            ("detect_over_threshold_cold", float(np.median(t_cold["det"] / t_cold["thr"])),
-             "the same with the frame out of the cache"),
+            (
+                "detect_over_threshold",
+                float(np.median(t["det"] / t["thr"])),
+                "median of paired ratios, same run (target <= 3)",
+            ),
+            (
+                "detect_over_threshold_cold",
+                float(np.median(t_cold["det"] / t_cold["thr"])),
+                "the same with the frame out of the cache",
+            ),
             ("detect_clutter_ms_per_frame", _median_ms(t["clu"]), "3 distractors + 10 hot pixels"),
             ("detect_roi_ms_per_frame", _median_ms(t["roi"]), "region of interest around the LEDs"),
             ("whole_frame_pass_ms", _median_ms(t["pass"]), "band maxima + statistics (the whole-frame part)"),
@@ -162,8 +168,10 @@ def _pair_rows(cfg, reps):
         t2 = time.perf_counter()
         t_sel.append(t1 - t0)
         t_pair.append(t2 - t1)
-    return [("choose_leds_ms_per_pair", _median_ms(t_sel), "2 blobs per image: consistency (closed form) + labels"),
-            ("detect_pair_ms", _median_ms(t_pair), "two 1600x1200 detections + choice (simulated pair)")]
+    return [
+        ("choose_leds_ms_per_pair", _median_ms(t_sel), "2 blobs per image: consistency (closed form) + labels"),
+        ("detect_pair_ms", _median_ms(t_pair), "two 1600x1200 detections + choice (simulated pair)"),
+    ]
 
 
 if __name__ == "__main__":

@@ -41,8 +41,18 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
             # swap the robots' roles and put the mutual-bearing step last: a non-base form
             swapped = [frozenset({"b1": "b2", "b2": "b1"}.get(x, x) for x in s) for s in comb]
             other.append(measure(sc, dict(zip(list(range(1, k + 1))[::-1], swapped))))
-        rows.append((f"minimal_system{number}_us", _median_us(entry.solve, base, 1),
-                     f"median per solve, System {number} {entry.notation}, {n} problems"))
-        rows.append((f"minimal_system{number}_reduced_us", _median_us(solve_minimal, other, 1),
-                     "median, solve_minimal on a swapped + reordered form"))
+        rows.append(
+            (
+                f"minimal_system{number}_us",
+                _median_us(entry.solve, base, 1),
+                f"median per solve, System {number} {entry.notation}, {n} problems",
+            )
+        )
+        rows.append(
+            (
+                f"minimal_system{number}_reduced_us",
+                _median_us(solve_minimal, other, 1),
+                "median, solve_minimal on a swapped + reordered form",
+            )
+        )
     return rows

@@ -36,8 +36,8 @@ def _peak_rss_mb(out: Path, frames: int) -> float:
 
 def _window_centroid(img: np.ndarray, uv: np.ndarray, r: int) -> np.ndarray:
     i0, j0 = int(round(uv[1])) - r, int(round(uv[0])) - r
-    outer = img[i0 - 4:i0 + 2 * r + 5, j0 - 4:j0 + 2 * r + 5]
-    inner = img[i0:i0 + 2 * r + 1, j0:j0 + 2 * r + 1]
+    outer = img[i0 - 4 : i0 + 2 * r + 5, j0 - 4 : j0 + 2 * r + 5]
+    inner = img[i0 : i0 + 2 * r + 1, j0 : j0 + 2 * r + 1]
     w = inner - (outer.sum() - inner.sum()) / (outer.size - inner.size)
     jj, ii = np.meshgrid(np.arange(j0, j0 + 2 * r + 1), np.arange(i0, i0 + 2 * r + 1))
     return np.array([(w * jj).sum() / w.sum(), (w * ii).sum() / w.sum()])
@@ -99,8 +99,13 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
                     uv = np.array([float(r["u"]), float(r["v"])])
                     errs.append(float(np.linalg.norm(_window_centroid(img.astype(np.float64), uv, 3) - uv)))
     errs = np.array(errs)
-    rows.append(("sim_led_centroid_err_median_px", float(np.median(errs)),
-                 f"{errs.size} LEDs, default 1600x1200 images, +-3 px window vs truth"))
+    rows.append(
+        (
+            "sim_led_centroid_err_median_px",
+            float(np.median(errs)),
+            f"{errs.size} LEDs, default 1600x1200 images, +-3 px window vs truth",
+        )
+    )
     rows.append(("sim_led_centroid_err_max_px", float(errs.max()), "same"))
 
     # hand-eye conditioning: spread of B's relative rotations between the default static poses
@@ -111,10 +116,20 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
     i, j = np.triu_indices(len(R_ab), 1)
     rv = so3_log(np.swapaxes(R_ab[i], 1, 2) @ R_ab[j])
     sv = np.linalg.svd(rv, compute_uv=False) / np.sqrt(len(rv))
-    rows.append(("sim_relative_rotation_median_deg", float(np.degrees(np.median(np.linalg.norm(rv, axis=1)))),
-                 "between pairs of 40 default static poses of B"))
-    rows.append(("sim_relative_rotation_weakest_axis_deg", float(np.degrees(sv[-1])),
-                 "rms rotation about the least-excited axis (hand-eye conditioning)"))
+    rows.append(
+        (
+            "sim_relative_rotation_median_deg",
+            float(np.degrees(np.median(np.linalg.norm(rv, axis=1)))),
+            "between pairs of 40 default static poses of B",
+        )
+    )
+    rows.append(
+        (
+            "sim_relative_rotation_weakest_axis_deg",
+            float(np.degrees(sv[-1])),
+            "rms rotation about the least-excited axis (hand-eye conditioning)",
+        )
+    )
 
     # smooth motion: how often an LED leaves the view between control poses
     n = 300 if quick else 3000

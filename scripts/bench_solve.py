@@ -82,11 +82,17 @@ def run(quick: bool = False):
         latency = statistics.median(lat)
     ncpu = os.cpu_count()
     return [
-        ("solve_pairs_per_s", solve_all, f"whole solve path, {size[1]}x{size[0]} PNG, {ncpu} workers, "
-                                         f"{summary.n_ok}/{summary.n_frames} ok"),
+        (
+            "solve_pairs_per_s",
+            solve_all,
+            f"whole solve path, {size[1]}x{size[0]} PNG, {ncpu} workers, {summary.n_ok}/{summary.n_frames} ok",
+        ),
         ("solve_1proc_pairs_per_s", solve_one, "the same, one process"),
         ("decode_pairs_per_s", decode, "cv2.imread of both PNGs only, one process"),
         ("solve_vs_decode", solve_all / decode, "target >= 1"),
-        ("latency_ms_per_pair", latency, "pair in memory: 2 detections + choice + solve + refine, one core "
-                                         "(target <= 5)"),
+        (
+            "latency_ms_per_pair",
+            latency,
+            "pair in memory: 2 detections + choice + solve + refine, one core (target <= 5)",
+        ),
     ]

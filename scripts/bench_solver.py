@@ -35,8 +35,9 @@ def _median_time(f, reps: int, clock=time.process_time) -> float:
 
 def _problem(n, rig_a, rig_b, seed):
     rng = np.random.default_rng(seed)
-    P, uv_a, uv_b = visible_problems(rng, n, rig_a, rig_b, distance=(3.5, 6.5), cone_a=np.radians(25),
-                                     cone_b=np.radians(25), roll=0.5)
+    P, uv_a, uv_b = visible_problems(
+        rng, n, rig_a, rig_b, distance=(3.5, 6.5), cone_a=np.radians(25), cone_b=np.radians(25), roll=0.5
+    )
     uv_a = uv_a + rng.normal(scale=SIGMA_PX, size=uv_a.shape)
     uv_b = uv_b + rng.normal(scale=SIGMA_PX, size=uv_b.shape)
     return P, uv_a, uv_b, rig_a.camera.rays_from_pixels(uv_a), rig_b.camera.rays_from_pixels(uv_b)
@@ -59,9 +60,14 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
     cf = closed_form(ra, rb, ga, gb)
     assert np.all(cf.status == "ok")
     t = _median_time(lambda: closed_form(ra, rb, ga, gb), reps)
-    out.append(("solver_batch_poses_per_s", n_batch / t,
-                f"exact closed form, N={n_batch}, {np.mean(cf.hypotheses.iterations[:, 0]):.2f} camera-point "
-                f"iterations on average (CPU time)"))
+    out.append(
+        (
+            "solver_batch_poses_per_s",
+            n_batch / t,
+            f"exact closed form, N={n_batch}, {np.mean(cf.hypotheses.iterations[:, 0]):.2f} camera-point "
+            f"iterations on average (CPU time)",
+        )
+    )
     t = _median_time(lambda: closed_form(ra, rb, ga, gb), reps, clock=time.perf_counter)
     out.append(("solver_batch_poses_per_s_wall", n_batch / t, "the same, wall-clock time"))
     t1 = _median_time(lambda: [closed_form(ra[i], rb[i], ga, gb) for i in range(n_loop)], max(1, reps // 2))
@@ -73,27 +79,50 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
     go_a, go_b = RigGeometry.from_rig(off_a), RigGeometry.from_rig(off_b)
     cfo = closed_form(rao, rbo, go_a, go_b)
     t = _median_time(lambda: closed_form(rao, rbo, go_a, go_b), reps)
-    out.append(("solver_offsets_batch_poses_per_s", n_batch / t,
-                f"exact closed form, cameras 35% of d off the rods, N={n_batch}, "
-                f"{np.mean(cfo.hypotheses.iterations[:, 0]):.2f} iterations on average"))
+    out.append(
+        (
+            "solver_offsets_batch_poses_per_s",
+            n_batch / t,
+            f"exact closed form, cameras 35% of d off the rods, N={n_batch}, "
+            f"{np.mean(cfo.hypotheses.iterations[:, 0]):.2f} iterations on average",
+        )
+    )
 
     w = np.full((n_batch, 2), 1.0 / SIGMA_PX)
     model = CameraModel(cam)
     rr = refine(cf.R_ab, cf.t_ab, uv_a, uv_b, ga, gb, model, model, w, w)
     t = _median_time(lambda: refine(cf.R_ab, cf.t_ab, uv_a, uv_b, ga, gb, model, model, w, w), max(1, reps // 2))
-    out.append(("refine_poses_per_s", n_batch / t,
-                f"LM on 4 LED reprojections from the exact closed form incl. covariance, N={n_batch}, "
-                f"{np.mean(rr.iterations):.2f} steps on average (CPU time)"))
-    t = _median_time(lambda: refine(cf.R_ab, cf.t_ab, uv_a, uv_b, ga, gb, model, model, w, w), max(1, reps // 2),
-                     clock=time.perf_counter)
+    out.append(
+        (
+            "refine_poses_per_s",
+            n_batch / t,
+            f"LM on 4 LED reprojections from the exact closed form incl. covariance, N={n_batch}, "
+            f"{np.mean(rr.iterations):.2f} steps on average (CPU time)",
+        )
+    )
+    t = _median_time(
+        lambda: refine(cf.R_ab, cf.t_ab, uv_a, uv_b, ga, gb, model, model, w, w),
+        max(1, reps // 2),
+        clock=time.perf_counter,
+    )
     out.append(("refine_poses_per_s_wall", n_batch / t, "the same, wall-clock time"))
 
     t = _median_time(lambda: (cam.rays_from_pixels(uv_a), cam.rays_from_pixels(uv_b)), max(1, reps // 2))
-    out.append(("rays_from_pixels_poses_per_s", n_batch / t,
-                "Camera.rays_from_pixels for the 4 LEDs of a pose (part of solve; camera model, not the solver)"))
+    out.append(
+        (
+            "rays_from_pixels_poses_per_s",
+            n_batch / t,
+            "Camera.rays_from_pixels for the 4 LEDs of a pose (part of solve; camera model, not the solver)",
+        )
+    )
     t = _median_time(lambda: solve(uv_a, uv_b, rig_a, rig_b, sigma_px=SIGMA_PX), max(1, reps // 2))
-    out.append(("solve_poses_per_s", n_batch / t,
-                f"solve(): pixels -> rays -> closed form -> refinement -> status, N={n_batch}"))
+    out.append(
+        (
+            "solve_poses_per_s",
+            n_batch / t,
+            f"solve(): pixels -> rays -> closed form -> refinement -> status, N={n_batch}",
+        )
+    )
     t1 = _median_time(lambda: [solve(uv_a[i], uv_b[i], rig_a, rig_b) for i in range(n_loop // 2)], 1)
     out.append(("solve_loop_poses_per_s", (n_loop // 2) / t1, "solve() once per pose (N=1)"))
     return out

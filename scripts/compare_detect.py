@@ -35,8 +35,12 @@ HERE = Path(__file__).resolve().parent
 
 
 def _load_revision(rev: str):
-    src = subprocess.run(["git", "-C", str(HERE.parent), "show", f"{rev}:markercl/detect/blobs.py"],
-                         capture_output=True, text=True, check=True).stdout
+    src = subprocess.run(
+        ["git", "-C", str(HERE.parent), "show", f"{rev}:markercl/detect/blobs.py"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     path = Path(tempfile.mkdtemp()) / "blobs_at_revision.py"
     path.write_text(src)
     spec = importlib.util.spec_from_file_location("blobs_at_revision", path)
@@ -63,9 +67,12 @@ def main(argv=None) -> int:
     clean, clutter, _ = _frames()
     evict = np.ones(8 << 20, dtype=np.uint8)
     cfg_old, cfg_new = old.DetectorConfig(), new.DetectorConfig()
-    ops = {"old": (clean, lambda a: old.detect_blobs(a, cfg_old)), "new": (clean, lambda a: new.detect_blobs(a, cfg_new)),
-           "old_clutter": (clutter, lambda a: old.detect_blobs(a, cfg_old)),
-           "new_clutter": (clutter, lambda a: new.detect_blobs(a, cfg_new))}
+    ops = {
+        "old": (clean, lambda a: old.detect_blobs(a, cfg_old)),
+        "new": (clean, lambda a: new.detect_blobs(a, cfg_new)),
+        "old_clutter": (clutter, lambda a: old.detect_blobs(a, cfg_old)),
+        "new_clutter": (clutter, lambda a: new.detect_blobs(a, cfg_new)),
+    }
     t = {k: [] for k in ops}
     for i in range(20 + args.reps):
         for k, (src, op) in ops.items():

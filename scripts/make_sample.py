@@ -27,8 +27,15 @@ from markercl.sim.dataset import simulate_dataset  # noqa: E402
 from markercl.sim.scene import SimConfig  # noqa: E402
 
 SAMPLE_SEED = 2026
-SAMPLE_CONFIG = dict(frames=30, seed=SAMPLE_SEED, width=800, height=600, distractors=(0, 1),
-                     distractor_kinds=("reflection", "blob"), hot_pixels=10)
+SAMPLE_CONFIG = dict(
+    frames=30,
+    seed=SAMPLE_SEED,
+    width=800,
+    height=600,
+    distractors=(0, 1),
+    distractor_kinds=("reflection", "blob"),
+    hot_pixels=10,
+)
 LIMIT_MB = 25.0
 
 

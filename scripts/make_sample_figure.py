@@ -64,14 +64,26 @@ def main(argv=None) -> int:
         zoom.set_ylim(y1, y0)
         for u, v, m in leds:
             zoom.add_patch(plt.Circle((u, v), 6, fill=False, color=color, lw=1.5))
-            zoom.annotate(f"{other}.{m}", (u, v), xytext=(0, -14), textcoords="offset points", ha="center", va="top",
-                          color=color, fontsize=11, fontweight="bold")
+            zoom.annotate(
+                f"{other}.{m}",
+                (u, v),
+                xytext=(0, -14),
+                textcoords="offset points",
+                ha="center",
+                va="top",
+                color=color,
+                fontsize=11,
+                fontweight="bold",
+            )
         zoom.set_title("zoom (box above), true LED projections circled", fontsize=9)
         for ax in (full, zoom):
             ax.set_xticks([])
             ax.set_yticks([])
-    fig.suptitle(f"markercl sample data, frame {args.frame} (display stretched). B's left LED appears on "
-                 "the right of A's image.", fontsize=10)
+    fig.suptitle(
+        f"markercl sample data, frame {args.frame} (display stretched). B's left LED appears on "
+        "the right of A's image.",
+        fontsize=10,
+    )
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out)

@@ -38,7 +38,7 @@ from markercl.solver.problems import c905_like_camera, visible_problems
 def _ratio(err2, bound2):
     """sqrt(mean err^2 / mean bound^2) and its 2-sigma Monte Carlo half-width."""
     r = np.sqrt(np.mean(err2) / np.mean(bound2))
-    half = r * np.std(err2) / (np.mean(err2) * np.sqrt(err2.size))   # delta method, 2 * 0.5 * se
+    half = r * np.std(err2) / (np.mean(err2) * np.sqrt(err2.size))  # delta method, 2 * 0.5 * se
     return r, half
 
 
@@ -47,8 +47,17 @@ def accuracy(n: int, seed: int, sigma: float) -> str:
     rig_a = Rig("A", cam, L=[-0.4155, 0, 0], R=[0.4155, 0, 0])
     rig_b = Rig("B", cam, L=[-0.3785, 0, 0], R=[0.3785, 0, 0])
     rng = np.random.default_rng(seed)
-    P, uv_a, uv_b = visible_problems(rng, n, rig_a, rig_b, distance=(3.5, 6.5), margin_px=10.0,
-                                     cone_a=np.radians(30), cone_b=np.radians(25), roll=np.pi)
+    P, uv_a, uv_b = visible_problems(
+        rng,
+        n,
+        rig_a,
+        rig_b,
+        distance=(3.5, 6.5),
+        margin_px=10.0,
+        cone_a=np.radians(30),
+        cone_b=np.radians(25),
+        roll=np.pi,
+    )
     ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
     C = pose_covariance(P.R_ab, P.t_ab, ga, gb, CameraModel(cam), CameraModel(cam), sigma)
     b_pos2 = np.einsum("nii->n", C[:, 3:, 3:])
@@ -75,9 +84,23 @@ def accuracy(n: int, seed: int, sigma: float) -> str:
         rr, hr = _ratio(er[ok] ** 2, b_rot2[ok])
         nf = noise_free[name]
         e0 = np.linalg.norm(nf.t_ab - P.t_ab, axis=1)
-        rows.append((name, ok.mean(), 1e3 * np.sqrt(np.mean(ep[ok] ** 2)), 1e3 * np.sqrt(np.mean(b_pos2[ok])), rp, hp,
-                     1e3 * np.sqrt(np.mean(er[ok] ** 2)), 1e3 * np.sqrt(np.mean(b_rot2[ok])), rr, hr,
-                     1e3 * np.mean(ep[ok]), np.mean(er[ok]), 1e3 * np.max(e0)))
+        rows.append(
+            (
+                name,
+                ok.mean(),
+                1e3 * np.sqrt(np.mean(ep[ok] ** 2)),
+                1e3 * np.sqrt(np.mean(b_pos2[ok])),
+                rp,
+                hp,
+                1e3 * np.sqrt(np.mean(er[ok] ** 2)),
+                1e3 * np.sqrt(np.mean(b_rot2[ok])),
+                rr,
+                hr,
+                1e3 * np.mean(ep[ok]),
+                np.mean(er[ok]),
+                1e3 * np.max(e0),
+            )
+        )
     # the closed forms' own first-order covariance, at the noisy pixels
     from markercl.solver.crlb import closed_form_covariance
 
@@ -86,19 +109,26 @@ def accuracy(n: int, seed: int, sigma: float) -> str:
         res = results[name]
         ok = res.status == "ok"
         Cc = closed_form_covariance(na[ok], nb[ok], rig_a, rig_b, res.R_ab[ok], res.t_ab[ok], sigma, m)
-        pred.append(f"{name}: RMS predicted by its linearised covariance {1e3 * np.sqrt(np.mean(np.einsum('nii->n', Cc[:, 3:, 3:]))):.3f} mm, "
-                    f"{1e3 * np.sqrt(np.mean(np.einsum('nii->n', Cc[:, :3, :3]))):.4f} mrad (noise only, without the "
-                    f"method's own bias)")
+        pred.append(
+            f"{name}: RMS predicted by its linearised covariance "
+            f"{1e3 * np.sqrt(np.mean(np.einsum('nii->n', Cc[:, 3:, 3:]))):.3f} mm, "
+            f"{1e3 * np.sqrt(np.mean(np.einsum('nii->n', Cc[:, :3, :3]))):.4f} mrad (noise only, without the "
+            f"method's own bias)"
+        )
     dist = np.linalg.norm(P.t_ab, axis=1)
-    lines = [f"n = {n} configurations (seed {seed}), sigma = {sigma} px, range {dist.min():.2f}-{dist.max():.2f} m, "
-             f"camera diagonal FOV {np.degrees(cam.diagonal_fov()):.1f} deg",
-             "",
-             "| method | ok | RMS pos (mm) | CRLB pos (mm) | ratio | RMS rot (mrad) | CRLB rot (mrad) | ratio | "
-             "mean pos (mm) | mean rot (rad) | noise-free max pos err (mm) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for (name, ok, p, bp, rp, hp, r, br, rr, hr, mp, mr, e0) in rows:
-        lines.append(f"| {name} | {ok:.4f} | {p:.3f} | {bp:.3f} | {rp:.4f} +- {hp:.4f} | {r:.4f} | {br:.4f} | "
-                     f"{rr:.4f} +- {hr:.4f} | {mp:.3f} | {mr:.5f} | {e0:.2e} |")
+    lines = [
+        f"n = {n} configurations (seed {seed}), sigma = {sigma} px, range {dist.min():.2f}-{dist.max():.2f} m, "
+        f"camera diagonal FOV {np.degrees(cam.diagonal_fov()):.1f} deg",
+        "",
+        "| method | ok | RMS pos (mm) | CRLB pos (mm) | ratio | RMS rot (mrad) | CRLB rot (mrad) | ratio | "
+        "mean pos (mm) | mean rot (rad) | noise-free max pos err (mm) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, ok, p, bp, rp, hp, r, br, rr, hr, mp, mr, e0 in rows:
+        lines.append(
+            f"| {name} | {ok:.4f} | {p:.3f} | {bp:.3f} | {rp:.4f} +- {hp:.4f} | {r:.4f} | {br:.4f} | "
+            f"{rr:.4f} +- {hr:.4f} | {mp:.3f} | {mr:.5f} | {e0:.2e} |"
+        )
     return "\n".join(lines + [""] + pred)
 
 
@@ -121,20 +151,26 @@ def noise_free(families: int, per_family: int, seed: int) -> str:
             dL = rng.uniform(0.15, 0.85) * d
             F = -off
             rigs.append(Rig("X", cam, L=F - dL * u, R=F + (d - dL) * u))
-        P, uv_a, uv_b = visible_problems(rng, per_family, *rigs, distance=(3.5, 12.0), cone_a=np.radians(25),
-                                         cone_b=np.radians(25), roll=np.pi)
+        P, uv_a, uv_b = visible_problems(
+            rng, per_family, *rigs, distance=(3.5, 12.0), cone_a=np.radians(25), cone_b=np.radians(25), roll=np.pi
+        )
         res = solve(uv_a, uv_b, *rigs)
         assert np.all(res.status == "ok"), np.unique(res.status)
-        worst_cf = np.maximum(worst_cf, [np.max(np.linalg.norm(res.t_ab_init - P.t_ab, axis=1)),
-                                         np.max(rotation_distance(res.R_ab_init, P.R_ab))])
-        worst = np.maximum(worst, [np.max(np.linalg.norm(res.t_ab - P.t_ab, axis=1)),
-                                   np.max(rotation_distance(res.R_ab, P.R_ab))])
+        worst_cf = np.maximum(
+            worst_cf,
+            [np.max(np.linalg.norm(res.t_ab_init - P.t_ab, axis=1)), np.max(rotation_distance(res.R_ab_init, P.R_ab))],
+        )
+        worst = np.maximum(
+            worst, [np.max(np.linalg.norm(res.t_ab - P.t_ab, axis=1)), np.max(rotation_distance(res.R_ab, P.R_ab))]
+        )
         count += P.n
         fam += 1
-    return (f"noise-free: {count} configurations of {fam} random rig pairs (offsets up to 35% of d, d_L/d in "
-            f"[0.15, 0.85], rods tilted up to 0.5 rad, 3.5-12 m):\n"
-            f"  exact closed form: max position error {worst_cf[0]:.2e} m, max rotation error {worst_cf[1]:.2e} rad\n"
-            f"  refined:           max position error {worst[0]:.2e} m, max rotation error {worst[1]:.2e} rad")
+    return (
+        f"noise-free: {count} configurations of {fam} random rig pairs (offsets up to 35% of d, d_L/d in "
+        f"[0.15, 0.85], rods tilted up to 0.5 rad, 3.5-12 m):\n"
+        f"  exact closed form: max position error {worst_cf[0]:.2e} m, max rotation error {worst_cf[1]:.2e} rad\n"
+        f"  refined:           max position error {worst[0]:.2e} m, max rotation error {worst[1]:.2e} rad"
+    )
 
 
 def convergence(seed: int) -> str:
@@ -144,12 +180,17 @@ def convergence(seed: int) -> str:
     from markercl.solver.problems import random_problems
 
     rng = np.random.default_rng(seed)
-    lines = ["camera-point iteration (noise-free, 2000 random configurations each): ratio of successive changes "
-             "|c_{k+1} - c_k| / |c_k - c_{k-1}|, iterations of the exact closed form"]
-    for name, kw in (("paper rigs, 3.5-6.5 m", dict()), ("offsets up to 35% of d, 3.5-6.5 m", dict(max_offset=0.35)),
-                     ("paper rigs, 10-30 m", dict(distance=(10.0, 30.0))),
-                     ("offsets up to 35%, 1.5 m", dict(distance=(1.5, 1.5), max_offset=0.35)),
-                     ("offsets up to 35%, 6.5 m", dict(distance=(6.5, 6.5), max_offset=0.35))):
+    lines = [
+        "camera-point iteration (noise-free, 2000 random configurations each): ratio of successive changes "
+        "|c_{k+1} - c_k| / |c_k - c_{k-1}|, iterations of the exact closed form"
+    ]
+    for name, kw in (
+        ("paper rigs, 3.5-6.5 m", dict()),
+        ("offsets up to 35% of d, 3.5-6.5 m", dict(max_offset=0.35)),
+        ("paper rigs, 10-30 m", dict(distance=(10.0, 30.0))),
+        ("offsets up to 35%, 1.5 m", dict(distance=(1.5, 1.5), max_offset=0.35)),
+        ("offsets up to 35%, 6.5 m", dict(distance=(6.5, 6.5), max_offset=0.35)),
+    ):
         P = random_problems(rng, 2000, **kw)
         a1, a2 = V.soa(P.rays_a[:, 0]), V.soa(P.rays_a[:, 1])
         b1, b2 = V.soa(P.rays_b[:, 0]), V.soa(P.rays_b[:, 1])
@@ -159,8 +200,13 @@ def convergence(seed: int) -> str:
             sb2 = V.dot(mb, mb)
             from markercl.solver.closedform import _b_coefficients
 
-            D = dict(a1=a1, a2=a2, cot=V.dot(b1, b2) / np.sqrt(sb2), ku=np.stack(_b_coefficients(gb.u, b1, b2, mb, sb2)),
-                     kS=None if gb.collinear else np.stack(_b_coefficients(gb.S, b1, b2, mb, sb2)))
+            D = dict(
+                a1=a1,
+                a2=a2,
+                cot=V.dot(b1, b2) / np.sqrt(sb2),
+                ku=np.stack(_b_coefficients(gb.u, b1, b2, mb, sb2)),
+                kS=None if gb.collinear else np.stack(_b_coefficients(gb.S, b1, b2, mb, sb2)),
+            )
             c = V.unit(gb.d_R * a1 + gb.d_L * a2)
             l = None
             deltas = []
@@ -172,8 +218,10 @@ def convergence(seed: int) -> str:
             rate = d[2:5] / d[1:4]
         rate = rate[np.isfinite(rate) & (d[1:4] > 1e-13)]
         it = closed_form(P.rays_a, P.rays_b, ga, gb).hypotheses.iterations[:, 0]
-        lines.append(f"  {name:36s} ratio median {np.median(rate):.1e}, max {np.max(rate):.1e}; "
-                     f"iterations mean {it.mean():.2f}, max {it.max()}")
+        lines.append(
+            f"  {name:36s} ratio median {np.median(rate):.1e}, max {np.max(rate):.1e}; "
+            f"iterations mean {it.mean():.2f}, max {it.max()}"
+        )
     # refinement: squared Mahalanobis length of successive Gauss-Newton steps from the exact closed form
     from markercl.geometry import so3_exp
     from markercl.solver.refinement import residuals
@@ -181,8 +229,9 @@ def convergence(seed: int) -> str:
     cam = c905_like_camera()
     rig_a = Rig("A", cam, L=[-0.4155, 0, 0], R=[0.4155, 0, 0])
     rig_b = Rig("B", cam, L=[-0.3785, 0, 0], R=[0.3785, 0, 0])
-    P, uv_a, uv_b = visible_problems(rng, 5000, rig_a, rig_b, distance=(3.5, 6.5), cone_a=np.radians(25),
-                                     cone_b=np.radians(25), roll=0.5)
+    P, uv_a, uv_b = visible_problems(
+        rng, 5000, rig_a, rig_b, distance=(3.5, 6.5), cone_a=np.radians(25), cone_b=np.radians(25), roll=0.5
+    )
     uv_a = uv_a + rng.normal(scale=0.3, size=uv_a.shape)
     uv_b = uv_b + rng.normal(scale=0.3, size=uv_b.shape)
     ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
@@ -190,8 +239,9 @@ def convergence(seed: int) -> str:
     R, t = cf.R_ab, cf.t_ab
     XB, XA = np.stack([gb.L_m, gb.R_m], 1), np.stack([ga.L_m, ga.R_m], 1)
     w = np.full((P.n, 2), 1 / 0.3)
-    lines.append("Gauss-Newton from the exact closed form (5000 poses, 0.3 px): squared Mahalanobis step length "
-                 "d^T J^T J d")
+    lines.append(
+        "Gauss-Newton from the exact closed form (5000 poses, 0.3 px): squared Mahalanobis step length d^T J^T J d"
+    )
     for k in range(4):
         r, J = residuals(R, t, XB, XA, CameraModel(cam), CameraModel(cam), uv_a, uv_b, w, w)
         JTJ = np.swapaxes(J, 1, 2) @ J
@@ -208,32 +258,49 @@ def labels(seed: int) -> str:
     from markercl.solver import consistency_score
 
     cam = c905_like_camera()
-    out = ["L/R labels (5000 poses, 3.5-6.5 m, 0.3 px): | rigs | labels | score median (mrad) | score 99% | "
-           "residual median (px) | residual 99% | ok |"]
-    for name, rigs in (("paper", (Rig("A", cam, L=[-0.4155, 0, 0], R=[0.4155, 0, 0]),
-                                  Rig("B", cam, L=[-0.3785, 0, 0], R=[0.3785, 0, 0]))),
-                       ("asymmetric d_L/d = 0.36, 0.33", (Rig("A", cam, L=[-0.3, 0, 0], R=[0.531, 0, 0]),
-                                                          Rig("B", cam, L=[-0.25, 0, 0], R=[0.507, 0, 0])))):
+    out = [
+        "L/R labels (5000 poses, 3.5-6.5 m, 0.3 px): | rigs | labels | score median (mrad) | score 99% | "
+        "residual median (px) | residual 99% | ok |"
+    ]
+    for name, rigs in (
+        (
+            "paper",
+            (Rig("A", cam, L=[-0.4155, 0, 0], R=[0.4155, 0, 0]), Rig("B", cam, L=[-0.3785, 0, 0], R=[0.3785, 0, 0])),
+        ),
+        (
+            "asymmetric d_L/d = 0.36, 0.33",
+            (Rig("A", cam, L=[-0.3, 0, 0], R=[0.531, 0, 0]), Rig("B", cam, L=[-0.25, 0, 0], R=[0.507, 0, 0])),
+        ),
+    ):
         rng = np.random.default_rng(seed)
-        P, ua, ub = visible_problems(rng, 5000, *rigs, distance=(3.5, 6.5), cone_a=np.radians(25),
-                                     cone_b=np.radians(25), roll=0.5)
+        P, ua, ub = visible_problems(
+            rng, 5000, *rigs, distance=(3.5, 6.5), cone_a=np.radians(25), cone_b=np.radians(25), roll=0.5
+        )
         na = ua + rng.normal(scale=0.3, size=ua.shape)
         nb = ub + rng.normal(scale=0.3, size=ub.shape)
-        for lab, (a, b) in (("right", (na, nb)), ("swapped in A's image", (na[:, ::-1], nb)),
-                            ("swapped in B's image", (na, nb[:, ::-1])), ("swapped in both", (na[:, ::-1], nb[:, ::-1]))):
+        for lab, (a, b) in (
+            ("right", (na, nb)),
+            ("swapped in A's image", (na[:, ::-1], nb)),
+            ("swapped in B's image", (na, nb[:, ::-1])),
+            ("swapped in both", (na[:, ::-1], nb[:, ::-1])),
+        ):
             sc = consistency_score(cam.rays_from_pixels(a), cam.rays_from_pixels(b), *rigs)
             r = solve(a, b, *rigs)
-            out.append(f"  | {name} | {lab} | {1e3 * np.median(sc):.3g} | {1e3 * np.percentile(sc, 99):.3g} | "
-                       f"{np.nanmedian(r.residual_px):.3g} | {np.nanpercentile(r.residual_px, 99):.3g} | "
-                       f"{np.mean(r.status == 'ok'):.3f} ({', '.join(sorted(set(r.status)))}) |")
+            out.append(
+                f"  | {name} | {lab} | {1e3 * np.median(sc):.3g} | {1e3 * np.percentile(sc, 99):.3g} | "
+                f"{np.nanmedian(r.residual_px):.3g} | {np.nanpercentile(r.residual_px, 99):.3g} | "
+                f"{np.mean(r.status == 'ok'):.3f} ({', '.join(sorted(set(r.status)))}) |"
+            )
         if name == "paper":
             both = closed_form(P.rays_a[:, ::-1], P.rays_b[:, ::-1], *rigs)
             flipped = rotation_about_axis(P.t_ab, np.pi) @ P.R_ab
             dr = np.degrees(rotation_distance(both.R_ab, flipped))
             dt = np.linalg.norm(both.t_ab - P.t_ab, axis=1)
-            out.append(f"  both swapped, noise-free, paper rigs: pose vs B turned 180 deg about the line of sight: "
-                       f"rotation median {np.median(dr):.2f} deg, max {dr.max():.2f} deg; position median "
-                       f"{100 * np.median(dt):.2f} cm, max {100 * dt.max():.2f} cm")
+            out.append(
+                f"  both swapped, noise-free, paper rigs: pose vs B turned 180 deg about the line of sight: "
+                f"rotation median {np.median(dr):.2f} deg, max {dr.max():.2f} deg; position median "
+                f"{100 * np.median(dt):.2f} cm, max {100 * dt.max():.2f} cm"
+            )
     return "\n".join(out)
 
 
@@ -250,7 +317,9 @@ def paper_bias_at_10m(seed: int) -> str:
         res = closed_form(*observe(R, t, ga, gb), ga, gb, "paper")
         ep = np.linalg.norm(res.t_ab - t, axis=1)
         er = np.degrees(rotation_distance(res.R_ab, R))
-        out.append(f"  B's axis within {cone:4.0f} deg of A's camera: mean {100 * ep.mean():.2f} cm, {er.mean():.3f} deg")
+        out.append(
+            f"  B's axis within {cone:4.0f} deg of A's camera: mean {100 * ep.mean():.2f} cm, {er.mean():.3f} deg"
+        )
     return "\n".join(out)
 
 

@@ -77,8 +77,9 @@ def study_corners(args) -> None:
                             nviews["charuco"] += 1
                         continue
                     g = v.image
-                    ok, c = cv2.findChessboardCornersSB(g, b.pattern_size,
-                                                        flags=cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE)
+                    ok, c = cv2.findChessboardCornersSB(
+                        g, b.pattern_size, flags=cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE
+                    )
                     if ok:
                         c = c.reshape(-1, 2).astype(np.float64)
                         rows["sb raw"].append(nearest(c, v.uv_px))
@@ -86,8 +87,9 @@ def study_corners(args) -> None:
                         rows["sb+subpix"].append(nearest(ref, v.uv_px))
                         nviews["sb raw"] += 1
                         nviews["sb+subpix"] += 1
-                    ok, c = cv2.findChessboardCorners(g, b.pattern_size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH
-                                                      | cv2.CALIB_CB_NORMALIZE_IMAGE)
+                    ok, c = cv2.findChessboardCorners(
+                        g, b.pattern_size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+                    )
                     if ok:
                         c = c.reshape(-1, 2).astype(np.float64)
                         ref = refine_corners(g, c, corner_spacing_px(c, np.arange(b.n_corners), b.cols))
@@ -102,8 +104,10 @@ def study_corners(args) -> None:
                 print(f"{model:8} {k:14} {0:5d}")
                 continue
             e = np.concatenate(errs)
-            print(f"{model:8} {k:14} {nviews[k]:5d} {e.size:7d} {np.sqrt(np.mean(e * e)):8.3f} "
-                  f"{np.percentile(e, 99):8.3f} {e.max():8.3f}")
+            print(
+                f"{model:8} {k:14} {nviews[k]:5d} {e.size:7d} {np.sqrt(np.mean(e * e)):8.3f} "
+                f"{np.percentile(e, 99):8.3f} {e.max():8.3f}"
+            )
 
 
 CASES = {
@@ -116,19 +120,25 @@ CASES = {
 
 
 def study_calib(args) -> None:
-    print(f"{'case':36} {'seed':>4} {'used':>5} {'max|rel| f,c %':>14} {'max|z| f,c':>10} {'rms px':>7} "
-          f"{'border err px':>13} {'border std px':>13} {'err/std':>7} {'time s':>6}")
+    print(
+        f"{'case':36} {'seed':>4} {'used':>5} {'max|rel| f,c %':>14} {'max|z| f,c':>10} {'rms px':>7} "
+        f"{'border err px':>13} {'border std px':>13} {'err/std':>7} {'time s':>6}"
+    )
     summary = {}
     for name, c in CASES.items():
         if args.quick and "1280" in name:
             continue
         cam = sim.preset_camera(c["model"], *c["size"])
-        board = (Board("checkerboard", 9, 6, 0.03) if c["marker"] is None
-                 else Board("charuco", 9, 6, 0.03, marker=c["marker"] * 0.03))
+        board = (
+            Board("checkerboard", 9, 6, 0.03)
+            if c["marker"] is None
+            else Board("charuco", 9, 6, 0.03, marker=c["marker"] * 0.03)
+        )
         r = sim.BoardRenderer(cam, 2)
         for seed in range(args.seeds):
-            views = sim.simulate_board_views(cam, board, c["views"], 200 + seed, renderer=r,
-                                             **sim.PRESET_POSES[c["model"]])
+            views = sim.simulate_board_views(
+                cam, board, c["views"], 200 + seed, renderer=r, **sim.PRESET_POSES[c["model"]]
+            )
             t0 = time.perf_counter()
             dets = [(f"view_{k:03d}", detect_board(v.image, board)) for k, v in enumerate(views)]
             rep = calibrate_detections(dets, board, cam.size, model=c["model"])
@@ -140,15 +150,19 @@ def study_calib(args) -> None:
             be = border_error_px(got, cam)
             ratio = be.max() / rep.border_std_px
             summary.setdefault(name, []).append((rel.max(), rep.rms_px, be.max(), rep.border_std_px, z.max(), ratio))
-            print(f"{name:36} {seed:4d} {len(rep.used):5d} {100 * rel.max():14.3f} {z.max():10.2f} {rep.rms_px:7.3f} "
-                  f"{be.max():13.2f} {rep.border_std_px:13.2f} {ratio:7.2f} {dt:6.1f}")
+            print(
+                f"{name:36} {seed:4d} {len(rep.used):5d} {100 * rel.max():14.3f} {z.max():10.2f} {rep.rms_px:7.3f} "
+                f"{be.max():13.2f} {rep.border_std_px:13.2f} {ratio:7.2f} {dt:6.1f}"
+            )
     print("\nmedians over seeds (max over seeds in brackets):")
     for name, rows in summary.items():
         a = np.array(rows)
-        print(f"  {name:36} |rel| {100 * np.median(a[:, 0]):.3f} % [{100 * a[:, 0].max():.3f}], "
-              f"rms {np.median(a[:, 1]):.3f} px [{a[:, 1].max():.3f}], border error {np.median(a[:, 2]):.2f} px "
-              f"[{a[:, 2].max():.2f}], predicted border std {np.median(a[:, 3]):.2f} px, max |z| "
-              f"{a[:, 4].max():.2f}, border err/std {a[:, 5].min():.2f}-{a[:, 5].max():.2f}")
+        print(
+            f"  {name:36} |rel| {100 * np.median(a[:, 0]):.3f} % [{100 * a[:, 0].max():.3f}], "
+            f"rms {np.median(a[:, 1]):.3f} px [{a[:, 1].max():.3f}], border error {np.median(a[:, 2]):.2f} px "
+            f"[{a[:, 2].max():.2f}], predicted border std {np.median(a[:, 3]):.2f} px, max |z| "
+            f"{a[:, 4].max():.2f}, border err/std {a[:, 5].min():.2f}-{a[:, 5].max():.2f}"
+        )
 
 
 def compare(args) -> None:

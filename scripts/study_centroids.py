@@ -97,9 +97,12 @@ def main(argv=None) -> int:
         for m in METHODS:
             e = r["errs"][m]
             c2 = f"{r['chi2'].mean():.2f}" if m == "windowed" and r["chi2"].size else ""
-            lead = (f"{name} | {e.size} (missed {r['missed']}) | {r['sat']}" if m == "windowed" else " | | ")
-            print(f"| {lead} | {m} | {e.mean():.4f} | {np.median(e):.4f} | {np.percentile(e, 95):.4f} | "
-                  f"{e.max():.4f} | {c2} |", flush=True)
+            lead = f"{name} | {e.size} (missed {r['missed']}) | {r['sat']}" if m == "windowed" else " | | "
+            print(
+                f"| {lead} | {m} | {e.mean():.4f} | {np.median(e):.4f} | {np.percentile(e, 95):.4f} | "
+                f"{e.max():.4f} | {c2} |",
+                flush=True,
+            )
     return 0
 
 

@@ -111,17 +111,29 @@ def run_one(name: str, frames: int, seed: int) -> dict:
             right_visible += ok_leds
             if not ok_leds:
                 wrong_ok += 1
-                print(f"  {name} frame {k}: ok but wrong: errors {np.round(err, 2).tolist()} px, margin "
-                      f"{sel.margin:.3g}, labels by {sel.labels_by}", file=sys.stderr)
+                print(
+                    f"  {name} frame {k}: ok but wrong: errors {np.round(err, 2).tolist()} px, margin "
+                    f"{sel.margin:.3g}, labels by {sel.labels_by}",
+                    file=sys.stderr,
+                )
             r = solve(sel.uv_a, sel.uv_b, scene.rig_a, scene.rig_b, sigma_px=sel.sigma.reshape(1, 2, 2))
             if r.status[0] == "ok":
                 rot = float(np.degrees(rotation_distance(r.R_ab[0], fr.R_ab)))
                 pos = float(np.linalg.norm(r.t_ab[0] - fr.t_ab) / np.linalg.norm(fr.t_ab))
                 if rot > 5.0 or pos > 0.1:
                     wrong_pose += 1
-    return dict(name=name, frames=frames, all_visible=all_visible, right=right, right_visible=right_visible,
-                wrong_ok=wrong_ok, wrong_pose=wrong_pose, stat=stat, by=by,
-                ms=1e3 * float(np.median(t_det)))
+    return dict(
+        name=name,
+        frames=frames,
+        all_visible=all_visible,
+        right=right,
+        right_visible=right_visible,
+        wrong_ok=wrong_ok,
+        wrong_pose=wrong_pose,
+        stat=stat,
+        by=by,
+        ms=1e3 * float(np.median(t_det)),
+    )
 
 
 def main(argv=None) -> int:
@@ -133,19 +145,26 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     frames = 40 if args.quick else args.frames
     names = args.only or list(RUNS)
-    print(f"command: python scripts/study_clutter.py --frames {frames} --seed {args.seed}"
-          + (f" --only {' '.join(names)}" if args.only else ""))
+    print(
+        f"command: python scripts/study_clutter.py --frames {frames} --seed {args.seed}"
+        + (f" --only {' '.join(names)}" if args.only else "")
+    )
     print()
-    print("| run | frames | all 4 LEDs visible | right LEDs (of all frames) | right (of all-visible) | "
-          "confidently wrong | wrong pose | statuses | labels by | detect ms/pair |")
+    print(
+        "| run | frames | all 4 LEDs visible | right LEDs (of all frames) | right (of all-visible) | "
+        "confidently wrong | wrong pose | statuses | labels by | detect ms/pair |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in names:
         r = run_one(name, frames, args.seed)
         st = ", ".join(f"{k} {v}" for k, v in sorted(r["stat"].items(), key=lambda kv: -kv[1]))
         by = ", ".join(f"{k} {v}" for k, v in sorted(r["by"].items(), key=lambda kv: -kv[1]))
         pv = 100.0 * r["right_visible"] / max(r["all_visible"], 1)
-        print(f"| {name} | {r['frames']} | {r['all_visible']} | {r['right']} ({100.0 * r['right'] / frames:.1f} %) | "
-              f"{pv:.1f} % | {r['wrong_ok']} | {r['wrong_pose']} | {st} | {by} | {r['ms']:.2f} |", flush=True)
+        print(
+            f"| {name} | {r['frames']} | {r['all_visible']} | {r['right']} ({100.0 * r['right'] / frames:.1f} %) | "
+            f"{pv:.1f} % | {r['wrong_ok']} | {r['wrong_pose']} | {st} | {by} | {r['ms']:.2f} |",
+            flush=True,
+        )
     return 0
 
 

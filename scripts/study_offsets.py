@@ -57,9 +57,9 @@ def configurations(rng, n, l=11.0, max_off_axis=np.radians(75), side=1.0, which=
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
     R = R @ Rz
     u = np.array([1.0, 0.0, 0.0])
-    n_A = side * normalize(np.cross(u, t))                 # eq. 9 with C_A R_A along u
+    n_A = side * normalize(np.cross(u, t))  # eq. 9 with C_A R_A along u
     S_A = FRACTION * D_A * n_A if "A" in which else np.zeros((n, 3))
-    nb = np.einsum("nji,nj->ni", R, n_A)                   # n_A in B's frame, perpendicular to B's rod
+    nb = np.einsum("nji,nj->ni", R, n_A)  # n_A in B's frame, perpendicular to B's rod
     nb = normalize(nb - np.outer(nb @ u, u))
     S_B = FRACTION * D_B * nb if "B" in which else np.zeros((n, 3))
     ga = RigGeometry.from_markers(-S_A - D_A / 2 * u, -S_A + D_A / 2 * u)
@@ -75,8 +75,11 @@ def errors(R_est, t_est, R, t):
 
 def methods(R, t, ra, rb, ga, gb, sigma=None):
     out = {}
-    for name, m in (("no correction (eqs. 1-18)", "paper"), ("eq. 26 correction", "paper_eq26"),
-                    ("exact closed form", "exact")):
+    for name, m in (
+        ("no correction (eqs. 1-18)", "paper"),
+        ("eq. 26 correction", "paper_eq26"),
+        ("exact closed form", "exact"),
+    ):
         res = closed_form(ra, rb, ga, gb, m)
         out[name] = (res.R_ab, res.t_ab)
     ex = closed_form(ra, rb, ga, gb, "exact")
@@ -91,23 +94,30 @@ def table(n, seed) -> str:
     rng = np.random.default_rng(seed)
     R, t, ra, rb, ga, gb, off = configurations(rng, n)
     res = methods(R, t, ra, rb, ga, gb)
-    lines = [f"l = 11 m, offsets {FRACTION:.0%} of d along +n_A on both cameras ({FRACTION * D_A:.3f} m and "
-             f"{FRACTION * D_B:.3f} m), ideal bearings, n = {n} (seed {seed})", "",
-             "| B off A's axis (deg) | n | method | mean pos (cm) | max pos (cm) | mean rot (rad) | max rot (rad) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"l = 11 m, offsets {FRACTION:.0%} of d along +n_A on both cameras ({FRACTION * D_A:.3f} m and "
+        f"{FRACTION * D_B:.3f} m), ideal bearings, n = {n} (seed {seed})",
+        "",
+        "| B off A's axis (deg) | n | method | mean pos (cm) | max pos (cm) | mean rot (rad) | max rot (rad) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for lo, hi in BANDS:
         band = (off >= lo) & (off < hi)
         for name, (Re, te) in res.items():
             ep, er = errors(Re[band], te[band], R[band], t[band])
-            lines.append(f"| {lo}-{hi} | {band.sum()} | {name} | {100 * ep.mean():.3g} | {100 * ep.max():.3g} | "
-                         f"{er.mean():.3g} | {er.max():.3g} |")
+            lines.append(
+                f"| {lo}-{hi} | {band.sum()} | {name} | {100 * ep.mean():.3g} | {100 * ep.max():.3g} | "
+                f"{er.mean():.3g} | {er.max():.3g} |"
+            )
     # the paper's headline: within 45 deg of A's axis
     band = off < 45
     lines += ["", "B within 45 deg of A's optical axis:"]
     for name, (Re, te) in res.items():
         ep, er = errors(Re[band], te[band], R[band], t[band])
-        lines.append(f"  {name:28s} position mean {100 * ep.mean():.3g} cm, max {100 * ep.max():.3g} cm; "
-                     f"orientation mean {er.mean():.3g} rad")
+        lines.append(
+            f"  {name:28s} position mean {100 * ep.mean():.3g} cm, max {100 * ep.max():.3g} cm; "
+            f"orientation mean {er.mean():.3g} rad"
+        )
     # offsets on the other side of A's rod plane (-n_A): eq. 26's angles are unsigned
     R2, t2, ra2, rb2, ga2, gb2, off2 = configurations(np.random.default_rng(seed + 1), n, side=-1.0)
     res2 = methods(R2, t2, ra2, rb2, ga2, gb2)
@@ -115,8 +125,10 @@ def table(n, seed) -> str:
     band = off2 < 45
     for name, (Re, te) in res2.items():
         ep, er = errors(Re[band], te[band], R2[band], t2[band])
-        lines.append(f"  {name:28s} position mean {100 * ep.mean():.3g} cm, max {100 * ep.max():.3g} cm; "
-                     f"orientation mean {er.mean():.3g} rad")
+        lines.append(
+            f"  {name:28s} position mean {100 * ep.mean():.3g} cm, max {100 * ep.max():.3g} cm; "
+            f"orientation mean {er.mean():.3g} rad"
+        )
     return "\n".join(lines)
 
 
@@ -140,31 +152,37 @@ def noise_comparison(n, seed, sigma_phi=3e-4) -> str:
     # the same noise with the offset rigs: eq. 26 vs refinement vs the bound
     nra, nrb = noisy(ra), noisy(rb)
     res = methods(R, t, nra, nrb, ga, gb, sigma=sigma_phi)
-    from markercl.solver import pose_covariance, BearingModel as BM
+    from markercl.solver import BearingModel as BM
+    from markercl.solver import pose_covariance
 
     C = pose_covariance(R, t, ga, gb, BM(ra), BM(rb), sigma_phi)
     bound = np.sqrt(np.mean(np.einsum("nii->n", C[:, 3:, 3:])))
-    lines = [f"bearing noise sigma_phi = {sigma_phi} rad on each ray, B within 45 deg of A's axis, n = {n}:",
-             f"  mean position error of eq. 26 without noise (its bias): {100 * e_corr.mean():.3g} cm",
-             f"  mean position error from the noise alone (collinear rigs, eqs. 1-18): {100 * e_noise.mean():.3g} cm",
-             f"  ratio: {e_corr.mean() / e_noise.mean():.2f} (the paper: 'generally less than 40%')",
-             "  with noise and offsets (RMS position error):"]
+    lines = [
+        f"bearing noise sigma_phi = {sigma_phi} rad on each ray, B within 45 deg of A's axis, n = {n}:",
+        f"  mean position error of eq. 26 without noise (its bias): {100 * e_corr.mean():.3g} cm",
+        f"  mean position error from the noise alone (collinear rigs, eqs. 1-18): {100 * e_noise.mean():.3g} cm",
+        f"  ratio: {e_corr.mean() / e_noise.mean():.2f} (the paper: 'generally less than 40%')",
+        "  with noise and offsets (RMS position error):",
+    ]
     for name, (Re, te) in res.items():
         ep, er = errors(Re, te, R, t)
-        lines.append(f"    {name:28s} {100 * np.sqrt(np.mean(ep ** 2)):.3g} cm")
+        lines.append(f"    {name:28s} {100 * np.sqrt(np.mean(ep**2)):.3g} cm")
     lines.append(f"    {'Cramer-Rao bound':28s} {100 * bound:.3g} cm")
     return "\n".join(lines)
 
 
 def readings(n, seed) -> str:
     """Every sign choice of eq. 26 (eps_l, R_eps^A, R_eps^B), one offset at a time and both."""
-    lines = ["eq. 26 readings: mean position error (cm) / mean orientation error (rad), B within 45 deg of A's axis",
-             "", "| offset | direction | none | " + " | ".join(str(r) for r in itertools.product((1, -1), repeat=3))
-             + " |", "|---|---|---|" + "---|" * 8]
+    lines = [
+        "eq. 26 readings: mean position error (cm) / mean orientation error (rad), B within 45 deg of A's axis",
+        "",
+        "| offset | direction | none | " + " | ".join(str(r) for r in itertools.product((1, -1), repeat=3)) + " |",
+        "|---|---|---|" + "---|" * 8,
+    ]
     for which, side, along in (("A", 1.0, "n_A"), ("B", 1.0, "n_A"), ("AB", 1.0, "n_A"), ("A", 1.0, "P_B")):
         rng = np.random.default_rng(seed + 3)
         R, t, ra, rb, ga, gb, off = configurations(rng, n, max_off_axis=np.radians(45), side=side, which=which)
-        if along == "P_B":   # A's camera moved towards B: fixes the sign of eps_l (eqs. 19-21)
+        if along == "P_B":  # A's camera moved towards B: fixes the sign of eps_l (eqs. 19-21)
             u = np.array([1.0, 0, 0])
             S_A = FRACTION * D_A * normalize(t)
             ga = RigGeometry.from_markers(-S_A - D_A / 2 * u, -S_A + D_A / 2 * u)
@@ -172,14 +190,18 @@ def readings(n, seed) -> str:
             ra, rb = observe(R, t, ga, gb)
         cells = []
         for corr, rd in [(False, EQ26_READING)] + [(True, r) for r in itertools.product((1, -1), repeat=3)]:
-            core = paper_core(V.soa(ra[:, 0]), V.soa(ra[:, 1]), V.soa(rb[:, 0]), V.soa(rb[:, 1]), ga, gb,
-                              correction=corr, reading=rd)[0]
+            core = paper_core(
+                V.soa(ra[:, 0]), V.soa(ra[:, 1]), V.soa(rb[:, 0]), V.soa(rb[:, 1]), ga, gb, correction=corr, reading=rd
+            )[0]
             ep, er = errors(V.mat_aos(core["R"]), V.aos(core["t"]), R, t)
             mark = "**" if corr and rd == EQ26_READING else ""
             cells.append(f"{mark}{100 * ep.mean():.3g} / {er.mean():.2g}{mark}")
         lines.append(f"| {which} | {along} | " + " | ".join(cells) + " |")
-    lines += ["", f"chosen reading {EQ26_READING} (bold): R_eps^B T_eps T R_eps^A R2 R1 F'_B, S_i from the camera "
-                  "to its rod, both rotations right-handed about L_A -> R_A"]
+    lines += [
+        "",
+        f"chosen reading {EQ26_READING} (bold): R_eps^B T_eps T R_eps^A R2 R1 F'_B, S_i from the camera "
+        "to its rod, both rotations right-handed about L_A -> R_A",
+    ]
     return "\n".join(lines)
 
 

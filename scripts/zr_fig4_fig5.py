@@ -50,6 +50,7 @@ DEFAULT_SIGMAS = (0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.07, 0.1)
 
 # --------------------------------------------------------------------------- batched simulation
 
+
 def _unit(rng, shape):
     v = rng.standard_normal(shape + (3,))
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
@@ -69,6 +70,7 @@ def scenarios(rng, n, k):
     The library's simulator (markercl.minimal.simulate), used by the tests,
     draws full poses; this one is the same distribution, batched.
     """
+
     def positions():
         p = np.zeros((n, k, 3))
         steps = _unit(rng, (n, k - 1)) * rng.uniform(3.0, 6.0, (n, k - 1, 1))
@@ -87,7 +89,7 @@ def cone(rng, b, sigma):
         return b.copy()
     n = len(b)
     cos_t = rng.uniform(math.cos(sigma), 1.0, n)
-    sin_t = np.sqrt(np.maximum(0.0, 1 - cos_t ** 2))
+    sin_t = np.sqrt(np.maximum(0.0, 1 - cos_t**2))
     phi = rng.uniform(0, 2 * math.pi, n)
     helper = np.where(np.abs(b[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
     u = np.cross(b, helper)
@@ -105,20 +107,21 @@ def rotation_error(R_true, R_est):
 
 # --------------------------------------------------------------------------- one noise level
 
+
 def run_level(system, sigma_b, sc, rng):
     p1, p2, R, t = sc
     n = len(t)
     sigma_d = 10.0 * sigma_b
-    rel = t[:, None, :] + np.einsum("nij,nkj->nki", R, p2) - p1          # r_k, frame {1}
+    rel = t[:, None, :] + np.einsum("nij,nkj->nki", R, p2) - p1  # r_k, frame {1}
     dist = np.linalg.norm(rel, axis=2)
     u = rel / dist[..., None]
-    b1 = cone(rng, u[:, 0], sigma_b)                                     # b_1 in {1}
-    b2 = cone(rng, -np.einsum("nji,nj->ni", R, u[:, 0]), sigma_b)       # b_2 in {2}
+    b1 = cone(rng, u[:, 0], sigma_b)  # b_1 in {1}
+    b2 = cone(rng, -np.einsum("nji,nj->ni", R, u[:, 0]), sigma_b)  # b_2 in {2}
     d = dist + (rng.normal(0.0, sigma_d, dist.shape) if sigma_d > 0 else 0.0)
-    used = {1: [0, 1], 2: [], 5: [1, 2]}[system]                         # the distances the system uses
+    used = {1: [0, 1], 2: [], 5: [1, 2]}[system]  # the distances the system uses
     clipped_pct = 100.0 * np.count_nonzero(d[:, used] < 1e-3) / max(1, d[:, used].size)
     d = np.maximum(d, 1e-3)
-    b3 = cone(rng, u[:, 1], sigma_b) if system == 2 else None            # b_3 in {1}
+    b3 = cone(rng, u[:, 1], sigma_b) if system == 2 else None  # b_3 in {1}
     rot, pos, n_real = [], [], np.zeros(n, dtype=int)
     for i in range(n):
         if system == 1:
@@ -130,14 +133,18 @@ def run_level(system, sigma_b, sc, rng):
         n_real[i] = res.n_real
         if res.solutions:
             errs = [(rotation_error(R[i], s.R_12), float(np.linalg.norm(s.t_12 - t[i]))) for s in res.solutions]
-            e = min(errs, key=max)                                       # footnote 6: closest to the truth
+            e = min(errs, key=max)  # footnote 6: closest to the truth
             rot.append(e[0])
             pos.append(e[1])
     rot, pos = np.array(rot), np.array(pos)
     q = [25, 50, 75]
     return {
-        "system": system, "sigma_b": sigma_b, "sigma_d": sigma_d, "trials": n,
-        "with_solution": int(len(rot)), "distance_clipped_pct": float(clipped_pct),
+        "system": system,
+        "sigma_b": sigma_b,
+        "sigma_d": sigma_d,
+        "trials": n,
+        "with_solution": int(len(rot)),
+        "distance_clipped_pct": float(clipped_pct),
         "rot_q25_50_75": np.percentile(rot, q).tolist() if len(rot) else [math.nan] * 3,
         "pos_q25_50_75": np.percentile(pos, q).tolist() if len(pos) else [math.nan] * 3,
         "real_pct": {str(k): 100.0 * np.count_nonzero(n_real == k) / n for k in (0, 1, 2, 3, 4)},
@@ -146,19 +153,26 @@ def run_level(system, sigma_b, sc, rng):
 
 # --------------------------------------------------------------------------- output
 
+
 def tables(results) -> str:
     lines = []
-    lines.append("Fig. 4: orientation error |dtheta| (rad) and position error |dp| (m), "
-                 "median [25%, 75%] over the trials with a real solution")
+    lines.append(
+        "Fig. 4: orientation error |dtheta| (rad) and position error |dp| (m), "
+        "median [25%, 75%] over the trials with a real solution"
+    )
     lines.append("")
-    lines.append("| sigma_b (rad) | sigma_d (m) | System | orientation median [25%, 75%] | "
-                 "position median [25%, 75%] | trials with a solution |")
+    lines.append(
+        "| sigma_b (rad) | sigma_d (m) | System | orientation median [25%, 75%] | "
+        "position median [25%, 75%] | trials with a solution |"
+    )
     lines.append("|---:|---:|---:|---|---|---:|")
     for r in results:
         a, b = r["rot_q25_50_75"], r["pos_q25_50_75"]
-        lines.append(f"| {r['sigma_b']:.3f} | {r['sigma_d']:.2f} | {r['system']} | "
-                     f"{a[1]:.3g} [{a[0]:.3g}, {a[2]:.3g}] | {b[1]:.3g} [{b[0]:.3g}, {b[2]:.3g}] | "
-                     f"{r['with_solution']}/{r['trials']} |")
+        lines.append(
+            f"| {r['sigma_b']:.3f} | {r['sigma_d']:.2f} | {r['system']} | "
+            f"{a[1]:.3g} [{a[0]:.3g}, {a[2]:.3g}] | {b[1]:.3g} [{b[0]:.3g}, {b[2]:.3g}] | "
+            f"{r['with_solution']}/{r['trials']} |"
+        )
     lines.append("")
     lines.append("Fig. 5: percentage of trials with 0, 2 or 4 real solutions")
     lines.append("")
@@ -189,14 +203,22 @@ def plots(results, outdir: Path):
     outdir.mkdir(parents=True, exist_ok=True)
     markers = {1: "o", 2: "s", 5: "^"}
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for ax, key, label in ((axes[0], "rot_q25_50_75", "orientation error |δθ| (rad)"),
-                           (axes[1], "pos_q25_50_75", "position error (m)")):
+    for ax, key, label in (
+        (axes[0], "rot_q25_50_75", "orientation error |δθ| (rad)"),
+        (axes[1], "pos_q25_50_75", "position error (m)"),
+    ):
         for k, system in enumerate(SYSTEMS):
             rs = [r for r in results if r["system"] == system and r["sigma_b"] > 0]
             x = np.array([r["sigma_b"] for r in rs]) * (1.0 + 0.06 * (k - 1))  # small offsets, log axis
             q = np.array([r[key] for r in rs])
-            ax.errorbar(x, q[:, 1], yerr=[q[:, 1] - q[:, 0], q[:, 2] - q[:, 1]], marker=markers[system],
-                        capsize=3, label=f"System {system}")
+            ax.errorbar(
+                x,
+                q[:, 1],
+                yerr=[q[:, 1] - q[:, 0], q[:, 2] - q[:, 1]],
+                marker=markers[system],
+                capsize=3,
+                label=f"System {system}",
+            )
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("bearing noise σ_b (rad), σ_d = 10 σ_b (m)")
@@ -244,12 +266,16 @@ def main(argv=None) -> int:
         for s in args.sigmas:
             r = run_level(system, s, sc, rng)
             results.append(r)
-            print(f"system {system} sigma_b {s:.3f}: {r['with_solution']}/{r['trials']} solved, "
-                  f"real {r['real_pct']}", file=sys.stderr)
+            print(
+                f"system {system} sigma_b {s:.3f}: {r['with_solution']}/{r['trials']} solved, real {r['real_pct']}",
+                file=sys.stderr,
+            )
     results.sort(key=lambda r: (r["sigma_b"], r["system"]))
     print(tables(results))
-    print(f"\n(total {time.perf_counter() - t0:.0f} s; command: python scripts/zr_fig4_fig5.py "
-          f"--trials {args.trials} --seed {args.seed})")
+    print(
+        f"\n(total {time.perf_counter() - t0:.0f} s; command: python scripts/zr_fig4_fig5.py "
+        f"--trials {args.trials} --seed {args.seed})"
+    )
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     if not args.no_plots:

@@ -29,8 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from markercl.geometry import so3_log  # noqa: E402
 from markercl.minimal.ransac import PoseEstimator, RansacOptions, estimate_pose, refine_pose  # noqa: E402
-from markercl.minimal.simulate import (measure, pose_error, predicted_covariance, random_scenario,  # noqa: E402
-                                       with_outliers)
+from markercl.minimal.simulate import measure, pose_error, predicted_covariance, random_scenario, with_outliers  # noqa: E402
 
 
 def steps_with_good_mutual(problem, bad) -> int:
@@ -66,8 +65,10 @@ def one(seed, sigma_b, fraction, n_steps=20, threshold=3.0):
         "n_good": int(np.count_nonzero(~bad & agrees)),
         "iterations": out.ransac.iterations,
         "vs_oracle": max(float(np.abs(out.R_12 - oracle.R_12).max()), float(np.abs(out.t_12 - oracle.t_12).max())),
-        "rot": pose_error(out.R_12, out.t_12, sc)[0], "pos": pose_error(out.R_12, out.t_12, sc)[1],
-        "maha2": float(err @ np.linalg.solve(cov, err)), "seconds": dt,
+        "rot": pose_error(out.R_12, out.t_12, sc)[0],
+        "pos": pose_error(out.R_12, out.t_12, sc)[1],
+        "maha2": float(err @ np.linalg.solve(cov, err)),
+        "seconds": dt,
     }
 
 
@@ -75,9 +76,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=200)
     args = ap.parse_args(argv)
-    print("| sigma_b (rad) | outliers | failed (status) | outliers accepted | good missed | RANSAC iterations "
-          "(median) | max diff to LS optimum | rot. error median (rad) | pos. error median (m) | "
-          "mean Mahalanobis^2 (expect 6) | time median (ms) |")
+    print(
+        "| sigma_b (rad) | outliers | failed (status) | outliers accepted | good missed | RANSAC iterations "
+        "(median) | max diff to LS optimum | rot. error median (rad) | pos. error median (m) | "
+        "mean Mahalanobis^2 (expect 6) | time median (ms) |"
+    )
     print("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for sigma_b in (0.002, 0.01):
         for fraction in (0.0, 0.25, 0.5):
@@ -88,12 +91,15 @@ def main(argv=None) -> int:
             if failed:
                 note += f"; steps with both bearings good in those: {sorted(r['both_bearings_good'] for r in failed)}"
             good = sum(r["n_good"] for r in rs)
-            print(f"| {sigma_b} | {fraction:.0%} | {len(failed)}/{len(every)} {note} | "
-                  f"{sum(r['bad_accepted'] for r in rs)} | "
-                  f"{sum(r['good_missed'] for r in rs)}/{good} | {np.median([r['iterations'] for r in rs]):.0f} | "
-                  f"{max(r['vs_oracle'] for r in rs):.1e} | {np.median([r['rot'] for r in rs]):.2e} | "
-                  f"{np.median([r['pos'] for r in rs]):.2e} | {np.mean([r['maha2'] for r in rs]):.2f} | "
-                  f"{1e3 * np.median([r['seconds'] for r in every]):.0f} |", flush=True)
+            print(
+                f"| {sigma_b} | {fraction:.0%} | {len(failed)}/{len(every)} {note} | "
+                f"{sum(r['bad_accepted'] for r in rs)} | "
+                f"{sum(r['good_missed'] for r in rs)}/{good} | {np.median([r['iterations'] for r in rs]):.0f} | "
+                f"{max(r['vs_oracle'] for r in rs):.1e} | {np.median([r['rot'] for r in rs]):.2e} | "
+                f"{np.median([r['pos'] for r in rs]):.2e} | {np.mean([r['maha2'] for r in rs]):.2f} | "
+                f"{1e3 * np.median([r['seconds'] for r in every]):.0f} |",
+                flush=True,
+            )
     print(f"\n(command: python scripts/zr_ransac.py --seeds {args.seeds})")
     return 0
 

@@ -75,8 +75,19 @@ def test_calibrate_recovers_the_simulating_camera(radtan_set, tmp_path):
 
 
 def test_ros_and_opencv_files_read_back_to_the_same_camera(radtan_set, tmp_path):
-    r = run("calibrate", radtan_set / "images", *BOARD_ARGS, "--out", tmp_path / "ros.yaml", "--format", "ros",
-            "--no-heatmap", "-q", "--report", tmp_path / "rep.yaml")
+    r = run(
+        "calibrate",
+        radtan_set / "images",
+        *BOARD_ARGS,
+        "--out",
+        tmp_path / "ros.yaml",
+        "--format",
+        "ros",
+        "--no-heatmap",
+        "-q",
+        "--report",
+        tmp_path / "rep.yaml",
+    )
     assert r.exit_code == 0, r.output
     assert "distortion_model: plumb_bob" in (tmp_path / "ros.yaml").read_text()
     assert not (tmp_path / "ros_coverage.png").exists()
@@ -99,8 +110,17 @@ def test_unusable_images_are_listed_not_fatal(radtan_set, tmp_path):
     first = cv2.imread(str(imgs / "view_000.png"), cv2.IMREAD_GRAYSCALE)
     cv2.imwrite(str(imgs / "small.png"), cv2.resize(first, (400, 300)))
     cv2.imwrite(str(imgs / "blank.png"), np.full_like(first, 110))
-    r = run("calibrate", imgs, tmp_path / "gone.png", *BOARD_ARGS, "--out", tmp_path / "cam.yaml",
-            "--report", tmp_path / "rep.yaml", "--no-heatmap")
+    r = run(
+        "calibrate",
+        imgs,
+        tmp_path / "gone.png",
+        *BOARD_ARGS,
+        "--out",
+        tmp_path / "cam.yaml",
+        "--report",
+        tmp_path / "rep.yaml",
+        "--no-heatmap",
+    )
     assert r.exit_code == 0, r.output
     status = {e["path"].split("/")[-1]: e for e in yaml.safe_load((tmp_path / "rep.yaml").read_text())["images"]}
     assert status["broken.png"]["status"] == "unreadable" and "decode" in status["broken.png"]["reason"]
@@ -125,13 +145,16 @@ def test_too_few_views_is_a_clear_error(radtan_set, tmp_path):
     assert r.exit_code == 1 and "only 0 usable views" in r.output and "no 10x7 inner-corner" in r.output
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--format", "kalibr", "--coeffs", "5"], "Kalibr's radtan model has 4 coefficients"),
-    (["--model", "fisheye", "--coeffs", "5"], "--coeffs applies to --model radtan"),
-    (["--marker", "0.02"], "apply to --board charuco only"),
-    (["--board", "charuco", "--marker", "0.05"], "smaller than the square"),
-    (["--board", "charuco"], "needs the side of its markers"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--format", "kalibr", "--coeffs", "5"], "Kalibr's radtan model has 4 coefficients"),
+        (["--model", "fisheye", "--coeffs", "5"], "--coeffs applies to --model radtan"),
+        (["--marker", "0.02"], "apply to --board charuco only"),
+        (["--board", "charuco", "--marker", "0.05"], "smaller than the square"),
+        (["--board", "charuco"], "needs the side of its markers"),
+    ],
+)
 def test_option_mistakes_are_usage_errors(tmp_path, args, message):
     r = run("calibrate", tmp_path, *BOARD_ARGS, "--out", tmp_path / "c.yaml", *args)
     assert r.exit_code == 2 and message in r.output, r.output
@@ -145,8 +168,20 @@ def test_cols_rows_count_inner_corners(tmp_path):
 def test_fisheye_model_end_to_end_and_kalibr_output(fisheye_set, tmp_path):
     true = load_camera(fisheye_set / "camera_true.yaml")
     out = tmp_path / "fe.yaml"
-    r = run("calibrate", fisheye_set / "images", *BOARD_ARGS, "--model", "fisheye", "--format", "kalibr",
-            "--out", out, "--report", tmp_path / "rep.yaml", "--no-heatmap")
+    r = run(
+        "calibrate",
+        fisheye_set / "images",
+        *BOARD_ARGS,
+        "--model",
+        "fisheye",
+        "--format",
+        "kalibr",
+        "--out",
+        out,
+        "--report",
+        tmp_path / "rep.yaml",
+        "--no-heatmap",
+    )
     assert r.exit_code == 0, r.output
     cam = load_camera(out)
     assert cam.model == "fisheye" and "equidistant" in out.read_text()

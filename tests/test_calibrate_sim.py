@@ -98,8 +98,7 @@ def test_detected_corners_match_the_rendered_truth(model):
     pixels at k1 = -0.3.
     """
     cam = sim.preset_camera(model, 800, 600)
-    views = sim.simulate_board_views(cam, BOARD, 6, seed=2, blur_px=0.7, noise=0.0,
-                                     **sim.PRESET_POSES[model])
+    views = sim.simulate_board_views(cam, BOARD, 6, seed=2, blur_px=0.7, noise=0.0, **sim.PRESET_POSES[model])
     errs = []
     for v in views:
         det = detect_board(v.image, BOARD)

@@ -12,8 +12,13 @@ from markercl.calibration.images import collect_images, read_gray
 from markercl.calibration.report import compute_coverage, find_outliers
 from markercl.camera import Camera
 from markercl.sim.checkerboard import BoardRenderer, preset_camera, random_board_poses
-from tests.tolerances import (CALIB_NOISE_FREE_PX, CALIB_NOISE_FREE_REL, CALIB_STD_FACTOR, CALIB_STD_MATCH_REL,
-                              JACOBIAN_REL)
+from tests.tolerances import (
+    CALIB_NOISE_FREE_PX,
+    CALIB_NOISE_FREE_REL,
+    CALIB_STD_FACTOR,
+    CALIB_STD_MATCH_REL,
+    JACOBIAN_REL,
+)
 
 BOARD = Board("checkerboard", 9, 6, 0.03)
 
@@ -23,8 +28,8 @@ def test_board_corners_follow_opencv_order_and_counts():
     assert BOARD.pattern_size == (9, 6) and BOARD.squares == (10, 7) and BOARD.n_corners == 54
     P = BOARD.object_points
     np.testing.assert_allclose(P[0], [0, 0, 0])
-    np.testing.assert_allclose(P[1], [0.03, 0, 0])    # along a row first
-    np.testing.assert_allclose(P[9], [0, 0.03, 0])    # then the next row
+    np.testing.assert_allclose(P[1], [0.03, 0, 0])  # along a row first
+    np.testing.assert_allclose(P[9], [0, 0.03, 0])  # then the next row
     np.testing.assert_allclose(P[-1], [8 * 0.03, 5 * 0.03, 0])
 
 
@@ -36,17 +41,20 @@ def test_charuco_board_matches_opencv_corner_ids():
     np.testing.assert_allclose(b.object_points + [0.04, 0.04, 0], cvb.getChessboardCorners(), atol=1e-7)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(kind="checkerboard", cols=2, rows=6), "inner corners"),
-    (dict(kind="checkerboard", cols=9.5, rows=6), "integer"),
-    (dict(kind="checkerboard", cols=9, rows=6, square=-1), "positive"),
-    (dict(kind="checkerboard", cols=9, rows=6, marker=0.01), "ChArUco"),
-    (dict(kind="charuco", cols=9, rows=6, square=0.03, marker=0.04), "smaller"),
-    (dict(kind="charuco", cols=9, rows=6, marker=0.01, dictionary="DICT_NOPE"), "dictionary"),
-    (dict(kind="charuco", cols=19, rows=14, marker=0.01, dictionary="DICT_4X4_50"), "needs 150 markers"),
-    (dict(kind="charuco", cols=9, rows=6), "needs the side of its markers"),
-    (dict(kind="hexagons"), "unknown board"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(kind="checkerboard", cols=2, rows=6), "inner corners"),
+        (dict(kind="checkerboard", cols=9.5, rows=6), "integer"),
+        (dict(kind="checkerboard", cols=9, rows=6, square=-1), "positive"),
+        (dict(kind="checkerboard", cols=9, rows=6, marker=0.01), "ChArUco"),
+        (dict(kind="charuco", cols=9, rows=6, square=0.03, marker=0.04), "smaller"),
+        (dict(kind="charuco", cols=9, rows=6, marker=0.01, dictionary="DICT_NOPE"), "dictionary"),
+        (dict(kind="charuco", cols=19, rows=14, marker=0.01, dictionary="DICT_4X4_50"), "needs 150 markers"),
+        (dict(kind="charuco", cols=9, rows=6), "needs the side of its markers"),
+        (dict(kind="hexagons"), "unknown board"),
+    ],
+)
 def test_board_rejects_impossible_boards(kwargs, match):
     with pytest.raises(ValueError, match=match):
         Board(**kwargs)
@@ -57,7 +65,7 @@ def test_board_rejects_impossible_boards(kwargs, match):
 def one_view():
     cam = preset_camera("radtan", 640, 480)
     rng = np.random.default_rng(3)
-    (R, t), = random_board_poses(cam, BOARD, 1, rng)
+    ((R, t),) = random_board_poses(cam, BOARD, 1, rng)
     img = BoardRenderer(cam, 2).render(BOARD, R, t, blur_px=0.7)
     uv = cam.pixels_from_rays(BOARD.object_points @ R.T + t)
     return img, uv
@@ -143,9 +151,14 @@ def test_standard_deviations_reproduce_opencv_for_the_pinhole_model():
     cam = preset_camera("radtan")
     objs, uvs = _synthetic_views(cam, 12, 0.05, seed=8)
     fit = fit_camera(objs, uvs, cam.size)
-    out = cv2.calibrateCameraExtended([o.astype(np.float32) for o in objs], [u.astype(np.float32) for u in uvs],
-                                      cam.size, None, None,
-                                      criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12))
+    out = cv2.calibrateCameraExtended(
+        [o.astype(np.float32) for o in objs],
+        [u.astype(np.float32) for u in uvs],
+        cam.size,
+        None,
+        None,
+        criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12),
+    )
     std_cv = np.asarray(out[5]).ravel()[:9]
     np.testing.assert_allclose(fit.std, std_cv, rtol=CALIB_STD_MATCH_REL)
 
@@ -159,7 +172,7 @@ def test_noise_free_views_give_the_camera_back_and_noisy_ones_within_their_std(m
     np.testing.assert_allclose(fit.camera.K, cam.K, rtol=CALIB_NOISE_FREE_REL)
     objs, uvs = _synthetic_views(cam, 12, 0.1, seed=10)
     fit = fit_camera(objs, uvs, cam.size, model=model)
-    truth = np.concatenate([[cam.fx, cam.fy, cam.cx, cam.cy], cam.dist[:len(fit.params) - 4]])
+    truth = np.concatenate([[cam.fx, cam.fy, cam.cx, cam.cy], cam.dist[: len(fit.params) - 4]])
     z = (fit.params - truth) / fit.std
     assert np.all(np.abs(z) < CALIB_STD_FACTOR), dict(zip(fit.param_names, np.round(z, 2)))
     # the residual noise estimate recovers the injected 0.1 px per coordinate

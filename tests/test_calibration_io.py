@@ -36,7 +36,10 @@ def test_real_ros_camera_info_sample(formats_dir):
 
 # ------------------------------------------------------------ variants
 def test_opencv_capitalised_keys_and_1xN(tmp_path):
-    p = write(tmp_path, "c.yml", """
+    p = write(
+        tmp_path,
+        "c.yml",
+        """
         %YAML:1.0
         ---
         Camera_Matrix: !!opencv-matrix
@@ -51,7 +54,8 @@ def test_opencv_capitalised_keys_and_1xN(tmp_path):
            data: [ -0.1, 0.01, 0., 0., 0. ]
         image_width: 640
         image_height: 480
-        """)
+        """,
+    )
     cam = load_camera(p)
     assert cam.fy == 501 and cam.dist[0] == -0.1 and cam.size == (640, 480)
 
@@ -65,7 +69,9 @@ def test_ros_rational_and_equidistant(tmp_path):
         distortion_model: %s
         distortion_coefficients: {rows: 1, cols: %d, data: %s}
         """
-    p = write(tmp_path, "r.yaml", base % ("rational_polynomial", 8, "[-0.3, 0.1, 0.001, 0.001, 0.01, 0.02, 0.01, 0.002]"))
+    p = write(
+        tmp_path, "r.yaml", base % ("rational_polynomial", 8, "[-0.3, 0.1, 0.001, 0.001, 0.01, 0.02, 0.01, 0.002]")
+    )
     cam = load_camera(p)
     assert cam.model == "radtan" and cam.dist.size == 8
     p = write(tmp_path, "e.yaml", base % ("equidistant", 4, "[0.05, -0.01, 0.002, -0.0005]"))
@@ -75,7 +81,10 @@ def test_ros_rational_and_equidistant(tmp_path):
 
 
 def test_kalibr_camchain_radtan_and_equidistant(tmp_path):
-    p = write(tmp_path, "camchain.yaml", """
+    p = write(
+        tmp_path,
+        "camchain.yaml",
+        """
         cam0:
           camera_model: pinhole
           intrinsics: [461.6, 460.3, 366.2, 249.0]
@@ -94,7 +103,8 @@ def test_kalibr_camchain_radtan_and_equidistant(tmp_path):
           distortion_model: equidistant
           distortion_coeffs: [0.01, -0.002, 0.0003, -0.00004]
           resolution: [640, 480]
-        """)
+        """,
+    )
     c0 = load_camera(p)
     assert c0.model == "radtan" and c0.size == (752, 480) and c0.fx == 461.6 and c0.cy == 249.0
     c1 = load_camera(p, camera="cam1")
@@ -107,8 +117,14 @@ def test_kalibr_camchain_radtan_and_equidistant(tmp_path):
 @pytest.mark.parametrize("model", ["radtan", "fisheye"])
 def test_write_then_read_back(tmp_path, fmt, model):
     dist = [-0.2, 0.05, 0.001, -0.002] if model == "radtan" else [0.03, -0.01, 0.002, -0.0003]
-    cam = Camera(K=[[812.25, 0, 801.5], [0, 811.75, 598.25], [0, 0, 1]], dist=dist, model=model,
-                 width=1600, height=1200, name="x")
+    cam = Camera(
+        K=[[812.25, 0, 801.5], [0, 811.75, 598.25], [0, 0, 1]],
+        dist=dist,
+        model=model,
+        width=1600,
+        height=1200,
+        name="x",
+    )
     back = load_camera(save_camera(cam, tmp_path / f"cam.{fmt}.yaml", fmt))
     assert detect_format((tmp_path / f"cam.{fmt}.yaml").read_text()) == fmt
     np.testing.assert_array_equal(back.K, cam.K)
@@ -117,28 +133,53 @@ def test_write_then_read_back(tmp_path, fmt, model):
 
 
 # ------------------------------------------------------------ errors
-@pytest.mark.parametrize("text,key", [
-    ("%YAML:1.0\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 4\n   dt: d\n   data: [0,0,0,0]\n",
-     "camera_matrix"),
-    ("%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [1,0,0,0,1,0,0,0,1]\n",
-     "distortion_coefficients"),
-    ("camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\ndistortion_model: plumb_bob\n",
-     "distortion_coefficients"),
-    ("camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0]}\ndistortion_model: plumb_bob\n"
-     "distortion_coefficients: {rows: 1, cols: 5, data: [0, 0, 0, 0, 0]}\n", "camera_matrix"),
-    ("camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\ndistortion_model: kannala8\n"
-     "distortion_coefficients: {rows: 1, cols: 5, data: [0, 0, 0, 0, 0]}\n", "distortion_model"),
-    ("cam0:\n  camera_model: pinhole\n  distortion_model: radtan\n  distortion_coeffs: [0, 0, 0, 0]\n",
-     "cam0.intrinsics"),
-    ("cam0:\n  camera_model: omni\n  intrinsics: [1, 1, 1, 1, 1]\n", "cam0.camera_model"),
-    # FileStorage matrices whose rows x cols do not match their data (OpenCV asserts on these)
-    ("%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: 2\n   cols: 3\n   dt: d\n   data: [1,0,0,0,1,0,0,0,1]\n"
-     "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 4\n   dt: d\n   data: [0,0,0,0]\n",
-     "camera_matrix"),
-    ("%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [1,0,0,0,1,0,0,0,1]\n"
-     "distortion_coefficients: !!opencv-matrix\n   rows: 4\n   cols: 1\n   dt: d\n   data: [0,0,0,0,0]\n",
-     "distortion_coefficients"),
-])
+@pytest.mark.parametrize(
+    "text,key",
+    [
+        (
+            "%YAML:1.0\ndistortion_coefficients: !!opencv-matrix\n"
+            "   rows: 1\n   cols: 4\n   dt: d\n   data: [0,0,0,0]\n",
+            "camera_matrix",
+        ),
+        (
+            "%YAML:1.0\ncamera_matrix: !!opencv-matrix\n"
+            "   rows: 3\n   cols: 3\n   dt: d\n   data: [1,0,0,0,1,0,0,0,1]\n",
+            "distortion_coefficients",
+        ),
+        (
+            "camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\ndistortion_model: plumb_bob\n",
+            "distortion_coefficients",
+        ),
+        (
+            "camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0]}\ndistortion_model: plumb_bob\n"
+            "distortion_coefficients: {rows: 1, cols: 5, data: [0, 0, 0, 0, 0]}\n",
+            "camera_matrix",
+        ),
+        (
+            "camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\ndistortion_model: kannala8\n"
+            "distortion_coefficients: {rows: 1, cols: 5, data: [0, 0, 0, 0, 0]}\n",
+            "distortion_model",
+        ),
+        (
+            "cam0:\n  camera_model: pinhole\n  distortion_model: radtan\n  distortion_coeffs: [0, 0, 0, 0]\n",
+            "cam0.intrinsics",
+        ),
+        ("cam0:\n  camera_model: omni\n  intrinsics: [1, 1, 1, 1, 1]\n", "cam0.camera_model"),
+        # FileStorage matrices whose rows x cols do not match their data (OpenCV asserts on these)
+        (
+            "%YAML:1.0\ncamera_matrix: !!opencv-matrix\n"
+            "   rows: 2\n   cols: 3\n   dt: d\n   data: [1,0,0,0,1,0,0,0,1]\n"
+            "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 4\n   dt: d\n   data: [0,0,0,0]\n",
+            "camera_matrix",
+        ),
+        (
+            "%YAML:1.0\ncamera_matrix: !!opencv-matrix\n"
+            "   rows: 3\n   cols: 3\n   dt: d\n   data: [1,0,0,0,1,0,0,0,1]\n"
+            "distortion_coefficients: !!opencv-matrix\n   rows: 4\n   cols: 1\n   dt: d\n   data: [0,0,0,0,0]\n",
+            "distortion_coefficients",
+        ),
+    ],
+)
 def test_incomplete_files_name_file_and_key(tmp_path, text, key):
     p = tmp_path / "bad.yaml"
     p.write_text(text)
@@ -148,12 +189,15 @@ def test_incomplete_files_name_file_and_key(tmp_path, text, key):
     assert str(p) in msg and key in msg
 
 
-@pytest.mark.parametrize("text,match", [
-    ("just: [a, list\n", "not valid YAML"),
-    ("- 1\n- 2\n", "not a mapping"),
-    ("foo: 1\n", "not a known calibration format"),
-    ("%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: [oops\n", "OpenCV cannot"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("just: [a, list\n", "not valid YAML"),
+        ("- 1\n- 2\n", "not a mapping"),
+        ("foo: 1\n", "not a known calibration format"),
+        ("%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: [oops\n", "OpenCV cannot"),
+    ],
+)
 def test_malformed_files(tmp_path, text, match):
     p = tmp_path / "bad.yaml"
     p.write_text(text)

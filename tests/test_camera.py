@@ -17,11 +17,19 @@ STRONG = [
     # k1 = -0.45 alone: the focal length keeps the corners inside the invertible radius
     Camera(K=[[1800.0, 0, 799.5], [0, 1800.0, 599.5], [0, 0, 1]], dist=[-0.45, 0, 0, 0, 0], width=1600, height=1200),
     # k1 = -0.45 with k2, tangential terms and a wide field of view
-    Camera(K=[[1000.0, 0, 801.3], [0, 1002.0, 597.1], [0, 0, 1]], dist=[-0.45, 0.2, 0.001, -0.001, 0.0],
-           width=1600, height=1200),
+    Camera(
+        K=[[1000.0, 0, 801.3], [0, 1002.0, 597.1], [0, 0, 1]],
+        dist=[-0.45, 0.2, 0.001, -0.001, 0.0],
+        width=1600,
+        height=1200,
+    ),
     # the rational model
-    Camera(K=[[700.0, 0, 640], [0, 700, 360], [0, 0, 1]], dist=[-0.45, 0.1, 0.0005, 0.0002, 0.01, 0.02, 0.01, 0.002],
-           width=1280, height=720),
+    Camera(
+        K=[[700.0, 0, 640], [0, 700, 360], [0, 0, 1]],
+        dist=[-0.45, 0.1, 0.0005, 0.0002, 0.01, 0.02, 0.01, 0.002],
+        width=1280,
+        height=720,
+    ),
 ]
 
 
@@ -45,8 +53,13 @@ def test_opencv_default_undistortion_is_not_good_enough():
 
 
 def test_fisheye_round_trip_and_wide_angles():
-    cam = Camera(K=[[450.0, 0, 639.5], [0, 450, 479.5], [0, 0, 1]], dist=[0.05, -0.02, 0.004, -0.0008],
-                 model="fisheye", width=1280, height=960)
+    cam = Camera(
+        K=[[450.0, 0, 639.5], [0, 450, 479.5], [0, 0, 1]],
+        dist=[0.05, -0.02, 0.004, -0.0008],
+        model="fisheye",
+        width=1280,
+        height=960,
+    )
     uv = full_image_grid(1280, 960)
     rays = cam.rays_from_pixels(uv)
     assert np.all(np.isfinite(rays))
@@ -71,8 +84,10 @@ def test_projection_matches_opencv(rng):
 @pytest.mark.parametrize("model", ["radtan", "radtan5", "fisheye"])
 def test_projection_jacobian_matches_finite_differences(rng, model):
     if model == "radtan":  # rational and thin-prism terms
-        cam = Camera(K=[[900, 0.3, 640], [0, 910, 480], [0, 0, 1]],
-                     dist=[-0.3, 0.1, 0.001, 0.002, -0.02, 0.01, 0.002, 0.001, 0.001, 0.0005, 0.0003, 0.0001])
+        cam = Camera(
+            K=[[900, 0.3, 640], [0, 910, 480], [0, 0, 1]],
+            dist=[-0.3, 0.1, 0.001, 0.002, -0.02, 0.01, 0.002, 0.001, 0.001, 0.0005, 0.0003, 0.0001],
+        )
     elif model == "radtan5":  # plain Brown-Conrady (the code skips the absent terms)
         cam = Camera(K=[[900, 0, 640], [0, 910, 480], [0, 0, 1]], dist=[-0.3, 0.1, 0.001, 0.002, -0.02])
     else:
@@ -83,8 +98,9 @@ def test_projection_jacobian_matches_finite_differences(rng, model):
     assert len(X) > 50
     _, J = cam.pixels_from_rays(X, jacobian=True)
     h = 1e-6
-    Jn = np.stack([(cam.pixels_from_rays(X + h * e) - cam.pixels_from_rays(X - h * e)) / (2 * h) for e in np.eye(3)],
-                  axis=-1)
+    Jn = np.stack(
+        [(cam.pixels_from_rays(X + h * e) - cam.pixels_from_rays(X - h * e)) / (2 * h) for e in np.eye(3)], axis=-1
+    )
     np.testing.assert_allclose(J, Jn, rtol=JACOBIAN_REL, atol=1e-3 * JACOBIAN_REL * np.abs(J).max())
 
 
@@ -98,13 +114,16 @@ def test_invalid_inputs_give_nan_not_wrong_rays():
     assert cam.max_radius == pytest.approx(np.sqrt(1 / (3 * 0.45)), abs=1e-3)
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(K=[[0, 0, 1], [0, 1, 1], [0, 0, 1]], dist=[]), "intrinsic"),
-    (dict(K=np.eye(3), dist=[0.1, 0.2, 0.3]), "4, 5, 8"),
-    (dict(K=np.eye(3), dist=[0.1], model="fisheye"), "4 distortion"),
-    (dict(K=np.eye(3), dist=[], model="kb8"), "unknown camera model"),
-    (dict(K=np.eye(3), dist=[np.nan, 0, 0, 0]), "finite"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(K=[[0, 0, 1], [0, 1, 1], [0, 0, 1]], dist=[]), "intrinsic"),
+        (dict(K=np.eye(3), dist=[0.1, 0.2, 0.3]), "4, 5, 8"),
+        (dict(K=np.eye(3), dist=[0.1], model="fisheye"), "4 distortion"),
+        (dict(K=np.eye(3), dist=[], model="kb8"), "unknown camera model"),
+        (dict(K=np.eye(3), dist=[np.nan, 0, 0, 0]), "finite"),
+    ],
+)
 def test_bad_parameters_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         Camera(**kwargs)

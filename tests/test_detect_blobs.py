@@ -8,8 +8,15 @@ import pytest
 from markercl.detect import DetectorConfig, Roi, detect_blobs
 from markercl.detect.blobs import block_max, bright_blocks, hue_from_bgr, image_statistics
 from markercl.sim.render import HotPixels, SensorNoise, Spots, render_image
-from tests.tolerances import (CENTROID_CHI2_MEAN, CENTROID_MEAN_PX, CENTROID_P95_PX, NOISEFREE_CENTROID_PX,
-                              SINGLE_SPOT_PX, SLOPE_BIAS_PX, TOPHAT_TRUNCATION_PX)
+from tests.tolerances import (
+    CENTROID_CHI2_MEAN,
+    CENTROID_MEAN_PX,
+    CENTROID_P95_PX,
+    NOISEFREE_CENTROID_PX,
+    SINGLE_SPOT_PX,
+    SLOPE_BIAS_PX,
+    TOPHAT_TRUNCATION_PX,
+)
 
 # Paper-like LED spots (Dugas et al. Section 4, the simulator's defaults): blur sigma ~1 px
 # (optics 1.0 px and a 3 mm emitter at 5 m), peak 0.8 of full scale at 5 m falling as 1/d^2 over
@@ -19,8 +26,10 @@ PAPER_NOISE = SensorNoise(full_well_e=4000.0, read_noise=1.5 / 255, black_level=
 
 
 def paper_spots(rng, n, width, height, spacing=40):
-    gx, gy = np.meshgrid(np.arange(spacing // 2 + 8, width - spacing // 2, spacing),
-                         np.arange(spacing // 2 + 8, height - spacing // 2, spacing))
+    gx, gy = np.meshgrid(
+        np.arange(spacing // 2 + 8, width - spacing // 2, spacing),
+        np.arange(spacing // 2 + 8, height - spacing // 2, spacing),
+    )
     grid = np.column_stack([gx.ravel(), gy.ravel()]).astype(float)[:n]
     uv = grid + rng.uniform(-4, 4, grid.shape)
     d = rng.uniform(3.5, 6.5, len(uv))
@@ -118,8 +127,7 @@ def test_hot_pixels_and_lamps_are_rejected_leds_found():
     leds = Spots.make([[100.3, 80.6], [160.2, 82.1]], 1.0, peak=0.7)
     lamp = Spots.make([[60.0, 150.0]], np.array([[20.0, 16.0]]), peak=0.9)
     hot = HotPixels.random(240, 200, 30, rng)
-    img = render_image(240, 200, Spots.concat(leds, lamp), background=0.01, noise=PAPER_NOISE, rng=rng,
-                       hot_pixels=hot)
+    img = render_image(240, 200, Spots.concat(leds, lamp), background=0.01, noise=PAPER_NOISE, rng=rng, hot_pixels=hot)
     b = detect_blobs(img)
     assert np.all(match(b, leds.uv_px, tol=0.3) >= 0)
     assert len(b) == 2, b.uv
@@ -150,8 +158,7 @@ def test_background_slope_is_removed():
     e_auto, e_const = [], []
     for _ in range(30):
         uv = rng.uniform(27, 33, size=(1, 2))
-        img = render_image(60, 60, Spots.make(uv, 1.0, peak=0.5), background=0.01 + ramp, noise=PAPER_NOISE,
-                           rng=rng)
+        img = render_image(60, 60, Spots.make(uv, 1.0, peak=0.5), background=0.01 + ramp, noise=PAPER_NOISE, rng=rng)
         for bg, acc in (("auto", e_auto), ("constant", e_const)):
             b = detect_blobs(img, DetectorConfig(centroid="weighted", background=bg))
             j = match(b, uv, tol=1.0)
@@ -228,8 +235,13 @@ def test_the_same_data_in_coarser_grids_gives_the_same_statistics_and_centroids(
     assert len(b8) == 3
     msb = img8.astype(np.uint16) << 8
     msb[:, 5] = 65535  # a sensor writing 65535 for saturated pixels (a bad column, in every sampled row): off the grid
-    for img, unit in ((img8.astype(np.uint16) * 257, 257.0), (img8.astype(np.uint16) << 8, 256.0),
-                      (img8.astype(np.uint16) * 16, 16.0), (img8.astype(np.float32) / 255, 1 / 255), (msb, 256.0)):
+    for img, unit in (
+        (img8.astype(np.uint16) * 257, 257.0),
+        (img8.astype(np.uint16) << 8, 256.0),
+        (img8.astype(np.uint16) * 16, 16.0),
+        (img8.astype(np.float32) / 255, 1 / 255),
+        (msb, 256.0),
+    ):
         cfg = DetectorConfig()
         st = image_statistics(img, cfg)
         exact = img is not msb  # the bad column adds one bright pixel and two large differences per sampled row
@@ -284,9 +296,18 @@ def test_windows_cut_from_bright_bands_find_what_block_groups_find(color, rng, m
         spots = Spots.concat(
             Spots.make(uv, rng.uniform(0.8, 1.6, n), peak=rng.uniform(0.2, 1.4, n), angle=rng.uniform(0, 3, n)),
             Spots.make([rng.uniform(60, 420, 2)], np.array([[14.0, 10.0]]), peak=0.8),  # a lamp
-            Spots.make([uv[0] + [3.0, 30.0]], np.array([[3.0, 1.2]]), flux=0.05 * 2 * np.pi * 1.6, angle=1.5))
-        img = render_image(480, 800, spots, background=0.02, noise=PAPER_NOISE, rng=rng, color=color,
-                           hot_pixels=HotPixels.random(480, 800, 6, rng))
+            Spots.make([uv[0] + [3.0, 30.0]], np.array([[3.0, 1.2]]), flux=0.05 * 2 * np.pi * 1.6, angle=1.5),
+        )
+        img = render_image(
+            480,
+            800,
+            spots,
+            background=0.02,
+            noise=PAPER_NOISE,
+            rng=rng,
+            color=color,
+            hot_pixels=HotPixels.random(480, 800, 6, rng),
+        )
         _, bright, _ = blobs_mod._bright_bands(img, DetectorConfig())
         assert 0 < len(bright) and not blobs_mod._many_bands(bright, img, DetectorConfig())  # the band path
         bands = detect_blobs(img)
@@ -300,8 +321,10 @@ def test_windows_cut_from_bright_bands_find_what_block_groups_find(color, rng, m
 
 @pytest.mark.parametrize("block", [8, 4, 6, 16])
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32])
-@pytest.mark.parametrize("shape,n_bright", [((37, 53), 3), ((40, 64, 3), 2), ((9, 17), 1), ((120, 96), 0),
-                                            ((120, 96), 40), ((61, 70, 3), 30)])
+@pytest.mark.parametrize(
+    "shape,n_bright",
+    [((37, 53), 3), ((40, 64, 3), 2), ((9, 17), 1), ((120, 96), 0), ((120, 96), 40), ((61, 70, 3), 30)],
+)
 def test_bright_blocks_equal_thresholded_block_max(shape, n_bright, dtype, block, rng):
     """The gathered-bands pass gives the blocks whose maximum exceeds the threshold, for few bright
     pixels (gathered bands, a partial last band) and many (the whole-frame path), grey and colour,
@@ -327,7 +350,7 @@ def test_block_max_matches_numpy(shape, rng):
     ref = np.zeros(((H + 7) // 8, (W + 7) // 8), np.uint8)
     for i in range(ref.shape[0]):
         for j in range(ref.shape[1]):
-            ref[i, j] = img[8 * i:8 * i + 8, 8 * j:8 * j + 8].max()
+            ref[i, j] = img[8 * i : 8 * i + 8, 8 * j : 8 * j + 8].max()
     np.testing.assert_array_equal(got, ref)
 
 

@@ -75,8 +75,9 @@ def test_problem_frames_are_reported_not_fatal(simulated, tmp_path):
 def test_user_errors(tmp_path, simulated):
     r = CliRunner().invoke(cli, ["detect", str(tmp_path / "nothing")])
     assert r.exit_code == 1 and "nothing" in r.output and "Traceback" not in r.output
-    r = CliRunner().invoke(cli, ["detect", str(simulated), "--led-colors", "red,purple", "--out",
-                                 str(tmp_path / "x.csv")])
+    r = CliRunner().invoke(
+        cli, ["detect", str(simulated), "--led-colors", "red,purple", "--out", str(tmp_path / "x.csv")]
+    )
     assert r.exit_code == 2 and "purple" in r.output
     r = CliRunner().invoke(cli, ["detect", str(simulated), "--identify", "sideways", "--out", str(tmp_path / "x.csv")])
     assert r.exit_code == 2 and "sideways" in r.output

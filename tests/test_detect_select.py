@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from markercl.detect import (LABELINGS, DetectorConfig, choose_leds, detect_blobs, detect_pair, identify_labels,
-                             parse_led_colors)
+from markercl.detect import (
+    LABELINGS,
+    DetectorConfig,
+    choose_leds,
+    detect_blobs,
+    detect_pair,
+    identify_labels,
+    parse_led_colors,
+)
 from markercl.detect.blobs import Blobs
 from markercl.sim.dataset import render_frame
 from markercl.sim.scene import SimConfig, build_scene, make_camera
@@ -22,7 +29,7 @@ def make_scene(seed, frames, **kw):
     return build_scene(cfg, cam_a, cam_b, rng)
 
 
-def run(scene, config=DetectorConfig(), frames=None):
+def run(scene, config=DetectorConfig(), frames=None):  # noqa: B008
     """Detect every frame; returns a list of (FrameRender, PairDetection); the prior is the last ok selection
     of the previous three frames (as markercl detect does)."""
     out, prior, age = [], None, 0
@@ -71,7 +78,7 @@ def test_relative_roll_near_90_degrees_is_ambiguous_not_wrong():
     statuses = [det.selection.status for _, det in res]
     assert all(right(fr, det.selection) for fr, det in res if det.selection.ok)  # never confidently wrong
     assert statuses.count("ambiguous") >= 20
-    for fr, det in res:  # the best guess is given, labelled "none"
+    for _fr, det in res:  # the best guess is given, labelled "none"
         if det.selection.status == "ambiguous":
             assert det.selection.has_guess and det.selection.labels_by == "none"
 
@@ -153,22 +160,44 @@ def test_identify_labels_rules():
     d = identify_labels(chi2, Rs, ("upright",), chi2_max=25, min_margin=6, upright_margin=0.34)
     assert (d.labeling, d.labels_by, d.ambiguous) == (0, "upright", False)
     # the twin inconsistent too (an asymmetric rig): consistency alone decides
-    d = identify_labels(np.array([0.5, 900, 900, 300.0]), Rs, ("upright",), chi2_max=25, min_margin=6,
-                        upright_margin=0.34)
+    d = identify_labels(
+        np.array([0.5, 900, 900, 300.0]), Rs, ("upright",), chi2_max=25, min_margin=6, upright_margin=0.34
+    )
     assert (d.labeling, d.labels_by) == (0, "consistency")
     # relative roll of 90 degrees: R_ab[1,1] ~ 0 for both -> ambiguous
     R90 = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-    d = identify_labels(chi2, np.stack([R90, R90, R90, R90 @ np.diag([-1.0, -1.0, 1.0])]), ("upright",), chi2_max=25,
-                        min_margin=6, upright_margin=0.34)
+    d = identify_labels(
+        chi2,
+        np.stack([R90, R90, R90, R90 @ np.diag([-1.0, -1.0, 1.0])]),
+        ("upright",),
+        chi2_max=25,
+        min_margin=6,
+        upright_margin=0.34,
+    )
     assert d.ambiguous and d.labels_by == "none"
     # colour decides before upright when listed first
-    d = identify_labels(chi2, Rs, ("color", "upright"), chi2_max=25, min_margin=6, upright_margin=0.34,
-                        color_cost=np.array([40.0, 0, 0, 0.5]))
+    d = identify_labels(
+        chi2,
+        Rs,
+        ("color", "upright"),
+        chi2_max=25,
+        min_margin=6,
+        upright_margin=0.34,
+        color_cost=np.array([40.0, 0, 0, 0.5]),
+    )
     assert (d.labeling, d.labels_by) == (3, "color")
     # temporal: labeling 3 moved little, labeling 0 moved by the whole separation
     disp = np.array([[100.0] * 4, [0] * 4, [0] * 4, [3.0] * 4])
-    d = identify_labels(chi2, Rs, ("temporal", "upright"), chi2_max=25, min_margin=6, upright_margin=0.34,
-                        displacement=disp, separation=np.full(4, 100.0))
+    d = identify_labels(
+        chi2,
+        Rs,
+        ("temporal", "upright"),
+        chi2_max=25,
+        min_margin=6,
+        upright_margin=0.34,
+        displacement=disp,
+        separation=np.full(4, 100.0),
+    )
     assert (d.labeling, d.labels_by) == (3, "temporal")
 
 
@@ -206,8 +235,9 @@ def test_merged_leds_at_long_range():
     scene = make_scene(12, 1)
     fr = render_frame(scene, 0)
     rng = np.random.default_rng(12)
-    img_a = render_image(W, H, Spots.make([[300.0, 200.0], [303.0, 200.5]], 1.0, peak=0.6), background=0.01,
-                         noise=SensorNoise(), rng=rng)
+    img_a = render_image(
+        W, H, Spots.make([[300.0, 200.0], [303.0, 200.5]], 1.0, peak=0.6), background=0.01, noise=SensorNoise(), rng=rng
+    )
     ba, bb = detect_blobs(img_a), detect_blobs(fr.image_b)
     assert len(ba) == 1 and ba.elongation[0] > 1.6
     sel = choose_leds(ba, bb, scene.rig_a, scene.rig_b)

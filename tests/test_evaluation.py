@@ -17,16 +17,37 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from markercl.errors import GeometryError
-from markercl.evaluation.alignment import (check_position_excitation, check_rotation_excitation, fit_handeye,
-                                           fit_icp, fit_umeyama, umeyama)
+from markercl.evaluation.alignment import (
+    check_position_excitation,
+    check_rotation_excitation,
+    fit_handeye,
+    fit_icp,
+    fit_umeyama,
+    umeyama,
+)
 from markercl.evaluation.association import associate, estimate_time_offset, sample_trajectory, slerp
 from markercl.evaluation.metrics import error_stats, orientation_errors
-from markercl.geometry import (compose_poses, invert_pose, matrix_from_quat_xyzw, quat_xyzw_from_matrix,
-                               rotation_about_axis, rotation_distance, so3_exp, so3_log)
+from markercl.geometry import (
+    compose_poses,
+    invert_pose,
+    matrix_from_quat_xyzw,
+    quat_xyzw_from_matrix,
+    rotation_about_axis,
+    rotation_distance,
+    so3_exp,
+    so3_log,
+)
 from markercl.io.mocap import make_trajectory
 from markercl.io.poses import PoseTable
-from tests.tolerances import (EVAL_INTERP_M, EVAL_INTERP_RAD, EVAL_SOLVER_AGREE, EVAL_STD_FACTOR, POSE_EXACT_M,
-                              POSE_EXACT_RAD, ROT_EXACT)
+from tests.tolerances import (
+    EVAL_INTERP_M,
+    EVAL_INTERP_RAD,
+    EVAL_SOLVER_AGREE,
+    EVAL_STD_FACTOR,
+    POSE_EXACT_M,
+    POSE_EXACT_RAD,
+    ROT_EXACT,
+)
 
 SEED = 20260107
 
@@ -42,10 +63,24 @@ def look_at(eye, target):
     return np.stack([x, y, z], axis=2)
 
 
-def make_scenario(seed: int = SEED, *, duration: float = 60.0, est_rate: float = 5.0, mocap_rate: float = 100.0,
-                  sigma_m: float = 0.01, sigma_rad: float = 0.01, clock_offset: float = 0.25,
-                  a_moving: bool = False, n_failed: int = 8, n_outliers: int = 0, gap=(20.0, 20.8),
-                  yaw_deg: float = 25.0, pitch_deg: float = 15.0, roll_deg: float = 10.0, motion_seed: int | None = None):
+def make_scenario(
+    seed: int = SEED,
+    *,
+    duration: float = 60.0,
+    est_rate: float = 5.0,
+    mocap_rate: float = 100.0,
+    sigma_m: float = 0.01,
+    sigma_rad: float = 0.01,
+    clock_offset: float = 0.25,
+    a_moving: bool = False,
+    n_failed: int = 8,
+    n_outliers: int = 0,
+    gap=(20.0, 20.8),
+    yaw_deg: float = 25.0,
+    pitch_deg: float = 15.0,
+    roll_deg: float = 10.0,
+    motion_seed: int | None = None,
+):
     """A seeded evaluation problem with known ``X = T_a_w`` (or ``T_a_bodya``) and ``Y = T_bodyb_b``.
 
     Mocap time runs from 0 to ``duration``; the estimates' clock is
@@ -72,20 +107,36 @@ def make_scenario(seed: int = SEED, *, duration: float = 60.0, est_rate: float =
         n = t.size
         if not a_moving:
             return np.broadcast_to(R_w_a, (n, 3, 3)).copy(), np.tile(c_a, (n, 1))
-        d = Rotation.from_euler("yx", np.stack([8 * np.sin(0.07 * 2 * np.pi * t), 4 * np.sin(0.05 * 2 * np.pi * t)], -1),
-                                degrees=True).as_matrix()
-        p = c_a + np.stack([0.3 * np.sin(0.03 * 2 * np.pi * t), 0.05 * np.sin(0.1 * t), 0.2 * np.sin(0.02 * 2 * np.pi * t)],
-                           -1)
+        d = Rotation.from_euler(
+            "yx", np.stack([8 * np.sin(0.07 * 2 * np.pi * t), 4 * np.sin(0.05 * 2 * np.pi * t)], -1), degrees=True
+        ).as_matrix()
+        p = c_a + np.stack(
+            [0.3 * np.sin(0.03 * 2 * np.pi * t), 0.05 * np.sin(0.1 * t), 0.2 * np.sin(0.02 * 2 * np.pi * t)], -1
+        )
         return R_w_a @ d, p
 
     def cam_b(t):
-        p = c_a + np.stack([1.5 * np.sin(f[0] * 2 * np.pi * t + ph[0]), 0.4 * np.sin(f[1] * 2 * np.pi * t + ph[1]),
-                            5.0 + 1.0 * np.sin(f[2] * 2 * np.pi * t + ph[2])], axis=-1)
+        p = c_a + np.stack(
+            [
+                1.5 * np.sin(f[0] * 2 * np.pi * t + ph[0]),
+                0.4 * np.sin(f[1] * 2 * np.pi * t + ph[1]),
+                5.0 + 1.0 * np.sin(f[2] * 2 * np.pi * t + ph[2]),
+            ],
+            axis=-1,
+        )
         R = look_at(p, c_a)
-        pert = Rotation.from_euler("yxz", np.stack([yaw_deg * np.sin(f[3] * 2 * np.pi * t + ph[3]),
-                                                    pitch_deg * np.sin(f[4] * 2 * np.pi * t + ph[4]),
-                                                    roll_deg * np.sin(f[5] * 2 * np.pi * t + ph[5])], -1),
-                                   degrees=True).as_matrix()
+        pert = Rotation.from_euler(
+            "yxz",
+            np.stack(
+                [
+                    yaw_deg * np.sin(f[3] * 2 * np.pi * t + ph[3]),
+                    pitch_deg * np.sin(f[4] * 2 * np.pi * t + ph[4]),
+                    roll_deg * np.sin(f[5] * 2 * np.pi * t + ph[5]),
+                ],
+                -1,
+            ),
+            degrees=True,
+        ).as_matrix()
         return R @ pert, p
 
     def truth(t):
@@ -102,10 +153,11 @@ def make_scenario(seed: int = SEED, *, duration: float = 60.0, est_rate: float =
     pos_b = t_wbody_b.copy()
     lost = (tm > gap[0]) & (tm < gap[1])
     pos_b[lost] = np.nan
-    q_b = quat_xyzw_from_matrix(R_wbody_b) * rng.choice([-1.0, 1.0], size=(tm.size, 1))   # arbitrary sign
+    q_b = quat_xyzw_from_matrix(R_wbody_b) * rng.choice([-1.0, 1.0], size=(tm.size, 1))  # arbitrary sign
     mocap_b = make_trajectory("RigB", tm, pos_b, q_b, source="<scenario>", kind="Rigid Body")
-    mocap_a = make_trajectory("RigA", tm, t_wbody_a, quat_xyzw_from_matrix(R_wbody_a), source="<scenario>",
-                              kind="Rigid Body")
+    mocap_a = make_trajectory(
+        "RigA", tm, t_wbody_a, quat_xyzw_from_matrix(R_wbody_a), source="<scenario>", kind="Rigid Body"
+    )
 
     te_mocap = np.arange(1.0, duration - 1.0, 1.0 / est_rate) + rng.uniform(0, 1 / mocap_rate)
     R_ab, t_ab = truth(te_mocap)
@@ -121,20 +173,41 @@ def make_scenario(seed: int = SEED, *, duration: float = 60.0, est_rate: float =
     if len(outliers):  # (scipy < 1.14 cannot make zero random rotations)
         R_est[outliers] = Rotation.random(len(outliers), random_state=seed).as_matrix()
     t_est[outliers] += rng.uniform(0.5, 1.5, (len(outliers), 3))
-    poses = PoseTable.from_arrays([f"{k:06d}" for k in range(n)], R_est, t_est, timestamp=te_mocap - clock_offset,
-                                  status=status)
+    poses = PoseTable.from_arrays(
+        [f"{k:06d}" for k in range(n)], R_est, t_est, timestamp=te_mocap - clock_offset, status=status
+    )
     for k in failed:
         poses.t_ab[k] = np.nan
         poses.quat_xyzw[k] = np.nan
     R_a_w, t_a_w = invert_pose(R_w_a, c_a)
-    return SimpleNamespace(mocap_b=mocap_b, mocap_a=mocap_a, poses=poses, R_ab=R_ab, t_ab=t_ab, te_mocap=te_mocap,
-                           R_a_w=R_a_w, t_a_w=t_a_w, R_bodyb_b=R_bodyb_b, t_bodyb_b=t_bodyb_b, R_bodya_a=R_bodya_a,
-                           t_bodya_a=t_bodya_a, R_a_bodya=R_bodya_a.T, t_a_bodya=-R_bodya_a.T @ t_bodya_a,
-                           clock_offset=clock_offset, failed=failed, outliers=outliers, lost=(gap[0], gap[1]),
-                           sigma_m=sigma_m, sigma_rad=sigma_rad, truth=truth, cam_b=cam_b)
+    return SimpleNamespace(
+        mocap_b=mocap_b,
+        mocap_a=mocap_a,
+        poses=poses,
+        R_ab=R_ab,
+        t_ab=t_ab,
+        te_mocap=te_mocap,
+        R_a_w=R_a_w,
+        t_a_w=t_a_w,
+        R_bodyb_b=R_bodyb_b,
+        t_bodyb_b=t_bodyb_b,
+        R_bodya_a=R_bodya_a,
+        t_bodya_a=t_bodya_a,
+        R_a_bodya=R_bodya_a.T,
+        t_a_bodya=-R_bodya_a.T @ t_bodya_a,
+        clock_offset=clock_offset,
+        failed=failed,
+        outliers=outliers,
+        lost=(gap[0], gap[1]),
+        sigma_m=sigma_m,
+        sigma_rad=sigma_rad,
+        truth=truth,
+        cam_b=cam_b,
+    )
 
 
 # --- slerp and sampling --------------------------------------------------------------------------
+
 
 def test_slerp_endpoints_midpoint_and_shortest_arc(rng):
     q0 = quat_xyzw_from_matrix(Rotation.random(50, random_state=1).as_matrix())
@@ -150,19 +223,23 @@ def test_slerp_endpoints_midpoint_and_shortest_arc(rng):
 
 def test_sample_trajectory_interpolates_and_never_bridges_a_gap():
     t = np.arange(0.0, 1.0, 0.01)
-    pos = np.stack([t, t ** 2, np.zeros_like(t)], 1)
+    pos = np.stack([t, t**2, np.zeros_like(t)], 1)
     R = rotation_about_axis(np.array([0.0, 0.0, 1.0]), 2.0 * t)
     pos[40:45] = np.nan
     traj = make_trajectory("B", t, pos, quat_xyzw_from_matrix(R))
     q = np.array([0.005, 0.0355, 0.421, 0.43, -0.5, 1.2, 0.99, 0.995])
     s = sample_trajectory(traj, q, "interpolate", tolerance_s=0.01)
     assert s.ok.tolist() == [True, True, False, False, False, False, True, False]
-    assert np.allclose(s.t[0], [0.005, 0.00005, 0.0])          # linear between samples
-    assert float(rotation_distance(matrix_from_quat_xyzw(s.q[1]), rotation_about_axis(np.array([0, 0, 1.0]), 0.071))) \
-        < 1e-12                                                  # slerp is exact for a constant rate
-    assert list(s.reason[[2, 3, 4, 5, 7]]) == ["rig B's body not tracked"] * 2 + ["before the mocap take",
-                                                                                    "after the mocap take",
-                                                                                    "no sample of rig B's body within the tolerance"]
+    assert np.allclose(s.t[0], [0.005, 0.00005, 0.0])  # linear between samples
+    assert (
+        float(rotation_distance(matrix_from_quat_xyzw(s.q[1]), rotation_about_axis(np.array([0, 0, 1.0]), 0.071)))
+        < 1e-12
+    )  # slerp is exact for a constant rate
+    assert list(s.reason[[2, 3, 4, 5, 7]]) == ["rig B's body not tracked"] * 2 + [
+        "before the mocap take",
+        "after the mocap take",
+        "no sample of rig B's body within the tolerance",
+    ]
     n = sample_trajectory(traj, q, "nearest", tolerance_s=0.006)
     assert n.ok.tolist() == [True, True, False, False, False, False, True, True]
     assert np.allclose(n.t[1], pos[4]) and n.time[1] == pytest.approx(0.04)
@@ -196,14 +273,16 @@ def test_associate_counts_every_row_with_its_reason():
 def test_associate_with_a_moving_rig_a():
     sc = make_scenario(a_moving=True)
     a = associate(sc.poses, sc.mocap_b, sc.mocap_a, tolerance_s=0.011, time_offset_s=sc.clock_offset)
-    R, t = compose_poses(*compose_poses(sc.R_a_bodya, sc.t_a_bodya, a.R_ref_bodyb, a.t_ref_bodyb), sc.R_bodyb_b,
-                         sc.t_bodyb_b)
+    R, t = compose_poses(
+        *compose_poses(sc.R_a_bodya, sc.t_a_bodya, a.R_ref_bodyb, a.t_ref_bodyb), sc.R_bodyb_b, sc.t_bodyb_b
+    )
     assert a.n_associated > 200
     assert float(np.max(np.linalg.norm(t - sc.t_ab[a.index], axis=1))) < EVAL_INTERP_M
     assert float(np.max(rotation_distance(R, sc.R_ab[a.index]))) < EVAL_INTERP_RAD
 
 
 # --- clock offset --------------------------------------------------------------------------------
+
 
 def test_time_offset_from_rotation_angles_alone():
     sc = make_scenario(clock_offset=0.7)
@@ -226,13 +305,14 @@ def test_time_offset_without_rotation_is_refused():
 
 # --- alignments ----------------------------------------------------------------------------------
 
+
 def test_umeyama_recovers_a_rigid_motion_exactly_and_never_reflects(rng):
     src = rng.normal(size=(30, 3))
     R = Rotation.random(random_state=3).as_matrix()
     t = rng.normal(size=3)
     R_hat, t_hat = umeyama(src, src @ R.T + t)
     assert float(rotation_distance(R_hat, R)) < ROT_EXACT and np.allclose(t_hat, t, atol=1e-12)
-    mirrored = src * np.array([1.0, 1.0, -1.0])           # the best orthogonal map is a reflection
+    mirrored = src * np.array([1.0, 1.0, -1.0])  # the best orthogonal map is a reflection
     R_m, _ = umeyama(src, mirrored)
     assert np.linalg.det(R_m) == pytest.approx(1.0)
 
@@ -246,8 +326,9 @@ def test_handeye_noise_free_recovers_both_fixed_transforms():
     sc = make_scenario(sigma_m=0.0, sigma_rad=0.0)
     a, _, _ = _assoc_truth(sc)
     # exact estimates at the associated mocap times (interpolation error would otherwise show)
-    R_true, t_true = compose_poses(*compose_poses(sc.R_a_w, sc.t_a_w, a.R_ref_bodyb, a.t_ref_bodyb), sc.R_bodyb_b,
-                                   sc.t_bodyb_b)
+    R_true, t_true = compose_poses(
+        *compose_poses(sc.R_a_w, sc.t_a_w, a.R_ref_bodyb, a.t_ref_bodyb), sc.R_bodyb_b, sc.t_bodyb_b
+    )
     al = fit_handeye(a.R_ref_bodyb, a.t_ref_bodyb, R_true, t_true)
     assert float(rotation_distance(al.R_a_ref, sc.R_a_w)) < POSE_EXACT_RAD
     assert float(rotation_distance(al.R_bodyb_b, sc.R_bodyb_b)) < POSE_EXACT_RAD
@@ -309,8 +390,9 @@ def test_position_only_alignments_refuse_static_and_straight_line_paths(rng):
     with pytest.raises(GeometryError, match="static"):
         check_position_excitation(base + rng.normal(0, 1e-4, (50, 3)))
     with pytest.raises(GeometryError, match="straight line"):
-        check_position_excitation(base + np.linspace(0, 3, 50)[:, None] * np.array([1.0, 0.0, 0.5])
-                                  + rng.normal(0, 1e-4, (50, 3)))
+        check_position_excitation(
+            base + np.linspace(0, 3, 50)[:, None] * np.array([1.0, 0.0, 0.5]) + rng.normal(0, 1e-4, (50, 3))
+        )
     e = check_position_excitation(base + rng.normal(0, 1.0, (50, 3)))
     assert e[0] >= e[1] >= e[2] > 0.5
     with pytest.raises(GeometryError, match="straight line"):
@@ -321,7 +403,7 @@ def test_position_only_alignments_refuse_static_and_straight_line_paths(rng):
 def test_umeyama_alignment_is_exact_when_the_body_is_the_camera():
     sc = make_scenario(sigma_m=0.0, sigma_rad=0.0)
     a, _, _ = _assoc_truth(sc)
-    t_true = np.einsum("ij,nj->ni", sc.R_a_w, a.t_ref_bodyb) + sc.t_a_w      # Y = I
+    t_true = np.einsum("ij,nj->ni", sc.R_a_w, a.t_ref_bodyb) + sc.t_a_w  # Y = I
     al = fit_umeyama(a.t_ref_bodyb, t_true)
     assert float(rotation_distance(al.R_a_ref, sc.R_a_w)) < POSE_EXACT_RAD
     assert np.linalg.norm(al.t_a_ref - sc.t_a_w) < POSE_EXACT_M
@@ -343,6 +425,7 @@ def test_icp_aligns_without_correspondences_and_refuses_a_symmetric_path(rng):
 
 
 # --- metrics -------------------------------------------------------------------------------------
+
 
 def test_error_stats_by_hand():
     s = error_stats([4.0, 1.0, np.nan, 3.0, 2.0])
@@ -382,8 +465,9 @@ def test_handeye_refinement_reaches_the_scipy_least_squares_optimum():
         r_t, r_R = A._residuals(*A._unpack(p, X0, Y0), a.R_ref_bodyb, a.t_ref_bodyb, R_est, t_est)
         return np.concatenate([r_t / sp, r_R / sr], axis=1).ravel()
 
-    ref = least_squares(fun, np.zeros(12), loss="huber", f_scale=A._HUBER_K, x_scale="jac", xtol=1e-14,
-                        ftol=1e-14, gtol=1e-14)
+    ref = least_squares(
+        fun, np.zeros(12), loss="huber", f_scale=A._HUBER_K, x_scale="jac", xtol=1e-14, ftol=1e-14, gtol=1e-14
+    )
     R_X, t_X, R_Y, t_Y = A._unpack(ref.x, X0, Y0)
     assert float(rotation_distance(X[0], R_X)) < EVAL_SOLVER_AGREE and np.linalg.norm(X[1] - t_X) < EVAL_SOLVER_AGREE
     assert float(rotation_distance(Y[0], R_Y)) < EVAL_SOLVER_AGREE and np.linalg.norm(Y[1] - t_Y) < EVAL_SOLVER_AGREE

@@ -49,7 +49,7 @@ def test_euroc_style_header_in_nanoseconds_with_blanks(tmp_path, track):
     for k in range(len(t)):
         cells = [str(int(round(t[k] * 1e9))), *map(_f, p[k]), _f(q[k, 3]), *map(_f, q[k, :3])]
         if k in (4, 5):
-            cells[1:] = [""] * 7          # not tracked: blank, never zero
+            cells[1:] = [""] * 7  # not tracked: blank, never zero
         lines.append(",".join(cells))
     f = tmp_path / "data.csv"
     f.write_text("\n".join(lines) + "\n")
@@ -69,13 +69,18 @@ def test_position_only_csv(tmp_path, track):
 
 def test_tum_and_poses_csv(tmp_path, track):
     t, p, q = track
-    tab = PoseTable.from_arrays([f"{k:04d}" for k in range(len(t))], Rotation.from_quat(q).as_matrix(), p,
-                                timestamp=t, status=["ok"] * 3 + ["no_detection"] + ["ok"] * (len(t) - 4))
+    tab = PoseTable.from_arrays(
+        [f"{k:04d}" for k in range(len(t))],
+        Rotation.from_quat(q).as_matrix(),
+        p,
+        timestamp=t,
+        status=["ok"] * 3 + ["no_detection"] + ["ok"] * (len(t) - 4),
+    )
     tab.t_ab[3] = np.nan
     tab.quat_xyzw[3] = np.nan
     tum = write_tum(tmp_path / "gt.tum", tab)
     csvf = write_poses_csv(tmp_path / "gt.csv", tab)
-    keep = np.r_[0:3, 4:len(t)]
+    keep = np.r_[0:3, 4 : len(t)]
     assert mocap_kind(tum) == "tum" and mocap_kind(csvf) == "poses"
     _check(read_mocap(tum), t[keep], p[keep], q[keep], atol=1e-11)
     g = read_mocap(csvf)

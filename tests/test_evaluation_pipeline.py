@@ -19,8 +19,14 @@ from click.testing import CliRunner
 
 from markercl.cli import cli
 from markercl.errors import GeometryError, InputFileError, NotSupportedError
-from markercl.evaluation import (evaluate, evaluate_files, identity_alignment, load_alignment, save_alignment,
-                                 write_evaluation)
+from markercl.evaluation import (
+    evaluate,
+    evaluate_files,
+    identity_alignment,
+    load_alignment,
+    save_alignment,
+    write_evaluation,
+)
 from markercl.evaluation.alignment import Alignment
 from markercl.evaluation.plots import FIGURES
 from markercl.geometry import quat_xyzw_from_matrix, rotation_about_axis, rotation_distance
@@ -50,8 +56,11 @@ def test_reported_errors_match_the_injected_noise_and_a_wrong_alignment_would_no
     assert float(rotation_distance(res.alignment.R_bodyb_b, sc.R_bodyb_b)) < math.radians(0.3)
     assert np.linalg.norm(res.alignment.t_bodyb_b - sc.t_bodyb_b) < 0.01
     # a 1-degree error in X, or ignoring the body-to-camera offset (umeyama, evo -a), is plainly visible
-    wrong = replace(res.alignment, R_a_ref=rotation_about_axis(np.array([0.0, 1.0, 0.0]), math.radians(1.0))
-                    @ res.alignment.R_a_ref, source="file test")
+    wrong = replace(
+        res.alignment,
+        R_a_ref=rotation_about_axis(np.array([0.0, 1.0, 0.0]), math.radians(1.0)) @ res.alignment.R_a_ref,
+        source="file test",
+    )
     bad = evaluate(sc.poses, sc.mocap_b, alignment=wrong, time_offset_s=sc.clock_offset, tolerance_s=0.011)
     assert _matches_noise(bad.position, sc.sigma_m) > 10 * EVAL_SE_FACTOR
     assert _matches_noise(bad.orientation, sc.sigma_rad) > 3 * EVAL_SE_FACTOR
@@ -71,7 +80,7 @@ def test_the_errors_are_those_of_the_frames():
     assert res.frame == tuple(sc.poses.frame[i] for i in rows)
     assert res.association.counts["status no_detection"] == 8
     with pytest.raises(ValueError):
-        res.t_true[0, 0] = 1.0          # results are read-only
+        res.t_true[0, 0] = 1.0  # results are read-only
 
 
 def test_moving_rig_a_needs_its_body():
@@ -157,6 +166,7 @@ def test_position_only_mocap_defaults_to_umeyama():
 
 # --- outputs -------------------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def result():
     sc = make_scenario(n_outliers=3)
@@ -170,7 +180,7 @@ def test_metrics_json_and_errors_csv(result, tmp_path):
     assert m["n_frames"] == result.n_frames
     for key in ("position_error_m", "orientation_error_rad"):
         assert {"mean", "median", "rmse", "std", "max", "p25", "p75", "p95"} <= set(m[key])
-    assert m["position_error_m"]["rmse"] == pytest.approx(float(np.sqrt(np.mean(result.position_error_m ** 2))))
+    assert m["position_error_m"]["rmse"] == pytest.approx(float(np.sqrt(np.mean(result.position_error_m**2))))
     assert m["orientation_error_deg"]["mean"] == pytest.approx(math.degrees(m["orientation_error_rad"]["mean"]))
     assert m["alignment"]["method"] == "handeye" and m["alignment"]["n_inliers"] < m["alignment"]["n_frames"]
     assert m["association"]["n_associated"] == result.n_frames
@@ -201,6 +211,7 @@ def test_without_matplotlib_plots_fail_clearly_but_the_numbers_are_written(resul
 
 # --- files and the command line ------------------------------------------------------------------
 
+
 def _files(tmp_path, sc, **kw):
     t = sc.mocap_b.time_s
     full = np.arange(t[0], t[-1] + 1e-9, np.median(np.diff(t)))
@@ -209,9 +220,14 @@ def _files(tmp_path, sc, **kw):
     k = np.searchsorted(full, t - 1e-9)
     pos[k] = sc.mocap_b.t_w_body
     q[k] = sc.mocap_b.quat_xyzw
-    bodies = [MotiveBody("RigA", np.tile(sc.mocap_a.t_w_body[0], (full.size, 1)),     # rig A static
-                         np.tile(sc.mocap_a.quat_xyzw[0], (full.size, 1))),
-              MotiveBody("RigB", pos, q)]
+    bodies = [
+        MotiveBody(
+            "RigA",
+            np.tile(sc.mocap_a.t_w_body[0], (full.size, 1)),  # rig A static
+            np.tile(sc.mocap_a.quat_xyzw[0], (full.size, 1)),
+        ),
+        MotiveBody("RigB", pos, q),
+    ]
     mocap = write_motive_csv(tmp_path / "mocap.csv", full, bodies, frame_rate=100.0, **kw)
     poses = write_poses_csv(tmp_path / "poses.csv", sc.poses)
     return poses, mocap
@@ -221,38 +237,73 @@ def test_cli_evaluate_end_to_end(tmp_path):
     sc = make_scenario()
     poses, mocap = _files(tmp_path, sc, length_units="Millimeters", crlf=True)
     out = tmp_path / "out"
-    r = CliRunner().invoke(cli, ["evaluate", str(poses), str(mocap), "--body-b", "RigB", "--out", str(out),
-                                 "--time-offset", str(sc.clock_offset), "--tolerance", "0.011",
-                                 "--save-alignment", str(tmp_path / "al.yaml")])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "evaluate",
+            str(poses),
+            str(mocap),
+            "--body-b",
+            "RigB",
+            "--out",
+            str(out),
+            "--time-offset",
+            str(sc.clock_offset),
+            "--tolerance",
+            "0.011",
+            "--save-alignment",
+            str(tmp_path / "al.yaml"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "position error [mm]: mean" in r.output and "alignment: handeye" in r.output
     m = json.loads((out / "metrics.json").read_text())
-    assert _matches_noise(type("S", (), {"mean": m["position_error_m"]["mean"], "n": m["n_frames"]}),
-                          sc.sigma_m) < EVAL_SE_FACTOR
+    assert (
+        _matches_noise(type("S", (), {"mean": m["position_error_m"]["mean"], "n": m["n_frames"]}), sc.sigma_m)
+        < EVAL_SE_FACTOR
+    )
     assert all((out / f).is_file() for f in FIGURES)
     # apply the saved alignment to the TUM export of the same estimates, without figures
     tum = write_tum(tmp_path / "est.tum", sc.poses)
-    r = CliRunner().invoke(cli, ["evaluate", str(tum), str(mocap), "--body-b", "RigB", "--out", str(tmp_path / "o2"),
-                                 "--alignment", str(tmp_path / "al.yaml"), "--time-offset", str(sc.clock_offset),
-                                 "--tolerance", "0.011", "--no-plots"])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "evaluate",
+            str(tum),
+            str(mocap),
+            "--body-b",
+            "RigB",
+            "--out",
+            str(tmp_path / "o2"),
+            "--alignment",
+            str(tmp_path / "al.yaml"),
+            "--time-offset",
+            str(sc.clock_offset),
+            "--tolerance",
+            "0.011",
+            "--no-plots",
+        ],
+    )
     assert r.exit_code == 0, r.output
     m2 = json.loads((tmp_path / "o2" / "metrics.json").read_text())
     assert m2["position_error_m"]["mean"] == pytest.approx(m["position_error_m"]["mean"], rel=1e-6)
     assert not (tmp_path / "o2" / FIGURES[0]).exists()
 
 
-@pytest.mark.parametrize("args,expect", [
-    (["--body-b", "RigC"], "no rigid body named 'RigC'; the rigid bodies in this file are: 'RigA', 'RigB'"),
-    ([], "name the rigid body"),
-    (["--body-b", "RigB", "--time-offset", "500"], "no estimate could be associated"),
-    (["--body-b", "RigB", "--alignment", "x.yaml", "--align", "umeyama"], "do not combine it with --align"),
-    (["--body-b", "RigB", "--body-a", "RigB"], "both name 'RigB'"),
-])
+@pytest.mark.parametrize(
+    "args,expect",
+    [
+        (["--body-b", "RigC"], "no rigid body named 'RigC'; the rigid bodies in this file are: 'RigA', 'RigB'"),
+        ([], "name the rigid body"),
+        (["--body-b", "RigB", "--time-offset", "500"], "no estimate could be associated"),
+        (["--body-b", "RigB", "--alignment", "x.yaml", "--align", "umeyama"], "do not combine it with --align"),
+        (["--body-b", "RigB", "--body-a", "RigB"], "both name 'RigB'"),
+    ],
+)
 def test_cli_user_errors_are_one_line(tmp_path, args, expect):
     sc = make_scenario(duration=20.0, n_failed=0)
     poses, mocap = _files(tmp_path, sc)
-    r = CliRunner().invoke(cli, ["evaluate", str(poses), str(mocap), "--out", str(tmp_path / "o"), "--no-plots"]
-                           + args)
+    r = CliRunner().invoke(cli, ["evaluate", str(poses), str(mocap), "--out", str(tmp_path / "o"), "--no-plots"] + args)
     assert r.exit_code == 1, r.output
     assert expect in r.output and "Traceback" not in r.output
     assert r.output.strip().count("\n") == 0 and r.output.startswith("markercl: error:")
@@ -269,8 +320,12 @@ def test_cli_refuses_a_file_that_is_not_mocap(tmp_path):
 
 def test_degenerate_data_is_refused_with_the_reason():
     sc = make_scenario(duration=20.0)
-    frozen = make_trajectory("RigB", sc.mocap_b.time_s, np.tile(sc.mocap_b.t_w_body[0], (len(sc.mocap_b), 1)),
-                             np.tile(sc.mocap_b.quat_xyzw[0], (len(sc.mocap_b), 1)))
+    frozen = make_trajectory(
+        "RigB",
+        sc.mocap_b.time_s,
+        np.tile(sc.mocap_b.t_w_body[0], (len(sc.mocap_b), 1)),
+        np.tile(sc.mocap_b.quat_xyzw[0], (len(sc.mocap_b), 1)),
+    )
     with pytest.raises(GeometryError, match="handeye.*hardly rotates"):
         evaluate(sc.poses, frozen, time_offset_s=sc.clock_offset, tolerance_s=0.011)
     with pytest.raises(GeometryError, match="static"):
@@ -282,8 +337,9 @@ def test_evaluate_files_reads_every_mocap_kind(tmp_path):
     sc = make_scenario(duration=20.0)
     poses, mocap = _files(tmp_path, sc)
     a = evaluate_files(poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset, tolerance_s=0.011)
-    tab = PoseTable.from_arrays([str(i) for i in range(len(sc.mocap_b))], sc.mocap_b.R_w_body, sc.mocap_b.t_w_body,
-                                timestamp=sc.mocap_b.time_s)
+    tab = PoseTable.from_arrays(
+        [str(i) for i in range(len(sc.mocap_b))], sc.mocap_b.R_w_body, sc.mocap_b.t_w_body, timestamp=sc.mocap_b.time_s
+    )
     gt_tum = write_tum(tmp_path / "mocap.tum", tab)
     b = evaluate_files(poses, gt_tum, time_offset_s=sc.clock_offset, tolerance_s=0.011)
     assert b.n_frames == a.n_frames
@@ -293,8 +349,10 @@ def test_evaluate_files_reads_every_mocap_kind(tmp_path):
 def test_evaluation_imports_neither_opencv_nor_matplotlib_nor_rerun():
     import subprocess
 
-    code = ("import sys, markercl.evaluation, markercl.io.motive, markercl.io.mocap\n"
-            "print(','.join(k for k in ('cv2', 'matplotlib', 'rerun') if k in sys.modules))")
+    code = (
+        "import sys, markercl.evaluation, markercl.io.motive, markercl.io.mocap\n"
+        "print(','.join(k for k in ('cv2', 'matplotlib', 'rerun') if k in sys.modules))"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == "", r.stdout + r.stderr
 
@@ -307,30 +365,38 @@ def test_cli_evaluate_rrd_reads_back_with_truth_estimates_and_errors(tmp_path):
     poses, mocap = _files(tmp_path, sc)
     rrd = tmp_path / "eval.rrd"
     args = ["--body-b", "RigB", "--time-offset", str(sc.clock_offset), "--tolerance", "0.011"]
-    r = CliRunner().invoke(cli, ["evaluate", str(poses), str(mocap), "--out", str(tmp_path / "o"), "--no-plots",
-                                 "--rrd", str(rrd), *args])
+    r = CliRunner().invoke(
+        cli, ["evaluate", str(poses), str(mocap), "--out", str(tmp_path / "o"), "--no-plots", "--rrd", str(rrd), *args]
+    )
     assert r.exit_code == 0, r.output
     res = evaluate_files(poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset, tolerance_s=0.011)
     table = read_rrd(rrd)
     cols = set(table.column_names)
-    for ent in ("/world/truth/rig_b:Transform3D:translation", "/world/estimate/rig_b:Transform3D:translation",
-                "/world/estimate/rig_b:Transform3D:mat3x3", "/errors/position_m:Scalars:scalars",
-                "/errors/orientation_rad:Scalars:scalars", "/world/error:LineStrips3D:strips",
-                "/world/truth/track:Points3D:positions"):
+    for ent in (
+        "/world/truth/rig_b:Transform3D:translation",
+        "/world/estimate/rig_b:Transform3D:translation",
+        "/world/estimate/rig_b:Transform3D:mat3x3",
+        "/errors/position_m:Scalars:scalars",
+        "/errors/orientation_rad:Scalars:scalars",
+        "/world/error:LineStrips3D:strips",
+        "/world/truth/track:Points3D:positions",
+    ):
         assert ent in cols, ent
     frames = table.column("frame").to_pylist()
     by_frame = {}
-    for col, key in (("/world/truth/rig_b:Transform3D:translation", "t_true"),
-                     ("/world/estimate/rig_b:Transform3D:translation", "t_est"),
-                     ("/errors/position_m:Scalars:scalars", "pos"),
-                     ("/errors/orientation_rad:Scalars:scalars", "rot")):
+    for col, key in (
+        ("/world/truth/rig_b:Transform3D:translation", "t_true"),
+        ("/world/estimate/rig_b:Transform3D:translation", "t_est"),
+        ("/errors/position_m:Scalars:scalars", "pos"),
+        ("/errors/orientation_rad:Scalars:scalars", "rot"),
+    ):
         for f, v in zip(frames, table.column(col).to_pylist()):
             if f is not None and v is not None:
                 by_frame.setdefault(f, {})[key] = np.array(v[0] if key.startswith("t_") else v, dtype=float)
     assert sorted(by_frame) == sorted(int(x) for x in res.row)
     for k, row in enumerate(res.row):
         got = by_frame[int(row)]
-        np.testing.assert_allclose(got["t_true"], res.t_true[k], atol=1e-5)   # float32 in the recording
+        np.testing.assert_allclose(got["t_true"], res.t_true[k], atol=1e-5)  # float32 in the recording
         np.testing.assert_allclose(got["t_est"], res.t_est[k], atol=1e-5)
         np.testing.assert_allclose(got["pos"].ravel()[0], res.position_error_m[k], rtol=1e-12)
         np.testing.assert_allclose(got["rot"].ravel()[0], res.orientation_error_rad[k], rtol=1e-12)
@@ -339,8 +405,20 @@ def test_cli_evaluate_rrd_reads_back_with_truth_estimates_and_errors(tmp_path):
 def test_cli_evaluate_out_must_be_a_folder_checked_first(tmp_path):
     sc = make_scenario()
     poses, mocap = _files(tmp_path, sc)
-    r = CliRunner().invoke(cli, ["evaluate", str(poses), str(mocap), "--body-b", "RigB", "--out", str(poses),
-                                 "--time-offset", str(sc.clock_offset)])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "evaluate",
+            str(poses),
+            str(mocap),
+            "--body-b",
+            "RigB",
+            "--out",
+            str(poses),
+            "--time-offset",
+            str(sc.clock_offset),
+        ],
+    )
     assert r.exit_code == 2 and "--out" in r.output and "position error" not in r.output
 
 
@@ -350,8 +428,9 @@ def test_large_errors_get_a_note_pointing_at_the_time_association(tmp_path):
     poses, mocap = _files(tmp_path, sc)
     good = evaluate_files(poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset, tolerance_s=0.011)
     assert not any("time association" in n for n in good.notes())
-    bad = evaluate_files(poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset + 0.5, tolerance_s=0.011,
-                         align="umeyama")
+    bad = evaluate_files(
+        poses, mocap, body_b="RigB", time_offset_s=sc.clock_offset + 0.5, tolerance_s=0.011, align="umeyama"
+    )
     notes = bad.notes()
     assert any("--estimate-time-offset" in n for n in notes), notes
     assert "note: the mean position error" in bad.summary() and bad.metrics()["notes"] == notes

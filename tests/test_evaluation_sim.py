@@ -26,22 +26,41 @@ from markercl.io.poses import PoseTable, read_poses, write_poses_csv
 from tests.test_evaluation_pipeline import _matches_noise
 from tests.tolerances import EVAL_SE_FACTOR, EVAL_STD_FACTOR, EVAL_TIME_OFFSET_S
 
-OFFSET = -0.35          # t_mocap = t_camera + OFFSET (s), the simulator's --mocap-time-offset
+OFFSET = -0.35  # t_mocap = t_camera + OFFSET (s), the simulator's --mocap-time-offset
 SIGMA_M, SIGMA_RAD = 0.01, 0.01
 
 
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory):
     out = tmp_path_factory.mktemp("sim") / "run"
-    args = ["simulate", str(out), "--frames", "240", "--seed", "11", "--motion", "smooth", "--resolution", "160x120",
-            "--margin", "1", "--mocap-time-offset", str(OFFSET), "-q"]
+    args = [
+        "simulate",
+        str(out),
+        "--frames",
+        "240",
+        "--seed",
+        "11",
+        "--motion",
+        "smooth",
+        "--resolution",
+        "160x120",
+        "--margin",
+        "1",
+        "--mocap-time-offset",
+        str(OFFSET),
+        "-q",
+    ]
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 0, r.output
     gt = read_poses(out / "groundtruth.csv")
     rng = np.random.default_rng(20260111)
     n = len(gt)
-    noisy = PoseTable.from_arrays(gt.frame, so3_exp(rng.normal(0, SIGMA_RAD, (n, 3))) @ gt.R_ab,
-                                  gt.t_ab + rng.normal(0, SIGMA_M, (n, 3)), timestamp=gt.timestamp)
+    noisy = PoseTable.from_arrays(
+        gt.frame,
+        so3_exp(rng.normal(0, SIGMA_RAD, (n, 3))) @ gt.R_ab,
+        gt.t_ab + rng.normal(0, SIGMA_M, (n, 3)),
+        timestamp=gt.timestamp,
+    )
     write_poses_csv(out / "noisy.csv", noisy)
     truth = yaml.safe_load((out / "mocap_truth.yaml").read_text())
     return out, truth
@@ -52,8 +71,9 @@ def _pose(node):
 
 
 def _within_std(R, t, R_true, t_true, std_rot, std_t):
-    return (np.all(np.abs(so3_log(R @ R_true.T)) < EVAL_STD_FACTOR * std_rot)
-            and np.all(np.abs(t - t_true) < EVAL_STD_FACTOR * std_t))
+    return np.all(np.abs(so3_log(R @ R_true.T)) < EVAL_STD_FACTOR * std_rot) and np.all(
+        np.abs(t - t_true) < EVAL_STD_FACTOR * std_t
+    )
 
 
 def test_reported_errors_match_the_noise_added_to_the_simulated_truth(sim):
@@ -68,8 +88,13 @@ def test_reported_errors_match_the_noise_added_to_the_simulated_truth(sim):
     assert _within_std(al.R_a_ref, al.t_a_ref, R_aw, t_aw, al.std_rot_a_ref_rad, al.std_t_a_ref_m)
     assert _within_std(al.R_bodyb_b, al.t_bodyb_b, R_y, t_y, al.std_rot_bodyb_b_rad, al.std_t_bodyb_b_m)
     # with the true transforms from mocap_truth.yaml: the same noise
-    true = evaluate_files(out / "noisy.csv", out / "mocap.csv", body_b="RigB", time_offset_s=OFFSET,
-                          alignment_path=out / "mocap_truth.yaml")
+    true = evaluate_files(
+        out / "noisy.csv",
+        out / "mocap.csv",
+        body_b="RigB",
+        time_offset_s=OFFSET,
+        alignment_path=out / "mocap_truth.yaml",
+    )
     assert _matches_noise(true.position, SIGMA_M) < EVAL_SE_FACTOR
     assert _matches_noise(true.orientation, SIGMA_RAD) < EVAL_SE_FACTOR
 
@@ -87,8 +112,9 @@ def test_a_wrong_alignment_would_not_match(sim):
     from dataclasses import replace
 
     tilted = replace(al, R_a_ref=al.R_a_ref @ rotation_about_axis(np.array([0.0, 1.0, 0.0]), math.radians(1.0)))
-    bad = evaluate(read_poses(out / "noisy.csv"), read_mocap(out / "mocap.csv", "RigB"), alignment=tilted,
-                   time_offset_s=OFFSET)
+    bad = evaluate(
+        read_poses(out / "noisy.csv"), read_mocap(out / "mocap.csv", "RigB"), alignment=tilted, time_offset_s=OFFSET
+    )
     assert _matches_noise(bad.position, SIGMA_M) > 10 * EVAL_SE_FACTOR
     # the simulator's clock offset ignored
     late = evaluate_files(out / "noisy.csv", out / "mocap.csv", body_b="RigB")
@@ -108,19 +134,48 @@ def test_clock_offset_and_moving_reference_on_simulated_files(sim):
 
 def test_cli_on_simulated_files_and_groundtruth_with_align_none(sim, tmp_path):
     out, _ = sim
-    r = CliRunner().invoke(cli, ["evaluate", str(out / "noisy.csv"), str(out / "mocap.csv"), "--body-b", "RigB",
-                                 "--out", str(tmp_path / "e"), "--time-offset", str(OFFSET), "--no-plots"])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "evaluate",
+            str(out / "noisy.csv"),
+            str(out / "mocap.csv"),
+            "--body-b",
+            "RigB",
+            "--out",
+            str(tmp_path / "e"),
+            "--time-offset",
+            str(OFFSET),
+            "--no-plots",
+        ],
+    )
     assert r.exit_code == 0, r.output
     m = json.loads((tmp_path / "e" / "metrics.json").read_text())
     assert m["association"]["n_rows"] == 240 and m["n_frames"] == m["association"]["n_associated"]
-    r = CliRunner().invoke(cli, ["evaluate", str(out / "noisy.csv"), str(out / "groundtruth.csv"), "--align", "none",
-                                 "--out", str(tmp_path / "g"), "--no-plots", "--association", "nearest",
-                                 "--tolerance", "1e-6"])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "evaluate",
+            str(out / "noisy.csv"),
+            str(out / "groundtruth.csv"),
+            "--align",
+            "none",
+            "--out",
+            str(tmp_path / "g"),
+            "--no-plots",
+            "--association",
+            "nearest",
+            "--tolerance",
+            "1e-6",
+        ],
+    )
     assert r.exit_code == 0, r.output
     g = json.loads((tmp_path / "g" / "metrics.json").read_text())
     assert g["n_frames"] == 240
-    assert abs(g["position_error_m"]["mean"] - MAXWELL_MEAN * SIGMA_M) / (MAXWELL_STD * SIGMA_M / math.sqrt(240)) \
+    assert (
+        abs(g["position_error_m"]["mean"] - MAXWELL_MEAN * SIGMA_M) / (MAXWELL_STD * SIGMA_M / math.sqrt(240))
         < EVAL_SE_FACTOR
+    )
 
 
 MAXWELL_MEAN = 2.0 * math.sqrt(2.0 / math.pi)

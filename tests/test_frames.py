@@ -7,8 +7,7 @@ import pytest
 from markercl.camera import Camera
 from markercl.dataset import load_dataset
 from markercl.errors import DatasetError
-from markercl.frames import (FrameReadError, VideoReader, pair_frames, read_image, read_timestamps,
-                             timestamp_from_stem)
+from markercl.frames import FrameReadError, VideoReader, pair_frames, read_image, read_timestamps, timestamp_from_stem
 from markercl.io.calibration import save_camera
 
 CAM = Camera(K=[[100.0, 0, 31.5], [0, 100.0, 23.5], [0, 0, 1]], dist=[], width=64, height=48)
@@ -69,11 +68,18 @@ def test_timestamps_from_file_names(tmp_path):
     assert max(abs(p.skew) for p in rep.pairs) == pytest.approx(0.0005, abs=1e-6)
 
 
-@pytest.mark.parametrize("stem,unit,expected", [
-    ("000123", "auto", 123.0), ("frame_12.5", "auto", 12.5), ("1702468800123", "auto", 1702468800.123),
-    ("1702468800123456", "auto", 1702468800.123456), ("1702468800123456789", "auto", 1702468800.123456789),
-    ("42", "ms", 0.042), ("nonumber", "auto", None),
-])
+@pytest.mark.parametrize(
+    "stem,unit,expected",
+    [
+        ("000123", "auto", 123.0),
+        ("frame_12.5", "auto", 12.5),
+        ("1702468800123", "auto", 1702468800.123),
+        ("1702468800123456", "auto", 1702468800.123456),
+        ("1702468800123456789", "auto", 1702468800.123456789),
+        ("42", "ms", 0.042),
+        ("nonumber", "auto", None),
+    ],
+)
 def test_timestamp_from_stem(stem, unit, expected):
     t = timestamp_from_stem(stem, unit)
     assert (t is None) if expected is None else t == pytest.approx(expected, abs=1e-6)
@@ -131,8 +137,17 @@ def test_read_image_statuses(tmp_path):
     assert e.value.status == "wrong_image_size" and "640x480" in str(e.value)
 
 
-@pytest.mark.parametrize("ext,dtype,channels", [(".png", np.uint16, 1), (".tiff", np.uint16, 1), (".jpg", np.uint8, 3),
-                                                 (".png", np.uint8, 4), (".bmp", np.uint8, 3), (".tif", np.uint8, 1)])
+@pytest.mark.parametrize(
+    "ext,dtype,channels",
+    [
+        (".png", np.uint16, 1),
+        (".tiff", np.uint16, 1),
+        (".jpg", np.uint8, 3),
+        (".png", np.uint8, 4),
+        (".bmp", np.uint8, 3),
+        (".tif", np.uint8, 1),
+    ],
+)
 def test_read_depths_and_channels(tmp_path, ext, dtype, channels):
     shape = (48, 64) if channels == 1 else (48, 64, channels)
     img = (np.arange(np.prod(shape)) % (60000 if dtype == np.uint16 else 250)).astype(dtype).reshape(shape)
@@ -166,8 +181,9 @@ def test_image_missing_from_its_timestamps_file_is_an_error_not_a_guess(tmp_path
     ta = {f"{k:06d}": 1.0 + k for k in range(8)}
     tb = {f"cam_b_{k:04d}": 1.0 + k + 0.001 for k in range(8)}
     del tb["cam_b_0005"]
-    ds = make(tmp_path, list(ta), [f"cam_b_{k:04d}" for k in range(8)], ta, tb,
-              "pairing: {by: timestamp, tolerance: 0.005}\n")
+    ds = make(
+        tmp_path, list(ta), [f"cam_b_{k:04d}" for k in range(8)], ta, tb, "pairing: {by: timestamp, tolerance: 0.005}\n"
+    )
     with pytest.raises(DatasetError) as ei:
         pair_frames(ds)
     msg = str(ei.value)
@@ -193,10 +209,12 @@ def test_damaged_video_is_reported_with_its_pairing(tmp_path):
     d = bytearray((tmp_path / "a.avi").read_bytes())
     rng = np.random.default_rng(1)
     k = int(0.4 * len(d))
-    d[k:k + 3000] = rng.integers(0, 256, 3000, dtype=np.uint8).tobytes()
+    d[k : k + 3000] = rng.integers(0, 256, 3000, dtype=np.uint8).tobytes()
     (tmp_path / "a.avi").write_bytes(bytes(d))
     rep = pair_frames(ds)
-    assert VideoReader.announced_frames(tmp_path / "a.avi") == 20 and len(VideoReader.frame_times(tmp_path / "a.avi")) < 20
+    assert (
+        VideoReader.announced_frames(tmp_path / "a.avi") == 20 and len(VideoReader.frame_times(tmp_path / "a.avi")) < 20
+    )
     assert len(rep.warnings) == 1 and "a.avi" in rep.warnings[0] and "announces 20 frames" in rep.warnings[0]
     assert "WARNING" in rep.summary()
 

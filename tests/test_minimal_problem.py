@@ -9,8 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from markercl.cli import cli
-from markercl.minimal import (ProblemError, load_problem, problem_from_dict, problem_to_dict, save_problem,
-                              solve_minimal)
+from markercl.minimal import ProblemError, load_problem, problem_from_dict, problem_to_dict, save_problem, solve_minimal
 from markercl.minimal.problem import ROTATION_TOL, UNIT_TOL
 from markercl.minimal.simulate import closest_solution, measure, random_scenario
 from tests.tolerances import POSE_EXACT_M, POSE_EXACT_RAD
@@ -21,7 +20,7 @@ def _scenario_and_dict(pattern, seed=0, n_steps=4):
     return sc, problem_to_dict(measure(sc, pattern))
 
 
-S2_SWAPPED = {1: {"b2"}, 3: {"b1", "b2"}}          # {b2; ...; b7, b8}: System 2 after swap + reorder
+S2_SWAPPED = {1: {"b2"}, 3: {"b1", "b2"}}  # {b2; ...; b7, b8}: System 2 after swap + reorder
 
 
 def test_dict_round_trip():
@@ -56,27 +55,30 @@ R_SCALED = (1.01 * np.eye(3)).tolist()
 R_MIRROR = np.diag([1.0, 1.0, -1.0]).tolist()
 
 
-@pytest.mark.parametrize("path, value, key, match", [
-    (("robot1",), DELETE, "robot1", "missing"),
-    (("robot1",), {"p": [0, 0, 0]}, "robot1", "non-empty list of poses"),
-    (("robot1", 1, "R"), R_SCALED, "robot1[1].R", "not a rotation matrix"),
-    (("robot2", 2, "R"), R_MIRROR, "robot2[2].R", "det must be \\+1"),
-    (("robot2", 1, "p"), [1.0, 2.0], "robot2[1].p", "expected 3 numbers"),
-    (("robot2", 1, "p"), [1.0, "a", 2.0], "robot2[1].p[1]", "expected a number"),
-    (("robot1", 0, "p"), [0.1, 0.0, 0.0], "robot1[0]", "step 0 must be the identity"),
-    (("robot1", 1, "q"), [0, 0, 0, 1], "robot1[1]", "unknown key"),
-    (("measurements", 0, "b3"), [1, 0, 0], "measurements[0]", "unknown key.*'b3'"),
-    (("measurements", 0, "step"), DELETE, "measurements[0]", "missing \"step\""),
-    (("measurements", 0, "step"), -1, "measurements[0].step", "integer >= 0"),
-    (("measurements", 0, "step"), 1.5, "measurements[0].step", "integer >= 0"),
-    (("measurements", 0, "step"), 3, "measurements[1].step", "step 3 appears twice \\(also measurements\\[0\\]\\)"),
-    (("measurements", 1, "step"), 9, "measurements[1].step", "step 9 has no pose: \"robot1\" lists 4"),
-    (("measurements", 0, "d"), -2.0, "measurements[0].d", "distance must be positive"),
-    (("measurements", 0, "d"), "far", "measurements[0].d", "expected a number"),
-    (("measurements", 0, "d"), float("nan"), "measurements[0].d", "finite"),
-    (("measurements", 1, "b1"), [0.0, 0.0, 2.0], "measurements[1].b1", "unit vector, got norm 2"),
-    (("measurements",), [], "measurements", "non-empty list"),
-])
+@pytest.mark.parametrize(
+    "path, value, key, match",
+    [
+        (("robot1",), DELETE, "robot1", "missing"),
+        (("robot1",), {"p": [0, 0, 0]}, "robot1", "non-empty list of poses"),
+        (("robot1", 1, "R"), R_SCALED, "robot1[1].R", "not a rotation matrix"),
+        (("robot2", 2, "R"), R_MIRROR, "robot2[2].R", "det must be \\+1"),
+        (("robot2", 1, "p"), [1.0, 2.0], "robot2[1].p", "expected 3 numbers"),
+        (("robot2", 1, "p"), [1.0, "a", 2.0], "robot2[1].p[1]", "expected a number"),
+        (("robot1", 0, "p"), [0.1, 0.0, 0.0], "robot1[0]", "step 0 must be the identity"),
+        (("robot1", 1, "q"), [0, 0, 0, 1], "robot1[1]", "unknown key"),
+        (("measurements", 0, "b3"), [1, 0, 0], "measurements[0]", "unknown key.*'b3'"),
+        (("measurements", 0, "step"), DELETE, "measurements[0]", 'missing "step"'),
+        (("measurements", 0, "step"), -1, "measurements[0].step", "integer >= 0"),
+        (("measurements", 0, "step"), 1.5, "measurements[0].step", "integer >= 0"),
+        (("measurements", 0, "step"), 3, "measurements[1].step", "step 3 appears twice \\(also measurements\\[0\\]\\)"),
+        (("measurements", 1, "step"), 9, "measurements[1].step", 'step 9 has no pose: "robot1" lists 4'),
+        (("measurements", 0, "d"), -2.0, "measurements[0].d", "distance must be positive"),
+        (("measurements", 0, "d"), "far", "measurements[0].d", "expected a number"),
+        (("measurements", 0, "d"), float("nan"), "measurements[0].d", "finite"),
+        (("measurements", 1, "b1"), [0.0, 0.0, 2.0], "measurements[1].b1", "unit vector, got norm 2"),
+        (("measurements",), [], "measurements", "non-empty list"),
+    ],
+)
 def test_malformed_problems_name_the_field(path, value, key, match):
     sc, obj = _scenario_and_dict({1: {"d"}, 3: {"b1", "b2"}})
     with pytest.raises(ProblemError, match=match) as exc:
@@ -95,7 +97,7 @@ def test_step_without_measurement_is_refused():
 def test_pose_list_of_robot2_too_short():
     sc, obj = _scenario_and_dict({1: {"d"}, 3: {"b1", "b2"}})
     obj["robot2"] = obj["robot2"][:3]
-    with pytest.raises(ProblemError, match="step 3 has no pose: \"robot2\" lists 3 pose"):
+    with pytest.raises(ProblemError, match='step 3 has no pose: "robot2" lists 3 pose'):
         problem_from_dict(obj, "P.json")
 
 
@@ -116,7 +118,7 @@ def test_top_level_errors(tmp_path):
     with pytest.raises(ProblemError, match="missing.json: file not found"):
         load_problem(tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
-    bad.write_text("{\"robot1\": [")
+    bad.write_text('{"robot1": [')
     with pytest.raises(ProblemError, match="bad.json: not valid JSON"):
         load_problem(bad)
     with pytest.raises(ProblemError, match="expected a JSON object"):
@@ -128,6 +130,7 @@ def test_top_level_errors(tmp_path):
 
 
 # --------------------------------------------------------------------------- the command line
+
 
 def _write(tmp_path, obj, name="PROBLEM.json"):
     path = tmp_path / name
@@ -171,12 +174,15 @@ def test_cli_all_real_includes_the_sign_flipped_roots(tmp_path):
     assert len(every) == len(result.solutions) > len(feasible) == len(result.feasible)
 
 
-@pytest.mark.parametrize("pattern, match", [
-    ({0: {"b1", "b2"}, 1: {"d"}}, "5 constraints .*under-determined; a minimal problem needs exactly 6"),
-    ({0: {"b1", "b2", "d"}, 2: {"b1", "b2"}}, "9 constraints .*over-determined; a minimal problem needs exactly 6"),
-    ({0: {"d", "b1"}, 1: {"d", "b1"}}, "System 3 \\{d12, b1; d34, b3\\} .*System 3 is not supported yet"),
-    ({0: {"b1"}, 1: {"d"}, 2: {"d"}, 3: {"d"}, 4: {"d"}}, "System 13 .*not supported yet"),
-])
+@pytest.mark.parametrize(
+    "pattern, match",
+    [
+        ({0: {"b1", "b2"}, 1: {"d"}}, "5 constraints .*under-determined; a minimal problem needs exactly 6"),
+        ({0: {"b1", "b2", "d"}, 2: {"b1", "b2"}}, "9 constraints .*over-determined; a minimal problem needs exactly 6"),
+        ({0: {"d", "b1"}, 1: {"d", "b1"}}, "System 3 \\{d12, b1; d34, b3\\} .*System 3 is not supported yet"),
+        ({0: {"b1"}, 1: {"d"}, 2: {"d"}, 3: {"d"}, 4: {"d"}}, "System 13 .*not supported yet"),
+    ],
+)
 def test_cli_rejects_problems_it_cannot_solve(tmp_path, pattern, match):
     sc, obj = _scenario_and_dict(pattern, n_steps=5)
     r = _run(_write(tmp_path, obj))
@@ -206,4 +212,3 @@ def test_cli_no_real_solution_prints_an_empty_list_and_a_note(tmp_path):
 def test_cli_missing_file(tmp_path):
     r = _run(tmp_path / "nope.json")
     assert r.exit_code == 1 and "nope.json: file not found" in r.output
-

@@ -7,15 +7,27 @@ import pytest
 
 from markercl.errors import GeometryError
 from markercl.geometry import so3_exp, so3_log
-from markercl.minimal.ransac import (PoseEstimator, RansacOptions, estimate_pose, ransac, refine_pose,
-                                     residuals_and_jacobian)
 from markercl.minimal.problem import Measurement, Problem
-from markercl.minimal.simulate import (measure, pose_error, predicted_covariance, random_scenario, random_unit,
-                                       with_outliers)
+from markercl.minimal.ransac import (
+    PoseEstimator,
+    RansacOptions,
+    estimate_pose,
+    ransac,
+    refine_pose,
+    residuals_and_jacobian,
+)
+from markercl.minimal.simulate import (
+    measure,
+    pose_error,
+    predicted_covariance,
+    random_scenario,
+    random_unit,
+    with_outliers,
+)
 from tests.tolerances import JACOBIAN_REL, POSE_EXACT_M, POSE_EXACT_RAD
 
-
 # --------------------------------------------------------------------------- generic RANSAC, mock estimators
+
 
 class LineEstimator:
     """2D line fitting: model (n, c) with n.x = c, |n| = 1."""
@@ -83,7 +95,7 @@ def test_ransac_stops_adaptively():
     est = LineEstimator(pts, 0.01)
     out = ransac(est, rng, RansacOptions(threshold=4.0, min_iterations=1, success_prob=0.99))
     w = 0.3
-    expected = math.log(1 - 0.99) / math.log(1 - w ** 2)  # ~ 49
+    expected = math.log(1 - 0.99) / math.log(1 - w**2)  # ~ 49
     assert expected * 0.5 < out.iterations < expected * 2
 
 
@@ -130,6 +142,7 @@ def test_ransac_uses_the_estimators_sampler():
 
 # --------------------------------------------------------------------------- least squares
 
+
 def _full_problem(rng, n_steps=8):
     sc = random_scenario(rng, n_steps)
     return sc, measure(sc, {k: ("d", "b1", "b2") for k in range(n_steps)})
@@ -171,6 +184,7 @@ def test_refinement_converges_to_the_truth_noise_free():
 
 
 # --------------------------------------------------------------------------- RANSAC + LS on the relative pose
+
 
 @pytest.mark.parametrize("seed", range(6))
 def test_ransac_and_least_squares_on_noisy_data_with_outliers(seed):

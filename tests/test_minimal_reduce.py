@@ -26,7 +26,7 @@ def test_lemma_1_swap_formula():
     rng = np.random.default_rng(1)
     sc, problem = _placed(rng, parse_paper_notation("{b1, b2; b3}"), 0)
     steps = problem.steps
-    C21, p21 = sc.R_12.T, -sc.R_12.T @ sc.t_12            # the swapped problem's unknown
+    C21, p21 = sc.R_12.T, -sc.R_12.T @ sc.t_12  # the swapped problem's unknown
     R, t = solution_from_transformed(problem, True, steps, C21, p21)
     assert np.allclose(R, C21.T, atol=1e-14) and np.allclose(t, -R @ p21, atol=1e-14)
     assert np.allclose(R, sc.R_12, atol=1e-14) and np.allclose(t, sc.t_12, atol=1e-14)
@@ -91,15 +91,18 @@ def test_every_minimal_combination_reduces_to_its_base_system(k):
                 solve_minimal(problem)
 
 
-@pytest.mark.parametrize("pattern, system, swap, order, how", [
-    ({0: {"b1", "b2"}, 1: {"b1"}}, 2, False, (0, 1), "identical"),
-    ({0: {"b1"}, 1: {"b1", "b2"}}, 2, False, (1, 0), "reorder"),          # {b1; b3, b4}
-    ({0: {"b1", "b2"}, 1: {"b2"}}, 2, True, (0, 1), "swap"),              # {b1, b2; b4}
-    ({2: {"b2"}, 5: {"b1", "b2"}}, 2, True, (5, 2), "swap+reorder"),
-    ({1: {"d"}, 3: {"b1", "b2", "d"}}, 1, False, (3, 1), "reorder"),
-    ({0: {"d"}, 1: {"d"}, 2: {"b1", "b2"}}, 5, False, (2, 0, 1), "reorder"),
-    ({1: {"b1", "b2"}, 2: {"d"}, 4: {"d"}}, 5, False, (1, 2, 4), "reorder"),  # first measured step is 1, not 0
-])
+@pytest.mark.parametrize(
+    "pattern, system, swap, order, how",
+    [
+        ({0: {"b1", "b2"}, 1: {"b1"}}, 2, False, (0, 1), "identical"),
+        ({0: {"b1"}, 1: {"b1", "b2"}}, 2, False, (1, 0), "reorder"),  # {b1; b3, b4}
+        ({0: {"b1", "b2"}, 1: {"b2"}}, 2, True, (0, 1), "swap"),  # {b1, b2; b4}
+        ({2: {"b2"}, 5: {"b1", "b2"}}, 2, True, (5, 2), "swap+reorder"),
+        ({1: {"d"}, 3: {"b1", "b2", "d"}}, 1, False, (3, 1), "reorder"),
+        ({0: {"d"}, 1: {"d"}, 2: {"b1", "b2"}}, 5, False, (2, 0, 1), "reorder"),
+        ({1: {"b1", "b2"}, 2: {"d"}, 4: {"d"}}, 5, False, (1, 2, 4), "reorder"),  # first measured step is 1, not 0
+    ],
+)
 def test_reduction_transformations(pattern, system, swap, order, how):
     rng = np.random.default_rng(4)
     sc = random_scenario(rng, 6)
@@ -108,11 +111,14 @@ def test_reduction_transformations(pattern, system, swap, order, how):
     assert f"System {system}" in red.describe()
 
 
-@pytest.mark.parametrize("pattern, n", [
-    ({0: {"b1", "b2"}, 1: {"d"}}, 5),
-    ({0: {"b1", "b2", "d"}, 1: {"b1"}}, 7),
-    ({0: {"b1", "b2", "d"}, 1: {"b1", "b2", "d"}}, 10),
-])
+@pytest.mark.parametrize(
+    "pattern, n",
+    [
+        ({0: {"b1", "b2"}, 1: {"d"}}, 5),
+        ({0: {"b1", "b2", "d"}, 1: {"b1"}}, 7),
+        ({0: {"b1", "b2", "d"}, 1: {"b1", "b2", "d"}}, 10),
+    ],
+)
 def test_not_minimal_says_how_many_constraints(pattern, n):
     sc = random_scenario(np.random.default_rng(5), 3)
     with pytest.raises(NotMinimalError, match=rf"{n} constraints .*needs exactly 6"):

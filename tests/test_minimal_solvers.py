@@ -14,11 +14,17 @@ from markercl.geometry import rotation_about_axis, rotation_aligning, rotation_d
 from markercl.minimal import SOLVERS, base_system, measurement_errors, solve_system1, solve_system2, solve_system5
 from markercl.minimal.mutual import mutual_basis, rotation_euler, solve_alpha_linear
 from markercl.minimal.ransac import refine_pose
-from markercl.minimal.simulate import (Scenario, closest_solution, measure_combination, random_rotation,
-                                       random_scenario, random_unit)
+from markercl.minimal.simulate import (
+    Scenario,
+    closest_solution,
+    measure_combination,
+    random_rotation,
+    random_scenario,
+    random_unit,
+)
 from tests.tolerances import MINIMAL_RESIDUAL, POSE_EXACT_M, POSE_EXACT_RAD
 
-N_TRIALS = 5000          # per solver: 99.9% means at most 5 misses
+N_TRIALS = 5000  # per solver: 99.9% means at most 5 misses
 SYSTEMS = sorted(SOLVERS)
 
 
@@ -104,7 +110,7 @@ def _scan_count_system5(problem, n=20000):
 
 def test_system5_returns_all_real_solutions_against_an_independent_scan():
     agree = total = 0
-    for sc, problem in _instances(5, 200, seed=7):
+    for _sc, problem in _instances(5, 200, seed=7):
         res = SOLVERS[5].solve(problem)
         total += 1
         agree += _scan_count_system5(problem) == res.n_real
@@ -134,8 +140,11 @@ def test_noisy_solutions_are_the_zeros_of_the_noisy_equations(system):
             assert measurement_errors(problem, s.R_12, s.t_12).max() <= MINIMAL_RESIDUAL
         if ref.cost < 1e-16:
             reached += 1
-            near = [s for s in res.feasible
-                    if rotation_distance(s.R_12, ref.R_12) < 1e-8 and np.linalg.norm(s.t_12 - ref.t_12) < 1e-8]
+            near = [
+                s
+                for s in res.feasible
+                if rotation_distance(s.R_12, ref.R_12) < 1e-8 and np.linalg.norm(s.t_12 - ref.t_12) < 1e-8
+            ]
             assert len(near) == 1
         if not res.feasible:
             assert ref.cost > 1e-12
@@ -153,8 +162,7 @@ def test_error_is_first_order_in_the_noise(system):
         seed = int(rng.integers(1 << 30))
         errs = []
         for sigma in (1e-6, 2e-6):
-            problem = measure_combination(sc, comb, rng=np.random.default_rng(seed), sigma_b=sigma,
-                                          sigma_d=10 * sigma)
+            problem = measure_combination(sc, comb, rng=np.random.default_rng(seed), sigma_b=sigma, sigma_d=10 * sigma)
             best, err = closest_solution(SOLVERS[system].solve(problem).solutions, sc)
             errs.append(max(err))
         ratios.append(errs[1] / errs[0])
@@ -162,6 +170,7 @@ def test_error_is_first_order_in_the_noise(system):
 
 
 # --------------------------------------------------------------------------- paper details
+
 
 def test_second_branch_gamma_pi_gives_the_same_rotations_eq_21():
     rng = np.random.default_rng(3)
@@ -271,11 +280,14 @@ def test_system5_no_real_root():
     assert found > 100
 
 
-@pytest.mark.parametrize("system, args", [
-    (1, (1.0, [np.nan, 0, 1], [0, 0, 1], [1, 2, 3], [1, 0, 0], 4.0)),
-    (2, ([1, 0, 0], [0, 0, 0], [0, 1, 0], [1, 2, 3], [1, 0, 0])),
-    (5, ([1, 0, 0], [0, 1, 0], [1, 2, 3], [1, 0, 0], np.inf, [1, 2, 3], [1, 0, 0], 3.0)),
-])
+@pytest.mark.parametrize(
+    "system, args",
+    [
+        (1, (1.0, [np.nan, 0, 1], [0, 0, 1], [1, 2, 3], [1, 0, 0], 4.0)),
+        (2, ([1, 0, 0], [0, 0, 0], [0, 1, 0], [1, 2, 3], [1, 0, 0])),
+        (5, ([1, 0, 0], [0, 1, 0], [1, 2, 3], [1, 0, 0], np.inf, [1, 2, 3], [1, 0, 0], 3.0)),
+    ],
+)
 def test_invalid_input_is_a_status(system, args):
     f = {1: solve_system1, 2: solve_system2, 5: solve_system5}[system]
     res = f(*args)

@@ -4,9 +4,21 @@ import itertools
 
 import pytest
 
-from markercl.minimal.taxonomy import (N_UNKNOWNS, STEP_SETS, base_system, base_systems, canonical, classify,
-                                       constraints, enumerate_ordered, equivalence, expansion_tree,
-                                       paper_notation, parse_paper_notation, swap_robots)
+from markercl.minimal.taxonomy import (
+    N_UNKNOWNS,
+    STEP_SETS,
+    base_system,
+    base_systems,
+    canonical,
+    classify,
+    constraints,
+    enumerate_ordered,
+    equivalence,
+    expansion_tree,
+    paper_notation,
+    parse_paper_notation,
+    swap_robots,
+)
 
 # Table I, transcribed cell by cell from the paper's text (columns t1 .. t6).
 TABLE_I = {
@@ -77,22 +89,25 @@ def test_brute_force_classes_are_exactly_the_lemma_1_orbits():
         assert set(members) == orbit
 
 
-@pytest.mark.parametrize("comb, verdict, system, how", [
-    # Fig. 2(a): everything but {d34} after {d12, b1, b2} is over-determined
-    ("{d12, b1, b2; b3}", "overdetermined", None, None),
-    # Fig. 2(b): {b4} is removed by exchanging the robots
-    ("{b1, b2; b4}", "equivalent", 2, "swap"),
-    # Fig. 2(c): the two second-level expansions of {d34}
-    ("{d12, b1; d34; b5}", "equivalent", 6, "reorder"),
-    ("{d12, b1; d34; b6}", "equivalent", 7, "reorder"),
-    # Fig. 2(d)
-    ("{b1; b4; b5}", "equivalent", 9, "reorder"),
-    ("{b1; b4; b6}", "equivalent", 9, "swap+reorder"),
-    ("{b1; b3, b4}", "equivalent", 2, "reorder"),
-    # red boxes
-    ("{b1, b2; d34; d56}", "base", 5, None),
-    ("{d12; d34; d56; d78; d9,10; d11,12}", "base", 14, None),
-])
+@pytest.mark.parametrize(
+    "comb, verdict, system, how",
+    [
+        # Fig. 2(a): everything but {d34} after {d12, b1, b2} is over-determined
+        ("{d12, b1, b2; b3}", "overdetermined", None, None),
+        # Fig. 2(b): {b4} is removed by exchanging the robots
+        ("{b1, b2; b4}", "equivalent", 2, "swap"),
+        # Fig. 2(c): the two second-level expansions of {d34}
+        ("{d12, b1; d34; b5}", "equivalent", 6, "reorder"),
+        ("{d12, b1; d34; b6}", "equivalent", 7, "reorder"),
+        # Fig. 2(d)
+        ("{b1; b4; b5}", "equivalent", 9, "reorder"),
+        ("{b1; b4; b6}", "equivalent", 9, "swap+reorder"),
+        ("{b1; b3, b4}", "equivalent", 2, "reorder"),
+        # red boxes
+        ("{b1, b2; d34; d56}", "base", 5, None),
+        ("{d12; d34; d56; d78; d9,10; d11,12}", "base", 14, None),
+    ],
+)
 def test_fig2_prunings(comb, verdict, system, how):
     nodes = {n.combination: n for r in expansion_tree() for n in r.walk()}
     node = nodes[parse_paper_notation(comb)]

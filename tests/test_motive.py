@@ -50,6 +50,7 @@ def _body_cols(rows):
 
 # --- the real files ------------------------------------------------------------------------------
 
+
 def test_real_121_export_parses(formats_dir):
     p = formats_dir / REAL_121
     take = read_motive_csv(p)
@@ -89,10 +90,11 @@ def test_asking_for_a_missing_body_lists_the_bodies(formats_dir):
     with pytest.raises(MocapFormatError, match="is a marker"):
         read_motive_body(p, "Rigid Body 1:Marker1")
     with pytest.raises(MocapFormatError, match="name the rigid body.*Rigid Body 1"):
-        read_mocap(p)          # a Motive file needs a body name
+        read_mocap(p)  # a Motive file needs a body name
 
 
 # --- generated variants of the 1.21 export -------------------------------------------------------
+
 
 def _reference(formats_dir):
     b = read_motive_body(formats_dir / REAL_121, BODY)
@@ -140,8 +142,10 @@ def _labelled(rows, version, parent=False, timecode=False):
     return out
 
 
-@pytest.mark.parametrize("version,parent,timecode", [("1.23", False, False), ("1.24", False, True),
-                                                     ("1.25", True, False), ("1.25", True, True)])
+@pytest.mark.parametrize(
+    "version,parent,timecode",
+    [("1.23", False, False), ("1.24", False, True), ("1.25", True, False), ("1.25", True, True)],
+)
 def test_labelled_layouts_timecode_and_parent_rows(formats_dir, tmp_path, version, parent, timecode):
     rows = _labelled(_rows(formats_dir / REAL_121), version, parent, timecode)
     p = _write(tmp_path / f"m{version}.csv", rows)
@@ -162,7 +166,7 @@ def test_length_units(formats_dir, tmp_path, units, scale):
                 r[j] = f"{float(r[j]) * scale:.6f}"
     b = read_motive_body(_write(tmp_path / "m.csv", rows), BODY)
     assert read_motive_csv(tmp_path / "m.csv").length_units == units
-    _same(b, _reference(formats_dir), atol_m=1e-6 / scale)   # 6 decimals in the file's unit
+    _same(b, _reference(formats_dir), atol_m=1e-6 / scale)  # 6 decimals in the file's unit
 
 
 def test_columns_are_found_by_label_not_position(formats_dir, tmp_path):
@@ -184,7 +188,7 @@ def test_blank_cells_are_untracked_never_zero(formats_dir, tmp_path):
     for k in blank_all:
         for j in rot + pos:
             rows[7 + k][j] = ""
-    rows[7 + 50][rot[3]] = ""          # only W missing: not a pose either
+    rows[7 + 50][rot[3]] = ""  # only W missing: not a pose either
     take = read_motive_csv(_write(tmp_path / "m.csv", rows))
     b = take.body(BODY)
     gone = sorted(blank_all + [50])
@@ -202,8 +206,8 @@ def test_rows_may_stop_after_the_last_filled_cell(formats_dir, tmp_path):
     last = max(rot + pos)
     for k in range(7, len(rows)):
         if rows[k]:
-            rows[k] = rows[k][:last + 1]           # markers' cells left out entirely
-    rows[7 + 20] = rows[7 + 20][:pos[0]]           # and this row stops inside the body: untracked
+            rows[k] = rows[k][: last + 1]  # markers' cells left out entirely
+    rows[7 + 20] = rows[7 + 20][: pos[0]]  # and this row stops inside the body: untracked
     b = read_motive_body(_write(tmp_path / "m.csv", rows), BODY)
     ref = _reference(formats_dir)
     assert len(b) == 249 and np.allclose(b.untracked_time_s, ref.time_s[[20]])
@@ -220,20 +224,27 @@ def test_quaternion_sign_is_arbitrary(formats_dir, tmp_path):
 
 def _elemental(axis: str, deg: float) -> np.ndarray:
     c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    return {"X": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
-            "Y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
-            "Z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+    return {
+        "X": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+        "Y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+        "Z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]),
+    }[axis]
 
 
 def _euler_file(tmp_path, order, angles_xyz_deg, rotation_type=None):
-    head = [f"Format Version,1.23,Take Name,t,Capture Frame Rate,120.000000,Rotation Type,{rotation_type or order},"
-            "Length Units,Meters,Coordinate Space,Global", "",
-            ",Type,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body",
-            ",Name,RB,RB,RB,RB,RB,RB,RB", ",ID,1,1,1,1,1,1,1",
-            ",,Rotation,Rotation,Rotation,Position,Position,Position,Mean Marker Error",
-            "Frame,Time (Seconds),X,Y,Z,X,Y,Z,"]
-    body = [f"{k},{k / 120:.6f},{a[0]:.6f},{a[1]:.6f},{a[2]:.6f},1.0,2.0,3.0,0.0001"
-            for k, a in enumerate(angles_xyz_deg)]
+    head = [
+        f"Format Version,1.23,Take Name,t,Capture Frame Rate,120.000000,Rotation Type,{rotation_type or order},"
+        "Length Units,Meters,Coordinate Space,Global",
+        "",
+        ",Type,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body",
+        ",Name,RB,RB,RB,RB,RB,RB,RB",
+        ",ID,1,1,1,1,1,1,1",
+        ",,Rotation,Rotation,Rotation,Position,Position,Position,Mean Marker Error",
+        "Frame,Time (Seconds),X,Y,Z,X,Y,Z,",
+    ]
+    body = [
+        f"{k},{k / 120:.6f},{a[0]:.6f},{a[1]:.6f},{a[2]:.6f},1.0,2.0,3.0,0.0001" for k, a in enumerate(angles_xyz_deg)
+    ]
     p = tmp_path / f"euler_{order}.csv"
     p.write_text("\r\n".join(head + body) + "\r\n")
     return p
@@ -242,7 +253,7 @@ def _euler_file(tmp_path, order, angles_xyz_deg, rotation_type=None):
 @pytest.mark.parametrize("order", EULER_ORDERS)
 def test_euler_rotations_follow_motives_relative_convention(tmp_path, order, rng):
     """Motive: relative (intrinsic) rotations, in degrees, in the stated order: XYZ -> Rx Ry Rz."""
-    angles = np.round(rng.uniform(-80.0, 80.0, size=(20, 3)), 6)   # columns: about X, Y, Z; as written
+    angles = np.round(rng.uniform(-80.0, 80.0, size=(20, 3)), 6)  # columns: about X, Y, Z; as written
     b = read_motive_body(_euler_file(tmp_path, order, angles), "RB")
     axis_index = {"X": 0, "Y": 1, "Z": 2}
     for k in range(20):
@@ -258,19 +269,18 @@ def test_euler_variant_of_a_quaternion_export(tmp_path, rng):
     n = 50
     R = Rotation.random(n, random_state=7)
     pos = rng.normal(size=(n, 3))
-    q_path = write_motive_csv(tmp_path / "q.csv", np.arange(n) / 120.0,
-                              [MotiveBody("RB", pos, R.as_quat())])
+    q_path = write_motive_csv(tmp_path / "q.csv", np.arange(n) / 120.0, [MotiveBody("RB", pos, R.as_quat())])
     ref = read_motive_body(q_path, "RB")
     lines = q_path.read_text().splitlines()
     for order in EULER_ORDERS:
-        ang = R.as_euler(order, degrees=True)          # intrinsic, angles in the order's sequence
+        ang = R.as_euler(order, degrees=True)  # intrinsic, angles in the order's sequence
         by_axis = np.empty_like(ang)
         for k, ax in enumerate(order):
             by_axis[:, "XYZ".index(ax)] = ang[:, k]
         out = [lines[0].replace("Rotation Type,Quaternion", f"Rotation Type,{order}"), lines[1]]
         for r in lines[2:6]:
             c = r.split(",")
-            out.append(",".join(c[:5] + c[6:]))        # drop the W column
+            out.append(",".join(c[:5] + c[6:]))  # drop the W column
         out.append("Frame,Time (Seconds),X,Y,Z,X,Y,Z,")
         for k, r in enumerate(lines[7:]):
             c = r.split(",")
@@ -278,7 +288,7 @@ def test_euler_variant_of_a_quaternion_export(tmp_path, rng):
         p = tmp_path / f"e_{order}.csv"
         p.write_text("\n".join(out) + "\n")
         b = read_motive_body(p, "RB")
-        assert float(np.max(rotation_distance(b.R_w_body, R.as_matrix()))) < 1e-7   # 6 decimals of a degree
+        assert float(np.max(rotation_distance(b.R_w_body, R.as_matrix()))) < 1e-7  # 6 decimals of a degree
         assert np.allclose(b.t_w_body, ref.t_w_body)
 
 
@@ -293,8 +303,10 @@ def test_rotation_type_and_columns_must_agree(tmp_path, rng):
 
 # --- our writer's files (the simulator's), and errors --------------------------------------------
 
-@pytest.mark.parametrize("version,units,crlf", [("1.23", "Meters", False), ("1.21", "Millimeters", True),
-                                                ("1.23", "Centimeters", True)])
+
+@pytest.mark.parametrize(
+    "version,units,crlf", [("1.23", "Meters", False), ("1.21", "Millimeters", True), ("1.23", "Centimeters", True)]
+)
 def test_reads_what_the_writer_writes(tmp_path, rng, version, units, crlf):
     n = 40
     t = np.arange(n) / 100.0
@@ -302,8 +314,14 @@ def test_reads_what_the_writer_writes(tmp_path, rng, version, units, crlf):
     for name in ("RigA", "RigB"):
         pos = rng.normal(size=(n, 3))
         pos[[3, 4, 17]] = np.nan
-        bodies.append(MotiveBody(name, pos, Rotation.random(n, random_state=rng.integers(1 << 30)).as_quat(),
-                                 markers=rng.normal(size=(n, 3, 3))))
+        bodies.append(
+            MotiveBody(
+                name,
+                pos,
+                Rotation.random(n, random_state=rng.integers(1 << 30)).as_quat(),
+                markers=rng.normal(size=(n, 3, 3)),
+            )
+        )
     p = write_motive_csv(tmp_path / "m.csv", t, bodies, version=version, length_units=units, crlf=crlf)
     take = read_motive_csv(p)
     assert list(take.bodies) == ["RigA", "RigB"]

@@ -74,8 +74,10 @@ def test_only_one_module_talks_to_rerun():
 
 
 def test_cli_help_does_not_import_heavy_modules():
-    code = ("import sys\nfrom markercl.cli import main\n"
-            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
-            "print('HEAVY:' + ','.join(k for k in ('rerun', 'matplotlib', 'scipy', 'cv2') if k in sys.modules))\n")
+    code = (
+        "import sys\nfrom markercl.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "print('HEAVY:' + ','.join(k for k in ('rerun', 'matplotlib', 'scipy', 'cv2') if k in sys.modules))\n"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.stdout.strip().splitlines()[-1] == "HEAVY:"

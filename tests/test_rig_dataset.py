@@ -1,14 +1,12 @@
 """Rig geometry and the dataset description."""
 
-import textwrap
-
 import numpy as np
 import pytest
 
 from markercl.camera import Camera
 from markercl.dataset import load_dataset
-from markercl.frames import list_images, pair_frames
 from markercl.errors import CalibrationError, DatasetError
+from markercl.frames import list_images, pair_frames
 from markercl.io.calibration import save_camera
 from markercl.rig import Rig
 
@@ -99,17 +97,20 @@ def _edit(ds_dir, old, new):
     p.write_text(text.replace(old, new))
 
 
-@pytest.mark.parametrize("old,new,key", [
-    ("    images: b\n", "    images: b\n    colour: red\n", "rigs.B.colour"),
-    ("images: a ", "images: missing_folder ", "rigs.A.images"),
-    ("camera: cam_b.yaml", "camera: nope.yaml", "rigs.B.camera"),
-    ("R: [0.4155, 0.0, 0.0]", "R: [0.4155, 0.0]", "rigs.A.markers.R"),
-    ("R: [0.4155, 0.0, 0.0]", "R: [0.4155, zero, 0.0]", "rigs.A.markers.R"),
-    ("{L: [-0.3785, 0.0, 0.0], R: [0.3785, 0.0, 0.0]}", "{L: [-0.3785, 0.0, 0.0]}", "rigs.B.markers.R"),
-    ("  B:\n", "  C:\n", "rigs.C"),
-    ("rigs:\n", "rigz:\n", "rigz"),
-    ("    markers: {L: [-0.4155", "    markers: [1, 2]\n    other: {L: [-0.4155", "rigs.A"),
-])
+@pytest.mark.parametrize(
+    "old,new,key",
+    [
+        ("    images: b\n", "    images: b\n    colour: red\n", "rigs.B.colour"),
+        ("images: a ", "images: missing_folder ", "rigs.A.images"),
+        ("camera: cam_b.yaml", "camera: nope.yaml", "rigs.B.camera"),
+        ("R: [0.4155, 0.0, 0.0]", "R: [0.4155, 0.0]", "rigs.A.markers.R"),
+        ("R: [0.4155, 0.0, 0.0]", "R: [0.4155, zero, 0.0]", "rigs.A.markers.R"),
+        ("{L: [-0.3785, 0.0, 0.0], R: [0.3785, 0.0, 0.0]}", "{L: [-0.3785, 0.0, 0.0]}", "rigs.B.markers.R"),
+        ("  B:\n", "  C:\n", "rigs.C"),
+        ("rigs:\n", "rigz:\n", "rigz"),
+        ("    markers: {L: [-0.4155", "    markers: [1, 2]\n    other: {L: [-0.4155", "rigs.A"),
+    ],
+)
 def test_bad_descriptions_name_the_key(ds_dir, old, new, key):
     _edit(ds_dir, old, new)
     with pytest.raises(DatasetError) as ei:
@@ -118,7 +119,9 @@ def test_bad_descriptions_name_the_key(ds_dir, old, new, key):
 
 
 def test_bad_calibration_names_the_calibration_file(ds_dir):
-    (ds_dir / "cam_b.yaml").write_text("camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0]}\ndistortion_model: plumb_bob\n")
+    (ds_dir / "cam_b.yaml").write_text(
+        "camera_matrix: {rows: 3, cols: 3, data: [1, 0, 0]}\ndistortion_model: plumb_bob\n"
+    )
     with pytest.raises(CalibrationError, match="cam_b.yaml"):
         load_dataset(ds_dir)
 
@@ -140,12 +143,15 @@ def test_duplicate_stems_are_refused(ds_dir):
         pair_frames(load_dataset(ds_dir))
 
 
-@pytest.mark.parametrize("pairing,key", [
-    ("pairing: {by: time}", "pairing.by"),
-    ("pairing: {by: timestamp, tolerance: -1}", "pairing.tolerance"),
-    ("pairing: {by: timestamp, unit: fortnights}", "pairing.unit"),
-    ("pairing: {by: timestamp, slack: 1}", "pairing.slack"),
-])
+@pytest.mark.parametrize(
+    "pairing,key",
+    [
+        ("pairing: {by: time}", "pairing.by"),
+        ("pairing: {by: timestamp, tolerance: -1}", "pairing.tolerance"),
+        ("pairing: {by: timestamp, unit: fortnights}", "pairing.unit"),
+        ("pairing: {by: timestamp, slack: 1}", "pairing.slack"),
+    ],
+)
 def test_bad_pairing(ds_dir, pairing, key):
     (ds_dir / "dataset.yaml").write_text(MINIMAL + pairing + "\n")
     with pytest.raises(DatasetError, match=key.replace(".", r"\.")):

@@ -14,13 +14,18 @@ from click.testing import CliRunner
 from markercl.cli import cli
 from markercl.dataset import load_dataset
 from markercl.frames import pair_frames, read_timestamps
-from markercl.geometry import (compose_poses, invert_pose, rotation_distance,
-                               transform_points)
+from markercl.geometry import compose_poses, invert_pose, rotation_distance, transform_points
 from markercl.io.calibration import load_camera
 from markercl.io.motive import read_motive_csv
 from markercl.io.poses import read_poses
-from tests.tolerances import (SIM_CENTROID_PX, SIM_IMAGE_CENTROID_PX, SIM_MOCAP_EXACT_M, SIM_MOCAP_EXACT_RAD, SIM_MOCAP_M,
-                             SIM_MOCAP_RAD)
+from tests.tolerances import (
+    SIM_CENTROID_PX,
+    SIM_IMAGE_CENTROID_PX,
+    SIM_MOCAP_EXACT_M,
+    SIM_MOCAP_EXACT_RAD,
+    SIM_MOCAP_M,
+    SIM_MOCAP_RAD,
+)
 
 
 def _simulate(out: Path, *args: str) -> None:
@@ -55,8 +60,8 @@ def _read_grey(path: Path) -> np.ndarray:
 def _centroid(img: np.ndarray, u: float, v: float, r: int) -> np.ndarray:
     """Intensity-weighted centroid in a (2r+1)^2 window, minus the mean of a ring around it."""
     i0, j0 = int(round(v)) - r, int(round(u)) - r
-    outer = img[i0 - 4:i0 + 2 * r + 5, j0 - 4:j0 + 2 * r + 5]
-    inner = img[i0:i0 + 2 * r + 1, j0:j0 + 2 * r + 1]
+    outer = img[i0 - 4 : i0 + 2 * r + 5, j0 - 4 : j0 + 2 * r + 5]
+    inner = img[i0 : i0 + 2 * r + 1, j0 : j0 + 2 * r + 1]
     bg = (outer.sum() - inner.sum()) / (outer.size - inner.size)
     w = inner - bg
     jj, ii = np.meshgrid(np.arange(j0, j0 + 2 * r + 1), np.arange(i0, i0 + 2 * r + 1))
@@ -118,9 +123,32 @@ def test_default_images_show_leds_where_truth_projects(ds_default):
 
 def test_noise_free_images_show_leds_exactly(tmp_path):
     out = tmp_path / "clean"
-    _simulate(out, "--frames", "3", "--seed", "4", "--resolution", "640x480", "--read-noise", "0", "--full-well", "0",
-              "--black-level", "0", "--background", "0", "--bit-depth", "16", "--led-brightness", "0.3",
-              "--no-mocap", "--offset-b", "0.2", "--offset-b-dir", "60")
+    _simulate(
+        out,
+        "--frames",
+        "3",
+        "--seed",
+        "4",
+        "--resolution",
+        "640x480",
+        "--read-noise",
+        "0",
+        "--full-well",
+        "0",
+        "--black-level",
+        "0",
+        "--background",
+        "0",
+        "--bit-depth",
+        "16",
+        "--led-brightness",
+        "0.3",
+        "--no-mocap",
+        "--offset-b",
+        "0.2",
+        "--offset-b-dir",
+        "60",
+    )
     assert _check_images_against_truth(out, SIM_CENTROID_PX) == 12
 
 
@@ -171,8 +199,7 @@ def _mocap_vs_truth(out: Path, moving_a: bool) -> tuple[float, float, int]:
         else:
             assert truth["T_a_w"] is not None
             R_a_w, t_a_w = _pose_of(truth["T_a_w"])
-        R, t = compose_poses(*compose_poses(R_a_w, t_a_w, body_b.R_w_body[k], body_b.t_w_body[k]),
-                             R_bodyb_b, t_bodyb_b)
+        R, t = compose_poses(*compose_poses(R_a_w, t_a_w, body_b.R_w_body[k], body_b.t_w_body[k]), R_bodyb_b, t_bodyb_b)
         worst_t = max(worst_t, float(np.linalg.norm(t - gt.t_ab[i])))
         worst_r = max(worst_r, float(rotation_distance(R, gt.R_ab[i])))
         n += 1
@@ -187,9 +214,30 @@ def test_groundtruth_is_mocap_composed_with_the_fixed_transforms(ds_default):
 
 def test_smooth_motion_moving_a_clock_offset_mocap(tmp_path):
     out = tmp_path / "smooth"
-    _simulate(out, "--frames", "8", "--seed", "3", "--resolution", "320x240", "--motion", "smooth", "--a-moving",
-              "--mocap-time-offset", "0.25", "--mocap-version", "1.21", "--mocap-units", "Millimeters",
-              "--mocap-dropout", "0", "--mocap-noise", "0", "--mocap-noise-deg", "0")
+    _simulate(
+        out,
+        "--frames",
+        "8",
+        "--seed",
+        "3",
+        "--resolution",
+        "320x240",
+        "--motion",
+        "smooth",
+        "--a-moving",
+        "--mocap-time-offset",
+        "0.25",
+        "--mocap-version",
+        "1.21",
+        "--mocap-units",
+        "Millimeters",
+        "--mocap-dropout",
+        "0",
+        "--mocap-noise",
+        "0",
+        "--mocap-noise-deg",
+        "0",
+    )
     truth = yaml.safe_load((out / "mocap_truth.yaml").read_text())
     assert truth["T_a_w"] is None and truth["time_offset_s"] == 0.25
     # noise-free mocap: only the file's 6 decimals separate it from the truth (A's orientation error
@@ -208,15 +256,17 @@ def _rows(path: Path, n: int = 8) -> list[list[str]]:
         return [row for _, row in zip(range(n), csv.reader(f))]
 
 
-@pytest.mark.parametrize("version, sample", [("1.23", "motive-1.23-no-assets.csv"),
-                                             ("1.21", "motive-1.21-rigid-body.csv")])
+@pytest.mark.parametrize(
+    "version, sample", [("1.23", "motive-1.23-no-assets.csv"), ("1.21", "motive-1.21-rigid-body.csv")]
+)
 def test_motive_header_matches_real_exports(ds_default, tmp_path, formats_dir, version, sample):
     if version == "1.23":
         ours_path = ds_default / "mocap.csv"
     else:
         ours_path = tmp_path / "s121" / "mocap.csv"
-        _simulate(ours_path.parent, "--frames", "2", "--seed", "5", "--resolution", "320x240",
-                  "--mocap-version", "1.21")
+        _simulate(
+            ours_path.parent, "--frames", "2", "--seed", "5", "--resolution", "320x240", "--mocap-version", "1.21"
+        )
     ours, real = _rows(ours_path), _rows(formats_dir / sample)
     # row 1: key/value pairs, the same keys in the same order as the real export
     keys = lambda row: row[0::2]  # noqa: E731
@@ -253,8 +303,24 @@ def test_motive_leaves_untracked_samples_blank(ds_default):
 
 
 def test_deterministic_for_a_seed(tmp_path):
-    args = ["--frames", "3", "--resolution", "200x150", "--distractors", "1-3", "--hot-pixels", "5",
-            "--drop-prob", "0.3", "--led-colors", "distinct", "--motion", "smooth", "--bloom", "0.2"]
+    args = [
+        "--frames",
+        "3",
+        "--resolution",
+        "200x150",
+        "--distractors",
+        "1-3",
+        "--hot-pixels",
+        "5",
+        "--drop-prob",
+        "0.3",
+        "--led-colors",
+        "distinct",
+        "--motion",
+        "smooth",
+        "--bloom",
+        "0.2",
+    ]
     _simulate(tmp_path / "one", "--seed", "7", *args)
     _simulate(tmp_path / "two", "--seed", "7", *args)
     _simulate(tmp_path / "three", "--seed", "8", *args)
@@ -262,7 +328,9 @@ def test_deterministic_for_a_seed(tmp_path):
     assert len(files) == 3 * 2 + 9
     for rel in files:
         assert (tmp_path / "one" / rel).read_bytes() == (tmp_path / "two" / rel).read_bytes(), rel
-    assert (tmp_path / "one" / "a" / "000000.png").read_bytes() != (tmp_path / "three" / "a" / "000000.png").read_bytes()
+    assert (tmp_path / "one" / "a" / "000000.png").read_bytes() != (
+        tmp_path / "three" / "a" / "000000.png"
+    ).read_bytes()
     assert (tmp_path / "one" / "groundtruth.csv").read_bytes() != (tmp_path / "three" / "groundtruth.csv").read_bytes()
 
 
@@ -270,8 +338,21 @@ def test_given_calibration_and_colour_images(tmp_path, formats_dir):
     import cv2
 
     out = tmp_path / "ros"
-    _simulate(out, "--frames", "2", "--seed", "2", "--calib-a", str(formats_dir / "ros-camera-info.yaml"),
-              "--led-colors", "distinct", "--calib-format", "kalibr", "--resolution", "640x480")
+    _simulate(
+        out,
+        "--frames",
+        "2",
+        "--seed",
+        "2",
+        "--calib-a",
+        str(formats_dir / "ros-camera-info.yaml"),
+        "--led-colors",
+        "distinct",
+        "--calib-format",
+        "kalibr",
+        "--resolution",
+        "640x480",
+    )
     ds = load_dataset(out)
     given = load_camera(formats_dir / "ros-camera-info.yaml")
     np.testing.assert_array_equal(ds.rig_a.camera.K, given.K)
@@ -291,8 +372,26 @@ def test_given_calibration_and_colour_images(tmp_path, formats_dir):
 
 def test_dropped_leds_are_not_drawn(tmp_path):
     out = tmp_path / "drop"
-    _simulate(out, "--frames", "4", "--seed", "9", "--resolution", "320x240", "--drop-prob", "0.5", "--no-mocap",
-              "--read-noise", "0", "--full-well", "0", "--background", "0", "--black-level", "0")
+    _simulate(
+        out,
+        "--frames",
+        "4",
+        "--seed",
+        "9",
+        "--resolution",
+        "320x240",
+        "--drop-prob",
+        "0.5",
+        "--no-mocap",
+        "--read-noise",
+        "0",
+        "--full-well",
+        "0",
+        "--background",
+        "0",
+        "--black-level",
+        "0",
+    )
     rows = _truth_rows(out / "truth_centroids.csv")
     dropped = [r for r in rows if r["reason"] == "dropped"]
     assert dropped and all(r["visible"] == "0" for r in dropped)
@@ -301,24 +400,27 @@ def test_dropped_leds_are_not_drawn(tmp_path):
         u, v = int(round(float(r["u"]))), int(round(float(r["v"])))
         others = [o for o in rows if o["frame"] == r["frame"] and o["camera"] == r["camera"] and o["visible"] == "1"]
         if all(abs(float(o["u"]) - u) > 10 or abs(float(o["v"]) - v) > 10 for o in others):
-            assert img[v - 3:v + 4, u - 3:u + 4].max() == 0
+            assert img[v - 3 : v + 4, u - 3 : u + 4].max() == 0
     assert not (out / "mocap.csv").exists() and "mocap" not in yaml.safe_load((out / "dataset.yaml").read_text())
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--frames", "0"], "--frames"),
-    (["--distance", "7-3"], "--distance"),
-    (["--distance", "far"], "--distance"),
-    (["--resolution", "big"], "--resolution"),
-    (["--led-colors", "purple"], "--led-colors"),
-    (["--distractors", "3-1"], "--distractors"),
-    (["--distractor-kinds", "ghost"], "--distractor-kinds"),
-    (["--bit-depth", "12"], "--bit-depth"),
-    (["--drop-prob", "1.5"], "--drop-prob"),
-    (["--distance", "0.3-0.4", "--resolution", "160x120"], "--distance"),
-    (["--calib", "/no/such/file.yaml"], "--calib"),
-    (["--fov", "200"], "--fov"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--frames", "0"], "--frames"),
+        (["--distance", "7-3"], "--distance"),
+        (["--distance", "far"], "--distance"),
+        (["--resolution", "big"], "--resolution"),
+        (["--led-colors", "purple"], "--led-colors"),
+        (["--distractors", "3-1"], "--distractors"),
+        (["--distractor-kinds", "ghost"], "--distractor-kinds"),
+        (["--bit-depth", "12"], "--bit-depth"),
+        (["--drop-prob", "1.5"], "--drop-prob"),
+        (["--distance", "0.3-0.4", "--resolution", "160x120"], "--distance"),
+        (["--calib", "/no/such/file.yaml"], "--calib"),
+        (["--fov", "200"], "--fov"),
+    ],
+)
 def test_bad_options_are_clear_errors(tmp_path, args, needle):
     r = CliRunner().invoke(cli, ["simulate", str(tmp_path / "o"), "--quiet", *args])
     assert r.exit_code != 0
@@ -331,8 +433,7 @@ def test_refuses_a_non_empty_folder_without_overwrite(tmp_path):
     (tmp_path / "o" / "notes.txt").write_text("mine")
     r = CliRunner().invoke(cli, ["simulate", str(tmp_path / "o"), "-n", "1", "--resolution", "160x120"])
     assert r.exit_code == 1 and "--overwrite" in r.output
-    r = CliRunner().invoke(cli, ["simulate", str(tmp_path / "o"), "-n", "1", "--resolution", "160x120",
-                                 "--overwrite"])
+    r = CliRunner().invoke(cli, ["simulate", str(tmp_path / "o"), "-n", "1", "--resolution", "160x120", "--overwrite"])
     assert r.exit_code == 1 and "refusing" in r.output
     assert (tmp_path / "o" / "notes.txt").read_text() == "mine"
     _simulate(tmp_path / "p", "-n", "3", "--resolution", "160x120", "--no-mocap")

@@ -5,15 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from markercl.sim.render import (HotPixels, SensorNoise, Spots, quantize, random_distractors, render_image,
-                                 render_signal)
+from markercl.sim.render import HotPixels, SensorNoise, Spots, quantize, random_distractors, render_image, render_signal
 from tests.tolerances import SIM_CENTROID_PX
 
 
 def _centroid(img: np.ndarray, u: float, v: float, r: int) -> np.ndarray:
     """Intensity-weighted centroid in a (2r+1)^2 window around (u, v), pixel-centre origin."""
     i0, j0 = int(round(v)) - r, int(round(u)) - r
-    w = img[i0:i0 + 2 * r + 1, j0:j0 + 2 * r + 1].astype(np.float64)
+    w = img[i0 : i0 + 2 * r + 1, j0 : j0 + 2 * r + 1].astype(np.float64)
     jj, ii = np.meshgrid(np.arange(j0, j0 + 2 * r + 1), np.arange(i0, i0 + 2 * r + 1))
     return np.array([(w * jj).sum() / w.sum(), (w * ii).sum() / w.sum()])
 
@@ -50,7 +49,7 @@ def test_point_sampling_would_not_pass():
     """The test above can fail: a point-sampled Gaussian of sigma 0.5 is biased by more."""
     u, v = 40.37, 40.0
     jj, ii = np.meshgrid(np.arange(80), np.arange(80))
-    g = np.exp(-0.5 * ((jj - u) ** 2 + (ii - v) ** 2) / 0.45 ** 2)
+    g = np.exp(-0.5 * ((jj - u) ** 2 + (ii - v) ** 2) / 0.45**2)
     assert abs(_centroid(g, u, v, 6)[0] - u) > SIM_CENTROID_PX
 
 
@@ -67,7 +66,7 @@ def test_flux_and_peak():
 def test_spot_partly_outside_is_cut_not_an_error():
     img = render_signal(40, 30, Spots.make([[-2.0, 15.0], [100.0, 100.0]], 1.5, peak=1.0))
     assert img.shape == (30, 40)
-    assert 0 < img.sum() < 2 * np.pi * 1.5 ** 2
+    assert 0 < img.sum() < 2 * np.pi * 1.5**2
 
 
 def test_saturation_and_quantisation():
@@ -93,7 +92,7 @@ def test_noise_statistics():
     noise = SensorNoise(full_well_e=1000.0, read_noise=0.01, black_level=0.02)
     img = render_image(200, 200, Spots.empty(), background=0.2, noise=noise, rng=rng, bit_depth=None)
     assert img.mean() == pytest.approx(0.22, abs=2e-3)
-    expected_sd = np.sqrt(0.2 / 1000.0 + 0.01 ** 2)
+    expected_sd = np.sqrt(0.2 / 1000.0 + 0.01**2)
     assert img.std() == pytest.approx(expected_sd, rel=0.03)
 
 
@@ -136,11 +135,14 @@ def test_distractors_kinds_and_reflections_below_leds():
     assert render_signal(800, 600, mixed).max() > 0
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(bit_depth=12), "bit_depth"),
-    (dict(bloom=2.0), "bloom"),
-    (dict(background=np.zeros((3, 3))), "background"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(bit_depth=12), "bit_depth"),
+        (dict(bloom=2.0), "bloom"),
+        (dict(background=np.zeros((3, 3))), "background"),
+    ],
+)
 def test_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         render_image(20, 10, Spots.empty(), **kwargs)

@@ -9,15 +9,33 @@ import pytest
 
 from markercl.geometry import rotation_distance
 from markercl.sim.mocap import CHUNK, _gaps, random_mount
-from markercl.sim.scene import (SimConfig, SimOptionError, build_scene, led_relative_intensity, look_rotation,
-                                make_camera, parse_color, parse_range, project_leds, rig_markers)
+from markercl.sim.scene import (
+    SimConfig,
+    SimOptionError,
+    build_scene,
+    led_relative_intensity,
+    look_rotation,
+    make_camera,
+    parse_color,
+    parse_range,
+    project_leds,
+    rig_markers,
+)
 from markercl.sim.writer import encode_png, encode_pnm
 
 
-@pytest.mark.parametrize("text, expected", [
-    ("3.5-6.5", (3.5, 6.5)), ("3.5,6.5", (3.5, 6.5)), ("-20,20", (-20.0, 20.0)), ("-20:-5", (-20.0, -5.0)),
-    ("4", (4.0, 4.0)), ((1, 2), (1.0, 2.0)), (" 1e-1 .. 2 ", (0.1, 2.0)),
-])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("3.5-6.5", (3.5, 6.5)),
+        ("3.5,6.5", (3.5, 6.5)),
+        ("-20,20", (-20.0, 20.0)),
+        ("-20:-5", (-20.0, -5.0)),
+        ("4", (4.0, 4.0)),
+        ((1, 2), (1.0, 2.0)),
+        (" 1e-1 .. 2 ", (0.1, 2.0)),
+    ],
+)
 def test_parse_range(text, expected):
     assert parse_range(text) == expected
 
@@ -48,9 +66,15 @@ def test_config_normalises_and_rejects():
     assert cfg.led_colors == ("red", "green", "red", "green") and cfg.is_color
     assert not SimConfig().is_color and SimConfig().frame_rate == 1.0
     assert SimConfig(motion="smooth").frame_rate == 15.0
-    for kwargs, field in [(dict(frames=0), "frames"), (dict(bit_depth=12), "bit_depth"), (dict(motion="warp"), "motion"),
-                          (dict(led_colors=("red", "green", "blue")), "led_colors"), (dict(baseline_a=0.0), "baseline_a"),
-                          (dict(mocap_version="2.0"), "mocap_version"), (dict(yaw=(-90, 0)), "yaw")]:
+    for kwargs, field in [
+        (dict(frames=0), "frames"),
+        (dict(bit_depth=12), "bit_depth"),
+        (dict(motion="warp"), "motion"),
+        (dict(led_colors=("red", "green", "blue")), "led_colors"),
+        (dict(baseline_a=0.0), "baseline_a"),
+        (dict(mocap_version="2.0"), "mocap_version"),
+        (dict(yaw=(-90, 0)), "yaw"),
+    ]:
         with pytest.raises(SimOptionError) as ei:
             SimConfig(**kwargs)
         assert ei.value.option == field

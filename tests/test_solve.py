@@ -43,8 +43,14 @@ def small_copy(tmp_path, n=6):
         for f in ("a", "b"):
             shutil.copy(SAMPLE / f / f"{k:06d}.png", ds / f / f"{k:06d}.png")
     text = (SAMPLE / "dataset.yaml").read_text().replace("../../calib/", str(ROOT / "calib") + "/")
-    for name in ("groundtruth.csv", "mocap.csv", "timestamps_a.csv", "timestamps_b.csv", "truth_centroids.csv",
-                 "mocap_truth.yaml"):
+    for name in (
+        "groundtruth.csv",
+        "mocap.csv",
+        "timestamps_a.csv",
+        "timestamps_b.csv",
+        "truth_centroids.csv",
+        "mocap_truth.yaml",
+    ):
         if (SAMPLE / name).exists():
             shutil.copy(SAMPLE / name, ds / name)
     (ds / "dataset.yaml").write_text(text)
@@ -70,8 +76,22 @@ def test_whole_path_on_the_sample_dataset(tmp_path):
 @pytest.mark.slow
 def test_whole_path_paper_resolution_with_clutter(tmp_path):
     ds = tmp_path / "sim"
-    r = run(["simulate", ds, "--frames", "8", "--seed", "11", "--distractors", "1-2", "--roll", "-40,40", "-q",
-             "--no-mocap"])
+    r = run(
+        [
+            "simulate",
+            ds,
+            "--frames",
+            "8",
+            "--seed",
+            "11",
+            "--distractors",
+            "1-2",
+            "--roll",
+            "-40,40",
+            "-q",
+            "--no-mocap",
+        ]
+    )
     assert r.exit_code == 0, r.output
     out = tmp_path / "poses.csv"
     r = run(["solve", ds, "--out", out, "-q"])
@@ -186,9 +206,15 @@ def test_bad_frames_get_a_status_and_the_run_goes_on(tmp_path):
     assert r.exit_code == 0, r.output
     poses = read_poses(out)
     st = dict(zip(poses.frame, poses.status))
-    assert st == {"000000": "empty_image", "000001": "unreadable_image", "000002": "unreadable_image",
-                  "000003": "missing_image", "000004": "wrong_image_size", "000005": "leds_not_found",
-                  "000099": "missing_image"}
+    assert st == {
+        "000000": "empty_image",
+        "000001": "unreadable_image",
+        "000002": "unreadable_image",
+        "000003": "missing_image",
+        "000004": "wrong_image_size",
+        "000005": "leds_not_found",
+        "000099": "missing_image",
+    }
     # pose cells are empty where there is no pose
     rows = [ln.split(",") for ln in out.read_text().splitlines()[1:]]
     assert all(all(c == "" for c in row[2:9]) for row in rows)
@@ -207,9 +233,11 @@ def test_three_leds_and_degenerate_centroids(tmp_path):
     assert p.status[0] == "ok"
     # centroids that make the geometry collapse: both LEDs of one image at the same pixel
     c = tmp_path / "c.csv"
-    c.write_text("frame,camera,marker,u,v\n"
-                 "000000,A,L,400,300\n000000,A,R,400,300\n000000,B,L,380,300\n000000,B,R,420,300\n"
-                 "000001,A,L,400,300\n")
+    c.write_text(
+        "frame,camera,marker,u,v\n"
+        "000000,A,L,400,300\n000000,A,R,400,300\n000000,B,L,380,300\n000000,B,R,420,300\n"
+        "000001,A,L,400,300\n"
+    )
     out2 = tmp_path / "p2.csv"
     r = run(["solve", ds, "--centroids", c, "--out", out2, "-q"])
     assert r.exit_code == 0, r.output
@@ -222,8 +250,9 @@ def test_unusable_dataset_is_a_clear_error(tmp_path):
     r = CliRunner().invoke(cli, ["solve", str(tmp_path)])
     assert r.exit_code == 1 and "no dataset.yaml" in r.output
     ds = small_copy(tmp_path, 1)
-    (ds / "dataset.yaml").write_text((ds / "dataset.yaml").read_text().replace(str(ROOT / "calib") + "/cam_a.yaml",
-                                                                               "nope.yaml"))
+    (ds / "dataset.yaml").write_text(
+        (ds / "dataset.yaml").read_text().replace(str(ROOT / "calib") + "/cam_a.yaml", "nope.yaml")
+    )
     r = CliRunner().invoke(cli, ["solve", str(ds)])
     assert r.exit_code == 1 and "nope.yaml" in r.output and "Traceback" not in r.output
 
@@ -270,6 +299,7 @@ class _Stop(Exception):
 
 def _interrupt_after(ds, out, n):
     """Start solving ``ds`` into ``out`` and stop it (as Ctrl-C would) after ``n`` frames."""
+
     def stop(done, total):
         if done == n:
             raise _Stop
@@ -322,11 +352,18 @@ def test_rerun_recording_reads_back_with_the_poses(tmp_path):
     poses = read_poses(out)
     table = read_rrd(rrd)
     cols = set(table.column_names)
-    for ent in ("/world/rig_b:Transform3D:translation", "/world/rig_b:Transform3D:mat3x3",
-                "/world/rig_a/camera/image:EncodedImage:blob", "/world/rig_b/camera/image:EncodedImage:blob",
-                "/world/rig_a/camera/image/leds:Points2D:positions", "/world/rig_a/camera/image/blobs:Points2D:positions",
-                "/world/rays/a:LineStrips3D:strips", "/metrics/residual_px:Scalars:scalars", "/log/status:TextLog:text",
-                "/world/rig_a/camera:Pinhole:image_from_camera"):
+    for ent in (
+        "/world/rig_b:Transform3D:translation",
+        "/world/rig_b:Transform3D:mat3x3",
+        "/world/rig_a/camera/image:EncodedImage:blob",
+        "/world/rig_b/camera/image:EncodedImage:blob",
+        "/world/rig_a/camera/image/leds:Points2D:positions",
+        "/world/rig_a/camera/image/blobs:Points2D:positions",
+        "/world/rays/a:LineStrips3D:strips",
+        "/metrics/residual_px:Scalars:scalars",
+        "/log/status:TextLog:text",
+        "/world/rig_a/camera:Pinhole:image_from_camera",
+    ):
         assert ent in cols, ent
     frames = table.column("frame").to_pylist()
     tr = table.column("/world/rig_b:Transform3D:translation").to_pylist()
@@ -372,8 +409,21 @@ def _rolling_run(tmp_path, seed, **kw):
     from markercl.sim.scene import SimConfig
 
     root = tmp_path / f"roll{seed}"
-    simulate_dataset(root, SimConfig(frames=24, seed=seed, width=640, height=480, motion="smooth",
-                                     roll=(-180.0, 180.0), motion_period=1.0, mocap=False, **kw), overwrite=True)
+    simulate_dataset(
+        root,
+        SimConfig(
+            frames=24,
+            seed=seed,
+            width=640,
+            height=480,
+            motion="smooth",
+            roll=(-180.0, 180.0),
+            motion_period=1.0,
+            mocap=False,
+            **kw,
+        ),
+        overwrite=True,
+    )
     return root, read_poses(root / "groundtruth.csv")
 
 
@@ -404,8 +454,21 @@ def test_solve_colour_rule_identifies_any_roll(tmp_path):
     r = run(["solve", root, "--out", out_u, "-q", "--workers", "2"])
     assert r.exit_code == 0, r.output
     assert "W" in _labels(read_poses(out_u), truth)  # B upside down: the upright rule's documented limit
-    r = run(["solve", root, "--out", out_c, "-q", "--workers", "2", "--identify", "color,upright",
-             "--led-colors", "red,green"])
+    r = run(
+        [
+            "solve",
+            root,
+            "--out",
+            out_c,
+            "-q",
+            "--workers",
+            "2",
+            "--identify",
+            "color,upright",
+            "--led-colors",
+            "red,green",
+        ]
+    )
     assert r.exit_code == 0, r.output
     assert _labels(read_poses(out_c), truth) == "o" * 24
     # the colours alone turn the colour rule on

@@ -133,13 +133,13 @@ def test_every_candidate_satisfies_its_equations(method):
         elif method == "paper":
             c_a = V.unit(a2 / a2[2] + gb.d_R / gb.d * (a1 / a1[2] - a2 / a2[2]))
             c_b = V.unit(b2 / b2[2] + ga.d_R / ga.d * (b1 / b1[2] - b2 / b2[2]))
-            assert np.all(V.chord_angle(c, c_a)[v] < CONSTRAINT_EXACT)                       # C1: direction
+            assert np.all(V.chord_angle(c, c_a)[v] < CONSTRAINT_EXACT)  # C1: direction
             l = general_triangle(alpha, np.arcsin(V.dot(c_a, ga.u)), ga.d_L, ga.d_R)[k]
-            assert np.all(np.abs(V.norm(t) - l)[v] < CONSTRAINT_EXACT * l[v])                  # C1: distance
+            assert np.all(np.abs(V.norm(t) - l)[v] < CONSTRAINT_EXACT * l[v])  # C1: distance
             n_A = V.unit(V.cross(ga.u, c_a))
             n_B = V.unit(V.cross(b1, b2))
-            assert np.all(V.chord_angle(V.matvec(R, n_B), n_A)[v] < CONSTRAINT_EXACT)         # C2
-            assert np.all(V.chord_angle(V.matvec(R, c_b), -c_a)[v] < CONSTRAINT_EXACT)        # C3
+            assert np.all(V.chord_angle(V.matvec(R, n_B), n_A)[v] < CONSTRAINT_EXACT)  # C2
+            assert np.all(V.chord_angle(V.matvec(R, c_b), -c_a)[v] < CONSTRAINT_EXACT)  # C3
         else:  # paper_eq26 on collinear rigs: the correction is the identity
             ref = closed_form(P.rays_a, P.rays_b, P.rig_a, P.rig_b, "paper").hypotheses
             np.testing.assert_allclose(h.t_ab[v, k], ref.t_ab[v, k], rtol=0, atol=1e-15)
@@ -160,7 +160,7 @@ def test_general_triangle_is_eq8_for_a_camera_midway_and_solves_the_triangle():
     big, small = general_triangle(alpha, beta, dL, dR)
     for l in (big, small):
         ok = l > 0
-        C = np.stack([l * np.sin(beta), l * np.cos(beta)])       # x along the rod (towards R), y off it
+        C = np.stack([l * np.sin(beta), l * np.cos(beta)])  # x along the rod (towards R), y off it
         L = np.stack([-dL, 0 * dL])
         Rr = np.stack([dR, 0 * dR])
         u, w = L - C, Rr - C
@@ -187,7 +187,7 @@ def test_batch_equals_loop_and_single_pair_shapes():
     for i in range(P.n):
         gi_a = RigGeometry.from_markers(P.rig_a.L_m[i], P.rig_a.R_m[i])
         gi_b = RigGeometry.from_markers(P.rig_b.L_m[i], P.rig_b.R_m[i])
-        one = closed_form(P.rays_a[i], P.rays_b[i], gi_a, gi_b)       # (2, 3) inputs: N = 1
+        one = closed_form(P.rays_a[i], P.rays_b[i], gi_a, gi_b)  # (2, 3) inputs: N = 1
         assert one.R_ab.shape == (1, 3, 3) and one.status.shape == (1,)
         np.testing.assert_allclose(one.t_ab[0], batch.t_ab[i], rtol=0, atol=1e-15)
         np.testing.assert_allclose(one.R_ab[0], batch.R_ab[i], rtol=0, atol=1e-15)
@@ -198,10 +198,18 @@ def test_degenerate_inputs_get_a_status_never_an_ok_nan():
     R, t = random_poses(rng, 8, (3.5, 6.5))
     ra, rb = observe(R, t, PAPER_A, PAPER_B)
     cases = {}
-    x = ra.copy(); x[0, 1] = x[0, 0]; cases["coincident LED images in A"] = (x, rb, "degenerate")
-    y = rb.copy(); y[0, 1] = y[0, 0] + 1e-5; cases["LED images 1e-5 rad apart in B"] = (ra, y, "degenerate")
-    x = ra.copy(); x[0, 0] = np.nan; cases["NaN ray"] = (x, rb, "invalid_input")
-    x = ra.copy(); x[0, 0] = 0.0; cases["zero ray"] = (x, rb, "invalid_input")
+    x = ra.copy()
+    x[0, 1] = x[0, 0]
+    cases["coincident LED images in A"] = (x, rb, "degenerate")
+    y = rb.copy()
+    y[0, 1] = y[0, 0] + 1e-5
+    cases["LED images 1e-5 rad apart in B"] = (ra, y, "degenerate")
+    x = ra.copy()
+    x[0, 0] = np.nan
+    cases["NaN ray"] = (x, rb, "invalid_input")
+    x = ra.copy()
+    x[0, 0] = 0.0
+    cases["zero ray"] = (x, rb, "invalid_input")
     far = observe(R[:1], t[:1] / np.linalg.norm(t[:1]) * 2000.0, PAPER_A, PAPER_B)
     cases["rigs 2 km apart (rays nearly parallel)"] = (*far, "degenerate")
     # sharp beta: B at 87 degrees off the normal of A's rod, facing A; the rod is turned 50 deg
@@ -211,7 +219,8 @@ def test_degenerate_inputs_get_a_status_never_an_ok_nan():
     normal = np.array([-rod[2], 0.0, rod[0]])
     tt = 5.0 * (np.cos(np.radians(87)) * normal + np.sin(np.radians(87)) * rod)[None]
     z = -tt[0] / 5.0
-    xx = np.cross([0.0, 1.0, 0.0], z); xx /= np.linalg.norm(xx)
+    xx = np.cross([0.0, 1.0, 0.0], z)
+    xx /= np.linalg.norm(xx)
     Rs = np.stack([xx, np.cross(z, xx), z], axis=1)[None]
     sharp = observe(Rs, tt, g_tilt, PAPER_B)
     assert np.all(sharp[0][..., 2] > 0)
@@ -231,8 +240,10 @@ def test_degenerate_inputs_get_a_status_never_an_ok_nan():
 
 def test_inconsistent_random_rays_never_give_nan_with_ok():
     rng = np.random.default_rng(10)
-    ra = rng.normal(size=(3000, 2, 3)); ra[..., 2] = np.abs(ra[..., 2]) + 2
-    rb = rng.normal(size=(3000, 2, 3)); rb[..., 2] = np.abs(rb[..., 2]) + 2
+    ra = rng.normal(size=(3000, 2, 3))
+    ra[..., 2] = np.abs(ra[..., 2]) + 2
+    rb = rng.normal(size=(3000, 2, 3))
+    rb[..., 2] = np.abs(rb[..., 2]) + 2
     for method in SOLVERS:
         res = closed_form(ra, rb, PAPER_A, PAPER_B, method)
         check_result_invariants(res, 3000)

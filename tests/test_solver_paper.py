@@ -11,11 +11,11 @@ from markercl.solver import _vec as V
 from markercl.solver.paper import EQ26_READING, paper_core
 from markercl.solver.problems import observe, random_poses, random_problems
 
-P_FLIP = np.diag([-1.0, -1.0, 1.0])   # X_ours = P X_paper (docs/conventions.md)
+P_FLIP = np.diag([-1.0, -1.0, 1.0])  # X_ours = P X_paper (docs/conventions.md)
 
 
 def to_paper(x):
-    return x @ P_FLIP   # row vectors: (P x)^T = x^T P
+    return x @ P_FLIP  # row vectors: (P x)^T = x^T P
 
 
 @pytest.mark.parametrize("method", list(SOLVERS))
@@ -40,9 +40,9 @@ def test_plane_normal_points_up_as_the_paper_says():
     rng = np.random.default_rng(22)
     g = RigGeometry.from_markers([-0.4155, 0, 0], [0.4155, 0, 0])
     R, t = random_poses(rng, 200, (3.5, 6.5))
-    n_A = np.cross(g.R_m, t)                      # C_A R_A = R_A (camera at the origin)
-    assert np.all(n_A[:, 1] < 0)                  # ours: y down, so "up" is -y
-    assert np.all(to_paper(n_A)[:, 1] > 0)        # the paper's frame: y up
+    n_A = np.cross(g.R_m, t)  # C_A R_A = R_A (camera at the origin)
+    assert np.all(n_A[:, 1] < 0)  # ours: y down, so "up" is -y
+    assert np.all(to_paper(n_A)[:, 1] > 0)  # the paper's frame: y up
 
 
 def section6(rng, n, side=+1.0, which="AB", l=11.0, cone=np.radians(45)):
@@ -62,8 +62,16 @@ def section6(rng, n, side=+1.0, which="AB", l=11.0, cone=np.radians(45)):
 
 
 def _errors(R, t, ra, rb, ga, gb, correction, reading=EQ26_READING):
-    cores = paper_core(V.soa(ra[:, 0]), V.soa(ra[:, 1]), V.soa(rb[:, 0]), V.soa(rb[:, 1]), ga, gb,
-                       correction=correction, reading=reading)
+    cores = paper_core(
+        V.soa(ra[:, 0]),
+        V.soa(ra[:, 1]),
+        V.soa(rb[:, 0]),
+        V.soa(rb[:, 1]),
+        ga,
+        gb,
+        correction=correction,
+        reading=reading,
+    )
     Rr, tt = V.mat_aos(cores[0]["R"]), V.aos(cores[0]["t"])
     return np.mean(np.linalg.norm(tt - t, axis=1)), np.mean(rotation_distance(Rr, R))
 
@@ -78,7 +86,7 @@ def test_eq26_reading_corrects_offsets_along_n_A():
         pos0, rot0 = _errors(*prob, correction=False)
         pos1, rot1 = _errors(*prob, correction=True)
         assert rot1 < rot0 / 5, which
-        if which != "A":          # an offset along n_A of A's camera hardly changes the distance
+        if which != "A":  # an offset along n_A of A's camera hardly changes the distance
             assert pos1 < pos0 / 5, which
         # the rotation signs; eps_l (first) hardly matters for offsets perpendicular to T
         for reading in itertools.product((1,), (1, -1), (1, -1)):

@@ -12,16 +12,20 @@ import pytest
 from markercl.camera import Camera
 from markercl.geometry import rotation_distance, so3_exp
 from markercl.rig import Rig
-from markercl.solver import (FINITE_POSE, STATUSES, BearingModel, CameraModel, RigGeometry, closed_form, refine,
-                             solve)
+from markercl.solver import FINITE_POSE, STATUSES, BearingModel, CameraModel, RigGeometry, closed_form, refine, solve
 from markercl.solver.crlb import pose_covariance
 from markercl.solver.problems import c905_like_camera, random_problems, visible_problems
 from markercl.solver.refinement import residuals
 from tests.tolerances import GRADIENT_AT_TRUTH, JACOBIAN_REL, NEES_SIGMAS, POSE_EXACT_M, POSE_EXACT_RAD
 
 CAM = c905_like_camera()
-FISHEYE = Camera(K=[[420.0, 0, 640], [0, 420.0, 400], [0, 0, 1]], dist=[0.05, -0.01, 0.002, -0.0005],
-                 model="fisheye", width=1280, height=800)
+FISHEYE = Camera(
+    K=[[420.0, 0, 640], [0, 420.0, 400], [0, 0, 1]],
+    dist=[0.05, -0.01, 0.002, -0.0005],
+    model="fisheye",
+    width=1280,
+    height=800,
+)
 RIG_A = Rig("A", CAM, L=[-0.4155, 0, 0], R=[0.4155, 0, 0])
 RIG_B = Rig("B", CAM, L=[-0.3785, 0, 0], R=[0.3785, 0, 0])
 # offsets of 35% of the baseline, asymmetric, rod tilted; the camera still sees the other rig
@@ -43,8 +47,16 @@ def setup_refine(rig_a, rig_b, R, t, uv_a, uv_b, sigma=0.3):
     XB = np.stack([gb.L_m, gb.R_m], axis=1)
     XA = np.stack([ga.L_m, ga.R_m], axis=1)
     w = np.full((len(t), 2), 1.0 / sigma)
-    return dict(XB=XB, XA=XA, model_a=CameraModel(rig_a.camera), model_b=CameraModel(rig_b.camera), obs_a=uv_a,
-                obs_b=uv_b, w_a=w, w_b=w)
+    return dict(
+        XB=XB,
+        XA=XA,
+        model_a=CameraModel(rig_a.camera),
+        model_b=CameraModel(rig_b.camera),
+        obs_a=uv_a,
+        obs_b=uv_b,
+        w_a=w,
+        w_b=w,
+    )
 
 
 @pytest.mark.parametrize("rigs", [(RIG_A, RIG_B), (RIG_A_OFF, RIG_B_OFF)], ids=["paper", "offsets_fisheye"])
@@ -59,9 +71,12 @@ def test_jacobian_matches_finite_differences(rigs):
     h = 1e-6
     num = np.empty_like(J)
     for k in range(6):
-        d = np.zeros((P.n, 6)); d[:, k] = h
+        d = np.zeros((P.n, 6))
+        d[:, k] = h
+
         def at(dd):
             return residuals(so3_exp(dd[:, :3]) @ R, t + dd[:, 3:], **D, jacobian=False)
+
         num[:, :, k] = (at(d) - at(-d)) / (2 * h)
     scale = np.max(np.abs(J), axis=(1, 2), keepdims=True)
     assert np.max(np.abs(num - J) / scale) < JACOBIAN_REL
@@ -73,14 +88,25 @@ def test_bearing_model_jacobian_matches_finite_differences():
     R = so3_exp(rng.normal(scale=0.02, size=(P.n, 3))) @ P.R_ab
     t = P.t_ab + rng.normal(scale=0.05, size=(P.n, 3))
     ma, mb = BearingModel(P.rays_a), BearingModel(P.rays_b)
-    D = dict(XB=np.stack([P.rig_b.L_m, P.rig_b.R_m], 1), XA=np.stack([P.rig_a.L_m, P.rig_a.R_m], 1), model_a=ma,
-             model_b=mb, obs_a=ma.observation, obs_b=mb.observation, w_a=np.ones((P.n, 2)), w_b=np.ones((P.n, 2)))
+    D = dict(
+        XB=np.stack([P.rig_b.L_m, P.rig_b.R_m], 1),
+        XA=np.stack([P.rig_a.L_m, P.rig_a.R_m], 1),
+        model_a=ma,
+        model_b=mb,
+        obs_a=ma.observation,
+        obs_b=mb.observation,
+        w_a=np.ones((P.n, 2)),
+        w_b=np.ones((P.n, 2)),
+    )
     _, J = residuals(R, t, **D)
     h = 1e-6
     for k in range(6):
-        d = np.zeros((P.n, 6)); d[:, k] = h
-        num = (residuals(so3_exp(d[:, :3]) @ R, t + d[:, 3:], **D, jacobian=False)
-               - residuals(so3_exp(-d[:, :3]) @ R, t - d[:, 3:], **D, jacobian=False)) / (2 * h)
+        d = np.zeros((P.n, 6))
+        d[:, k] = h
+        num = (
+            residuals(so3_exp(d[:, :3]) @ R, t + d[:, 3:], **D, jacobian=False)
+            - residuals(so3_exp(-d[:, :3]) @ R, t - d[:, 3:], **D, jacobian=False)
+        ) / (2 * h)
         assert np.max(np.abs(num - J[:, :, k])) < JACOBIAN_REL * np.max(np.abs(J))
 
 
@@ -90,7 +116,7 @@ def test_residual_and_gradient_vanish_at_the_truth(rigs):
     P, uv_a, uv_b = visible_problems(rng, 200, *rigs, distance=(2.0, 8.0), **VIEW)
     D = setup_refine(*rigs, P.R_ab, P.t_ab, uv_a, uv_b)
     r, J = residuals(P.R_ab, P.t_ab, **D)
-    assert np.max(np.abs(r)) < 1e-9          # weighted (1 / 0.3 px): a few 1e-10 px
+    assert np.max(np.abs(r)) < 1e-9  # weighted (1 / 0.3 px): a few 1e-10 px
     g = np.einsum("nki,nk->ni", J, r)
     assert np.max(np.linalg.norm(g, axis=1) / np.max(np.abs(J), axis=(1, 2))) < GRADIENT_AT_TRUTH
 
@@ -103,21 +129,26 @@ def test_refinement_converges_to_the_truth_from_a_perturbed_start(rigs):
     t0 = P.t_ab + rng.normal(scale=0.1, size=(P.n, 3))
     ga, gb = RigGeometry.from_rig(rigs[0]), RigGeometry.from_rig(rigs[1])
     w = np.full((P.n, 2), 1 / 0.3)
-    res = refine(R0, t0, uv_a, uv_b, ga, gb, CameraModel(rigs[0].camera), CameraModel(rigs[1].camera), w, w,
-                 tol=1e-24)
+    res = refine(R0, t0, uv_a, uv_b, ga, gb, CameraModel(rigs[0].camera), CameraModel(rigs[1].camera), w, w, tol=1e-24)
     assert np.all(res.finite)
     assert np.max(np.linalg.norm(res.t_ab - P.t_ab, axis=1)) < POSE_EXACT_M
     assert np.max(rotation_distance(res.R_ab, P.R_ab)) < POSE_EXACT_RAD
     assert np.max(res.residual) < 1e-8
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(max_offset=0.35, foot_range=(0.1, 0.9), axis_tilt=0.5),
-                                dict(distance=(6.5, 40.0), max_offset=0.35, foot_range=(-0.3, 1.3))],
-                         ids=["paper", "offsets_asym", "far_beyond_led"])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(),
+        dict(max_offset=0.35, foot_range=(0.1, 0.9), axis_tilt=0.5),
+        dict(distance=(6.5, 40.0), max_offset=0.35, foot_range=(-0.3, 1.3)),
+    ],
+    ids=["paper", "offsets_asym", "far_beyond_led"],
+)
 def test_bearing_refinement_noise_free_per_problem_rigs(kw):
     rng = np.random.default_rng(5)
     P = random_problems(rng, 500, **kw)
-    cf = closed_form(P.rays_a, P.rays_b, P.rig_a, P.rig_b, "paper")      # an inexact start
+    cf = closed_form(P.rays_a, P.rays_b, P.rig_a, P.rig_b, "paper")  # an inexact start
     ma, mb = BearingModel(P.rays_a), BearingModel(P.rays_b)
     w = np.ones((P.n, 2))
     res = refine(cf.R_ab, cf.t_ab, ma.observation, mb.observation, P.rig_a, P.rig_b, ma, mb, w, w, tol=1e-24)
@@ -154,13 +185,21 @@ def test_noisy_errors_follow_the_covariance():
     res = solve(na, nb, RIG_A, RIG_B, sigma_px=sigma)
     assert np.all(res.status == "ok")
     e = np.concatenate([np.stack([_rotvec_err(res.R_ab, P.R_ab)], 0)[0], P.t_ab - res.t_ab], axis=1)
-    C = pose_covariance(P.R_ab, P.t_ab, RigGeometry.from_rig(RIG_A), RigGeometry.from_rig(RIG_B),
-                        CameraModel(CAM), CameraModel(CAM), sigma)
+    C = pose_covariance(
+        P.R_ab,
+        P.t_ab,
+        RigGeometry.from_rig(RIG_A),
+        RigGeometry.from_rig(RIG_B),
+        CameraModel(CAM),
+        CameraModel(CAM),
+        sigma,
+    )
     nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(C), e)
     assert abs(np.mean(nees) - 6.0) < NEES_SIGMAS * np.sqrt(12.0 / n), np.mean(nees)
     # the reported covariance is the bound at the estimate: close to the one at the truth
-    np.testing.assert_allclose(np.sqrt(np.einsum("nii->n", res.covariance[:, 3:, 3:])),
-                               np.sqrt(np.einsum("nii->n", C[:, 3:, 3:])), rtol=0.02)
+    np.testing.assert_allclose(
+        np.sqrt(np.einsum("nii->n", res.covariance[:, 3:, 3:])), np.sqrt(np.einsum("nii->n", C[:, 3:, 3:])), rtol=0.02
+    )
     # residual: 2 redundant coordinates of 8 -> RMS about sigma * sqrt(2 / 8)
     assert 0.8 < np.sqrt(np.mean(res.residual_px**2)) / (sigma * 0.5) < 1.2
     cf_err = np.concatenate([_rotvec_err(res.R_ab_init, P.R_ab), P.t_ab - res.t_ab_init], axis=1)
@@ -194,7 +233,8 @@ def test_sigma_shapes_and_weights():
     np.testing.assert_allclose(r.t_ab, ref.t_ab, rtol=0, atol=1e-10)
     np.testing.assert_allclose(r.covariance, 4 * ref.covariance, rtol=1e-6, atol=0)
     # a noisier LED pulls less
-    s = np.full((5, 2, 2), 0.3); s[:, 0, 0] = 30.0
+    s = np.full((5, 2, 2), 0.3)
+    s[:, 0, 0] = 30.0
     r = solve(na, nb, RIG_A, RIG_B, sigma_px=s)
     assert np.all(r.status == "ok") and not np.allclose(r.t_ab, ref.t_ab, atol=1e-6)
     for bad in (0.0, -1.0, np.nan, np.ones(3)):
@@ -206,9 +246,9 @@ def test_solve_statuses_and_single_pair():
     rng = np.random.default_rng(9)
     P, uv_a, uv_b = visible_problems(rng, 6, RIG_A, RIG_B, **VIEW)
     a, b = uv_a.copy(), uv_b.copy()
-    a[0, 1] = a[0, 0] + 0.5                 # LED images 0.5 px apart
-    a[1, 0] = np.nan                        # missing centroid
-    b[2] = b[2, ::-1]                       # L/R swapped in one image only
+    a[0, 1] = a[0, 0] + 0.5  # LED images 0.5 px apart
+    a[1, 0] = np.nan  # missing centroid
+    b[2] = b[2, ::-1]  # L/R swapped in one image only
     res = solve(a, b, RIG_A, RIG_B)
     assert set(res.status) <= set(STATUSES)
     assert res.status[0] == "degenerate" and "px apart" in res.detail[0]
@@ -273,8 +313,8 @@ def test_refinement_statuses_ill_conditioned_and_not_converged():
 def test_two_candidates_refined_and_the_truth_wins():
     """A camera beyond its LEDs admits a second distance root; after refining both, the truth is first."""
     cam = CAM
-    rig_a = Rig("A", cam, L=[0.15, 0, 0], R=[0.95, 0, 0])        # camera 0.15 m beyond L
-    rig_b = Rig("B", cam, L=[-0.9, 0, 0], R=[-0.1, 0, 0])       # camera 0.1 m beyond R
+    rig_a = Rig("A", cam, L=[0.15, 0, 0], R=[0.95, 0, 0])  # camera 0.15 m beyond L
+    rig_b = Rig("B", cam, L=[-0.9, 0, 0], R=[-0.1, 0, 0])  # camera 0.1 m beyond R
     rng = np.random.default_rng(12)
     P, uv_a, uv_b = visible_problems(rng, 300, rig_a, rig_b, distance=(2.0, 8.0), **VIEW)
     res = solve(uv_a, uv_b, rig_a, rig_b)
@@ -317,7 +357,7 @@ def test_small_spd_solvers_single_matrix_path_equals_the_batch_path(rng):
         M = rng.normal(size=(6, 6))
         A = M @ M.T + 1e-3 * np.eye(6)
         b = rng.normal(size=6)
-        A2 = np.stack([A, A], axis=-1)             # batch of two: the vectorised path
+        A2 = np.stack([A, A], axis=-1)  # batch of two: the vectorised path
         b2 = np.stack([b, b], axis=-1)
         L1, L2 = V.cholesky_soa(A[:, :, None]), V.cholesky_soa(A2)
         assert np.array_equal(L1[:, :, 0], L2[:, :, 0])

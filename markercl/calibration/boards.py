@@ -85,8 +85,10 @@ class Board:
             object.__setattr__(self, attr, int(v))
         low = 3 if self.kind == "checkerboard" else 2
         if self.cols < low or self.rows < low:
-            raise ValueError(f"a {self.kind} needs at least {low} inner corners each way "
-                             f"(cols and rows count inner corners, not squares); got {self.cols} x {self.rows}")
+            raise ValueError(
+                f"a {self.kind} needs at least {low} inner corners each way "
+                f"(cols and rows count inner corners, not squares); got {self.cols} x {self.rows}"
+            )
         if not (np.isfinite(self.square) and self.square > 0):
             raise ValueError(f"square must be a positive length in metres, got {self.square!r}")
         object.__setattr__(self, "square", float(self.square))
@@ -97,8 +99,9 @@ class Board:
         if self.marker is None:
             raise ValueError("a ChArUco board needs the side of its markers (marker, metres)")
         if not (np.isfinite(self.marker) and 0 < self.marker < self.square):
-            raise ValueError(f"the marker side must be positive and smaller than the square "
-                             f"({self.square} m), got {self.marker!r}")
+            raise ValueError(
+                f"the marker side must be positive and smaller than the square ({self.square} m), got {self.marker!r}"
+            )
         object.__setattr__(self, "marker", float(self.marker))
         if self.dictionary is None:
             object.__setattr__(self, "dictionary", DEFAULT_DICTIONARY)
@@ -106,13 +109,14 @@ class Board:
         if not names:
             raise ValueError("this OpenCV has no aruco module: ChArUco boards are not available")
         if self.dictionary not in names:
-            raise ValueError(f"unknown ArUco dictionary {self.dictionary!r}; this OpenCV knows "
-                             f"{', '.join(names)}")
+            raise ValueError(f"unknown ArUco dictionary {self.dictionary!r}; this OpenCV knows {', '.join(names)}")
         need = self.n_markers
         have = self._dictionary_size()
         if need > have:
-            raise ValueError(f"a ChArUco board of {self.squares[0]} x {self.squares[1]} squares needs {need} "
-                             f"markers but {self.dictionary} has only {have}")
+            raise ValueError(
+                f"a ChArUco board of {self.squares[0]} x {self.squares[1]} squares needs {need} "
+                f"markers but {self.dictionary} has only {have}"
+            )
 
     # ----------------------------------------------------------------- sizes
     @property
@@ -154,10 +158,13 @@ class Board:
     def describe(self) -> str:
         """One line for reports: kind, corners, squares, sizes."""
         nx, ny = self.squares
-        text = (f"{self.kind} {self.cols}x{self.rows} inner corners ({nx}x{ny} squares), "
-                f"square {self.square * 1000:g} mm")
+        text = (
+            f"{self.kind} {self.cols}x{self.rows} inner corners ({nx}x{ny} squares), square {self.square * 1000:g} mm"
+        )
         if self.kind == "charuco":
-            text += f", marker {self.marker * 1000:g} mm, {self.dictionary}" + (", legacy layout" if self.legacy else "")
+            text += f", marker {self.marker * 1000:g} mm, {self.dictionary}" + (
+                ", legacy layout" if self.legacy else ""
+            )
         return text
 
     def to_dict(self) -> dict:

@@ -15,15 +15,15 @@ from __future__ import annotations
 
 import os
 from collections import Counter
-from typing import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
+from markercl.calibration import report as rp
 from markercl.calibration.boards import Board
 from markercl.calibration.detect import MIN_CORNERS, BoardDetection, detect_board
 from markercl.calibration.fit import FitError, fit_camera, projection_std_px
 from markercl.calibration.images import collect_images, read_gray
-from markercl.calibration import report as rp
 from markercl.calibration.report import CalibrationReport, ImageResult, compute_coverage, find_outliers
 
 __all__ = ["MIN_VIEWS", "NotEnoughViewsError", "calibrate_detections", "calibrate_images"]
@@ -42,17 +42,26 @@ class NotEnoughViewsError(FitError):
         if not self.images:
             msg = "no images to calibrate from"
         else:
-            msg = (f"only {len(used)} usable views of {len(self.images)} images; at least {needed} are needed")
+            msg = f"only {len(used)} usable views of {len(self.images)} images; at least {needed} are needed"
             shown = "; ".join(f"{r.name}: {r.reason}" for r in bad[:5])
             if shown:
                 msg += f" ({shown}{'; ...' if len(bad) > 5 else ''})"
         super().__init__(msg)
 
 
-def calibrate_images(images: Iterable[str | os.PathLike], board: Board, *, model: str = "radtan",
-                     n_coeffs: int | None = None, detector: str = "auto", min_views: int = MIN_VIEWS,
-                     drop_outliers: bool = False, reject_corners: bool = True, name: str = "",
-                     on_image: Callable[[int, int, ImageResult], None] | None = None) -> CalibrationReport:
+def calibrate_images(
+    images: Iterable[str | os.PathLike],
+    board: Board,
+    *,
+    model: str = "radtan",
+    n_coeffs: int | None = None,
+    detector: str = "auto",
+    min_views: int = MIN_VIEWS,
+    drop_outliers: bool = False,
+    reject_corners: bool = True,
+    name: str = "",
+    on_image: Callable[[int, int, ImageResult], None] | None = None,
+) -> CalibrationReport:
     """Calibrate a camera from images of a board.
 
     Args:
@@ -105,29 +114,66 @@ def calibrate_images(images: Iterable[str | os.PathLike], board: Board, *, model
     image_size = next(s for s in readable if counts[s] == top)  # the most common size, first seen on ties
     for k, (res, size) in enumerate(zip(results, sizes)):
         if size is not None and size != image_size:
-            results[k] = ImageResult(res.path, rp.WRONG_SIZE,
-                                     f"size {size[0]}x{size[1]} differs from the {image_size[0]}x{image_size[1]} "
-                                     f"of the other images")
-    return _calibrate(results, board, image_size, model=model, n_coeffs=n_coeffs, min_views=min_views,
-                      drop_outliers=drop_outliers, reject_corners=reject_corners, name=name)
+            results[k] = ImageResult(
+                res.path,
+                rp.WRONG_SIZE,
+                f"size {size[0]}x{size[1]} differs from the {image_size[0]}x{image_size[1]} of the other images",
+            )
+    return _calibrate(
+        results,
+        board,
+        image_size,
+        model=model,
+        n_coeffs=n_coeffs,
+        min_views=min_views,
+        drop_outliers=drop_outliers,
+        reject_corners=reject_corners,
+        name=name,
+    )
 
 
-def calibrate_detections(detections: Sequence[tuple[str, BoardDetection]], board: Board,
-                         image_size: tuple[int, int], *, model: str = "radtan", n_coeffs: int | None = None,
-                         min_views: int = MIN_VIEWS, drop_outliers: bool = False, reject_corners: bool = True,
-                         name: str = "") -> CalibrationReport:
+def calibrate_detections(
+    detections: Sequence[tuple[str, BoardDetection]],
+    board: Board,
+    image_size: tuple[int, int],
+    *,
+    model: str = "radtan",
+    n_coeffs: int | None = None,
+    min_views: int = MIN_VIEWS,
+    drop_outliers: bool = False,
+    reject_corners: bool = True,
+    name: str = "",
+) -> CalibrationReport:
     """:func:`calibrate_images` from corners already found: ``(label, detection)`` per image."""
     results = []
     for label, det in detections:
         status = rp.USED if det.ok else (rp.TOO_FEW if det.status == "too_few_corners" else rp.NOT_FOUND)
         results.append(ImageResult(str(label), status, det.reason, det))
-    return _calibrate(results, board, (int(image_size[0]), int(image_size[1])), model=model, n_coeffs=n_coeffs,
-                      min_views=min_views, drop_outliers=drop_outliers, reject_corners=reject_corners, name=name)
+    return _calibrate(
+        results,
+        board,
+        (int(image_size[0]), int(image_size[1])),
+        model=model,
+        n_coeffs=n_coeffs,
+        min_views=min_views,
+        drop_outliers=drop_outliers,
+        reject_corners=reject_corners,
+        name=name,
+    )
 
 
-def _calibrate(results: list[ImageResult], board: Board, image_size: tuple[int, int], *, model: str,
-               n_coeffs: int | None, min_views: int, drop_outliers: bool, reject_corners: bool,
-               name: str) -> CalibrationReport:
+def _calibrate(
+    results: list[ImageResult],
+    board: Board,
+    image_size: tuple[int, int],
+    *,
+    model: str,
+    n_coeffs: int | None,
+    min_views: int,
+    drop_outliers: bool,
+    reject_corners: bool,
+    name: str,
+) -> CalibrationReport:
     if min_views < 1:
         raise ValueError("min_views must be at least 1")
     n_coeffs = 5 if n_coeffs is None else int(n_coeffs)
@@ -164,15 +210,19 @@ def _calibrate(results: list[ImageResult], board: Board, image_size: tuple[int, 
             break
         for k in current_idx:
             if keep[k].mean() < rp.MIN_KEPT_CORNER_FRACTION or keep[k].sum() < MIN_CORNERS:
-                dropped[k] = (f"{int((~keep[k]).sum())} of {keep[k].size} corners far off the fit: "
-                              f"the corners are wrong or the board is bent; left out")
+                dropped[k] = (
+                    f"{int((~keep[k]).sum())} of {keep[k].size} corners far off the fit: "
+                    f"the corners are wrong or the board is bent; left out"
+                )
         current_idx = [k for k in current_idx if k not in dropped]
         if len(current_idx) < min_views:
             break
         current = fit(current_idx)
     if len(current_idx) < min_views:
-        final_results = [ImageResult(r.path, rp.OUTLIER_DROPPED, dropped[k], r.detection, outlier=True)
-                         if k in dropped else r for k, r in enumerate(results)]
+        final_results = [
+            ImageResult(r.path, rp.OUTLIER_DROPPED, dropped[k], r.detection, outlier=True) if k in dropped else r
+            for k, r in enumerate(results)
+        ]
         raise NotEnoughViewsError(final_results, min_views)
 
     # outlier views
@@ -199,12 +249,21 @@ def _calibrate(results: list[ImageResult], board: Board, image_size: tuple[int, 
     for k, r in enumerate(results):
         rejected = np.asarray(r.detection.corner_ids[~keep[k]]) if k in keep else np.zeros(0, dtype=np.intp)
         if k in per_view:
-            r = ImageResult(r.path, rp.USED, "", r.detection, outlier=k in outlier_set, rejected_ids=rejected,
-                            **per_view[k])
+            r = ImageResult(
+                r.path, rp.USED, "", r.detection, outlier=k in outlier_set, rejected_ids=rejected, **per_view[k]
+            )
         elif k in dropped:
             rms, mx = first_errors.get(k, (float("nan"), float("nan")))
-            r = ImageResult(r.path, rp.OUTLIER_DROPPED, dropped[k], r.detection, rms_px=rms, max_px=mx,
-                            outlier=True, rejected_ids=rejected)
+            r = ImageResult(
+                r.path,
+                rp.OUTLIER_DROPPED,
+                dropped[k],
+                r.detection,
+                rms_px=rms,
+                max_px=mx,
+                outlier=True,
+                rejected_ids=rejected,
+            )
         final_results.append(r)
     coverage = compute_coverage([results[k].detection.uv_px[keep[k]] for k in final_idx], image_size)
     border_rays = final.camera.rays_from_pixels(_border_pixels(image_size))
@@ -212,9 +271,17 @@ def _calibrate(results: list[ImageResult], board: Board, image_size: tuple[int, 
     finite = border_std[np.isfinite(border_std)]
     border_std_px = float(finite.max()) if finite.size else float("nan")
     warnings = _warnings(final, final_results, coverage, image_size, board, border_rays, border_std_px)
-    return CalibrationReport(camera=final.camera, board=board, image_size=image_size, fit=final,
-                             images=tuple(final_results), coverage=coverage, border_std_px=border_std_px,
-                             warnings=tuple(warnings), status="warnings" if warnings else "ok")
+    return CalibrationReport(
+        camera=final.camera,
+        board=board,
+        image_size=image_size,
+        fit=final,
+        images=tuple(final_results),
+        coverage=coverage,
+        border_std_px=border_std_px,
+        warnings=tuple(warnings),
+        status="warnings" if warnings else "ok",
+    )
 
 
 def _errors(residuals_px: np.ndarray) -> tuple[float, float]:
@@ -227,8 +294,14 @@ def _border_pixels(image_size: tuple[int, int], n: int = 100) -> np.ndarray:
     t = np.linspace(0.0, 1.0, n)
     u = -0.5 + t * w
     v = -0.5 + t * h
-    return np.concatenate([np.stack([u, np.full(n, -0.5)], 1), np.stack([u, np.full(n, h - 0.5)], 1),
-                           np.stack([np.full(n, -0.5), v], 1), np.stack([np.full(n, w - 0.5), v], 1)])
+    return np.concatenate(
+        [
+            np.stack([u, np.full(n, -0.5)], 1),
+            np.stack([u, np.full(n, h - 0.5)], 1),
+            np.stack([np.full(n, -0.5), v], 1),
+            np.stack([np.full(n, w - 0.5), v], 1),
+        ]
+    )
 
 
 def _warnings(fit, results, coverage, image_size, board, border_rays, border_std_px) -> list[str]:
@@ -238,20 +311,28 @@ def _warnings(fit, results, coverage, image_size, board, border_rays, border_std
         out.append(f"only {len(used)} usable views; {rp.RECOMMENDED_VIEWS} or more are recommended")
     gr, gc = coverage.counts.shape
     if coverage.fraction < rp.MIN_COVERAGE:
-        out.append(f"the corners cover only {coverage.fraction:.0%} of the {gc}x{gr} image cells "
-                   f"(want {rp.MIN_COVERAGE:.0%}): show the board in the empty cells of the heat map")
+        out.append(
+            f"the corners cover only {coverage.fraction:.0%} of the {gc}x{gr} image cells "
+            f"(want {rp.MIN_COVERAGE:.0%}): show the board in the empty cells of the heat map"
+        )
     if coverage.border_fraction < rp.MIN_BORDER_COVERAGE:
-        out.append(f"the corners reach only {coverage.border_fraction:.0%} of the border cells "
-                   f"(want {rp.MIN_BORDER_COVERAGE:.0%}): the distortion near the image edges is extrapolated; "
-                   f"hold the board near the edges and corners")
+        out.append(
+            f"the corners reach only {coverage.border_fraction:.0%} of the border cells "
+            f"(want {rp.MIN_BORDER_COVERAGE:.0%}): the distortion near the image edges is extrapolated; "
+            f"hold the board near the edges and corners"
+        )
     if np.isfinite(border_std_px) and border_std_px > rp.MAX_BORDER_STD_PX:
-        out.append(f"near the image border the calibration is uncertain by up to {border_std_px:.2f} px (1 sigma, "
-                   f"want below {rp.MAX_BORDER_STD_PX:g} px): the corners reach only {coverage.radial_reach:.2f} of "
-                   f"the half-diagonal; add views with the board close to the image corners")
+        out.append(
+            f"near the image border the calibration is uncertain by up to {border_std_px:.2f} px (1 sigma, "
+            f"want below {rp.MAX_BORDER_STD_PX:g} px): the corners reach only {coverage.radial_reach:.2f} of "
+            f"the half-diagonal; add views with the board close to the image corners"
+        )
     tilted = sum(1 for r in used if r.tilt_deg >= rp.TILT_DEG)
     if tilted < rp.MIN_TILTED_VIEWS:
-        out.append(f"only {tilted} views with the board tilted by {rp.TILT_DEG:g} deg or more (want "
-                   f"{rp.MIN_TILTED_VIEWS}): the focal length is poorly separated from the distance; tilt the board")
+        out.append(
+            f"only {tilted} views with the board tilted by {rp.TILT_DEG:g} deg or more (want "
+            f"{rp.MIN_TILTED_VIEWS}): the focal length is poorly separated from the distance; tilt the board"
+        )
     w, h = image_size
     scale = {"fx": fit.camera.fx, "fy": fit.camera.fy, "cx": w, "cy": h}
     for name in ("fx", "fy", "cx", "cy"):
@@ -260,14 +341,18 @@ def _warnings(fit, results, coverage, image_size, board, border_rays, border_std
             out.append(f"{name} is not determined by these views (singular normal equations)")
         elif s > rp.MAX_REL_STD * scale[name]:
             what = "of its value" if name.startswith("f") else ("of the width" if name == "cx" else "of the height")
-            out.append(f"{name} is poorly determined: standard deviation {s:.2f} px is {s / scale[name]:.2%} "
-                       f"{what} (want below {rp.MAX_REL_STD:.1%})")
+            out.append(
+                f"{name} is poorly determined: standard deviation {s:.2f} px is {s / scale[name]:.2%} "
+                f"{what} (want below {rp.MAX_REL_STD:.1%})"
+            )
     if not fit.determined and all(np.isfinite(fit.std_by_name[n]) for n in ("fx", "fy", "cx", "cy")):
         bad = [n for n, s in zip(fit.param_names, fit.std) if not np.isfinite(s)]
         out.append(f"{', '.join(bad)} not determined by these views")
     if fit.rms_px > rp.MAX_RMS_PX:
-        out.append(f"RMS reprojection error {fit.rms_px:.2f} px is above {rp.MAX_RMS_PX:g} px: check the board "
-                   f"(--cols/--rows count inner corners), blurred or bent-board images, or the lens model")
+        out.append(
+            f"RMS reprojection error {fit.rms_px:.2f} px is above {rp.MAX_RMS_PX:g} px: check the board "
+            f"(--cols/--rows count inner corners), blurred or bent-board images, or the lens model"
+        )
     n_rej = sum(len(r.rejected_ids) for r in used)
     n_all = sum(r.n_corners + len(r.rejected_ids) for r in used)
     if n_rej > rp.MAX_REJECTED_FRACTION * max(n_all, 1):
@@ -275,24 +360,33 @@ def _warnings(fit, results, coverage, image_size, board, border_rays, border_std
         out.append(f"{n_rej} of {n_all} corners were far off the fit and left out: {per}")
     gone = [r for r in results if r.status == rp.OUTLIER_DROPPED]
     if gone:
-        out.append(f"{len(gone)} image(s) left out as outliers: "
-                   + "; ".join(f"{r.name}: {r.reason}" + (f" ({r.rms_px:.3f} px)" if np.isfinite(r.rms_px) else "")
-                               for r in gone))
+        out.append(
+            f"{len(gone)} image(s) left out as outliers: "
+            + "; ".join(
+                f"{r.name}: {r.reason}" + (f" ({r.rms_px:.3f} px)" if np.isfinite(r.rms_px) else "") for r in gone
+            )
+        )
     outl = [r for r in used if r.outlier]
     if outl:
         med = float(np.median([r.rms_px for r in used]))
         names = ", ".join(f"{r.name} ({r.rms_px:.3f} px)" for r in outl)
-        out.append(f"{len(outl)} outlier image(s): {names}, against a median of {med:.3f} px: check them "
-                   f"(motion blur, bent board, wrong corners); --drop-outliers leaves them out")
+        out.append(
+            f"{len(outl)} outlier image(s): {names}, against a median of {med:.3f} px: check them "
+            f"(motion blur, bent board, wrong corners); --drop-outliers leaves them out"
+        )
     bad = int(np.sum(~np.all(np.isfinite(border_rays), axis=1)))
     if bad:
-        out.append(f"the fitted distortion folds back inside the image: {bad} of {len(border_rays)} border pixels tested "
-                   f"have no ray; the calibration is unusable near the image border (cover it with the board, or "
-                   f"use fewer coefficients)")
+        out.append(
+            f"the fitted distortion folds back inside the image: {bad} of {len(border_rays)} border pixels tested "
+            f"have no ray; the calibration is unusable near the image border (cover it with the board, or "
+            f"use fewer coefficients)"
+        )
     readable = [r for r in results if r.status in (rp.USED, rp.OUTLIER_DROPPED, rp.NOT_FOUND, rp.TOO_FEW)]
     missed = [r for r in readable if r.status in (rp.NOT_FOUND, rp.TOO_FEW)]
     if readable and len(missed) > len(readable) / 2:
-        out.append(f"the board was not found in {len(missed)} of {len(readable)} readable images: check "
-                   f"--cols/--rows ({board.cols}x{board.rows} inner corners = {board.squares[0]}x{board.squares[1]} "
-                   f"squares) and --board")
+        out.append(
+            f"the board was not found in {len(missed)} of {len(readable)} readable images: check "
+            f"--cols/--rows ({board.cols}x{board.rows} inner corners = {board.squares[0]}x{board.squares[1]} "
+            f"squares) and --board"
+        )
     return out

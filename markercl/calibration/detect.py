@@ -35,8 +35,15 @@ import numpy as np
 
 from markercl.calibration.boards import Board
 
-__all__ = ["BoardDetection", "DETECTORS", "corner_spacing_px", "detect_board", "refine_corners", "symmetry_score",
-           "validate_corners"]
+__all__ = [
+    "BoardDetection",
+    "DETECTORS",
+    "corner_spacing_px",
+    "detect_board",
+    "refine_corners",
+    "symmetry_score",
+    "validate_corners",
+]
 
 DETECTORS = ("auto", "sb", "classic")
 # cornerSubPix: half window = this fraction of the distance to the nearest neighbouring corner
@@ -116,8 +123,9 @@ def symmetry_score(gray: np.ndarray, uv_px: np.ndarray, half_px: np.ndarray) -> 
     for k, ((u, v), h) in enumerate(zip(np.asarray(uv_px, dtype=np.float64), np.asarray(half_px))):
         g = np.arange(-int(h), int(h) + 1, dtype=np.float32)
         X, Y = np.meshgrid(g, g)
-        P = cv2.remap(f, (u + X).astype(np.float32), (v + Y).astype(np.float32), cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+        P = cv2.remap(
+            f, (u + X).astype(np.float32), (v + Y).astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        ).astype(np.float64)
         den = np.sum((P - P.mean()) ** 2)
         out[k] = np.sum((P - P[::-1, ::-1]) ** 2) / den if den > 0 else np.inf
     return out
@@ -192,8 +200,9 @@ def detect_board(gray: np.ndarray, board: Board, detector: str = "auto") -> Boar
         method = "classic"
     if not found or corners is None or len(corners) != board.n_corners:
         tried = {"auto": "SB and classic detectors", "sb": "SB detector", "classic": "classic detector"}[detector]
-        return BoardDetection("not_found", reason=f"no {board.cols}x{board.rows} inner-corner checkerboard found "
-                                                  f"({tried})")
+        return BoardDetection(
+            "not_found", reason=f"no {board.cols}x{board.rows} inner-corner checkerboard found ({tried})"
+        )
     uv = corners.reshape(-1, 2).astype(np.float64)
     ids = np.arange(board.n_corners)
     uv = refine_corners(gray, uv, corner_spacing_px(uv, ids, board.cols))
@@ -202,9 +211,12 @@ def detect_board(gray: np.ndarray, board: Board, detector: str = "auto") -> Boar
     if n_bad:
         uv, ids = uv[keep], ids[keep]
         if len(ids) < max(MIN_CORNERS, board.n_corners // 2):
-            return BoardDetection("too_few_corners", reason=f"{n_bad} of {board.n_corners} corners failed "
-                                                            f"validation (not an X junction or found twice)",
-                                  method=method, n_dropped=n_bad)
+            return BoardDetection(
+                "too_few_corners",
+                reason=f"{n_bad} of {board.n_corners} corners failed validation (not an X junction or found twice)",
+                method=method,
+                n_dropped=n_bad,
+            )
     return BoardDetection("ok", uv, ids, method, n_dropped=n_bad)
 
 
@@ -216,18 +228,24 @@ def _detect_charuco(gray: np.ndarray, board: Board) -> BoardDetection:
     if corners is None or ids is None or len(ids) == 0:
         if n_markers == 0:
             return BoardDetection("not_found", reason=f"no {board.dictionary} markers found")
-        return BoardDetection("not_found", reason=(
-            f"{n_markers} {board.dictionary} markers found but no ChArUco corners: check --cols/--rows "
-            f"(inner corners; this board has {board.squares[0]}x{board.squares[1]} squares) and the legacy "
-            f"layout switch"))
+        return BoardDetection(
+            "not_found",
+            reason=(
+                f"{n_markers} {board.dictionary} markers found but no ChArUco corners: check --cols/--rows "
+                f"(inner corners; this board has {board.squares[0]}x{board.squares[1]} squares) and the legacy "
+                f"layout switch"
+            ),
+        )
     ids = ids.reshape(-1).astype(np.intp)
     uv = corners.reshape(-1, 2).astype(np.float64)
     if len(ids) < MIN_CHARUCO_CORNERS:
-        return BoardDetection("too_few_corners", reason=f"only {len(ids)} ChArUco corners "
-                                                        f"(need {MIN_CHARUCO_CORNERS})", method="charuco")
+        return BoardDetection(
+            "too_few_corners", reason=f"only {len(ids)} ChArUco corners (need {MIN_CHARUCO_CORNERS})", method="charuco"
+        )
     if cv_board.checkCharucoCornersCollinear(ids.reshape(-1, 1).astype(np.int32)):
-        return BoardDetection("too_few_corners", reason=f"the {len(ids)} ChArUco corners found lie on one line",
-                              method="charuco")
+        return BoardDetection(
+            "too_few_corners", reason=f"the {len(ids)} ChArUco corners found lie on one line", method="charuco"
+        )
     order = np.argsort(ids)
     ids, uv = ids[order], uv[order]
     # no second refinement: the window of cornerSubPix must stay inside the white gap between a

@@ -123,8 +123,9 @@ def _check_views(object_points, uv_px) -> tuple[list[np.ndarray], list[np.ndarra
     return objs, uvs
 
 
-def fit_camera(object_points, uv_px, image_size: tuple[int, int], model: str = "radtan",
-               n_coeffs: int = 5, name: str = "") -> CameraFit:
+def fit_camera(
+    object_points, uv_px, image_size: tuple[int, int], model: str = "radtan", n_coeffs: int = 5, name: str = ""
+) -> CameraFit:
     """Calibrate a camera from board views.
 
     Args:
@@ -153,21 +154,34 @@ def fit_camera(object_points, uv_px, image_size: tuple[int, int], model: str = "
     try:
         if model == "radtan":
             flags = {4: cv2.CALIB_FIX_K3, 5: 0, 8: cv2.CALIB_RATIONAL_MODEL}[n_coeffs]
-            out = cv2.calibrateCameraExtended([o.astype(np.float32) for o in objs],
-                                              [u.astype(np.float32) for u in uvs], (w, h), None, None,
-                                              flags=flags, criteria=_CRITERIA)
+            out = cv2.calibrateCameraExtended(
+                [o.astype(np.float32) for o in objs],
+                [u.astype(np.float32) for u in uvs],
+                (w, h),
+                None,
+                None,
+                flags=flags,
+                criteria=_CRITERIA,
+            )
             _, K, dist, rvecs, tvecs = out[:5]
             dist = np.asarray(dist, dtype=np.float64).reshape(-1)[:n_coeffs]
         else:
             flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
-            _, K, dist, rvecs, tvecs = cv2.fisheye.calibrate([o.reshape(-1, 1, 3) for o in objs],
-                                                             [u.reshape(-1, 1, 2) for u in uvs], (w, h),
-                                                             None, None, flags=flags, criteria=_CRITERIA)
+            _, K, dist, rvecs, tvecs = cv2.fisheye.calibrate(
+                [o.reshape(-1, 1, 3) for o in objs],
+                [u.reshape(-1, 1, 2) for u in uvs],
+                (w, h),
+                None,
+                None,
+                flags=flags,
+                criteria=_CRITERIA,
+            )
             dist = np.asarray(dist, dtype=np.float64).reshape(-1)
     except cv2.error as exc:
         detail = str(exc).strip().splitlines()
-        raise FitError(f"OpenCV could not calibrate from these {len(objs)} views"
-                       + (f": {detail[-1].strip()}" if detail else "")) from None
+        raise FitError(
+            f"OpenCV could not calibrate from these {len(objs)} views" + (f": {detail[-1].strip()}" if detail else "")
+        ) from None
     K = np.asarray(K, dtype=np.float64)
     if not (np.all(np.isfinite(K)) and np.all(np.isfinite(dist))) or K[0, 0] <= 0 or K[1, 1] <= 0:
         raise FitError(f"the calibration diverged (K = {np.round(K, 3).tolist()}, dist = {np.round(dist, 4).tolist()})")
@@ -184,8 +198,9 @@ def _project(camera: Camera, obj: np.ndarray, rvec: np.ndarray, tvec: np.ndarray
         uv, J = cv2.projectPoints(obj, rvec, tvec, camera.K, camera.dist)
         J_pose, J_int = J[:, :6], J[:, 6:]
     else:
-        uv, J = cv2.fisheye.projectPoints(obj.reshape(-1, 1, 3), rvec.reshape(3, 1), tvec.reshape(3, 1),
-                                          camera.K, camera.dist)
+        uv, J = cv2.fisheye.projectPoints(
+            obj.reshape(-1, 1, 3), rvec.reshape(3, 1), tvec.reshape(3, 1), camera.K, camera.dist
+        )
         J_int, J_pose = J[:, :8], J[:, 8:14]
     return uv.reshape(-1, 2), J_int, J_pose
 
@@ -225,9 +240,20 @@ def _assess(camera: Camera, objs, uvs, rvecs, tvecs, n_coeffs: int) -> CameraFit
     view_rms = np.array([np.sqrt(np.mean(np.sum(r * r, axis=1))) for r in residuals])
     rms = float(np.sqrt(ssr / n))
     R_cb = np.stack([cv2.Rodrigues(rv)[0] for rv in rvecs])
-    return CameraFit(camera=camera, rms_px=rms, view_rms_px=view_rms, R_cb=R_cb, t_cb=np.stack(tvecs),
-                     residuals_px=tuple(residuals), param_names=names, params=params, std=std,
-                     sigma_px=float(np.sqrt(sigma2)), cov=cov, n_coeffs=n_coeffs)
+    return CameraFit(
+        camera=camera,
+        rms_px=rms,
+        view_rms_px=view_rms,
+        R_cb=R_cb,
+        t_cb=np.stack(tvecs),
+        residuals_px=tuple(residuals),
+        param_names=names,
+        params=params,
+        std=std,
+        sigma_px=float(np.sqrt(sigma2)),
+        cov=cov,
+        n_coeffs=n_coeffs,
+    )
 
 
 def projection_std_px(fit: CameraFit, rays) -> np.ndarray:
@@ -253,11 +279,12 @@ def projection_std_px(fit: CameraFit, rays) -> np.ndarray:
     cam = fit.camera
     zero = np.zeros(3)
     if cam.model == "radtan":
-        _, J = cv2.projectPoints(rays[ok], zero, zero, cam.K, cam.dist[:fit.n_coeffs])
+        _, J = cv2.projectPoints(rays[ok], zero, zero, cam.K, cam.dist[: fit.n_coeffs])
         J_int = J[:, 6:]
     else:
-        _, J = cv2.fisheye.projectPoints(rays[ok].reshape(-1, 1, 3), zero.reshape(3, 1), zero.reshape(3, 1),
-                                         cam.K, cam.dist)
+        _, J = cv2.fisheye.projectPoints(
+            rays[ok].reshape(-1, 1, 3), zero.reshape(3, 1), zero.reshape(3, 1), cam.K, cam.dist
+        )
         J_int = J[:, :8]
     J_int = J_int.reshape(-1, 2, J_int.shape[1])
     var = np.einsum("nip,pq,niq->n", J_int, fit.cov, J_int)

@@ -43,12 +43,30 @@ from markercl.camera import Camera
 from markercl.io.files import atomic_write_bytes
 
 __all__ = [
-    "CalibrationReport", "Coverage", "ImageResult", "compute_coverage", "coverage_image", "find_outliers",
-    "format_report", "write_coverage_png",
-    "CORNER_OUTLIER_FACTOR", "CORNER_OUTLIER_MIN_PX", "CORNER_REJECTION_ROUNDS", "GRID_COLS", "MAX_BORDER_STD_PX",
-    "MAX_REJECTED_FRACTION", "MAX_REL_STD", "MAX_RMS_PX", "MIN_BORDER_COVERAGE", "MIN_COVERAGE",
+    "CalibrationReport",
+    "Coverage",
+    "ImageResult",
+    "compute_coverage",
+    "coverage_image",
+    "find_outliers",
+    "format_report",
+    "write_coverage_png",
+    "CORNER_OUTLIER_FACTOR",
+    "CORNER_OUTLIER_MIN_PX",
+    "CORNER_REJECTION_ROUNDS",
+    "GRID_COLS",
+    "MAX_BORDER_STD_PX",
+    "MAX_REJECTED_FRACTION",
+    "MAX_REL_STD",
+    "MAX_RMS_PX",
+    "MIN_BORDER_COVERAGE",
+    "MIN_COVERAGE",
     "MIN_KEPT_CORNER_FRACTION",
-    "MIN_TILTED_VIEWS", "OUTLIER_FACTOR", "OUTLIER_MADS", "RECOMMENDED_VIEWS", "TILT_DEG",
+    "MIN_TILTED_VIEWS",
+    "OUTLIER_FACTOR",
+    "OUTLIER_MADS",
+    "RECOMMENDED_VIEWS",
+    "TILT_DEG",
 ]
 
 RECOMMENDED_VIEWS = 10
@@ -152,8 +170,13 @@ def compute_coverage(uv_px: list[np.ndarray], image_size: tuple[int, int], grid_
     half_diag = 0.5 * np.hypot(w, h)
     reach = float(np.max(np.linalg.norm(uv - centre, axis=1)) / half_diag) if uv.size else 0.0
     counts.setflags(write=False)
-    return Coverage(counts=counts, cell_px=(w / gc, h / gr), fraction=float(covered.mean()),
-                    border_fraction=float(covered[ring].mean()), radial_reach=reach)
+    return Coverage(
+        counts=counts,
+        cell_px=(w / gc, h / gr),
+        fraction=float(covered.mean()),
+        border_fraction=float(covered[ring].mean()),
+        radial_reach=reach,
+    )
 
 
 def find_outliers(view_rms_px: np.ndarray) -> np.ndarray:
@@ -219,23 +242,42 @@ class CalibrationReport:
             "board": self.board.to_dict(),
             "K": [[float(v) for v in row] for row in cam.K],
             "dist": [float(v) for v in cam.dist],
-            "parameters": {n: {"value": float(v), "std": float(s)}
-                           for n, v, s in zip(self.fit.param_names, self.fit.params, self.fit.std)},
+            "parameters": {
+                n: {"value": float(v), "std": float(s)}
+                for n, v, s in zip(self.fit.param_names, self.fit.params, self.fit.std)
+            },
             "rms_px": float(self.fit.rms_px),
             "sigma_px": float(self.fit.sigma_px),
             "views_used": len(self.used),
             "corners_used": int(sum(r.n_corners for r in self.used)),
-            "coverage": {"grid": [int(self.coverage.counts.shape[1]), int(self.coverage.counts.shape[0])],
-                         "fraction": self.coverage.fraction, "border_fraction": self.coverage.border_fraction,
-                         "radial_reach": self.coverage.radial_reach},
+            "coverage": {
+                "grid": [int(self.coverage.counts.shape[1]), int(self.coverage.counts.shape[0])],
+                "fraction": self.coverage.fraction,
+                "border_fraction": self.coverage.border_fraction,
+                "radial_reach": self.coverage.radial_reach,
+            },
             "border_std_px": float(self.border_std_px),
-            "images": [{"path": r.path, "status": r.status,
-                        **({"reason": r.reason} if r.reason else {}),
-                        **({"corners": r.n_corners, "rms_px": float(r.rms_px), "max_px": float(r.max_px),
-                            "outlier": bool(r.outlier), "rejected_corners": [int(i) for i in r.rejected_ids],
+            "images": [
+                {
+                    "path": r.path,
+                    "status": r.status,
+                    **({"reason": r.reason} if r.reason else {}),
+                    **(
+                        {
+                            "corners": r.n_corners,
+                            "rms_px": float(r.rms_px),
+                            "max_px": float(r.max_px),
+                            "outlier": bool(r.outlier),
+                            "rejected_corners": [int(i) for i in r.rejected_ids],
                             "tilt_deg": float(r.tilt_deg),
-                            "distance_m": float(r.distance_m)} if np.isfinite(r.rms_px) else {})}
-                       for r in self.images],
+                            "distance_m": float(r.distance_m),
+                        }
+                        if np.isfinite(r.rms_px)
+                        else {}
+                    ),
+                }
+                for r in self.images
+            ],
             "warnings": list(self.warnings),
         }
 
@@ -259,8 +301,10 @@ def format_report(report: CalibrationReport) -> str:
     for n, v, s in zip(fit.param_names, fit.params, fit.std):
         lines.append("  " + _fmt_param(n, v, s))
     vr = np.array([r.rms_px for r in report.used])
-    lines.append(f"RMS reprojection error {fit.rms_px:.4f} px over {sum(r.n_corners for r in report.used)} corners "
-                 f"(per image: median {np.median(vr):.4f}, max {vr.max():.4f} px)")
+    lines.append(
+        f"RMS reprojection error {fit.rms_px:.4f} px over {sum(r.n_corners for r in report.used)} corners "
+        f"(per image: median {np.median(vr):.4f}, max {vr.max():.4f} px)"
+    )
     lines.append("per image:")
     width = max(len(r.name) for r in report.images)
     for r in report.images:
@@ -270,17 +314,21 @@ def format_report(report: CalibrationReport) -> str:
             if r.status == OUTLIER_DROPPED:
                 tag += ", dropped"
             pose = f"  tilt {r.tilt_deg:4.1f} deg  at {r.distance_m:.3f} m" if np.isfinite(r.tilt_deg) else ""
-            lines.append(f"  {r.name:<{width}}  {r.n_corners:4d} corners  rms {r.rms_px:.4f} px  "
-                         f"max {r.max_px:.3f} px{pose}{tag}")
+            lines.append(
+                f"  {r.name:<{width}}  {r.n_corners:4d} corners  rms {r.rms_px:.4f} px  "
+                f"max {r.max_px:.3f} px{pose}{tag}"
+            )
     skipped = [r for r in report.images if r.status != USED and not np.isfinite(r.rms_px)]
     if skipped:
         lines.append(f"not used ({len(skipped)}):")
         for r in skipped:
             lines.append(f"  {r.name:<{width}}  {r.status}: {r.reason}")
     gr, gc = cov.counts.shape
-    lines.append(f"coverage: corners in {cov.fraction:.0%} of {gc}x{gr} cells, {cov.border_fraction:.0%} of the "
-                 f"border cells; reach {cov.radial_reach:.2f} of the half-diagonal; projection uncertainty "
-                 f"along the image border up to {report.border_std_px:.2f} px (1 sigma)")
+    lines.append(
+        f"coverage: corners in {cov.fraction:.0%} of {gc}x{gr} cells, {cov.border_fraction:.0%} of the "
+        f"border cells; reach {cov.radial_reach:.2f} of the half-diagonal; projection uncertainty "
+        f"along the image border up to {report.border_std_px:.2f} px (1 sigma)"
+    )
     if report.warnings:
         lines.append("warnings:")
         lines.extend(f"  - {wn}" for wn in report.warnings)
@@ -321,9 +369,16 @@ def coverage_image(report: CalibrationReport, max_width: int = 960) -> np.ndarra
         for j in range(gc):
             org = (int(j * W / gc) + 4, int(i * H / gr) + 16)
             cv2.putText(canvas, str(int(counts[i, j])), org, font, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+
     def dot(u, v, colour):
-        cv2.circle(canvas, (int(round((u + 0.5) * scale - 0.5)), int(round((v + 0.5) * scale - 0.5))), 1,
-                   colour, -1, cv2.LINE_AA)
+        cv2.circle(
+            canvas,
+            (int(round((u + 0.5) * scale - 0.5)), int(round((v + 0.5) * scale - 0.5))),
+            1,
+            colour,
+            -1,
+            cv2.LINE_AA,
+        )
 
     for r in report.images:
         if r.detection is None or r.status not in (USED, OUTLIER_DROPPED):
@@ -333,9 +388,11 @@ def coverage_image(report: CalibrationReport, max_width: int = 960) -> np.ndarra
         for (u, v), rej in zip(r.detection.uv_px, rejected):
             dot(u, v, (40, 40, 255) if rej else colour)
     cov = report.coverage
-    title = (f"{len(report.used)} views, {sum(r.n_corners for r in report.used)} corners | cells covered "
-             f"{cov.fraction:.0%}, border {cov.border_fraction:.0%}, reach {cov.radial_reach:.2f} | "
-             f"RMS {report.fit.rms_px:.3f} px")
+    title = (
+        f"{len(report.used)} views, {sum(r.n_corners for r in report.used)} corners | cells covered "
+        f"{cov.fraction:.0%}, border {cov.border_fraction:.0%}, reach {cov.radial_reach:.2f} | "
+        f"RMS {report.fit.rms_px:.3f} px"
+    )
     bar = np.full((24, W, 3), 255, dtype=np.uint8)
     cv2.putText(bar, title, (4, 17), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     return np.concatenate([bar, canvas], axis=0)

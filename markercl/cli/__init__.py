@@ -40,8 +40,11 @@ class _LazyGroup(click.Group):
         import markercl.cli as pkg
 
         # an underscore in the module name is a hyphen in the command: cmd_simulate_board -> simulate-board
-        names = [m.name[len(_PREFIX):].replace("_", "-") for m in pkgutil.iter_modules(pkg.__path__)
-                 if m.name.startswith(_PREFIX)]
+        names = [
+            m.name[len(_PREFIX) :].replace("_", "-")
+            for m in pkgutil.iter_modules(pkg.__path__)
+            if m.name.startswith(_PREFIX)
+        ]
         return sorted(names)
 
     def get_command(self, ctx, name):

@@ -20,19 +20,44 @@ def _range(text: str) -> tuple[float, float]:
 def detector_options(f):
     """Add ``--threshold --centroid --identify --led-colors --roi --distance-range`` to a command."""
     opts = [
-        click.option("--threshold", type=float, default=None,
-                     help="Fixed detection threshold in grey levels. Default: automatic from the image histogram."),
-        click.option("--centroid", type=click.Choice(_CENTROIDS), default="windowed", show_default=True,
-                     help="Centroid estimator (docs/detection.md)."),
-        click.option("--identify", "rules", default="upright", show_default=True,
-                     help="L/R rules in order: upright, temporal, color (comma-separated)."),
-        click.option("--led-colors", default=None,
-                     help="LED colours for the color rule: L,R of both rigs (e.g. red,green) or A.L,A.R,B.L,B.R. "
-                          "Puts 'color' first among the --identify rules if it is not there."),
-        click.option("--roi/--no-roi", default=False, show_default=True,
-                     help="Search first near the previous frame's LEDs (falls back to the whole frame)."),
-        click.option("--distance-range", default=None, metavar="MIN,MAX",
-                     help="Plausible camera-to-camera distances in metres (default 0.3,100)."),
+        click.option(
+            "--threshold",
+            type=float,
+            default=None,
+            help="Fixed detection threshold in grey levels. Default: automatic from the image histogram.",
+        ),
+        click.option(
+            "--centroid",
+            type=click.Choice(_CENTROIDS),
+            default="windowed",
+            show_default=True,
+            help="Centroid estimator (docs/detection.md).",
+        ),
+        click.option(
+            "--identify",
+            "rules",
+            default="upright",
+            show_default=True,
+            help="L/R rules in order: upright, temporal, color (comma-separated).",
+        ),
+        click.option(
+            "--led-colors",
+            default=None,
+            help="LED colours for the color rule: L,R of both rigs (e.g. red,green) or A.L,A.R,B.L,B.R. "
+            "Puts 'color' first among the --identify rules if it is not there.",
+        ),
+        click.option(
+            "--roi/--no-roi",
+            default=False,
+            show_default=True,
+            help="Search first near the previous frame's LEDs (falls back to the whole frame).",
+        ),
+        click.option(
+            "--distance-range",
+            default=None,
+            metavar="MIN,MAX",
+            help="Plausible camera-to-camera distances in metres (default 0.3,100).",
+        ),
     ]
     for opt in reversed(opts):
         f = opt(f)

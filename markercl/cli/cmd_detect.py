@@ -11,17 +11,42 @@ from markercl.cli._detector_options import detector_config, detector_options
 
 @click.command("detect")
 @click.argument("dataset", type=click.Path(path_type=Path))
-@click.option("--out", "-o", type=click.Path(path_type=Path), default=Path("centroids.csv"), show_default=True,
-              help="Centroids CSV to write (frame,camera,marker,u,v,...).")
+@click.option(
+    "--out",
+    "-o",
+    type=click.Path(path_type=Path),
+    default=Path("centroids.csv"),
+    show_default=True,
+    help="Centroids CSV to write (frame,camera,marker,u,v,...).",
+)
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
 @detector_options
-@click.option("--include-ambiguous", is_flag=True,
-              help="Also write the best guess of ambiguous frames (status column 'ambiguous').")
-@click.option("--report", type=click.Path(path_type=Path), default=None,
-              help="Also write every frame's status to this CSV (frame,status,detail,n_blobs_a,n_blobs_b).")
+@click.option(
+    "--include-ambiguous",
+    is_flag=True,
+    help="Also write the best guess of ambiguous frames (status column 'ambiguous').",
+)
+@click.option(
+    "--report",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Also write every frame's status to this CSV (frame,status,detail,n_blobs_a,n_blobs_b).",
+)
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
-def command(dataset, out, overwrite, threshold, centroid, rules, led_colors, roi, distance_range, include_ambiguous,
-            report, quiet):
+def command(
+    dataset,
+    out,
+    overwrite,
+    threshold,
+    centroid,
+    rules,
+    led_colors,
+    roi,
+    distance_range,
+    include_ambiguous,
+    report,
+    quiet,
+):
     """Detect, choose and label the LEDs of every frame pair of DATASET.
 
     Writes one row per labelled LED: frame (file stem), camera (A or B, the
@@ -37,7 +62,8 @@ def command(dataset, out, overwrite, threshold, centroid, rules, led_colors, roi
     config = detector_config(threshold, centroid, rules, led_colors, roi, distance_range)
     ds = load_dataset(dataset)
     with progress_bar("detecting", quiet) as progress:
-        summary = detect_dataset(ds, out, config, include_ambiguous=include_ambiguous, overwrite=overwrite,
-                                 report=report, progress=progress)
+        summary = detect_dataset(
+            ds, out, config, include_ambiguous=include_ambiguous, overwrite=overwrite, report=report, progress=progress
+        )
     if not quiet:
         click.echo(summary.text(), err=True)

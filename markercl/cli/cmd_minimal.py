@@ -9,9 +9,12 @@ import click
 
 @click.command("minimal")
 @click.argument("problem", type=click.Path(path_type=Path), metavar="PROBLEM.json")
-@click.option("--all-real", is_flag=True,
-              help="Also print real solutions with a negative distance (the bearings reversed), "
-                   "which the paper counts among the real solutions but which contradict the measurements.")
+@click.option(
+    "--all-real",
+    is_flag=True,
+    help="Also print real solutions with a negative distance (the bearings reversed), "
+    "which the paper counts among the real solutions but which contradict the measurements.",
+)
 def command(problem: Path, all_real: bool):
     """Relative pose of two robots from a minimal set of ranges and bearings.
 

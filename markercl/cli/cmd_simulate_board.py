@@ -34,26 +34,75 @@ def _resolution(text: str) -> tuple[int, int]:
 @click.argument("out", type=click.Path(path_type=Path, file_okay=False))
 @click.option("--views", "-n", type=int, default=20, show_default=True, help="Views to render.")
 @click.option("--seed", "-s", type=int, default=0, show_default=True, help="Random seed (same seed, same images).")
-@click.option("--camera", "preset", type=click.Choice(["radtan", "fisheye"]), default="radtan", show_default=True,
-              help="Built-in camera: radtan (74x55 deg, k1 = -0.30) or fisheye (equidistant, 153x116 deg).")
-@click.option("--resolution", default="800x600", show_default=True, metavar="WxH",
-              help="Image size of the built-in camera (its intrinsics scale with it).")
-@click.option("--calib", type=click.Path(path_type=Path, dir_okay=False, exists=True),
-              help="Use this calibration instead (any supported format; it must give the image size).")
+@click.option(
+    "--camera",
+    "preset",
+    type=click.Choice(["radtan", "fisheye"]),
+    default="radtan",
+    show_default=True,
+    help="Built-in camera: radtan (74x55 deg, k1 = -0.30) or fisheye (equidistant, 153x116 deg).",
+)
+@click.option(
+    "--resolution",
+    default="800x600",
+    show_default=True,
+    metavar="WxH",
+    help="Image size of the built-in camera (its intrinsics scale with it).",
+)
+@click.option(
+    "--calib",
+    type=click.Path(path_type=Path, dir_okay=False, exists=True),
+    help="Use this calibration instead (any supported format; it must give the image size).",
+)
 @_board_options
 @click.option("--blur", type=float, default=0.7, show_default=True, help="Gaussian blur sigma, px.")
 @click.option("--noise", type=float, default=2.0, show_default=True, help="Gaussian noise sigma, grey levels.")
-@click.option("--supersample", type=int, default=2, show_default=True,
-              help="Samples per pixel along each axis (each box-filtered over its footprint).")
-@click.option("--fill", metavar="MIN,MAX",
-              help="Board diagonal as a fraction of the image diagonal [0.35,0.65; fisheye 0.3,0.55].")
-@click.option("--tilt", metavar="MIN,MAX",
-              help="Board tilt away from facing the camera, degrees [10,50; fisheye 5,35].")
-@click.option("--format", "fmt", type=click.Choice(["opencv", "ros", "kalibr"]), default="opencv",
-              show_default=True, help="Format of the true calibration written (camera_true.yaml).")
+@click.option(
+    "--supersample",
+    type=int,
+    default=2,
+    show_default=True,
+    help="Samples per pixel along each axis (each box-filtered over its footprint).",
+)
+@click.option(
+    "--fill",
+    metavar="MIN,MAX",
+    help="Board diagonal as a fraction of the image diagonal [0.35,0.65; fisheye 0.3,0.55].",
+)
+@click.option(
+    "--tilt", metavar="MIN,MAX", help="Board tilt away from facing the camera, degrees [10,50; fisheye 5,35]."
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["opencv", "ros", "kalibr"]),
+    default="opencv",
+    show_default=True,
+    help="Format of the true calibration written (camera_true.yaml).",
+)
 @click.option("--overwrite", is_flag=True, help="Replace the views of a previous run in OUT.")
-def command(out, views, seed, preset, resolution, calib, kind, cols, rows, square, marker, dictionary,
-            legacy_pattern, blur, noise, supersample, fill, tilt, fmt, overwrite):
+def command(
+    out,
+    views,
+    seed,
+    preset,
+    resolution,
+    calib,
+    kind,
+    cols,
+    rows,
+    square,
+    marker,
+    dictionary,
+    legacy_pattern,
+    blur,
+    noise,
+    supersample,
+    fill,
+    tilt,
+    fmt,
+    overwrite,
+):
     """Render VIEWS views of a calibration board into OUT, with the true calibration.
 
     Writes OUT/images/view_NNN.png, OUT/camera_true.yaml (the camera that
@@ -98,15 +147,39 @@ def command(out, views, seed, preset, resolution, calib, kind, cols, rows, squar
     for p in old:
         p.unlink()
     try:
-        sim = write_board_views(out, cam, board, views, seed, fmt=fmt, supersample=supersample, blur_px=blur,
-                                noise=noise, fill=fill_r, tilt_deg=tilt_r)
+        sim = write_board_views(
+            out,
+            cam,
+            board,
+            views,
+            seed,
+            fmt=fmt,
+            supersample=supersample,
+            blur_px=blur,
+            noise=noise,
+            fill=fill_r,
+            tilt_deg=tilt_r,
+        )
     except RuntimeError as exc:  # the board does not fit in the image
         raise click.UsageError(str(exc)) from None
-    click.echo(f"wrote {len(sim.images)} views to {img_dir}, the true camera to {sim.camera_file}, "
-               f"ground truth to {sim.truth_file}")
+    click.echo(
+        f"wrote {len(sim.images)} views to {img_dir}, the true camera to {sim.camera_file}, "
+        f"ground truth to {sim.truth_file}"
+    )
     click.echo(repr(cam))
-    args = ["markercl", "calibrate", str(img_dir), "--board", kind, "--cols", str(cols), "--rows", str(rows),
-            "--square", f"{square:g}"]
+    args = [
+        "markercl",
+        "calibrate",
+        str(img_dir),
+        "--board",
+        kind,
+        "--cols",
+        str(cols),
+        "--rows",
+        str(rows),
+        "--square",
+        f"{square:g}",
+    ]
     if kind == "charuco":
         args += ["--marker", f"{board.marker:g}", "--dictionary", board.dictionary]
         if board.legacy:

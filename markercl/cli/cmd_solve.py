@@ -18,28 +18,73 @@ def _positive(ctx, param, value):
 
 @click.command("solve")
 @click.argument("dataset", type=click.Path(path_type=Path))
-@click.option("--out", "-o", type=click.Path(path_type=Path), default=None,
-              help="Output file. Default: poses.csv (or poses.tum with --format tum) in the current folder.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "tum"]), default="csv", show_default=True,
-              help="csv: one row per frame pair with status; tum: TUM trajectory of the frames with a pose.")
-@click.option("--centroids", type=click.Path(path_type=Path), default=None,
-              help="Solve from labelled centroids (markercl detect output) instead of detecting LEDs.")
+@click.option(
+    "--out",
+    "-o",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Output file. Default: poses.csv (or poses.tum with --format tum) in the current folder.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "tum"]),
+    default="csv",
+    show_default=True,
+    help="csv: one row per frame pair with status; tum: TUM trajectory of the frames with a pose.",
+)
+@click.option(
+    "--centroids",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Solve from labelled centroids (markercl detect output) instead of detecting LEDs.",
+)
 @click.option("--rrd", type=click.Path(path_type=Path), default=None, help="Save a rerun recording to this file.")
 @click.option("--spawn", is_flag=True, help="Open the rerun viewer and stream to it.")
-@click.option("--connect", "connect_addr", default=None, metavar="ADDR",
-              help="Stream to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
-@click.option("--workers", "-j", type=click.IntRange(min=1), default=None,
-              help="Parallel worker processes. Default: all cores.")
-@click.option("--sigma-px", type=float, default=None, callback=_positive,
-              help="Pixel noise (std, px) for refinement weights and covariance. Default: the detector's per-LED "
-                   "estimate (with --centroids: their sigma_px column, else 0.3 px).")
+@click.option(
+    "--connect",
+    "connect_addr",
+    default=None,
+    metavar="ADDR",
+    help="Stream to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.",
+)
+@click.option(
+    "--workers", "-j", type=click.IntRange(min=1), default=None, help="Parallel worker processes. Default: all cores."
+)
+@click.option(
+    "--sigma-px",
+    type=float,
+    default=None,
+    callback=_positive,
+    help="Pixel noise (std, px) for refinement weights and covariance. Default: the detector's per-LED "
+    "estimate (with --centroids: their sigma_px column, else 0.3 px).",
+)
 @click.option("--no-refine", is_flag=True, help="Report the closed form without refinement.")
 @detector_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted run; finished frames are not redone.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
-def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sigma_px, no_refine, threshold, centroid,
-            rules, led_colors, roi, distance_range, resume, overwrite, quiet):
+def command(
+    dataset,
+    out,
+    fmt,
+    centroids,
+    rrd,
+    spawn,
+    connect_addr,
+    workers,
+    sigma_px,
+    no_refine,
+    threshold,
+    centroid,
+    rules,
+    led_colors,
+    roi,
+    distance_range,
+    resume,
+    overwrite,
+    quiet,
+):
     """Estimate the pose of rig B in rig A's frame for every frame pair of DATASET.
 
     DATASET is a folder with dataset.yaml (docs/datasets.md). Every frame pair
@@ -47,10 +92,10 @@ def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sig
     (docs/solve.md). The run streams its rows to OUT.partial and renames it at
     the end, so an interrupted run keeps what it wrote and --resume continues it.
     """
+    from markercl.cli._progress import progress_bar
     from markercl.dataset import load_dataset
     from markercl.io.centroids import read_centroids
     from markercl.io.stream import partial_path
-    from markercl.cli._progress import progress_bar
     from markercl.pipeline import SolveOptions, solve_dataset
 
     ds = load_dataset(dataset)
@@ -62,17 +107,29 @@ def command(dataset, out, fmt, centroids, rrd, spawn, connect_addr, workers, sig
     if rrd is not None or spawn or connect_addr is not None:
         from markercl.rerun_log import RerunLogger
 
-        logger = RerunLogger(ds.rig_a, ds.rig_b, rrd=rrd, spawn=spawn, connect=connect_addr,
-                             name=ds.path.parent.name)
-    options = SolveOptions(workers=workers, sigma_px=sigma_px, refine=not no_refine, detector=detector,
-                           encode_images=logger is not None)
+        logger = RerunLogger(ds.rig_a, ds.rig_b, rrd=rrd, spawn=spawn, connect=connect_addr, name=ds.path.parent.name)
+    options = SolveOptions(
+        workers=workers, sigma_px=sigma_px, refine=not no_refine, detector=detector, encode_images=logger is not None
+    )
     try:
         with progress_bar("solving", quiet) as progress:
-            summary = solve_dataset(ds, out, centroids=table, options=options, fmt=fmt, resume=resume,
-                                    overwrite=overwrite, logger=logger, progress=progress)
+            summary = solve_dataset(
+                ds,
+                out,
+                centroids=table,
+                options=options,
+                fmt=fmt,
+                resume=resume,
+                overwrite=overwrite,
+                logger=logger,
+                progress=progress,
+            )
     except KeyboardInterrupt:
-        click.echo(f"\ninterrupted: the frames finished so far are kept in {partial_path(Path(out))}; run the "
-                   "same command with --resume to continue", err=True)
+        click.echo(
+            f"\ninterrupted: the frames finished so far are kept in {partial_path(Path(out))}; run the "
+            "same command with --resume to continue",
+            err=True,
+        )
         raise SystemExit(130) from None
     finally:
         if logger is not None:

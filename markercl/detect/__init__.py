@@ -11,16 +11,44 @@ Public API (``docs/detection.md``)::
 This layer talks to OpenCV (imported lazily, inside the functions that use it).
 """
 
-from markercl.detect.blobs import (BACKGROUND_MODELS, CENTROID_METHODS, REJECT_REASONS, Blobs, DetectorConfig,
-                                   ImageStats, detect_blobs, image_statistics)
+from markercl.detect.blobs import (
+    BACKGROUND_MODELS,
+    CENTROID_METHODS,
+    REJECT_REASONS,
+    Blobs,
+    DetectorConfig,
+    ImageStats,
+    detect_blobs,
+    image_statistics,
+)
 from markercl.detect.identify import LABELINGS, NAMED_COLORS_BGR, LabelDecision, identify_labels, parse_led_colors
 from markercl.detect.pair import PairDetection, detect_pair
 from markercl.detect.roi import Roi, roi_around
 from markercl.detect.run import DETECT_COLUMNS, DetectSummary, detect_dataset
 from markercl.detect.select import SELECT_STATUSES, LedSelection, choose_leds
 
-__all__ = ["DetectorConfig", "Blobs", "ImageStats", "detect_blobs", "image_statistics", "Roi", "roi_around",
-           "LedSelection", "choose_leds", "SELECT_STATUSES", "LabelDecision", "identify_labels", "LABELINGS",
-           "parse_led_colors", "NAMED_COLORS_BGR", "PairDetection", "detect_pair", "detect_dataset", "DetectSummary",
-           "DETECT_COLUMNS",
-           "CENTROID_METHODS", "BACKGROUND_MODELS", "REJECT_REASONS"]
+__all__ = [
+    "DetectorConfig",
+    "Blobs",
+    "ImageStats",
+    "detect_blobs",
+    "image_statistics",
+    "Roi",
+    "roi_around",
+    "LedSelection",
+    "choose_leds",
+    "SELECT_STATUSES",
+    "LabelDecision",
+    "identify_labels",
+    "LABELINGS",
+    "parse_led_colors",
+    "NAMED_COLORS_BGR",
+    "PairDetection",
+    "detect_pair",
+    "detect_dataset",
+    "DetectSummary",
+    "DETECT_COLUMNS",
+    "CENTROID_METHODS",
+    "BACKGROUND_MODELS",
+    "REJECT_REASONS",
+]

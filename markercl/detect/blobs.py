@@ -57,13 +57,22 @@ import numpy as np
 
 from markercl.detect.roi import Roi
 
-__all__ = ["DetectorConfig", "Blobs", "detect_blobs", "image_statistics", "block_max", "bright_blocks", "ImageStats",
-           "CENTROID_METHODS", "BACKGROUND_MODELS", "REJECT_REASONS"]
+__all__ = [
+    "DetectorConfig",
+    "Blobs",
+    "detect_blobs",
+    "image_statistics",
+    "block_max",
+    "bright_blocks",
+    "ImageStats",
+    "CENTROID_METHODS",
+    "BACKGROUND_MODELS",
+    "REJECT_REASONS",
+]
 
 CENTROID_METHODS = ("windowed", "weighted", "binary", "contour")
 BACKGROUND_MODELS = ("auto", "constant", "plane")
-REJECT_REASONS = ("too_small", "too_sharp", "too_large", "too_wide", "elongated", "compound", "no_signal",
-                  "too_many")
+REJECT_REASONS = ("too_small", "too_sharp", "too_large", "too_wide", "elongated", "compound", "no_signal", "too_many")
 IDENTIFY_RULES = ("upright", "temporal", "color")
 
 
@@ -210,16 +219,32 @@ class DetectorConfig:
     def __post_init__(self):
         def pos(name, allow_zero=False):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                    or (v < 0 if allow_zero else v <= 0):
-                raise ValueError(f"DetectorConfig.{name} must be a {'non-negative' if allow_zero else 'positive'} "
-                                 f"number, got {v!r}")
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or (v < 0 if allow_zero else v <= 0)
+            ):
+                raise ValueError(
+                    f"DetectorConfig.{name} must be a {'non-negative' if allow_zero else 'positive'} number, got {v!r}"
+                )
 
         if self.threshold is not None:
             pos("threshold", allow_zero=True)
-        for n in ("k_sigma", "window_sigmas", "hot_pixel_fraction", "min_snr", "max_elongation", "max_spot_sigma_px",
-                  "saturated_inflation", "flux_ratio_max", "chi2_max", "max_motion_fraction", "roi_margin_px",
-                  "consistency_sigma_px"):
+        for n in (
+            "k_sigma",
+            "window_sigmas",
+            "hot_pixel_fraction",
+            "min_snr",
+            "max_elongation",
+            "max_spot_sigma_px",
+            "saturated_inflation",
+            "flux_ratio_max",
+            "chi2_max",
+            "max_motion_fraction",
+            "roi_margin_px",
+            "consistency_sigma_px",
+        ):
             pos(n)
         for n in ("min_contrast", "min_sigma_px", "min_margin", "upright_margin"):
             pos(n, allow_zero=True)
@@ -227,8 +252,16 @@ class DetectorConfig:
             pos("saturation_level")
         if self.full_well_e is not None:
             pos("full_well_e", allow_zero=True)
-        for n in ("block", "min_window_px", "min_area", "max_area", "max_extent_px", "max_blobs", "max_candidates",
-                  "max_pairs"):
+        for n in (
+            "block",
+            "min_window_px",
+            "min_area",
+            "max_area",
+            "max_extent_px",
+            "max_blobs",
+            "max_candidates",
+            "max_pairs",
+        ):
             v = getattr(self, n)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"DetectorConfig.{n} must be a whole number >= 1, got {v!r}")
@@ -237,12 +270,12 @@ class DetectorConfig:
         if self.centroid not in CENTROID_METHODS:
             raise ValueError(f"DetectorConfig.centroid must be one of {CENTROID_METHODS}, got {self.centroid!r}")
         if self.background not in BACKGROUND_MODELS:
-            raise ValueError(f"DetectorConfig.background must be one of {BACKGROUND_MODELS}, "
-                             f"got {self.background!r}")
+            raise ValueError(f"DetectorConfig.background must be one of {BACKGROUND_MODELS}, got {self.background!r}")
         lo, hi = self.distance_range_m
         if not (0 < lo < hi):
-            raise ValueError(f"DetectorConfig.distance_range_m must be (min, max) with 0 < min < max, "
-                             f"got {self.distance_range_m!r}")
+            raise ValueError(
+                f"DetectorConfig.distance_range_m must be (min, max) with 0 < min < max, got {self.distance_range_m!r}"
+            )
         object.__setattr__(self, "distance_range_m", (float(lo), float(hi)))
         ident = (self.identify,) if isinstance(self.identify, str) else tuple(self.identify)
         for r in ident:
@@ -252,14 +285,19 @@ class DetectorConfig:
         if self.led_colors is not None:
             c = np.asarray(self.led_colors, dtype=np.float64)
             if c.shape != (2, 2, 3) or not np.all(np.isfinite(c)) or np.any(c < 0) or np.any(c.max(axis=2) <= 0):
-                raise ValueError("DetectorConfig.led_colors must be ((A.L, A.R), (B.L, B.R)) BGR triples >= 0, "
-                                 f"got {self.led_colors!r}")
-            object.__setattr__(self, "led_colors", tuple(tuple(tuple(float(x) for x in led) for led in rig)
-                                                         for rig in c / c.max(axis=2, keepdims=True)))
+                raise ValueError(
+                    "DetectorConfig.led_colors must be ((A.L, A.R), (B.L, B.R)) BGR triples >= 0, "
+                    f"got {self.led_colors!r}"
+                )
+            object.__setattr__(
+                self,
+                "led_colors",
+                tuple(tuple(tuple(float(x) for x in led) for led in rig) for rig in c / c.max(axis=2, keepdims=True)),
+            )
         if "color" in ident and self.led_colors is None:
             raise ValueError("DetectorConfig.identify has 'color' but led_colors is not given")
 
-    def replace(self, **changes) -> "DetectorConfig":
+    def replace(self, **changes) -> DetectorConfig:
         return replace(self, **changes)
 
     @classmethod
@@ -355,27 +393,50 @@ class Blobs:
             return None
         return hue_from_bgr(self.color_bgr)
 
-    def subset(self, index) -> "Blobs":
+    def subset(self, index) -> Blobs:
         """The blobs at ``index`` (integer array or boolean mask), same image."""
         idx = np.asarray(index)
         if idx.dtype == bool:
             idx = np.flatnonzero(idx)
         kw = {}
-        for f in ("uv", "cov", "flux", "peak", "area", "saturated", "at_edge", "sigma_px", "angle", "background",
-                  "bbox"):
+        for f in (
+            "uv",
+            "cov",
+            "flux",
+            "peak",
+            "area",
+            "saturated",
+            "at_edge",
+            "sigma_px",
+            "angle",
+            "background",
+            "bbox",
+        ):
             kw[f] = getattr(self, f)[idx]
         kw["color_bgr"] = None if self.color_bgr is None else self.color_bgr[idx]
         return replace(self, **kw)
 
     @classmethod
-    def empty(cls, image_size, stats=None, roi=None, rejected_uv=None, rejected_reason=(), color=False) -> "Blobs":
-        return cls(uv=np.zeros((0, 2)), cov=np.zeros((0, 2, 2)), flux=np.zeros(0), peak=np.zeros(0),
-                   area=np.zeros(0, dtype=np.int64), saturated=np.zeros(0, dtype=bool),
-                   at_edge=np.zeros(0, dtype=bool), sigma_px=np.zeros((0, 2)), angle=np.zeros(0),
-                   background=np.zeros(0), bbox=np.zeros((0, 4), dtype=np.int64),
-                   color_bgr=np.zeros((0, 3)) if color else None, stats=stats, image_size=tuple(image_size),
-                   roi=roi, rejected_uv=np.zeros((0, 2)) if rejected_uv is None else rejected_uv,
-                   rejected_reason=tuple(rejected_reason))
+    def empty(cls, image_size, stats=None, roi=None, rejected_uv=None, rejected_reason=(), color=False) -> Blobs:
+        return cls(
+            uv=np.zeros((0, 2)),
+            cov=np.zeros((0, 2, 2)),
+            flux=np.zeros(0),
+            peak=np.zeros(0),
+            area=np.zeros(0, dtype=np.int64),
+            saturated=np.zeros(0, dtype=bool),
+            at_edge=np.zeros(0, dtype=bool),
+            sigma_px=np.zeros((0, 2)),
+            angle=np.zeros(0),
+            background=np.zeros(0),
+            bbox=np.zeros((0, 4), dtype=np.int64),
+            color_bgr=np.zeros((0, 3)) if color else None,
+            stats=stats,
+            image_size=tuple(image_size),
+            roi=roi,
+            rejected_uv=np.zeros((0, 2)) if rejected_uv is None else rejected_uv,
+            rejected_reason=tuple(rejected_reason),
+        )
 
 
 def hue_from_bgr(bgr) -> np.ndarray:
@@ -551,7 +612,7 @@ def _block_windows(image: np.ndarray, thr: float, k: int) -> list[tuple]:
     H, W = image.shape[:2]
     cm = _frame_blocks(image, thr, k)
     gc0, gr0, gw, gh = cv2.boundingRect(cv2.findNonZero(cm))
-    _, glab, gst, _ = cv2.connectedComponentsWithStats(cm[gr0:gr0 + gh, gc0:gc0 + gw], connectivity=8)
+    _, glab, gst, _ = cv2.connectedComponentsWithStats(cm[gr0 : gr0 + gh, gc0 : gc0 + gw], connectivity=8)
     out = []
     for g in range(1, gst.shape[0]):
         left_g, top_g, w_g, h_g, ncell = gst[g].tolist()
@@ -691,8 +752,9 @@ def _value_grid(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, 
     return base, unit
 
 
-def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(),
-                     image_max: float | None = None) -> ImageStats:
+def image_statistics(
+    image: np.ndarray, config: DetectorConfig = DetectorConfig(), image_max: float | None = None
+) -> ImageStats:
     """Background, noise, full scale and threshold of one image (image units).
 
     Uses a sparse sub-sample (whole rows, evenly spaced, about 10 000
@@ -712,8 +774,8 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
     H, W = image.shape[:2]
     # whole rows, evenly spaced (row-strided views: no copies), about 10 000 pixels
     step = max(1, H // max(1, min(H, int(math.ceil(10000.0 / W)))))
-    sub = image[step // 2::step, :W - 1]
-    nbr = image[step // 2::step, 1:]
+    sub = image[step // 2 :: step, : W - 1]
+    nbr = image[step // 2 :: step, 1:]
     integer = image.dtype.kind in "ui"
     if image_max is None:
         image_max = float(image.max())
@@ -721,11 +783,11 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
     sat = float(config.saturation_level) if config.saturation_level is not None else fs
     base, unit = 0.0, 1.0
     if image.dtype != np.uint8:
-        grid = _value_grid(image[step // 2::step], sub, nbr)
+        grid = _value_grid(image[step // 2 :: step], sub, nbr)
         if grid is not None:  # statistics of the levels of the grid, converted back below
             base, unit = grid
-            lv = np.rint((image[step // 2::step].astype(np.float64) - base) / unit).astype(np.int64)
-            sub, nbr, integer = lv[:, :W - 1], lv[:, 1:], True
+            lv = np.rint((image[step // 2 :: step].astype(np.float64) - base) / unit).astype(np.int64)
+            sub, nbr, integer = lv[:, : W - 1], lv[:, 1:], True
     q = 0.5 if integer else 0.0  # floor of the noise: quantisation, half a level
     noise_ch = ()
     if image.ndim == 3:
@@ -743,8 +805,9 @@ def image_statistics(image: np.ndarray, config: DetectorConfig = DetectorConfig(
         thr = float(config.threshold)
     else:
         thr = bg + max(config.k_sigma * noise, config.min_contrast * fs)
-    return ImageStats(background=bg, noise=noise, full_scale=fs, saturation_level=sat, threshold=thr,
-                      noise_channels=noise_ch)
+    return ImageStats(
+        background=bg, noise=noise, full_scale=fs, saturation_level=sat, threshold=thr, noise_channels=noise_ch
+    )
 
 
 # ------------------------------------------------------------------ centroids
@@ -858,8 +921,17 @@ def _ring(n: int, m: int, xa: int, ya: int):
 BACKGROUND_GAP_PX = 2  # the background ring lies this many pixels outside the centroid window
 
 
-def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, background: str,
-                 gain: float, centroid: str, gap: int = BACKGROUND_GAP_PX) -> dict | None:
+def _measure_one(
+    view: np.ndarray,
+    ci: int,
+    cj: int,
+    h: int,
+    stats: ImageStats,
+    background: str,
+    gain: float,
+    centroid: str,
+    gap: int = BACKGROUND_GAP_PX,
+) -> dict | None:
     """Background-subtracted centroid of the window of half-size ``h`` at pixel ``(ci, cj)``.
 
     Coordinates are relative to ``(cj, ci)``. The window is cut to the view
@@ -892,13 +964,13 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
     bj0, bj1 = max(cj - hb, 0), min(cj + hb + 1, Wv)
     at_edge = n != 2 * h + 1 or m != 2 * h + 1
     xa, xb, ya, yb = j0 - cj, j1 - 1 - cj, i0 - ci, i1 - 1 - ci  # window, centre coordinates
-    bxa, bxb, bya, byb = bj0 - cj, bj1 - 1 - cj, bi0 - ci, bi1 - 1 - ci  # background frame
+    bxa, bya = bj0 - cj, bi0 - ci  # background frame
     P = view[i0:i1, j0:j1]
     Pb = view[bi0:bi1, bj0:bj1]
     color = P.ndim == 3
     if color:
         Pbf = Pb.astype(np.float64)
-        ring_c = (Pbf.sum(axis=(0, 1)) - Pbf[1:-1, 1:-1].sum(axis=(0, 1)))
+        ring_c = Pbf.sum(axis=(0, 1)) - Pbf[1:-1, 1:-1].sum(axis=(0, 1))
         nr = Pbf.shape[0] * Pbf.shape[1] - (Pbf.shape[0] - 2) * (Pbf.shape[1] - 2)
         Pf = P.astype(np.float64)
         fc = np.maximum(Pf.sum(axis=(0, 1)) - ring_c / nr * (n * m), 0.0)
@@ -915,7 +987,7 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
     else:
         colour = None
         Gb = Pb.astype(np.float64)
-        G = Gb[i0 - bi0:i1 - bi0, j0 - bj0:j1 - bj0]  # the window inside the background frame (a view)
+        G = Gb[i0 - bi0 : i1 - bi0, j0 - bj0 : j1 - bj0]  # the window inside the background frame (a view)
         noise, shot = stats.noise, 1.0
         raw_max = g_max = float(P.max())
     saturated = raw_max >= stats.saturation_level
@@ -946,7 +1018,7 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
                 a11, a12, a22 = Ni[1][1], Ni[1][2], Ni[2][2]
                 det = a11 * a22 - a12 * a12
                 if det > 0:
-                    chi2 = (a22 * sol[1] ** 2 - 2 * a12 * sol[1] * sol[2] + a11 * sol[2] ** 2) / det / noise ** 2
+                    chi2 = (a22 * sol[1] ** 2 - 2 * a12 * sol[1] * sol[2] + a11 * sol[2] ** 2) / det / noise**2
                     use = chi2 > 9.0
             if use:
                 beta, Ninv = sol, Ni
@@ -997,9 +1069,19 @@ def _measure_one(view: np.ndarray, ci: int, cj: int, h: int, stats: ImageStats, 
                     cxy += n2 * q[a][0] * Ninv[a][b] * q[b][1]
         inv_f2 = 1.0 / (F * F)
         cov = (cxx * inv_f2, cxy * inv_f2, cyy * inv_f2)
-    return dict(u=cj + xc, v=ci + yc, cov=cov, flux=F, peak=peak, mom=(mxx, myy, mxy), saturated=saturated,
-                at_edge=at_edge, background=b0 + bx * xc + by * yc, color=colour,
-                snr=F / (noise * math.sqrt(n * m)) if noise > 0 else math.inf)
+    return dict(
+        u=cj + xc,
+        v=ci + yc,
+        cov=cov,
+        flux=F,
+        peak=peak,
+        mom=(mxx, myy, mxy),
+        saturated=saturated,
+        at_edge=at_edge,
+        background=b0 + bx * xc + by * yc,
+        color=colour,
+        snr=F / (noise * math.sqrt(n * m)) if noise > 0 else math.inf,
+    )
 
 
 WINDOWED_EVALUATIONS = 1
@@ -1008,8 +1090,18 @@ WINDOWED_EVALUATIONS = 1
 WINDOW_SPREAD = 1.5
 
 
-def _windowed(S: np.ndarray, xa: int, ya: int, xc: float, yc: float, mom: tuple, h: int,
-              noise: float, gain_shot: float, n_ring: float):
+def _windowed(
+    S: np.ndarray,
+    xa: int,
+    ya: int,
+    xc: float,
+    yc: float,
+    mom: tuple,
+    h: int,
+    noise: float,
+    gain_shot: float,
+    n_ring: float,
+):
     """Gaussian-windowed intensity-weighted centroid of a background-subtracted window ``S (n, m)``.
 
     The fixed point of ``c <- c + f (m_w(c) - c)``, ``m_w(c) = sum_i w_i s_i x_i / sum_i w_i s_i``, with
@@ -1054,9 +1146,11 @@ def _windowed(S: np.ndarray, xa: int, ya: int, xc: float, yc: float, mom: tuple,
     for _ in range(WINDOWED_EVALUATIONS):
         # the window's exponent -e^T Sw^-1 e / 2 as a polynomial sum_{p,q} C[q][p] x^p y^q, evaluated on the
         # pixel grid by two small matrix products
-        C = [[-0.5 * (A11 * cx * cx + 2.0 * A12 * cx * cy + A22 * cy * cy), A11 * cx + A12 * cy, -0.5 * A11],
-             [A22 * cy + A12 * cx, -A12, 0.0],
-             [-0.5 * A22, 0.0, 0.0]]
+        C = [
+            [-0.5 * (A11 * cx * cx + 2.0 * A12 * cx * cy + A22 * cy * cy), A11 * cx + A12 * cy, -0.5 * A11],
+            [A22 * cy + A12 * cx, -A12, 0.0],
+            [-0.5 * A22, 0.0, 0.0],
+        ]
         W = np.exp(np.dot(np.dot(PyT, C), Px))
         w00, w10, w01, w20, w11, w02 = _moments(S * W, xa, ya)
         if not w00 > 0:
@@ -1081,8 +1175,11 @@ def _windowed(S: np.ndarray, xa: int, ya: int, xc: float, yc: float, mom: tuple,
     #   read:  noise^2 sum w^2 e e^T       = noise^2 pi sqrt|Sw| Sw / 2
     #   shot:  gain sum w^2 s e e^T         = gain F sqrt(|P| / |Ss|) P,  P = (2 Sw^-1 + Ss^-1)^-1
     #   background: sum w e ~ 0 about the centre (a constant background error does not move it)
-    sw11, sw22, sw12 = WINDOW_SPREAD * (l1 * ct * ct + l2 * st * st), WINDOW_SPREAD * (l1 * st * st + l2 * ct * ct), \
-        WINDOW_SPREAD * (l1 - l2) * ct * st  # Sw
+    sw11, sw22, sw12 = (
+        WINDOW_SPREAD * (l1 * ct * ct + l2 * st * st),
+        WINDOW_SPREAD * (l1 * st * st + l2 * ct * ct),
+        WINDOW_SPREAD * (l1 - l2) * ct * st,
+    )  # Sw
     det_w = sw11 * sw22 - sw12 * sw12
     c_read = noise * noise * math.pi * math.sqrt(max(det_w, 0.0)) / 2.0
     axx, ayy, axy = c_read * sw11, c_read * sw22, c_read * sw12
@@ -1109,8 +1206,14 @@ def _windowed(S: np.ndarray, xa: int, ya: int, xc: float, yc: float, mom: tuple,
 
 # ------------------------------------------------------------------ main entry
 def _check_image(image) -> np.ndarray:
-    if type(image) is np.ndarray and image.ndim == 2 and image.dtype.char in "BHfd" and image.dtype.isnative \
-            and image.shape[0] >= 3 and image.shape[1] >= 3:
+    if (
+        type(image) is np.ndarray
+        and image.ndim == 2
+        and image.dtype.char in "BHfd"
+        and image.dtype.isnative
+        and image.shape[0] >= 3
+        and image.shape[1] >= 3
+    ):
         return image  # the common case: a grey image as it comes from a decoder
     if not isinstance(image, np.ndarray):
         raise TypeError(f"image must be a numpy array, got {type(image).__name__}")
@@ -1141,8 +1244,19 @@ class _Ctx:
     sharp_found: bool = False
 
 
-def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen: np.ndarray, f: int, y0: int,
-               x0: int, t_rel: float, sharp_search: bool, background: str | None = None) -> None:
+def _component(
+    ctx: _Ctx,
+    seg: np.ndarray,
+    lab: np.ndarray,
+    st: np.ndarray,
+    cen: np.ndarray,
+    f: int,
+    y0: int,
+    x0: int,
+    t_rel: float,
+    sharp_search: bool,
+    background: str | None = None,
+) -> None:
     """Filter and measure component ``f`` of a labelled window at ``(y0, x0)``; append to ``ctx``.
 
     ``seg`` is the window's (grey or channel-maximum, or high-passed) image
@@ -1169,7 +1283,7 @@ def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen:
         return
     # spread of the spot from its area above the threshold and its peak (a Gaussian:
     # area = 2 pi s^2 ln(peak / threshold)), for the size of the centroid window,
-    pk = float(seg[top:top + hgt, left:left + w].max()) - (0.0 if background else ctx.stats.background)
+    pk = float(seg[top : top + hgt, left : left + w].max()) - (0.0 if background else ctx.stats.background)
     # and of its major axis from its extent (an elongated spot needs the window along that axis)
     if pk > 1.5 * t_rel:
         lr = math.log(pk / t_rel)
@@ -1204,8 +1318,13 @@ def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen:
     if r["peak"] > 0.25 * r["flux"] and _is_hot(ctx, r, config):
         why = "too_sharp"  # hot pixels (even two side by side, saturated): no optics spreads light so little
     elif not r["saturated"]:
-        why = "too_wide" if s_maj > config.max_spot_sigma_px else \
-            "elongated" if s_maj > config.max_elongation * max(s_min, 1e-6) else None
+        why = (
+            "too_wide"
+            if s_maj > config.max_spot_sigma_px
+            else "elongated"
+            if s_maj > config.max_elongation * max(s_min, 1e-6)
+            else None
+        )
     elif s_min > 0.5 * config.max_spot_sigma_px:
         # saturated and wide in every direction: a lamp, not an LED (a saturated LED's clipped plateau has
         # a spread of at most ~3 px even at 1000x full well; blooming widens it along the columns only)
@@ -1215,8 +1334,11 @@ def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen:
         if why != "too_sharp" and sharp_search:
             _sharp_spots(ctx, y0 + top, y0 + top + hgt, x0 + left, x0 + left + w)
         return
-    if sharp_search and not r["saturated"] and \
-            r["peak"] * 2.0 * math.pi * s_maj * s_min > COMPOUND_PEAK_EXCESS * r["flux"]:
+    if (
+        sharp_search
+        and not r["saturated"]
+        and r["peak"] * 2.0 * math.pi * s_maj * s_min > COMPOUND_PEAK_EXCESS * r["flux"]
+    ):
         # a sharp core on a broader base (an LED touching a reflection or another light): its peak is
         # higher than a single spot of this flux and spread would have; look for the sharp spots in it
         n_before = len(ctx.found)
@@ -1226,15 +1348,25 @@ def _component(ctx: _Ctx, seg: np.ndarray, lab: np.ndarray, st: np.ndarray, cen:
             return
     cuv = (math.nan, math.nan)
     if config.centroid == "contour":
-        comp = (lab[top:top + hgt, left:left + w] == f).astype(np.uint8)
+        comp = (lab[top : top + hgt, left : left + w] == f).astype(np.uint8)
         cs, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         mo = cv2.moments(max(cs, key=cv2.contourArea)) if cs else None
         if mo is not None and mo["m00"] > 0:
             cuv = (x0 + left + mo["m10"] / mo["m00"], y0 + top + mo["m01"] / mo["m00"])
         else:
             cuv = (bu, bv)
-    ctx.found.append((r, area, (x0 + left, y0 + top, x0 + left + w, y0 + top + hgt), (bu, bv), cuv,
-                      s_maj, s_min, 0.5 * math.atan2(2 * mxy, mxx - myy)))
+    ctx.found.append(
+        (
+            r,
+            area,
+            (x0 + left, y0 + top, x0 + left + w, y0 + top + hgt),
+            (bu, bv),
+            cuv,
+            s_maj,
+            s_min,
+            0.5 * math.atan2(2 * mxy, mxx - myy),
+        )
+    )
 
 
 def _is_hot(ctx: _Ctx, r: dict, config: DetectorConfig) -> bool:
@@ -1243,7 +1375,7 @@ def _is_hot(ctx: _Ctx, r: dict, config: DetectorConfig) -> bool:
     view = ctx.view
     Hv, Wv = view.shape[:2]
     i, j = int(round(r["v"])), int(round(r["u"]))
-    P = view[max(i - 2, 0):min(i + 3, Hv), max(j - 2, 0):min(j + 3, Wv)]
+    P = view[max(i - 2, 0) : min(i + 3, Hv), max(j - 2, 0) : min(j + 3, Wv)]
     if P.size == 0:
         return False
     if P.ndim == 3:
@@ -1251,7 +1383,7 @@ def _is_hot(ctx: _Ctx, r: dict, config: DetectorConfig) -> bool:
     a = np.asarray(P, dtype=np.float64) - r["background"]
     k = int(np.argmax(a))
     pi, pj = divmod(k, a.shape[1])
-    box = a[max(pi - 1, 0):pi + 2, max(pj - 1, 0):pj + 2].reshape(-1)
+    box = a[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2].reshape(-1)
     tot = float(box.sum())
     if not tot > 0 or box.size < 2:
         return False
@@ -1287,10 +1419,10 @@ def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int) -> None:
     g = (win.max(axis=2) if win.ndim == 3 else win).astype(np.float32)
     blur = cv2.GaussianBlur(g, (0, 0), SHARP_SIGMA_PX)
     D = g - blur
-    local = np.sqrt(stats.noise ** 2 + ctx.gain * np.maximum(blur - stats.background, 0.0))
+    local = np.sqrt(stats.noise**2 + ctx.gain * np.maximum(blur - stats.background, 0.0))
     t_abs = max(cfg.min_contrast * stats.full_scale, 0.0)
     mask = ((D > cfg.k_sigma * local) & (D > t_abs)).astype(np.uint8)
-    mask[:m - 1, :] = 0  # the frame's margin only carries the blur's edge effects
+    mask[: m - 1, :] = 0  # the frame's margin only carries the blur's edge effects
     ncomp, lab, st, cen = cv2.connectedComponentsWithStats(mask, connectivity=8)
     t_rel = max(cfg.k_sigma * stats.noise, t_abs, 1e-12 * stats.full_scale)
     for f in range(1, ncomp):
@@ -1315,7 +1447,7 @@ def _segment_window(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, owner: tuple 
         if owner is not None:
             glab, g, gr0, gc0 = owner
             left, top, w = int(st[f, 0]), int(st[f, 1]), int(st[f, 2])
-            jj = int(np.argmax(lab[top, left:left + w] == f))
+            jj = int(np.argmax(lab[top, left : left + w] == f))
             if glab[(y0 + top) // k - gr0, (x0 + left + jj) // k - gc0] != g:
                 continue
         _component(ctx, seg, lab, st, cen, f, y0, x0, t_rel, sharp_search=True)
@@ -1335,7 +1467,6 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
         :class:`Blobs`, brightest (largest flux) first, at most
         ``config.max_blobs``.
     """
-    import cv2
 
     image = _check_image(image)
     H, W = image.shape[:2]
@@ -1346,7 +1477,7 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     if roi is None:
         view, ox, oy = image, 0, 0
     else:
-        view, ox, oy = image[roi.y0:roi.y1, roi.x0:roi.x1], roi.x0, roi.y0
+        view, ox, oy = image[roi.y0 : roi.y1, roi.x0 : roi.x1], roi.x0, roi.y0
     color = view.ndim == 3
     k = int(config.block)
     stats, bands, flat = _bright_bands(view, config)
@@ -1354,9 +1485,15 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     rejected: list = []  # (u, v, reason) in view coordinates
     if not bands:
         return Blobs.empty((W, H), stats, roi, color=color)
-    ctx = _Ctx(view=view, stats=stats, config=config, thr=thr,
-               gain=0.0 if not config.full_well_e else stats.full_scale / float(config.full_well_e),
-               found=[], rejected=rejected)
+    ctx = _Ctx(
+        view=view,
+        stats=stats,
+        config=config,
+        thr=thr,
+        gain=0.0 if not config.full_well_e else stats.full_scale / float(config.full_well_e),
+        found=[],
+        rejected=rejected,
+    )
     if _many_bands(bands, view, config):  # a bright scene, big lights: windows from groups of bright blocks
         windows = _block_windows(view, thr, k)
     else:  # LEDs on a dark background: windows cut from the few bright bands, disjoint
@@ -1380,9 +1517,9 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     # order by flux, cap
     kept = [(item, item[5], item[6], item[7]) for item in found]
     kept.sort(key=lambda t: -t[0][0]["flux"])
-    for t in kept[config.max_blobs:]:
+    for t in kept[config.max_blobs :]:
         rejected.append((t[0][0]["u"], t[0][0]["v"], "too_many"))
-    kept = kept[:config.max_blobs]
+    kept = kept[: config.max_blobs]
     rej_uv = np.array([(u + ox, v + oy) for u, v, _ in rejected], dtype=np.float64).reshape(-1, 2)
     rej_reason = tuple(x[2] for x in rejected)
     if not kept:
@@ -1391,7 +1528,7 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     # one table, one array: u v flux peak background s_maj s_min angle saturated edge area bbox (and the covariances)
     rows = []
     covs = []
-    floor = config.min_sigma_px ** 2
+    floor = config.min_sigma_px**2
     for item, s_maj, s_min, ang in kept:
         r = item[0]
         u, v = (r["u"], r["v"]) if method in ("weighted", "windowed") else (item[3] if method == "binary" else item[4])
@@ -1399,14 +1536,45 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
         # saturated spots and spots cut by the image border: inflated; the floor for what the model does not know
         scale = (config.saturated_inflation if r["saturated"] else 1.0) * (100.0 if r["at_edge"] else 1.0)
         covs.append(((c[0] * scale + floor, c[1] * scale), (c[1] * scale, c[2] * scale + floor)))
-        rows.append((u + ox, v + oy, r["flux"], r["peak"], r["background"], s_maj, s_min, ang,
-                     r["saturated"], r["at_edge"], item[1], item[2][0] + ox, item[2][1] + oy, item[2][2] + ox,
-                     item[2][3] + oy))
+        rows.append(
+            (
+                u + ox,
+                v + oy,
+                r["flux"],
+                r["peak"],
+                r["background"],
+                s_maj,
+                s_min,
+                ang,
+                r["saturated"],
+                r["at_edge"],
+                item[1],
+                item[2][0] + ox,
+                item[2][1] + oy,
+                item[2][2] + ox,
+                item[2][3] + oy,
+            )
+        )
     T = np.array(rows, dtype=np.float64)
     cov = np.array(covs, dtype=np.float64)
     sat, edge = T[:, 8] > 0, T[:, 9] > 0
     colour = np.array([t[0][0]["color"] for t in kept], dtype=np.float64) if color else None
-    return Blobs(uv=T[:, 0:2], cov=cov, flux=T[:, 2], peak=T[:, 3], area=T[:, 10].astype(np.int64), saturated=sat,
-                 at_edge=edge, sigma_px=T[:, 5:7], angle=T[:, 7], background=T[:, 4],
-                 bbox=T[:, 11:15].astype(np.int64), color_bgr=colour, stats=stats, image_size=(W, H), roi=roi,
-                 rejected_uv=rej_uv, rejected_reason=rej_reason)
+    return Blobs(
+        uv=T[:, 0:2],
+        cov=cov,
+        flux=T[:, 2],
+        peak=T[:, 3],
+        area=T[:, 10].astype(np.int64),
+        saturated=sat,
+        at_edge=edge,
+        sigma_px=T[:, 5:7],
+        angle=T[:, 7],
+        background=T[:, 4],
+        bbox=T[:, 11:15].astype(np.int64),
+        color_bgr=colour,
+        stats=stats,
+        image_size=(W, H),
+        roi=roi,
+        rejected_uv=rej_uv,
+        rejected_reason=rej_reason,
+    )

@@ -55,8 +55,13 @@ __all__ = ["LabelDecision", "identify_labels", "LABELINGS", "NAMED_COLORS_BGR", 
 
 #: colour names of ``--led-colors`` (BGR, maximum 1): the LED's dominant hue
 NAMED_COLORS_BGR = {
-    "white": (1.0, 1.0, 1.0), "red": (0.0, 0.0, 1.0), "green": (0.0, 1.0, 0.0), "blue": (1.0, 0.0, 0.0),
-    "yellow": (0.0, 1.0, 1.0), "cyan": (1.0, 1.0, 0.0), "magenta": (1.0, 0.0, 1.0),
+    "white": (1.0, 1.0, 1.0),
+    "red": (0.0, 0.0, 1.0),
+    "green": (0.0, 1.0, 0.0),
+    "blue": (1.0, 0.0, 0.0),
+    "yellow": (0.0, 1.0, 1.0),
+    "cyan": (1.0, 1.0, 0.0),
+    "magenta": (1.0, 0.0, 1.0),
 }
 
 
@@ -89,6 +94,7 @@ def parse_led_colors(spec) -> tuple:
         out.append(tuple(c / max(bgr) for c in bgr))
     return ((out[0], out[1]), (out[2], out[3]))
 
+
 #: the four labelings of one LED set: (swap A's pair, swap B's pair)
 LABELINGS = ((False, False), (True, False), (False, True), (True, True))
 
@@ -120,8 +126,12 @@ def _upright(R_ab: np.ndarray, cand: list[int], margin: float):
     order = np.argsort(-s)
     best = cand[int(order[0])]
     gap = float(s[order[0]] - s[order[1]]) if len(cand) > 1 else math.inf
-    return best, gap, gap > 2.0 * margin, f"R_ab[1,1] = {s[order[0]]:+.3f} vs {s[order[1]]:+.3f}" if len(cand) > 1 \
-        else ""
+    return (
+        best,
+        gap,
+        gap > 2.0 * margin,
+        f"R_ab[1,1] = {s[order[0]]:+.3f} vs {s[order[1]]:+.3f}" if len(cand) > 1 else "",
+    )
 
 
 def _color(cost: np.ndarray, cand: list[int], min_margin: float):
@@ -139,14 +149,27 @@ def _temporal(disp: np.ndarray, sep: np.ndarray, cand: list[int], frac: float):
     best = cand[int(order[0])]
     ok = worst[order[0]] < frac and (len(cand) == 1 or worst[order[1]] > 1.0 - frac)
     gap = float(worst[order[1]] - worst[order[0]]) if len(cand) > 1 else math.inf
-    return best, gap, bool(ok), f"moved {worst[order[0]]:.2f} of the separation (other labels {worst[order[1]]:.2f})" \
-        if len(cand) > 1 else ""
+    return (
+        best,
+        gap,
+        bool(ok),
+        f"moved {worst[order[0]]:.2f} of the separation (other labels {worst[order[1]]:.2f})" if len(cand) > 1 else "",
+    )
 
 
-def identify_labels(chi2: np.ndarray, R_ab: np.ndarray, rules: tuple, *, chi2_max: float, min_margin: float,
-                    upright_margin: float, color_cost: np.ndarray | None = None,
-                    displacement: np.ndarray | None = None, separation: np.ndarray | None = None,
-                    max_motion_fraction: float = 0.4) -> LabelDecision:
+def identify_labels(
+    chi2: np.ndarray,
+    R_ab: np.ndarray,
+    rules: tuple,
+    *,
+    chi2_max: float,
+    min_margin: float,
+    upright_margin: float,
+    color_cost: np.ndarray | None = None,
+    displacement: np.ndarray | None = None,
+    separation: np.ndarray | None = None,
+    max_motion_fraction: float = 0.4,
+) -> LabelDecision:
     """Choose among the four labelings of one LED set (module docstring).
 
     Args:
@@ -168,8 +191,9 @@ def identify_labels(chi2: np.ndarray, R_ab: np.ndarray, rules: tuple, *, chi2_ma
         cand = [int(np.argmin(chi2))]
     if len(cand) == 1:
         others = np.sort(chi2)[1]
-        return LabelDecision(cand[0], "consistency", False, float(0.5 * (others - chi2[cand[0]])),
-                             "the other labelings are inconsistent")
+        return LabelDecision(
+            cand[0], "consistency", False, float(0.5 * (others - chi2[cand[0]])), "the other labelings are inconsistent"
+        )
     guess = None
     for rule in rules:
         if rule == "upright":

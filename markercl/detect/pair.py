@@ -41,8 +41,14 @@ class PairDetection:
         return self.selection.status
 
 
-def detect_pair(image_a: np.ndarray, image_b: np.ndarray, rig_a: Rig, rig_b: Rig,
-                config: DetectorConfig = DetectorConfig(), prior: LedSelection | None = None) -> PairDetection:
+def detect_pair(
+    image_a: np.ndarray,
+    image_b: np.ndarray,
+    rig_a: Rig,
+    rig_b: Rig,
+    config: DetectorConfig = DetectorConfig(),
+    prior: LedSelection | None = None,
+) -> PairDetection:
     """Detect, choose and label the LEDs of one pair of images.
 
     Args:

@@ -46,7 +46,7 @@ class Roi:
     def height(self) -> int:
         return self.y1 - self.y0
 
-    def clip(self, width: int, height: int) -> "Roi | None":
+    def clip(self, width: int, height: int) -> Roi | None:
         """This rectangle cut to an image of ``width x height``; ``None`` if nothing is left."""
         x0, y0 = max(self.x0, 0), max(self.y0, 0)
         x1, y1 = min(self.x1, int(width)), min(self.y1, int(height))
@@ -57,12 +57,15 @@ class Roi:
     def contains(self, uv_px) -> np.ndarray:
         """``(N,)`` bool: pixels ``(N, 2)`` inside the rectangle."""
         uv = np.asarray(uv_px, dtype=np.float64).reshape(-1, 2)
-        return ((uv[:, 0] >= self.x0 - 0.5) & (uv[:, 0] < self.x1 - 0.5)
-                & (uv[:, 1] >= self.y0 - 0.5) & (uv[:, 1] < self.y1 - 0.5))
+        return (
+            (uv[:, 0] >= self.x0 - 0.5)
+            & (uv[:, 0] < self.x1 - 0.5)
+            & (uv[:, 1] >= self.y0 - 0.5)
+            & (uv[:, 1] < self.y1 - 0.5)
+        )
 
 
-def roi_around(uv_px, image_size: tuple[int, int], margin_px: float = 40.0,
-               margin_fraction: float = 0.5) -> Roi | None:
+def roi_around(uv_px, image_size: tuple[int, int], margin_px: float = 40.0, margin_fraction: float = 0.5) -> Roi | None:
     """The rectangle around pixels ``(K, 2)`` (NaN rows ignored), grown by a margin.
 
     The margin is ``max(margin_px, margin_fraction * extent)`` where
@@ -83,6 +86,10 @@ def roi_around(uv_px, image_size: tuple[int, int], margin_px: float = 40.0,
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     m = max(float(margin_px), float(margin_fraction) * float(np.max(hi - lo)))
     w, h = int(image_size[0]), int(image_size[1])
-    roi = Roi(int(math.floor(lo[0] - m)), int(math.floor(lo[1] - m)),
-              int(math.ceil(hi[0] + m)) + 1, int(math.ceil(hi[1] + m)) + 1)
+    roi = Roi(
+        int(math.floor(lo[0] - m)),
+        int(math.floor(lo[1] - m)),
+        int(math.ceil(hi[0] + m)) + 1,
+        int(math.ceil(hi[1] + m)) + 1,
+    )
     return roi.clip(w, h)

@@ -22,9 +22,9 @@ import tempfile
 import time
 import traceback
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from markercl.dataset import Dataset
 from markercl.detect.blobs import DetectorConfig
@@ -89,15 +89,24 @@ def _fmt(x: float, digits: int = 4) -> str:
 
 def _rows(frame: str, sel: LedSelection) -> list[list[str]]:
     sig = sel.sigma
-    extra = {(cam, mk): [f"{sig[ci, mi]:.4f}", sel.status, sel.labels_by, _fmt(sel.margin), _fmt(sel.chi2)]
-             for ci, cam in enumerate("AB") for mi, mk in enumerate("LR")}
+    extra = {
+        (cam, mk): [f"{sig[ci, mi]:.4f}", sel.status, sel.labels_by, _fmt(sel.margin), _fmt(sel.chi2)]
+        for ci, cam in enumerate("AB")
+        for mi, mk in enumerate("LR")
+    }
     return centroid_rows(frame, sel.uv, extra)
 
 
-def detect_dataset(ds: Dataset, out: str | os.PathLike, config: DetectorConfig = DetectorConfig(), *,
-                   include_ambiguous: bool = False, overwrite: bool = False,
-                   report: str | os.PathLike | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> DetectSummary:
+def detect_dataset(
+    ds: Dataset,
+    out: str | os.PathLike,
+    config: DetectorConfig = DetectorConfig(),
+    *,
+    include_ambiguous: bool = False,
+    overwrite: bool = False,
+    report: str | os.PathLike | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> DetectSummary:
     """Detect and label the LEDs of every frame pair of ``ds``; write the centroids CSV ``out``.
 
     Args:
@@ -190,6 +199,13 @@ def detect_dataset(ds: Dataset, out: str | os.PathLike, config: DetectorConfig =
             rep_f.close()
         for r in readers.values():
             r.close()
-    return DetectSummary(out=out, n_frames=len(pairs), statuses=statuses, n_rows=n_rows,
-                         seconds=time.perf_counter() - t0, problems=problems, pairing=pairing.summary(),
-                         roi_frames=roi_frames)
+    return DetectSummary(
+        out=out,
+        n_frames=len(pairs),
+        statuses=statuses,
+        n_rows=n_rows,
+        seconds=time.perf_counter() - t0,
+        problems=problems,
+        pairing=pairing.summary(),
+        roi_frames=roi_frames,
+    )

@@ -170,8 +170,9 @@ def _candidates(blobs: Blobs, unary: np.ndarray, k: int) -> np.ndarray:
     return np.argsort(-key, kind="stable")[:k]
 
 
-def _pairs(blobs: Blobs, idx: np.ndarray, rays: np.ndarray, unary: np.ndarray, baseline: float,
-           config: DetectorConfig, k: int):
+def _pairs(
+    blobs: Blobs, idx: np.ndarray, rays: np.ndarray, unary: np.ndarray, baseline: float, config: DetectorConfig, k: int
+):
     """The best ``k`` unordered pairs of candidates of one image: ``(P, 2)`` blob indices, ``(P,)`` scores."""
     m = idx.size
     if m < 2:
@@ -188,8 +189,7 @@ def _pairs(blobs: Blobs, idx: np.ndarray, rays: np.ndarray, unary: np.ndarray, b
     lr = np.log(np.maximum(blobs.flux[bi], 1e-300) / np.maximum(blobs.flux[bj], 1e-300))
     both_sat = blobs.saturated[bi] & blobs.saturated[bj]
     size = np.log(np.maximum(blobs.sigma_px[bi, 0], 1e-3) / np.maximum(blobs.sigma_px[bj, 0], 1e-3))
-    score = (-0.5 * (lr / s_flux) ** 2 - np.where(both_sat, 0.0, 0.5 * (size / 0.4) ** 2)
-             + unary[bi] + unary[bj])
+    score = -0.5 * (lr / s_flux) ** 2 - np.where(both_sat, 0.0, 0.5 * (size / 0.4) ** 2) + unary[bi] + unary[bj]
     keep = np.flatnonzero(ok)
     keep = keep[np.argsort(-score[keep], kind="stable")[:k]]
     return np.stack([bi[keep], bj[keep]], axis=1), score[keep]
@@ -202,15 +202,17 @@ def _color_cost(blobs: Blobs, index: np.ndarray, expected: np.ndarray) -> float:
     c = blobs.color_bgr[index]
     c = c / np.maximum(np.linalg.norm(c, axis=1, keepdims=True), 1e-12)
     e = expected / np.maximum(np.linalg.norm(expected, axis=1, keepdims=True), 1e-12)
-    return float(0.5 * np.sum((c - e) ** 2) / 0.15 ** 2)
+    return float(0.5 * np.sum((c - e) ** 2) / 0.15**2)
 
 
 def _single(blobs: Blobs, which: str) -> tuple[str, str]:
     if len(blobs) == 0:
         st = getattr(blobs, "stats", None)
         if st is not None and st.threshold >= st.saturation_level:
-            return "leds_not_found", (f"no usable blob in {which}'s image: the threshold {st.threshold:g} is at or "
-                                      f"above the image's saturation level {st.saturation_level:g}")
+            return "leds_not_found", (
+                f"no usable blob in {which}'s image: the threshold {st.threshold:g} is at or "
+                f"above the image's saturation level {st.saturation_level:g}"
+            )
         return "leds_not_found", f"no usable blob in {which}'s image"
     if len(blobs) == 1:
         el = float(blobs.elongation[0])
@@ -221,8 +223,14 @@ def _single(blobs: Blobs, which: str) -> tuple[str, str]:
 
 
 # ------------------------------------------------------------------ main
-def choose_leds(blobs_a: Blobs, blobs_b: Blobs, rig_a: Rig, rig_b: Rig, config: DetectorConfig = DetectorConfig(),
-                prior: LedSelection | None = None) -> LedSelection:
+def choose_leds(
+    blobs_a: Blobs,
+    blobs_b: Blobs,
+    rig_a: Rig,
+    rig_b: Rig,
+    config: DetectorConfig = DetectorConfig(),
+    prior: LedSelection | None = None,
+) -> LedSelection:
     """The two LEDs of each image and their labels (module docstring).
 
     Args:
@@ -259,18 +267,23 @@ def choose_leds(blobs_a: Blobs, blobs_b: Blobs, rig_a: Rig, rig_b: Rig, config: 
     cb = cb[np.all(np.isfinite(rays_b_all[cb]), axis=1)]
     for c, which in ((ca, "A"), (cb, "B")):
         if c.size < 2:
-            return LedSelection(status="leds_not_found" if c.size == 0 else "one_led", n_candidates=(ca.size, cb.size),
-                                detail=f"{c.size} blob(s) of {which}'s image inside the part of the image the "
-                                       "camera model can invert")
+            return LedSelection(
+                status="leds_not_found" if c.size == 0 else "one_led",
+                n_candidates=(ca.size, cb.size),
+                detail=f"{c.size} blob(s) of {which}'s image inside the part of the image the camera model can invert",
+            )
     # A's image shows B's rod (baseline of B), B's image shows A's
     pa, sa = _pairs(blobs_a, ca, rays_a_all[ca], ua, rig_b.baseline, config, config.max_pairs)
     pb, sb = _pairs(blobs_b, cb, rays_b_all[cb], ub, rig_a.baseline, config, config.max_pairs)
     nc = (int(ca.size), int(cb.size))
     if len(pa) == 0 or len(pb) == 0:
         which = "A" if len(pa) == 0 else "B"
-        return LedSelection(status="inconsistent", n_candidates=nc,
-                            detail=f"no two blobs in {which}'s image are as far apart as the other rig's LEDs can "
-                                   f"be from {config.distance_range_m[0]:g}-{config.distance_range_m[1]:g} m")
+        return LedSelection(
+            status="inconsistent",
+            n_candidates=nc,
+            detail=f"no two blobs in {which}'s image are as far apart as the other rig's LEDs can "
+            f"be from {config.distance_range_m[0]:g}-{config.distance_range_m[1]:g} m",
+        )
     # every (pair in A, pair in B, labeling): rows ordered set-major, labeling-minor
     P, Q = len(pa), len(pb)
     ia = np.repeat(np.arange(P), Q)
@@ -291,7 +304,7 @@ def choose_leds(blobs_a: Blobs, blobs_b: Blobs, rig_a: Rig, rig_b: Rig, config: 
     sa2 = np.minimum(blobs_a.sigma, MAX_BLOB_SIGMA_PX) ** 2
     sb2 = np.minimum(blobs_b.sigma, MAX_BLOB_SIGMA_PX) ** 2
     var_blob = 0.25 * sa2[fa].sum(axis=1) + 0.25 * sb2[fb].sum(axis=1)
-    sig2 = var_blob + config.consistency_sigma_px ** 2
+    sig2 = var_blob + config.consistency_sigma_px**2
     chi2 = 4.0 * (score * f_mean) ** 2 / sig2
     loglik = -0.5 * chi2 + (sa[ia] + sb[ib]).repeat(4)
     L = loglik.reshape(P * Q, 4)
@@ -310,33 +323,49 @@ def choose_leds(blobs_a: Blobs, blobs_b: Blobs, rig_a: Rig, rig_b: Rig, config: 
     status, detail = "ok", decision.detail
     if not best_chi2 <= config.chi2_max:
         status = "inconsistent"
-        detail = (f"best choice of LEDs leaves {score[row] * f_mean:.3g} px RMS (chi2 {best_chi2:.3g} > "
-                  f"{config.chi2_max:g})") if np.isfinite(best_chi2) else "no choice of LEDs has a mutual-bearing pose"
+        detail = (
+            (
+                f"best choice of LEDs leaves {score[row] * f_mean:.3g} px RMS (chi2 {best_chi2:.3g} > "
+                f"{config.chi2_max:g})"
+            )
+            if np.isfinite(best_chi2)
+            else "no choice of LEDs has a mutual-bearing pose"
+        )
     elif margin < config.min_margin:
         other = int(order[1])
         status = "ambiguous"
-        detail = (f"two LED choices fit about equally well (margin {margin:.2f} < {config.min_margin:g}): blobs "
-                  f"A{pa[s0 // Q].tolist()} B{pb[s0 % Q].tolist()} vs A{pa[other // Q].tolist()} "
-                  f"B{pb[other % Q].tolist()}")
+        detail = (
+            f"two LED choices fit about equally well (margin {margin:.2f} < {config.min_margin:g}): blobs "
+            f"A{pa[s0 // Q].tolist()} B{pb[s0 % Q].tolist()} vs A{pa[other // Q].tolist()} "
+            f"B{pb[other % Q].tolist()}"
+        )
     elif decision.ambiguous:
         status = "ambiguous"
     got = status in ("ok", "ambiguous")
     return LedSelection(
-        status=status, detail=detail,
-        uv_a=blobs_a.uv[i_a] if got else _NAN22.copy(), uv_b=blobs_b.uv[i_b] if got else _NAN22.copy(),
+        status=status,
+        detail=detail,
+        uv_a=blobs_a.uv[i_a] if got else _NAN22.copy(),
+        uv_b=blobs_b.uv[i_b] if got else _NAN22.copy(),
         sigma_a=blobs_a.sigma[i_a] if got else np.full(2, np.nan),
         sigma_b=blobs_b.sigma[i_b] if got else np.full(2, np.nan),
         cov_a=blobs_a.cov[i_a] if got else np.full((2, 2, 2), np.nan),
         cov_b=blobs_b.cov[i_b] if got else np.full((2, 2, 2), np.nan),
-        index_a=i_a.copy() if got else np.full(2, -1), index_b=i_b.copy() if got else np.full(2, -1),
-        labels_by=decision.labels_by if got else "", margin=margin, label_margin=float(decision.margin),
-        chi2=best_chi2, residual_px=float(score[row] * f_mean),
+        index_a=i_a.copy() if got else np.full(2, -1),
+        index_b=i_b.copy() if got else np.full(2, -1),
+        labels_by=decision.labels_by if got else "",
+        margin=margin,
+        label_margin=float(decision.margin),
+        chi2=best_chi2,
+        residual_px=float(score[row] * f_mean),
         R_ab=np.array(cf.R_ab[row]) if got else np.full((3, 3), np.nan),
         t_ab=np.array(cf.t_ab[row]) if got else np.full(3, np.nan),
-        n_candidates=nc, n_hypotheses=int(P * Q * 4),
+        n_candidates=nc,
+        n_hypotheses=int(P * Q * 4),
         rays_a=rays_a_all[i_a] if got else np.full((2, 3), np.nan),
         rays_b=rays_b_all[i_b] if got else np.full((2, 3), np.nan),
-        closed_form=cf.take(np.array([row])) if got else None)
+        closed_form=cf.take(np.array([row])) if got else None,
+    )
 
 
 def _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior) -> LabelDecision:
@@ -346,8 +375,9 @@ def _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior) -> 
     if config.led_colors is not None and blobs_a.color_bgr is not None and blobs_b.color_bgr is not None:
         exp = np.asarray(config.led_colors, dtype=np.float64)  # [rig A/B, L/R, bgr]
         # A's image shows B's LEDs, B's image A's
-        color_cost = np.array([_color_cost(blobs_a, idx_a[s0, k], exp[1]) + _color_cost(blobs_b, idx_b[s0, k], exp[0])
-                               for k in range(4)])
+        color_cost = np.array(
+            [_color_cost(blobs_a, idx_a[s0, k], exp[1]) + _color_cost(blobs_b, idx_b[s0, k], exp[0]) for k in range(4)]
+        )
     disp = sep = None
     if prior is not None and getattr(prior, "status", "") == "ok" and "temporal" in config.identify:
         pa_uv, pb_uv = np.asarray(prior.uv_a), np.asarray(prior.uv_b)
@@ -359,7 +389,15 @@ def _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior) -> 
         ua, ub = blobs_a.uv[idx_a[s0, 0]], blobs_b.uv[idx_b[s0, 0]]
         sa, sb = float(np.linalg.norm(ua[0] - ua[1])), float(np.linalg.norm(ub[0] - ub[1]))
         sep = np.array([sa, sa, sb, sb])
-    return identify_labels(chi2_4[s0], cf.R_ab[rows], config.identify, chi2_max=config.chi2_max,
-                           min_margin=config.min_margin, upright_margin=config.upright_margin,
-                           color_cost=color_cost, displacement=disp, separation=sep,
-                           max_motion_fraction=config.max_motion_fraction)
+    return identify_labels(
+        chi2_4[s0],
+        cf.R_ab[rows],
+        config.identify,
+        chi2_max=config.chi2_max,
+        min_margin=config.min_margin,
+        upright_margin=config.upright_margin,
+        color_cost=color_cost,
+        displacement=disp,
+        separation=sep,
+        max_motion_fraction=config.max_motion_fraction,
+    )

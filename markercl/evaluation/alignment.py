@@ -47,13 +47,35 @@ from pathlib import Path
 import numpy as np
 
 from markercl.errors import GeometryError, InputFileError
-from markercl.geometry import (invert_pose, matrix_from_quat_xyzw, project_to_so3, quat_xyzw_from_matrix,
-                               rotation_distance, so3_exp, so3_log)
+from markercl.geometry import (
+    invert_pose,
+    matrix_from_quat_xyzw,
+    project_to_so3,
+    quat_xyzw_from_matrix,
+    rotation_distance,
+    so3_exp,
+    so3_log,
+)
 
-__all__ = ["Alignment", "METHODS", "REFERENCES", "fit_handeye", "fit_umeyama", "fit_icp", "identity_alignment",
-           "umeyama", "rotation_spread", "position_extent", "check_rotation_excitation",
-           "check_position_excitation", "save_alignment", "load_alignment", "MIN_ROTATION_SPREAD_RAD",
-           "MIN_EXTENT_M", "MIN_LINE_RATIO"]
+__all__ = [
+    "Alignment",
+    "METHODS",
+    "REFERENCES",
+    "fit_handeye",
+    "fit_umeyama",
+    "fit_icp",
+    "identity_alignment",
+    "umeyama",
+    "rotation_spread",
+    "position_extent",
+    "check_rotation_excitation",
+    "check_position_excitation",
+    "save_alignment",
+    "load_alignment",
+    "MIN_ROTATION_SPREAD_RAD",
+    "MIN_EXTENT_M",
+    "MIN_LINE_RATIO",
+]
 
 METHODS = ("handeye", "umeyama", "icp", "none")
 REFERENCES = ("world", "body_a")
@@ -64,8 +86,8 @@ MIN_ROTATION_SPREAD_RAD = math.radians(2.0)
 MIN_EXTENT_M = 0.01
 #: ... and a second principal extent at least this fraction of the first (not a straight line).
 MIN_LINE_RATIO = 0.02
-_HUBER_K = 1.345          # Huber threshold in units of the robust residual spread (95 % efficiency)
-_CHI2_6_999 = 22.4577     # chi-square, 6 dof, 99.9 %: per-frame outlier threshold
+_HUBER_K = 1.345  # Huber threshold in units of the robust residual spread (95 % efficiency)
+_CHI2_6_999 = 22.4577  # chi-square, 6 dof, 99.9 %: per-frame outlier threshold
 _FORMAT = "markercl-alignment/1"
 
 
@@ -122,8 +144,10 @@ class Alignment:
     @property
     def estimates_body_to_camera(self) -> bool:
         """True when ``Y`` was estimated (handeye) rather than assumed to be the identity."""
-        return self.method == "handeye" or (self.source.startswith("file") and not (
-            np.allclose(self.R_bodyb_b, np.eye(3)) and np.allclose(self.t_bodyb_b, 0.0)))
+        return self.method == "handeye" or (
+            self.source.startswith("file")
+            and not (np.allclose(self.R_bodyb_b, np.eye(3)) and np.allclose(self.t_bodyb_b, 0.0))
+        )
 
     def apply(self, R_ref_bodyb, t_ref_bodyb) -> tuple[np.ndarray, np.ndarray]:
         """``T_ab = X M Y``: ``(N, 3, 3), (N, 3) -> (N, 3, 3), (N, 3)``; ``R`` NaN where ``M`` has no rotation."""
@@ -142,17 +166,27 @@ class Alignment:
             return {"quat_xyzw": _floats(quat_xyzw_from_matrix(R)), "t_m": _floats(t)}
 
         return {
-            "method": self.method, "reference": self.reference, "source": self.source,
-            "T_a_ref": pose(self.R_a_ref, self.t_a_ref), "T_bodyb_b": pose(self.R_bodyb_b, self.t_bodyb_b),
+            "method": self.method,
+            "reference": self.reference,
+            "source": self.source,
+            "T_a_ref": pose(self.R_a_ref, self.t_a_ref),
+            "T_bodyb_b": pose(self.R_bodyb_b, self.t_bodyb_b),
             "body_b_to_camera_estimated": self.estimates_body_to_camera,
-            "n_frames": self.n_frames, "n_inliers": self.n_inliers,
-            "sigma_position_m": _float(self.sigma_position_m), "sigma_rotation_rad": _float(self.sigma_rotation_rad),
-            "std": {"rot_a_ref_rad": _floats(self.std_rot_a_ref_rad), "t_a_ref_m": _floats(self.std_t_a_ref_m),
-                    "rot_bodyb_b_rad": _floats(self.std_rot_bodyb_b_rad),
-                    "t_bodyb_b_m": _floats(self.std_t_bodyb_b_m)},
+            "n_frames": self.n_frames,
+            "n_inliers": self.n_inliers,
+            "sigma_position_m": _float(self.sigma_position_m),
+            "sigma_rotation_rad": _float(self.sigma_rotation_rad),
+            "std": {
+                "rot_a_ref_rad": _floats(self.std_rot_a_ref_rad),
+                "t_a_ref_m": _floats(self.std_t_a_ref_m),
+                "rot_bodyb_b_rad": _floats(self.std_rot_bodyb_b_rad),
+                "t_bodyb_b_m": _floats(self.std_t_bodyb_b_m),
+            },
             "rotation_spread_rad": _floats(self.rotation_spread_rad),
             "position_extent_m": _floats(self.position_extent_m),
-            "body_b": self.body_b, "body_a": self.body_a, "time_offset_s": self.time_offset_s,
+            "body_b": self.body_b,
+            "body_a": self.body_a,
+            "time_offset_s": self.time_offset_s,
             "warnings": list(self.warnings),
         }
 
@@ -172,6 +206,7 @@ def identity_alignment(reference: str = "world") -> Alignment:
 
 
 # --- excitation ----------------------------------------------------------------------------------
+
 
 def rotation_spread(R) -> tuple[np.ndarray, np.ndarray]:
     """RMS rotation about the principal axes of a set of rotations.
@@ -201,8 +236,9 @@ def _axis_text(v) -> str:
     return "[" + ", ".join(f"{x:+.2f}" for x in v) + "]"
 
 
-def check_rotation_excitation(R_ref_bodyb, reference: str = "world",
-                              min_spread_rad: float = MIN_ROTATION_SPREAD_RAD) -> np.ndarray:
+def check_rotation_excitation(
+    R_ref_bodyb, reference: str = "world", min_spread_rad: float = MIN_ROTATION_SPREAD_RAD
+) -> np.ndarray:
     """Refuse ``M`` rotations that cannot fix ``X`` and ``Y``; returns the spread ``(3,)``.
 
     ``X M Y = X' M Y'`` for every ``M`` in the data exactly when ``X^-1 X'`` commutes
@@ -217,22 +253,29 @@ def check_rotation_excitation(R_ref_bodyb, reference: str = "world",
     """
     s, vt = rotation_spread(R_ref_bodyb)
     rel = "the mocap world" if reference == "world" else "rig A's body"
-    fix = ("record rig B turning about two different axes (e.g. pan and tilt) for the alignment, or use "
-           "--align umeyama (position only), or --alignment FILE from such a run")
+    fix = (
+        "record rig B turning about two different axes (e.g. pan and tilt) for the alignment, or use "
+        "--align umeyama (position only), or --alignment FILE from such a run"
+    )
     if s[0] < min_spread_rad:
-        raise GeometryError(f"degenerate data for --align handeye: rig B's body hardly rotates relative to {rel} "
-                            f"(RMS {math.degrees(s[0]):.2f} deg), so the body-to-camera offset and the mocap-to-camera "
-                            f"transform cannot be told apart; {fix}")
+        raise GeometryError(
+            f"degenerate data for --align handeye: rig B's body hardly rotates relative to {rel} "
+            f"(RMS {math.degrees(s[0]):.2f} deg), so the body-to-camera offset and the mocap-to-camera "
+            f"transform cannot be told apart; {fix}"
+        )
     if s[1] < min_spread_rad:
-        raise GeometryError(f"degenerate data for --align handeye: rig B's body rotates about one axis only "
-                            f"(RMS {math.degrees(s[0]):.1f} deg about {_axis_text(vt[0])} in {rel}, "
-                            f"{math.degrees(s[1]):.2f} deg about any other axis), which leaves a rotation about and a "
-                            f"shift along that axis unobservable; {fix}")
+        raise GeometryError(
+            f"degenerate data for --align handeye: rig B's body rotates about one axis only "
+            f"(RMS {math.degrees(s[0]):.1f} deg about {_axis_text(vt[0])} in {rel}, "
+            f"{math.degrees(s[1]):.2f} deg about any other axis), which leaves a rotation about and a "
+            f"shift along that axis unobservable; {fix}"
+        )
     return s
 
 
-def check_position_excitation(t, what: str = "the mocap positions", min_extent_m: float = MIN_EXTENT_M,
-                              min_line_ratio: float = MIN_LINE_RATIO) -> np.ndarray:
+def check_position_excitation(
+    t, what: str = "the mocap positions", min_extent_m: float = MIN_EXTENT_M, min_line_ratio: float = MIN_LINE_RATIO
+) -> np.ndarray:
     """Refuse static or straight-line positions for a position-only alignment; returns the extents ``(3,)``.
 
     Raises:
@@ -242,16 +285,21 @@ def check_position_excitation(t, what: str = "the mocap positions", min_extent_m
     """
     e, vt = position_extent(t)
     if e[0] < min_extent_m:
-        raise GeometryError(f"degenerate data for a position-only alignment: {what} are static "
-                            f"(RMS extent {e[0] * 100:.2f} cm); move rig B around, or use --align handeye")
+        raise GeometryError(
+            f"degenerate data for a position-only alignment: {what} are static "
+            f"(RMS extent {e[0] * 100:.2f} cm); move rig B around, or use --align handeye"
+        )
     if e[1] < max(min_line_ratio * e[0], 0.2 * min_extent_m):
-        raise GeometryError(f"degenerate data for a position-only alignment: {what} lie on a straight line "
-                            f"(RMS extent {e[0]:.3f} m along {_axis_text(vt[0])}, {e[1] * 100:.2f} cm across), so the "
-                            "rotation about that line is free; move rig B off the line")
+        raise GeometryError(
+            f"degenerate data for a position-only alignment: {what} lie on a straight line "
+            f"(RMS extent {e[0]:.3f} m along {_axis_text(vt[0])}, {e[1] * 100:.2f} cm across), so the "
+            "rotation about that line is free; move rig B off the line"
+        )
     return e
 
 
 # --- handeye -------------------------------------------------------------------------------------
+
 
 def _opencv_handeye(R_m, t_m, R_ab, t_ab, cv_method: str):
     import cv2
@@ -262,16 +310,20 @@ def _opencv_handeye(R_m, t_m, R_ab, t_ab, cv_method: str):
     # base2world = T_b_bodyb = Y^-1, gripper2cam = T_a_ref = X. Translations as (3, 1).
     try:
         R_bw, t_bw, R_gc, t_gc = cv2.calibrateRobotWorldHandEye(
-            [np.ascontiguousarray(R) for R in R_ab], [np.asarray(t, np.float64).reshape(3, 1) for t in t_ab],
-            [np.ascontiguousarray(R) for R in R_m], [np.asarray(t, np.float64).reshape(3, 1) for t in t_m],
-            method=meth)
+            [np.ascontiguousarray(R) for R in R_ab],
+            [np.asarray(t, np.float64).reshape(3, 1) for t in t_ab],
+            [np.ascontiguousarray(R) for R in R_m],
+            [np.asarray(t, np.float64).reshape(3, 1) for t in t_m],
+            method=meth,
+        )
     except cv2.error as exc:
         raise GeometryError(f"cv2.calibrateRobotWorldHandEye failed: {str(exc).strip().splitlines()[-1]}") from None
     R_X = project_to_so3(np.asarray(R_gc, np.float64))
     t_X = np.asarray(t_gc, np.float64).reshape(3)
     R_Y, t_Y = invert_pose(project_to_so3(np.asarray(R_bw, np.float64)), np.asarray(t_bw, np.float64).reshape(3))
-    if not (np.all(np.isfinite(R_X)) and np.all(np.isfinite(t_X)) and np.all(np.isfinite(R_Y))
-            and np.all(np.isfinite(t_Y))):
+    if not (
+        np.all(np.isfinite(R_X)) and np.all(np.isfinite(t_X)) and np.all(np.isfinite(R_Y)) and np.all(np.isfinite(t_Y))
+    ):
         raise GeometryError("cv2.calibrateRobotWorldHandEye returned a non-finite solution")
     return R_X, t_X, R_Y, t_Y
 
@@ -306,6 +358,7 @@ def _refine(R_m, t_m, R_ab, t_ab, X0, Y0, sp, sr, robust, max_iter: int = 60):
     Huber threshold is :data:`_HUBER_K` in those units. Solving the 12x12 normal
     equations keeps it fast (no SVD of the tall Jacobian).
     """
+
     def scaled(X, Y):
         r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
         return np.concatenate([r_t / sp, r_R / sr], axis=1).ravel()
@@ -367,8 +420,17 @@ def _huber_cost(z2: np.ndarray) -> float:
     return float(np.sum(np.where(z <= k, 0.5 * z2, k * z - 0.5 * k * k)))
 
 
-def fit_handeye(R_ref_bodyb, t_ref_bodyb, R_ab, t_ab, *, reference: str = "world", robust: bool = True,
-                cv_method: str = "shah", min_rotation_spread_rad: float = MIN_ROTATION_SPREAD_RAD) -> Alignment:
+def fit_handeye(
+    R_ref_bodyb,
+    t_ref_bodyb,
+    R_ab,
+    t_ab,
+    *,
+    reference: str = "world",
+    robust: bool = True,
+    cv_method: str = "shah",
+    min_rotation_spread_rad: float = MIN_ROTATION_SPREAD_RAD,
+) -> Alignment:
     """Estimate ``X = T_a_ref`` and ``Y = T_bodyb_b`` from ``T_ab(t_i) = X M(t_i) Y``.
 
     Args:
@@ -416,10 +478,11 @@ def fit_handeye(R_ref_bodyb, t_ref_bodyb, R_ab, t_ab, *, reference: str = "world
     if robust and not np.all(inlier) and inlier.sum() >= 5:
         try:
             X2, Y2 = (lambda r: ((r[0], r[1]), (r[2], r[3])))(
-                _opencv_handeye(R_m[inlier], t_m[inlier], R_ab[inlier], t_ab[inlier], cv_method))
+                _opencv_handeye(R_m[inlier], t_m[inlier], R_ab[inlier], t_ab[inlier], cv_method)
+            )
             X2, Y2, res2 = _refine(R_m, t_m, R_ab, t_ab, X2, Y2, sp, sr, robust)
             if _huber_cost(score(X2, Y2)) < _huber_cost(z2):
-                X, Y, res = X2, Y2, res2
+                X, Y = X2, Y2
                 r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
                 sp, sr = _robust_sigma(r_t, 1e-9), _robust_sigma(r_R, 1e-9)
                 z2 = score(X, Y)
@@ -431,21 +494,40 @@ def fit_handeye(R_ref_bodyb, t_ref_bodyb, R_ab, t_ab, *, reference: str = "world
     JTJ = J.T @ J
     w = np.linalg.eigvalsh(JTJ)
     if not (w[0] > 1e-12 * w[-1]):
-        raise GeometryError("degenerate data for --align handeye: the refinement's normal equations are singular "
-                            "(part of the alignment is not fixed by these frames)")
+        raise GeometryError(
+            "degenerate data for --align handeye: the refinement's normal equations are singular "
+            "(part of the alignment is not fixed by these frames)"
+        )
     sd = np.sqrt(np.clip(np.diag(np.linalg.inv(JTJ)), 0.0, None))
     warnings = []
     n_in = int(inlier.sum())
     if n_in < 0.5 * n:
         warnings.append(f"only {n_in} of {n} frames are inliers of the hand-eye fit: check the time association")
-    return Alignment(method="handeye", reference=reference, R_a_ref=X[0], t_a_ref=X[1], R_bodyb_b=Y[0],
-                     t_bodyb_b=Y[1], source="estimated", n_frames=n, n_inliers=n_in, inlier=inlier,
-                     sigma_position_m=sp, sigma_rotation_rad=sr, std_rot_a_ref_rad=sd[0:3],
-                     std_t_a_ref_m=sd[3:6], std_rot_bodyb_b_rad=sd[6:9], std_t_bodyb_b_m=sd[9:12],
-                     rotation_spread_rad=spread, position_extent_m=extent, warnings=tuple(warnings))
+    return Alignment(
+        method="handeye",
+        reference=reference,
+        R_a_ref=X[0],
+        t_a_ref=X[1],
+        R_bodyb_b=Y[0],
+        t_bodyb_b=Y[1],
+        source="estimated",
+        n_frames=n,
+        n_inliers=n_in,
+        inlier=inlier,
+        sigma_position_m=sp,
+        sigma_rotation_rad=sr,
+        std_rot_a_ref_rad=sd[0:3],
+        std_t_a_ref_m=sd[3:6],
+        std_rot_bodyb_b_rad=sd[6:9],
+        std_t_bodyb_b_m=sd[9:12],
+        rotation_spread_rad=spread,
+        position_extent_m=extent,
+        warnings=tuple(warnings),
+    )
 
 
 # --- position only -------------------------------------------------------------------------------
+
 
 def umeyama(src, dst) -> tuple[np.ndarray, np.ndarray]:
     """Rigid ``(R, t)`` minimising ``sum |dst_i - (R src_i + t)|^2`` (Umeyama 1991, eqs. 38-41, no scale).
@@ -483,10 +565,18 @@ def fit_umeyama(t_ref_bodyb, t_ab, *, reference: str = "world") -> Alignment:
     ext = check_position_excitation(t_m, "rig B's mocap positions")
     R, t = umeyama(t_m, t_ab)
     r = np.linalg.norm(t_m @ R.T + t - t_ab, axis=1)
-    return Alignment(method="umeyama", reference=reference, R_a_ref=R, t_a_ref=t, source="estimated",
-                     n_frames=int(t_m.shape[0]), n_inliers=int(t_m.shape[0]),
-                     sigma_position_m=float(np.sqrt(np.mean(r * r) / 3.0)), position_extent_m=ext,
-                     warnings=("position-only alignment: rig B's body frame is taken as its camera frame",))
+    return Alignment(
+        method="umeyama",
+        reference=reference,
+        R_a_ref=R,
+        t_a_ref=t,
+        source="estimated",
+        n_frames=int(t_m.shape[0]),
+        n_inliers=int(t_m.shape[0]),
+        sigma_position_m=float(np.sqrt(np.mean(r * r) / 3.0)),
+        position_extent_m=ext,
+        warnings=("position-only alignment: rig B's body frame is taken as its camera frame",),
+    )
 
 
 def _icp_from(R, t, tree, ref, est, trim, max_iter):
@@ -494,7 +584,7 @@ def _icp_from(R, t, tree, ref, est, trim, max_iter):
     prev = math.inf
     keep = None
     for _ in range(max_iter):
-        x = (est - t) @ R              # estimates in the reference frame: R^T (p - t)
+        x = (est - t) @ R  # estimates in the reference frame: R^T (p - t)
         d, j = tree.query(x)
         cut = np.quantile(d, trim)
         keep = d <= cut
@@ -510,8 +600,9 @@ def _icp_from(R, t, tree, ref, est, trim, max_iter):
     return R, t, float(np.sqrt(np.mean(d[keep] ** 2))), keep
 
 
-def fit_icp(t_ref_path, t_ab, *, reference: str = "world", trim: float = 0.9, max_iter: int = 100,
-            max_ref_points: int = 50_000) -> Alignment:
+def fit_icp(
+    t_ref_path, t_ab, *, reference: str = "world", trim: float = 0.9, max_iter: int = 100, max_ref_points: int = 50_000
+) -> Alignment:
     """``X`` without correspondences: trimmed ICP of the estimated positions onto the mocap path; ``Y = I``.
 
     Args:
@@ -528,8 +619,9 @@ def fit_icp(t_ref_path, t_ab, *, reference: str = "world", trim: float = 0.9, ma
     ref = np.asarray(t_ref_path, dtype=np.float64)
     est = np.asarray(t_ab, dtype=np.float64)
     if est.shape[0] < 6 or ref.shape[0] < 6:
-        raise GeometryError(f"--align icp needs at least 6 estimated and 6 mocap positions, got {est.shape[0]} "
-                            f"and {ref.shape[0]}")
+        raise GeometryError(
+            f"--align icp needs at least 6 estimated and 6 mocap positions, got {est.shape[0]} and {ref.shape[0]}"
+        )
     ext = check_position_excitation(ref, "rig B's mocap positions")
     check_position_excitation(est, "the estimated positions")
     if ref.shape[0] > max_ref_points:
@@ -551,17 +643,28 @@ def fit_icp(t_ref_path, t_ab, *, reference: str = "world", trim: float = 0.9, ma
     R, t, cost, keep = fits[0]
     for R2, _, c2, _ in fits[1:]:
         if c2 <= 1.1 * cost + 1e-9 and float(rotation_distance(R, R2)) > math.radians(10.0):
-            raise GeometryError(f"ambiguous --align icp: two alignments {math.degrees(float(rotation_distance(R, R2))):.0f} "
-                                f"deg apart fit the path equally well ({cost:.3f} m vs {c2:.3f} m RMS): the path is too "
-                                "symmetric; use time correspondences (--align umeyama or handeye)")
-    return Alignment(method="icp", reference=reference, R_a_ref=R, t_a_ref=t, source="estimated",
-                     n_frames=int(est.shape[0]), n_inliers=int(keep.sum()), inlier=keep,
-                     sigma_position_m=cost / math.sqrt(3.0), position_extent_m=ext,
-                     warnings=("position-only alignment without correspondences: rig B's body frame is taken as its "
-                               "camera frame",))
+            raise GeometryError(
+                f"ambiguous --align icp: two alignments {math.degrees(float(rotation_distance(R, R2))):.0f} "
+                f"deg apart fit the path equally well ({cost:.3f} m vs {c2:.3f} m RMS): the path is too "
+                "symmetric; use time correspondences (--align umeyama or handeye)"
+            )
+    return Alignment(
+        method="icp",
+        reference=reference,
+        R_a_ref=R,
+        t_a_ref=t,
+        source="estimated",
+        n_frames=int(est.shape[0]),
+        n_inliers=int(keep.sum()),
+        inlier=keep,
+        sigma_position_m=cost / math.sqrt(3.0),
+        position_extent_m=ext,
+        warnings=("position-only alignment without correspondences: rig B's body frame is taken as its camera frame",),
+    )
 
 
 # --- files ---------------------------------------------------------------------------------------
+
 
 def save_alignment(path: str | os.PathLike, alignment: Alignment, **provenance) -> Path:
     """Write an alignment as YAML (atomically), to be applied to another run with :func:`load_alignment`."""
@@ -570,15 +673,35 @@ def save_alignment(path: str | os.PathLike, alignment: Alignment, **provenance) 
     from markercl.io.poses import atomic_write_text
 
     d = alignment.to_dict()
-    doc = {"format": _FORMAT, "method": d["method"], "reference": d["reference"],
-           "body_b": alignment.body_b, "body_a": alignment.body_a,
-           "T_a_ref": d["T_a_ref"], "T_bodyb_b": d["T_bodyb_b"], "time_offset_s": alignment.time_offset_s,
-           "fit": {k: d[k] for k in ("n_frames", "n_inliers", "sigma_position_m", "sigma_rotation_rad", "std",
-                                     "rotation_spread_rad", "position_extent_m", "warnings")}}
+    doc = {
+        "format": _FORMAT,
+        "method": d["method"],
+        "reference": d["reference"],
+        "body_b": alignment.body_b,
+        "body_a": alignment.body_a,
+        "T_a_ref": d["T_a_ref"],
+        "T_bodyb_b": d["T_bodyb_b"],
+        "time_offset_s": alignment.time_offset_s,
+        "fit": {
+            k: d[k]
+            for k in (
+                "n_frames",
+                "n_inliers",
+                "sigma_position_m",
+                "sigma_rotation_rad",
+                "std",
+                "rotation_spread_rad",
+                "position_extent_m",
+                "warnings",
+            )
+        },
+    }
     if provenance:
         doc["estimated_from"] = {k: str(v) for k, v in provenance.items()}
-    head = ("# markercl alignment (docs/evaluation.md): T_ab(t) = T_a_ref * M(t) * T_bodyb_b,\n"
-            "# M(t) = T_w_bodyb(t) (reference: world) or T_w_bodya(t)^-1 T_w_bodyb(t) (reference: body_a).\n")
+    head = (
+        "# markercl alignment (docs/evaluation.md): T_ab(t) = T_a_ref * M(t) * T_bodyb_b,\n"
+        "# M(t) = T_w_bodyb(t) (reference: world) or T_w_bodya(t)^-1 T_w_bodyb(t) (reference: body_a).\n"
+    )
     return atomic_write_text(path, head + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
 
 
@@ -599,8 +722,9 @@ def _read_pose(p, doc, key):
                 raise ValueError("quat_xyzw must be 4 numbers, t_m 3 numbers")
             R = matrix_from_quat_xyzw(q)
     except (KeyError, TypeError, ValueError) as exc:
-        raise InputFileError(p, f"expected quat_xyzw: [qx, qy, qz, qw] and t_m: [x, y, z] (or matrix: 4x4): {exc}",
-                             key=key) from None
+        raise InputFileError(
+            p, f"expected quat_xyzw: [qx, qy, qz, qw] and t_m: [x, y, z] (or matrix: 4x4): {exc}", key=key
+        ) from None
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6):
         raise InputFileError(p, "not a rotation", key=key)
     return project_to_so3(R), t.astype(np.float64)
@@ -638,9 +762,18 @@ def load_alignment(path: str | os.PathLike, reference: str | None = None) -> Ali
     R_Y, t_Y = _read_pose(p, doc, "T_bodyb_b")
     method = str(doc.get("method", "handeye"))
     off = doc.get("time_offset_s", 0.0)
-    return Alignment(method=method, reference=ref, R_a_ref=R_X, t_a_ref=t_X, R_bodyb_b=R_Y, t_bodyb_b=t_Y,
-                     source=f"file {p}", body_b=doc.get("body_b"), body_a=doc.get("body_a"),
-                     time_offset_s=float(off) if isinstance(off, (int, float)) else 0.0)
+    return Alignment(
+        method=method,
+        reference=ref,
+        R_a_ref=R_X,
+        t_a_ref=t_X,
+        R_bodyb_b=R_Y,
+        t_bodyb_b=t_Y,
+        source=f"file {p}",
+        body_b=doc.get("body_b"),
+        body_a=doc.get("body_a"),
+        time_offset_s=float(off) if isinstance(off, (int, float)) else 0.0,
+    )
 
 
 def _from_mocap_truth(p: Path, doc: dict, reference: str | None) -> Alignment:
@@ -650,14 +783,24 @@ def _from_mocap_truth(p: Path, doc: dict, reference: str | None) -> Alignment:
         reference = "world" if doc.get("T_a_w") else "body_a"
     if reference == "world":
         if not doc.get("T_a_w"):
-            raise InputFileError(p, "rig A moves in this simulation, so there is no fixed T_a_w: evaluate with "
-                                    "--body-a", key="T_a_w")
+            raise InputFileError(
+                p, "rig A moves in this simulation, so there is no fixed T_a_w: evaluate with --body-a", key="T_a_w"
+            )
         R_X, t_X = _read_pose(p, doc, "T_a_w")
     else:
         R_X, t_X = _read_pose(p, doc, "T_a_bodya")
     R_Y, t_Y = _read_pose(p, doc, "T_bodyb_b")
     bodies = doc.get("bodies") if isinstance(doc.get("bodies"), dict) else {}
     off = doc.get("time_offset_s", 0.0)  # t_mocap = t_camera + time_offset_s, as --time-offset
-    return Alignment(method="truth", reference=reference, R_a_ref=R_X, t_a_ref=t_X, R_bodyb_b=R_Y, t_bodyb_b=t_Y,
-                     source=f"file {p}", body_b=bodies.get("B"), body_a=bodies.get("A") if reference == "body_a"
-                     else None, time_offset_s=float(off) if isinstance(off, (int, float)) else 0.0)
+    return Alignment(
+        method="truth",
+        reference=reference,
+        R_a_ref=R_X,
+        t_a_ref=t_X,
+        R_bodyb_b=R_Y,
+        t_bodyb_b=t_Y,
+        source=f"file {p}",
+        body_b=bodies.get("B"),
+        body_a=bodies.get("A") if reference == "body_a" else None,
+        time_offset_s=float(off) if isinstance(off, (int, float)) else 0.0,
+    )

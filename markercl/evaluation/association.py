@@ -35,8 +35,18 @@ from markercl.geometry import matrix_from_quat_xyzw, rotation_distance
 from markercl.io.mocap import BodyTrajectory, make_trajectory
 from markercl.io.poses import PoseTable
 
-__all__ = ["Association", "TimeOffsetEstimate", "associate", "sample_trajectory", "relative_trajectory",
-           "estimate_time_offset", "slerp", "smoothed", "ASSOCIATION_MODES", "REASON_OK"]
+__all__ = [
+    "Association",
+    "TimeOffsetEstimate",
+    "associate",
+    "sample_trajectory",
+    "relative_trajectory",
+    "estimate_time_offset",
+    "slerp",
+    "smoothed",
+    "ASSOCIATION_MODES",
+    "REASON_OK",
+]
 
 ASSOCIATION_MODES = ("interpolate", "nearest")
 REASON_OK = "associated"
@@ -85,9 +95,14 @@ class Association:
 
     def to_dict(self) -> dict:
         not_assoc = {k: v for k, v in self.counts.items() if k != REASON_OK}
-        return {"mode": self.mode, "tolerance_s": None if math.isnan(self.tolerance_s) else self.tolerance_s,
-                "time_offset_s": self.time_offset_s, "n_rows": self.n_rows, "n_associated": self.n_associated,
-                "not_associated": not_assoc}
+        return {
+            "mode": self.mode,
+            "tolerance_s": None if math.isnan(self.tolerance_s) else self.tolerance_s,
+            "time_offset_s": self.time_offset_s,
+            "n_rows": self.n_rows,
+            "n_associated": self.n_associated,
+            "not_associated": not_assoc,
+        }
 
 
 def slerp(q0, q1, u) -> np.ndarray:
@@ -114,15 +129,21 @@ def slerp(q0, q1, u) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class _Sampled:
-    t: np.ndarray        # (K, 3)
-    q: np.ndarray        # (K, 4)
-    time: np.ndarray     # (K,) mocap time matched (the query time when interpolated)
-    ok: np.ndarray       # (K,)
-    reason: np.ndarray   # (K,) object
+    t: np.ndarray  # (K, 3)
+    q: np.ndarray  # (K, 4)
+    time: np.ndarray  # (K,) mocap time matched (the query time when interpolated)
+    ok: np.ndarray  # (K,)
+    reason: np.ndarray  # (K,) object
 
 
-def sample_trajectory(traj: BodyTrajectory, times, mode: str = "interpolate", tolerance_s: float = 0.01,
-                      who: str = "rig B's body", explain: bool = True) -> _Sampled:
+def sample_trajectory(
+    traj: BodyTrajectory,
+    times,
+    mode: str = "interpolate",
+    tolerance_s: float = 0.01,
+    who: str = "rig B's body",
+    explain: bool = True,
+) -> _Sampled:
     """Poses of ``traj`` at ``times`` (mocap clock): positions ``(K, 3)``, quaternions ``(K, 4)``, validity, reasons.
 
     ``explain=False`` skips working out the reasons (faster, for searches).
@@ -143,7 +164,7 @@ def sample_trajectory(traj: BodyTrajectory, times, mode: str = "interpolate", to
         return _Sampled(out_t, out_q, out_time, ok, reason)
     fin = np.isfinite(times)
     tt = np.where(fin, times, 0.0)
-    hi = np.searchsorted(T, tt, side="left")            # T[hi-1] < t <= T[hi]
+    hi = np.searchsorted(T, tt, side="left")  # T[hi-1] < t <= T[hi]
     lo = np.clip(hi - 1, 0, n - 1)
     hic = np.clip(hi, 0, n - 1)
     exact = (hi < n) & (T[hic] == tt)
@@ -198,19 +219,30 @@ def sample_trajectory(traj: BodyTrajectory, times, mode: str = "interpolate", to
 
 def _compose_ref(s_b: _Sampled, s_a: _Sampled | None):
     """``M = T_w_bodya^-1 T_w_bodyb`` (or ``T_w_bodyb``): ``(K, 3, 3), (K, 3)``."""
-    R_b = matrix_from_quat_xyzw(np.where(np.isfinite(s_b.q), s_b.q, 0.0) + np.where(np.isfinite(s_b.q), 0.0, [0, 0, 0, 1]))
+    R_b = matrix_from_quat_xyzw(
+        np.where(np.isfinite(s_b.q), s_b.q, 0.0) + np.where(np.isfinite(s_b.q), 0.0, [0, 0, 0, 1])
+    )
     R_b = np.where(np.all(np.isfinite(s_b.q), axis=1)[:, None, None], R_b, np.nan)
     if s_a is None:
         return R_b, s_b.t
-    R_a = matrix_from_quat_xyzw(np.where(np.isfinite(s_a.q), s_a.q, 0.0) + np.where(np.isfinite(s_a.q), 0.0, [0, 0, 0, 1]))
+    R_a = matrix_from_quat_xyzw(
+        np.where(np.isfinite(s_a.q), s_a.q, 0.0) + np.where(np.isfinite(s_a.q), 0.0, [0, 0, 0, 1])
+    )
     R_aT = np.swapaxes(R_a, -1, -2)
     R = R_aT @ R_b
     t = np.einsum("kij,kj->ki", R_aT, s_b.t - s_a.t)
     return R, t
 
 
-def associate(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: BodyTrajectory | None = None, *,
-              mode: str = "interpolate", tolerance_s: float = 0.01, time_offset_s: float = 0.0) -> Association:
+def associate(
+    poses: PoseTable,
+    mocap_b: BodyTrajectory,
+    mocap_a: BodyTrajectory | None = None,
+    *,
+    mode: str = "interpolate",
+    tolerance_s: float = 0.01,
+    time_offset_s: float = 0.0,
+) -> Association:
     """Associate each estimate with the mocap pose ``M(t_poses + time_offset_s)``.
 
     Args:
@@ -255,19 +287,33 @@ def associate(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: BodyTrajectory
     R, t = _compose_ref(s_b, s_a)
     times = s_b.time if mode == "nearest" and mocap_a is None else tm
     idx = cand[ok]
-    return Association(mode=mode, tolerance_s=float(tolerance_s), time_offset_s=float(time_offset_s), n_rows=n,
-                       index=idx, mocap_time_s=np.asarray(times)[ok], R_ref_bodyb=R[ok], t_ref_bodyb=t[ok],
-                       reasons=tuple(reasons.tolist()))
+    return Association(
+        mode=mode,
+        tolerance_s=float(tolerance_s),
+        time_offset_s=float(time_offset_s),
+        n_rows=n,
+        index=idx,
+        mocap_time_s=np.asarray(times)[ok],
+        R_ref_bodyb=R[ok],
+        t_ref_bodyb=t[ok],
+        reasons=tuple(reasons.tolist()),
+    )
 
 
-def relative_trajectory(mocap_b: BodyTrajectory, mocap_a: BodyTrajectory | None = None, *,
-                        tolerance_s: float = 0.01) -> BodyTrajectory:
+def relative_trajectory(
+    mocap_b: BodyTrajectory, mocap_a: BodyTrajectory | None = None, *, tolerance_s: float = 0.01
+) -> BodyTrajectory:
     """``M(t)`` at rig B's samples: ``T_w_bodyb`` itself, or ``T_bodya_bodyb`` with rig A interpolated."""
     if mocap_a is None:
         return mocap_b
     s_a = sample_trajectory(mocap_a, mocap_b.time_s, "interpolate", tolerance_s, "rig A's body")
-    s_b = _Sampled(mocap_b.t_w_body, mocap_b.quat_xyzw, mocap_b.time_s, np.ones(len(mocap_b), bool),
-                   np.full(len(mocap_b), REASON_OK, dtype=object))
+    s_b = _Sampled(
+        mocap_b.t_w_body,
+        mocap_b.quat_xyzw,
+        mocap_b.time_s,
+        np.ones(len(mocap_b), bool),
+        np.full(len(mocap_b), REASON_OK, dtype=object),
+    )
     R, t = _compose_ref(s_b, s_a)
     from markercl.geometry import quat_xyzw_from_matrix
 
@@ -275,9 +321,16 @@ def relative_trajectory(mocap_b: BodyTrajectory, mocap_a: BodyTrajectory | None 
     ok = s_a.ok
     q[ok] = quat_xyzw_from_matrix(R[ok])
     t = np.where(ok[:, None], t, np.nan)
-    return make_trajectory(mocap_b.name, mocap_b.time_s, t, q,
-                           untracked_time_s=np.concatenate([mocap_b.untracked_time_s, mocap_a.untracked_time_s]),
-                           source=mocap_b.source, reference=f"rig A's body {mocap_a.name!r}", kind=mocap_b.kind)
+    return make_trajectory(
+        mocap_b.name,
+        mocap_b.time_s,
+        t,
+        q,
+        untracked_time_s=np.concatenate([mocap_b.untracked_time_s, mocap_a.untracked_time_s]),
+        source=mocap_b.source,
+        reference=f"rig A's body {mocap_a.name!r}",
+        kind=mocap_b.kind,
+    )
 
 
 def smoothed(traj: BodyTrajectory, window_s: float = 0.04) -> BodyTrajectory:
@@ -320,11 +373,21 @@ def smoothed(traj: BodyTrajectory, window_s: float = 0.04) -> BodyTrajectory:
         q = np.where(full[:, None], qn, traj.quat_xyzw)
     else:
         q = traj.quat_xyzw
-    return BodyTrajectory(name=traj.name, time_s=T, t_w_body=t, quat_xyzw=q, untracked_time_s=traj.untracked_time_s,
-                          frame=traj.frame, source=traj.source, reference=traj.reference, kind=traj.kind)
+    return BodyTrajectory(
+        name=traj.name,
+        time_s=T,
+        t_w_body=t,
+        quat_xyzw=q,
+        untracked_time_s=traj.untracked_time_s,
+        frame=traj.frame,
+        source=traj.source,
+        reference=traj.reference,
+        kind=traj.kind,
+    )
 
 
 # --- clock offset --------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True, eq=False)
 class TimeOffsetEstimate:
@@ -355,10 +418,17 @@ class TimeOffsetEstimate:
     refined: bool = False
 
     def to_dict(self) -> dict:
-        return {"offset_s": self.offset_s, "angle_offset_s": self.angle_offset_s, "refined": self.refined,
-                "search_lo_s": self.search_lo_s, "search_hi_s": self.search_hi_s,
-                "step_s": self.step_s, "n_pairs": self.n_pairs, "cost_rad": self.cost_rad,
-                "cost_median_rad": self.cost_median_rad}
+        return {
+            "offset_s": self.offset_s,
+            "angle_offset_s": self.angle_offset_s,
+            "refined": self.refined,
+            "search_lo_s": self.search_lo_s,
+            "search_hi_s": self.search_hi_s,
+            "step_s": self.step_s,
+            "n_pairs": self.n_pairs,
+            "cost_rad": self.cost_rad,
+            "cost_median_rad": self.cost_median_rad,
+        }
 
 
 _TRUNC_RAD = math.radians(10.0)
@@ -368,14 +438,21 @@ def _truncated_rms(r2: np.ndarray, valid: np.ndarray, min_valid: int) -> np.ndar
     """Per row: RMS of the valid squared residuals, each capped at (10 deg)^2 so that outlier
     estimates cannot dominate; NaN with fewer than ``min_valid`` valid entries."""
     nv = valid.sum(axis=1)
-    tot = np.sum(np.where(valid, np.minimum(r2, _TRUNC_RAD ** 2), 0.0), axis=1)
+    tot = np.sum(np.where(valid, np.minimum(r2, _TRUNC_RAD**2), 0.0), axis=1)
     out = np.sqrt(tot / np.maximum(nv, 1))
     return np.where(nv >= min_valid, out, np.nan)
 
 
-def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: BodyTrajectory | None = None, *,
-                         initial_s: float = 0.0, max_offset_s: float | None = None, tolerance_s: float = 0.01,
-                         max_pair_dt_s: float = 2.0) -> TimeOffsetEstimate:
+def estimate_time_offset(
+    poses: PoseTable,
+    mocap_b: BodyTrajectory,
+    mocap_a: BodyTrajectory | None = None,
+    *,
+    initial_s: float = 0.0,
+    max_offset_s: float | None = None,
+    tolerance_s: float = 0.01,
+    max_pair_dt_s: float = 2.0,
+) -> TimeOffsetEstimate:
     """Find ``offset`` such that ``t_mocap = t_poses + offset`` from rotation angles alone.
 
     For pairs of estimates ``(i, j)`` 1, 2, 3, 4, 6, 8, 11, 16, ... rows apart (steps
@@ -403,7 +480,9 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
     Re = poses.R_ab[use][order]
     n = te.size
     if n < 10:
-        raise GeometryError(f"estimating the time offset needs at least 10 estimates with a pose and a timestamp, got {n}")
+        raise GeometryError(
+            f"estimating the time offset needs at least 10 estimates with a pose and a timestamp, got {n}"
+        )
     ii, jj = [], []
     seps = np.unique(np.round(np.sqrt(2.0) ** np.arange(0, 2 * math.log2(max(n, 2)) + 1)).astype(int))
     for k in seps[seps < n]:
@@ -418,8 +497,10 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
         raise GeometryError(f"estimating the time offset needs estimates closer than {max_pair_dt_s} s to each other")
     theta_e = rotation_distance(np.swapaxes(Re[ii], -1, -2) @ Re[jj], np.eye(3))
     if np.std(theta_e) < math.radians(0.5) and np.max(theta_e) < math.radians(1.0):
-        raise GeometryError("rig B hardly rotates relative to rig A between estimates: the time offset cannot be "
-                            "found from the data; give --time-offset")
+        raise GeometryError(
+            "rig B hardly rotates relative to rig A between estimates: the time offset cannot be "
+            "found from the data; give --time-offset"
+        )
     T = ref.time_s
     Q = ref.quat_xyzw
     step = float(np.median(np.diff(T)))
@@ -458,7 +539,7 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
     # the whole range with at most 500 pairs, then all pairs around the best of it
     sub = np.unique(np.linspace(0, ii.size - 1, min(ii.size, 500)).astype(int))
     chunk = max(1, 2_000_000 // sub.size)
-    cost = np.concatenate([coarse(grid[s:s + chunk], sub) for s in range(0, n_grid, chunk)])
+    cost = np.concatenate([coarse(grid[s : s + chunk], sub) for s in range(0, n_grid, chunk)])
     if not np.any(np.isfinite(cost)):
         raise GeometryError("no offset in the search range puts enough estimates inside the mocap take")
     b = int(np.nanargmin(cost))
@@ -481,15 +562,18 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
         c = _truncated_rms(((theta_e - theta_m) ** 2)[None, :], v[None, :], min_valid)[0]
         return c if np.isfinite(c) else 1e9
 
-    res = minimize_scalar(fine, bounds=(grid[b_all] - 2 * step, grid[b_all] + 2 * step), method="bounded",
-                          options={"xatol": 1e-6})
+    res = minimize_scalar(
+        fine, bounds=(grid[b_all] - 2 * step, grid[b_all] + 2 * step), method="bounded", options={"xatol": 1e-6}
+    )
     best = float(res.x) if res.fun <= fine(grid[b_all]) else float(grid[b_all])
     c_best = float(fine(best))
     c_grid = float(cost[b])
     if not (c_grid < 0.5 * med):
-        raise GeometryError(f"no clear time offset: the angle mismatch at the best offset ({math.degrees(c_grid):.2f} deg) "
-                            f"is not well below its median over the search ({math.degrees(med):.2f} deg); the motion "
-                            "may be too uniform; give --time-offset")
+        raise GeometryError(
+            f"no clear time offset: the angle mismatch at the best offset ({math.degrees(c_grid):.2f} deg) "
+            f"is not well below its median over the search ({math.degrees(med):.2f} deg); the motion "
+            "may be too uniform; give --time-offset"
+        )
     # another valley elsewhere as deep as this one, within the statistical noise of the cost (periodic motion),
     # makes the answer ambiguous
     level = c_grid + 0.5 * (med - c_grid)
@@ -500,12 +584,23 @@ def estimate_time_offset(poses: PoseTable, mocap_b: BodyTrajectory, mocap_a: Bod
     while right < n_grid - 1 and np.isfinite(cost[right + 1]) and cost[right + 1] < level:
         right += 1
     outside = np.ones(n_grid, dtype=bool)
-    outside[left:right + 1] = False
+    outside[left : right + 1] = False
     rival = outside & np.isfinite(cost) & (cost < c_grid * (1.0 + max(0.1, 3.0 / math.sqrt(n_sub))))
     if np.any(rival):
         k = int(np.flatnonzero(rival)[np.argmin(cost[rival])])
-        raise GeometryError(f"ambiguous time offset: {best:.4f} s and {grid[k]:.4f} s fit the rotations almost "
-                            "equally well (periodic motion?); give --time-offset and a smaller --max-time-offset")
-    return TimeOffsetEstimate(offset_s=best, search_lo_s=float(lo), search_hi_s=float(hi), step_s=float(step),
-                              n_pairs=int(ii.size), cost_rad=c_best, cost_median_rad=med, grid_offset_s=grid,
-                              grid_cost_rad=cost, angle_offset_s=best)
+        raise GeometryError(
+            f"ambiguous time offset: {best:.4f} s and {grid[k]:.4f} s fit the rotations almost "
+            "equally well (periodic motion?); give --time-offset and a smaller --max-time-offset"
+        )
+    return TimeOffsetEstimate(
+        offset_s=best,
+        search_lo_s=float(lo),
+        search_hi_s=float(hi),
+        step_s=float(step),
+        n_pairs=int(ii.size),
+        cost_rad=c_best,
+        cost_median_rad=med,
+        grid_offset_s=grid,
+        grid_cost_rad=cost,
+        angle_offset_s=best,
+    )

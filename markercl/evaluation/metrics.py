@@ -49,9 +49,18 @@ def error_stats(errors) -> ErrorStats:
         nan = math.nan
         return ErrorStats(0, nan, nan, nan, nan, nan, nan, nan, nan, nan)
     p25, med, p75, p95 = np.percentile(e, [25.0, 50.0, 75.0, 95.0])
-    return ErrorStats(n=int(e.size), mean=float(e.mean()), median=float(med), rmse=float(np.sqrt(np.mean(e * e))),
-                      std=float(e.std()), min=float(e.min()), max=float(e.max()), p25=float(p25), p75=float(p75),
-                      p95=float(p95))
+    return ErrorStats(
+        n=int(e.size),
+        mean=float(e.mean()),
+        median=float(med),
+        rmse=float(np.sqrt(np.mean(e * e))),
+        std=float(e.std()),
+        min=float(e.min()),
+        max=float(e.max()),
+        p25=float(p25),
+        p75=float(p75),
+        p95=float(p95),
+    )
 
 
 def position_errors(t_est, t_true) -> np.ndarray:

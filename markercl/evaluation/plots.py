@@ -23,8 +23,13 @@ from markercl.errors import NotSupportedError
 
 __all__ = ["save_figures", "FIGURES"]
 
-FIGURES = ("position_error_hist.png", "orientation_error_hist.png", "topview_xz.png", "error_vs_distance.png",
-           "error_vs_time.png")
+FIGURES = (
+    "position_error_hist.png",
+    "orientation_error_hist.png",
+    "topview_xz.png",
+    "error_vs_distance.png",
+    "error_vs_time.png",
+)
 
 
 def _bins(n: int) -> int:
@@ -43,8 +48,9 @@ def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Pat
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError:
-        raise NotSupportedError("the figures need matplotlib: pip install 'markercl[plots]' "
-                                "(or pass --no-plots)") from None
+        raise NotSupportedError(
+            "the figures need matplotlib: pip install 'markercl[plots]' (or pass --no-plots)"
+        ) from None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -66,8 +72,9 @@ def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Pat
     fig = Figure(figsize=(6.0, 4.0), layout="constrained")
     ax = fig.add_subplot()
     ax.hist(e_pos_cm, bins=_bins(e_pos_cm.size), color="#4477aa", edgecolor="white")
-    ax.axvline(result.position.mean * 100.0, color="#cc3311", lw=1.5,
-               label=f"mean {result.position.mean * 100.0:.2f} cm")
+    ax.axvline(
+        result.position.mean * 100.0, color="#cc3311", lw=1.5, label=f"mean {result.position.mean * 100.0:.2f} cm"
+    )
     ax.set_xlabel("position error [cm]")
     ax.set_ylabel("frames")
     ax.set_title(f"Position error ({title_tail})")
@@ -95,8 +102,9 @@ def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Pat
     ax.scatter(tt[:, 0], tt[:, 2], s=14, facecolors="none", edgecolors="#4477aa", label="true", zorder=2)
     ax.scatter(te[inl, 0], te[inl, 2], s=10, color="#cc3311", label="estimated", zorder=3)
     if np.any(~inl):
-        ax.scatter(te[~inl, 0], te[~inl, 2], s=18, marker="x", color="#aa3377", label="estimated (alignment outlier)",
-                   zorder=3)
+        ax.scatter(
+            te[~inl, 0], te[~inl, 2], s=18, marker="x", color="#aa3377", label="estimated (alignment outlier)", zorder=3
+        )
     ax.plot(0.0, 0.0, marker="^", color="k", ms=9, ls="none", label="rig A camera")
     ax.set_xlabel("X in rig A [m] (right)")
     ax.set_ylabel("Z in rig A [m] (forward)")
@@ -107,8 +115,10 @@ def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Pat
     save(fig, "topview_xz.png")
 
     # error against distance and against time
-    for name, x, xlabel in (("error_vs_distance.png", np.asarray(result.distance_m), "distance between cameras [m]"),
-                            ("error_vs_time.png", _times(result), "time [s] (mocap clock)")):
+    for name, x, xlabel in (
+        ("error_vs_distance.png", np.asarray(result.distance_m), "distance between cameras [m]"),
+        ("error_vs_time.png", _times(result), "time [s] (mocap clock)"),
+    ):
         fig = Figure(figsize=(7.0, 5.0 if has_rot else 3.2), layout="constrained")
         axes = fig.subplots(2 if has_rot else 1, 1, sharex=True, squeeze=False)[:, 0]
         axes[0].scatter(x, e_pos_cm, s=8, color="#4477aa")

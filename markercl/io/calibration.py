@@ -43,13 +43,25 @@ __all__ = ["load_camera", "save_camera", "detect_format", "FORMATS"]
 FORMATS = ("opencv", "ros", "kalibr")
 
 _K_KEYS = ("camera_matrix", "Camera_Matrix", "cameraMatrix", "CameraMatrix", "K", "intrinsic_matrix")
-_D_KEYS = ("distortion_coefficients", "Distortion_Coefficients", "distCoeffs", "dist_coeffs",
-           "DistCoeffs", "D", "distortion")
+_D_KEYS = (
+    "distortion_coefficients",
+    "Distortion_Coefficients",
+    "distCoeffs",
+    "dist_coeffs",
+    "DistCoeffs",
+    "D",
+    "distortion",
+)
 _W_KEYS = ("image_width", "Image_Width", "imageWidth", "width")
 _H_KEYS = ("image_height", "Image_Height", "imageHeight", "height")
 
-_ROS_MODELS = {"plumb_bob": "radtan", "rational_polynomial": "radtan", "radtan": "radtan",
-               "equidistant": "fisheye", "fisheye": "fisheye"}
+_ROS_MODELS = {
+    "plumb_bob": "radtan",
+    "rational_polynomial": "radtan",
+    "radtan": "radtan",
+    "equidistant": "fisheye",
+    "fisheye": "fisheye",
+}
 _KALIBR_MODELS = {"radtan": "radtan", "equidistant": "fisheye", "none": "radtan"}
 
 
@@ -150,17 +162,23 @@ def _missing(p: Path, keys: tuple[str, ...]) -> CalibrationError:
 def _read_opencv(p: Path, text: str) -> dict:
     import cv2  # only the camera layer talks to OpenCV
 
-    if not text.lstrip().startswith("%YAML") and "!!opencv-matrix" not in text and not text.lstrip().startswith("<?xml"):
+    if (
+        not text.lstrip().startswith("%YAML")
+        and "!!opencv-matrix" not in text
+        and not text.lstrip().startswith("<?xml")
+    ):
         # plain YAML that uses OpenCV's key names
         return _read_plain_opencv_yaml(p, yaml.safe_load(text))
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as exc:  # cv2 wraps its parse errors in SystemError in places
         detail = str(exc.__cause__ or exc).strip().splitlines()
-        raise CalibrationError(p, "OpenCV cannot parse this FileStorage file"
-                                  + (f": {detail[-1]}" if detail else "")) from None
+        raise CalibrationError(
+            p, "OpenCV cannot parse this FileStorage file" + (f": {detail[-1]}" if detail else "")
+        ) from None
     if not fs.isOpened():
         raise CalibrationError(p, "OpenCV cannot open this FileStorage file")
+
     def node(keys):
         for k in keys:
             n = fs.getNode(k)
@@ -175,8 +193,9 @@ def _read_opencv(p: Path, text: str) -> dict:
             if n.isSeq():
                 return np.asarray([n.at(i).real() for i in range(n.size())])
         except (cv2.error, SystemError):  # e.g. rows x cols that do not match the data
-            raise CalibrationError(p, "not a valid matrix: do rows and cols match the number of data values?",
-                                   key) from None
+            raise CalibrationError(
+                p, "not a valid matrix: do rows and cols match the number of data values?", key
+            ) from None
         return None
 
     try:
@@ -223,8 +242,14 @@ def _read_plain_opencv_yaml(p: Path, doc: dict) -> dict:
     D = _matrix(p, dk, D).reshape(-1)
     model_name = str(doc.get("distortion_model", "") or "")
     model = "fisheye" if model_name.lower() in ("fisheye", "equidistant") else "radtan"
-    return {"K": K, "dist": D, "model": model, "width": _int_or_none(p, doc, _W_KEYS),
-            "height": _int_or_none(p, doc, _H_KEYS), "name": doc.get("camera_name")}
+    return {
+        "K": K,
+        "dist": D,
+        "model": model,
+        "width": _int_or_none(p, doc, _W_KEYS),
+        "height": _int_or_none(p, doc, _H_KEYS),
+        "name": doc.get("camera_name"),
+    }
 
 
 def _int_or_none(p: Path, doc: dict, keys) -> int | None:
@@ -245,16 +270,16 @@ def _read_ros(p: Path, doc: dict) -> dict:
         raise CalibrationError(p, "missing key", "distortion_model")
     model = _ROS_MODELS.get(str(model_name))
     if model is None:
-        raise CalibrationError(p, f"unsupported distortion model {model_name!r} "
-                                  f"(supported: {', '.join(_ROS_MODELS)})", "distortion_model")
+        raise CalibrationError(
+            p, f"unsupported distortion model {model_name!r} (supported: {', '.join(_ROS_MODELS)})", "distortion_model"
+        )
     if "distortion_coefficients" not in doc:
         raise CalibrationError(p, "missing key", "distortion_coefficients")
     D = _matrix(p, "distortion_coefficients", doc["distortion_coefficients"]).reshape(-1)
     if model_name == "plumb_bob" and D.size not in (4, 5):
         raise CalibrationError(p, f"plumb_bob takes 5 coefficients, got {D.size}", "distortion_coefficients")
     if model_name == "rational_polynomial" and D.size != 8:
-        raise CalibrationError(p, f"rational_polynomial takes 8 coefficients, got {D.size}",
-                               "distortion_coefficients")
+        raise CalibrationError(p, f"rational_polynomial takes 8 coefficients, got {D.size}", "distortion_coefficients")
     # ROS writes 0 x 0 where the size is unknown
     w = _int_or_none(p, doc, ("image_width",)) or None
     h = _int_or_none(p, doc, ("image_height",)) or None
@@ -283,8 +308,9 @@ def _read_kalibr(p: Path, doc: dict, camera: str | None) -> dict:
     dm = str(c.get("distortion_model", "none"))
     model = _KALIBR_MODELS.get(dm)
     if model is None:
-        raise CalibrationError(p, f"unsupported distortion model {dm!r} (supported: radtan, equidistant, none)",
-                               where("distortion_model"))
+        raise CalibrationError(
+            p, f"unsupported distortion model {dm!r} (supported: radtan, equidistant, none)", where("distortion_model")
+        )
     D = np.zeros(4)
     if dm != "none":
         if "distortion_coeffs" not in c:
@@ -328,8 +354,7 @@ def _opencv_text(cam: Camera) -> str:
     def mat(name, a):
         a = np.atleast_2d(a)
         vals = ", ".join(_fmt(v) for v in a.ravel())
-        return (f"{name}: !!opencv-matrix\n   rows: {a.shape[0]}\n   cols: {a.shape[1]}\n   dt: d\n"
-                f"   data: [ {vals} ]\n")
+        return f"{name}: !!opencv-matrix\n   rows: {a.shape[0]}\n   cols: {a.shape[1]}\n   dt: d\n   data: [ {vals} ]\n"
 
     lines = ["%YAML:1.0", "---"]
     if cam.width is not None:
@@ -340,8 +365,7 @@ def _opencv_text(cam: Camera) -> str:
         lines.append(f'camera_name: "{cam.name}"')
     lines.append(f'distortion_model: "{"fisheye" if cam.model == "fisheye" else "radtan"}"')
     dist = cam.dist if cam.dist.size else np.zeros(5)
-    body = "\n".join(lines) + "\n" + mat("camera_matrix", cam.K) + mat("distortion_coefficients",
-                                                                        dist.reshape(-1, 1))
+    body = "\n".join(lines) + "\n" + mat("camera_matrix", cam.K) + mat("distortion_coefficients", dist.reshape(-1, 1))
     return body
 
 
@@ -356,7 +380,9 @@ def _ros_text(cam: Camera) -> str:
         raise ValueError(f"ROS camera_info has no model for {cam.dist.size} radtan coefficients")
     P = np.hstack([cam.K, np.zeros((3, 1))])
     doc = {
-        "image_width": cam.width or 0, "image_height": cam.height or 0, "camera_name": cam.name or "camera",
+        "image_width": cam.width or 0,
+        "image_height": cam.height or 0,
+        "camera_name": cam.name or "camera",
         "camera_matrix": {"rows": 3, "cols": 3, "data": [float(v) for v in cam.K.ravel()]},
         "distortion_model": dm,
         "distortion_coefficients": {"rows": 1, "cols": int(D.size), "data": [float(v) for v in D]},
@@ -375,10 +401,14 @@ def _kalibr_text(cam: Camera) -> str:
         dm, D = "radtan", np.pad(cam.dist, (0, max(0, 4 - cam.dist.size)))[:4]
     if cam.K[0, 1] != 0:
         raise ValueError("Kalibr's pinhole model has no skew")
-    doc = {"cam0": {"camera_model": "pinhole",
-                    "intrinsics": [cam.fx, cam.fy, cam.cx, cam.cy],
-                    "distortion_model": dm,
-                    "distortion_coeffs": [float(v) for v in D]}}
+    doc = {
+        "cam0": {
+            "camera_model": "pinhole",
+            "intrinsics": [cam.fx, cam.fy, cam.cx, cam.cy],
+            "distortion_model": dm,
+            "distortion_coeffs": [float(v) for v in D],
+        }
+    }
     if cam.size is not None:
         doc["cam0"]["resolution"] = [cam.width, cam.height]
     return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)

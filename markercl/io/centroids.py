@@ -91,8 +91,9 @@ def read_centroids(path: str | os.PathLike) -> CentroidTable:
                 raise InputFileError(p, "empty file; expected the header " + ",".join(CENTROID_COLUMNS))
             header = [h.strip() for h in header]
             if tuple(header[:5]) != CENTROID_COLUMNS:
-                raise InputFileError(p, f"expected the header to begin with {','.join(CENTROID_COLUMNS)}, "
-                                        f"got {','.join(header)}")
+                raise InputFileError(
+                    p, f"expected the header to begin with {','.join(CENTROID_COLUMNS)}, got {','.join(header)}"
+                )
             more = header[5:]
             for lineno, row in enumerate(reader, start=2):
                 if not row or all(not c.strip() for c in row):

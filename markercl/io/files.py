@@ -11,8 +11,9 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO
 
 __all__ = ["atomic_open", "atomic_write_bytes", "atomic_write_text", "new_file_mode", "read_user_text"]
 
@@ -36,8 +37,14 @@ def new_file_mode() -> int:
 
 
 @contextlib.contextmanager
-def atomic_open(path: str | os.PathLike, mode: str = "w", *, encoding: str | None = "utf-8",
-                newline: str | None = "", fsync: bool = True) -> Iterator[IO]:
+def atomic_open(
+    path: str | os.PathLike,
+    mode: str = "w",
+    *,
+    encoding: str | None = "utf-8",
+    newline: str | None = "",
+    fsync: bool = True,
+) -> Iterator[IO]:
     """``with atomic_open(p) as f: f.write(...)`` writes ``p`` atomically.
 
     ``mode`` is ``"w"`` (text) or ``"wb"``; on an exception inside the block the

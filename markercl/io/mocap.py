@@ -79,8 +79,10 @@ class BodyTrajectory:
     def __post_init__(self):
         n = np.asarray(self.time_s).shape[0]
         if np.asarray(self.t_w_body).shape != (n, 3) or np.asarray(self.quat_xyzw).shape != (n, 4):
-            raise ValueError(f"BodyTrajectory: expected (N,), (N, 3), (N, 4), got {np.shape(self.time_s)}, "
-                             f"{np.shape(self.t_w_body)}, {np.shape(self.quat_xyzw)}")
+            raise ValueError(
+                f"BodyTrajectory: expected (N,), (N, 3), (N, 4), got {np.shape(self.time_s)}, "
+                f"{np.shape(self.t_w_body)}, {np.shape(self.quat_xyzw)}"
+            )
 
     def __len__(self) -> int:
         return int(self.time_s.shape[0])
@@ -111,12 +113,24 @@ class BodyTrajectory:
     def describe(self) -> str:
         span = f"{self.time_s[0]:.3f}..{self.time_s[-1]:.3f} s" if len(self) else "empty"
         what = f"{self.kind} {self.name!r}" if self.name else (self.kind or "trajectory")
-        return (f"{what}: {len(self)} tracked samples ({span}), {self.n_untracked} untracked, "
-                f"{'pose' if self.has_orientation else 'position only'}, in {self.reference}")
+        return (
+            f"{what}: {len(self)} tracked samples ({span}), {self.n_untracked} untracked, "
+            f"{'pose' if self.has_orientation else 'position only'}, in {self.reference}"
+        )
 
 
-def make_trajectory(name: str, time_s, t_w_body, quat_xyzw, *, untracked_time_s=None, frame=None,
-                    source=None, reference: str = "mocap world", kind: str = "") -> BodyTrajectory:
+def make_trajectory(
+    name: str,
+    time_s,
+    t_w_body,
+    quat_xyzw,
+    *,
+    untracked_time_s=None,
+    frame=None,
+    source=None,
+    reference: str = "mocap world",
+    kind: str = "",
+) -> BodyTrajectory:
     """Build a :class:`BodyTrajectory`: rows with NaN positions become untracked, times are sorted.
 
     Exact duplicate times keep their first sample. Used by the readers; also
@@ -147,9 +161,17 @@ def make_trajectory(name: str, time_s, t_w_body, quat_xyzw, *, untracked_time_s=
         q = q / nq
     else:
         q = np.full_like(q, np.nan)
-    return BodyTrajectory(name=name, time_s=time_s[keep], t_w_body=t[keep], quat_xyzw=q[keep],
-                          untracked_time_s=untracked, frame=None if fr is None else fr[keep],
-                          source=None if source is None else str(source), reference=reference, kind=kind)
+    return BodyTrajectory(
+        name=name,
+        time_s=time_s[keep],
+        t_w_body=t[keep],
+        quat_xyzw=q[keep],
+        untracked_time_s=untracked,
+        frame=None if fr is None else fr[keep],
+        source=None if source is None else str(source),
+        reference=reference,
+        kind=kind,
+    )
 
 
 def _read_text(p: Path) -> str:
@@ -223,8 +245,9 @@ def read_mocap(path: str | os.PathLike, body: str | None = None) -> BodyTrajecto
         if body is None:
             if not take.bodies:
                 raise MocapFormatError(p, take.describe_bodies())
-            raise MocapFormatError(p, f"name the rigid body of this Motive export (--body-b/--body-a): "
-                                      f"{take.describe_bodies()}")
+            raise MocapFormatError(
+                p, f"name the rigid body of this Motive export (--body-b/--body-a): {take.describe_bodies()}"
+            )
         return take.body(body)
     if kind == "poses":
         return _read_poses_as_trajectory(p)
@@ -259,20 +282,27 @@ def _read_poses_as_trajectory(p: Path) -> BodyTrajectory:
         raise MocapFormatError(p, exc.problem) from None
     ok = tab.ok
     if not np.any(np.isfinite(tab.timestamp)):
-        raise MocapFormatError(p, "this poses CSV has no timestamp column: ground truth needs times "
-                                  "to be associated with the estimates")
+        raise MocapFormatError(
+            p, "this poses CSV has no timestamp column: ground truth needs times to be associated with the estimates"
+        )
     keep = ok & np.isfinite(tab.timestamp)
-    return make_trajectory("", tab.timestamp[keep], tab.t_ab[keep], tab.quat_xyzw[keep],
-                           untracked_time_s=tab.timestamp[~ok & np.isfinite(tab.timestamp)], source=p,
-                           reference="the poses' own frame (poses CSV)", kind="poses CSV")
+    return make_trajectory(
+        "",
+        tab.timestamp[keep],
+        tab.t_ab[keep],
+        tab.quat_xyzw[keep],
+        untracked_time_s=tab.timestamp[~ok & np.isfinite(tab.timestamp)],
+        source=p,
+        reference="the poses' own frame (poses CSV)",
+        kind="poses CSV",
+    )
 
 
 def _read_tum(p: Path, text: str) -> BodyTrajectory:
     a = parse_tum(p, text.splitlines(), error=MocapFormatError)
     if not len(a):
         raise MocapFormatError(p, "no poses in this TUM trajectory")
-    return make_trajectory("", a[:, 0], a[:, 1:4], a[:, 4:8], source=p, reference="the TUM file's frame",
-                           kind="TUM")
+    return make_trajectory("", a[:, 0], a[:, 1:4], a[:, 4:8], source=p, reference="the TUM file's frame", kind="TUM")
 
 
 # --- generic CSV ---------------------------------------------------------------------------------
@@ -343,17 +373,21 @@ def _read_generic_csv(p: Path, text: str, body: str | None) -> BodyTrajectory:
         if base in _TIME_ALIASES:
             u = unit or suffix_unit or "s"
             if u not in _TIME_UNITS:
-                raise MocapFormatError(p, f"column {k + 1} ({h!r}): unknown time unit {u!r} "
-                                          f"(known: {', '.join(_TIME_UNITS)})")
+                raise MocapFormatError(
+                    p, f"column {k + 1} ({h!r}): unknown time unit {u!r} (known: {', '.join(_TIME_UNITS)})"
+                )
             tcol, tscale = k, _TIME_UNITS[u]
             break
     pos = {ax: _find_column(header, al) for ax, al in _POS_ALIASES.items()}
     quat = {ax: _find_column(header, al) for ax, al in _QUAT_ALIASES.items()}
     names = ",".join(h for h, _ in header)
     if tcol is None or any(v is None for v in pos.values()):
-        raise MocapFormatError(p, "not a Motive export, poses CSV or TUM trajectory, and as a generic CSV it "
-                                  "needs a header with a time column (timestamp/time/t) and x,y,z positions; "
-                                  f"the header is: {names[:200]}")
+        raise MocapFormatError(
+            p,
+            "not a Motive export, poses CSV or TUM trajectory, and as a generic CSV it "
+            "needs a header with a time column (timestamp/time/t) and x,y,z positions; "
+            f"the header is: {names[:200]}",
+        )
     nq = sum(v is not None for v in quat.values())
     if nq not in (0, 4):
         raise MocapFormatError(p, f"the header names {nq} of the quaternion columns qx,qy,qz,qw: give all four or none")
@@ -362,12 +396,14 @@ def _read_generic_csv(p: Path, text: str, body: str | None) -> BodyTrajectory:
         present = sorted({r[bcol].strip() for r in rows if len(r) > bcol})
         if body is None:
             if len(present) != 1:
-                raise MocapFormatError(p, f"this CSV holds several bodies ({', '.join(map(repr, present))}): "
-                                          "name one (--body-b/--body-a)")
+                raise MocapFormatError(
+                    p, f"this CSV holds several bodies ({', '.join(map(repr, present))}): name one (--body-b/--body-a)"
+                )
             body = present[0]
         if body not in present:
-            raise MocapFormatError(p, f"no body named {body!r}; the bodies in this file are: "
-                                      f"{', '.join(map(repr, present))}")
+            raise MocapFormatError(
+                p, f"no body named {body!r}; the bodies in this file are: {', '.join(map(repr, present))}"
+            )
     cols = [tcol, pos["x"], pos["y"], pos["z"]] + ([quat[a] for a in ("qx", "qy", "qz", "qw")] if nq else [])
     data = []
     for lineno, r in enumerate(rows, start=2):
@@ -396,5 +432,6 @@ def _read_generic_csv(p: Path, text: str, body: str | None) -> BodyTrajectory:
         bad = np.all(np.isfinite(q), axis=1) & (np.linalg.norm(np.nan_to_num(q), axis=1) == 0)
         q = q.copy()
         q[bad] = np.nan  # a zero quaternion marks an untracked sample in some exporters
-    return make_trajectory(body or "", a[:, 0] * tscale, a[:, 1:4], q, source=p,
-                           reference="the CSV's frame", kind="CSV")
+    return make_trajectory(
+        body or "", a[:, 0] * tscale, a[:, 1:4], q, source=p, reference="the CSV's frame", kind="CSV"
+    )

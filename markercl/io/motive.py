@@ -30,8 +30,17 @@ import numpy as np
 
 from markercl.io.files import atomic_open
 
-__all__ = ["MotiveBody", "write_motive_csv", "write_motive_csv_chunks", "LENGTH_UNITS", "MotiveTake", "read_motive_csv", "read_motive_body",
-           "METRES_PER_UNIT", "EULER_ORDERS"]
+__all__ = [
+    "MotiveBody",
+    "write_motive_csv",
+    "write_motive_csv_chunks",
+    "LENGTH_UNITS",
+    "MotiveTake",
+    "read_motive_csv",
+    "read_motive_body",
+    "METRES_PER_UNIT",
+    "EULER_ORDERS",
+]
 
 LENGTH_UNITS = {"Meters": 1.0, "Centimeters": 100.0, "Millimeters": 1000.0}
 
@@ -64,10 +73,19 @@ def _num(x: float, scale: float = 1.0) -> str:
     return f"{x * scale:.6f}"
 
 
-def write_motive_csv(path: str | Path, times: np.ndarray, bodies: list[MotiveBody], *,
-                     version: str = "1.23", frame_rate: float = 120.0, length_units: str = "Meters",
-                     take_name: str = "markercl simulation", start_time: str = "2026-01-01 10.00.00.000 AM",
-                     start_frame: int = 0, crlf: bool = False) -> Path:
+def write_motive_csv(
+    path: str | Path,
+    times: np.ndarray,
+    bodies: list[MotiveBody],
+    *,
+    version: str = "1.23",
+    frame_rate: float = 120.0,
+    length_units: str = "Meters",
+    take_name: str = "markercl simulation",
+    start_time: str = "2026-01-01 10.00.00.000 AM",
+    start_frame: int = 0,
+    crlf: bool = False,
+) -> Path:
     """Write a Motive-style CSV export of rigid bodies (atomically).
 
     Args:
@@ -79,15 +97,33 @@ def write_motive_csv(path: str | Path, times: np.ndarray, bodies: list[MotiveBod
         crlf: Windows line endings, as Motive on Windows writes them.
     """
     times = np.asarray(times, dtype=np.float64).reshape(-1)
-    return write_motive_csv_chunks(path, times.size, [(times, bodies)], version=version, frame_rate=frame_rate,
-                                   length_units=length_units, take_name=take_name, start_time=start_time,
-                                   start_frame=start_frame, crlf=crlf)
+    return write_motive_csv_chunks(
+        path,
+        times.size,
+        [(times, bodies)],
+        version=version,
+        frame_rate=frame_rate,
+        length_units=length_units,
+        take_name=take_name,
+        start_time=start_time,
+        start_frame=start_frame,
+        crlf=crlf,
+    )
 
 
-def write_motive_csv_chunks(path: str | Path, n: int, chunks, *, version: str = "1.23", frame_rate: float = 120.0,
-                            length_units: str = "Meters", take_name: str = "markercl simulation",
-                            start_time: str = "2026-01-01 10.00.00.000 AM", start_frame: int = 0,
-                            crlf: bool = False) -> Path:
+def write_motive_csv_chunks(
+    path: str | Path,
+    n: int,
+    chunks,
+    *,
+    version: str = "1.23",
+    frame_rate: float = 120.0,
+    length_units: str = "Meters",
+    take_name: str = "markercl simulation",
+    start_time: str = "2026-01-01 10.00.00.000 AM",
+    start_frame: int = 0,
+    crlf: bool = False,
+) -> Path:
     """:func:`write_motive_csv`, streamed: ``chunks`` yields ``(times, bodies)`` pieces of the take.
 
     Every chunk has the same bodies (names, ids, marker counts) in the same
@@ -108,16 +144,22 @@ def write_motive_csv_chunks(path: str | Path, n: int, chunks, *, version: str = 
         for times, bodies in chunks:
             times = np.asarray(times, dtype=np.float64).reshape(-1)
             if not header_done:
-                f.write(eol.join(_motive_header(n, bodies, version, frame_rate, length_units, take_name,
-                                                start_time, start_frame)) + eol)
+                f.write(
+                    eol.join(
+                        _motive_header(n, bodies, version, frame_rate, length_units, take_name, start_time, start_frame)
+                    )
+                    + eol
+                )
                 header_done = True
             buf = io.StringIO()
             _motive_rows(buf, times, bodies, start_frame + written, scale, eol)
             f.write(buf.getvalue())
             written += times.size
         if not header_done:
-            f.write(eol.join(_motive_header(n, [], version, frame_rate, length_units, take_name,
-                                            start_time, start_frame)) + eol)
+            f.write(
+                eol.join(_motive_header(n, [], version, frame_rate, length_units, take_name, start_time, start_frame))
+                + eol
+            )
         if written != n:  # raised inside the block: the partial file is removed
             raise ValueError(f"write_motive_csv_chunks: the header says {n} rows but {written} were given")
     return p
@@ -129,12 +171,28 @@ def _motive_header(n, bodies, version, frame_rate, length_units, take_name, star
     meta = ["Format Version", version, "Take Name", take_name]
     if labelled:
         meta += ["Take Notes", ""]
-    meta += ["Capture Frame Rate", f"{frame_rate:.6f}", "Export Frame Rate", f"{frame_rate:.6f}",
-             "Capture Start Time", start_time]
+    meta += [
+        "Capture Frame Rate",
+        f"{frame_rate:.6f}",
+        "Export Frame Rate",
+        f"{frame_rate:.6f}",
+        "Capture Start Time",
+        start_time,
+    ]
     if labelled:
         meta += ["Capture Start Frame", str(start_frame)]
-    meta += ["Total Frames in Take", str(n), "Total Exported Frames", str(n), "Rotation Type", "Quaternion",
-             "Length Units", length_units, "Coordinate Space", "Global"]
+    meta += [
+        "Total Frames in Take",
+        str(n),
+        "Total Exported Frames",
+        str(n),
+        "Rotation Type",
+        "Quaternion",
+        "Length Units",
+        length_units,
+        "Coordinate Space",
+        "Global",
+    ]
 
     types, names, ids, kinds, axes = [], [], [], [], []
     for b in bodies:
@@ -247,10 +305,14 @@ class MotiveTake:
     def describe_bodies(self) -> str:
         if self.bodies:
             return "the rigid bodies in this file are: " + ", ".join(repr(n) for n in self.bodies)
-        what = (f"only {len(self.markers)} position-only markers" if self.markers
-                else "no assets at all (only Frame and Time columns)")
-        return (f"this file has no rigid bodies: it holds {what}; export the take from Motive with "
-                "'Rigid Bodies' enabled")
+        what = (
+            f"only {len(self.markers)} position-only markers"
+            if self.markers
+            else "no assets at all (only Frame and Time columns)"
+        )
+        return (
+            f"this file has no rigid bodies: it holds {what}; export the take from Motive with 'Rigid Bodies' enabled"
+        )
 
     def body(self, name: str):
         """The trajectory of the body ``name``.
@@ -331,8 +393,11 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
         raise MocapFormatError(p, "empty file")
     row0 = [c.strip() for c in _csv_cells(lines[0])]
     if not row0 or row0[0] != "Format Version":
-        raise MocapFormatError(p, "not an OptiTrack Motive CSV export: its first row does not begin with "
-                                  "'Format Version' (a Motive export with 'Header Information' on does)")
+        raise MocapFormatError(
+            p,
+            "not an OptiTrack Motive CSV export: its first row does not begin with "
+            "'Format Version' (a Motive export with 'Header Information' on does)",
+        )
     meta = {}
     for k in range(0, len(row0) - 1, 2):
         if row0[k]:
@@ -348,8 +413,11 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
             axis_at = i
             break
     if axis_at is None:
-        raise MocapFormatError(p, f"Motive export (format {version}) without its column row "
-                                  f"'Frame,Time,...' in the first {_MAX_HEADER_ROWS} rows")
+        raise MocapFormatError(
+            p,
+            f"Motive export (format {version}) without its column row "
+            f"'Frame,Time,...' in the first {_MAX_HEADER_ROWS} rows",
+        )
     axes = [c.strip() for c in _csv_cells(lines[axis_at])]
     labelled: dict[str, list[str]] = {}
     unlabelled: list[list[str]] = []
@@ -370,8 +438,9 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
         if len(axes) <= 2:
             kinds = []
         else:
-            raise MocapFormatError(p, "no row of measurement kinds (Rotation, Position, ...) above the "
-                                      "'Frame,Time,...' row")
+            raise MocapFormatError(
+                p, "no row of measurement kinds (Rotation, Position, ...) above the 'Frame,Time,...' row"
+            )
     else:
         kinds = unlabelled[-1]  # the row right above the axes (',,Rotation,...'), unlabelled in every version
     rest = unlabelled[:-1]
@@ -386,8 +455,9 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
         return row[j] if row is not None and j < len(row) else ""
 
     lower_axes = [a.lower() for a in axes]
-    time_col = next((j for j, a in enumerate(lower_axes) if a == "time" or a.startswith("time (")
-                     or a.startswith("time(")), None)
+    time_col = next(
+        (j for j, a in enumerate(lower_axes) if a == "time" or a.startswith("time (") or a.startswith("time(")), None
+    )
     frame_col = 0
     if time_col is None:
         raise MocapFormatError(p, f"no Time column in the row {lines[axis_at][:80]!r}")
@@ -401,8 +471,11 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
     units = meta.get("Length Units", "")
     if units:
         if units.lower() not in METRES_PER_UNIT:
-            raise MocapFormatError(p, f"Length Units {units!r} not understood (known: Meters, Centimeters, "
-                                      "Millimeters, Inches)", key="Length Units")
+            raise MocapFormatError(
+                p,
+                f"Length Units {units!r} not understood (known: Meters, Centimeters, Millimeters, Inches)",
+                key="Length Units",
+            )
         to_m = METRES_PER_UNIT[units.lower()]
     else:
         units, to_m = "Meters", 1.0
@@ -413,8 +486,12 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
         if rot_type_text.lower() != "quaternion":
             euler = _euler_order(rot_type_text)
             if euler is None:
-                raise MocapFormatError(p, f"Rotation Type {rot_type_text!r} not understood (Quaternion or an Euler "
-                                          f"order: {', '.join(EULER_ORDERS)})", key="Rotation Type")
+                raise MocapFormatError(
+                    p,
+                    f"Rotation Type {rot_type_text!r} not understood (Quaternion or an Euler "
+                    f"order: {', '.join(EULER_ORDERS)})",
+                    key="Rotation Type",
+                )
     rotation_type = euler or "Quaternion"
 
     # --- group the columns by asset ------------------------------------------------------------
@@ -444,15 +521,24 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
                 need = ("X", "Y", "Z", "W")
                 if not all(("rotation", a) in c for a in need):
                     if rot_type_text:
-                        raise MocapFormatError(p, f"{t} {n!r}: Rotation Type is Quaternion but its rotation "
-                                                  "columns are not labelled X, Y, Z, W")
-                    raise MocapFormatError(p, f"{t} {n!r}: rotation columns without W and no Rotation Type in "
-                                              "the header: cannot tell the Euler order")
+                        raise MocapFormatError(
+                            p,
+                            f"{t} {n!r}: Rotation Type is Quaternion but its rotation "
+                            "columns are not labelled X, Y, Z, W",
+                        )
+                    raise MocapFormatError(
+                        p,
+                        f"{t} {n!r}: rotation columns without W and no Rotation Type in "
+                        "the header: cannot tell the Euler order",
+                    )
                 rot = [c[("rotation", a)] for a in need]
             else:
                 if ("rotation", "W") in c or not all(("rotation", a) in c for a in "XYZ"):
-                    raise MocapFormatError(p, f"{t} {n!r}: Rotation Type is {rot_type_text} but the rotation "
-                                              "columns are not labelled X, Y, Z")
+                    raise MocapFormatError(
+                        p,
+                        f"{t} {n!r}: Rotation Type is {rot_type_text} but the rotation "
+                        "columns are not labelled X, Y, Z",
+                    )
                 rot = [c[("rotation", a)] for a in "XYZ"]
             bodies_cols[n] = (rot, [c[("position", a)] for a in "XYZ"])
             body_types[n] = t
@@ -506,8 +592,11 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
                             float(s)
                         except ValueError:
                             j = wanted[k]
-                            raise MocapFormatError(p, f"line {linenos[r]}: column {j + 1} ({cell(names, j)} "
-                                                      f"{cell(kinds, j)} {axes[j]}): {str(s)!r} is not a number") from None
+                            raise MocapFormatError(
+                                p,
+                                f"line {linenos[r]}: column {j + 1} ({cell(names, j)} "
+                                f"{cell(kinds, j)} {axes[j]}): {str(s)!r} is not a number",
+                            ) from None
             raise
         col_of = {j: k for k, j in enumerate(wanted)}
     bodies = {}
@@ -523,8 +612,9 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
             norm = np.linalg.norm(np.where(tracked[:, None], q, 1.0), axis=1)
             bad = tracked & ((norm < 0.5) | (norm > 1.5))
             if np.any(bad):
-                warnings.append(f"{n!r}: {int(bad.sum())} rows with a quaternion far from unit norm "
-                                "(e.g. all zeros): untracked")
+                warnings.append(
+                    f"{n!r}: {int(bad.sum())} rows with a quaternion far from unit norm (e.g. all zeros): untracked"
+                )
                 tracked &= ~bad
         else:
             from scipy.spatial.transform import Rotation
@@ -537,11 +627,28 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
         t = np.where(tracked[:, None], t, np.nan)
         q = np.where(tracked[:, None], q, np.nan)
         space = meta.get("Coordinate Space", "Global")
-        bodies[n] = make_trajectory(n, time_s, t, q, frame=frame_no, source=p,
-                                    reference=f"Motive world ({space})", kind=body_types[n] or "Rigid Body")
-    return MotiveTake(path=str(p), version=version, metadata=meta, length_units=units, rotation_type=rotation_type,
-                      n_rows=n_rows, bodies=bodies, body_types=body_types, markers=tuple(markers),
-                      warnings=tuple(warnings))
+        bodies[n] = make_trajectory(
+            n,
+            time_s,
+            t,
+            q,
+            frame=frame_no,
+            source=p,
+            reference=f"Motive world ({space})",
+            kind=body_types[n] or "Rigid Body",
+        )
+    return MotiveTake(
+        path=str(p),
+        version=version,
+        metadata=meta,
+        length_units=units,
+        rotation_type=rotation_type,
+        n_rows=n_rows,
+        bodies=bodies,
+        body_types=body_types,
+        markers=tuple(markers),
+        warnings=tuple(warnings),
+    )
 
 
 def read_motive_body(path: str | Path, name: str):

@@ -18,18 +18,26 @@ from __future__ import annotations
 import csv
 import math
 import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 
 from markercl.errors import InputFileError
-from markercl.io.files import atomic_write_text, read_user_text
 from markercl.geometry import matrix_from_quat_xyzw, quat_xyzw_from_matrix
+from markercl.io.files import atomic_write_text, read_user_text
 
-__all__ = ["PoseTable", "POSE_COLUMNS", "read_poses", "parse_tum", "write_poses_csv", "write_tum", "atomic_write_text",
-           "format_float"]
+__all__ = [
+    "PoseTable",
+    "POSE_COLUMNS",
+    "read_poses",
+    "parse_tum",
+    "write_poses_csv",
+    "write_tum",
+    "atomic_write_text",
+    "format_float",
+]
 
 POSE_COLUMNS = ("frame", "status", "x", "y", "z", "qx", "qy", "qz", "qw")
 
@@ -69,23 +77,38 @@ class PoseTable:
     def R_ab(self) -> np.ndarray:
         """``(N, 3, 3)``; NaN for rows without a pose."""
         return matrix_from_quat_xyzw(np.where(np.isnan(self.quat_xyzw), 0.0, self.quat_xyzw)) * np.where(
-            np.isnan(self.quat_xyzw[:, :1, None]), np.nan, 1.0)
+            np.isnan(self.quat_xyzw[:, :1, None]), np.nan, 1.0
+        )
 
     @property
     def ok(self) -> np.ndarray:
         """Boolean mask of rows with status ``ok`` and a finite pose."""
-        return np.array([s == "ok" for s in self.status], dtype=bool) & np.all(
-            np.isfinite(self.t_ab), axis=1) & np.all(np.isfinite(self.quat_xyzw), axis=1)
+        return (
+            np.array([s == "ok" for s in self.status], dtype=bool)
+            & np.all(np.isfinite(self.t_ab), axis=1)
+            & np.all(np.isfinite(self.quat_xyzw), axis=1)
+        )
 
     @classmethod
-    def from_arrays(cls, frame: Sequence[str], R_ab: np.ndarray, t_ab: np.ndarray,
-                    timestamp: np.ndarray | None = None, status: Sequence[str] | None = None) -> "PoseTable":
+    def from_arrays(
+        cls,
+        frame: Sequence[str],
+        R_ab: np.ndarray,
+        t_ab: np.ndarray,
+        timestamp: np.ndarray | None = None,
+        status: Sequence[str] | None = None,
+    ) -> PoseTable:
         n = len(frame)
         q = quat_xyzw_from_matrix(np.asarray(R_ab, dtype=np.float64))
         ts = np.full(n, np.nan) if timestamp is None else np.asarray(timestamp, dtype=np.float64)
         st = ["ok"] * n if status is None else list(status)
-        return cls(frame=list(frame), status=st, t_ab=np.asarray(t_ab, dtype=np.float64).reshape(n, 3),
-                   quat_xyzw=q.reshape(n, 4), timestamp=ts.reshape(n))
+        return cls(
+            frame=list(frame),
+            status=st,
+            t_ab=np.asarray(t_ab, dtype=np.float64).reshape(n, 3),
+            quat_xyzw=q.reshape(n, 4),
+            timestamp=ts.reshape(n),
+        )
 
 
 def _float_cell(path, lineno, name, s: str) -> float:
@@ -122,7 +145,7 @@ def _read_csv(p: Path, lines: list[str]) -> PoseTable:
         raise InputFileError(p, f"expected the header to begin with {','.join(POSE_COLUMNS)}, got {','.join(header)}")
     idx = {h: i for i, h in enumerate(header)}
     frames, status, t, q, ts = [], [], [], [], []
-    extra = {h: [] for h in header[len(POSE_COLUMNS):] if h != "timestamp"}
+    extra = {h: [] for h in header[len(POSE_COLUMNS) :] if h != "timestamp"}
     for lineno, row in enumerate(reader, start=2):
         if not row or all(not c.strip() for c in row):
             continue
@@ -137,9 +160,15 @@ def _read_csv(p: Path, lines: list[str]) -> PoseTable:
         for h in extra:
             extra[h].append(row[idx[h]])
     n = len(frames)
-    return PoseTable(frame=frames, status=status, t_ab=np.array(t, dtype=np.float64).reshape(n, 3),
-                     quat_xyzw=np.array(q, dtype=np.float64).reshape(n, 4), timestamp=np.array(ts, dtype=np.float64),
-                     columns=extra, source=str(p))
+    return PoseTable(
+        frame=frames,
+        status=status,
+        t_ab=np.array(t, dtype=np.float64).reshape(n, 3),
+        quat_xyzw=np.array(q, dtype=np.float64).reshape(n, 4),
+        timestamp=np.array(ts, dtype=np.float64),
+        columns=extra,
+        source=str(p),
+    )
 
 
 def parse_tum(p: Path, lines: list[str], error=InputFileError) -> np.ndarray:
@@ -156,8 +185,11 @@ def parse_tum(p: Path, lines: list[str], error=InputFileError) -> np.ndarray:
             continue
         parts = s.replace(",", " ").split()
         if len(parts) != 8:
-            raise error(p, f"line {lineno}: a TUM trajectory has 8 numbers per line "
-                           f"(timestamp tx ty tz qx qy qz qw), got {len(parts)}: {s[:80]!r}")
+            raise error(
+                p,
+                f"line {lineno}: a TUM trajectory has 8 numbers per line "
+                f"(timestamp tx ty tz qx qy qz qw), got {len(parts)}: {s[:80]!r}",
+            )
         try:
             rows.append([float(x) for x in parts])
         except ValueError:
@@ -171,8 +203,14 @@ def parse_tum(p: Path, lines: list[str], error=InputFileError) -> np.ndarray:
 def _read_tum(p: Path, lines: list[str]) -> PoseTable:
     a = parse_tum(p, lines)
     n = a.shape[0]
-    return PoseTable(frame=[format_float(x, 17) for x in a[:, 0]], status=["ok"] * n, t_ab=a[:, 1:4],
-                     quat_xyzw=a[:, 4:8], timestamp=a[:, 0], source=str(p))
+    return PoseTable(
+        frame=[format_float(x, 17) for x in a[:, 0]],
+        status=["ok"] * n,
+        t_ab=a[:, 1:4],
+        quat_xyzw=a[:, 4:8],
+        timestamp=a[:, 0],
+        source=str(p),
+    )
 
 
 def pose_row(frame: str, status: str, t_ab=None, quat_xyzw=None) -> list[str]:

@@ -12,8 +12,8 @@ from __future__ import annotations
 import csv
 import io
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 __all__ = ["RowStream", "partial_path"]
 
@@ -63,8 +63,11 @@ class RowStream:
         if rows[0] != self.header:
             from markercl.errors import InputFileError
 
-            raise InputFileError(src, "cannot resume: its columns differ from this run's "
-                                      f"({','.join(rows[0][:6])}... vs {','.join(self.header[:6])}...)")
+            raise InputFileError(
+                src,
+                "cannot resume: its columns differ from this run's "
+                f"({','.join(rows[0][:6])}... vs {','.join(self.header[:6])}...)",
+            )
         if src != self.path:
             with open(self.path, "w", encoding="utf-8", newline="") as f:
                 f.write(text)

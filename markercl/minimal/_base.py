@@ -16,10 +16,13 @@ def check_base_form(problem: Problem, system: int) -> None:
     """
     want = base_system(system).combination
     if problem.steps != tuple(range(len(want))) or problem.combination != want:
-        raise ProblemError(problem.source, f"expected System {system} {paper_notation(want)} at steps "
-                           f"0..{len(want) - 1}, got {paper_notation(problem.combination)} at steps "
-                           f"{list(problem.steps)}; reduce it first (markercl.minimal.reduce_problem)",
-                           "measurements")
+        raise ProblemError(
+            problem.source,
+            f"expected System {system} {paper_notation(want)} at steps "
+            f"0..{len(want) - 1}, got {paper_notation(problem.combination)} at steps "
+            f"{list(problem.steps)}; reduce it first (markercl.minimal.reduce_problem)",
+            "measurements",
+        )
 
 
 def bearing1_initial(problem: Problem, i: int) -> np.ndarray:

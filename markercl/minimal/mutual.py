@@ -37,8 +37,15 @@ import math
 
 import numpy as np
 
-__all__ = ["MutualBasis", "mutual_basis", "rotation_family", "rotation_euler", "solve_alpha_linear",
-           "B2X_ZERO_TOL", "cross3"]
+__all__ = [
+    "MutualBasis",
+    "mutual_basis",
+    "rotation_family",
+    "rotation_euler",
+    "solve_alpha_linear",
+    "B2X_ZERO_TOL",
+    "cross3",
+]
 
 #: |b_2x| below which the configuration is reported as the singular b_2x = 0 of eq. 12.
 B2X_ZERO_TOL = 1e-9
@@ -110,8 +117,13 @@ def rotation_family(basis: MutualBasis, c_alpha: float, s_alpha: float) -> np.nd
 
 def rotation_euler(basis: MutualBasis, alpha: float, beta: float, gamma: float) -> np.ndarray:
     """``C = E Rx(alpha) Ry(beta) Rz(gamma) E^T``: eq. 9 for any branch of eq. 13."""
-    return (basis.E @ _rx(math.cos(alpha), math.sin(alpha)) @ _ry(math.cos(beta), math.sin(beta))
-            @ _rz(math.cos(gamma), math.sin(gamma)) @ basis.E.T)
+    return (
+        basis.E
+        @ _rx(math.cos(alpha), math.sin(alpha))
+        @ _ry(math.cos(beta), math.sin(beta))
+        @ _rz(math.cos(gamma), math.sin(gamma))
+        @ basis.E.T
+    )
 
 
 def solve_alpha_linear(basis: MutualBasis, v, q, a: float):
@@ -138,8 +150,17 @@ def solve_alpha_linear(basis: MutualBasis, v, q, a: float):
     l2 = v1[2] * q1[1] - v1[1] * q1[2]
     l3 = v1[0] * q1[0] + a
     m0 = l1 * l1 + l2 * l2
-    details = {"l1": l1, "l2": l2, "l3": l3, "m0": m0, "m1": 2 * l2 * l3, "m2": l3 * l3 - l1 * l1,
-               "Delta2": 4 * l1 * l1 * (m0 - l3 * l3), "p4_prime": q1, "v_E": v1}
+    details = {
+        "l1": l1,
+        "l2": l2,
+        "l3": l3,
+        "m0": m0,
+        "m1": 2 * l2 * l3,
+        "m2": l3 * l3 - l1 * l1,
+        "Delta2": 4 * l1 * l1 * (m0 - l3 * l3),
+        "p4_prime": q1,
+        "v_E": v1,
+    }
     scale = float(np.linalg.norm(v1) * np.linalg.norm(q1))
     if not m0 > (1e-12 * scale) ** 2:
         return "alpha_free", [], details
@@ -150,6 +171,5 @@ def solve_alpha_linear(basis: MutualBasis, v, q, a: float):
     if disc < 0:
         return "delta_negative", [], details
     r = math.sqrt(disc)
-    roots = [((-l1 * l3 - l2 * r) / m0, (-l2 * l3 + l1 * r) / m0),
-             ((-l1 * l3 + l2 * r) / m0, (-l2 * l3 - l1 * r) / m0)]
+    roots = [((-l1 * l3 - l2 * r) / m0, (-l2 * l3 + l1 * r) / m0), ((-l1 * l3 + l2 * r) / m0, (-l2 * l3 - l1 * r) / m0)]
     return "ok", roots, details

@@ -157,8 +157,9 @@ class Problem:
     @property
     def atoms(self) -> tuple[tuple[int, str], ...]:
         """Every single measurement as ``(index into measurements, kind)``, in order."""
-        return tuple((i, k) for i, m in enumerate(self.measurements) for k in ("d", "b1", "b2")
-                     if getattr(m, k) is not None)
+        return tuple(
+            (i, k) for i, m in enumerate(self.measurements) for k in ("d", "b1", "b2") if getattr(m, k) is not None
+        )
 
     def measurement(self, step: int) -> Measurement | None:
         for m in self.measurements:
@@ -166,7 +167,7 @@ class Problem:
                 return m
         return None
 
-    def select(self, atoms) -> "Problem":
+    def select(self, atoms) -> Problem:
         """A problem with only the given atoms (``(index, kind)`` pairs) of this one."""
         keep: dict[int, dict] = {}
         for i, k in atoms:
@@ -176,6 +177,7 @@ class Problem:
 
 
 # --------------------------------------------------------------------------- validation
+
 
 def _fail(source, key, problem, cls=ProblemError):
     raise cls(source, problem, key)
@@ -207,8 +209,12 @@ def _rotation(x, source, key) -> np.ndarray:
     err = float(np.max(np.abs(R.T @ R - np.eye(3))))
     det = float(np.linalg.det(R))
     if err > ROTATION_TOL or det <= 0:
-        _fail(source, key, f"not a rotation matrix (max |R^T R - I| = {err:.2g}, det = {det:.4g}; "
-                           f"tolerance {ROTATION_TOL:g}, det must be +1)")
+        _fail(
+            source,
+            key,
+            f"not a rotation matrix (max |R^T R - I| = {err:.2g}, det = {det:.4g}; "
+            f"tolerance {ROTATION_TOL:g}, det must be +1)",
+        )
     return R if err <= 1e-14 else project_to_so3(R)  # leave valid input bit for bit
 
 
@@ -216,38 +222,44 @@ def _unit(x, source, key) -> np.ndarray:
     b = _vector(x, source, key)
     n = float(np.linalg.norm(b))
     if abs(n - 1.0) > UNIT_TOL:
-        _fail(source, key, f"a bearing must be a unit vector, got norm {n:.6g} "
-                           f"(tolerance {UNIT_TOL:g}; normalise the ray first)")
+        _fail(
+            source,
+            key,
+            f"a bearing must be a unit vector, got norm {n:.6g} (tolerance {UNIT_TOL:g}; normalise the ray first)",
+        )
     return b if abs(n - 1.0) <= 1e-15 else b / n
 
 
 def _poses(x, source, key):
     if not isinstance(x, (list, tuple)) or len(x) == 0:
-        _fail(source, key, "expected a non-empty list of poses {\"p\": [x, y, z], \"R\": [[...], [...], [...]]}")
+        _fail(source, key, 'expected a non-empty list of poses {"p": [x, y, z], "R": [[...], [...], [...]]}')
     Rs, ps = [], []
     for k, pose in enumerate(x):
         kk = f"{key}[{k}]"
         if not isinstance(pose, dict):
-            _fail(source, kk, "expected an object {\"p\": [x, y, z], \"R\": [[...], [...], [...]]}")
+            _fail(source, kk, 'expected an object {"p": [x, y, z], "R": [[...], [...], [...]]}')
         extra = sorted(set(pose) - set(_POSE_KEYS))
         if extra:
-            _fail(source, kk, f"unknown key(s) {extra} (a pose has \"p\" and \"R\")")
+            _fail(source, kk, f'unknown key(s) {extra} (a pose has "p" and "R")')
         for need in _POSE_KEYS:
             if need not in pose:
-                _fail(source, kk, f"missing \"{need}\"")
+                _fail(source, kk, f'missing "{need}"')
         ps.append(_vector(pose["p"], source, f"{kk}.p"))
         Rs.append(_rotation(pose["R"], source, f"{kk}.R"))
     R0, p0 = Rs[0], ps[0]
     if np.max(np.abs(R0 - np.eye(3))) > ROTATION_TOL or np.linalg.norm(p0) > ORIGIN_TOL_M:
-        _fail(source, f"{key}[0]", "step 0 must be the identity pose (R = I, p = 0): poses are "
-                                   "given in each robot's own initial frame")
+        _fail(
+            source,
+            f"{key}[0]",
+            "step 0 must be the identity pose (R = I, p = 0): poses are given in each robot's own initial frame",
+        )
     Rs[0], ps[0] = np.eye(3), np.zeros(3)
     return np.array(Rs), np.array(ps)
 
 
 def _measurements(x, n1, n2, source):
     if not isinstance(x, (list, tuple)) or len(x) == 0:
-        _fail(source, "measurements", "expected a non-empty list of {\"step\": k, \"d\": ..., \"b1\": [...], \"b2\": [...]}")
+        _fail(source, "measurements", 'expected a non-empty list of {"step": k, "d": ..., "b1": [...], "b2": [...]}')
     out = {}
     where = {}
     for n, m in enumerate(x):
@@ -255,13 +267,17 @@ def _measurements(x, n1, n2, source):
         if isinstance(m, Measurement):
             m = {"step": m.step, **{k: getattr(m, k) for k in ("d", "b1", "b2") if getattr(m, k) is not None}}
         if not isinstance(m, dict):
-            _fail(source, key, "expected an object {\"step\": k, \"d\": ..., \"b1\": [...], \"b2\": [...]}")
+            _fail(source, key, 'expected an object {"step": k, "d": ..., "b1": [...], "b2": [...]}')
         extra = sorted(set(m) - set(_MEAS_KEYS))
         if extra:
-            _fail(source, key, f"unknown key(s) {extra}; a measurement has \"step\" and any of \"d\", "
-                               f"\"b1\" (robot 1 -> robot 2), \"b2\" (robot 2 -> robot 1)")
+            _fail(
+                source,
+                key,
+                f'unknown key(s) {extra}; a measurement has "step" and any of "d", '
+                f'"b1" (robot 1 -> robot 2), "b2" (robot 2 -> robot 1)',
+            )
         if "step" not in m:
-            _fail(source, key, "missing \"step\"")
+            _fail(source, key, 'missing "step"')
         step = m["step"]
         if isinstance(step, float) and step.is_integer():
             step = int(step)
@@ -269,13 +285,15 @@ def _measurements(x, n1, n2, source):
             _fail(source, f"{key}.step", f"expected an integer >= 0, got {json.dumps(step, default=str)}")
         step = int(step)
         if step in where:
-            _fail(source, f"{key}.step", f"step {step} appears twice (also {where[step]}); "
-                                         f"put all measurements of a step in one entry")
+            _fail(
+                source,
+                f"{key}.step",
+                f"step {step} appears twice (also {where[step]}); put all measurements of a step in one entry",
+            )
         if step >= n1 or step >= n2:
             short = "robot1" if step >= n1 else "robot2"
             nn = n1 if step >= n1 else n2
-            _fail(source, f"{key}.step", f"step {step} has no pose: \"{short}\" lists {nn} pose(s) "
-                                         f"(steps 0..{nn - 1})")
+            _fail(source, f"{key}.step", f'step {step} has no pose: "{short}" lists {nn} pose(s) (steps 0..{nn - 1})')
         d = b1 = b2 = None
         if m.get("d") is not None:
             d = _number(m["d"], source, f"{key}.d")
@@ -286,7 +304,7 @@ def _measurements(x, n1, n2, source):
         if m.get("b2") is not None:
             b2 = _unit(m["b2"], source, f"{key}.b2")
         if d is None and b1 is None and b2 is None:
-            _fail(source, key, f"step {step} has no measurement (give at least one of \"d\", \"b1\", \"b2\")")
+            _fail(source, key, f'step {step} has no measurement (give at least one of "d", "b1", "b2")')
         where[step] = key
         out[step] = Measurement(step, d, b1, b2)
     return tuple(out[s] for s in sorted(out))
@@ -299,10 +317,10 @@ def problem_from_dict(obj, source: str | PathLike | None = None) -> Problem:
     """
     source = None if source is None else str(source)
     if not isinstance(obj, dict):
-        _fail(source, None, "expected a JSON object with \"robot1\", \"robot2\", \"measurements\"")
+        _fail(source, None, 'expected a JSON object with "robot1", "robot2", "measurements"')
     extra = sorted(set(obj) - set(_TOP_KEYS))
     if extra:
-        _fail(source, None, f"unknown top-level key(s) {extra} (expected \"robot1\", \"robot2\", \"measurements\")")
+        _fail(source, None, f'unknown top-level key(s) {extra} (expected "robot1", "robot2", "measurements")')
     for need in _TOP_KEYS:
         if need not in obj:
             _fail(source, need, "missing")
@@ -318,12 +336,14 @@ def make_problem(robot1, robot2, measurements, source: str | None = None) -> Pro
     ``robot1 = (R1_k (K1, 3, 3), p1_k (K1, 3))``, ``robot2`` likewise;
     ``measurements``: :class:`Measurement` objects or dicts as in PROBLEM.json.
     """
+
     def poses(rp):
         R, p = np.asarray(rp[0], float), np.asarray(rp[1], float)
         return [{"R": R[k], "p": p[k]} for k in range(len(R))]
 
-    return problem_from_dict({"robot1": poses(robot1), "robot2": poses(robot2),
-                              "measurements": list(measurements)}, source)
+    return problem_from_dict(
+        {"robot1": poses(robot1), "robot2": poses(robot2), "measurements": list(measurements)}, source
+    )
 
 
 def load_problem(path: str | PathLike) -> Problem:
@@ -344,6 +364,7 @@ def load_problem(path: str | PathLike) -> Problem:
 
 def problem_to_dict(problem: Problem) -> dict:
     """The PROBLEM.json object of a problem (inverse of :func:`problem_from_dict`)."""
+
     def poses(R, p):
         return [{"p": p[k].tolist(), "R": R[k].tolist()} for k in range(len(R))]
 
@@ -356,8 +377,11 @@ def problem_to_dict(problem: Problem) -> dict:
             if getattr(m, k) is not None:
                 e[k] = np.asarray(getattr(m, k)).tolist()
         ms.append(e)
-    return {"robot1": poses(problem.R1_k, problem.p1_k), "robot2": poses(problem.R2_k, problem.p2_k),
-            "measurements": ms}
+    return {
+        "robot1": poses(problem.R1_k, problem.p1_k),
+        "robot2": poses(problem.R2_k, problem.p2_k),
+        "measurements": ms,
+    }
 
 
 def save_problem(problem: Problem, path: str | PathLike) -> None:
@@ -366,6 +390,7 @@ def save_problem(problem: Problem, path: str | PathLike) -> None:
 
 
 # --------------------------------------------------------------------------- measurement model
+
 
 def relative_vectors(problem: Problem, R_12, t_12, steps=None) -> np.ndarray:
     """``r_k = t_12 + R_12 p2_k[k] - p1_k[k]`` for the measured (or given) steps. ``-> (N, 3)``.
@@ -411,7 +436,7 @@ def measurement_errors(problem: Problem, R_12, t_12, up_to_sign: bool = False) -
     """
     pred = predict(problem, R_12, t_12)
     errs = []
-    for (i, k) in problem.atoms:
+    for i, k in problem.atoms:
         meas = getattr(problem.measurements[i], k)
         got = getattr(pred[i], k)
         if k == "d":

@@ -28,8 +28,9 @@ those units.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -37,11 +38,22 @@ from markercl.errors import GeometryError
 from markercl.geometry import skew, so3_exp
 from markercl.minimal.problem import Problem
 
-__all__ = ["Estimator", "RansacOptions", "RansacResult", "ransac", "PoseEstimator", "RefineResult",
-           "residuals_and_jacobian", "refine_pose", "RobustResult", "estimate_pose"]
+__all__ = [
+    "Estimator",
+    "RansacOptions",
+    "RansacResult",
+    "ransac",
+    "PoseEstimator",
+    "RefineResult",
+    "residuals_and_jacobian",
+    "refine_pose",
+    "RobustResult",
+    "estimate_pose",
+]
 
 
 # --------------------------------------------------------------------------- generic RANSAC
+
 
 class Estimator(Protocol):
     """What :func:`ransac` needs from a problem.
@@ -106,7 +118,7 @@ def _msac(res: np.ndarray, t: float) -> float:
 def _needed(w: float, k: int, p: float) -> float:
     if w >= 1.0:
         return 0.0
-    good = w ** k
+    good = w**k
     if good <= 0.0:
         return math.inf
     return math.log(1.0 - p) / math.log1p(-good)
@@ -160,6 +172,7 @@ def ransac(estimator: Estimator, rng: np.random.Generator, options: RansacOption
 
 # --------------------------------------------------------------------------- measurement model + LS
 
+
 def _atom_arrays(problem: Problem, atoms=None):
     atoms = problem.atoms if atoms is None else atoms
     steps = np.array([problem.measurements[i].step for i, _ in atoms], dtype=int)
@@ -168,8 +181,9 @@ def _atom_arrays(problem: Problem, atoms=None):
     return atoms, steps, kinds, vals
 
 
-def residuals_and_jacobian(problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float,
-                           atoms=None, jacobian: bool = True):
+def residuals_and_jacobian(
+    problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float, atoms=None, jacobian: bool = True
+):
     """Whitened residuals of the measurement equations and their Jacobian.
 
     A distance gives one residual ``(|r_k| - d) / sigma_d``, a bearing three,
@@ -182,7 +196,7 @@ def residuals_and_jacobian(problem: Problem, R_12, t_12, sigma_b: float, sigma_d
     R = np.asarray(R_12, float)
     t = np.asarray(t_12, float)
     atoms, steps, kinds, vals = _atom_arrays(problem, atoms)
-    Rq = problem.p2_k[steps] @ R.T                     # (N, 3)
+    Rq = problem.p2_k[steps] @ R.T  # (N, 3)
     r = t + Rq - problem.p1_k[steps]
     rho = np.linalg.norm(r, axis=1)
     n = r / rho[:, None]
@@ -193,10 +207,10 @@ def residuals_and_jacobian(problem: Problem, R_12, t_12, sigma_b: float, sigma_d
         if kind == "d":
             res.append(np.array([(rho[a] - vals[a]) / sigma_d]))
             if jacobian:
-                dr = np.hstack([-skew(Rq[a]), I3])     # dr/d(omega, t)
+                dr = np.hstack([-skew(Rq[a]), I3])  # dr/d(omega, t)
                 jac.append((n[a] @ dr)[None, :] / sigma_d)
             continue
-        P = (I3 - np.outer(n[a], n[a])) / rho[a]      # dn/dr
+        P = (I3 - np.outer(n[a], n[a])) / rho[a]  # dn/dr
         if kind == "b1":
             A = problem.R1_k[s].T
             res.append((A @ n[a] - vals[a]) / sigma_b)
@@ -226,8 +240,9 @@ class RefineResult:
     gradient_norm: float
 
 
-def refine_pose(problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float, atoms=None,
-                max_iterations: int = 50) -> RefineResult:
+def refine_pose(
+    problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float, atoms=None, max_iterations: int = 50
+) -> RefineResult:
     """Levenberg-Marquardt on SO(3) x R^3 over the given atoms (default all).
 
     Minimises ``0.5 |residuals|^2`` of :func:`residuals_and_jacobian` with a
@@ -239,7 +254,7 @@ def refine_pose(problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float, at
     res, J = residuals_and_jacobian(problem, R, t, sigma_b, sigma_d, atoms)
     cost = 0.5 * float(res @ res)
     lam, status, it = 1e-4, "max_iterations", 0
-    for it in range(1, max_iterations + 1):
+    for it in range(1, max_iterations + 1):  # noqa: B007  (the count is returned after the loop)
         g = J.T @ res
         H = J.T @ J
         if np.max(np.abs(g), initial=0.0) <= 1e-13 * max(1.0, cost):
@@ -275,6 +290,7 @@ def refine_pose(problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float, at
 
 # --------------------------------------------------------------------------- the pose estimator
 
+
 class PoseEstimator:
     """:class:`Estimator` over the atoms of a problem, models from Systems 1, 2 and 5.
 
@@ -302,8 +318,10 @@ class PoseEstimator:
         self._d = [i for i, m in enumerate(ms) if m.d is not None]
         self._b = [(i, k) for i, m in enumerate(ms) for k in ("b1", "b2") if getattr(m, k) is not None]
         if not self._anchors:
-            raise GeometryError(f"{problem.source + ': ' if problem.source else ''}no step has both bearings "
-                                f"(b1 and b2); Systems 1, 2 and 5 all need one")
+            raise GeometryError(
+                f"{problem.source + ': ' if problem.source else ''}no step has both bearings "
+                f"(b1 and b2); Systems 1, 2 and 5 all need one"
+            )
         _, self._steps, self._kinds, vals = _atom_arrays(problem)
         self._is_d = self._kinds == "d"
         self._dval = np.array([v if k == "d" else 0.0 for v, k in zip(vals, self._kinds)])
@@ -384,9 +402,15 @@ class RobustResult:
     status: str = "ok"
 
 
-def estimate_pose(problem: Problem, sigma_b: float, sigma_d: float, rng: np.random.Generator | None = None,
-                  options: RansacOptions = RansacOptions(), systems=(1, 2, 5),
-                  min_extra_constraints: int = 6) -> RobustResult:
+def estimate_pose(
+    problem: Problem,
+    sigma_b: float,
+    sigma_d: float,
+    rng: np.random.Generator | None = None,
+    options: RansacOptions = RansacOptions(),
+    systems=(1, 2, 5),
+    min_extra_constraints: int = 6,
+) -> RobustResult:
     """Relative pose from any number of measurements: RANSAC over minimal subsets, then LS on inliers.
 
     ``sigma_b`` (rad) and ``sigma_d`` (m) scale the residuals; ``options.threshold``

@@ -36,8 +36,7 @@ from markercl.geometry import compose_poses, invert_pose
 from markercl.minimal.problem import Measurement, NotMinimalError, Problem
 from markercl.minimal.taxonomy import N_UNKNOWNS, WEIGHT, BaseSystem, classify, paper_notation, swap_robots
 
-__all__ = ["Reduction", "transform_problem", "solution_from_transformed", "solution_to_transformed",
-           "reduce_problem"]
+__all__ = ["Reduction", "transform_problem", "solution_from_transformed", "solution_to_transformed", "reduce_problem"]
 
 
 def _swap_measurement(m: Measurement) -> Measurement:
@@ -129,10 +128,13 @@ class Reduction:
 
     def describe(self) -> str:
         """One line, e.g. ``{b1; b3, b4} (steps [0, 4]) -> System 2 {b1, b2; b3}: steps in the order [4, 0]``."""
-        s = (f"{paper_notation(self.original.combination)} (steps {list(self.original.steps)}) -> "
-             f"System {self.system.number} {self.system.notation}")
-        ops = (["robots swapped"] if self.swap else []) + \
-              ([f"steps in the order {list(self.order)}"] if self.how.endswith("reorder") else [])
+        s = (
+            f"{paper_notation(self.original.combination)} (steps {list(self.original.steps)}) -> "
+            f"System {self.system.number} {self.system.notation}"
+        )
+        ops = (["robots swapped"] if self.swap else []) + (
+            [f"steps in the order {list(self.order)}"] if self.how.endswith("reorder") else []
+        )
         return s + (": " + ", ".join(ops) if ops else "")
 
 
@@ -154,8 +156,7 @@ def _assign(combination, steps, target) -> tuple | None:
 def _count_text(problem: Problem) -> str:
     nd = sum(1 for m in problem.measurements if m.d is not None)
     nb = sum((m.b1 is not None) + (m.b2 is not None) for m in problem.measurements)
-    return (f"{problem.n_constraints} constraints ({nd} distance(s) x {WEIGHT['d']} + "
-            f"{nb} bearing(s) x {WEIGHT['b1']})")
+    return f"{problem.n_constraints} constraints ({nd} distance(s) x {WEIGHT['d']} + {nb} bearing(s) x {WEIGHT['b1']})"
 
 
 def reduce_problem(problem: Problem) -> Reduction:
@@ -169,9 +170,12 @@ def reduce_problem(problem: Problem) -> Reduction:
     if n != N_UNKNOWNS:
         kind = "too few: under-determined" if n < N_UNKNOWNS else "too many: over-determined"
         hint = "" if n < N_UNKNOWNS else "; for more measurements use markercl.minimal.ransac.estimate_pose"
-        raise NotMinimalError(problem.source, f"{_count_text(problem)}, {kind}; a minimal problem "
-                              f"needs exactly {N_UNKNOWNS} (a distance gives 1, a bearing 2){hint}",
-                              "measurements")
+        raise NotMinimalError(
+            problem.source,
+            f"{_count_text(problem)}, {kind}; a minimal problem "
+            f"needs exactly {N_UNKNOWNS} (a distance gives 1, a bearing 2){hint}",
+            "measurements",
+        )
     comb = problem.combination
     base = classify(comb)
     if base is None:  # cannot happen: every 6-constraint combination is in a class (tested)

@@ -17,11 +17,11 @@ __all__ = ["Solution", "SolverResult", "STATUSES"]
 STATUSES = {
     "ok": "solutions found (possibly none feasible, see Solution.feasible)",
     "b2x_zero": "b_2x = 0 (b1 perpendicular to b2): eq. 12 leaves gamma free; gamma = 0 is used, "
-                "which by eq. 21 loses no solution, so the solutions are still returned",
+    "which by eq. 21 loses no solution, so the solutions are still returned",
     "delta_negative": "Systems 1, 2: Delta^2 < 0 in eq. 15: the line of eq. 14 misses the unit circle, "
-                      "no real solution",
+    "no real solution",
     "alpha_free": "Systems 1, 2: l1 = l2 = 0 in eq. 14: eq. 8 does not involve alpha "
-                  "(a continuum of solutions or none); nothing returned",
+    "(a continuum of solutions or none); nothing returned",
     "bearings_parallel": "System 2: b1 parallel to b3, eqs. 5-6 vanish; nothing returned",
     "no_real_root": "System 5: the quartic in d12 has no real root",
     "l_det_zero": "System 5: l11 l22 - l12 l21 = 0, eq. 26 cannot be formed; nothing returned",

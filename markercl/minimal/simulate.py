@@ -17,8 +17,19 @@ import numpy as np
 from markercl.geometry import matrix_from_quat_xyzw
 from markercl.minimal.problem import Measurement, Problem
 
-__all__ = ["Scenario", "random_rotation", "random_unit", "random_scenario", "perturb_in_cone", "measure",
-           "measure_combination", "pose_error", "closest_solution", "with_outliers", "predicted_covariance"]
+__all__ = [
+    "Scenario",
+    "random_rotation",
+    "random_unit",
+    "random_scenario",
+    "perturb_in_cone",
+    "measure",
+    "measure_combination",
+    "pose_error",
+    "closest_solution",
+    "with_outliers",
+    "predicted_covariance",
+]
 
 
 @dataclass(frozen=True)
@@ -54,9 +65,11 @@ def random_rotation(rng: np.random.Generator, n: int | None = None) -> np.ndarra
     return matrix_from_quat_xyzw(q)
 
 
-def random_scenario(rng: np.random.Generator, n_steps: int, start_distance=(1.0, 2.0),
-                    step_length=(3.0, 6.0)) -> Scenario:
+def random_scenario(
+    rng: np.random.Generator, n_steps: int, start_distance=(1.0, 2.0), step_length=(3.0, 6.0)
+) -> Scenario:
     """Random trajectories of ``n_steps`` steps (step 0 = the initial frames)."""
+
     def trajectory():
         R = np.empty((n_steps, 3, 3))
         p = np.zeros((n_steps, 3))
@@ -79,7 +92,7 @@ def perturb_in_cone(rng: np.random.Generator, b, sigma: float) -> np.ndarray:
     b = np.asarray(b, float)
     if sigma <= 0:
         return b.copy()
-    cos_t = rng.uniform(np.cos(sigma), 1.0)       # uniform over the solid angle of the cap
+    cos_t = rng.uniform(np.cos(sigma), 1.0)  # uniform over the solid angle of the cap
     sin_t = np.sqrt(max(0.0, 1.0 - cos_t * cos_t))
     phi = rng.uniform(0.0, 2.0 * np.pi)
     helper = np.array([1.0, 0.0, 0.0]) if abs(b[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
@@ -90,8 +103,9 @@ def perturb_in_cone(rng: np.random.Generator, b, sigma: float) -> np.ndarray:
     return out / np.linalg.norm(out)
 
 
-def measure(sc: Scenario, pattern: dict, rng: np.random.Generator | None = None, sigma_b: float = 0.0,
-            sigma_d: float = 0.0) -> Problem:
+def measure(
+    sc: Scenario, pattern: dict, rng: np.random.Generator | None = None, sigma_b: float = 0.0, sigma_d: float = 0.0
+) -> Problem:
     """The problem whose measurements are ``pattern = {step: kinds}`` (kinds from "d", "b1", "b2").
 
     Noise-free unless ``sigma_b`` / ``sigma_d`` are given (then ``rng`` is needed).
@@ -160,8 +174,9 @@ def with_outliers(rng: np.random.Generator, problem: Problem, fraction: float):
     for (i, k), is_bad in zip(atoms, bad):
         if is_bad:
             ms[i][k] = float(rng.uniform(0.5, 30.0)) if k == "d" else random_unit(rng)
-    out = Problem(problem.R1_k, problem.p1_k, problem.R2_k, problem.p2_k,
-                  tuple(Measurement(**m) for m in ms), problem.source)
+    out = Problem(
+        problem.R1_k, problem.p1_k, problem.R2_k, problem.p2_k, tuple(Measurement(**m) for m in ms), problem.source
+    )
     return out, bad
 
 
@@ -179,13 +194,13 @@ def predicted_covariance(problem: Problem, R_12, t_12, sigma_b: float, sigma_d: 
     r, J = residuals_and_jacobian(problem, R_12, t_12, sigma_b, sigma_d, atoms)
     S = np.zeros((len(r), len(r)))
     o = 0
-    for (i, k) in atoms:
+    for i, k in atoms:
         if k == "d":
             S[o, o] = 1.0
             o += 1
         else:
             b = getattr(problem.measurements[i], k)
-            S[o:o + 3, o:o + 3] = 0.25 * (np.eye(3) - np.outer(b, b))
+            S[o : o + 3, o : o + 3] = 0.25 * (np.eye(3) - np.outer(b, b))
             o += 3
     Hinv = np.linalg.inv(J.T @ J)
     return Hinv @ J.T @ S @ J @ Hinv

@@ -47,8 +47,7 @@ class MinimalResult:
         Only the feasible solutions unless ``all_real``.
         """
         sols = self.solutions if all_real else self.feasible
-        return {"system": self.system,
-                "solutions": [{"p": s.t_12.tolist(), "R": s.R_12.tolist()} for s in sols]}
+        return {"system": self.system, "solutions": [{"p": s.t_12.tolist(), "R": s.R_12.tolist()} for s in sols]}
 
 
 def solve_minimal(problem: Problem) -> MinimalResult:
@@ -65,7 +64,8 @@ def solve_minimal(problem: Problem) -> MinimalResult:
         raise NotSupportedError(
             f"{problem.source + ': ' if problem.source else ''}the measurements form System "
             f"{red.system.number} {red.system.notation} (Table I); solving System {red.system.number} "
-            f"is not supported yet (solvers exist for Systems {have})")
+            f"is not supported yet (solvers exist for Systems {have})"
+        )
     base = entry.solve(red.base)
     sols = []
     for s in base.solutions:

@@ -44,10 +44,10 @@ def solve_system1(d12: float, b1, b2, p1_3, p2_4, d34: float) -> SolverResult:
     p1_3, p2_4 = np.asarray(p1_3, float), np.asarray(p2_4, float)
     if not finite(d12, b1, b2, p1_3, p2_4, d34) or np.linalg.norm(b1) == 0 or np.linalg.norm(b2) == 0:
         return SolverResult(1, "invalid_input")
-    p = d12 * b1                                               # Section IV-A: p = d12 b1
-    v = 2.0 * (p - p1_3)                                       # eq. 2
+    p = d12 * b1  # Section IV-A: p = d12 b1
+    v = 2.0 * (p - p1_3)  # eq. 2
     a = p @ p + p2_4 @ p2_4 + p1_3 @ p1_3 - 2.0 * p @ p1_3 - d34 * d34
-    basis = mutual_basis(b1, b2)                               # eqs. 9-13
+    basis = mutual_basis(b1, b2)  # eqs. 9-13
     status, roots, details = solve_alpha_linear(basis, v, p2_4, a)  # eqs. 14-16
     details.update(basis.as_dict(), v=v, a=a)
     sols = tuple(Solution(rotation_family(basis, c, s), p.copy(), d12 > 0, (d12, d34)) for c, s in roots)

@@ -44,21 +44,21 @@ def solve_system2(b1, b2, b3, p1_3, p2_4) -> SolverResult:
     p1_3, p2_4 = np.asarray(p1_3, float), np.asarray(p2_4, float)
     if not finite(b1, b2, b3, p1_3, p2_4) or min(np.linalg.norm(b1), np.linalg.norm(b2), np.linalg.norm(b3)) == 0:
         return SolverResult(2, "invalid_input")
-    v = cross3(b1, b3)                                        # eq. 6
+    v = cross3(b1, b3)  # eq. 6
     vv = float(v @ v)
-    if not vv > _PARALLEL_TOL ** 2:
+    if not vv > _PARALLEL_TOL**2:
         return SolverResult(2, "bearings_parallel", (), {"v": v})
     a = -float(v @ p1_3)
-    basis = mutual_basis(b1, b2)                                # eqs. 9-13
+    basis = mutual_basis(b1, b2)  # eqs. 9-13
     status, roots, details = solve_alpha_linear(basis, v, p2_4, a)  # eqs. 14-16
     details.update(basis.as_dict(), v=v, a=a)
-    u = cross3(b3, b1)                                        # |b3 x| b1
+    u = cross3(b3, b1)  # |b3 x| b1
     sols = []
     for c, s in roots:
         C = rotation_family(basis, c, s)
-        w = p1_3 - C @ p2_4                                     # d12 b1 - d34 b3 = w   (eq. 3)
-        d12 = float(u @ cross3(b3, w)) / vv                   # eq. 5
-        d34 = -float(v @ cross3(b1, w)) / vv                  # eq. 3 crossed with b1
+        w = p1_3 - C @ p2_4  # d12 b1 - d34 b3 = w   (eq. 3)
+        d12 = float(u @ cross3(b3, w)) / vv  # eq. 5
+        d34 = -float(v @ cross3(b1, w)) / vv  # eq. 3 crossed with b1
         sols.append(Solution(C, d12 * b1, d12 > 0 and d34 > 0, (d12, d34)))
     if status == "ok" and basis.b2x_zero:
         status = "b2x_zero"

@@ -134,16 +134,16 @@ def solve_system5(b1, b2, p1_3, p2_4, d34: float, p1_5, p2_6, d56: float) -> Sol
     p1_3, p2_4, p1_5, p2_6 = (np.asarray(x, float) for x in (p1_3, p2_4, p1_5, p2_6))
     if not finite(b1, b2, p1_3, p2_4, d34, p1_5, p2_6, d56) or min(np.linalg.norm(b1), np.linalg.norm(b2)) == 0:
         return SolverResult(5, "invalid_input")
-    basis = mutual_basis(b1, b2)                                     # eqs. 9-13
-    l11, l12, l13 = _coefficients(basis, p1_3, p2_4, d34)            # eq. 24
-    l21, l22, l23 = _coefficients(basis, p1_5, p2_6, d56)            # eq. 25
+    basis = mutual_basis(b1, b2)  # eqs. 9-13
+    l11, l12, l13 = _coefficients(basis, p1_3, p2_4, d34)  # eq. 24
+    l21, l22, l23 = _coefficients(basis, p1_5, p2_6, d56)  # eq. 25
     det = l11 * l22 - l12 * l21
     L = np.array([[l11, l12], [l21, l22]])
     details = {**basis.as_dict(), "L": L, "det": det, "l13": l13, "l23": l23}
     if not abs(det) > _DET_TOL * np.hypot(l11, l12) * np.hypot(l21, l22):
         return SolverResult(5, "l_det_zero", (), details)
     # det * [c, s] = -adj(L) [l13, l23]   (eq. 26), polynomials in d12
-    nc = l12 * l23 - l22 * l13                                       # (3,) low -> high
+    nc = l12 * l23 - l22 * l13  # (3,) low -> high
     ns = l21 * l13 - l11 * l23
     quartic = np.convolve(nc, nc) + np.convolve(ns, ns)
     quartic[0] -= det * det
@@ -171,5 +171,4 @@ def system5(problem: Problem) -> SolverResult:
     """System 5 on a problem in base form (steps 0, 1, 2 = ``{b1, b2}``, ``{d}``, ``{d}``)."""
     check_base_form(problem, 5)
     m0, m1, m2 = problem.measurements
-    return solve_system5(m0.b1, m0.b2, problem.p1_k[1], problem.p2_k[1], m1.d,
-                         problem.p1_k[2], problem.p2_k[2], m2.d)
+    return solve_system5(m0.b1, m0.b2, problem.p1_k[1], problem.p2_k[1], m1.d, problem.p1_k[2], problem.p2_k[2], m2.d)

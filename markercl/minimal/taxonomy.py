@@ -51,7 +51,7 @@ from __future__ import annotations
 import itertools
 import re
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 
 __all__ = [
     "KINDS",
@@ -160,6 +160,7 @@ def equivalence(comb, target) -> str | None:
 
 # --------------------------------------------------------------------------- notation
 
+
 def paper_notation(comb) -> str:
     """The paper's notation, e.g. ``{d12, b1, b2; d34}`` (steps separated by ``;``).
 
@@ -213,6 +214,7 @@ def parse_paper_notation(text: str) -> tuple:
 
 # --------------------------------------------------------------------------- the tree
 
+
 @dataclass(frozen=True)
 class TreeNode:
     """One node of the expansion tree of Fig. 2.
@@ -253,8 +255,8 @@ class BaseSystem:
 
     number: int
     combination: tuple
-    root: int            # index into STEP_SETS of the root it grows from (Fig. 2 (a)-(e))
-    discovery: int       # position in the depth-first walk of the tree
+    root: int  # index into STEP_SETS of the root it grows from (Fig. 2 (a)-(e))
+    discovery: int  # position in the depth-first walk of the tree
 
     @property
     def notation(self) -> str:
@@ -280,8 +282,9 @@ def _grow(comb: tuple, seen: dict, leaves: list) -> TreeNode:
         key = canonical(child)
         if key in seen:
             first = seen[key]
-            children.append(TreeNode(child, "equivalent", equivalent_to=first[0],
-                                     how=equivalence(child, first[0]), system=first[1]))
+            children.append(
+                TreeNode(child, "equivalent", equivalent_to=first[0], how=equivalence(child, first[0]), system=first[1])
+            )
             continue
         if n == N_UNKNOWNS:
             leaves.append(child)
@@ -302,8 +305,7 @@ def _build():
         key = canonical(comb)
         if key in seen:  # {d, b2} and {b2}: swap of {d, b1} and {b1} (Section III-A)
             first = seen[key]
-            roots.append(TreeNode(comb, "equivalent", equivalent_to=first[0],
-                                  how=equivalence(comb, first[0])))
+            roots.append(TreeNode(comb, "equivalent", equivalent_to=first[0], how=equivalence(comb, first[0])))
             continue
         seen[key] = (comb, None)
         roots.append(_grow(comb, seen, leaves))
@@ -313,8 +315,14 @@ def _build():
 
     def renumber(node: TreeNode) -> TreeNode:
         system = None if node.system is None else number_of[node.system - 1]
-        return TreeNode(node.combination, node.verdict, tuple(renumber(c) for c in node.children),
-                        system, node.equivalent_to, node.how)
+        return TreeNode(
+            node.combination,
+            node.verdict,
+            tuple(renumber(c) for c in node.children),
+            system,
+            node.equivalent_to,
+            node.how,
+        )
 
     roots = tuple(renumber(r) for r in roots)
     systems = []
@@ -347,7 +355,7 @@ def base_system(number: int) -> BaseSystem:
     return systems[number - 1]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _class_index() -> dict:
     return {canonical(s.combination): s for s in base_systems()}
 

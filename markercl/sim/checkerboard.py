@@ -39,8 +39,15 @@ from markercl.camera import Camera
 from markercl.geometry import quat_xyzw_from_matrix, rotation_about_axis
 
 __all__ = [
-    "BoardRenderer", "BoardView", "SimulatedBoardSet", "PRESET_CAMERAS", "PRESET_POSES", "preset_camera",
-    "random_board_poses", "simulate_board_views", "write_board_views",
+    "BoardRenderer",
+    "BoardView",
+    "SimulatedBoardSet",
+    "PRESET_CAMERAS",
+    "PRESET_POSES",
+    "preset_camera",
+    "random_board_poses",
+    "simulate_board_views",
+    "write_board_views",
 ]
 
 # grey levels of the printed board and of what lies behind it
@@ -75,8 +82,10 @@ PRESET_CAMERAS = ("radtan", "fisheye")
 # board placement that suits each preset: close to a fisheye, a tilted board bends and foreshortens
 # until no detector finds it; smaller, less tilted boards keep most views detectable (measured over
 # 48 views: 39 found against 31 with the radtan placement)
-PRESET_POSES = {"radtan": {"fill": (0.35, 0.65), "tilt_deg": (10.0, 50.0)},
-                "fisheye": {"fill": (0.3, 0.55), "tilt_deg": (5.0, 35.0)}}
+PRESET_POSES = {
+    "radtan": {"fill": (0.35, 0.65), "tilt_deg": (10.0, 50.0)},
+    "fisheye": {"fill": (0.3, 0.55), "tilt_deg": (5.0, 35.0)},
+}
 
 
 # --------------------------------------------------------------- filters
@@ -108,12 +117,12 @@ class _BoardShading:
     """What the renderer needs to know about a board's appearance."""
 
     board: Board
-    margin: float            # white border around the squares, metres
-    black_even: bool         # square (i, j) (board-frame floor indices) is black iff (i + j) even
+    margin: float  # white border around the squares, metres
+    black_even: bool  # square (i, j) (board-frame floor indices) is black iff (i + j) even
     texture: np.ndarray | None  # ChArUco: OpenCV's board image, 0..1, squares only
 
     @classmethod
-    def of(cls, board: Board, margin: float | None = None) -> "_BoardShading":
+    def of(cls, board: Board, margin: float | None = None) -> _BoardShading:
         margin = board.square if margin is None else float(margin)
         if board.kind == "checkerboard":
             return cls(board, margin, True, None)
@@ -192,9 +201,9 @@ class BoardRenderer:
             v = (np.arange(h)[:, None] + offs[None, :]).ravel()
             rays = np.empty((v.size, u.size, 3), dtype=np.float32)
             for r0 in range(0, v.size, 4 * _ROWS_PER_CHUNK):
-                vv = v[r0:r0 + 4 * _ROWS_PER_CHUNK]
+                vv = v[r0 : r0 + 4 * _ROWS_PER_CHUNK]
                 U, V = np.meshgrid(u, vv)
-                rays[r0:r0 + vv.size] = self.camera.rays_from_pixels(np.stack([U, V], axis=-1)).astype(np.float32)
+                rays[r0 : r0 + vv.size] = self.camera.rays_from_pixels(np.stack([U, V], axis=-1)).astype(np.float32)
             self._rays = rays
         return self._rays
 
@@ -204,15 +213,28 @@ class BoardRenderer:
         x0, x1, y0, y1 = board.extent
         x0, x1, y0, y1 = x0 - m, x1 + m, y0 - m, y1 + m
         t = np.linspace(0.0, 1.0, n, endpoint=False)
-        edges = [np.stack([x0 + (x1 - x0) * t, np.full(n, y0)], 1), np.stack([np.full(n, x1), y0 + (y1 - y0) * t], 1),
-                 np.stack([x1 - (x1 - x0) * t, np.full(n, y1)], 1), np.stack([np.full(n, x0), y1 - (y1 - y0) * t], 1)]
+        edges = [
+            np.stack([x0 + (x1 - x0) * t, np.full(n, y0)], 1),
+            np.stack([np.full(n, x1), y0 + (y1 - y0) * t], 1),
+            np.stack([x1 - (x1 - x0) * t, np.full(n, y1)], 1),
+            np.stack([np.full(n, x0), y1 - (y1 - y0) * t], 1),
+        ]
         xy = np.concatenate(edges)
         X_b = np.concatenate([xy, np.zeros((xy.shape[0], 1))], axis=1)
         X_c = X_b @ np.asarray(R_cb, dtype=np.float64).T + np.asarray(t_cb, dtype=np.float64)
         return self.camera.pixels_from_rays(X_c)
 
-    def render(self, board: Board, R_cb, t_cb, *, blur_px: float = 0.0, noise: float = 0.0,
-               rng: np.random.Generator | None = None, margin: float | None = None) -> np.ndarray:
+    def render(
+        self,
+        board: Board,
+        R_cb,
+        t_cb,
+        *,
+        blur_px: float = 0.0,
+        noise: float = 0.0,
+        rng: np.random.Generator | None = None,
+        margin: float | None = None,
+    ) -> np.ndarray:
         """One 8-bit grey image ``(height, width)`` of ``board`` at pose ``(R_cb, t_cb)``.
 
         Args:
@@ -245,7 +267,7 @@ class BoardRenderer:
             pv1 = min(v1, pv0 + _ROWS_PER_CHUNK)
             r0, r1 = pv0 * s, pv1 * s
             e0, e1 = max(r0 - 1, 0), min(r1 + 1, h * s)
-            ray = rays[e0:e1, u0 * s:u1 * s].astype(np.float64)
+            ray = rays[e0:e1, u0 * s : u1 * s].astype(np.float64)
             with np.errstate(divide="ignore", invalid="ignore"):
                 denom = ray @ n_b
                 lam = d / denom
@@ -263,7 +285,7 @@ class BoardRenderer:
             wx = np.where(ok, wx, 0.0)
             wy = np.where(ok, wy, 0.0)
             val = np.where(ok, shading.intensity(xb, yb, wx, wy), BACKGROUND)
-            val = val[r0 - e0:r0 - e0 + (r1 - r0)]
+            val = val[r0 - e0 : r0 - e0 + (r1 - r0)]
             block = val.reshape(pv1 - pv0, s, u1 - u0, s).mean(axis=(1, 3))
             img[pv0:pv1, u0:u1] = block
         if blur_px > 0:
@@ -297,10 +319,19 @@ def _grads(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------- poses
-def random_board_poses(camera: Camera, board: Board, n: int, rng: np.random.Generator, *,
-                       fill: tuple[float, float] = (0.35, 0.65), tilt_deg: tuple[float, float] = (10.0, 50.0),
-                       margin_px: float = 8.0, push: bool = True, min_spacing_px: float = 10.0,
-                       max_tries: int = 2000) -> list[tuple[np.ndarray, np.ndarray]]:
+def random_board_poses(
+    camera: Camera,
+    board: Board,
+    n: int,
+    rng: np.random.Generator,
+    *,
+    fill: tuple[float, float] = (0.35, 0.65),
+    tilt_deg: tuple[float, float] = (10.0, 50.0),
+    margin_px: float = 8.0,
+    push: bool = True,
+    min_spacing_px: float = 10.0,
+    max_tries: int = 2000,
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n`` random poses ``(R_cb, t_cb)`` that keep the whole board (with its white border) in view.
 
     The board's diagonal spans a fraction in ``fill`` of the image diagonal
@@ -333,8 +364,10 @@ def random_board_poses(camera: Camera, board: Board, n: int, rng: np.random.Gene
         k = len(poses)
         tries += 1
         if tries > max_tries * max(n, 1):
-            raise RuntimeError(f"could not place {n} boards in view (placed {k}); the board may be too large "
-                               f"for this camera: try a smaller fill")
+            raise RuntimeError(
+                f"could not place {n} boards in view (placed {k}); the board may be too large "
+                f"for this camera: try a smaller fill"
+            )
         cu, cv = (k % 9) % 3, (k % 9) // 3
         uv = np.array([(cu + rng.uniform()) * w / 3 - 0.5, (cv + rng.uniform()) * h / 3 - 0.5])
         dist = f * diag_b / (rng.uniform(*fill) * diag_px)
@@ -347,17 +380,23 @@ def random_board_poses(camera: Camera, board: Board, n: int, rng: np.random.Gene
             r = camera.rays_from_pixels(target)
             if not np.all(np.isfinite(r)):
                 return None
-            t = dist * r - R_cb @ centre_b
-            outline = renderer.board_outline_px(board, R_cb, t)
+            t = dist * r - R_cb @ centre_b  # noqa: B023
+            outline = renderer.board_outline_px(board, R_cb, t)  # noqa: B023
             if not np.all(np.isfinite(outline)):
                 return None
-            if (outline[:, 0].min() < margin_px - 0.5 or outline[:, 0].max() > w - 0.5 - margin_px
-                    or outline[:, 1].min() < margin_px - 0.5 or outline[:, 1].max() > h - 0.5 - margin_px):
+            if (
+                outline[:, 0].min() < margin_px - 0.5
+                or outline[:, 0].max() > w - 0.5 - margin_px
+                or outline[:, 1].min() < margin_px - 0.5
+                or outline[:, 1].max() > h - 0.5 - margin_px
+            ):
                 return None
             if min_spacing_px > 0:
-                uv_c = camera.pixels_from_rays(board.object_points @ R_cb.T + t).reshape(board.rows, board.cols, 2)
-                spacing = min(np.linalg.norm(np.diff(uv_c, axis=0), axis=-1).min(),
-                              np.linalg.norm(np.diff(uv_c, axis=1), axis=-1).min())
+                uv_c = camera.pixels_from_rays(board.object_points @ R_cb.T + t).reshape(board.rows, board.cols, 2)  # noqa: B023
+                spacing = min(
+                    np.linalg.norm(np.diff(uv_c, axis=0), axis=-1).min(),
+                    np.linalg.norm(np.diff(uv_c, axis=1), axis=-1).min(),
+                )
                 if not spacing >= min_spacing_px:
                     return None
             return t
@@ -397,10 +436,19 @@ class BoardView:
     uv_px: np.ndarray
 
 
-def simulate_board_views(camera: Camera, board: Board, n_views: int, seed: int, *, supersample: int = 2,
-                         blur_px: float = 0.7, noise: float = 2.0, fill: tuple[float, float] = (0.35, 0.65),
-                         tilt_deg: tuple[float, float] = (10.0, 50.0),
-                         renderer: BoardRenderer | None = None) -> list[BoardView]:
+def simulate_board_views(
+    camera: Camera,
+    board: Board,
+    n_views: int,
+    seed: int,
+    *,
+    supersample: int = 2,
+    blur_px: float = 0.7,
+    noise: float = 2.0,
+    fill: tuple[float, float] = (0.35, 0.65),
+    tilt_deg: tuple[float, float] = (10.0, 50.0),
+    renderer: BoardRenderer | None = None,
+) -> list[BoardView]:
     """Render ``n_views`` views of ``board`` by ``camera`` at random poses (seeded)."""
     rng = np.random.default_rng(seed)
     renderer = renderer if renderer is not None else BoardRenderer(camera, supersample)
@@ -428,10 +476,20 @@ class SimulatedBoardSet:
     views: tuple[BoardView, ...]
 
 
-def write_board_views(out_dir: str | os.PathLike, camera: Camera, board: Board, n_views: int, seed: int, *,
-                      fmt: str = "opencv", supersample: int = 2, blur_px: float = 0.7, noise: float = 2.0,
-                      fill: tuple[float, float] = (0.35, 0.65),
-                      tilt_deg: tuple[float, float] = (10.0, 50.0)) -> SimulatedBoardSet:
+def write_board_views(
+    out_dir: str | os.PathLike,
+    camera: Camera,
+    board: Board,
+    n_views: int,
+    seed: int,
+    *,
+    fmt: str = "opencv",
+    supersample: int = 2,
+    blur_px: float = 0.7,
+    noise: float = 2.0,
+    fill: tuple[float, float] = (0.35, 0.65),
+    tilt_deg: tuple[float, float] = (10.0, 50.0),
+) -> SimulatedBoardSet:
     """Render views and write them with their ground truth.
 
     Writes ``out_dir/images/view_NNN.png``, the true calibration
@@ -449,8 +507,17 @@ def write_board_views(out_dir: str | os.PathLike, camera: Camera, board: Board, 
     out = Path(out_dir)
     img_dir = out / "images"
     img_dir.mkdir(parents=True, exist_ok=True)
-    views = simulate_board_views(camera, board, n_views, seed, supersample=supersample, blur_px=blur_px,
-                                 noise=noise, fill=fill, tilt_deg=tilt_deg)
+    views = simulate_board_views(
+        camera,
+        board,
+        n_views,
+        seed,
+        supersample=supersample,
+        blur_px=blur_px,
+        noise=noise,
+        fill=fill,
+        tilt_deg=tilt_deg,
+    )
     paths = []
     entries = []
     for k, v in enumerate(views):
@@ -460,19 +527,30 @@ def write_board_views(out_dir: str | os.PathLike, camera: Camera, board: Board, 
             raise RuntimeError("PNG encoding failed")
         p.write_bytes(buf.tobytes())
         paths.append(p)
-        entries.append({"image": f"images/{p.name}",
-                        "t_cb": [float(x) for x in v.t_cb],
-                        "quat_xyzw": [float(x) for x in quat_xyzw_from_matrix(v.R_cb)],
-                        "corners_uv_px": [[float(a), float(b)] for a, b in v.uv_px]})
+        entries.append(
+            {
+                "image": f"images/{p.name}",
+                "t_cb": [float(x) for x in v.t_cb],
+                "quat_xyzw": [float(x) for x in quat_xyzw_from_matrix(v.R_cb)],
+                "corners_uv_px": [[float(a), float(b)] for a, b in v.uv_px],
+            }
+        )
     cam_file = save_camera(camera, out / "camera_true.yaml", fmt)
     doc = {
         "description": "markercl simulate-board: rendered calibration board views and their ground truth",
         "conventions": "X_c = R_cb X_b + t_cb (board pose in the camera frame); pixels: centre of the "
-                       "top-left pixel is (0, 0); corners in the board's row-major order",
+        "top-left pixel is (0, 0); corners in the board's row-major order",
         "camera_file": cam_file.name,
         "board": board.to_dict(),
-        "settings": {"views": n_views, "seed": seed, "supersample": supersample, "blur_px": blur_px,
-                     "noise": noise, "fill": list(fill), "tilt_deg": list(tilt_deg)},
+        "settings": {
+            "views": n_views,
+            "seed": seed,
+            "supersample": supersample,
+            "blur_px": blur_px,
+            "noise": noise,
+            "fill": list(fill),
+            "tilt_deg": list(tilt_deg),
+        },
         "views": entries,
     }
     truth = atomic_write_text(out / "truth.yaml", yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))

@@ -27,9 +27,9 @@ from __future__ import annotations
 import csv
 import os
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import yaml
@@ -41,17 +41,39 @@ from markercl.io.motive import write_motive_csv_chunks
 from markercl.io.poses import PoseTable, atomic_write_text, format_float, write_poses_csv
 from markercl.sim.mocap import BODY_NAMES, mocap_sample_count, mocap_truth, random_mount, simulate_mocap
 from markercl.sim.render import HotPixels, SensorNoise, Spots, random_distractors, render_image
-from markercl.sim.scene import (Scene, SimConfig, SimOptionError, build_scene, led_relative_intensity, make_camera,
-                                project_leds)
+from markercl.sim.scene import (
+    Scene,
+    SimConfig,
+    SimOptionError,
+    build_scene,
+    led_relative_intensity,
+    make_camera,
+    project_leds,
+)
 from markercl.sim.writer import image_extension, write_image
 
-__all__ = ["simulate_dataset", "SimulationResult", "render_frame", "FrameRender", "TRUTH_CENTROID_COLUMNS",
-           "REFERENCE_DISTANCE_M"]
+__all__ = [
+    "simulate_dataset",
+    "SimulationResult",
+    "render_frame",
+    "FrameRender",
+    "TRUTH_CENTROID_COLUMNS",
+    "REFERENCE_DISTANCE_M",
+]
 
 TRUTH_CENTROID_COLUMNS = ("frame", "camera", "marker", "u", "v", "visible", "reason", "peak", "sigma_px")
 REFERENCE_DISTANCE_M = 5.0  # --led-brightness is the on-axis peak at this distance
-_OUR_FILES = ("dataset.yaml", "groundtruth.csv", "truth_centroids.csv", "timestamps_a.csv", "timestamps_b.csv",
-              "mocap.csv", "mocap_truth.yaml", "cam_a.yaml", "cam_b.yaml")
+_OUR_FILES = (
+    "dataset.yaml",
+    "groundtruth.csv",
+    "truth_centroids.csv",
+    "timestamps_a.csv",
+    "timestamps_b.csv",
+    "mocap.csv",
+    "mocap_truth.yaml",
+    "cam_a.yaml",
+    "cam_b.yaml",
+)
 
 
 @dataclass(frozen=True)
@@ -81,8 +103,10 @@ class SimulationResult:
 
     def summary(self) -> str:
         mb = self.bytes_written / 1e6
-        s = (f"{self.path}: {self.frames} frame pairs, {self.leds_visible} LED spots rendered "
-             f"({self.leds_dropped} dropped, {self.leds_out_of_view} out of view), {mb:.1f} MB")
+        s = (
+            f"{self.path}: {self.frames} frame pairs, {self.leds_visible} LED spots rendered "
+            f"({self.leds_dropped} dropped, {self.leds_out_of_view} out of view), {mb:.1f} MB"
+        )
         if self.mocap_samples:
             s += f"; mocap {self.mocap_samples} samples ({', '.join(map(str, self.mocap_untracked))} untracked)"
         return s
@@ -112,14 +136,15 @@ class FrameRender:
 
 
 def _noise(cfg: SimConfig) -> SensorNoise:
-    return SensorNoise(full_well_e=cfg.full_well, read_noise=cfg.read_noise / 255.0,
-                       black_level=cfg.black_level / 255.0)
+    return SensorNoise(
+        full_well_e=cfg.full_well, read_noise=cfg.read_noise / 255.0, black_level=cfg.black_level / 255.0
+    )
 
 
 def _spot_sigma(cfg: SimConfig, fx: float, distance) -> np.ndarray:
     """Blur combined with the LED's image size (a disc of diameter D has sigma D/4)."""
     size_px = fx * cfg.led_size / np.asarray(distance, dtype=np.float64)
-    return np.sqrt(cfg.led_blur_px ** 2 + (size_px / 4.0) ** 2)
+    return np.sqrt(cfg.led_blur_px**2 + (size_px / 4.0) ** 2)
 
 
 def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | None] = (None, None)) -> FrameRender:
@@ -131,7 +156,7 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
     ``led_blur_px`` combined with the emitter's image size.
     """
     cfg = scene.config
-    t = scene.frame_times[k:k + 1]
+    t = scene.frame_times[k : k + 1]
     R_ab, t_ab = scene.trajectory.relative_at(t)
     R_ab, t_ab = R_ab[0], t_ab[0]
     view = project_leds(scene.rig_a, scene.rig_b, R_ab, t_ab)
@@ -147,9 +172,12 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
         other = 1 - ci
         s = _spot_sigma(cfg, cam.fx, view.distance[ci])
         sig_ref = float(_spot_sigma(cfg, cam.fx, REFERENCE_DISTANCE_M))
-        flux_ref = cfg.led_brightness * 2 * np.pi * sig_ref ** 2
-        flux = (flux_ref * (REFERENCE_DISTANCE_M / view.distance[ci]) ** 2
-                * led_relative_intensity(view.off_axis[ci], cfg.led_viewing_angle))
+        flux_ref = cfg.led_brightness * 2 * np.pi * sig_ref**2
+        flux = (
+            flux_ref
+            * (REFERENCE_DISTANCE_M / view.distance[ci]) ** 2
+            * led_relative_intensity(view.off_axis[ci], cfg.led_viewing_angle)
+        )
         drop = rng.random(2) < cfg.drop_prob
         for m in range(2):
             if reason[ci, m] == "ok" and drop[m]:
@@ -157,19 +185,50 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
         vis = reason[ci] == "ok"
         visible[ci] = vis
         sigma[ci] = s
-        peak[ci] = flux / (2 * np.pi * s ** 2)
-        leds = Spots.make(view.uv_px[ci][vis], s[vis], flux=flux[vis], color_bgr=bgr[other][vis],
-                          label=tuple(f"{'AB'[other]}.{'LR'[m]}" for m in range(2) if vis[m]))
+        peak[ci] = flux / (2 * np.pi * s**2)
+        leds = Spots.make(
+            view.uv_px[ci][vis],
+            s[vis],
+            flux=flux[vis],
+            color_bgr=bgr[other][vis],
+            label=tuple(f"{'AB'[other]}.{'LR'[m]}" for m in range(2) if vis[m]),
+        )
         lo, hi = cfg.distractors
         n_d = int(rng.integers(lo, hi + 1)) if hi > 0 else 0
-        distract = random_distractors(rng, cam.width, cam.height, n_d, kinds=cfg.distractor_kinds,
-                                      led_uv_px=leds.uv_px, led_flux=leds.flux, led_color_bgr=leds.color_bgr)
-        img = render_image(cam.width, cam.height, Spots.concat(leds, distract), background=cfg.background,
-                           noise=_noise(cfg), bit_depth=cfg.bit_depth, color=color, rng=rng, bloom=cfg.bloom,
-                           hot_pixels=hot[ci])
+        distract = random_distractors(
+            rng,
+            cam.width,
+            cam.height,
+            n_d,
+            kinds=cfg.distractor_kinds,
+            led_uv_px=leds.uv_px,
+            led_flux=leds.flux,
+            led_color_bgr=leds.color_bgr,
+        )
+        img = render_image(
+            cam.width,
+            cam.height,
+            Spots.concat(leds, distract),
+            background=cfg.background,
+            noise=_noise(cfg),
+            bit_depth=cfg.bit_depth,
+            color=color,
+            rng=rng,
+            bloom=cfg.bloom,
+            hot_pixels=hot[ci],
+        )
         images.append(img)
-    return FrameRender(image_a=images[0], image_b=images[1], uv_px=view.uv_px, visible=visible, reason=reason,
-                       peak=peak, sigma_px=sigma, R_ab=R_ab, t_ab=t_ab)
+    return FrameRender(
+        image_a=images[0],
+        image_b=images[1],
+        uv_px=view.uv_px,
+        visible=visible,
+        reason=reason,
+        peak=peak,
+        sigma_px=sigma,
+        R_ab=R_ab,
+        t_ab=t_ab,
+    )
 
 
 def _load_given_camera(path: str, which: str, cfg: SimConfig):
@@ -184,8 +243,11 @@ def _load_given_camera(path: str, which: str, cfg: SimConfig):
             raise CalibrationError(p, "the file gives no image size; pass --resolution WxH too")
         cam = replace(cam, width=w, height=h)
     elif (w is not None and w != cam.width) or (h is not None and h != cam.height):
-        raise SimOptionError("width", f"--resolution {w}x{h} differs from the calibration's "
-                                      f"{cam.width}x{cam.height} ({p}); drop --resolution or use a matching file")
+        raise SimOptionError(
+            "width",
+            f"--resolution {w}x{h} differs from the calibration's "
+            f"{cam.width}x{cam.height} ({p}); drop --resolution or use a matching file",
+        )
     return cam.with_name(which)
 
 
@@ -212,8 +274,14 @@ def _rel(path: Path, start: Path) -> str:
     return Path(os.path.relpath(path, start)).as_posix()
 
 
-def simulate_dataset(out: str | os.PathLike, cfg: SimConfig, *, calib_dir: str | os.PathLike | None = None,
-                     overwrite: bool = False, progress: Callable[[int, int], None] | None = None) -> SimulationResult:
+def simulate_dataset(
+    out: str | os.PathLike,
+    cfg: SimConfig,
+    *,
+    calib_dir: str | os.PathLike | None = None,
+    overwrite: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
     """Simulate ``cfg.frames`` frame pairs into the folder ``out``.
 
     Args:
@@ -232,9 +300,9 @@ def simulate_dataset(out: str | os.PathLike, cfg: SimConfig, *, calib_dir: str |
     calib_dir = Path(calib_dir) if calib_dir is not None else out
     # cameras first, so that a bad --calib fails before anything is written
     cam_rng = np.random.default_rng([cfg.seed, 1])
-    cam_a = (_load_given_camera(cfg.calib_a, "A", cfg) if cfg.calib_a else make_camera(cfg, "A", cam_rng))
+    cam_a = _load_given_camera(cfg.calib_a, "A", cfg) if cfg.calib_a else make_camera(cfg, "A", cam_rng)
     cam_rng_b = np.random.default_rng([cfg.seed, 1, 1])
-    cam_b = (_load_given_camera(cfg.calib_b, "B", cfg) if cfg.calib_b else make_camera(cfg, "B", cam_rng_b))
+    cam_b = _load_given_camera(cfg.calib_b, "B", cfg) if cfg.calib_b else make_camera(cfg, "B", cam_rng_b)
     scene = build_scene(cfg, cam_a, cam_b, np.random.default_rng([cfg.seed, 2]))
     _prepare_out(out, overwrite)
     calib_dir.mkdir(parents=True, exist_ok=True)
@@ -245,16 +313,22 @@ def simulate_dataset(out: str | os.PathLike, cfg: SimConfig, *, calib_dir: str |
     cam_a = load_camera(cam_paths[0], name="A")
     cam_b = load_camera(cam_paths[1], name="B")
     scene = replace(scene, rig_a=replace(scene.rig_a, camera=cam_a), rig_b=replace(scene.rig_b, camera=cam_b))
-    hot = tuple(HotPixels.random(c.width, c.height, cfg.hot_pixels, np.random.default_rng([cfg.seed, 4, i]))
-                if cfg.hot_pixels else None for i, c in enumerate(scene.cameras))
+    hot = tuple(
+        HotPixels.random(c.width, c.height, cfg.hot_pixels, np.random.default_rng([cfg.seed, 4, i]))
+        if cfg.hot_pixels
+        else None
+        for i, c in enumerate(scene.cameras)
+    )
     ext = image_extension(cfg.image_format, cfg.is_color)
     n = cfg.frames
     R_all = np.empty((n, 3, 3))
     t_all = np.empty((n, 3))
     n_vis = n_drop = n_out = 0
-    with open(out / "truth_centroids.csv", "w", newline="", encoding="utf-8") as fc, \
-            open(out / "timestamps_a.csv", "w", newline="", encoding="utf-8") as fa, \
-            open(out / "timestamps_b.csv", "w", newline="", encoding="utf-8") as fb:
+    with (
+        open(out / "truth_centroids.csv", "w", newline="", encoding="utf-8") as fc,
+        open(out / "timestamps_a.csv", "w", newline="", encoding="utf-8") as fa,
+        open(out / "timestamps_b.csv", "w", newline="", encoding="utf-8") as fb,
+    ):
         wc = csv.writer(fc, lineterminator="\n")
         wc.writerow(TRUTH_CENTROID_COLUMNS)
         wa = csv.writer(fa, lineterminator="\n")
@@ -273,16 +347,28 @@ def simulate_dataset(out: str | os.PathLike, cfg: SimConfig, *, calib_dir: str |
             for ci in range(2):
                 for m in range(2):
                     u, v = fr.uv_px[ci, m]
-                    wc.writerow([name, "AB"[ci], "LR"[m], format_float(u, 12), format_float(v, 12),
-                                 int(fr.visible[ci, m]), fr.reason[ci, m], format_float(fr.peak[ci, m], 6),
-                                 format_float(fr.sigma_px[ci, m], 6)])
+                    wc.writerow(
+                        [
+                            name,
+                            "AB"[ci],
+                            "LR"[m],
+                            format_float(u, 12),
+                            format_float(v, 12),
+                            int(fr.visible[ci, m]),
+                            fr.reason[ci, m],
+                            format_float(fr.peak[ci, m], 6),
+                            format_float(fr.sigma_px[ci, m], 6),
+                        ]
+                    )
             n_vis += int(fr.visible.sum())
             n_drop += int((fr.reason == "dropped").sum())
             n_out += int(np.isin(fr.reason, ("outside", "behind", "facing_away")).sum())
             if progress is not None:
                 progress(k + 1, n)
-    write_poses_csv(out / "groundtruth.csv", PoseTable.from_arrays(list(scene.frame_names), R_all, t_all,
-                                                                   timestamp=scene.frame_times))
+    write_poses_csv(
+        out / "groundtruth.csv",
+        PoseTable.from_arrays(list(scene.frame_names), R_all, t_all, timestamp=scene.frame_times),
+    )
     mocap_rows, untracked = 0, (0, 0)
     if cfg.mocap:
         mrng = np.random.default_rng([cfg.seed, 6])
@@ -291,64 +377,105 @@ def simulate_dataset(out: str | os.PathLike, cfg: SimConfig, *, calib_dir: str |
         counts = [0, 0]
 
         def chunks():
-            for times, bodies in simulate_mocap(scene.trajectory, mount_a, mount_b, frame_times=scene.frame_times,
-                                                rate=cfg.mocap_rate, noise_m=cfg.mocap_noise,
-                                                noise_deg=cfg.mocap_noise_deg, dropout=cfg.mocap_dropout,
-                                                time_offset=cfg.mocap_time_offset, seed=cfg.seed):
+            for times, bodies in simulate_mocap(
+                scene.trajectory,
+                mount_a,
+                mount_b,
+                frame_times=scene.frame_times,
+                rate=cfg.mocap_rate,
+                noise_m=cfg.mocap_noise,
+                noise_deg=cfg.mocap_noise_deg,
+                dropout=cfg.mocap_dropout,
+                time_offset=cfg.mocap_time_offset,
+                seed=cfg.seed,
+            ):
                 for i, b in enumerate(bodies):
                     counts[i] += int(np.sum(~np.all(np.isfinite(b.position), axis=1)))
                 yield times, bodies
 
-        write_motive_csv_chunks(out / "mocap.csv", n_rows, chunks(), version=cfg.mocap_version,
-                                frame_rate=cfg.mocap_rate, length_units=cfg.mocap_units,
-                                take_name=f"markercl simulation seed {cfg.seed}")
-        truth = mocap_truth(scene.trajectory, mount_a, mount_b, time_offset=cfg.mocap_time_offset,
-                            rate=cfg.mocap_rate, a_moving=cfg.a_moving)
-        atomic_write_text(out / "mocap_truth.yaml",
-                          "# True fixed transforms of this simulation (markercl simulate); for evaluation tests.\n"
-                          + yaml.safe_dump(truth.to_dict(), sort_keys=False, default_flow_style=None, width=100))
+        write_motive_csv_chunks(
+            out / "mocap.csv",
+            n_rows,
+            chunks(),
+            version=cfg.mocap_version,
+            frame_rate=cfg.mocap_rate,
+            length_units=cfg.mocap_units,
+            take_name=f"markercl simulation seed {cfg.seed}",
+        )
+        truth = mocap_truth(
+            scene.trajectory,
+            mount_a,
+            mount_b,
+            time_offset=cfg.mocap_time_offset,
+            rate=cfg.mocap_rate,
+            a_moving=cfg.a_moving,
+        )
+        atomic_write_text(
+            out / "mocap_truth.yaml",
+            "# True fixed transforms of this simulation (markercl simulate); for evaluation tests.\n"
+            + yaml.safe_dump(truth.to_dict(), sort_keys=False, default_flow_style=None, width=100),
+        )
         mocap_rows, untracked = n_rows, tuple(counts)
     doc = _dataset_doc(out, scene, cam_paths, ext)
-    atomic_write_text(out / "dataset.yaml",
-                      "# Simulated by markercl simulate; see docs/simulator.md\n"
-                      + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
+    atomic_write_text(
+        out / "dataset.yaml",
+        "# Simulated by markercl simulate; see docs/simulator.md\n"
+        + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100),
+    )
     written = [p for p in out.rglob("*") if p.is_file()]
     if calib_dir.resolve() != out.resolve():
         written += list(cam_paths)
     total = sum(p.stat().st_size for p in written)
-    return SimulationResult(path=out, dataset_yaml=out / "dataset.yaml", frames=n, leds_visible=n_vis,
-                            leds_dropped=n_drop, leds_out_of_view=n_out, mocap_samples=mocap_rows,
-                            mocap_untracked=untracked, bytes_written=total)
+    return SimulationResult(
+        path=out,
+        dataset_yaml=out / "dataset.yaml",
+        frames=n,
+        leds_visible=n_vis,
+        leds_dropped=n_drop,
+        leds_out_of_view=n_out,
+        mocap_samples=mocap_rows,
+        mocap_untracked=untracked,
+        bytes_written=total,
+    )
 
 
 def _dataset_doc(out: Path, scene: Scene, cam_paths, ext: str) -> dict:
     cfg = scene.config
 
     def rig(r, cam_path, folder, body):
-        node = {"camera": _rel(cam_path, out), "images": folder,
-                "markers": {"L": [float(x) for x in r.L], "R": [float(x) for x in r.R]},
-                "timestamps": f"timestamps_{folder}.csv"}
+        node = {
+            "camera": _rel(cam_path, out),
+            "images": folder,
+            "markers": {"L": [float(x) for x in r.L], "R": [float(x) for x in r.R]},
+            "timestamps": f"timestamps_{folder}.csv",
+        }
         if cfg.mocap:
             node["mocap_body"] = body
         return node
 
     doc = {
         "name": f"markercl simulation, seed {cfg.seed}",
-        "description": (f"{cfg.frames} simulated frame pairs ({cfg.motion} motion, rig A "
-                        f"{'moving' if cfg.a_moving else 'static'}); rig A's images (a/) show rig B's LEDs and "
-                        f"vice versa. Truth: groundtruth.csv, truth_centroids.csv"
-                        + (", mocap_truth.yaml." if cfg.mocap else ".")),
-        "rigs": {"A": rig(scene.rig_a, cam_paths[0], "a", BODY_NAMES[0]),
-                 "B": rig(scene.rig_b, cam_paths[1], "b", BODY_NAMES[1])},
+        "description": (
+            f"{cfg.frames} simulated frame pairs ({cfg.motion} motion, rig A "
+            f"{'moving' if cfg.a_moving else 'static'}); rig A's images (a/) show rig B's LEDs and "
+            f"vice versa. Truth: groundtruth.csv, truth_centroids.csv" + (", mocap_truth.yaml." if cfg.mocap else ".")
+        ),
+        "rigs": {
+            "A": rig(scene.rig_a, cam_paths[0], "a", BODY_NAMES[0]),
+            "B": rig(scene.rig_b, cam_paths[1], "b", BODY_NAMES[1]),
+        },
         "groundtruth": "groundtruth.csv",
     }
     if cfg.mocap:
         doc["mocap"] = "mocap.csv"
-    sim = {"generator": f"markercl {__version__}", "seed": cfg.seed,
-           "truth_centroids": "truth_centroids.csv",
-           "image_extension": ext,
-           "frame_rate": cfg.frame_rate,
-           "options": cfg.to_dict()}
+    sim = {
+        "generator": f"markercl {__version__}",
+        "seed": cfg.seed,
+        "truth_centroids": "truth_centroids.csv",
+        "image_extension": ext,
+        "frame_rate": cfg.frame_rate,
+        "options": cfg.to_dict(),
+    }
     if cfg.mocap:
         sim["mocap_truth"] = "mocap_truth.yaml"
     doc["simulation"] = sim

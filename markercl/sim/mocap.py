@@ -28,12 +28,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from markercl.geometry import (compose_poses, invert_pose, quat_xyzw_from_matrix, rotation_about_axis, so3_exp,
-                               transform_points)
+from markercl.geometry import (
+    compose_poses,
+    invert_pose,
+    quat_xyzw_from_matrix,
+    rotation_about_axis,
+    so3_exp,
+    transform_points,
+)
 from markercl.io.motive import MotiveBody
 
-__all__ = ["RigidBodyMount", "MocapTruth", "random_mount", "simulate_mocap", "mocap_truth", "mocap_sample_count",
-           "BODY_NAMES", "CHUNK"]
+__all__ = [
+    "RigidBodyMount",
+    "MocapTruth",
+    "random_mount",
+    "simulate_mocap",
+    "mocap_truth",
+    "mocap_sample_count",
+    "BODY_NAMES",
+    "CHUNK",
+]
 
 BODY_NAMES = ("RigA", "RigB")
 LEAD_S = 1.0  # take starts this long before the first frame and ends as long after the last
@@ -56,8 +70,14 @@ class RigidBodyMount:
 
 def random_mount(rng: np.random.Generator, n_markers: int = 4) -> RigidBodyMount:
     """Markers on and above the rod (rig frame: x along the rod, -y up), body at their centroid."""
-    m_rig = np.stack([rng.uniform(-0.35, 0.35, n_markers), rng.uniform(-0.14, -0.03, n_markers),
-                      rng.uniform(-0.10, 0.05, n_markers)], axis=1)
+    m_rig = np.stack(
+        [
+            rng.uniform(-0.35, 0.35, n_markers),
+            rng.uniform(-0.14, -0.03, n_markers),
+            rng.uniform(-0.10, 0.05, n_markers),
+        ],
+        axis=1,
+    )
     t = m_rig.mean(axis=0)
     axis = rng.normal(size=3)
     angle = math.radians(rng.uniform(10.0, 40.0))
@@ -86,9 +106,11 @@ class MocapTruth:
             if T is None:
                 return None
             R, t = T[:3, :3], T[:3, 3]
-            return {"t": [float(x) for x in t],
-                    "quat_xyzw": [float(x) for x in quat_xyzw_from_matrix(R)],
-                    "matrix": [[float(x) for x in row] for row in T]}
+            return {
+                "t": [float(x) for x in t],
+                "quat_xyzw": [float(x) for x in quat_xyzw_from_matrix(R)],
+                "matrix": [[float(x) for x in row] for row in T],
+            }
 
         def inv(T):
             if T is None:
@@ -100,7 +122,7 @@ class MocapTruth:
 
         return {
             "convention": "T_x_y maps frame-y coordinates into frame x (docs/conventions.md); "
-                          "T_ab(t) = T_a_w * T_w_bodyb(t) * T_bodyb_b; t_mocap = t_camera + time_offset_s",
+            "T_ab(t) = T_a_w * T_w_bodyb(t) * T_bodyb_b; t_mocap = t_camera + time_offset_s",
             "world": "mocap world, y up, floor at y = 0",
             "bodies": {"A": self.bodies[0], "B": self.bodies[1]},
             "rate_hz": float(self.rate),
@@ -151,7 +173,7 @@ def _gaps(n: int, p: float, rng: np.random.Generator, carry: int = 0) -> tuple[n
     starts = np.flatnonzero(rng.random(n) < p)
     lengths = rng.geometric(0.25, size=starts.size)
     for s, L in zip(starts, lengths):
-        mask[s:s + L] = True
+        mask[s : s + L] = True
         out = max(out, s + L - n)
     return mask, out
 
@@ -162,9 +184,19 @@ def mocap_sample_count(frame_times: np.ndarray, rate: float, time_offset: float)
     return int(math.floor(t_end * rate + 1e-9)) + 1
 
 
-def simulate_mocap(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount, *, frame_times: np.ndarray,
-                   rate: float, noise_m: float, noise_deg: float, dropout: float, time_offset: float,
-                   seed: int):
+def simulate_mocap(
+    trajectory,
+    mount_a: RigidBodyMount,
+    mount_b: RigidBodyMount,
+    *,
+    frame_times: np.ndarray,
+    rate: float,
+    noise_m: float,
+    noise_deg: float,
+    dropout: float,
+    time_offset: float,
+    seed: int,
+):
     """Sample both rigid bodies over the camera time span, chunk by chunk.
 
     Args:
@@ -208,13 +240,17 @@ def simulate_mocap(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount,
             err = rng.uniform(0.0001, 0.0004, size=m)
             q = _continue_sign(quat_xyzw_from_matrix(R_meas), prev_q[i], rng)
             prev_q[i] = q[-1]
-            bodies.append(MotiveBody(name=BODY_NAMES[i], position=t_meas, quat_xyzw=q, markers=markers,
-                                     mean_error=err, id=str(i + 1)))
+            bodies.append(
+                MotiveBody(
+                    name=BODY_NAMES[i], position=t_meas, quat_xyzw=q, markers=markers, mean_error=err, id=str(i + 1)
+                )
+            )
         yield t_mocap, bodies
 
 
-def mocap_truth(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount, *, time_offset: float, rate: float,
-                a_moving: bool) -> MocapTruth:
+def mocap_truth(
+    trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount, *, time_offset: float, rate: float, a_moving: bool
+) -> MocapTruth:
     """The true fixed transforms (``T_a_w`` from rig A's pose at the first frame; ``None`` if A moves)."""
     R_wa, t_wa, _, _ = trajectory.poses_at(np.array([trajectory.t0]))
     R_aw, t_aw = invert_pose(R_wa[0], t_wa[0])
@@ -222,4 +258,6 @@ def mocap_truth(trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount, *,
         T_a_w=None if a_moving else _m4(R_aw, t_aw),
         T_bodyb_b=_m4(*invert_pose(mount_b.R_x_body, mount_b.t_x_body)),
         T_bodya_a=_m4(*invert_pose(mount_a.R_x_body, mount_a.t_x_body)),
-        time_offset=time_offset, rate=rate)
+        time_offset=time_offset,
+        rate=rate,
+    )

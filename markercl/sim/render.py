@@ -149,8 +149,13 @@ class Spots:
             col = np.broadcast_to(np.asarray(self.color_bgr, dtype=np.float64), (n, 3))
         except ValueError:
             raise ValueError(f"color_bgr: expected (3,) or ({n}, 3), got shape {np.shape(self.color_bgr)}") from None
-        if not (np.all(np.isfinite(uv)) and np.all(np.isfinite(sig)) and np.all(np.isfinite(flux))
-                and np.all(np.isfinite(angle)) and np.all(np.isfinite(col))):
+        if not (
+            np.all(np.isfinite(uv))
+            and np.all(np.isfinite(sig))
+            and np.all(np.isfinite(flux))
+            and np.all(np.isfinite(angle))
+            and np.all(np.isfinite(col))
+        ):
             raise ValueError("Spots: all values must be finite (drop spots that do not project)")
         if np.any(sig <= 0):
             raise ValueError(f"Spots: sigma_px must be > 0, got min {sig.min()}")
@@ -176,8 +181,9 @@ class Spots:
         return self.flux / (2 * np.pi * self.sigma_px[:, 0] * self.sigma_px[:, 1])
 
     @classmethod
-    def make(cls, uv_px, sigma_px=1.0, *, flux=None, peak=None, angle=0.0, color_bgr=(1.0, 1.0, 1.0),
-             label=()) -> "Spots":
+    def make(
+        cls, uv_px, sigma_px=1.0, *, flux=None, peak=None, angle=0.0, color_bgr=(1.0, 1.0, 1.0), label=()
+    ) -> Spots:
         """Spots from broadcastable inputs.
 
         Args:
@@ -198,25 +204,39 @@ class Spots:
             raise ValueError("Spots.make: give exactly one of flux and peak")
         if flux is None:
             flux = _as_1d(peak, n, "peak") * 2 * np.pi * s[:, 0] * s[:, 1]
-        return cls(uv_px=uv, sigma_px=s, flux=_as_1d(flux, n, "flux"), angle=_as_1d(angle, n, "angle"),
-                   color_bgr=color_bgr, label=tuple(label))
+        return cls(
+            uv_px=uv,
+            sigma_px=s,
+            flux=_as_1d(flux, n, "flux"),
+            angle=_as_1d(angle, n, "angle"),
+            color_bgr=color_bgr,
+            label=tuple(label),
+        )
 
     @classmethod
-    def empty(cls) -> "Spots":
-        return cls(uv_px=np.zeros((0, 2)), sigma_px=np.ones((0, 2)), flux=np.zeros(0), angle=np.zeros(0),
-                   color_bgr=np.ones((0, 3)), label=())
+    def empty(cls) -> Spots:
+        return cls(
+            uv_px=np.zeros((0, 2)),
+            sigma_px=np.ones((0, 2)),
+            flux=np.zeros(0),
+            angle=np.zeros(0),
+            color_bgr=np.ones((0, 3)),
+            label=(),
+        )
 
     @classmethod
-    def concat(cls, *parts: "Spots") -> "Spots":
+    def concat(cls, *parts: Spots) -> Spots:
         parts = [p for p in parts if p is not None and len(p)]
         if not parts:
             return cls.empty()
-        return cls(uv_px=np.concatenate([p.uv_px for p in parts]),
-                   sigma_px=np.concatenate([p.sigma_px for p in parts]),
-                   flux=np.concatenate([p.flux for p in parts]),
-                   angle=np.concatenate([p.angle for p in parts]),
-                   color_bgr=np.concatenate([p.color_bgr for p in parts]),
-                   label=sum((p.label for p in parts), ()))
+        return cls(
+            uv_px=np.concatenate([p.uv_px for p in parts]),
+            sigma_px=np.concatenate([p.sigma_px for p in parts]),
+            flux=np.concatenate([p.flux for p in parts]),
+            angle=np.concatenate([p.angle for p in parts]),
+            color_bgr=np.concatenate([p.color_bgr for p in parts]),
+            label=sum((p.label for p in parts), ()),
+        )
 
 
 @dataclass(frozen=True)
@@ -257,8 +277,14 @@ class HotPixels:
     level: np.ndarray
 
     @classmethod
-    def random(cls, width: int, height: int, count: int, rng: np.random.Generator,
-               level_range: tuple[float, float] = (0.15, 1.0)) -> "HotPixels":
+    def random(
+        cls,
+        width: int,
+        height: int,
+        count: int,
+        rng: np.random.Generator,
+        level_range: tuple[float, float] = (0.15, 1.0),
+    ) -> HotPixels:
         """``count`` distinct hot pixels, levels uniform in ``level_range``."""
         count = int(count)
         if count < 0 or count > width * height:
@@ -306,8 +332,9 @@ def _rotated(u, v, s1, s2, angle, i0, i1, j0, j1) -> np.ndarray:
     return g
 
 
-def render_signal(width: int, height: int, spots: Spots, *, background=0.0, color: bool = False,
-                  hot_pixels: HotPixels | None = None) -> np.ndarray:
+def render_signal(
+    width: int, height: int, spots: Spots, *, background=0.0, color: bool = False, hot_pixels: HotPixels | None = None
+) -> np.ndarray:
     """Noise-free expected signal: background + pixel-integrated spots + hot pixels.
 
     Args:
@@ -332,8 +359,9 @@ def render_signal(width: int, height: int, spots: Spots, *, background=0.0, colo
         try:
             img += np.broadcast_to(bg, shape) if bg.ndim != 2 or not color else bg[:, :, None]
         except ValueError:
-            raise ValueError(f"background: expected a scalar, (3,), {shape[:2]} or {shape} array, "
-                             f"got shape {bg.shape}") from None
+            raise ValueError(
+                f"background: expected a scalar, (3,), {shape[:2]} or {shape} array, got shape {bg.shape}"
+            ) from None
     if not isinstance(spots, Spots):
         raise TypeError("spots must be a markercl.sim.render.Spots (use Spots.make)")
     for k in range(len(spots)):
@@ -352,9 +380,9 @@ def render_signal(width: int, height: int, spots: Spots, *, background=0.0, colo
             patch = _rotated(u, v, s1, s2, ang, i0, i1, j0, j1)
         patch = patch * spots.flux[k]
         if color:
-            img[i0:i1 + 1, j0:j1 + 1, :] += patch[:, :, None] * spots.color_bgr[k][None, None, :]
+            img[i0 : i1 + 1, j0 : j1 + 1, :] += patch[:, :, None] * spots.color_bgr[k][None, None, :]
         else:
-            img[i0:i1 + 1, j0:j1 + 1] += patch
+            img[i0 : i1 + 1, j0 : j1 + 1] += patch
     if hot_pixels is not None and len(hot_pixels.level):
         ij = np.asarray(hot_pixels.ij, dtype=np.int64)
         ok = (ij[:, 0] >= 0) & (ij[:, 0] < height) & (ij[:, 1] >= 0) & (ij[:, 1] < width)
@@ -393,10 +421,21 @@ def quantize(image: np.ndarray, bit_depth: int) -> np.ndarray:
     return q.astype(np.uint8 if bit_depth == 8 else np.uint16)
 
 
-def render_image(width: int, height: int, spots: Spots, *, background=0.0, noise: SensorNoise | None = None,
-                 bit_depth: int | None = 8, color: bool = False, rng: np.random.Generator | None = None,
-                 saturation: bool = True, bloom: float = 0.0, bloom_length_px: float = 3.0,
-                 hot_pixels: HotPixels | None = None) -> np.ndarray:
+def render_image(
+    width: int,
+    height: int,
+    spots: Spots,
+    *,
+    background=0.0,
+    noise: SensorNoise | None = None,
+    bit_depth: int | None = 8,
+    color: bool = False,
+    rng: np.random.Generator | None = None,
+    saturation: bool = True,
+    bloom: float = 0.0,
+    bloom_length_px: float = 3.0,
+    hot_pixels: HotPixels | None = None,
+) -> np.ndarray:
     """Render spots into a camera image (the module docstring lists the model).
 
     Args:
@@ -446,9 +485,17 @@ def render_image(width: int, height: int, spots: Spots, *, background=0.0, noise
 
 
 # ------------------------------------------------------------------ distractors
-def random_distractors(rng: np.random.Generator, width: int, height: int, count: int, *,
-                       kinds: tuple[str, ...] = DISTRACTOR_KINDS, led_uv_px=None, led_flux=None,
-                       led_color_bgr=None) -> Spots:
+def random_distractors(
+    rng: np.random.Generator,
+    width: int,
+    height: int,
+    count: int,
+    *,
+    kinds: tuple[str, ...] = DISTRACTOR_KINDS,
+    led_uv_px=None,
+    led_flux=None,
+    led_color_bgr=None,
+) -> Spots:
     """``count`` distractor blobs of randomly chosen kinds.
 
     Kinds:
@@ -484,11 +531,14 @@ def random_distractors(rng: np.random.Generator, width: int, height: int, count:
                 m = int(rng.integers(len(leds)))
                 uv = leds[m] + np.array([rng.uniform(-4, 4), rng.uniform(10, 150)])
                 base = float(np.asarray(led_flux).reshape(-1)[m]) if led_flux is not None else 2.0
-                col = (np.asarray(led_color_bgr, dtype=np.float64).reshape(-1, 3)[m]
-                       if led_color_bgr is not None else np.ones(3))
+                col = (
+                    np.asarray(led_color_bgr, dtype=np.float64).reshape(-1, 3)[m]
+                    if led_color_bgr is not None
+                    else np.ones(3)
+                )
             else:
                 uv = np.array([rng.uniform(0, width - 1), rng.uniform(0, height - 1)])
-                base, col = 2.0 * np.pi * 1.5 ** 2, np.ones(3)
+                base, col = 2.0 * np.pi * 1.5**2, np.ones(3)
             flux = base * rng.uniform(0.03, 0.2)
             ang = np.pi / 2 + rng.uniform(-0.15, 0.15)
         elif kind == "lamp":

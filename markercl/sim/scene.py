@@ -163,8 +163,9 @@ def parse_color(text, option: str = "led_colors") -> tuple[float, float, float]:
     except ValueError:
         bgr = ()
     if len(bgr) != 3 or min(bgr) < 0 or max(bgr) <= 0 or not all(math.isfinite(c) for c in bgr):
-        raise SimOptionError(option, f"unknown colour {text!r}: use one of {', '.join(COLORS_BGR)} "
-                                     f"or B/G/R with values in [0, 1]")
+        raise SimOptionError(
+            option, f"unknown colour {text!r}: use one of {', '.join(COLORS_BGR)} or B/G/R with values in [0, 1]"
+        )
     m = max(bgr)
     return tuple(c / m for c in bgr)
 
@@ -183,58 +184,58 @@ class SimConfig:
     frames: int = 30
     seed: int = 0
     # cameras
-    width: int | None = None            # None: from --calib, else 1600
-    height: int | None = None           # None: from --calib, else 1200
-    fov_deg: float = 75.0               # diagonal field of view of the generated cameras
+    width: int | None = None  # None: from --calib, else 1600
+    height: int | None = None  # None: from --calib, else 1200
+    fov_deg: float = 75.0  # diagonal field of view of the generated cameras
     distortion: tuple = (-0.08, 0.02, 0.0, 0.0, 0.0)  # radtan k1 k2 p1 p2 k3 (nominal)
-    camera_spread: float = 1.0          # scale of the random per-camera differences (0: identical)
-    calib_a: str | None = None          # calibration file for A's camera (overrides the above)
+    camera_spread: float = 1.0  # scale of the random per-camera differences (0: identical)
+    calib_a: str | None = None  # calibration file for A's camera (overrides the above)
     calib_b: str | None = None
-    calib_format: str = "opencv"        # format of the calibration files written
+    calib_format: str = "opencv"  # format of the calibration files written
     # rigs
     baseline_a: float = 0.831
     baseline_b: float = 0.757
-    offset_a: float = 0.0               # camera offset from the L-R line, metres
-    offset_a_dir: float = 0.0           # direction in the rig's y-z plane: 0 above, 90 in front, 180 below
+    offset_a: float = 0.0  # camera offset from the L-R line, metres
+    offset_a_dir: float = 0.0  # direction in the rig's y-z plane: 0 above, 90 in front, 180 below
     offset_b: float = 0.0
     offset_b_dir: float = 0.0
     # geometry of the poses
-    distance: tuple = (3.5, 6.5)        # camera-to-camera, paper Section 4
-    height_b: tuple = (1.0, 2.0)        # B's camera above the floor, paper Section 4
-    height_a: tuple = (0.9, 1.2)        # A on a table
-    yaw: tuple = (-20.0, 20.0)          # B's look-off from A, about B's y
-    pitch: tuple = (-12.0, 12.0)        # about B's x
-    roll: tuple = (-20.0, 20.0)         # about B's line of sight to A
-    margin_px: float = 20.0             # LED projections at least this far inside the images
-    motion: str = "static"              # static (tripod poses, as in the paper) or smooth
-    fps: float | None = None            # camera frame rate; None: 1 Hz static, 15 Hz smooth
-    motion_period: float = 2.0          # smooth: seconds between random control poses
-    a_moving: bool = False              # rig A moves too (smoothly, small motions)
+    distance: tuple = (3.5, 6.5)  # camera-to-camera, paper Section 4
+    height_b: tuple = (1.0, 2.0)  # B's camera above the floor, paper Section 4
+    height_a: tuple = (0.9, 1.2)  # A on a table
+    yaw: tuple = (-20.0, 20.0)  # B's look-off from A, about B's y
+    pitch: tuple = (-12.0, 12.0)  # about B's x
+    roll: tuple = (-20.0, 20.0)  # about B's line of sight to A
+    margin_px: float = 20.0  # LED projections at least this far inside the images
+    motion: str = "static"  # static (tripod poses, as in the paper) or smooth
+    fps: float | None = None  # camera frame rate; None: 1 Hz static, 15 Hz smooth
+    motion_period: float = 2.0  # smooth: seconds between random control poses
+    a_moving: bool = False  # rig A moves too (smoothly, small motions)
     # LEDs and image formation
-    led_brightness: float = 0.7         # peak (fraction of full scale) on axis at 5 m
-    led_blur_px: float = 1.0            # Gaussian blur sigma (defocus, optics), pixels
-    led_size: float = 0.003             # emitter diameter, metres
-    led_viewing_angle: float = 140.0    # full angle at half intensity (paper: 140)
+    led_brightness: float = 0.7  # peak (fraction of full scale) on axis at 5 m
+    led_blur_px: float = 1.0  # Gaussian blur sigma (defocus, optics), pixels
+    led_size: float = 0.003  # emitter diameter, metres
+    led_viewing_angle: float = 140.0  # full angle at half intensity (paper: 140)
     led_colors: tuple = ("white", "white", "white", "white")  # A.L A.R B.L B.R
-    color: bool | None = None           # BGR images; None: iff an LED is not white
+    color: bool | None = None  # BGR images; None: iff an LED is not white
     bit_depth: int = 8
-    image_format: str = "png"           # png, or pnm (.pgm grey / .ppm colour)
-    background: float = 0.01            # ambient signal, fraction of full scale
-    read_noise: float = 1.5             # std, in 8-bit grey levels
-    full_well: float = 4000.0           # electrons (shot noise); 0 disables shot noise
-    black_level: float = 2.0            # 8-bit grey levels
-    hot_pixels: int = 0                 # per camera, fixed pattern
-    bloom: float = 0.0                  # fraction of charge above full well spilt along columns
-    distractors: tuple = (0, 0)         # per image, (min, max)
+    image_format: str = "png"  # png, or pnm (.pgm grey / .ppm colour)
+    background: float = 0.01  # ambient signal, fraction of full scale
+    read_noise: float = 1.5  # std, in 8-bit grey levels
+    full_well: float = 4000.0  # electrons (shot noise); 0 disables shot noise
+    black_level: float = 2.0  # 8-bit grey levels
+    hot_pixels: int = 0  # per camera, fixed pattern
+    bloom: float = 0.0  # fraction of charge above full well spilt along columns
+    distractors: tuple = (0, 0)  # per image, (min, max)
     distractor_kinds: tuple = ("reflection", "lamp", "blob")
-    drop_prob: float = 0.0              # probability that an LED is missing from an image
+    drop_prob: float = 0.0  # probability that an LED is missing from an image
     # motion capture
     mocap: bool = True
     mocap_rate: float = 120.0
-    mocap_noise: float = 0.0002         # position noise std, metres
-    mocap_noise_deg: float = 0.05       # orientation noise std, degrees
-    mocap_dropout: float = 0.002        # probability per sample that a tracking gap starts
-    mocap_time_offset: float = 0.0      # t_mocap = t_camera + offset, seconds (markercl evaluate --time-offset)
+    mocap_noise: float = 0.0002  # position noise std, metres
+    mocap_noise_deg: float = 0.05  # orientation noise std, degrees
+    mocap_dropout: float = 0.002  # probability per sample that a tracking gap starts
+    mocap_time_offset: float = 0.0  # t_mocap = t_camera + offset, seconds (markercl evaluate --time-offset)
     mocap_version: str = "1.23"
     mocap_units: str = "Meters"
 
@@ -244,6 +245,7 @@ class SimConfig:
     # -------------------------------------------------------------- checks
     def validate(self) -> None:
         """Raise :class:`SimOptionError` naming the first bad field."""
+
         def num(name, lo=None, hi=None, lo_open=False, allow_none=False):
             v = getattr(self, name)
             if v is None and allow_none:
@@ -320,8 +322,9 @@ class SimConfig:
         if len(cols) == 2:
             cols = cols * 2
         if len(cols) != 4:
-            raise SimOptionError("led_colors", f"expected 1, 2 (L, R) or 4 (A.L, A.R, B.L, B.R) colours, "
-                                               f"got {len(cols)}")
+            raise SimOptionError(
+                "led_colors", f"expected 1, 2 (L, R) or 4 (A.L, A.R, B.L, B.R) colours, got {len(cols)}"
+            )
         for c in cols:
             parse_color(c)
         object.__setattr__(self, "led_colors", tuple(str(c).lower() for c in cols))
@@ -348,8 +351,9 @@ class SimConfig:
 
         for k in kinds:
             if k not in DISTRACTOR_KINDS:
-                raise SimOptionError("distractor_kinds", f"unknown kind {k!r}; expected some of "
-                                                         f"{', '.join(DISTRACTOR_KINDS)}")
+                raise SimOptionError(
+                    "distractor_kinds", f"unknown kind {k!r}; expected some of {', '.join(DISTRACTOR_KINDS)}"
+                )
         if not kinds and hi > 0:
             raise SimOptionError("distractor_kinds", "no kinds given but distractors requested")
         object.__setattr__(self, "distractor_kinds", kinds)
@@ -364,8 +368,9 @@ class SimConfig:
         if self.mocap_version not in ("1.21", "1.23"):
             raise SimOptionError("mocap_version", f"expected 1.21 or 1.23, got {self.mocap_version!r}")
         if self.mocap_units not in ("Meters", "Centimeters", "Millimeters"):
-            raise SimOptionError("mocap_units", f"expected Meters, Centimeters or Millimeters, "
-                                                f"got {self.mocap_units!r}")
+            raise SimOptionError(
+                "mocap_units", f"expected Meters, Centimeters or Millimeters, got {self.mocap_units!r}"
+            )
 
     # -------------------------------------------------------------- derived
     @property
@@ -392,7 +397,7 @@ class SimConfig:
             out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
 
-    def replace(self, **changes) -> "SimConfig":
+    def replace(self, **changes) -> SimConfig:
         return replace(self, **changes)
 
 
@@ -442,6 +447,7 @@ def rig_markers(baseline: float, offset: float = 0.0, offset_dir_deg: float = 0.
 
 def _focal_for_fov(width: int, height: int, fov_rad: float, dist, cx: float, cy: float, aspect: float) -> float:
     """Focal length (px) giving the diagonal field of view ``fov_rad`` with this distortion."""
+
     def fov(f):
         cam = Camera(K=[[f, 0, cx], [0, f * aspect, cy], [0, 0, 1]], dist=dist, width=width, height=height)
         return cam.diagonal_fov()
@@ -505,9 +511,9 @@ def _bspline(ctrl: np.ndarray, s: np.ndarray) -> np.ndarray:
     i = np.minimum(np.floor(s).astype(int), M - 2) if M > 1 else np.zeros(s.shape, dtype=int)
     u = (s - i)[:, None]
     b0 = (1 - u) ** 3 / 6
-    b1 = (3 * u ** 3 - 6 * u ** 2 + 4) / 6
-    b2 = (-3 * u ** 3 + 3 * u ** 2 + 3 * u + 1) / 6
-    b3 = u ** 3 / 6
+    b1 = (3 * u**3 - 6 * u**2 + 4) / 6
+    b2 = (-3 * u**3 + 3 * u**2 + 3 * u + 1) / 6
+    b3 = u**3 / 6
     # segment i uses P[i+1 .. i+4] (shifted by the two repeated starts)
     return b0 * P[i + 1] + b1 * P[i + 2] + b2 * P[i + 3] + b3 * P[i + 4]
 
@@ -589,7 +595,7 @@ def poses_from_params(pa: np.ndarray, pb: np.ndarray):
     r_h = normalize(np.cross(f_h, np.broadcast_to(UP_W, f_h.shape)))
     dir_h = np.cos(az)[:, None] * f_h + np.sin(az)[:, None] * r_h
     sin_el = np.clip((hb - ha) / D, -1.0, 1.0)
-    cos_el = np.sqrt(1 - sin_el ** 2)
+    cos_el = np.sqrt(1 - sin_el**2)
     t_wb = t_wa + D[:, None] * (cos_el[:, None] * dir_h + sin_el[:, None] * UP_W)
     R_wl = look_rotation(t_wa - t_wb)
     R_wb = R_wl @ _rot(2, roll_b) @ _rot(0, pitch_b) @ _rot(1, yaw_b)
@@ -658,9 +664,9 @@ def project_leds(rig_a: Rig, rig_b: Rig, R_ab, t_ab, margin_px: float = 0.0) -> 
     ang = np.zeros((2, 2))
     depth = np.zeros((2, 2))
     # camera A sees B's LEDs; camera B sees A's LEDs
-    for ci, (cam, other, R, t, R_other_axis) in enumerate((
-            (rig_a.camera, rig_b, R_ab, t_ab, R_ab),
-            (rig_b.camera, rig_a, R_ba, t_ba, R_ba))):
+    for ci, (cam, other, R, t, R_other_axis) in enumerate(
+        ((rig_a.camera, rig_b, R_ab, t_ab, R_ab), (rig_b.camera, rig_a, R_ba, t_ba, R_ba))
+    ):
         X = transform_points(R, t, other.markers)  # (2, 3) in the observing camera
         depth[ci] = X[:, 2]
         dist[ci] = np.linalg.norm(X, axis=1)
@@ -674,8 +680,10 @@ def project_leds(rig_a: Rig, rig_b: Rig, R_ab, t_ab, margin_px: float = 0.0) -> 
             if not X[m, 2] > 0 or not np.all(np.isfinite(p[m])):
                 reason[ci, m] = "behind"
                 uv[ci, m] = np.nan
-            elif not (-0.5 + margin_px <= p[m, 0] <= w - 0.5 - margin_px
-                      and -0.5 + margin_px <= p[m, 1] <= h - 0.5 - margin_px):
+            elif not (
+                -0.5 + margin_px <= p[m, 0] <= w - 0.5 - margin_px
+                and -0.5 + margin_px <= p[m, 1] <= h - 0.5 - margin_px
+            ):
                 reason[ci, m] = "outside"
             elif ang[ci, m] >= np.pi / 2:
                 reason[ci, m] = "facing_away"
@@ -712,9 +720,16 @@ def _sample_a(cfg: SimConfig, rng: np.random.Generator) -> np.ndarray:
 
 def _a_wobble(base: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """A moving rig A: a control pose near the base pose (+-0.25 m, +-8 deg yaw, +-3 deg pitch/roll)."""
-    d = np.array([rng.uniform(-0.25, 0.25), rng.uniform(-0.05, 0.05), rng.uniform(-0.25, 0.25),
-                  math.radians(rng.uniform(-8, 8)), math.radians(rng.uniform(-3, 3)),
-                  math.radians(rng.uniform(-3, 3))])
+    d = np.array(
+        [
+            rng.uniform(-0.25, 0.25),
+            rng.uniform(-0.05, 0.05),
+            rng.uniform(-0.25, 0.25),
+            math.radians(rng.uniform(-8, 8)),
+            math.radians(rng.uniform(-3, 3)),
+            math.radians(rng.uniform(-3, 3)),
+        ]
+    )
     return base + d
 
 
@@ -754,9 +769,11 @@ def _draw_valid(cfg, rig_a, rig_b, pa, rng, what: str) -> np.ndarray:
         if _valid(rig_a, rig_b, pa, pb, cfg.margin_px):
             return pb
     raise SimOptionError(
-        "distance", f"cannot place rig B ({what}) with all four LEDs inside both images (margin "
-                    f"{cfg.margin_px:g} px) in {_MAX_TRIES} tries: widen --distance / --height-b, narrow "
-                    f"--yaw / --pitch / --roll, or lower --margin")
+        "distance",
+        f"cannot place rig B ({what}) with all four LEDs inside both images (margin "
+        f"{cfg.margin_px:g} px) in {_MAX_TRIES} tries: widen --distance / --height-b, narrow "
+        f"--yaw / --pitch / --roll, or lower --margin",
+    )
 
 
 def build_scene(cfg: SimConfig, camera_a: Camera, camera_b: Camera, rng: np.random.Generator) -> Scene:

@@ -23,21 +23,46 @@ batch first); a single pair is N = 1.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
-from markercl.solver.closedform import (METHODS, N_HYPOTHESES, ClosedFormResult, Hypotheses, closed_form,
-                                         consistency_score)
+from markercl.solver.closedform import (
+    METHODS,
+    N_HYPOTHESES,
+    ClosedFormResult,
+    Hypotheses,
+    closed_form,
+    consistency_score,
+)
 from markercl.solver.crlb import closed_form_covariance, fisher_information, pose_covariance, rms_bounds
+from markercl.solver.from_pixels import MutualPoseResult, solve
 from markercl.solver.refinement import BearingModel, CameraModel, RefineResult, refine
 from markercl.solver.rigs import RigGeometry
-from markercl.solver.from_pixels import MutualPoseResult, solve
 from markercl.solver.status import FINITE_POSE, STATUSES
 
-__all__ = ["closed_form", "solve", "consistency_score", "refine", "fisher_information", "pose_covariance",
-           "closed_form_covariance", "rms_bounds", "ClosedFormResult", "MutualPoseResult", "Hypotheses",
-           "RefineResult", "RigGeometry", "CameraModel", "BearingModel", "SOLVERS", "SolverInfo", "STATUSES",
-           "FINITE_POSE", "METHODS", "N_HYPOTHESES"]
+__all__ = [
+    "closed_form",
+    "solve",
+    "consistency_score",
+    "refine",
+    "fisher_information",
+    "pose_covariance",
+    "closed_form_covariance",
+    "rms_bounds",
+    "ClosedFormResult",
+    "MutualPoseResult",
+    "Hypotheses",
+    "RefineResult",
+    "RigGeometry",
+    "CameraModel",
+    "BearingModel",
+    "SOLVERS",
+    "SolverInfo",
+    "STATUSES",
+    "FINITE_POSE",
+    "METHODS",
+    "N_HYPOTHESES",
+]
 
 
 @dataclass(frozen=True)
@@ -48,7 +73,7 @@ class SolverInfo:
     solve: Callable[..., ClosedFormResult]
     data: str
     max_hypotheses: int
-    exact: bool            # noise-free input of any rig solved to machine precision
+    exact: bool  # noise-free input of any rig solved to machine precision
     assumptions: str
     reference: str
 
@@ -64,15 +89,30 @@ def _method(name):
 
 SOLVERS: dict[str, SolverInfo] = {
     "exact": SolverInfo(
-        "exact", _method("exact"), "4 rays (2 per camera)", N_HYPOTHESES, True,
+        "exact",
+        _method("exact"),
+        "4 rays (2 per camera)",
+        N_HYPOTHESES,
+        True,
         "none: any camera position relative to its L-R line (offsets, d_L != d_R, beyond an LED)",
-        "Dugas et al. Sec. 3 eqs. 1-18 with the general triangle and the exact camera point (docs/solver.md)"),
+        "Dugas et al. Sec. 3 eqs. 1-18 with the general triangle and the exact camera point (docs/solver.md)",
+    ),
     "paper": SolverInfo(
-        "paper", _method("paper"), "4 rays (2 per camera)", N_HYPOTHESES, False,
+        "paper",
+        _method("paper"),
+        "4 rays (2 per camera)",
+        N_HYPOTHESES,
+        False,
         "camera on its L-R line; linear interpolation of the camera point (eqs. 1-2)",
-        "Dugas et al. Sec. 3 eqs. 1-18 (eq. 8 in the general form)"),
+        "Dugas et al. Sec. 3 eqs. 1-18 (eq. 8 in the general form)",
+    ),
     "paper_eq26": SolverInfo(
-        "paper_eq26", _method("paper_eq26"), "4 rays (2 per camera)", N_HYPOTHESES, False,
+        "paper_eq26",
+        _method("paper_eq26"),
+        "4 rays (2 per camera)",
+        N_HYPOTHESES,
+        False,
         "as 'paper', first-order correction of camera offsets (best along +n_A)",
-        "Dugas et al. Sec. 6 eqs. 19-26 (reading verified in scripts/study_offsets.py)"),
+        "Dugas et al. Sec. 6 eqs. 19-26 (reading verified in scripts/study_offsets.py)",
+    ),
 }

@@ -56,17 +56,17 @@ METHODS = ("exact", "paper", "paper_eq26")
 N_HYPOTHESES = 2
 
 #: default thresholds of :func:`closed_form`
-CHUNK = 8192                # rows per block inside closed_form
-STATUS_DTYPE = "<U15"        # the longest status, "ill_conditioned"
-MIN_SEPARATION_RAD = 1e-3   # about 1 px for f = 1000 px: two LED images closer than this are one blob
+CHUNK = 8192  # rows per block inside closed_form
+STATUS_DTYPE = "<U15"  # the longest status, "ill_conditioned"
+MIN_SEPARATION_RAD = 1e-3  # about 1 px for f = 1000 px: two LED images closer than this are one blob
 MAX_BETA_RAD = float(np.radians(85.0))
 MAX_ITER = 60
-TOL = 1e-14                 # on the change of the unit camera-point ray
-FLOOR_TOL = 1e-12           # a camera point that stops shrinking below this has reached the rounding floor
-ACCEPT_TOL = 1e-12          # a camera point still moving more than this after MAX_ITER: no solution
-MIN_ITER = 3                # camera-point iterations before the first convergence check
-NEWTON_FIRST = 8            # Newton steps on the offset distance equation: first camera-point iteration
-NEWTON_NEXT = 2             # ... and later ones (warm start from the previous distance)
+TOL = 1e-14  # on the change of the unit camera-point ray
+FLOOR_TOL = 1e-12  # a camera point that stops shrinking below this has reached the rounding floor
+ACCEPT_TOL = 1e-12  # a camera point still moving more than this after MAX_ITER: no solution
+MIN_ITER = 3  # camera-point iterations before the first convergence check
+NEWTON_FIRST = 8  # Newton steps on the offset distance equation: first camera-point iteration
+NEWTON_NEXT = 2  # ... and later ones (warm start from the previous distance)
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,12 +109,15 @@ class Hypotheses:
         v = -np.einsum("nhji,nhj->nhi", self.R_ab, self.t_ab)
         return v / self.distance[..., None]
 
-    def take(self, rows) -> "Hypotheses":
+    def take(self, rows) -> Hypotheses:
         """The candidates of batch rows ``rows`` (an index array or slice)."""
-        opt = {k: None if getattr(self, k) is None else getattr(self, k)[rows]
-               for k in ("beta", "camera_point_a", "iterations", "in_front")}
-        return Hypotheses(R_ab=self.R_ab[rows], t_ab=self.t_ab[rows], score=self.score[rows],
-                          valid=self.valid[rows], **opt)
+        opt = {
+            k: None if getattr(self, k) is None else getattr(self, k)[rows]
+            for k in ("beta", "camera_point_a", "iterations", "in_front")
+        }
+        return Hypotheses(
+            R_ab=self.R_ab[rows], t_ab=self.t_ab[rows], score=self.score[rows], valid=self.valid[rows], **opt
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,13 +153,21 @@ class ClosedFormResult:
         """(N,) bool: status ``"ok"``."""
         return self.status == "ok"
 
-    def take(self, rows) -> "ClosedFormResult":
+    def take(self, rows) -> ClosedFormResult:
         """The batch rows ``rows`` (an index array or slice), e.g. the chosen LED labelling
         among many tested, to hand to :func:`markercl.solver.solve` as ``closed_form_init``."""
-        return ClosedFormResult(method=self.method, R_ab=self.R_ab[rows], t_ab=self.t_ab[rows],
-                                status=self.status[rows], detail=self.detail[rows], score=self.score[rows],
-                                alpha=self.alpha[rows], separation_a=self.separation_a[rows],
-                                separation_b=self.separation_b[rows], hypotheses=self.hypotheses.take(rows))
+        return ClosedFormResult(
+            method=self.method,
+            R_ab=self.R_ab[rows],
+            t_ab=self.t_ab[rows],
+            status=self.status[rows],
+            detail=self.detail[rows],
+            score=self.score[rows],
+            alpha=self.alpha[rows],
+            separation_a=self.separation_a[rows],
+            separation_b=self.separation_b[rows],
+            hypotheses=self.hypotheses.take(rows),
+        )
 
 
 # ------------------------------------------------------- distance equation
@@ -221,8 +232,9 @@ def distance_newton(l, c, cot_alpha, ga: RigGeometry, steps: int = 3):
 
 # ------------------------------------------------------------ exact method
 def _take(arrs: dict, idx) -> dict:
-    return {k: (v[..., idx] if isinstance(v, np.ndarray) and v.ndim and v.shape[-1] != 1 else v)
-            for k, v in arrs.items()}
+    return {
+        k: (v[..., idx] if isinstance(v, np.ndarray) and v.ndim and v.shape[-1] != 1 else v) for k, v in arrs.items()
+    }
 
 
 def _distance(c, l_prev, D, ga, root: int, first: bool):
@@ -274,7 +286,7 @@ def _exact_step(c, l_prev, D, ga, gb, root: int, first: bool):
     v2 = V.unit(ga.R - t)
     m = V.cross(v1, v2)
     k1, k2, k3 = D["ku"]
-    w = k1 * v1 + k2 * v2 + k3 * m                    # R u_B: B's rod axis in A
+    w = k1 * v1 + k2 * v2 + k3 * m  # R u_B: B's rod axis in A
     # exact camera point in A's image: B's foot point from the measured rays at the
     # estimated depths (eq. 1 without the linear approximation), plus B's offset
     if gb.collinear:
@@ -282,8 +294,8 @@ def _exact_step(c, l_prev, D, ga, gb, root: int, first: bool):
         X2 = t + gb.d_R * w
     else:
         k1, k2, k3 = D["kS"]
-        sB = k1 * v1 + k2 * v2 + k3 * m              # R S_B
-        tF = t - sB                                    # B's foot point in A
+        sB = k1 * v1 + k2 * v2 + k3 * m  # R S_B
+        tF = t - sB  # B's foot point in A
         X1 = tF - gb.d_L * w
         X2 = tF + gb.d_R * w
     a1, a2 = D["a1"], D["a2"]
@@ -321,9 +333,9 @@ def _plane_step(st, l_prev, D, ga, gb, root: int, first: bool):
     """
     p, q = st[0], st[1]
     g = D["g"]
-    ac1 = p + q * g                      # a1.c
-    ac2 = p * g + q                      # a2.c
-    cu = p * D["ua1"] + q * D["ua2"]     # u_A.c
+    ac1 = p + q * g  # a1.c
+    ac2 = p * g + q  # a2.c
+    cu = p * D["ua1"] + q * D["ua2"]  # u_A.c
     s = np.sqrt(np.maximum(1.0 - cu * cu, 0.0))
     dLA, dRA = ga.d_L, ga.d_R
     B = (dLA - dRA) * cu - D["dcot"] * s
@@ -333,20 +345,20 @@ def _plane_step(st, l_prev, D, ga, gb, root: int, first: bool):
     l = np.maximum(qq, r2) if root == 0 else np.minimum(qq, r2)
     lcu = l * cu
     ll = l * l
-    in1 = 1.0 / np.sqrt(dLA * dLA + 2.0 * dLA * lcu + ll)     # 1 / |L_A - t|
-    in2 = 1.0 / np.sqrt(dRA * dRA - 2.0 * dRA * lcu + ll)     # 1 / |R_A - t|
+    in1 = 1.0 / np.sqrt(dLA * dLA + 2.0 * dLA * lcu + ll)  # 1 / |L_A - t|
+    in2 = 1.0 / np.sqrt(dRA * dRA - 2.0 * dRA * lcu + ll)  # 1 / |R_A - t|
     lac1 = l * ac1
     lac2 = l * ac2
     a1v1 = (D["Lua1"] - lac1) * in1
     a2v1 = (D["Lua2"] - lac2) * in1
     a1v2 = (D["Rua1"] - lac1) * in2
     a2v2 = (D["Rua2"] - lac2) * in2
-    f = (ga.d * D["tau"]) * l * in1 * in2                  # v1 x v2 = d_A l (u_A x c) / (|L_A - t| |R_A - t|)
+    f = (ga.d * D["tau"]) * l * in1 * in2  # v1 x v2 = d_A l (u_A x c) / (|L_A - t| |R_A - t|)
     k1, k2, k3 = D["ku"][0], D["ku"][1], D["ku"][2]
     a1w = k1 * a1v1 + k2 * a1v2 + k3 * (f * q)
     a2w = k1 * a2v1 + k2 * a2v2 - k3 * (f * p)
-    P = gb.d_R * (lac1 - gb.d_L * a1w)                      # d_R lambda_1
-    Q = gb.d_L * (lac2 + gb.d_R * a2w)                      # d_L lambda_2
+    P = gb.d_R * (lac1 - gb.d_L * a1w)  # d_R lambda_1
+    Q = gb.d_L * (lac2 + gb.d_R * a2w)  # d_L lambda_2
     inv = 1.0 / np.sqrt(P * P + Q * Q + 2.0 * g * P * Q)
     new = np.empty((2,) + P.shape)
     np.multiply(P, inv, out=new[0])
@@ -362,8 +374,18 @@ def _vector_step(c, l_prev, D, ga, gb, root: int, first: bool):
     return l, c_new, V.dot(dc, dc), l_err
 
 
-def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: int = MAX_ITER, tol: float = TOL,
-               vector: bool = False):
+def exact_core(
+    a1,
+    a2,
+    b1,
+    b2,
+    ga: RigGeometry,
+    gb: RigGeometry,
+    *,
+    max_iter: int = MAX_ITER,
+    tol: float = TOL,
+    vector: bool = False,
+):
     """The exact closed form on component arrays (3, N). Returns one dict per hypothesis.
 
     Each dict (or ``None`` where no row has that root): ``R`` (3, 3, N),
@@ -388,14 +410,25 @@ def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: in
     if plane:
         g = V.dot(a1, a2)
         ua1, ua2 = V.dot(a1, ga.u), V.dot(a2, ga.u)
-        full = dict(g=g, ua1=ua1, ua2=ua2, Lua1=-ga.d_L * ua1, Lua2=-ga.d_L * ua2, Rua1=ga.d_R * ua1,
-                    Rua2=ga.d_R * ua2, tau=V.dot(a1, V.cross(ga.u, a2)), ku=ku, dcot=ga.d * cot)
+        full = dict(
+            g=g,
+            ua1=ua1,
+            ua2=ua2,
+            Lua1=-ga.d_L * ua1,
+            Lua2=-ga.d_L * ua2,
+            Rua1=ga.d_R * ua1,
+            Rua2=ga.d_R * ua2,
+            tau=V.dot(a1, V.cross(ga.u, a2)),
+            ku=ku,
+            dcot=ga.d * cot,
+        )
         P0, Q0 = gb.d_R + 0.0 * g, gb.d_L + 0.0 * g
         st0 = np.stack([P0, Q0]) / np.sqrt(P0 * P0 + Q0 * Q0 + 2.0 * g * P0 * Q0)
         step = _plane_step
     else:
-        full = dict(a1=a1, a2=a2, cot=cot, ku=ku,
-                    kS=None if gb.collinear else np.stack(_b_coefficients(gb.S, b1, b2, mb, sb2)))
+        full = dict(
+            a1=a1, a2=a2, cot=cot, ku=ku, kS=None if gb.collinear else np.stack(_b_coefficients(gb.S, b1, b2, mb, sb2))
+        )
         st0 = c0
         step = _vector_step
     pose_data = dict(b1=b1, b2=b2, cot=cot)
@@ -419,17 +452,17 @@ def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: in
         m = st.shape[1]
         alive = np.ones(m, dtype=bool)
         l = None
-        prev = np.full(m, np.nan)          # no contraction estimate before the second iteration
+        prev = np.full(m, np.nan)  # no contraction estimate before the second iteration
         tol2, floor2, acc2 = tol * tol, FLOOR_TOL * FLOOR_TOL, ACCEPT_TOL * ACCEPT_TOL
         first_fail = None
         for it in range(1, max_iter + 1):
             l, st_new, delta, l_err = step(st, l, D, ga_s, gb_s, root, it == 1)
             if it == 1 and l_err is not None:
-                first_fail = l_err > 1e-10      # Newton found no root from the quadratic's
-            if it < MIN_ITER:                   # no bookkeeping before the first check
+                first_fail = l_err > 1e-10  # Newton found no root from the quadratic's
+            if it < MIN_ITER:  # no bookkeeping before the first check
                 st, prev = st_new, delta
                 continue
-            rate = delta / prev                 # squared contraction
+            rate = delta / prev  # squared contraction
             # converged: the predicted error of the new point below tol, or stalled at the rounding floor
             conv = (delta <= tol2) | ((rate < 0.25) & (delta * rate <= tol2)) | ((rate >= 1) & (delta <= floor2))
             # failed: no distance root here, or the camera point is not contracting
@@ -441,7 +474,7 @@ def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: in
             done = (conv | fail | (it == max_iter)) & alive
             if np.any(done):
                 good = (conv | (delta <= acc2)) & ~fail
-                if idx is None:                 # masked copies: cheaper than fancy indexing here
+                if idx is None:  # masked copies: cheaper than fancy indexing here
                     np.copyto(st_fin, st_new, where=done)
                     if l_err is not None:
                         np.copyto(l_fin, l, where=done)
@@ -458,7 +491,7 @@ def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: in
                 n_alive = int(alive.sum())
                 if n_alive == 0:
                     break
-                if n_alive <= m // 8:           # compact when few are left; until then they ride along
+                if n_alive <= m // 8:  # compact when few are left; until then they ride along
                     keep = np.flatnonzero(alive)
                     idx = keep if idx is None else idx[keep]
                     D = _take(D, keep)
@@ -473,7 +506,7 @@ def exact_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, max_iter: in
         # the poses, once, from the converged camera points
         sel = np.flatnonzero(ok)
         part = sel.size < n
-        pick = (lambda x: x[..., sel]) if part else (lambda x: x)
+        pick = (lambda x: x[..., sel]) if part else (lambda x: x)  # noqa: B023
         Dd = _take(pose_data, sel) if part else pose_data
         ga_d = ga.take(sel) if part else ga
         if plane:
@@ -505,7 +538,7 @@ def _score(R, t, a1, a2, b1, b2, ga, gb, b_exact: bool):
     ``b_exact``: B's rays are reproduced by construction (the exact method's
     TRIAD, tested to 1e-12 rad), so only A's two enter the sum (as zeros for B's).
     """
-    if gb.collinear:                       # L_B = -d_L u_B, R_B = d_R u_B
+    if gb.collinear:  # L_B = -d_L u_B, R_B = d_R u_B
         w = V.matvec(R, gb.u)
         X1 = t - gb.d_L * w
         X2 = t + gb.d_R * w
@@ -535,14 +568,28 @@ def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, ou
     n = a1.shape[1]
     H = len(cores)
     if out is None:
-        out = Hypotheses(R_ab=np.empty((n, H, 3, 3)), t_ab=np.empty((n, H, 3)), score=np.empty((n, H)),
-                         valid=np.empty((n, H), dtype=bool), beta=np.empty((n, H)),
-                         camera_point_a=np.empty((n, H, 3)), iterations=np.empty((n, H), dtype=np.int64),
-                         in_front=np.empty((n, H), dtype=bool))
+        out = Hypotheses(
+            R_ab=np.empty((n, H, 3, 3)),
+            t_ab=np.empty((n, H, 3)),
+            score=np.empty((n, H)),
+            valid=np.empty((n, H), dtype=bool),
+            beta=np.empty((n, H)),
+            camera_point_a=np.empty((n, H, 3)),
+            iterations=np.empty((n, H), dtype=np.int64),
+            in_front=np.empty((n, H), dtype=bool),
+        )
     Rh, th, score, valid, front = out.R_ab, out.t_ab, out.score, out.valid, out.in_front
     beta, cpa, iters = out.beta, out.camera_point_a, out.iterations
-    for arr, v in ((Rh, np.nan), (th, np.nan), (score, np.inf), (valid, False), (front, False), (beta, np.nan),
-                   (cpa, np.nan), (iters, 0)):
+    for arr, v in (
+        (Rh, np.nan),
+        (th, np.nan),
+        (score, np.inf),
+        (valid, False),
+        (front, False),
+        (beta, np.nan),
+        (cpa, np.nan),
+        (iters, 0),
+    ):
         arr.fill(v)
     computed = np.zeros((n, H), dtype=bool)
     if todo is None:
@@ -554,13 +601,13 @@ def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, ou
         if sel.size == 0:
             continue
         part = sel.size < n
-        pick = (lambda x: x[..., sel]) if part else (lambda x: x)
+        pick = (lambda x: x[..., sel]) if part else (lambda x: x)  # noqa: B023
         R, t, c = pick(core["R"]), pick(core["t"]), pick(core["c"])
         ga_s, gb_s = (ga.take(sel), gb.take(sel)) if part else (ga, gb)
         sc, fr = _score(R, t, pick(a1), pick(a2), pick(b1), pick(b2), ga_s, gb_s, b_exact)
         fin = np.isfinite(sc)
         ok = fin & fr
-        if not part and ok.all():            # the usual case: plain slices, no fancy indexing
+        if not part and ok.all():  # the usual case: plain slices, no fancy indexing
             computed[:, h] = True
             valid[:, h] = True
             front[:, h] = True
@@ -589,8 +636,9 @@ def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, ou
             both = np.flatnonzero(valid[:, h] & valid[:, k])
             if both.size == 0:
                 continue
-            same = (np.linalg.norm(th[both, h] - th[both, k], axis=1) <= 1e-9 * np.linalg.norm(th[both, k], axis=1)) \
-                & (np.linalg.norm(Rh[both, h] - Rh[both, k], axis=(1, 2)) <= 1e-9)
+            same = (np.linalg.norm(th[both, h] - th[both, k], axis=1) <= 1e-9 * np.linalg.norm(th[both, k], axis=1)) & (
+                np.linalg.norm(Rh[both, h] - Rh[both, k], axis=(1, 2)) <= 1e-9
+            )
             rows = both[same]
             valid[rows, h] = False
             score[rows, h] = np.inf
@@ -614,8 +662,10 @@ def _finish(a1, a2, b1, b2, ga, gb, cores, status, detail, max_beta, b_exact, ou
     detail[m] = "the distance equation has no positive root (or the camera point did not converge)"
     sharp = todo & has & (np.abs(beta[:, 0]) > max_beta)
     status[sharp] = "ill_conditioned"
-    detail[sharp] = [f"sharp beta: B seen {np.degrees(abs(b)):.1f} deg off the normal of A's rod "
-                     f"(limit {np.degrees(max_beta):.1f})" for b in beta[sharp, 0]]
+    detail[sharp] = [
+        f"sharp beta: B seen {np.degrees(abs(b)):.1f} deg off the normal of A's rod (limit {np.degrees(max_beta):.1f})"
+        for b in beta[sharp, 0]
+    ]
     status[todo & has & ~sharp] = "ok"
     return hyp, todo & has
 
@@ -643,9 +693,18 @@ def _rays_soa(r):
     return out[0], out[1], ok
 
 
-def closed_form(rays_a, rays_b, rig_a, rig_b, method: str = "exact", *,
-                min_separation: float = MIN_SEPARATION_RAD, max_beta: float = MAX_BETA_RAD,
-                max_iter: int = MAX_ITER, tol: float = TOL) -> ClosedFormResult:
+def closed_form(
+    rays_a,
+    rays_b,
+    rig_a,
+    rig_b,
+    method: str = "exact",
+    *,
+    min_separation: float = MIN_SEPARATION_RAD,
+    max_beta: float = MAX_BETA_RAD,
+    max_iter: int = MAX_ITER,
+    tol: float = TOL,
+) -> ClosedFormResult:
     """Every closed-form candidate pose of B in A from the four unit rays.
 
     Args:
@@ -688,9 +747,16 @@ def _closed_form(rays_a, rays_b, rig_a, rig_b, method, min_separation, max_beta,
     sep_a = np.empty(n)
     sep_b = np.empty(n)
     H = N_HYPOTHESES
-    hyp = Hypotheses(R_ab=np.empty((n, H, 3, 3)), t_ab=np.empty((n, H, 3)), score=np.empty((n, H)),
-                     valid=np.empty((n, H), dtype=bool), beta=np.empty((n, H)), camera_point_a=np.empty((n, H, 3)),
-                     iterations=np.empty((n, H), dtype=np.int64), in_front=np.empty((n, H), dtype=bool))
+    hyp = Hypotheses(
+        R_ab=np.empty((n, H, 3, 3)),
+        t_ab=np.empty((n, H, 3)),
+        score=np.empty((n, H)),
+        valid=np.empty((n, H), dtype=bool),
+        beta=np.empty((n, H)),
+        camera_point_a=np.empty((n, H, 3)),
+        iterations=np.empty((n, H), dtype=np.int64),
+        in_front=np.empty((n, H), dtype=bool),
+    )
     finite = np.empty(n, dtype=bool)
     # blocks of CHUNK rows, from the input on: numpy temporaries of that size stay in cache
     # and in malloc's free lists, about twice as fast as whole-batch arrays
@@ -699,7 +765,7 @@ def _closed_form(rays_a, rays_b, rig_a, rig_b, method, min_separation, max_beta,
         a1, a2, fa = _rays_soa(ra[blk])
         b1, b2, fb = _rays_soa(rb[blk])
         ga_k, gb_k = (ga.take(blk), gb.take(blk)) if n > CHUNK else (ga, gb)
-        st, de = status[blk], detail[blk]          # views: set in place
+        st, de = status[blk], detail[blk]  # views: set in place
         sa = sep_a[blk]
         sb = sep_b[blk]
         sa[:] = V.vec_angle(a1, a2)
@@ -712,8 +778,10 @@ def _closed_form(rays_a, rays_b, rig_a, rig_b, method, min_separation, max_beta,
         close = ok_in & ~((sa >= min_separation) & (sb >= min_separation))
         if np.any(close):
             st[close] = "degenerate"
-            de[close] = [f"LED images {min(x, y):.2e} rad apart in {'A' if x <= y else 'B'}'s image "
-                         f"(limit {min_separation:.1e})" for x, y in zip(sa[close], sb[close])]
+            de[close] = [
+                f"LED images {min(x, y):.2e} rad apart in {'A' if x <= y else 'B'}'s image (limit {min_separation:.1e})"
+                for x, y in zip(sa[close], sb[close])
+            ]
             todo &= ~close
         if method.startswith("paper"):
             from markercl.solver.paper import paper_core
@@ -726,17 +794,32 @@ def _closed_form(rays_a, rays_b, rig_a, rig_b, method, min_separation, max_beta,
             cores = paper_core(a1, a2, b1, b2, ga_k, gb_k, correction=(method == "paper_eq26"))
         else:
             cores = exact_core(a1, a2, b1, b2, ga_k, gb_k, max_iter=max_iter, tol=tol)
-        views = Hypotheses(**{k: getattr(hyp, k)[blk] for k in ("R_ab", "t_ab", "score", "valid", "beta",
-                                                                 "camera_point_a", "iterations", "in_front")})
-        _, finite[blk] = _finish(a1, a2, b1, b2, ga_k, gb_k, cores, st, de, max_beta, method == "exact", out=views,
-                                 todo=todo)
+        views = Hypotheses(
+            **{
+                k: getattr(hyp, k)[blk]
+                for k in ("R_ab", "t_ab", "score", "valid", "beta", "camera_point_a", "iterations", "in_front")
+            }
+        )
+        _, finite[blk] = _finish(
+            a1, a2, b1, b2, ga_k, gb_k, cores, st, de, max_beta, method == "exact", out=views, todo=todo
+        )
     R_best = hyp.R_ab[:, 0].copy()
     t_best = hyp.t_ab[:, 0].copy()
     R_best[~finite] = np.nan
     t_best[~finite] = np.nan
     score = np.where(finite, hyp.score[:, 0], np.inf)
-    return ClosedFormResult(method=method, R_ab=R_best, t_ab=t_best, status=status, detail=detail, score=score,
-                            alpha=sep_b, separation_a=sep_a, separation_b=sep_b, hypotheses=hyp)
+    return ClosedFormResult(
+        method=method,
+        R_ab=R_best,
+        t_ab=t_best,
+        status=status,
+        detail=detail,
+        score=score,
+        alpha=sep_b,
+        separation_a=sep_a,
+        separation_b=sep_b,
+        hypotheses=hyp,
+    )
 
 
 def consistency_score(rays_a, rays_b, rig_a, rig_b) -> np.ndarray:

@@ -36,8 +36,9 @@ def fisher_information(R_ab, t_ab, rig_a: RigGeometry, rig_b: RigGeometry, model
     XA = np.stack([rig_a.L_m, rig_a.R_m], axis=1)
     zeros = np.zeros((n, 2, 2))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        _, J = residuals(R_ab, t_ab, XB, XA, model_a, model_b, zeros, zeros, 1.0 / s[:, 0], 1.0 / s[:, 1],
-                         jacobian=True)
+        _, J = residuals(
+            R_ab, t_ab, XB, XA, model_a, model_b, zeros, zeros, 1.0 / s[:, 0], 1.0 / s[:, 1], jacobian=True
+        )
     return np.swapaxes(J, 1, 2) @ J
 
 
@@ -54,8 +55,9 @@ def rms_bounds(cov) -> tuple[float, float]:
     return pos, rot
 
 
-def closed_form_covariance(uv_a, uv_b, rig_a, rig_b, R_ab, t_ab, sigma, method: str = "exact",
-                           h_px: float = 1e-3) -> np.ndarray:
+def closed_form_covariance(
+    uv_a, uv_b, rig_a, rig_b, R_ab, t_ab, sigma, method: str = "exact", h_px: float = 1e-3
+) -> np.ndarray:
     """(N, 6, 6) first-order covariance of a closed-form pose from pixel noise ``sigma``.
 
     The closed form is differentiated numerically with respect to the 8
@@ -97,7 +99,7 @@ def closed_form_covariance(uv_a, uv_b, rig_a, rig_b, R_ab, t_ab, sigma, method: 
     rows = np.arange(pick.size)
     Rp, tp = H.R_ab[rows, pick], H.t_ab[rows, pick]
     delta = np.concatenate([so3_log(Rp @ np.swapaxes(R_ref, 1, 2)), tp - t_ref], axis=1).reshape(16, n, 6)
-    J = (delta[0::2] - delta[1::2]) / (2.0 * h_px)          # (8, N, 6): d pose / d coordinate k
-    w = np.stack([s[:, k // 4, (k // 2) % 2] for k in range(8)])   # (8, N) sigma per coordinate
+    J = (delta[0::2] - delta[1::2]) / (2.0 * h_px)  # (8, N, 6): d pose / d coordinate k
+    w = np.stack([s[:, k // 4, (k // 2) % 2] for k in range(8)])  # (8, N) sigma per coordinate
     Jw = J * w[..., None]
     return np.einsum("kni,knj->nij", Jw, Jw)

@@ -23,14 +23,15 @@ import numpy as np
 
 from markercl.geometry import quat_xyzw_from_matrix
 from markercl.solver.closedform import MAX_BETA_RAD, ClosedFormResult, Hypotheses, closed_form
-from markercl.solver.refinement import CameraModel, refine as _refine
+from markercl.solver.refinement import CameraModel
+from markercl.solver.refinement import refine as _refine
 from markercl.solver.rigs import RigGeometry
 
 __all__ = ["solve", "MutualPoseResult", "as_pixel_pairs", "as_sigma"]
 
-MIN_SEPARATION_PX = 2.0    # LED images closer than this (pixels) are one blob: degenerate
-MAX_RESIDUAL_PX = 3.0      # RMS reprojection residual above this: the observations do not fit one pose
-MAX_REL_SIGMA = 0.1        # predicted position std above this fraction of the range: ill-conditioned
+MIN_SEPARATION_PX = 2.0  # LED images closer than this (pixels) are one blob: degenerate
+MAX_RESIDUAL_PX = 3.0  # RMS reprojection residual above this: the observations do not fit one pose
+MAX_REL_SIGMA = 0.1  # predicted position std above this fraction of the range: ill-conditioned
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,8 +117,10 @@ def as_sigma(sigma_px, n: int) -> np.ndarray:
     try:
         s = np.broadcast_to(s, (n, 2, 2))
     except ValueError:
-        raise ValueError(f"sigma_px: expected a scalar, (N,), (2, 2) or (N, 2, 2) [image A/B, LED L/R]; "
-                         f"got shape {np.shape(sigma_px)} for N = {n}") from None
+        raise ValueError(
+            f"sigma_px: expected a scalar, (N,), (2, 2) or (N, 2, 2) [image A/B, LED L/R]; "
+            f"got shape {np.shape(sigma_px)} for N = {n}"
+        ) from None
     if not (np.all(np.isfinite(s)) and np.all(s > 0)):
         raise ValueError("sigma_px must be finite and positive")
     return s
@@ -131,16 +134,40 @@ def _pixel_residual(R, t, uv_a, uv_b, rig_a, rig_b, ga, gb):
     XB = np.stack([gb.L_m, gb.R_m], axis=1)
     XA = np.stack([ga.L_m, ga.R_m], axis=1)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        r = residuals(R, t, XB, XA, CameraModel(rig_a.camera), CameraModel(rig_b.camera), uv_a, uv_b,
-                      np.ones((n, 2)), np.ones((n, 2)), jacobian=False)
+        r = residuals(
+            R,
+            t,
+            XB,
+            XA,
+            CameraModel(rig_a.camera),
+            CameraModel(rig_b.camera),
+            uv_a,
+            uv_b,
+            np.ones((n, 2)),
+            np.ones((n, 2)),
+            jacobian=False,
+        )
         return np.sqrt(np.mean(r * r, axis=1))
 
 
-def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method: str = "exact",
-          min_separation_px: float = MIN_SEPARATION_PX, max_residual_px: float = MAX_RESIDUAL_PX,
-          max_rel_sigma: float = MAX_REL_SIGMA, max_beta: float = MAX_BETA_RAD, max_iter: int = 20,
-          tol: float = 1e-4, closed_form_init: ClosedFormResult | None = None,
-          rays: tuple[np.ndarray, np.ndarray] | None = None) -> MutualPoseResult:
+def solve(
+    uv_a,
+    uv_b,
+    rig_a,
+    rig_b,
+    sigma_px=0.3,
+    refine: bool = True,
+    *,
+    method: str = "exact",
+    min_separation_px: float = MIN_SEPARATION_PX,
+    max_residual_px: float = MAX_RESIDUAL_PX,
+    max_rel_sigma: float = MAX_REL_SIGMA,
+    max_beta: float = MAX_BETA_RAD,
+    max_iter: int = 20,
+    tol: float = 1e-4,
+    closed_form_init: ClosedFormResult | None = None,
+    rays: tuple[np.ndarray, np.ndarray] | None = None,
+) -> MutualPoseResult:
     """The pose of rig B in rig A from the LED pixels of one or N image pairs.
 
     Args:
@@ -183,8 +210,10 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
         rays_b = rig_b.camera.rays_from_pixels(uv_b)
     if closed_form_init is not None:
         if closed_form_init.n != n or closed_form_init.method != method:
-            raise ValueError(f"closed_form_init has {closed_form_init.n} rows of method "
-                             f"{closed_form_init.method!r}; expected {n} of {method!r}")
+            raise ValueError(
+                f"closed_form_init has {closed_form_init.n} rows of method "
+                f"{closed_form_init.method!r}; expected {n} of {method!r}"
+            )
         cf = closed_form_init
     else:
         cf = closed_form(rays_a, rays_b, ga, gb, method, min_separation=0.0, max_beta=max_beta)
@@ -194,12 +223,15 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
     with np.errstate(invalid="ignore"):
         sep_a = np.linalg.norm(uv_a[:, 0] - uv_a[:, 1], axis=1)
         sep_b = np.linalg.norm(uv_b[:, 0] - uv_b[:, 1], axis=1)
-    close = ((status == "ok") | (status == "ill_conditioned") | (status == "no_solution")
-             | (status == "behind_camera")) & ~((sep_a >= min_separation_px) & (sep_b >= min_separation_px))
+    close = (
+        (status == "ok") | (status == "ill_conditioned") | (status == "no_solution") | (status == "behind_camera")
+    ) & ~((sep_a >= min_separation_px) & (sep_b >= min_separation_px))
     if np.any(close):
         status[close] = "degenerate"
-        detail[close] = [f"LED images {min(x, y):.2f} px apart in {'A' if x <= y else 'B'}'s image "
-                         f"(limit {min_separation_px:g} px)" for x, y in zip(sep_a[close], sep_b[close])]
+        detail[close] = [
+            f"LED images {min(x, y):.2f} px apart in {'A' if x <= y else 'B'}'s image (limit {min_separation_px:g} px)"
+            for x, y in zip(sep_a[close], sep_b[close])
+        ]
     H = cf.hypotheses
     nh = H.valid.shape[1]
     had = (status == "ok") | (status == "ill_conditioned")
@@ -209,10 +241,28 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
     # results per live candidate (flat, k rows), then the best candidate per pose
     R_k, t_k = H.R_ab[rows, hs], H.t_ab[rows, hs]
     if k and refine:
-        rr = _refine(R_k, t_k, uv_a[rows], uv_b[rows], ga, gb, CameraModel(rig_a.camera), CameraModel(rig_b.camera),
-                     1.0 / sig[rows, 0], 1.0 / sig[rows, 1], max_iter=max_iter, tol=tol)
-        Rf, tf, res_k, cov_k, it_k, conv_k = (rr.R_ab, rr.t_ab, np.where(rr.finite, rr.residual, np.inf),
-                                              rr.covariance, rr.iterations, rr.converged)
+        rr = _refine(
+            R_k,
+            t_k,
+            uv_a[rows],
+            uv_b[rows],
+            ga,
+            gb,
+            CameraModel(rig_a.camera),
+            CameraModel(rig_b.camera),
+            1.0 / sig[rows, 0],
+            1.0 / sig[rows, 1],
+            max_iter=max_iter,
+            tol=tol,
+        )
+        Rf, tf, res_k, cov_k, it_k, conv_k = (
+            rr.R_ab,
+            rr.t_ab,
+            np.where(rr.finite, rr.residual, np.inf),
+            rr.covariance,
+            rr.iterations,
+            rr.converged,
+        )
     elif k:
         from markercl.solver.crlb import closed_form_covariance
 
@@ -234,8 +284,9 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
             both = np.flatnonzero(np.isfinite(res_h[:, h]) & np.isfinite(res_h[:, j]))
             if both.size:
                 ih, ij = flat[both, h], flat[both, j]
-                same = (np.linalg.norm(tf[ih] - tf[ij], axis=1) <= 1e-6 * np.linalg.norm(tf[ij], axis=1)) & \
-                    (np.linalg.norm(Rf[ih] - Rf[ij], axis=(1, 2)) <= 1e-6)
+                same = (np.linalg.norm(tf[ih] - tf[ij], axis=1) <= 1e-6 * np.linalg.norm(tf[ij], axis=1)) & (
+                    np.linalg.norm(Rf[ih] - Rf[ij], axis=(1, 2)) <= 1e-6
+                )
                 res_h[both[same], h] = np.inf
     # candidates best first (only rows whose order changes are touched)
     swap = np.flatnonzero(np.any(res_h[:, 1:] < res_h[:, :-1], axis=1))
@@ -272,8 +323,10 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
         dt = np.full(g.size, "", dtype=object)
         bad_cond = ~(sig_pos <= max_rel_sigma * rng_m)
         st[bad_cond] = "ill_conditioned"
-        dt[bad_cond] = [f"predicted position std {s:.3g} m at range {r:.3g} m (limit {max_rel_sigma:g} of the range)"
-                        for s, r in zip(sig_pos[bad_cond], rng_m[bad_cond])]
+        dt[bad_cond] = [
+            f"predicted position std {s:.3g} m at range {r:.3g} m (limit {max_rel_sigma:g} of the range)"
+            for s, r in zip(sig_pos[bad_cond], rng_m[bad_cond])
+        ]
         nc = ~conv_k[bg]
         st[nc] = "not_converged"
         dt[nc] = [f"refinement stopped after {j} steps" for j in it_k[bg][nc]]
@@ -283,13 +336,24 @@ def solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine: bool = True, *, method
         dt[incons] = [f"RMS residual {x:.3g} px (limit {max_residual_px:g} px)" for x in res_h[g, 0][incons]]
         status[g] = st
         detail[g] = dt
-    finite = (status == "ok") | (status == "ill_conditioned") | (status == "not_converged") | \
-        (status == "inconsistent")
+    finite = (status == "ok") | (status == "ill_conditioned") | (status == "not_converged") | (status == "inconsistent")
     R_best = R_h[:, 0].copy()
     t_best = t_h[:, 0].copy()
     nf = ~finite
     R_best[nf], t_best[nf], cov[nf], R0[nf], t0[nf], iters[nf] = np.nan, np.nan, np.nan, np.nan, np.nan, 0
-    return MutualPoseResult(R_ab=R_best, t_ab=t_best, status=status, detail=detail,
-                            residual_px=np.where(finite, res_h[:, 0], np.nan), covariance=cov, iterations=iters,
-                            hypotheses=hyp, closed_form=cf, R_ab_init=R0, t_ab_init=t0, rays_a=rays_a, rays_b=rays_b,
-                            sigma_px=np.array(sig))
+    return MutualPoseResult(
+        R_ab=R_best,
+        t_ab=t_best,
+        status=status,
+        detail=detail,
+        residual_px=np.where(finite, res_h[:, 0], np.nan),
+        covariance=cov,
+        iterations=iters,
+        hypotheses=hyp,
+        closed_form=cf,
+        R_ab_init=R0,
+        t_ab_init=t0,
+        rays_a=rays_a,
+        rays_b=rays_b,
+        sigma_px=np.array(sig),
+    )

@@ -109,8 +109,17 @@ def _align(nb, na):
     return V.rodrigues(e, theta)
 
 
-def paper_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, correction: bool = False,
-               reading: tuple[int, int, int] = EQ26_READING):
+def paper_core(
+    a1,
+    a2,
+    b1,
+    b2,
+    ga: RigGeometry,
+    gb: RigGeometry,
+    *,
+    correction: bool = False,
+    reading: tuple[int, int, int] = EQ26_READING,
+):
     """Eqs. 1-18 (and with ``correction`` eqs. 19-26) on component arrays (3, N).
 
     ``a1, a2``: A's rays to B's L, R; ``b1, b2``: B's rays to A's L, R.
@@ -120,8 +129,8 @@ def paper_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, correction: 
     n = a1.shape[1]
     with np.errstate(invalid="ignore", divide="ignore"):
         # eqs. 1-2: camera points by linear interpolation between the LED images
-        c_a = camera_point_linear(a1, a2, gb.d_L, gb.d_R)   # A's image of C_B
-        c_b = camera_point_linear(b1, b2, ga.d_L, ga.d_R)   # B's image of C_A
+        c_a = camera_point_linear(a1, a2, gb.d_L, gb.d_R)  # A's image of C_B
+        c_b = camera_point_linear(b1, b2, ga.d_L, ga.d_R)  # B's image of C_A
         # eq. 5
         alpha = V.vec_angle(b1, b2)
         # eq. 6 with C_A R_A along the rod axis u_A
@@ -142,8 +151,8 @@ def paper_core(a1, a2, b1, b2, ga: RigGeometry, gb: RigGeometry, *, correction: 
     out = []
     for l in roots:
         with np.errstate(invalid="ignore", divide="ignore"):
-            T = l * c_a   # eq. 17
-            R = R21       # eq. 18
+            T = l * c_a  # eq. 17
+            R = R21  # eq. 18
             if correction:
                 R, T = _eq26(R21, T, ga, gb, reading)
         ok = np.isfinite(l) & (l > 0)

@@ -17,8 +17,19 @@ import numpy as np
 from markercl.geometry import normalize, rotation_about_axis
 from markercl.solver.rigs import RigGeometry
 
-__all__ = ["MutualProblem", "random_rigs", "random_poses", "observe", "random_problems", "cap_directions", "project",
-           "in_image", "take", "visible_problems", "c905_like_camera"]
+__all__ = [
+    "MutualProblem",
+    "random_rigs",
+    "random_poses",
+    "observe",
+    "random_problems",
+    "cap_directions",
+    "project",
+    "in_image",
+    "take",
+    "visible_problems",
+    "c905_like_camera",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,8 +66,15 @@ def cap_directions(rng: np.random.Generator, n: int, axis, half_angle: float) ->
     return cos_t[:, None] * axis + sin_t[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
 
 
-def random_rigs(rng: np.random.Generator, n: int, baseline: float = 0.8, *, max_offset: float = 0.0,
-                foot_range=(0.5, 0.5), axis_tilt: float = 0.0) -> RigGeometry:
+def random_rigs(
+    rng: np.random.Generator,
+    n: int,
+    baseline: float = 0.8,
+    *,
+    max_offset: float = 0.0,
+    foot_range=(0.5, 0.5),
+    axis_tilt: float = 0.0,
+) -> RigGeometry:
     """One random rig per problem.
 
     Args:
@@ -76,8 +94,15 @@ def random_rigs(rng: np.random.Generator, n: int, baseline: float = 0.8, *, max_
     return RigGeometry.from_markers(F - dL[:, None] * u, F + dR[:, None] * u)
 
 
-def random_poses(rng: np.random.Generator, n: int, distance=(3.5, 6.5), *, cone_a: float = np.radians(30),
-                 cone_b: float = np.radians(30), roll: float = np.pi) -> tuple[np.ndarray, np.ndarray]:
+def random_poses(
+    rng: np.random.Generator,
+    n: int,
+    distance=(3.5, 6.5),
+    *,
+    cone_a: float = np.radians(30),
+    cone_b: float = np.radians(30),
+    roll: float = np.pi,
+) -> tuple[np.ndarray, np.ndarray]:
     """Poses of B in A with each camera looking at the other.
 
     B's camera is at a distance uniform in ``distance`` in a direction within
@@ -88,7 +113,7 @@ def random_poses(rng: np.random.Generator, n: int, distance=(3.5, 6.5), *, cone_
     l = rng.uniform(distance[0], distance[1], n)
     t = cap_directions(rng, n, [0.0, 0.0, 1.0], cone_a) * l[:, None]
     z = cap_directions(rng, n, -t, cone_b)
-    x0 = np.broadcast_to([-1.0, 0.0, 0.0], z.shape)           # B's right is A's left when facing it
+    x0 = np.broadcast_to([-1.0, 0.0, 0.0], z.shape)  # B's right is A's left when facing it
     x0 = normalize(x0 - np.sum(x0 * z, axis=1, keepdims=True) * z)
     y0 = np.cross(z, x0)
     R = np.stack([x0, y0, z], axis=2)
@@ -109,10 +134,19 @@ def observe(R_ab, t_ab, rig_a: RigGeometry, rig_b: RigGeometry) -> tuple[np.ndar
     return normalize(np.stack([XL, XR], axis=1)), normalize(np.stack([YL, YR], axis=1))
 
 
-def random_problems(rng: np.random.Generator, n: int, *, distance=(3.5, 6.5), baselines=(0.831, 0.757),
-                    max_offset: float = 0.0, foot_range=(0.5, 0.5), axis_tilt: float = 0.0,
-                    cone_a: float = np.radians(30), cone_b: float = np.radians(30),
-                    roll: float = np.pi) -> MutualProblem:
+def random_problems(
+    rng: np.random.Generator,
+    n: int,
+    *,
+    distance=(3.5, 6.5),
+    baselines=(0.831, 0.757),
+    max_offset: float = 0.0,
+    foot_range=(0.5, 0.5),
+    axis_tilt: float = 0.0,
+    cone_a: float = np.radians(30),
+    cone_b: float = np.radians(30),
+    roll: float = np.pi,
+) -> MutualProblem:
     """Random rigs (one per problem), random poses and their noise-free rays."""
     ga = random_rigs(rng, n, baselines[0], max_offset=max_offset, foot_range=foot_range, axis_tilt=axis_tilt)
     gb = random_rigs(rng, n, baselines[1], max_offset=max_offset, foot_range=foot_range, axis_tilt=axis_tilt)
@@ -135,18 +169,29 @@ def in_image(uv, camera, margin_px: float = 0.0) -> np.ndarray:
     """(N,) True where every pixel of ``uv`` (N, K, 2) is at least ``margin_px`` inside the image."""
     w, h = camera.size
     return np.all(np.isfinite(uv), axis=(1, 2)) & np.all(
-        (uv[..., 0] >= margin_px - 0.5) & (uv[..., 0] <= w - 0.5 - margin_px)
-        & (uv[..., 1] >= margin_px - 0.5) & (uv[..., 1] <= h - 0.5 - margin_px), axis=1)
+        (uv[..., 0] >= margin_px - 0.5)
+        & (uv[..., 0] <= w - 0.5 - margin_px)
+        & (uv[..., 1] >= margin_px - 0.5)
+        & (uv[..., 1] <= h - 0.5 - margin_px),
+        axis=1,
+    )
 
 
 def take(P: MutualProblem, idx) -> MutualProblem:
     """The problems ``idx`` of ``P``."""
-    return MutualProblem(R_ab=P.R_ab[idx], t_ab=P.t_ab[idx], rays_a=P.rays_a[idx], rays_b=P.rays_b[idx],
-                         rig_a=P.rig_a.take(idx), rig_b=P.rig_b.take(idx))
+    return MutualProblem(
+        R_ab=P.R_ab[idx],
+        t_ab=P.t_ab[idx],
+        rays_a=P.rays_a[idx],
+        rays_b=P.rays_b[idx],
+        rig_a=P.rig_a.take(idx),
+        rig_b=P.rig_b.take(idx),
+    )
 
 
-def visible_problems(rng: np.random.Generator, n: int, rig_a, rig_b, *, margin_px: float = 10.0,
-                     **pose_kw) -> tuple[MutualProblem, np.ndarray, np.ndarray]:
+def visible_problems(
+    rng: np.random.Generator, n: int, rig_a, rig_b, *, margin_px: float = 10.0, **pose_kw
+) -> tuple[MutualProblem, np.ndarray, np.ndarray]:
     """``n`` random poses of two :class:`markercl.rig.Rig` with all four LEDs inside both images.
 
     Draws poses with :func:`random_poses` (keyword arguments passed on) and
@@ -189,5 +234,4 @@ def c905_like_camera(distortion: bool = True, name: str = "C905-like"):
 
     f = 1000.0 / np.tan(np.radians(37.5))
     dist = [-0.05, 0.02, 0.0, 0.0, 0.0] if distortion else [0.0] * 5
-    return Camera(K=[[f, 0.0, 799.5], [0.0, f, 599.5], [0.0, 0.0, 1.0]], dist=dist, width=1600, height=1200,
-                  name=name)
+    return Camera(K=[[f, 0.0, 799.5], [0.0, f, 599.5], [0.0, 0.0, 1.0]], dist=dist, width=1600, height=1200, name=name)

@@ -41,7 +41,7 @@ MAX_ITER = 20
 # standard deviation) is taken without re-evaluating and ends the iteration: Gauss-Newton's
 # next step would be of the order of 1e-6 standard deviations (scripts/study_accuracy.py).
 TOL = 1e-4
-LAMBDA0 = 1e-6       # initial Marquardt damping (relative to diag(J^T J)): Gauss-Newton in practice
+LAMBDA0 = 1e-6  # initial Marquardt damping (relative to diag(J^T J)): Gauss-Newton in practice
 
 
 class CameraModel:
@@ -83,8 +83,10 @@ class BearingModel:
         uv = np.stack([x, y], axis=-1)
         if not jacobian:
             return uv
-        J = np.stack([(self.e1 - x[..., None] * self.m) / zs[..., None],
-                      (self.e2 - y[..., None] * self.m) / zs[..., None]], axis=-2)
+        J = np.stack(
+            [(self.e1 - x[..., None] * self.m) / zs[..., None], (self.e2 - y[..., None] * self.m) / zs[..., None]],
+            axis=-2,
+        )
         return uv, J
 
     def take(self, idx):
@@ -133,10 +135,10 @@ def residuals(R_ab, t_ab, XB, XA, model_a, model_b, obs_a, obs_b, w_a, w_b, jaco
     ``1 / sigma`` per LED. Rows: A's image L(u, v), R(u, v), then B's image.
     """
     RT = np.swapaxes(R_ab, 1, 2)
-    p = XB @ RT                              # (N, 2, 3): rows R_ab X_b
+    p = XB @ RT  # (N, 2, 3): rows R_ab X_b
     P = p + t_ab[:, None, :]
     q = XA - t_ab[:, None, :]
-    Q = q @ R_ab                             # rows R_ab^T (X_a - t_ab)
+    Q = q @ R_ab  # rows R_ab^T (X_a - t_ab)
     n = R_ab.shape[0]
     if jacobian:
         uva, Ga = model_a(P, True)
@@ -154,15 +156,26 @@ def residuals(R_ab, t_ab, XB, XA, model_a, model_b, obs_a, obs_b, w_a, w_b, jaco
     Gb = Gb * w_b[..., None, None]
     J[:, :4, :3] = _cross_last(p[:, :, None, :], Ga).reshape(n, 4, 3)
     J[:, :4, 3:] = Ga.reshape(n, 4, 3)
-    h = Gb.reshape(n, 4, 3) @ RT                              # rows h^T = g^T R^T
+    h = Gb.reshape(n, 4, 3) @ RT  # rows h^T = g^T R^T
     J[:, 4:, :3] = _cross_last(h, np.repeat(q, 2, axis=1))
     J[:, 4:, 3:] = -h
     return r, J
 
 
 def _eval(R, t, D, jacobian):
-    out = residuals(R, t, D["XB"], D["XA"], D["model_a"], D["model_b"], D["obs_a"], D["obs_b"], D["w_a"], D["w_b"],
-                    jacobian=jacobian)
+    out = residuals(
+        R,
+        t,
+        D["XB"],
+        D["XA"],
+        D["model_a"],
+        D["model_b"],
+        D["obs_a"],
+        D["obs_b"],
+        D["w_a"],
+        D["w_b"],
+        jacobian=jacobian,
+    )
     r = out[0] if jacobian else out
     with np.errstate(invalid="ignore", over="ignore"):
         cost = np.einsum("ni,ni->n", r, r)
@@ -182,11 +195,24 @@ def _take(D, idx):
     return out
 
 
-CHUNK = 8192   # rows per block (see markercl.solver.closedform.CHUNK)
+CHUNK = 8192  # rows per block (see markercl.solver.closedform.CHUNK)
 
 
-def refine(R_ab, t_ab, obs_a, obs_b, rig_a: RigGeometry, rig_b: RigGeometry, model_a, model_b, w_a, w_b, *,
-           max_iter: int = MAX_ITER, tol: float = TOL) -> RefineResult:
+def refine(
+    R_ab,
+    t_ab,
+    obs_a,
+    obs_b,
+    rig_a: RigGeometry,
+    rig_b: RigGeometry,
+    model_a,
+    model_b,
+    w_a,
+    w_b,
+    *,
+    max_iter: int = MAX_ITER,
+    tol: float = TOL,
+) -> RefineResult:
     """Levenberg-Marquardt from ``(R_ab, t_ab)`` (N, 3, 3), (N, 3) on the four observations.
 
     Args:
@@ -217,10 +243,28 @@ def refine(R_ab, t_ab, obs_a, obs_b, rig_a: RigGeometry, rig_b: RigGeometry, mod
     for start in range(0, n, CHUNK):
         blk = slice(start, min(start + CHUNK, n))
         idx = np.arange(blk.start, blk.stop)
-        parts.append(_refine_block(R_ab[blk], t_ab[blk], obs_a[blk], obs_b[blk], rig_a.take(blk), rig_b.take(blk),
-                                   model_a.take(idx), model_b.take(idx), w_a[blk], w_b[blk], max_iter, tol))
-    return RefineResult(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in
-                           ("R_ab", "t_ab", "cost", "residual", "covariance", "iterations", "converged", "finite")})
+        parts.append(
+            _refine_block(
+                R_ab[blk],
+                t_ab[blk],
+                obs_a[blk],
+                obs_b[blk],
+                rig_a.take(blk),
+                rig_b.take(blk),
+                model_a.take(idx),
+                model_b.take(idx),
+                w_a[blk],
+                w_b[blk],
+                max_iter,
+                tol,
+            )
+        )
+    return RefineResult(
+        **{
+            f: np.concatenate([getattr(p, f) for p in parts])
+            for f in ("R_ab", "t_ab", "cost", "residual", "covariance", "iterations", "converged", "finite")
+        }
+    )
 
 
 def _refine_block(R_ab, t_ab, obs_a, obs_b, rig_a, rig_b, model_a, model_b, w_a, w_b, max_iter, tol):
@@ -229,10 +273,16 @@ def _refine_block(R_ab, t_ab, obs_a, obs_b, rig_a, rig_b, model_a, model_b, w_a,
     n = R_ab.shape[0]
     XB = np.stack([rig_b.L_m, rig_b.R_m], axis=1)
     XA = np.stack([rig_a.L_m, rig_a.R_m], axis=1)
-    D = dict(XB=XB, XA=XA, model_a=model_a, model_b=model_b, obs_a=np.asarray(obs_a, dtype=np.float64),
-             obs_b=np.asarray(obs_b, dtype=np.float64),
-             w_a=np.broadcast_to(np.asarray(w_a, dtype=np.float64), (n, 2)) if np.ndim(w_a) < 2 else np.asarray(w_a),
-             w_b=np.broadcast_to(np.asarray(w_b, dtype=np.float64), (n, 2)) if np.ndim(w_b) < 2 else np.asarray(w_b))
+    D = dict(
+        XB=XB,
+        XA=XA,
+        model_a=model_a,
+        model_b=model_b,
+        obs_a=np.asarray(obs_a, dtype=np.float64),
+        obs_b=np.asarray(obs_b, dtype=np.float64),
+        w_a=np.broadcast_to(np.asarray(w_a, dtype=np.float64), (n, 2)) if np.ndim(w_a) < 2 else np.asarray(w_a),
+        w_b=np.broadcast_to(np.asarray(w_b, dtype=np.float64), (n, 2)) if np.ndim(w_b) < 2 else np.asarray(w_b),
+    )
     out_R = np.full((n, 3, 3), np.nan)
     out_t = np.full((n, 3), np.nan)
     out_JTJ = np.full((n, 6, 6), np.nan)
@@ -313,8 +363,16 @@ def _refine_block(R_ab, t_ab, obs_a, obs_b, rig_a, rig_b, model_a, model_b, w_a,
     resid[~finite] = np.nan
     cov = _spd_inverse(out_JTJ)
     cov[~finite] = np.nan
-    return RefineResult(R_ab=out_R, t_ab=out_t, cost=out_cost, residual=resid, covariance=cov, iterations=out_it,
-                        converged=out_conv & finite, finite=finite)
+    return RefineResult(
+        R_ab=out_R,
+        t_ab=out_t,
+        cost=out_cost,
+        residual=resid,
+        covariance=cov,
+        iterations=out_it,
+        converged=out_conv & finite,
+        finite=finite,
+    )
 
 
 def _spd_inverse(A):

@@ -35,15 +35,15 @@ class RigGeometry:
     the batch-first ``(M, 3)`` markers back.
     """
 
-    L: np.ndarray      # (3, M)
-    R: np.ndarray      # (3, M)
-    u: np.ndarray      # (3, M) unit rod axis L -> R
-    F: np.ndarray      # (3, M) foot point
-    S: np.ndarray      # (3, M) offset C - F
-    d: np.ndarray      # (M,) baseline
-    d_L: np.ndarray    # (M,)
-    d_R: np.ndarray    # (M,)
-    collinear: bool    # every camera of the batch on its L-R line (|S| <= 1e-12 d)
+    L: np.ndarray  # (3, M)
+    R: np.ndarray  # (3, M)
+    u: np.ndarray  # (3, M) unit rod axis L -> R
+    F: np.ndarray  # (3, M) foot point
+    S: np.ndarray  # (3, M) offset C - F
+    d: np.ndarray  # (M,) baseline
+    d_L: np.ndarray  # (M,)
+    d_R: np.ndarray  # (M,)
+    collinear: bool  # every camera of the batch on its L-R line (|S| <= 1e-12 d)
 
     @property
     def size(self) -> int:
@@ -58,7 +58,7 @@ class RigGeometry:
         return V.aos(self.R)
 
     @classmethod
-    def from_markers(cls, L, R) -> "RigGeometry":
+    def from_markers(cls, L, R) -> RigGeometry:
         """From LED positions ``L``, ``R``: ``(3,)`` or ``(M, 3)`` each, metres, camera frame."""
         L = np.atleast_2d(np.asarray(L, dtype=np.float64))
         R = np.atleast_2d(np.asarray(R, dtype=np.float64))
@@ -82,7 +82,7 @@ class RigGeometry:
         return cls(L=Lc, R=Rc, u=u, F=F, S=S, d=d, d_L=d_L, d_R=d_R, collinear=collinear)
 
     @classmethod
-    def from_rig(cls, rig) -> "RigGeometry":
+    def from_rig(cls, rig) -> RigGeometry:
         """From a :class:`markercl.rig.Rig` (cached per rig object: rigs are immutable)."""
         try:
             return _CACHE[rig]
@@ -91,20 +91,28 @@ class RigGeometry:
         g = cls.from_markers(rig.L, rig.R)
         try:
             _CACHE[rig] = g
-        except TypeError:   # not weak-referenceable: no cache
+        except TypeError:  # not weak-referenceable: no cache
             pass
         return g
 
-    def take(self, idx) -> "RigGeometry":
+    def take(self, idx) -> RigGeometry:
         """The geometry of a subset of the batch (no-op for a shared rig)."""
         if self.size == 1:
             return self
-        return RigGeometry(L=self.L[:, idx], R=self.R[:, idx], u=self.u[:, idx], F=self.F[:, idx],
-                           S=self.S[:, idx], d=self.d[idx], d_L=self.d_L[idx], d_R=self.d_R[idx],
-                           collinear=self.collinear)
+        return RigGeometry(
+            L=self.L[:, idx],
+            R=self.R[:, idx],
+            u=self.u[:, idx],
+            F=self.F[:, idx],
+            S=self.S[:, idx],
+            d=self.d[idx],
+            d_L=self.d_L[idx],
+            d_R=self.d_R[idx],
+            collinear=self.collinear,
+        )
 
 
-_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def as_geometry(rig, n: int, name: str) -> RigGeometry:
