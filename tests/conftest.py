@@ -1,9 +1,9 @@
 """Shared test fixtures.
 
-The real file-format samples live outside the project, in
-``../shared/fixtures/formats/`` beside the checkout (or where
-``MARKERCL_FIXTURES`` points); tests that need them skip, with the reason,
-where the folder is absent. They are never copied into the project.
+The real file-format samples (Motive exports, OpenCV and ROS calibration
+files written by other tools) are in ``tests/data/formats/``, copied with
+their licences (``tests/data/formats/LICENSES.md``); ``MARKERCL_FIXTURES``
+points the tests at another folder of such files.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-FIXTURES = Path(os.environ.get("MARKERCL_FIXTURES", ROOT.parent / "shared" / "fixtures" / "formats"))
+FIXTURES = Path(os.environ.get("MARKERCL_FIXTURES", ROOT / "tests" / "data" / "formats"))
 
 
 @pytest.fixture
