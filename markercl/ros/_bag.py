@@ -158,9 +158,14 @@ def _resolve(p: Path) -> _Resolved:
 
 
 def _default_typestore(fmt: str):
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    return get_typestore(Stores.ROS1_NOETIC if fmt == "ros1" else getattr(Stores, DEFAULT_ROS2_STORE))
+    if fmt != "ros1":
+        return get_typestore(getattr(Stores, DEFAULT_ROS2_STORE))
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    if "tf2_msgs/msg/TFMessage" not in ts.types:  # rosbags' Noetic store has no tf2_msgs
+        ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+    return ts
 
 
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -573,6 +578,22 @@ def format_topics(summary: BagSummary) -> str:
 
 
 # ------------------------------------------------------------------------------------- writing
+_NP_TYPES = {
+    "int8": "int8",
+    "uint8": "uint8",
+    "byte": "uint8",
+    "char": "uint8",
+    "int16": "int16",
+    "uint16": "uint16",
+    "int32": "int32",
+    "uint32": "uint32",
+    "int64": "int64",
+    "uint64": "uint64",
+    "float32": "float32",
+    "float64": "float64",
+}
+
+
 class BagWriter:
     """Write a bag with rosbags' writers: ``.bag`` -> ROS 1; ``.mcap`` / ``.db3`` -> one ROS 2
     storage file (written in a temporary bag folder beside it, then moved into place, so a reader
@@ -632,20 +653,37 @@ class BagWriter:
     def msg(self, msgtype: str, **fields):
         """A message of ``msgtype`` (``geometry_msgs/msg/PoseStamped``) for this bag's ROS version.
 
-        ROS 1 spellings of fields that ROS 2 renamed (CameraInfo ``D, K, R, P``) are filled from
-        the lower-case names, and a ROS 1 ``Header`` gets ``seq = 0``.
+        Fields not given get ROS's defaults (zeros, empty strings and sequences, default
+        sub-messages). ROS 1 spellings of fields that ROS 2 renamed (CameraInfo ``D, K, R, P``)
+        are filled from the lower-case names.
         """
-        cls = self.typestore.types[normalize_type(msgtype)]
-        names = [f for f in cls.__dataclass_fields__ if f != "__msgtype__"]
+        name = normalize_type(msgtype)
+        cls = self.typestore.types[name]
+        _, defs = self.typestore.fielddefs[name]
         kw = {}
-        for name in names:
-            if name in fields:
-                kw[name] = fields[name]
-            elif name.lower() in fields:
-                kw[name] = fields[name.lower()]
-            elif name == "seq":
-                kw[name] = 0
+        for field_name, desc in defs:
+            if field_name in fields:
+                kw[field_name] = fields[field_name]
+            elif field_name.lower() in fields:
+                kw[field_name] = fields[field_name.lower()]
+            else:
+                kw[field_name] = self._default(desc)
         return cls(**kw)
+
+    def _default(self, desc):
+        import numpy as np
+
+        kind, arg = desc
+        kind = int(kind)
+        if kind == 1:  # a base type
+            t = arg[0]
+            return "" if t == "string" else (False if t == "bool" else 0)
+        if kind == 2:  # a message
+            return self.msg(arg)
+        sub, n = arg
+        if int(sub[0]) == 1 and sub[1][0] not in ("string", "bool"):
+            return np.zeros(n if kind == 3 else 0, dtype=_NP_TYPES.get(sub[1][0], "float64"))
+        return [self._default(sub) for _ in range(n if kind == 3 else 0)]
 
     def header(self, t_ns: int, frame_id: str = ""):
         """A ``std_msgs/Header`` with ``stamp = t_ns``."""
