@@ -31,147 +31,16 @@ import csv
 import math
 import os
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from markercl.errors import InputFileError, MocapFormatError
-from markercl.geometry import matrix_from_quat_xyzw
+from markercl.io.motive import read_motive_csv
 from markercl.io.poses import parse_tum
+from markercl.io.trajectory import BodyTrajectory, make_trajectory
 
-__all__ = ["BodyTrajectory", "read_mocap", "list_bodies", "mocap_kind"]
-
-
-@dataclass(frozen=True)
-class BodyTrajectory:
-    """Timed poses ``T_w_body(t)`` of one tracked body; tracked samples only.
-
-    Convention: ``X_w = R_w_body @ X_body + t_w_body``; ``w`` is the file's
-    reference frame (``reference``), metres, seconds, quaternions scalar last
-    (``docs/conventions.md``).
-
-    Attributes:
-        name: the body's name (Motive asset name; ``""`` for single-body files).
-        time_s: ``(N,)`` sample times, strictly increasing, in the file's clock.
-        t_w_body: ``(N, 3)`` positions of the body's origin in ``w`` (metres).
-        quat_xyzw: ``(N, 4)`` unit quaternions of ``R_w_body`` (``qw >= 0`` not
-            guaranteed; either sign is the same rotation). All NaN when the file
-            gives positions only (``has_orientation`` is False).
-        untracked_time_s: ``(K,)`` times of the rows where the body was not
-            tracked (blank cells): skipped, never read as zeros.
-        frame: ``(N,)`` the file's frame numbers, or None.
-        source: the file it came from.
-        reference: a short description of ``w``.
-        kind: what the file called it (``Rigid Body``, ``Bone``, ``TUM``, ...).
-    """
-
-    name: str
-    time_s: np.ndarray
-    t_w_body: np.ndarray
-    quat_xyzw: np.ndarray
-    untracked_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    frame: np.ndarray | None = None
-    source: str | None = None
-    reference: str = "mocap world"
-    kind: str = ""
-
-    def __post_init__(self):
-        n = np.asarray(self.time_s).shape[0]
-        if np.asarray(self.t_w_body).shape != (n, 3) or np.asarray(self.quat_xyzw).shape != (n, 4):
-            raise ValueError(
-                f"BodyTrajectory: expected (N,), (N, 3), (N, 4), got {np.shape(self.time_s)}, "
-                f"{np.shape(self.t_w_body)}, {np.shape(self.quat_xyzw)}"
-            )
-
-    def __len__(self) -> int:
-        return int(self.time_s.shape[0])
-
-    @property
-    def has_orientation(self) -> bool:
-        """True when every sample has a quaternion."""
-        return bool(len(self) > 0 and np.all(np.isfinite(self.quat_xyzw)))
-
-    @property
-    def R_w_body(self) -> np.ndarray:
-        """``(N, 3, 3)`` rotation matrices (NaN without orientation)."""
-        if not self.has_orientation:
-            return np.full((len(self), 3, 3), np.nan)
-        return matrix_from_quat_xyzw(self.quat_xyzw)
-
-    @property
-    def n_untracked(self) -> int:
-        return int(np.asarray(self.untracked_time_s).shape[0])
-
-    @property
-    def median_interval_s(self) -> float:
-        """Median time between consecutive samples (NaN for fewer than two)."""
-        if len(self) < 2:
-            return math.nan
-        return float(np.median(np.diff(self.time_s)))
-
-    def describe(self) -> str:
-        span = f"{self.time_s[0]:.3f}..{self.time_s[-1]:.3f} s" if len(self) else "empty"
-        what = f"{self.kind} {self.name!r}" if self.name else (self.kind or "trajectory")
-        return (
-            f"{what}: {len(self)} tracked samples ({span}), {self.n_untracked} untracked, "
-            f"{'pose' if self.has_orientation else 'position only'}, in {self.reference}"
-        )
-
-
-def make_trajectory(
-    name: str,
-    time_s,
-    t_w_body,
-    quat_xyzw,
-    *,
-    untracked_time_s=None,
-    frame=None,
-    source=None,
-    reference: str = "mocap world",
-    kind: str = "",
-) -> BodyTrajectory:
-    """Build a :class:`BodyTrajectory`: rows with NaN positions become untracked, times are sorted.
-
-    Exact duplicate times keep their first sample. Used by the readers; also
-    convenient in tests and scripts.
-    """
-    time_s = np.asarray(time_s, dtype=np.float64).reshape(-1)
-    n = time_s.size
-    t = np.asarray(t_w_body, dtype=np.float64).reshape(n, 3)
-    q = np.asarray(quat_xyzw, dtype=np.float64).reshape(n, 4) if quat_xyzw is not None else np.full((n, 4), np.nan)
-    fr = None if frame is None else np.asarray(frame).reshape(n)
-    has_q = bool(np.any(np.all(np.isfinite(q), axis=1)))
-    tracked = np.all(np.isfinite(t), axis=1) & np.isfinite(time_s)
-    if has_q:
-        tracked &= np.all(np.isfinite(q), axis=1)
-    un = [time_s[~tracked & np.isfinite(time_s)]]
-    if untracked_time_s is not None:
-        un.append(np.asarray(untracked_time_s, dtype=np.float64).reshape(-1))
-    untracked = np.sort(np.concatenate(un))
-    time_s, t, q = time_s[tracked], t[tracked], q[tracked]
-    fr = None if fr is None else fr[tracked]
-    order = np.argsort(time_s, kind="stable")
-    time_s, t, q = time_s[order], t[order], q[order]
-    fr = None if fr is None else fr[order]
-    keep = np.ones(time_s.size, dtype=bool)
-    keep[1:] = np.diff(time_s) > 0
-    if has_q:
-        nq = np.linalg.norm(q, axis=1, keepdims=True)
-        q = q / nq
-    else:
-        q = np.full_like(q, np.nan)
-    return BodyTrajectory(
-        name=name,
-        time_s=time_s[keep],
-        t_w_body=t[keep],
-        quat_xyzw=q[keep],
-        untracked_time_s=untracked,
-        frame=None if fr is None else fr[keep],
-        source=None if source is None else str(source),
-        reference=reference,
-        kind=kind,
-    )
+__all__ = ["BodyTrajectory", "make_trajectory", "read_mocap", "list_bodies", "mocap_kind"]
 
 
 def _read_text(p: Path) -> str:
@@ -239,8 +108,6 @@ def read_mocap(path: str | os.PathLike, body: str | None = None) -> BodyTrajecto
     text = _read_text(p)
     kind = _kind_of(_first_content_line(text))
     if kind == "motive":
-        from markercl.io.motive import read_motive_csv
-
         take = read_motive_csv(p)
         if body is None:
             if not take.bodies:
@@ -262,8 +129,6 @@ def list_bodies(path: str | os.PathLike) -> list[str]:
     text = _read_text(p)
     kind = _kind_of(_first_content_line(text))
     if kind == "motive":
-        from markercl.io.motive import read_motive_csv
-
         return list(read_motive_csv(p).bodies)
     if kind == "csv":
         header, rows = _csv_rows(p, text)

@@ -21,14 +21,20 @@ listed in ``docs/evaluation.md`` and keys on the header rows' labels.
 
 from __future__ import annotations
 
+import csv
 import io
 import math
+import os
+import re
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from markercl.errors import MocapFormatError
 from markercl.io.files import atomic_open
+from markercl.io.trajectory import BodyTrajectory, make_trajectory
 
 __all__ = [
     "MotiveBody",
@@ -93,8 +99,16 @@ def write_motive_csv(
         bodies: rigid bodies; a body's row is blank where its position is NaN.
         version: ``"1.21"`` (unlabelled header rows, ``Time``) or ``"1.23"``
             (labelled ``Type``/``Name``/``ID`` rows, ``Time (Seconds)``).
+        frame_rate: the ``Capture``/``Export Frame Rate`` stated in the header (Hz).
         length_units: ``Meters``, ``Centimeters`` or ``Millimeters``.
+        take_name, start_time, start_frame: header fields.
         crlf: Windows line endings, as Motive on Windows writes them.
+
+    Returns:
+        ``path``.
+
+    Raises:
+        ValueError: an unknown version or unit.
     """
     times = np.asarray(times, dtype=np.float64).reshape(-1)
     return write_motive_csv_chunks(
@@ -114,7 +128,7 @@ def write_motive_csv(
 def write_motive_csv_chunks(
     path: str | Path,
     n: int,
-    chunks,
+    chunks: Iterable[tuple[np.ndarray, list[MotiveBody]]],
     *,
     version: str = "1.23",
     frame_rate: float = 120.0,
@@ -130,6 +144,18 @@ def write_motive_csv_chunks(
     order; ``n`` is the total number of rows (the header states it). The file
     is written to a temporary name and renamed into place, so memory stays
     flat however long the take.
+
+    Args:
+        path: the file to write.
+        n: the total number of rows.
+        chunks: ``(times (k,), bodies)`` pieces; the options are those of :func:`write_motive_csv`.
+
+    Returns:
+        ``path``.
+
+    Raises:
+        ValueError: an unknown version or unit, or chunks that do not add up to ``n`` rows
+            (the partial file is removed).
     """
     if version not in ("1.21", "1.23"):
         raise ValueError("version must be '1.21' or '1.23'")
@@ -285,10 +311,11 @@ class MotiveTake:
         rotation_type: ``"Quaternion"`` or an Euler order such as ``"XYZ"``.
         n_rows: data rows in the file.
         bodies: the 6-DoF assets (rigid bodies, bones) by name, as
-            :class:`~markercl.io.mocap.BodyTrajectory` in the mocap world.
+            :class:`~markercl.io.trajectory.BodyTrajectory` in the mocap world.
         body_types: each body's ``Type`` cell (``Rigid Body``, ``Bone``...).
         markers: names of the position-only assets (markers, rigid body markers).
         warnings: things the reader assumed or skipped.
+        time_s: ``(n_rows,)`` the Time column of every data row (seconds).
     """
 
     path: str
@@ -301,8 +328,22 @@ class MotiveTake:
     body_types: dict
     markers: tuple
     warnings: tuple = ()
+    time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def frame_rate_hz(self) -> float | None:
+        """``Export Frame Rate`` (else ``Capture Frame Rate``) from the header, or None."""
+        for key in ("Export Frame Rate", "Capture Frame Rate"):
+            try:
+                rate = float(self.metadata.get(key, ""))
+            except ValueError:
+                continue
+            if math.isfinite(rate) and rate > 0:
+                return rate
+        return None
 
     def describe_bodies(self) -> str:
+        """Which rigid bodies the file holds, or, without any, what it holds instead."""
         if self.bodies:
             return "the rigid bodies in this file are: " + ", ".join(repr(n) for n in self.bodies)
         what = (
@@ -314,14 +355,18 @@ class MotiveTake:
             f"this file has no rigid bodies: it holds {what}; export the take from Motive with 'Rigid Bodies' enabled"
         )
 
-    def body(self, name: str):
+    def body(self, name: str) -> BodyTrajectory:
         """The trajectory of the body ``name``.
+
+        Args:
+            name: the asset name (case-sensitive, as Motive writes it).
+
+        Returns:
+            Its tracked samples in the mocap world.
 
         Raises:
             MocapFormatError: no such body; the message lists the bodies there are.
         """
-        from markercl.errors import MocapFormatError
-
         if name in self.bodies:
             return self.bodies[name]
         close = [n for n in self.bodies if n.strip().lower() == str(name).strip().lower()]
@@ -333,15 +378,11 @@ class MotiveTake:
 
 def _csv_cells(line: str) -> list[str]:
     if '"' in line:
-        import csv
-
         return next(csv.reader([line]))
     return line.split(",")
 
 
 def _euler_order(value: str) -> str | None:
-    import re
-
     m = re.fullmatch(r"\s*(?:euler\s*)?([xyzXYZ]{3})\s*", value or "")
     if not m:
         return None
@@ -349,35 +390,33 @@ def _euler_order(value: str) -> str | None:
     return order if order in EULER_ORDERS else None
 
 
-def read_motive_csv(path: str | Path) -> MotiveTake:
-    """Read an OptiTrack Motive CSV export (format versions 1.2x).
+@dataclass
+class _Header:
+    """The header block of an export: where the columns are and what they hold."""
 
-    The header is keyed on its labels, not on fixed offsets: the first row's
-    key/value pairs (``Format Version``, ``Rotation Type``, ``Length Units``...),
-    the ``Type``/``Name``/``ID``/``Parent`` rows (labelled from 1.23 on; in 1.21
-    they are unlabelled and come in that order), the row of measurement kinds
-    (``Rotation``, ``Position``, ...) and the ``Frame,Time,...`` row of axes.
-    Columns the axes row marks as ``TimeCode`` (1.24) or that have no asset are
-    ignored. A body is any asset with both ``Rotation`` and ``Position`` columns
-    (rigid bodies; skeleton bones too); markers are listed, not read.
+    axis_at: int  # line index (0-based) of the 'Frame,Time,...' row
+    axes: list[str]
+    kinds: list[str]
+    rows: dict[str, list[str]]  # 'type', 'name', 'id', 'parent' rows by label
+    time_col: int
+    time_scale: float
 
-    Conventions (``docs/evaluation.md``): positions are converted to metres from
-    ``Length Units``; quaternions are read from the columns labelled
-    ``X, Y, Z, W`` (any sign); Euler angles (``Rotation Type`` ``XYZ`` ...) are
-    degrees about the columns labelled ``X, Y, Z``, composed as Motive
-    documents them: *relative* (intrinsic) rotations in the stated order, e.g.
-    ``XYZ`` gives ``R = Rx(x) Ry(y) Rz(z)``. Rows where any of a body's cells are
-    blank (tracking lost) are not samples of that body: they are counted and
-    their times kept in ``untracked_time_s``, never read as zeros.
+    def cell(self, label: str, j: int) -> str:
+        row = self.rows.get(label) if label != "kind" else self.kinds
+        return row[j] if row is not None and j < len(row) else ""
 
-    Raises:
-        MocapFormatError: not a Motive export, a header that cannot be
-            understood, a cell that is not a number (with its line and column).
-    """
-    from markercl.errors import MocapFormatError
-    from markercl.io.mocap import make_trajectory
 
-    p = Path(path)
+@dataclass
+class _Assets:
+    """The columns of the 6-DoF bodies, the markers, and which markers belong to which body."""
+
+    bodies: dict[str, tuple[list[int], list[int]]]  # name -> (rotation columns, position columns)
+    body_types: dict[str, str]
+    markers: list[str]
+    marker_cols: dict[str, list[int]]  # body name -> the position columns of its own markers
+
+
+def _read_lines(p: Path) -> list[str]:
     if not p.is_file():
         raise MocapFormatError(p, "file not found")
     try:
@@ -391,25 +430,25 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
     lines = text.splitlines()  # LF, CRLF and CR alike
     if not lines:
         raise MocapFormatError(p, "empty file")
-    row0 = [c.strip() for c in _csv_cells(lines[0])]
+    return lines
+
+
+def _metadata(p: Path, first_line: str) -> dict[str, str]:
+    row0 = [c.strip() for c in _csv_cells(first_line)]
     if not row0 or row0[0] != "Format Version":
         raise MocapFormatError(
             p,
             "not an OptiTrack Motive CSV export: its first row does not begin with "
             "'Format Version' (a Motive export with 'Header Information' on does)",
         )
-    meta = {}
-    for k in range(0, len(row0) - 1, 2):
-        if row0[k]:
-            meta[row0[k]] = row0[k + 1]
-    version = meta.get("Format Version", "")
-    warnings: list[str] = []
+    return {row0[k]: row0[k + 1] for k in range(0, len(row0) - 1, 2) if row0[k]}
 
-    # --- header rows -------------------------------------------------------------------------
+
+def _header(p: Path, lines: list[str], version: str) -> _Header:
+    """The header rows, keyed on their labels (1.23 on) or their order (1.21)."""
     axis_at = None
     for i in range(1, min(len(lines), _MAX_HEADER_ROWS)):
-        first = lines[i].split(",", 1)[0].strip().strip('"')
-        if first.lower() == "frame":
+        if lines[i].split(",", 1)[0].strip().strip('"').lower() == "frame":
             axis_at = i
             break
     if axis_at is None:
@@ -434,40 +473,35 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
             labelled[label] = cells
         else:
             unlabelled.append(cells)
-    if not unlabelled:
-        if len(axes) <= 2:
-            kinds = []
-        else:
-            raise MocapFormatError(
-                p, "no row of measurement kinds (Rotation, Position, ...) above the 'Frame,Time,...' row"
-            )
-    else:
+    if unlabelled:
         kinds = unlabelled[-1]  # the row right above the axes (',,Rotation,...'), unlabelled in every version
-    rest = unlabelled[:-1]
+    elif len(axes) <= 2:
+        kinds = []
+    else:
+        raise MocapFormatError(
+            p, "no row of measurement kinds (Rotation, Position, ...) above the 'Frame,Time,...' row"
+        )
     order = [k for k in ("type", "name", "id") if k not in labelled]
-    for k, cells in zip(order, rest):  # format 1.21: unlabelled Type, Name, ID rows, in that order
+    for k, cells in zip(order, unlabelled[:-1]):  # format 1.21: unlabelled Type, Name, ID rows, in that order
         labelled[k] = cells
-    ncols = len(axes)
-    if ncols > 2 and ("type" not in labelled or "name" not in labelled):
+    if len(axes) > 2 and ("type" not in labelled or "name" not in labelled):
         raise MocapFormatError(p, f"cannot find the Type and Name rows of this Motive export (format {version})")
-
-    def cell(row, j):
-        return row[j] if row is not None and j < len(row) else ""
-
-    lower_axes = [a.lower() for a in axes]
+    lower = [a.lower() for a in axes]
     time_col = next(
-        (j for j, a in enumerate(lower_axes) if a == "time" or a.startswith("time (") or a.startswith("time(")), None
+        (j for j, a in enumerate(lower) if a == "time" or a.startswith("time (") or a.startswith("time(")), None
     )
-    frame_col = 0
     if time_col is None:
         raise MocapFormatError(p, f"no Time column in the row {lines[axis_at][:80]!r}")
     time_scale = 1.0
-    if "millisecond" in lower_axes[time_col]:
+    if "millisecond" in lower[time_col]:
         time_scale = 1e-3
-    elif "(" in lower_axes[time_col] and "second" not in lower_axes[time_col]:
+    elif "(" in lower[time_col] and "second" not in lower[time_col]:
         raise MocapFormatError(p, f"unknown time unit in column {axes[time_col]!r}")
+    return _Header(axis_at, axes, kinds, labelled, time_col, time_scale)
 
-    # --- units and rotation type ---------------------------------------------------------------
+
+def _units_and_rotation(p: Path, meta: dict[str, str], warnings: list[str]) -> tuple[str, float, str | None]:
+    """``(length units, metres per unit, Euler order or None for quaternions)`` from the first row."""
     units = meta.get("Length Units", "")
     if units:
         if units.lower() not in METRES_PER_UNIT:
@@ -480,142 +514,235 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
     else:
         units, to_m = "Meters", 1.0
         warnings.append("no 'Length Units' in the header: positions taken as metres")
-    rot_type_text = meta.get("Rotation Type", "")
+    rot_text = meta.get("Rotation Type", "")
     euler = None
-    if rot_type_text:
-        if rot_type_text.lower() != "quaternion":
-            euler = _euler_order(rot_type_text)
-            if euler is None:
-                raise MocapFormatError(
-                    p,
-                    f"Rotation Type {rot_type_text!r} not understood (Quaternion or an Euler "
-                    f"order: {', '.join(EULER_ORDERS)})",
-                    key="Rotation Type",
-                )
-    rotation_type = euler or "Quaternion"
+    if rot_text and rot_text.lower() != "quaternion":
+        euler = _euler_order(rot_text)
+        if euler is None:
+            raise MocapFormatError(
+                p,
+                f"Rotation Type {rot_text!r} not understood (Quaternion or an Euler order: {', '.join(EULER_ORDERS)})",
+                key="Rotation Type",
+            )
+    return units, to_m, euler
 
-    # --- group the columns by asset ------------------------------------------------------------
-    types, names, ids = labelled.get("type"), labelled.get("name"), labelled.get("id")
-    parents = labelled.get("parent")
+
+def _rotation_columns(p: Path, t: str, n: str, c: dict, euler: str | None, rot_text: str) -> list[int]:
+    """A body's rotation columns in reading order (``X, Y, Z, W``, or ``X, Y, Z`` for Euler angles)."""
+    if euler is None:
+        need = ("X", "Y", "Z", "W")
+        if not all(("rotation", a) in c for a in need):
+            if rot_text:
+                raise MocapFormatError(
+                    p, f"{t} {n!r}: Rotation Type is Quaternion but its rotation columns are not labelled X, Y, Z, W"
+                )
+            raise MocapFormatError(
+                p,
+                f"{t} {n!r}: rotation columns without W and no Rotation Type in the header: "
+                "cannot tell the Euler order",
+            )
+        return [c[("rotation", a)] for a in need]
+    if ("rotation", "W") in c or not all(("rotation", a) in c for a in "XYZ"):
+        raise MocapFormatError(
+            p, f"{t} {n!r}: Rotation Type is {rot_text} but the rotation columns are not labelled X, Y, Z"
+        )
+    return [c[("rotation", a)] for a in "XYZ"]
+
+
+def _assets(p: Path, h: _Header, euler: str | None, rot_text: str) -> _Assets:
+    """Group the columns by asset (``Type``, ``Name``): bodies have rotation and position, markers position only."""
+    lower_axes = [a.lower() for a in h.axes]
     groups: dict[tuple[str, str], dict] = {}
-    for j in range(ncols):
-        if j in (frame_col, time_col) or lower_axes[j].startswith("timecode"):
+    for j in range(len(h.axes)):
+        if j in (0, h.time_col) or lower_axes[j].startswith("timecode"):
             continue
-        t, n = cell(types, j), cell(names, j)
+        t, n = h.cell("type", j), h.cell("name", j)
         if not t and not n:
             continue  # e.g. the TimeCode column's empty header cells
-        g = groups.setdefault((t, n), {"cols": {}, "id": cell(ids, j), "parent": cell(parents, j)})
-        key = (cell(kinds, j).lower(), axes[j].upper())
-        g["cols"].setdefault(key, j)
-    bodies_cols = {}
-    body_types = {}
-    markers = []
+        g = groups.setdefault((t, n), {"cols": {}, "id": h.cell("id", j)})
+        g["cols"].setdefault((h.cell("kind", j).lower(), h.axes[j].upper()), j)
+    bodies: dict[str, tuple[list[int], list[int]]] = {}
+    body_types: dict[str, str] = {}
+    body_ids: dict[str, str] = {}
+    markers: list[tuple[str, str, str, list[int]]] = []  # (type, name, id, position columns)
     for (t, n), g in groups.items():
         c = g["cols"]
         has_rot = any(k == "rotation" for k, _ in c)
         has_pos = all(("position", a) in c for a in "XYZ")
         if has_rot and has_pos:
-            if n in bodies_cols:
+            if n in bodies:
                 raise MocapFormatError(p, f"two assets named {n!r} ({body_types[n]} and {t})")
-            if euler is None:
-                need = ("X", "Y", "Z", "W")
-                if not all(("rotation", a) in c for a in need):
-                    if rot_type_text:
-                        raise MocapFormatError(
-                            p,
-                            f"{t} {n!r}: Rotation Type is Quaternion but its rotation "
-                            "columns are not labelled X, Y, Z, W",
-                        )
-                    raise MocapFormatError(
-                        p,
-                        f"{t} {n!r}: rotation columns without W and no Rotation Type in "
-                        "the header: cannot tell the Euler order",
-                    )
-                rot = [c[("rotation", a)] for a in need]
-            else:
-                if ("rotation", "W") in c or not all(("rotation", a) in c for a in "XYZ"):
-                    raise MocapFormatError(
-                        p,
-                        f"{t} {n!r}: Rotation Type is {rot_type_text} but the rotation "
-                        "columns are not labelled X, Y, Z",
-                    )
-                rot = [c[("rotation", a)] for a in "XYZ"]
-            bodies_cols[n] = (rot, [c[("position", a)] for a in "XYZ"])
+            bodies[n] = (_rotation_columns(p, t, n, c, euler, rot_text), [c[("position", a)] for a in "XYZ"])
             body_types[n] = t
+            body_ids[n] = g["id"]
         elif has_pos:
-            markers.append(n)
+            markers.append((t, n, g["id"], [c[("position", a)] for a in "XYZ"]))
+    # a body's own markers: its "Rigid Body Marker"s (named <body>_<k>, with the body's ID) and its
+    # labelled "Marker"s (named <body>:<marker>)
+    marker_cols: dict[str, list[int]] = {n: [] for n in bodies}
+    for t, mn, mid, cols in markers:
+        for n in bodies:
+            rb_marker = t.lower() == "rigid body marker" and (mn.startswith(n + "_") or (mid and mid == body_ids[n]))
+            if rb_marker or mn.startswith(n + ":"):
+                marker_cols[n] += cols
+    return _Assets(bodies, body_types, [m[1] for m in markers], marker_cols)
 
-    # --- data rows -----------------------------------------------------------------------------
-    wanted = sorted({j for rot, pos in bodies_cols.values() for j in rot + pos})
-    times, frames, values, linenos = [], [], [], []
+
+def _data(p: Path, lines: list[str], h: _Header, wanted: list[int]) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """The data rows: ``(time_s (N,), frame cells, values (N, len(wanted)) with NaN for blank cells)``."""
     from operator import itemgetter
 
-    pick = itemgetter(*wanted) if wanted else (lambda cells: ())
+    times, frames, values, linenos = [], [], [], []
+    pick = itemgetter(*wanted) if len(wanted) > 1 else (lambda cells: (cells[wanted[0]],)) if wanted else None
     last = max(wanted) if wanted else -1
-    for lineno in range(axis_at + 2, len(lines) + 1):
+    for lineno in range(h.axis_at + 2, len(lines) + 1):
         ln = lines[lineno - 1]
         if not ln.strip():
             continue
         cells = _csv_cells(ln)
-        if len(cells) <= time_col:
+        if len(cells) <= h.time_col:
             raise MocapFormatError(p, f"line {lineno}: {len(cells)} cells, no Time")
         try:
-            times.append(float(cells[time_col]))
+            times.append(float(cells[h.time_col]))
         except ValueError:
-            raise MocapFormatError(p, f"line {lineno}: Time {cells[time_col]!r} is not a number") from None
-        frames.append(cells[frame_col].strip())
-        if len(cells) > last:
-            values.append(pick(cells) if len(wanted) > 1 else (pick(cells),))
+            raise MocapFormatError(p, f"line {lineno}: Time {cells[h.time_col]!r} is not a number") from None
+        frames.append(cells[0].strip())
+        if pick is None:
+            values.append(())
+        elif len(cells) > last:
+            values.append(pick(cells))
         else:  # a short row (trailing cells left out): blank
             values.append([cells[j] if j < len(cells) else "" for j in wanted])
         linenos.append(lineno)
     n_rows = len(times)
-    time_s = np.array(times, dtype=np.float64) * time_scale
+    time_s = np.array(times, dtype=np.float64) * h.time_scale
     if not np.all(np.isfinite(time_s)):
         k = int(np.flatnonzero(~np.isfinite(time_s))[0])
         raise MocapFormatError(p, f"line {linenos[k]}: Time is not finite")
+    if not wanted:
+        return time_s, frames, np.zeros((n_rows, 0))
+    arr = np.char.strip(np.array(values, dtype=str).reshape(n_rows, len(wanted)))
+    blank = arr == ""
+    try:
+        return time_s, frames, np.where(blank, "nan", arr).astype(np.float64)
+    except ValueError:
+        pass
+    for r in range(n_rows):  # find the cell that is not a number, to name it
+        for k, s in enumerate(arr[r]):
+            try:
+                if s:
+                    float(s)
+            except ValueError:
+                j = wanted[k]
+                raise MocapFormatError(
+                    p,
+                    f"line {linenos[r]}: column {j + 1} ({h.cell('name', j)} {h.cell('kind', j)} {h.axes[j]}): "
+                    f"{str(s)!r} is not a number",
+                ) from None
+    raise AssertionError("unreachable: a cell failed to convert but every cell converts")
+
+
+def _tracked_rows(
+    n: str, r: np.ndarray, t: np.ndarray, marks: np.ndarray | None, euler: str | None, warnings: list[str]
+) -> np.ndarray:
+    """``(N,)`` the rows where body ``n`` was tracked, from its rotation ``r``, position ``t`` (NaN blank)
+    and its own markers' cells ``marks`` (None when the export has none), with a warning per kind of
+    untracked row that is not simply blank."""
+    tracked = np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(t), axis=1)
+    partial = ~tracked & (np.any(np.isfinite(r), axis=1) | np.any(np.isfinite(t), axis=1))
+    if np.any(partial):
+        warnings.append(f"{n!r}: {int(partial.sum())} rows with some but not all cells blank: untracked")
+    if euler is None:
+        norm = np.linalg.norm(np.where(tracked[:, None], r, 1.0), axis=1)
+        bad = tracked & ((norm < 0.5) | (norm > 1.5))
+        if np.any(bad):
+            warnings.append(
+                f"{n!r}: {int(bad.sum())} rows with a quaternion far from unit norm (e.g. all zeros): untracked"
+            )
+            tracked &= ~bad
+        identity = np.all(r[:, :3] == 0, axis=1) & (np.abs(r[:, 3]) == 1)
+    else:
+        identity = np.all(r == 0, axis=1)
+    # Some exports write an untracked body as position 0,0,0 and rotation 0,0,0,1 (or Euler 0,0,0) while
+    # all of its markers are blank: not a pose at the origin. Without marker columns the exact zero pose
+    # is taken the same way (measurement noise never gives exact zeros in 6 decimals).
+    zero = tracked & identity & np.all(t == 0, axis=1)
+    if marks is not None and marks.shape[1]:
+        zero &= np.all(~np.isfinite(marks), axis=1)
+    if np.any(zero):
+        why = "and all of its markers blank" if marks is not None and marks.shape[1] else "(no marker columns)"
+        warnings.append(
+            f"{n!r}: {int(zero.sum())} rows at exactly position 0,0,0 with no rotation {why}: "
+            "Motive's way of writing an untracked frame; read as untracked"
+        )
+        tracked &= ~zero
+    return tracked
+
+
+def read_motive_csv(path: str | os.PathLike) -> MotiveTake:
+    """Read an OptiTrack Motive CSV export (format versions 1.2x).
+
+    The header is keyed on its labels, not on fixed offsets: the first row's
+    key/value pairs (``Format Version``, ``Rotation Type``, ``Length Units``...),
+    the ``Type``/``Name``/``ID``/``Parent`` rows (labelled from 1.23 on; in 1.21
+    they are unlabelled and come in that order), the row of measurement kinds
+    (``Rotation``, ``Position``, ...) and the ``Frame,Time,...`` row of axes.
+    Columns the axes row marks as ``TimeCode`` (1.24) or that have no asset are
+    ignored. A body is any asset with both ``Rotation`` and ``Position`` columns
+    (rigid bodies; skeleton bones too); markers are listed, not read.
+
+    Convention (``docs/evaluation.md``): positions are converted to metres from
+    ``Length Units``; quaternions are read from the columns labelled
+    ``X, Y, Z, W`` (any sign); Euler angles (``Rotation Type`` ``XYZ`` ...) are
+    degrees about the columns labelled ``X, Y, Z``, composed as Motive
+    documents them: *relative* (intrinsic) rotations in the stated order, e.g.
+    ``XYZ`` gives ``R = Rx(x) Ry(y) Rz(z)``. Rows where any of a body's cells are
+    blank (tracking lost) are not samples of that body: they are counted and
+    their times kept in ``untracked_time_s``, never read as zeros; so are rows
+    at exactly the origin with no rotation while the body's markers are blank
+    (how some exports write an untracked frame), with a warning.
+
+    Args:
+        path: the export.
+
+    Returns:
+        A :class:`MotiveTake` with every body's trajectory.
+
+    Raises:
+        MocapFormatError: not a Motive export, a header that cannot be
+            understood, a cell that is not a number (with its line and column).
+    """
+    p = Path(path)
+    lines = _read_lines(p)
+    meta = _metadata(p, lines[0])
+    version = meta.get("Format Version", "")
+    warnings: list[str] = []
+    h = _header(p, lines, version)
+    units, to_m, euler = _units_and_rotation(p, meta, warnings)
+    rot_text = meta.get("Rotation Type", "")
+    assets = _assets(p, h, euler, rot_text)
+
+    wanted = sorted(
+        {j for rot, pos in assets.bodies.values() for j in rot + pos}
+        | {j for cols in assets.marker_cols.values() for j in cols}
+    )
+    time_s, frames, num = _data(p, lines, h, wanted)
+    n_rows = time_s.size
     try:
         frame_no = np.array([int(f) for f in frames], dtype=np.int64)
     except ValueError:
         frame_no = None
         warnings.append("the Frame column is not all integers: frame numbers ignored")
-    if wanted:
-        arr = np.char.strip(np.array(values, dtype=str).reshape(n_rows, len(wanted)))
-        blank = arr == ""
-        try:
-            num = np.where(blank, "nan", arr).astype(np.float64)
-        except ValueError:
-            for r in range(n_rows):
-                for k, s in enumerate(arr[r]):
-                    if s:
-                        try:
-                            float(s)
-                        except ValueError:
-                            j = wanted[k]
-                            raise MocapFormatError(
-                                p,
-                                f"line {linenos[r]}: column {j + 1} ({cell(names, j)} "
-                                f"{cell(kinds, j)} {axes[j]}): {str(s)!r} is not a number",
-                            ) from None
-            raise
-        col_of = {j: k for k, j in enumerate(wanted)}
+    col_of = {j: k for k, j in enumerate(wanted)}
+    space = meta.get("Coordinate Space", "Global")
     bodies = {}
-    for n, (rot, pos) in bodies_cols.items():
+    for n, (rot, pos) in assets.bodies.items():
         r = num[:, [col_of[j] for j in rot]]
         t = num[:, [col_of[j] for j in pos]] * to_m
-        tracked = np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(t), axis=1)
-        partial = ~tracked & (np.any(np.isfinite(r), axis=1) | np.any(np.isfinite(t), axis=1))
-        if np.any(partial):
-            warnings.append(f"{n!r}: {int(partial.sum())} rows with some but not all cells blank: untracked")
+        mk = num[:, [col_of[j] for j in assets.marker_cols[n]]] if assets.marker_cols[n] else None
+        tracked = _tracked_rows(n, r, t, mk, euler, warnings)
         if euler is None:
             q = r
-            norm = np.linalg.norm(np.where(tracked[:, None], q, 1.0), axis=1)
-            bad = tracked & ((norm < 0.5) | (norm > 1.5))
-            if np.any(bad):
-                warnings.append(
-                    f"{n!r}: {int(bad.sum())} rows with a quaternion far from unit norm (e.g. all zeros): untracked"
-                )
-                tracked &= ~bad
         else:
             from scipy.spatial.transform import Rotation
 
@@ -624,35 +751,40 @@ def read_motive_csv(path: str | Path) -> MotiveTake:
                 by_axis = {a: r[tracked, k] for k, a in enumerate("XYZ")}
                 angles = np.stack([by_axis[a] for a in euler], axis=1)
                 q[tracked] = Rotation.from_euler(euler, angles, degrees=True).as_quat()
-        t = np.where(tracked[:, None], t, np.nan)
-        q = np.where(tracked[:, None], q, np.nan)
-        space = meta.get("Coordinate Space", "Global")
         bodies[n] = make_trajectory(
             n,
             time_s,
-            t,
-            q,
+            np.where(tracked[:, None], t, np.nan),
+            np.where(tracked[:, None], q, np.nan),
             frame=frame_no,
             source=p,
             reference=f"Motive world ({space})",
-            kind=body_types[n] or "Rigid Body",
+            kind=assets.body_types[n] or "Rigid Body",
         )
     return MotiveTake(
         path=str(p),
         version=version,
         metadata=meta,
         length_units=units,
-        rotation_type=rotation_type,
+        rotation_type=euler or "Quaternion",
         n_rows=n_rows,
         bodies=bodies,
-        body_types=body_types,
-        markers=tuple(markers),
+        body_types=assets.body_types,
+        markers=tuple(assets.markers),
         warnings=tuple(warnings),
+        time_s=time_s,
     )
 
 
-def read_motive_body(path: str | Path, name: str):
+def read_motive_body(path: str | os.PathLike, name: str) -> BodyTrajectory:
     """The trajectory of the rigid body ``name`` in a Motive export (see :func:`read_motive_csv`).
+
+    Args:
+        path: the export.
+        name: the rigid body's name.
+
+    Returns:
+        Its tracked samples in the mocap world.
 
     Raises:
         MocapFormatError: as :func:`read_motive_csv`, or no such body (the
