@@ -200,6 +200,67 @@ def test_blank_cells_are_untracked_never_zero(formats_dir, tmp_path):
     assert any("some but not all" in w for w in take.warnings)
 
 
+def _own_marker_cols(rows):
+    """Position cells of the 1.21 sample's rigid body's own markers (its Rigid Body Markers and Markers)."""
+    names, kinds = rows[3], rows[5]
+    return [
+        j
+        for j in range(len(names))
+        if kinds[j] == "Position" and (names[j].startswith(BODY + "_") or names[j].startswith(BODY + ":"))
+    ]
+
+
+def test_untracked_frames_written_as_zeros_are_untracked(formats_dir, tmp_path):
+    """Some exports write an untracked body as 0,0,0 / 0,0,0,1 with its markers blank: not a pose."""
+    rows = _rows(formats_dir / REAL_121)
+    rot, pos = _body_cols(rows)
+    marks = _own_marker_cols(rows)
+    assert len(marks) == 18  # 3 rigid body markers and 3 markers, x y z each
+    zeroed = [30, 31, 32, 33, 200]
+    for k in zeroed:
+        for j, v in zip(rot + pos, ["0.000000"] * 3 + ["1.000000"] + ["0.000000"] * 3):
+            rows[7 + k][j] = v
+        for j in marks:
+            rows[7 + k][j] = ""
+    rows[7 + 60][rot[3]] = "-1.000000"  # the other sign of the same "no rotation", markers blank too
+    for j, v in zip(rot[:3] + pos, ["0.000000"] * 6):
+        rows[7 + 60][j] = v
+    for j in marks:
+        rows[7 + 60][j] = ""
+    take = read_motive_csv(_write(tmp_path / "m.csv", rows))
+    b = take.body(BODY)
+    ref = _reference(formats_dir)
+    gone = sorted(zeroed + [60])
+    assert b.n_untracked == len(gone) and np.allclose(b.untracked_time_s, ref.time_s[gone])
+    assert not np.any(np.all(b.t_w_body == 0, axis=1))
+    (w,) = [w for w in take.warnings if "exactly position 0,0,0" in w]
+    assert "6 rows" in w and "markers blank" in w and BODY in w
+
+
+def test_a_zero_pose_while_its_markers_are_seen_is_kept(formats_dir, tmp_path):
+    rows = _rows(formats_dir / REAL_121)
+    rot, pos = _body_cols(rows)
+    for j, v in zip(rot + pos, ["0.000000"] * 3 + ["1.000000"] + ["0.000000"] * 3):
+        rows[7 + 40][j] = v  # markers left as they are: the body was seen
+    take = read_motive_csv(_write(tmp_path / "m.csv", rows))
+    assert take.body(BODY).n_untracked == 0 and not take.warnings
+
+
+def test_untracked_frames_as_zero_euler_angles_without_marker_columns(tmp_path):
+    angles = np.tile([10.0, 20.0, 30.0], (12, 1))
+    p = _euler_file(tmp_path, "XYZ", angles)
+    lines = p.read_text().splitlines()
+    for k in (3, 4):  # rows with Euler 0,0,0 at the origin
+        c = lines[7 + k].split(",")
+        c[2:8] = ["0.000000"] * 6
+        lines[7 + k] = ",".join(c)
+    p.write_text("\r\n".join(lines) + "\r\n")
+    take = read_motive_csv(p)
+    b = take.body("RB")
+    assert len(b) == 10 and np.allclose(b.untracked_time_s, [3 / 120, 4 / 120], atol=1e-6)
+    assert any("no marker columns" in w for w in take.warnings)
+
+
 def test_rows_may_stop_after_the_last_filled_cell(formats_dir, tmp_path):
     rows = _rows(formats_dir / REAL_121)
     rot, pos = _body_cols(rows)
