@@ -209,3 +209,219 @@ def test_malformed_files(tmp_path, text, match):
 def test_missing_file(tmp_path):
     with pytest.raises(CalibrationError, match="not found"):
         load_camera(tmp_path / "nope.yaml")
+
+
+# ------------------------------------------------------------ files of other tools, by content
+# Layouts checked against public examples: open_vins's config/*/kalibr_imucam_chain.yaml (Kalibr
+# camchains with a "%YAML:1.0" first line), OpenCV's samples/cpp/stereo_calib.cpp (FileStorage
+# "M1 D1 M2 D2", then "R T ..."), and the OpenCV camera calibration tutorial's output
+# (samples/cpp/tutorial_code/calib3d/camera_calibration/out_camera_data.yml: image_Width,
+# Camera_Matrix, Distortion_Coefficients, exponents written as e+002). Numbers here are made up.
+
+OPEN_VINS_STYLE = """
+    %YAML:1.0
+
+    cam0:
+      T_imu_cam: #rotation from camera to IMU R_CtoI, position of camera in IMU p_CinI
+        - [0.0149, -0.9999, 0.0041, -0.0216]
+        - [0.9996, 0.0150, 0.0257, -0.0647]
+        - [-0.0258, 0.0038, 0.9997, 0.0098]
+        - [0.0, 0.0, 0.0, 1.0]
+      cam_overlaps: [1]
+      camera_model: pinhole
+      distortion_coeffs: [-0.2834, 0.0740, 0.00019, 1.76e-05]
+      distortion_model: radtan
+      intrinsics: [458.6, 457.3, 367.2, 248.4] #fu, fv, cu, cv
+      resolution: [752, 480]
+      rostopic: /cam0/image_raw
+    cam1:
+      T_imu_cam:
+        - [0.0126, -0.9998, 0.0182, -0.0198]
+        - [0.9996, 0.0130, 0.0252, 0.0454]
+        - [-0.0254, 0.0179, 0.9995, 0.0079]
+        - [0.0, 0.0, 0.0, 1.0]
+      cam_overlaps: [0]
+      camera_model: pinhole
+      distortion_coeffs: [0.01, -0.002, 0.0003, -0.00004]
+      distortion_model: equidistant
+      intrinsics: [282.0, 280.7, 416.0, 396.7]
+      resolution: [848, 800]
+      rostopic: /cam1/image_raw
+    """
+
+
+def test_kalibr_camchain_with_the_yaml_directive(tmp_path):
+    from markercl.io.calibration import read_calibration
+
+    p = write(tmp_path, "kalibr_imucam_chain.yaml", OPEN_VINS_STYLE)
+    c0 = load_camera(p)
+    assert c0.name == "cam0" and c0.model == "radtan" and c0.size == (752, 480)
+    np.testing.assert_allclose([c0.fx, c0.fy, c0.cx, c0.cy], [458.6, 457.3, 367.2, 248.4])
+    np.testing.assert_allclose(c0.dist[:4], [-0.2834, 0.0740, 0.00019, 1.76e-05])
+    c1 = load_camera(p, camera="cam1")
+    assert c1.model == "fisheye" and c1.size == (848, 800) and c1.fx == 282.0
+    assert load_camera(p, camera=1).fx == 282.0  # an index means camN
+    f = read_calibration(p)
+    assert f.format == "kalibr" and f.names() == ["cam0", "cam1"] and f.default == "cam0"
+
+
+def test_kalibr_with_the_directive_that_opencv_cannot_parse_is_read_by_yaml(tmp_path):
+    p = write(
+        tmp_path,
+        "camchain.yaml",
+        """
+        %YAML:1.0
+        cam0:
+          camera_model: pinhole
+          intrinsics: [400.0, 401.0, 320.0, 240.0]
+          distortion_model: radtan
+          distortion_coeffs: [-0.1, 0.01, 0.0, 0.0]
+          resolution: [640, 480]
+          rostopic: |
+            /cam0/image_raw
+        """,
+    )
+    cam = load_camera(p)
+    assert cam.fy == 401.0 and cam.size == (640, 480)
+
+
+def test_a_multi_camera_file_with_an_unusable_camera_still_gives_the_others(tmp_path):
+    from markercl.io.calibration import read_calibration
+
+    text = OPEN_VINS_STYLE.replace(
+        "camera_model: pinhole\n      distortion_coeffs: [0.01", "camera_model: omni\n      distortion_coeffs: [0.01"
+    )
+    p = write(tmp_path, "c.yaml", text)
+    f = read_calibration(p)
+    assert f.entries[0].camera is not None and f.entries[1].camera is None
+    assert "cam1.camera_model" in str(f.entries[1].error)
+    assert load_camera(p).fx == 458.6
+    with pytest.raises(CalibrationError, match="omni"):
+        load_camera(p, camera="cam1")
+
+
+def _stereo_filestorage(path, K1, D1, K2, D2, extrinsics=True, size=None):
+    """A stereo calibration as OpenCV's stereo_calib sample writes it, with cv2.FileStorage."""
+    import cv2
+
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    for k, v in (("M1", K1), ("D1", D1), ("M2", K2), ("D2", D2)):
+        fs.write(k, np.asarray(v, dtype=np.float64))
+    if extrinsics:
+        fs.write("R", np.eye(3))
+        fs.write("T", np.array([[-0.12], [0.0], [0.001]]))
+        fs.write("E", np.zeros((3, 3)))
+        fs.write("F", np.zeros((3, 3)))
+    if size is not None:
+        fs.write("image_width", size[0])
+        fs.write("image_height", size[1])
+    fs.release()
+    return path
+
+
+K1 = [[700.5, 0, 639.0], [0, 701.0, 359.5], [0, 0, 1]]
+K2 = [[702.0, 0, 641.5], [0, 702.5, 361.0], [0, 0, 1]]
+D1 = [[-0.3, 0.1, 0.001, -0.001, 0.0, 0.01, 0.02, 0.003]]  # the rational model stereo_calib fits
+D2 = [[-0.28, 0.09, 0.0, 0.0, 0.0]]
+
+
+@pytest.mark.parametrize("ext", ["yml", "xml"])
+def test_opencv_stereo_calibration_output(tmp_path, ext):
+    from markercl.io.calibration import read_calibration
+
+    p = _stereo_filestorage(tmp_path / f"intrinsics.{ext}", K1, D1, K2, D2)
+    f = read_calibration(p)
+    assert f.format == "stereo" and f.names() == ["1", "2"] and f.default == "1"
+    a, b = load_camera(p), load_camera(p, camera="2")
+    np.testing.assert_allclose(a.K, K1)
+    np.testing.assert_allclose(b.K, K2)
+    assert a.dist.size == 8 and b.dist.size == 5 and a.size is None and b.size is None
+    assert load_camera(p, camera="left").fx == a.fx and load_camera(p, camera="Right").fx == b.fx
+    assert load_camera(p, camera=2).fx == b.fx
+    with pytest.raises(CalibrationError, match="no camera '3'.*1, 2"):
+        load_camera(p, camera=3)
+    assert any("image size" in n for n in f.notes)
+
+
+def test_stereo_calibration_written_by_a_python_script_with_its_size(tmp_path):
+    p = write(
+        tmp_path,
+        "stereo.yaml",
+        """
+        K1: [[700.5, 0, 639.0], [0, 701.0, 359.5], [0, 0, 1]]
+        D1: [-0.3, 0.1, 0.001, -0.001, 0.0]
+        K2: [[702.0, 0, 641.5], [0, 702.5, 361.0], [0, 0, 1]]
+        D2: [-0.28, 0.09, 0.0, 0.0, 0.0]
+        R: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+        T: [-0.12, 0, 0]
+        image_size: [1280, 720]
+        """,
+    )
+    a = load_camera(p, camera="1")
+    assert a.size == (1280, 720) and a.cy == 359.5
+    assert load_camera(p, camera="2").size == (1280, 720)
+
+
+TUTORIAL_YML = """
+    %YAML:1.0
+    calibration_Time: "08/19/11 20:44:38"
+    nrOfFrames: 8
+    image_Width: 640
+    image_Height: 480
+    board_Width: 9
+    board_Height: 6
+    square_Size: 50.
+    FixAspectRatio: 1.
+    # flags:  +fix_aspectRatio +fix_principal_point +zero_tangent_dist
+    flagValue: 14
+    Camera_Matrix: !!opencv-matrix
+       rows: 3
+       cols: 3
+       dt: d
+       data: [ 6.5123456789012345e+002, 0., 3.1950000000000000e+002, 0.,
+           6.5123456789012345e+002, 2.3950000000000000e+002, 0., 0., 1. ]
+    Distortion_Coefficients: !!opencv-matrix
+       rows: 5
+       cols: 1
+       dt: d
+       data: [ -4.1234567890123456e-001, 5.0123456789012345e-001, 0., 0.,
+           -5.7123456789012345e-001 ]
+    Avg_Reprojection_Error: 3.8441346462381665e-001
+    """
+
+TUTORIAL_XML = """
+    <?xml version="1.0"?>
+    <opencv_storage>
+    <calibration_Time>"08/19/11 20:44:38"</calibration_Time>
+    <image_Width>640</image_Width>
+    <image_Height>480</image_Height>
+    <Camera_Matrix type_id="opencv-matrix">
+    <rows>3</rows>
+    <cols>3</cols>
+    <dt>d</dt>
+    <data>
+     6.5123456789012345e+002 0. 3.1950000000000000e+002 0.
+     6.5123456789012345e+002 2.3950000000000000e+002 0. 0. 1.</data></Camera_Matrix>
+    <Distortion_Coefficients type_id="opencv-matrix">
+    <rows>5</rows>
+    <cols>1</cols>
+    <dt>d</dt>
+    <data>
+     -4.1234567890123456e-001 5.0123456789012345e-001 0. 0.
+     -5.7123456789012345e-001</data></Distortion_Coefficients>
+    </opencv_storage>
+    """
+
+
+@pytest.mark.parametrize("name,text", [("out_camera_data.yml", TUTORIAL_YML), ("out_camera_data.xml", TUTORIAL_XML)])
+def test_opencv_tutorial_output_spellings(tmp_path, name, text):
+    cam = load_camera(write(tmp_path, name, text))
+    assert cam.size == (640, 480)  # image_Width / image_Height, not "size unknown"
+    assert cam.fx == pytest.approx(651.23456789012345, rel=1e-15) and cam.cx == 319.5
+    np.testing.assert_allclose(cam.dist, [-0.41234567890123456, 0.50123456789012345, 0, 0, -0.57123456789012345])
+
+
+def test_a_single_camera_file_refuses_another_camera_name(tmp_path):
+    p = write(tmp_path, "c.yml", TUTORIAL_YML)
+    with pytest.raises(CalibrationError, match="holds one camera.*leave camera_name out"):
+        load_camera(p, camera="cam1")
