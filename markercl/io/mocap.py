@@ -81,7 +81,7 @@ def _kind_of(first: str) -> str:
     cells = [c.strip() for c in first.split(",")]
     if cells and cells[0].lstrip("\ufeff") == "Format Version":
         return "motive"
-    if cells[:2] == ["frame", "status"]:
+    if {"frame", "status"} <= {c.lower() for c in cells}:
         return "poses"
     tokens = first.replace(",", " ").split()
     try:

@@ -124,8 +124,21 @@ def _float_cell(path, lineno, name, s: str) -> float:
 def read_poses(path: str | os.PathLike) -> PoseTable:
     """Read a poses CSV (detected by its header) or a TUM trajectory.
 
+    A poses CSV is read by its column names, in any order and any
+    capitalisation, with more columns allowed: ``frame, status, x, y, z, qx, qy,
+    qz, qw`` are required, ``timestamp`` is optional.
+
+    Args:
+        path: the file.
+
+    Returns:
+        The table; rows without a pose hold NaN.
+
     Raises:
-        InputFileError: missing file, unknown layout, a cell that is not a number.
+        InputFileError: missing file, unknown layout, a missing column (named),
+            a cell that is not a number, or a motion-capture file given where
+            estimated poses were expected (the message says POSES and MOCAP may
+            be swapped).
     """
     p = Path(path)
     if not p.is_file():
@@ -133,32 +146,63 @@ def read_poses(path: str | os.PathLike) -> PoseTable:
     text = read_user_text(p, InputFileError, encoding="utf-8-sig")
     lines = text.splitlines()
     first = next((ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")), "")
-    if first.split(",")[:2] == ["frame", "status"]:
-        return _read_csv(p, lines)
+    cells = [c.strip() for c in next(csv.reader([first]))] if first else []
+    if cells and cells[0] == "Format Version":
+        raise InputFileError(p, f"this is an OptiTrack Motive export (motion capture), not estimated poses; {_SWAPPED}")
+    if cells and any(not _is_number(c) for c in first.replace(",", " ").split()):
+        return _read_csv(p, lines, first)
     return _read_tum(p, lines)
 
 
-def _read_csv(p: Path, lines: list[str]) -> PoseTable:
-    reader = csv.reader(lines)
+_SWAPPED = (
+    "were POSES and MOCAP given the other way round? (markercl evaluate POSES MOCAP: the estimates first, "
+    "then the motion capture)"
+)
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _read_csv(p: Path, lines: list[str], first: str) -> PoseTable:
+    start = lines.index(first)
+    reader = csv.reader(lines[start:])
     header = [h.strip() for h in next(reader)]
-    if tuple(header[: len(POSE_COLUMNS)]) != POSE_COLUMNS:
-        raise InputFileError(p, f"expected the header to begin with {','.join(POSE_COLUMNS)}, got {','.join(header)}")
-    idx = {h: i for i, h in enumerate(header)}
+    idx = {}
+    for i, h in enumerate(header):
+        idx.setdefault(h.lower(), i)
+    missing = [c for c in POSE_COLUMNS if c not in idx]
+    if missing:
+        names = set(idx)
+        mocap_like = bool(names & {"time", "t", "timestamp", "#timestamp"}) and not ({"frame", "status"} & names)
+        hint = f"; it looks like a motion-capture trajectory: {_SWAPPED}" if mocap_like else ""
+        raise InputFileError(
+            p,
+            f"a poses CSV needs the columns {','.join(POSE_COLUMNS)}; missing: {','.join(missing)} "
+            f"(the header is: {','.join(header)[:200]}){hint}",
+        )
+    known = set(POSE_COLUMNS) | {"timestamp"}
+    extra_names = [h for h in header if h.lower() not in known]
     frames, status, t, q, ts = [], [], [], [], []
-    extra = {h: [] for h in header[len(POSE_COLUMNS) :] if h != "timestamp"}
-    for lineno, row in enumerate(reader, start=2):
+    extra: dict[str, list[str]] = {h: [] for h in extra_names}
+    n_cols = len(header)
+    for lineno, row in enumerate(reader, start=start + 2):
         if not row or all(not c.strip() for c in row):
             continue
-        if len(row) < len(POSE_COLUMNS):
-            raise InputFileError(p, f"line {lineno}: {len(row)} cells, expected at least {len(POSE_COLUMNS)}")
-        row = row + [""] * (len(header) - len(row))
-        frames.append(row[0].strip())
-        status.append(row[1].strip())
+        if row[0].lstrip().startswith("#"):
+            continue
+        row = row + [""] * (n_cols - len(row))
+        frames.append(row[idx["frame"]].strip())
+        status.append(row[idx["status"]].strip())
         t.append([_float_cell(p, lineno, c, row[idx[c]]) for c in ("x", "y", "z")])
         q.append([_float_cell(p, lineno, c, row[idx[c]]) for c in ("qx", "qy", "qz", "qw")])
         ts.append(_float_cell(p, lineno, "timestamp", row[idx["timestamp"]]) if "timestamp" in idx else math.nan)
-        for h in extra:
-            extra[h].append(row[idx[h]])
+        for h in extra_names:
+            extra[h].append(row[header.index(h)])
     n = len(frames)
     return PoseTable(
         frame=frames,
