@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from markercl.camera import Camera
 from markercl.errors import DatasetError
 from markercl.io.calibration import load_camera
 from markercl.io.files import read_user_text
@@ -62,21 +63,50 @@ class Pairing:
 
 @dataclass(frozen=True)
 class RigSource:
-    """A rig and where its camera's frames come from."""
+    """A rig and where its camera's frames come from.
+
+    Attributes:
+        rig: the rig (its camera's ``width``/``height`` come from the images when
+            the calibration file does not give them).
+        images: the folder of images, or the video file.
+        timestamps: the ``frame,timestamp`` file, or None.
+        mocap_body: the rig's rigid body in the mocap file (``markercl evaluate``), or None.
+        camera_file: the calibration file.
+        camera_name: which camera of that file (``camera_name``; None: the file's default).
+        image_size: ``(width, height)`` of the first readable image (or video
+            frame), or None when there is none.
+    """
 
     rig: Rig
     images: Path
     timestamps: Path | None = None
     mocap_body: str | None = None
+    camera_file: Path | None = None
+    camera_name: str | None = None
+    image_size: tuple[int, int] | None = None
 
     @property
     def is_video(self) -> bool:
+        """True when the frames come from one video file."""
         return self.images.is_file()
 
 
 @dataclass(frozen=True)
 class Dataset:
-    """A loaded ``dataset.yaml``. Paths are absolute."""
+    """A loaded ``dataset.yaml``. Paths are absolute.
+
+    Attributes:
+        path: the ``dataset.yaml``.
+        a, b: the two rigs and their frames.
+        pairing: how their frames pair.
+        groundtruth: a poses CSV of the true poses, or None.
+        mocap: the motion-capture export, or None.
+        description: free text.
+        extra: ``simulation`` and ``name``, as written.
+        notes: what was assumed (e.g. an image size taken from the images).
+        warnings: what will probably go wrong (e.g. images of another size than
+            the calibration's: every frame would be ``wrong_image_size``).
+    """
 
     path: Path
     a: RigSource
@@ -86,17 +116,22 @@ class Dataset:
     mocap: Path | None = None
     description: str = ""
     extra: dict = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     @property
     def root(self) -> Path:
+        """The dataset's folder."""
         return self.path.parent
 
     @property
     def rig_a(self) -> Rig:
+        """Rig A."""
         return self.a.rig
 
     @property
     def rig_b(self) -> Rig:
+        """Rig B."""
         return self.b.rig
 
 
@@ -142,6 +177,16 @@ def _file(path: Path, key: str, v: Any, must_exist: bool = True, kind: str = "fi
 def load_dataset(path: str | os.PathLike) -> Dataset:
     """Load and validate a dataset from its folder or its ``dataset.yaml``.
 
+    A calibration without an image size takes it from the rig's first image;
+    images of another size than the calibration's are reported in
+    :attr:`Dataset.warnings` (the frames get ``wrong_image_size`` when solved).
+
+    Args:
+        path: the dataset's folder or its ``dataset.yaml``.
+
+    Returns:
+        The :class:`Dataset`.
+
     Raises:
         DatasetError: no dataset.yaml, invalid YAML, unknown key, wrong type,
             missing folder or file. Calibration problems are
@@ -168,10 +213,12 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
         if k not in ("A", "B"):
             raise _err(p, f"rigs.{k}", "unknown rig (expected exactly A and B)")
     sources = {}
+    notes: list[str] = []
+    warnings: list[str] = []
     for name in ("A", "B"):
         if name not in rigs:
             raise _err(p, f"rigs.{name}", "missing")
-        sources[name] = _load_rig(p, name, rigs[name])
+        sources[name] = _load_rig(p, name, rigs[name], notes, warnings)
 
     pairing = Pairing()
     if "pairing" in doc:
@@ -206,10 +253,12 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
         mocap=mocap,
         description=desc,
         extra=extra,
+        notes=tuple(notes),
+        warnings=tuple(warnings),
     )
 
 
-def _load_rig(p: Path, name: str, node: Any) -> RigSource:
+def _load_rig(p: Path, name: str, node: Any, notes: list[str], warnings: list[str]) -> RigSource:
     where = f"rigs.{name}"
     if not isinstance(node, dict):
         raise _err(p, where, "expected a mapping with camera, images and markers")
@@ -219,8 +268,10 @@ def _load_rig(p: Path, name: str, node: Any) -> RigSource:
             raise _err(p, f"{where}.{k}", "missing")
     cam_path = _file(p, f"{where}.camera", node["camera"])
     cam_name = node.get("camera_name")
-    if cam_name is not None and not isinstance(cam_name, str):
-        raise _err(p, f"{where}.camera_name", f"expected a camera name such as cam0, got {cam_name!r}")
+    if cam_name is not None:
+        if isinstance(cam_name, bool) or not isinstance(cam_name, (str, int)):
+            raise _err(p, f"{where}.camera_name", f"expected a camera name such as cam0, 1 or left, got {cam_name!r}")
+        cam_name = str(cam_name)
     camera = load_camera(cam_path, camera=cam_name, name=name)  # CalibrationError names the file
     images = _file(p, f"{where}.images", node["images"], kind="file or folder")
     if images.is_file() and images.suffix.lower() not in VIDEO_EXTENSIONS:
@@ -229,6 +280,8 @@ def _load_rig(p: Path, name: str, node: Any) -> RigSource:
             f"{where}.images",
             f"expected a folder of images or a video file ({', '.join(VIDEO_EXTENSIONS)}), got {images}",
         )
+    size = _first_image_size(images)
+    camera = _camera_with_image_size(camera, size, f"{where}.camera", cam_path, notes, warnings)
     markers = node["markers"]
     if not isinstance(markers, dict):
         raise _err(p, f"{where}.markers", "expected a mapping {L: [x, y, z], R: [x, y, z]}")
@@ -246,4 +299,66 @@ def _load_rig(p: Path, name: str, node: Any) -> RigSource:
     body = node.get("mocap_body")
     if body is not None and not isinstance(body, str):
         raise _err(p, f"{where}.mocap_body", f"expected a rigid body name, got {body!r}")
-    return RigSource(rig=rig, images=images, timestamps=ts, mocap_body=body)
+    return RigSource(
+        rig=rig,
+        images=images,
+        timestamps=ts,
+        mocap_body=body,
+        camera_file=cam_path,
+        camera_name=cam_name,
+        image_size=size,
+    )
+
+
+def _first_image_size(images: Path) -> tuple[int, int] | None:
+    """``(width, height)`` of the first readable image of a folder (of the first few), or of a video."""
+    from markercl.frames import FrameReadError, list_images, read_image
+
+    if images.is_file():
+        import cv2
+
+        cap = cv2.VideoCapture(str(images))
+        try:
+            if not cap.isOpened():
+                return None
+            w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        finally:
+            cap.release()
+        return (w, h) if w > 0 and h > 0 else None
+    for path in list(list_images(images).values())[:3]:
+        try:
+            img = read_image(path)
+        except FrameReadError:
+            continue
+        return int(img.shape[1]), int(img.shape[0])
+    return None
+
+
+def _camera_with_image_size(
+    camera: Camera, size: tuple[int, int] | None, key: str, cam_path: Path, notes: list[str], warnings: list[str]
+) -> Camera:
+    """The camera with the images' size where its file gives none; what does not fit is a warning."""
+    if size is None:
+        return camera
+    w, h = size
+    if camera.size is not None:
+        if camera.size != size:
+            warnings.append(
+                f"{key}: the images are {w}x{h} but {cam_path.name} is a calibration for "
+                f"{camera.width}x{camera.height}: every frame will be wrong_image_size (calibrated at another "
+                "resolution, or the wrong file?)"
+            )
+        return camera
+    notes.append(f"{key}: {cam_path.name} gives no image size; taken from the images: {w}x{h}")
+    cx, cy = camera.cx, camera.cy
+    if not (-0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5):
+        warnings.append(
+            f"{key}: the principal point of {cam_path.name} ({cx:.1f}, {cy:.1f}) lies outside the {w}x{h} "
+            "images: this calibration was made at another resolution"
+        )
+    elif abs(cx - (w - 1) / 2) > w / 4 or abs(cy - (h - 1) / 2) > h / 4:
+        warnings.append(
+            f"{key}: the principal point of {cam_path.name} ({cx:.1f}, {cy:.1f}) is far from the centre of "
+            f"the {w}x{h} images: was this calibration made at another resolution?"
+        )
+    return replace(camera, width=w, height=h)

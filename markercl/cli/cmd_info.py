@@ -1,4 +1,4 @@
-"""``markercl info``: what markercl makes of a dataset or a calibration file."""
+"""``markercl info``: what markercl makes of a dataset, a calibration file or a motion-capture file."""
 
 from __future__ import annotations
 
@@ -10,28 +10,66 @@ import click
 @click.command("info")
 @click.argument("path", type=click.Path(path_type=Path))
 def command(path: Path):
-    """Describe a dataset (folder or dataset.yaml) or a camera calibration file."""
-    from markercl.dataset import DATASET_FILE, load_dataset
-    from markercl.frames import pair_frames
-    from markercl.io.calibration import load_camera
+    """Describe PATH: a dataset (folder or dataset.yaml), a camera calibration file (every camera
+    of a Kalibr or stereo file), or a motion-capture file (Motive CSV export, TUM, generic CSV).
+
+    The kind of file is recognised from its content.
+    """
+    from markercl.dataset import DATASET_FILE
 
     if path.is_dir() or path.name == DATASET_FILE:
-        ds = load_dataset(path)
-        click.echo(f"dataset: {ds.path}")
-        if ds.description:
-            click.echo(f"  {ds.description}")
-        for src in (ds.a, ds.b):
-            click.echo(f"{src.rig!r}")
-            click.echo(f"  images: {src.images}")
-        click.echo(f"frames: {pair_frames(ds).summary()}")
-        if ds.groundtruth:
-            click.echo(f"ground truth: {ds.groundtruth}")
-        if ds.mocap:
-            click.echo(f"mocap: {ds.mocap}")
-    else:
-        cam = load_camera(path)
-        click.echo(repr(cam))
-        if cam.size is not None:
-            import math
+        _dataset(path)
+        return
+    for line in _file_lines(path):
+        click.echo(line)
 
-            click.echo(f"diagonal field of view: {math.degrees(cam.diagonal_fov()):.2f} deg")
+
+def _file_lines(path: Path) -> list[str]:
+    """A calibration or a mocap file's description; when it is neither, why not as each."""
+    from markercl.errors import CalibrationError, MarkerclError, MocapFormatError
+    from markercl.io.calibration import describe_calibration, read_calibration
+    from markercl.io.mocap import describe_mocap, mocap_kind
+
+    if not path.exists():
+        raise MarkerclError(f"{path}: not found")
+    if not path.is_file():
+        raise MarkerclError(f"{path}: not a file or a dataset folder")
+    if mocap_kind(path) in ("motive", "poses", "tum"):
+        return describe_mocap(path)
+    try:
+        return describe_calibration(read_calibration(path))
+    except CalibrationError as cal_exc:
+        try:
+            return describe_mocap(path)
+        except MocapFormatError as mocap_exc:
+            raise MarkerclError(
+                f"{path}: not a dataset, a calibration or a motion-capture file: as a calibration, "
+                f"{cal_exc.problem}; as motion capture, {mocap_exc.problem}"
+            ) from None
+
+
+def _dataset(path: Path) -> None:
+    from markercl.dataset import load_dataset
+    from markercl.frames import pair_frames
+
+    ds = load_dataset(path)
+    click.echo(f"dataset: {ds.path}")
+    if ds.description:
+        click.echo(f"  {ds.description}")
+    for src in (ds.a, ds.b):
+        click.echo(f"{src.rig!r}")
+        which = f" (camera {src.camera_name!r})" if src.camera_name is not None else ""
+        click.echo(f"  calibration: {src.camera_file}{which}")
+        size = f", {src.image_size[0]}x{src.image_size[1]}" if src.image_size is not None else ""
+        click.echo(f"  images: {src.images}{size}")
+        if src.mocap_body:
+            click.echo(f"  mocap body: {src.mocap_body}")
+    click.echo(f"frames: {pair_frames(ds).summary()}")
+    if ds.groundtruth:
+        click.echo(f"ground truth: {ds.groundtruth}")
+    if ds.mocap:
+        click.echo(f"mocap: {ds.mocap}")
+    for n in ds.notes:
+        click.echo(f"note: {n}")
+    for w in ds.warnings:
+        click.echo(f"WARNING: {w}")

@@ -53,6 +53,7 @@ __all__ = [
     "read_calibration",
     "save_camera",
     "detect_format",
+    "describe_calibration",
     "CalibrationFile",
     "CameraEntry",
     "FORMATS",
@@ -660,3 +661,41 @@ def _kalibr_text(cam: Camera) -> str:
     if cam.size is not None:
         doc["cam0"]["resolution"] = [cam.width, cam.height]
     return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+
+
+# ---------------------------------------------------------------- description
+def describe_calibration(cf: CalibrationFile) -> list[str]:
+    """Lines for ``markercl info FILE``: the format, every camera (model, fx fy cx cy, distortion,
+    image size) and which camera a dataset takes by default.
+
+    Args:
+        cf: a file read by :func:`read_calibration`.
+
+    Returns:
+        The lines, without trailing newlines.
+    """
+    n = len(cf.entries)
+    lines = [f"calibration file: {cf.path}", f"format: {FORMAT_NAMES[cf.format]}, {n} camera{'s' if n != 1 else ''}"]
+    for e in cf.entries:
+        label = e.name or "(unnamed)"
+        if e.camera is None:
+            lines.append(f"  {label}: not usable: {e.error.problem if e.error else 'unknown problem'}")
+            continue
+        c = e.camera
+        size = f"{c.width}x{c.height}" if c.size is not None else "image size not given"
+        fov = f", diagonal field of view {np.degrees(c.diagonal_fov()):.1f} deg" if c.size is not None else ""
+        alias = f" (also {', '.join(e.aliases)})" if e.aliases else ""
+        lines.append(
+            f"  {label}{alias}: {c.model}, fx {c.fx:.3f} fy {c.fy:.3f} cx {c.cx:.3f} cy {c.cy:.3f}, "
+            f"distortion [{', '.join(f'{d:.6g}' for d in c.dist)}], {size}{fov}"
+        )
+    if cf.is_multi:
+        if cf.default is not None:
+            lines.append(
+                f"a dataset takes camera {cf.default!r} unless its rigs.X.camera_name names another "
+                f"({', '.join(repr(x) for x in cf.names())})"
+            )
+        else:
+            lines.append(f"a dataset must name the camera with rigs.X.camera_name ({', '.join(cf.names())})")
+    lines += [f"note: {x}" for x in cf.notes]
+    return lines

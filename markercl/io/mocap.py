@@ -37,10 +37,10 @@ import numpy as np
 
 from markercl.errors import InputFileError, MocapFormatError
 from markercl.io.motive import read_motive_csv
-from markercl.io.poses import parse_tum
-from markercl.io.trajectory import BodyTrajectory, make_trajectory
+from markercl.io.poses import parse_tum, read_poses
+from markercl.io.trajectory import BodyTrajectory, longest_gap, make_trajectory
 
-__all__ = ["BodyTrajectory", "make_trajectory", "read_mocap", "list_bodies", "mocap_kind"]
+__all__ = ["BodyTrajectory", "make_trajectory", "read_mocap", "list_bodies", "mocap_kind", "describe_mocap"]
 
 
 def _read_text(p: Path) -> str:
@@ -71,7 +71,17 @@ def _looks_like_header(s: str) -> bool:
 
 
 def mocap_kind(path: str | os.PathLike) -> str:
-    """Which reader a file needs: ``motive``, ``poses``, ``csv`` or ``tum``."""
+    """Which reader a file needs, from its first line.
+
+    Args:
+        path: the file.
+
+    Returns:
+        ``motive``, ``poses``, ``csv`` or ``tum``.
+
+    Raises:
+        MocapFormatError: a missing or unreadable file.
+    """
     p = Path(path)
     first = _first_content_line(_read_text(p))
     return _kind_of(first)
@@ -100,6 +110,9 @@ def read_mocap(path: str | os.PathLike, body: str | None = None) -> BodyTrajecto
             CSVs with a ``body`` column, ignored (may be None) for single-body
             files.
 
+    Returns:
+        The body's tracked samples (the untracked ones counted).
+
     Raises:
         MocapFormatError: unreadable file, unknown layout, a missing body (the
             message lists the bodies there are), a cell that is not a number.
@@ -124,7 +137,17 @@ def read_mocap(path: str | os.PathLike, body: str | None = None) -> BodyTrajecto
 
 
 def list_bodies(path: str | os.PathLike) -> list[str]:
-    """The body names a file offers (``[""]`` for single-body files)."""
+    """The body names a file offers.
+
+    Args:
+        path: a Motive export, poses CSV, generic CSV or TUM file.
+
+    Returns:
+        The names (``[""]`` for single-body files).
+
+    Raises:
+        MocapFormatError: as :func:`read_mocap`.
+    """
     p = Path(path)
     text = _read_text(p)
     kind = _kind_of(_first_content_line(text))
@@ -139,8 +162,6 @@ def list_bodies(path: str | os.PathLike) -> list[str]:
 
 
 def _read_poses_as_trajectory(p: Path) -> BodyTrajectory:
-    from markercl.io.poses import read_poses
-
     try:
         tab = read_poses(p)
     except InputFileError as exc:
@@ -300,3 +321,85 @@ def _read_generic_csv(p: Path, text: str, body: str | None) -> BodyTrajectory:
     return make_trajectory(
         body or "", a[:, 0] * tscale, a[:, 1:4], q, source=p, reference="the CSV's frame", kind="CSV"
     )
+
+
+# --- description -------------------------------------------------------------------------------
+
+_KIND_NAMES = {
+    "motive": "OptiTrack Motive CSV export",
+    "poses": "markercl poses CSV",
+    "csv": "generic CSV trajectory",
+    "tum": "TUM trajectory",
+}
+
+
+def _span(t: np.ndarray) -> str:
+    return f"{t[0]:.3f}..{t[-1]:.3f} s ({t[-1] - t[0]:.3f} s)" if t.size else "no rows"
+
+
+def _body_line(b: BodyTrajectory, total: int) -> str:
+    gap = longest_gap(b)
+    gap_text = (
+        "never lost"
+        if gap.n_rows == 0
+        else f"longest gap {gap.seconds:.3f} s ({gap.n_rows} rows, {gap.start_s:.3f}..{gap.end_s:.3f} s)"
+    )
+    what = f"{b.kind} " if b.kind else ""
+    name = repr(b.name) if b.name else "(the file's one body)"
+    return f"  {what}{name}: tracked in {len(b)} of {total} rows, {gap_text}" + (
+        "" if b.has_orientation else ", positions only"
+    )
+
+
+def describe_mocap(path: str | os.PathLike) -> list[str]:
+    """Lines for ``markercl info MOCAP``: format and version, rate, units, rotation type, rows, time
+    span; per body its name, tracked rows out of the total and its longest gap; the markers.
+
+    Args:
+        path: a Motive export, poses CSV, generic CSV or TUM file.
+
+    Returns:
+        The lines, without trailing newlines.
+
+    Raises:
+        MocapFormatError: as :func:`read_mocap`.
+    """
+    p = Path(path)
+    text = _read_text(p)
+    kind = _kind_of(_first_content_line(text))
+    lines = [f"motion capture: {p}"]
+    if kind == "motive":
+        take = read_motive_csv(p)
+        rate = take.frame_rate_hz
+        lines += [
+            f"format: {_KIND_NAMES[kind]}, format version {take.version or '(not given)'}",
+            f"rate: {f'{rate:g} Hz' if rate else 'not given'}; length units: {take.length_units} (read as metres); "
+            f"rotation: {take.rotation_type}"
+            + ("" if take.rotation_type == "Quaternion" else " Euler angles, degrees"),
+            f"rows: {take.n_rows}, time {_span(take.time_s)}",
+        ]
+        if take.bodies:
+            lines.append(f"rigid bodies: {len(take.bodies)}")
+            lines += [_body_line(b, take.n_rows) for b in take.bodies.values()]
+        else:
+            lines.append("rigid bodies: none; " + take.describe_bodies())
+        lines.append(f"markers: {len(take.markers)}")
+        lines += [f"warning: {w}" for w in take.warnings]
+        return lines
+    if kind == "csv":
+        bodies = list_bodies(p)
+        trajs = [_read_generic_csv(p, text, b or None) for b in bodies]
+    else:
+        trajs = [_read_poses_as_trajectory(p) if kind == "poses" else _read_tum(p, text)]
+    all_t = np.sort(np.concatenate([np.concatenate([t.time_s, t.untracked_time_s]) for t in trajs]))
+    dt = float(np.median(np.diff(np.unique(all_t)))) if np.unique(all_t).size > 1 else math.nan
+    lines += [
+        f"format: {_KIND_NAMES[kind]}",
+        f"rate: {1.0 / dt:.4g} Hz (median interval)" if math.isfinite(dt) and dt > 0 else "rate: unknown",
+        "length units: metres (as this format states); rotation: "
+        + ("quaternion qx qy qz qw" if any(t.has_orientation for t in trajs) else "none (positions only)"),
+        f"rows: {all_t.size}, time {_span(all_t)}",
+        f"bodies: {len(trajs)}",
+    ]
+    lines += [_body_line(t, len(t) + t.n_untracked) for t in trajs]
+    return lines
