@@ -21,7 +21,7 @@ class InputFileError(MarkerclError):
     line at fault.
     """
 
-    def __init__(self, path: str | PathLike | None, problem: str, key: str | None = None):
+    def __init__(self, path: str | PathLike | None, problem: str, key: str | None = None) -> None:
         self.path = None if path is None else str(path)
         self.problem = problem
         self.key = key
@@ -43,6 +43,16 @@ class DatasetError(InputFileError):
 
 class MocapFormatError(InputFileError):
     """A motion-capture export cannot be read."""
+
+
+class OutputError(MarkerclError):
+    """An output that cannot be written: a path under a file, a folder without write permission,
+    a read-only or full disk. The message names the path and the reason."""
+
+    def __init__(self, path: str | PathLike, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
 
 
 class GeometryError(MarkerclError):

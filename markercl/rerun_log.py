@@ -140,24 +140,120 @@ def _append_path(rec: rr.RecordingStream, pts: list, ent: str, p, colour, radius
     rec.log(f"{ent}/{k:05d}", rr.Points3D(np.array(pts[k * _BLOCK :]), colors=colour, radii=radius))
 
 
-def _recording(name: str, rrd, spawn: bool, connect: str | None, bp: rrb.Blueprint) -> rr.RecordingStream:
-    """A recording stream with its sinks (file, spawned viewer, running viewer) and layout."""
+VIEWER_PORT = 9876  # where a spawned viewer listens (rerun's default)
+SPAWN_WAIT_S = 6.0  # how long a spawned viewer may take to listen before the run goes on without it
+CONNECT_WAIT_S = 2.0  # how long --connect waits for a TCP connection to the viewer
+CLOSE_WAIT_S = 10.0  # how long closing waits for a viewer to take the last data
+
+
+def _port_open(host: str, port: int, timeout: float = 0.5) -> bool:
+    import socket
+
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+def _viewer_executable() -> str | None:
+    import shutil
+    import sys
+
+    exe = shutil.which("rerun")
+    if exe is None:  # the venv's bin folder need not be on PATH
+        beside = Path(sys.executable).with_name("rerun")
+        exe = str(beside) if beside.is_file() else None
+    return exe
+
+
+def _spawn_problem(rec: rr.RecordingStream) -> str | None:
+    """Start a viewer on :data:`VIEWER_PORT` (or use the one listening there); why not, or None."""
+    import os
+    import sys
+    import time
+
+    if _port_open("127.0.0.1", VIEWER_PORT):
+        return None  # a viewer is running already: stream to it
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return "no display (neither DISPLAY nor WAYLAND_DISPLAY is set), so no viewer can open"
+    exe = _viewer_executable()
+    if exe is None:
+        return "the rerun viewer ('rerun', installed with rerun-sdk) is not on PATH"
+    try:
+        rec.spawn(port=VIEWER_PORT, connect=False, executable_path=exe)
+    except Exception as exc:  # the viewer's own start-up errors, whatever they are
+        return f"the viewer did not start ({str(exc).strip().splitlines()[0] if str(exc).strip() else exc!r})"
+    deadline = time.monotonic() + SPAWN_WAIT_S
+    while time.monotonic() < deadline:
+        if _port_open("127.0.0.1", VIEWER_PORT):
+            return None
+        time.sleep(0.2)
+    return f"the viewer did not listen on port {VIEWER_PORT} within {SPAWN_WAIT_S:.0f} s"
+
+
+def _connect_problem(addr: str) -> str | None:
+    """Why nothing can be streamed to ``addr`` (``rerun+http://host:port/proxy``), or None."""
+    import re
+
+    m = re.match(r"^(?:rerun(?:\+https?)?|https?)://(\[[^\]]+\]|[^/:]+)(?::(\d+))?", addr.strip())
+    if m is None:
+        return f"cannot read the address {addr!r} (expected e.g. rerun+http://127.0.0.1:{VIEWER_PORT}/proxy)"
+    host, port = m.group(1).strip("[]"), int(m.group(2) or VIEWER_PORT)
+    if not _port_open(host, port, timeout=CONNECT_WAIT_S):
+        return f"nothing listens at {host}:{port} (start the viewer first: rerun)"
+    return None
+
+
+def _recording(
+    name: str, rrd, spawn: bool, connect: str | None, bp: rrb.Blueprint
+) -> tuple[rr.RecordingStream | None, list[str]]:
+    """A recording stream with its sinks (file, spawned viewer, running viewer) and layout, and warnings.
+
+    A viewer that cannot be spawned or reached is a warning, not an error: the run goes on with the
+    other sinks, or without a recording (None) when there is none left.
+    """
     rec = rr.RecordingStream(APP_ID, recording_id=None)
     rec.send_recording_name(name)
     sinks = []
+    warnings = []
     if rrd is not None:
         Path(rrd).parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(str(rrd)))
     if spawn:
-        rec.spawn(connect=False)
-        sinks.append(rr.GrpcSink())
+        problem = _spawn_problem(rec)
+        if problem is None:
+            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"))
+        else:
+            warnings.append(f"--spawn: {problem}; going on without a viewer" + _keep_hint(rrd))
     if connect is not None:
-        sinks.append(rr.GrpcSink(connect))
+        problem = _connect_problem(connect)
+        if problem is None:
+            sinks.append(rr.GrpcSink(connect))
+        else:
+            warnings.append(f"--connect {connect}: {problem}; going on without streaming" + _keep_hint(rrd))
     if not sinks:
-        raise ValueError("a rerun recording needs at least one of rrd, spawn, connect")
+        if rrd is None and not spawn and connect is None:
+            raise ValueError("a rerun recording needs at least one of rrd, spawn, connect")
+        return None, warnings
     rec.set_sinks(*sinks)
     rec.send_blueprint(bp)
-    return rec
+    return rec, warnings
+
+
+def _keep_hint(rrd) -> str:
+    return "" if rrd is not None else " (add --rrd FILE to save the recording and open it later: rerun FILE)"
+
+
+def _close(rec: rr.RecordingStream) -> list[str]:
+    """Flush and disconnect, waiting at most :data:`CLOSE_WAIT_S` for a viewer; warnings."""
+    out = []
+    try:
+        rec.flush(timeout_sec=CLOSE_WAIT_S)
+    except Exception as exc:  # a viewer that went away: its part of the recording is lost, not the run
+        out.append(f"rerun: not all data reached the viewer within {CLOSE_WAIT_S:.0f} s ({exc})")
+    rec.disconnect()
+    return out
 
 
 class RerunLogger:
@@ -182,10 +278,11 @@ class RerunLogger:
         name: str = "markercl",
     ):
         self.rig_a, self.rig_b = rig_a, rig_b
-        self.rec = _recording(name, rrd, spawn, connect, blueprint())
+        self.rec, self.warnings = _recording(name, rrd, spawn, connect, blueprint())
         self._row = 0
         self._traj: dict[str, list[np.ndarray]] = {}
-        self._log_static()
+        if self.rec is not None:
+            self._log_static()
 
     # ------------------------------------------------------------- static
     def _log_rig(self, rig: Rig, ent_cam: str, ent_rod: str, colour) -> None:
@@ -237,7 +334,9 @@ class RerunLogger:
             self.rec.set_time("time", duration=float(timestamp))
 
     def log_frame(self, res) -> None:
-        """Log one :class:`markercl.pipeline.FrameResult`."""
+        """Log one :class:`markercl.pipeline.FrameResult` (nothing when no sink could be opened)."""
+        if self.rec is None:
+            return
         self._set_time(self._row, res.timestamp)
         self._row += 1
         for jpeg, ent in ((res.jpeg_a, ENTITY["img_a"]), (res.jpeg_b, ENTITY["img_b"])):
@@ -293,9 +392,12 @@ class RerunLogger:
     def _log_path(self, ent: str, p: np.ndarray, colour) -> None:
         _append_path(self.rec, self._traj.setdefault(ent, []), ent, p, colour, radius=0.015)
 
-    def close(self) -> None:
-        self.rec.flush()
-        self.rec.disconnect()
+    def close(self) -> list[str]:
+        """Flush and close the sinks; returns warnings (a viewer that did not take all the data)."""
+        if self.rec is None:
+            return []
+        rec, self.rec = self.rec, None
+        return _close(rec)
 
 
 # ----------------------------------------------------------------- evaluation
@@ -330,7 +432,7 @@ def log_evaluation(
     spawn: bool = False,
     connect: str | None = None,
     name: str = "markercl evaluate",
-) -> None:
+) -> list[str]:
     """Log an evaluation (:class:`markercl.evaluation.pipeline.EvaluationResult`) to rerun.
 
     Everything is in rig A's camera frame after the alignment: the mocap track of
@@ -338,8 +440,13 @@ def log_evaluation(
     pose of B, the line between the two positions and the errors as time series,
     on the ``frame`` timeline (the row of the POSES file, the same numbers as
     ``markercl solve``'s recording) and, where the estimates have timestamps, ``time``.
+
+    Returns:
+        Warnings: a viewer that could not be spawned or reached (the rest is logged anyway).
     """
-    rec = _recording(name, rrd, spawn, connect, evaluation_blueprint())
+    rec, warnings = _recording(name, rrd, spawn, connect, evaluation_blueprint())
+    if rec is None:
+        return warnings
     rec.log(ENTITY["world"], rr.ViewCoordinates.RDF, static=True)
     track = np.asarray(result.track_t_ab, dtype=np.float64).reshape(-1, 3)
     track = track[np.all(np.isfinite(track), axis=1)]
@@ -377,5 +484,4 @@ def log_evaluation(
             rec.log(ENTITY["err_rot"], rr.Scalars(float(result.orientation_error_rad[k])))
         rec.log(ENTITY["err_dist"], rr.Scalars(float(result.distance_m[k])))
         rec.log(ENTITY["err_inlier"], rr.Scalars(1.0 if bool(result.inlier[k]) else 0.0))
-    rec.flush()
-    rec.disconnect()
+    return warnings + _close(rec)

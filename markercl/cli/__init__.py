@@ -59,6 +59,16 @@ class _LazyGroup(click.Group):
         except MarkerclError as exc:
             click.echo(f"markercl: error: {exc}", err=True)
             ctx.exit(1)
+        except OSError as exc:  # a disk that filled up or went read-only while writing
+            click.echo(f"markercl: error: {os_error_text(exc)}", err=True)
+            ctx.exit(1)
+
+
+def os_error_text(exc: OSError) -> str:
+    """``path: reason`` of an :class:`OSError` (the path it names, if any)."""
+    where = exc.filename if exc.filename is not None else None
+    reason = exc.strerror or str(exc)
+    return f"{where}: {reason}" if where is not None else f"cannot write or read a file: {reason}"
 
 
 @click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -73,10 +83,10 @@ def cli():
     """
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> None:
     """Console-script entry point."""
     try:
-        return cli.main(args=argv, prog_name="markercl", standalone_mode=True)
+        cli.main(args=argv, prog_name="markercl", standalone_mode=True)
     except MarkerclError as exc:  # raised outside a command's invoke
         click.echo(f"markercl: error: {exc}", err=True)
         sys.exit(1)

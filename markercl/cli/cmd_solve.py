@@ -3,11 +3,56 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import click
 
 from markercl.cli._detector_options import detector_config, detector_options
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the platform has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def capped_workers(workers: int | None) -> tuple[int | None, str | None]:
+    """``--workers`` capped at the usable cores (more processes than cores only compete), and a note."""
+    cores = usable_cores()
+    if workers is not None and workers > cores:
+        return cores, f"--workers {workers} is more than the {cores} usable cores: using {cores}"
+    return workers, None
+
+
+class _FirstOfEachStatus:
+    """Stands in the rerun logger's place to remember one frame of each status (for the summary line)."""
+
+    def __init__(self, inner=None):
+        self.inner = inner
+        self.first: dict[str, tuple[str, str]] = {}
+
+    def log_frame(self, res) -> None:
+        self.first.setdefault(res.status, (res.frame, res.detail))
+        if self.inner is not None:
+            self.inner.log_frame(res)
+
+
+def none_solved_line(statuses, first: dict[str, tuple[str, str]]) -> str | None:
+    """One line when no frame got a pose: how many failed, why, and the first frame's detail; else None."""
+    n = sum(statuses.values())
+    if n == 0 or statuses.get("ok", 0):
+        return None
+    why = ", ".join(f"{v} {k}" for k, v in sorted(statuses.items(), key=lambda kv: (-kv[1], kv[0])))
+    line = f"no frame solved: {why}"
+    if len(statuses) == 1:
+        (status,) = statuses
+        if status in first:
+            frame, detail = first[status]
+            line += f" (e.g. frame {frame}: {detail})" if detail else f" (e.g. frame {frame})"
+    return line
 
 
 def _positive(ctx, param, value):
@@ -49,7 +94,11 @@ def _positive(ctx, param, value):
     help="Stream to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.",
 )
 @click.option(
-    "--workers", "-j", type=click.IntRange(min=1), default=None, help="Parallel worker processes. Default: all cores."
+    "--workers",
+    "-j",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Parallel worker processes (at most the number of cores). Default: all cores.",
 )
 @click.option(
     "--sigma-px",
@@ -63,7 +112,9 @@ def _positive(ctx, param, value):
 @detector_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted run; finished frames are not redone.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
-@click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
+@click.option(
+    "--quiet", "-q", is_flag=True, help="No progress bar and no summary (warnings, and a line when no frame solved)."
+)
 def command(
     dataset,
     out,
@@ -95,21 +146,38 @@ def command(
     from markercl.cli._progress import progress_bar
     from markercl.dataset import load_dataset
     from markercl.io.centroids import read_centroids
+    from markercl.io.files import check_output_file
     from markercl.io.stream import partial_path
     from markercl.pipeline import SolveOptions, solve_dataset
 
-    ds = load_dataset(dataset)
     if out is None:
         out = Path("poses.tum" if fmt == "tum" else "poses.csv")
+    check_output_file(out, "--out")  # before any work
+    if rrd is not None:
+        check_output_file(rrd, "--rrd")
+    ds = load_dataset(dataset)
+    for w in ds.warnings:  # not to be missed, even with --quiet
+        click.echo(f"WARNING: {w}", err=True)
+    if not quiet:
+        for n in ds.notes:
+            click.echo(f"note: {n}", err=True)
     table = read_centroids(centroids) if centroids is not None else None
     detector = detector_config(threshold, centroid, rules, led_colors, roi, distance_range)
-    logger = None
+    workers, note = capped_workers(workers)
+    if note is not None:
+        click.echo(f"note: {note}", err=True)
+    rerun = None
     if rrd is not None or spawn or connect_addr is not None:
         from markercl.rerun_log import RerunLogger
 
-        logger = RerunLogger(ds.rig_a, ds.rig_b, rrd=rrd, spawn=spawn, connect=connect_addr, name=ds.path.parent.name)
+        rerun = RerunLogger(ds.rig_a, ds.rig_b, rrd=rrd, spawn=spawn, connect=connect_addr, name=ds.path.parent.name)
+        for w in rerun.warnings:
+            click.echo(f"WARNING: {w}", err=True)
+        if rerun.rec is None:
+            rerun = None
+    watch = _FirstOfEachStatus(rerun)
     options = SolveOptions(
-        workers=workers, sigma_px=sigma_px, refine=not no_refine, detector=detector, encode_images=logger is not None
+        workers=workers, sigma_px=sigma_px, refine=not no_refine, detector=detector, encode_images=rerun is not None
     )
     try:
         with progress_bar("solving", quiet) as progress:
@@ -121,7 +189,7 @@ def command(
                 fmt=fmt,
                 resume=resume,
                 overwrite=overwrite,
-                logger=logger,
+                logger=watch,
                 progress=progress,
             )
     except KeyboardInterrupt:
@@ -132,10 +200,14 @@ def command(
         )
         raise SystemExit(130) from None
     finally:
-        if logger is not None:
-            logger.close()
+        if rerun is not None:
+            for w in rerun.close():
+                click.echo(f"WARNING: {w}", err=True)
     if not quiet:
         click.echo(summary.text(), err=True)
     elif summary.pairing is not None:
         for w in summary.pairing.warnings:  # not to be missed, even with --quiet
             click.echo(f"WARNING: {w}", err=True)
+    line = none_solved_line(summary.statuses, watch.first)
+    if line is not None:  # printed with --quiet too: a run where nothing worked must not look silent
+        click.echo(f"markercl: {line}", err=True)
