@@ -459,7 +459,7 @@ def test_handeye_refinement_reaches_the_scipy_least_squares_optimum():
     X0 = (so3_exp(np.array([0.03, -0.02, 0.01])) @ sc.R_a_w, sc.t_a_w + 0.05)
     Y0 = (so3_exp(np.array([-0.02, 0.0, 0.03])) @ sc.R_bodyb_b, sc.t_bodyb_b - 0.03)
     sp, sr = sc.sigma_m, sc.sigma_rad
-    X, Y, _ = A._refine(a.R_ref_bodyb, a.t_ref_bodyb, R_est, t_est, X0, Y0, sp, sr, True)
+    X, Y = A._refine(a.R_ref_bodyb, a.t_ref_bodyb, R_est, t_est, X0, Y0, sp, sr, True)
 
     def fun(p):
         r_t, r_R = A._residuals(*A._unpack(p, X0, Y0), a.R_ref_bodyb, a.t_ref_bodyb, R_est, t_est)

@@ -159,7 +159,7 @@ def test_position_only_mocap_defaults_to_umeyama():
     pos_only = make_trajectory("RigB", sc.mocap_b.time_s, sc.mocap_b.t_w_body, None)
     res = evaluate(sc.poses, pos_only, time_offset_s=sc.clock_offset, tolerance_s=0.011)
     assert res.alignment.method == "umeyama" and res.orientation.n == 0
-    assert res.metrics()["orientation_error_rad"] is None
+    assert res.metrics()["orientation_error_deg"] is None
     with pytest.raises(NotSupportedError, match="positions only"):
         evaluate(sc.poses, pos_only, align="handeye")
 
@@ -178,17 +178,27 @@ def test_metrics_json_and_errors_csv(result, tmp_path):
     assert {p.name for p in written} == {"metrics.json", "errors.csv", "al.yaml"}
     m = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert m["n_frames"] == result.n_frames
-    for key in ("position_error_m", "orientation_error_rad"):
+    assert m["units"] == {
+        "position_error": "mm",
+        "orientation_error": "deg",
+        "position": "m",
+        "distance": "m",
+        "time": "s",
+    }
+    for key in ("position_error_mm", "orientation_error_deg"):
         assert {"mean", "median", "rmse", "std", "max", "p25", "p75", "p95"} <= set(m[key])
-    assert m["position_error_m"]["rmse"] == pytest.approx(float(np.sqrt(np.mean(result.position_error_m**2))))
-    assert m["orientation_error_deg"]["mean"] == pytest.approx(math.degrees(m["orientation_error_rad"]["mean"]))
+    assert m["position_error_mm"]["rmse"] == pytest.approx(1e3 * float(np.sqrt(np.mean(result.position_error_m**2))))
+    assert m["orientation_error_deg"]["mean"] == pytest.approx(math.degrees(result.orientation.mean))
+    assert m["alignment"]["sigma_position_mm"] == pytest.approx(1e3 * result.alignment.sigma_position_m)
     assert m["alignment"]["method"] == "handeye" and m["alignment"]["n_inliers"] < m["alignment"]["n_frames"]
     assert m["association"]["n_associated"] == result.n_frames
     assert sum(m["association"]["not_associated"].values()) + result.n_frames == m["association"]["n_rows"]
     lines = (tmp_path / "out" / "errors.csv").read_text().splitlines()
     assert lines[0].startswith("frame,timestamp,mocap_time,x_est") and len(lines) == result.n_frames + 1
-    first = lines[1].split(",")
-    assert first[0] == result.frame[0] and float(first[17]) == pytest.approx(result.position_error_m[0])
+    header, first = lines[0].split(","), lines[1].split(",")
+    assert header[17:20] == ["position_error_mm", "orientation_error_deg", "distance_m"]
+    assert first[0] == result.frame[0] and float(first[17]) == pytest.approx(1e3 * result.position_error_m[0])
+    assert float(first[18]) == pytest.approx(math.degrees(result.orientation_error_rad[0]))
     assert load_alignment(tmp_path / "al.yaml").method == "handeye"
 
 
@@ -259,7 +269,7 @@ def test_cli_evaluate_end_to_end(tmp_path):
     assert "position error [mm]: mean" in r.output and "alignment: handeye" in r.output
     m = json.loads((out / "metrics.json").read_text())
     assert (
-        _matches_noise(type("S", (), {"mean": m["position_error_m"]["mean"], "n": m["n_frames"]}), sc.sigma_m)
+        _matches_noise(type("S", (), {"mean": m["position_error_mm"]["mean"] / 1e3, "n": m["n_frames"]}), sc.sigma_m)
         < EVAL_SE_FACTOR
     )
     assert all((out / f).is_file() for f in FIGURES)
@@ -286,7 +296,7 @@ def test_cli_evaluate_end_to_end(tmp_path):
     )
     assert r.exit_code == 0, r.output
     m2 = json.loads((tmp_path / "o2" / "metrics.json").read_text())
-    assert m2["position_error_m"]["mean"] == pytest.approx(m["position_error_m"]["mean"], rel=1e-6)
+    assert m2["position_error_mm"]["mean"] == pytest.approx(m["position_error_mm"]["mean"], rel=1e-6)
     assert not (tmp_path / "o2" / FIGURES[0]).exists()
 
 

@@ -173,7 +173,7 @@ def test_cli_on_simulated_files_and_groundtruth_with_align_none(sim, tmp_path):
     g = json.loads((tmp_path / "g" / "metrics.json").read_text())
     assert g["n_frames"] == 240
     assert (
-        abs(g["position_error_m"]["mean"] - MAXWELL_MEAN * SIGMA_M) / (MAXWELL_STD * SIGMA_M / math.sqrt(240))
+        abs(g["position_error_mm"]["mean"] / 1e3 - MAXWELL_MEAN * SIGMA_M) / (MAXWELL_STD * SIGMA_M / math.sqrt(240))
         < EVAL_SE_FACTOR
     )
 

@@ -13,8 +13,16 @@ _ASSOC = ("interpolate", "nearest", "space")
 @click.command("evaluate")
 @click.argument("poses", type=click.Path(path_type=Path))
 @click.argument("mocap", type=click.Path(path_type=Path))
-@click.option("--body-b", metavar="NAME", help="Rigid body on rig B (required for a Motive export).")
-@click.option("--body-a", metavar="NAME", help="Rigid body on rig A, when rig A moves too (else A is static).")
+@click.option(
+    "--body-b",
+    metavar="NAME",
+    help="Rigid body on rig B (required for a Motive export, unless MOCAP is a dataset that names it).",
+)
+@click.option(
+    "--body-a",
+    metavar="NAME",
+    help="Rigid body on rig A, when it is tracked too (else A is static in the mocap world).",
+)
 @click.option(
     "--out",
     "out",
@@ -86,6 +94,9 @@ _ASSOC = ("interpolate", "nearest", "space")
     help="Search the offset within +-SECONDS of --time-offset (default: wherever the recordings overlap).",
 )
 @click.option("--no-robust", is_flag=True, help="Plain least squares in the hand-eye refinement.")
+@click.option(
+    "--overwrite", is_flag=True, help="Replace an evaluation already in --out (and an existing --save-alignment)."
+)
 @click.option("--no-plots", is_flag=True, help="Skip the PNG figures (matplotlib not needed).")
 @click.option(
     "--rrd",
@@ -116,6 +127,7 @@ def command(
     estimate_offset,
     max_time_offset_s,
     no_robust,
+    overwrite,
     no_plots,
     rrd,
     spawn,
@@ -124,13 +136,15 @@ def command(
     """Evaluate POSES (a `markercl solve` CSV or a TUM file) against MOCAP.
 
     MOCAP is an OptiTrack Motive CSV export (name the bodies with --body-b and,
-    if rig A moves, --body-a), a generic CSV or TUM trajectory, or a poses CSV of
-    ground truth (e.g. the simulator's groundtruth.csv, with --align none).
-    Rows of POSES whose status is not ok are counted, not evaluated.
-    See docs/evaluation.md.
+    if rig A is tracked too, --body-a), a generic CSV or TUM trajectory, a poses
+    CSV of ground truth (e.g. the simulator's groundtruth.csv, with --align none),
+    or a dataset (folder or dataset.yaml) whose mocap file and rigs.X.mocap_body
+    are used. Rows of POSES whose status is not ok are counted, not evaluated.
+    Errors are shown and written in mm and degrees. See docs/evaluation.md.
     """
     from markercl.errors import NotSupportedError
-    from markercl.evaluation.pipeline import evaluate_files, write_evaluation
+    from markercl.evaluation.pipeline import check_evaluation_output, evaluate_files, resolve_mocap, write_evaluation
+    from markercl.io.files import check_output_file
 
     if tolerance_s <= 0:
         raise click.BadParameter("must be positive", param_hint="--tolerance")
@@ -142,11 +156,18 @@ def command(
         raise click.BadParameter(f"{out} is a file; --out takes a folder (created if needed)", param_hint="--out")
     if alignment_path is not None and align not in ("auto",):
         raise NotSupportedError("--alignment applies a saved alignment: do not combine it with --align")
+    # every output checked before the work starts
+    check_evaluation_output(out, overwrite=overwrite, save_alignment_path=save_alignment_path)
+    if rrd is not None:
+        check_output_file(rrd, "--rrd")
+    src = resolve_mocap(mocap, body_b, body_a)
+    if src.dataset is not None:
+        click.echo(src.describe())
     result = evaluate_files(
         poses,
-        mocap,
-        body_b=body_b,
-        body_a=body_a,
+        src.path,
+        body_b=src.body_b,
+        body_a=src.body_a,
         alignment_path=alignment_path,
         align=align,
         association=association,
@@ -157,11 +178,14 @@ def command(
         robust=not no_robust,
     )
     click.echo(result.summary())
-    written = write_evaluation(result, out, plots=not no_plots, save_alignment_path=save_alignment_path)
+    written = write_evaluation(
+        result, out, plots=not no_plots, save_alignment_path=save_alignment_path, overwrite=overwrite
+    )
     click.echo(f"wrote {len(written)} files to {out}")
     if rrd is not None or spawn or connect_addr is not None:
         from markercl.rerun_log import log_evaluation
 
-        log_evaluation(result, rrd=rrd, spawn=spawn, connect=connect_addr)
+        for w in log_evaluation(result, rrd=rrd, spawn=spawn, connect=connect_addr):
+            click.echo(f"WARNING: {w}", err=True)
         if rrd is not None:
             click.echo(f"wrote the rerun recording {rrd} (open it with: rerun {rrd})")

@@ -15,9 +15,11 @@ body tracked too). ``X`` and ``Y`` are fixed and unknown. The methods:
     solves (Shah 2013): its "world to camera" is ``T_ab`` (rig B's camera to rig
     A's camera), "base to gripper" is ``M`` (rig B's body to the reference), and it
     returns "base to world" ``= Y^-1`` and "gripper to camera" ``= X``. Then a joint
-    nonlinear refinement of ``X`` and ``Y`` (``scipy.optimize.least_squares``,
-    Huber loss on residuals scaled by their robust spread, two passes and a
-    restart from the inliers) so that outlier frames do not pull the fit.
+    nonlinear refinement of ``X`` and ``Y``: Levenberg-Marquardt on the 12 x 12
+    normal equations (:func:`_refine`; it reaches the optimum
+    ``scipy.optimize.least_squares(loss="huber")`` reaches, which a test checks,
+    several times faster), Huber loss on residuals scaled by their robust spread,
+    two passes and a restart from the inliers, so that outlier frames do not pull the fit.
     Needs rotation about two different axes: with one axis (or none) part of
     ``X``/``Y`` is unobservable and the fit is refused.
 ``umeyama``
@@ -29,9 +31,12 @@ body tracked too). ``X`` and ``Y`` are fixed and unknown. The methods:
 ``icp``
     Position-only, without correspondences (for unsynchronised data, as Dugas
     et al. did): trimmed point-to-point ICP between the estimated positions and
-    the whole mocap path, from the principal-axes alignment of the two clouds
-    (four proper sign choices), the best fit kept; refused when another start
-    fits about as well (a symmetric path).
+    the whole mocap path, from many starts (the 24 axis-aligned rotations of the
+    principal axes of the two clouds, each centred on several stretches of the
+    path), the best fit kept and checked: refused when another start fits about
+    as well with another rotation (a symmetric path: a circle, an arc the
+    estimates can slide along), or when even the best fit leaves residuals that
+    are not small against the path (no alignment found).
 ``none``
     ``X = Y = I``: the ground truth is already ``T_ab`` (e.g. the simulator's
     ``groundtruth.csv``).
@@ -162,9 +167,13 @@ class Alignment:
         return R_ab, t_ab
 
     def to_dict(self) -> dict:
+        """For ``metrics.json`` and the alignment file: the transforms in metres and quaternions,
+        the fit's residual spreads and standard deviations in mm and degrees (the units of the errors)."""
+
         def pose(R, t):
             return {"quat_xyzw": _floats(quat_xyzw_from_matrix(R)), "t_m": _floats(t)}
 
+        mm, deg = 1e3, math.degrees(1.0)
         return {
             "method": self.method,
             "reference": self.reference,
@@ -174,15 +183,15 @@ class Alignment:
             "body_b_to_camera_estimated": self.estimates_body_to_camera,
             "n_frames": self.n_frames,
             "n_inliers": self.n_inliers,
-            "sigma_position_m": _float(self.sigma_position_m),
-            "sigma_rotation_rad": _float(self.sigma_rotation_rad),
+            "sigma_position_mm": _float(self.sigma_position_m * mm),
+            "sigma_rotation_deg": _float(self.sigma_rotation_rad * deg),
             "std": {
-                "rot_a_ref_rad": _floats(self.std_rot_a_ref_rad),
-                "t_a_ref_m": _floats(self.std_t_a_ref_m),
-                "rot_bodyb_b_rad": _floats(self.std_rot_bodyb_b_rad),
-                "t_bodyb_b_m": _floats(self.std_t_bodyb_b_m),
+                "rot_a_ref_deg": _floats(self.std_rot_a_ref_rad * deg),
+                "t_a_ref_mm": _floats(self.std_t_a_ref_m * mm),
+                "rot_bodyb_b_deg": _floats(self.std_rot_bodyb_b_rad * deg),
+                "t_bodyb_b_mm": _floats(self.std_t_bodyb_b_m * mm),
             },
-            "rotation_spread_rad": _floats(self.rotation_spread_rad),
+            "rotation_spread_deg": _floats(self.rotation_spread_rad * deg),
             "position_extent_m": _floats(self.position_extent_m),
             "body_b": self.body_b,
             "body_a": self.body_a,
@@ -357,6 +366,9 @@ def _refine(R_m, t_m, R_ab, t_ab, X0, Y0, sp, sr, robust, max_iter: int = 60):
     Residuals are scaled to unit spread (``sp`` metres, ``sr`` radians) and the
     Huber threshold is :data:`_HUBER_K` in those units. Solving the 12x12 normal
     equations keeps it fast (no SVD of the tall Jacobian).
+
+    Returns:
+        ``(X, Y)``, each an ``(R, t)`` pair.
     """
 
     def scaled(X, Y):
@@ -397,7 +409,7 @@ def _refine(R_m, t_m, R_ab, t_ab, X0, Y0, sp, sr, robust, max_iter: int = 60):
         lam = max(lam / 10.0, 1e-12)
         if done:
             break
-    return X, Y, None
+    return X, Y
 
 
 def _jacobian(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, h: float = 1e-6) -> np.ndarray:
@@ -462,9 +474,8 @@ def fit_handeye(
     X, Y = (lambda r: ((r[0], r[1]), (r[2], r[3])))(_opencv_handeye(R_m, t_m, R_ab, t_ab, cv_method))
     r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
     sp, sr = _robust_sigma(r_t, 1e-9), _robust_sigma(r_R, 1e-9)
-    res = None
     for _ in range(2):
-        X, Y, res = _refine(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, robust)
+        X, Y = _refine(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, robust)
         r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
         sp, sr = _robust_sigma(r_t, 1e-9), _robust_sigma(r_R, 1e-9)
 
@@ -480,7 +491,7 @@ def fit_handeye(
             X2, Y2 = (lambda r: ((r[0], r[1]), (r[2], r[3])))(
                 _opencv_handeye(R_m[inlier], t_m[inlier], R_ab[inlier], t_ab[inlier], cv_method)
             )
-            X2, Y2, res2 = _refine(R_m, t_m, R_ab, t_ab, X2, Y2, sp, sr, robust)
+            X2, Y2 = _refine(R_m, t_m, R_ab, t_ab, X2, Y2, sp, sr, robust)
             if _huber_cost(score(X2, Y2)) < _huber_cost(z2):
                 X, Y = X2, Y2
                 r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
@@ -580,39 +591,92 @@ def fit_umeyama(t_ref_bodyb, t_ab, *, reference: str = "world") -> Alignment:
 
 
 def _icp_from(R, t, tree, ref, est, trim, max_iter):
-    d = None
-    prev = math.inf
-    keep = None
+    """Trimmed point-to-point ICP from ``(R, t)``: ``(R, t, trimmed RMS distance, kept mask)``.
+
+    It runs until the alignment stops moving (not until the cost first rises: with trimming the
+    kept pairs change and the cost may rise for an iteration on the way to a better fit).
+    """
+    scale = max(float(np.linalg.norm(est - est.mean(axis=0), axis=1).max()), 1e-9)
     for _ in range(max_iter):
-        x = (est - t) @ R  # estimates in the reference frame: R^T (p - t)
-        d, j = tree.query(x)
-        cut = np.quantile(d, trim)
-        keep = d <= cut
-        R, t = umeyama(ref[j[keep]], est[keep])
-        cost = float(np.sqrt(np.mean(d[keep] ** 2)))
-        if prev - cost <= 1e-10 * max(prev, 1e-12):
+        d, j = tree.query((est - t) @ R)  # estimates in the reference frame: R^T (p - t)
+        keep = d <= np.quantile(d, trim)
+        R_new, t_new = umeyama(ref[j[keep]], est[keep])
+        moved = float(rotation_distance(R_new, R)) * scale + float(np.linalg.norm(t_new - t))
+        R, t = R_new, t_new
+        if moved < 1e-9 * scale:
             break
-        prev = cost
-    x = (est - t) @ R
-    d, j = tree.query(x)
-    cut = np.quantile(d, trim)
-    keep = d <= cut
+    d, _ = tree.query((est - t) @ R)
+    keep = d <= np.quantile(d, trim)
     return R, t, float(np.sqrt(np.mean(d[keep] ** 2))), keep
 
 
+def _proper_axes(pts: np.ndarray) -> np.ndarray:
+    """Principal axes of a cloud as the columns of a rotation matrix (det +1)."""
+    _, vt = position_extent(pts)
+    U = vt.T.copy()
+    if np.linalg.det(U) < 0:
+        U[:, 2] *= -1
+    return U
+
+
+_FLIPS = (np.diag([1.0, 1, 1]), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1]))
+
+
+def _icp_starts(ref: np.ndarray, est: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Starting alignments: the estimates' principal axes onto those of the whole path and of stretches
+    of it (the estimates may cover part of the take), with the four proper sign choices each."""
+    Ue = _proper_axes(est)
+    mu_e = est.mean(axis=0)
+    m = ref.shape[0]
+    windows = [(0, m)]
+    for frac in (0.75, 0.5, 1 / 3, 0.25):
+        n = max(6, int(round(frac * m)))
+        stride = max(1, m // 8)
+        windows += [(s, s + n) for s in range(0, m - n + 1, stride)]
+    starts = []
+    for lo, hi in windows:
+        w = ref[lo:hi]
+        if position_extent(w)[0][1] < 1e-9:
+            continue
+        Uw = _proper_axes(w)
+        for F in _FLIPS:
+            R0 = Ue @ F @ Uw.T
+            starts.append((R0, mu_e - R0 @ w.mean(axis=0)))
+    return starts
+
+
 def fit_icp(
-    t_ref_path, t_ab, *, reference: str = "world", trim: float = 0.9, max_iter: int = 100, max_ref_points: int = 50_000
+    t_ref_path: np.ndarray,
+    t_ab: np.ndarray,
+    *,
+    reference: str = "world",
+    trim: float = 0.9,
+    max_iter: int = 100,
+    max_ref_points: int = 50_000,
+    max_residual_fraction: float = 0.25,
 ) -> Alignment:
     """``X`` without correspondences: trimmed ICP of the estimated positions onto the mocap path; ``Y = I``.
 
+    Many starts (:func:`_icp_starts`) run a few iterations; the best distinct ones run to
+    convergence; the best of all is kept and checked.
+
     Args:
-        t_ref_path: ``(M, 3)`` the mocap positions of rig B's body (the whole path).
+        t_ref_path: ``(M, 3)`` the mocap positions of rig B's body (the whole path, in time order).
         t_ab: ``(N, 3)`` the estimated positions (any order, no timestamps needed).
+        reference: ``world`` or ``body_a``.
         trim: fraction of nearest pairs kept each iteration.
+        max_iter: iterations of the final runs.
+        max_ref_points: the path is subsampled to at most this many points.
+        max_residual_fraction: the best fit is refused when its trimmed RMS residual exceeds
+            this fraction of the estimates' second principal extent (no alignment found).
+
+    Returns:
+        An :class:`Alignment` (``method="icp"``).
 
     Raises:
-        GeometryError: too few points, static or straight-line clouds, or an
-            ambiguous fit (another start fits within 10 %: a symmetric path).
+        GeometryError: too few points, static or straight-line clouds, an
+            ambiguous fit (another start fits within 10 % with a rotation 10 deg or
+            more away: a symmetric path), or no fit close enough.
     """
     from scipy.spatial import cKDTree
 
@@ -623,31 +687,35 @@ def fit_icp(
             f"--align icp needs at least 6 estimated and 6 mocap positions, got {est.shape[0]} and {ref.shape[0]}"
         )
     ext = check_position_excitation(ref, "rig B's mocap positions")
-    check_position_excitation(est, "the estimated positions")
+    ext_est = check_position_excitation(est, "the estimated positions")
     if ref.shape[0] > max_ref_points:
         ref = ref[np.linspace(0, ref.shape[0] - 1, max_ref_points).astype(int)]
     tree = cKDTree(ref)
-    _, ve = position_extent(est)
-    _, vr = position_extent(ref)
-    Ue, Ur = ve.T, vr.T
-    if np.linalg.det(Ue) < 0:
-        Ue[:, 2] *= -1
-    if np.linalg.det(Ur) < 0:
-        Ur[:, 2] *= -1
-    fits = []
-    for signs in ((1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)):
-        R0 = Ue @ np.diag(signs) @ Ur.T
-        t0 = est.mean(axis=0) - R0 @ ref.mean(axis=0)
-        fits.append(_icp_from(R0, t0, tree, ref, est, trim, max_iter))
-    fits.sort(key=lambda f: f[2])
+    quick = sorted(
+        (_icp_from(R0, t0, tree, ref, est, trim, 15) for R0, t0 in _icp_starts(ref, est)), key=lambda f: f[2]
+    )
+    finalists = []
+    for R, t, _, _ in quick:  # the best start of each distinct rotation, at most eight
+        if all(float(rotation_distance(R, F[0])) > math.radians(5.0) for F in finalists):
+            finalists.append((R, t))
+        if len(finalists) == 8:
+            break
+    fits = sorted((_icp_from(R, t, tree, ref, est, trim, max_iter) for R, t in finalists), key=lambda f: f[2])
     R, t, cost, keep = fits[0]
     for R2, _, c2, _ in fits[1:]:
         if c2 <= 1.1 * cost + 1e-9 and float(rotation_distance(R, R2)) > math.radians(10.0):
             raise GeometryError(
                 f"ambiguous --align icp: two alignments {math.degrees(float(rotation_distance(R, R2))):.0f} "
                 f"deg apart fit the path equally well ({cost:.3f} m vs {c2:.3f} m RMS): the path is too "
-                "symmetric; use time correspondences (--align umeyama or handeye)"
+                "symmetric (or the estimates can slide along it); use time correspondences (--align umeyama "
+                "or handeye)"
             )
+    if cost > max_residual_fraction * ext_est[1]:
+        raise GeometryError(
+            f"--align icp found no alignment that fits: the best leaves {cost * 1e3:.0f} mm RMS between the "
+            f"estimates and the mocap path, against an extent of {ext_est[1] * 1e3:.0f} mm across the estimates; "
+            "do they cover the same stretch of the take? Use time correspondences (--align umeyama or handeye)"
+        )
     return Alignment(
         method="icp",
         reference=reference,
@@ -687,10 +755,10 @@ def save_alignment(path: str | os.PathLike, alignment: Alignment, **provenance) 
             for k in (
                 "n_frames",
                 "n_inliers",
-                "sigma_position_m",
-                "sigma_rotation_rad",
+                "sigma_position_mm",
+                "sigma_rotation_deg",
                 "std",
-                "rotation_spread_rad",
+                "rotation_spread_deg",
                 "position_extent_m",
                 "warnings",
             )

@@ -391,18 +391,27 @@ def smoothed(traj: BodyTrajectory, window_s: float = 0.04) -> BodyTrajectory:
 
 @dataclass(frozen=True, eq=False)
 class TimeOffsetEstimate:
-    """The clock offset found by :func:`estimate_time_offset` (``t_mocap = t_poses + offset_s``).
+    """The clock offset found by :func:`estimate_time_offset` (``t_mocap = t_poses + offset``).
 
     Attributes:
-        offset_s: the estimate.
-        search_lo_s, search_hi_s, step_s: the grid searched before refinement.
+        offset_s: the offset in use: ``estimated_s`` when it was kept, else ``initial_s``.
+        search_lo_s, search_hi_s, step_s: the grid searched by the angle stage.
         n_pairs: estimate pairs whose relative rotation angles were compared.
-        cost_rad: RMS angle mismatch at ``offset_s`` (each pair capped at 10 deg).
+        cost_rad: RMS angle mismatch at the angle stage's offset (each pair capped at 10 deg).
         cost_median_rad: the median of that cost over the grid, for scale.
         grid_offset_s, grid_cost_rad: the cost curve (for plots and checks).
-        angle_offset_s: the offset from the rotation angles alone; ``offset_s``
-            differs from it when the evaluation refined it on the aligned pose
-            residuals (``refined`` True).
+        angle_offset_s: the offset from the rotation angles alone.
+        refined: the evaluation refined it on the aligned pose residuals.
+        estimated_s: the final estimate (refined, or the angle stage's).
+        std_s: its standard deviation from the pose residuals (NaN when not refined; inf when
+            the data do not fix it, e.g. a rig at rest at every estimate).
+        initial_s: the offset given (``--time-offset``, default 0).
+        kept: whether ``estimated_s`` is in use: it is only where it is resolved (``3 std_s``
+            within the refinement's search) and lowers the robust cost of the aligned pose
+            residuals below that of ``initial_s`` by more than twice the noise of that difference.
+        cost_drop, cost_drop_noise: that decrease (mean truncated squared residual per frame,
+            in units of the residuals' spread) and its standard error; NaN when not compared.
+        reason: why it was not kept ("" when it was).
     """
 
     offset_s: float
@@ -416,19 +425,49 @@ class TimeOffsetEstimate:
     grid_cost_rad: np.ndarray
     angle_offset_s: float = math.nan
     refined: bool = False
+    estimated_s: float = math.nan
+    std_s: float = math.nan
+    initial_s: float = 0.0
+    kept: bool = True
+    cost_drop: float = math.nan
+    cost_drop_noise: float = math.nan
+    reason: str = ""
 
     def to_dict(self) -> dict:
+        """The content of ``metrics.json``'s ``time_offset`` (seconds)."""
+
+        def f(x: float) -> float | None:
+            return None if not math.isfinite(x) else float(x)
+
         return {
             "offset_s": self.offset_s,
-            "angle_offset_s": self.angle_offset_s,
+            "estimated_s": f(self.estimated_s),
+            "std_s": f(self.std_s),
+            "kept": self.kept,
+            "initial_s": self.initial_s,
+            "reason": self.reason or None,
+            "cost_drop": f(self.cost_drop),
+            "cost_drop_noise": f(self.cost_drop_noise),
+            "angle_offset_s": f(self.angle_offset_s),
             "refined": self.refined,
             "search_lo_s": self.search_lo_s,
             "search_hi_s": self.search_hi_s,
             "step_s": self.step_s,
             "n_pairs": self.n_pairs,
-            "cost_rad": self.cost_rad,
-            "cost_median_rad": self.cost_median_rad,
+            "angle_cost_rad": self.cost_rad,
+            "angle_cost_median_rad": self.cost_median_rad,
         }
+
+    def describe(self) -> str:
+        """One line for the terminal: the offset in use, the estimate and its uncertainty."""
+        est = f"{self.estimated_s:+.4f} s"
+        if math.isfinite(self.std_s):
+            est += f" ± {self.std_s * 1e3:.2g} ms"
+        elif self.std_s == math.inf:
+            est += " (not fixed by the data)"
+        if self.kept:
+            return f"time offset: {self.offset_s:+.6f} s (estimated: {est})"
+        return f"time offset: {self.offset_s:+.6f} s (given; the estimate {est} was not kept: {self.reason})"
 
 
 _TRUNC_RAD = math.radians(10.0)
@@ -441,6 +480,100 @@ def _truncated_rms(r2: np.ndarray, valid: np.ndarray, min_valid: int) -> np.ndar
     tot = np.sum(np.where(valid, np.minimum(r2, _TRUNC_RAD**2), 0.0), axis=1)
     out = np.sqrt(tot / np.maximum(nv, 1))
     return np.where(nv >= min_valid, out, np.nan)
+
+
+def _rotation_pairs(te: np.ndarray, max_pair_dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs ``(i, j)`` of estimates 1, 2, 3, 4, 6, 8, 11, ... rows apart and at most ``max_pair_dt_s`` apart."""
+    n = te.size
+    ii, jj = [], []
+    seps = np.unique(np.round(np.sqrt(2.0) ** np.arange(0, 2 * math.log2(max(n, 2)) + 1)).astype(int))
+    for k in seps[seps < n]:
+        i = np.arange(n - k)
+        j = i + k
+        keep = (te[j] - te[i] <= max_pair_dt_s) & (te[j] > te[i])
+        ii.append(i[keep])
+        jj.append(j[keep])
+    return np.concatenate(ii), np.concatenate(jj)
+
+
+def _offset_grid(
+    te: np.ndarray, T: np.ndarray, initial_s: float, max_offset_s: float | None
+) -> tuple[np.ndarray, float, float, float]:
+    """``(grid, step, lo, hi)``: offsets at the mocap interval over the search range."""
+    step = float(np.median(np.diff(T)))
+    if max_offset_s is None:  # every offset where the recordings overlap by half
+        half = 0.5 * min(te[-1] - te[0], T[-1] - T[0])
+        lo, hi = T[0] - te[-1] + half, T[-1] - te[0] - half
+    else:
+        lo, hi = initial_s - max_offset_s, initial_s + max_offset_s
+    if hi < lo:
+        raise GeometryError("the estimates' and the mocap's time spans cannot overlap by half within the search range")
+    n_grid = int(math.floor((hi - lo) / step)) + 1
+    if n_grid > 200_000:
+        step = (hi - lo) / 200_000
+        n_grid = 200_001
+    return lo + step * np.arange(n_grid), step, float(lo), float(hi)
+
+
+class _AngleMatch:
+    """The mismatch between the estimates' relative rotation angles and the mocap's at a clock offset."""
+
+    def __init__(self, ref: BodyTrajectory, te, ii, jj, theta_e, gate: float, frac: float):
+        self.ref, self.te, self.ii, self.jj, self.theta_e = ref, te, ii, jj, theta_e
+        self.gate, self.frac = gate, frac
+        self.min_valid = max(10, int(frac * ii.size))
+
+    def coarse(self, offsets: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """Cost at each offset with the nearest mocap samples, pairs ``sel`` only."""
+        T, Q = self.ref.time_s, self.ref.quat_xyzw
+        out = []
+        for idx in (self.ii[sel], self.jj[sel]):
+            tq = self.te[idx][None, :] + offsets[:, None]
+            h = np.clip(np.searchsorted(T, tq), 1, T.size - 1)
+            near = np.where(tq - T[h - 1] <= T[h] - tq, h - 1, h)
+            out.append((near, np.abs(T[near] - tq) <= self.gate))
+        (ni, vi), (nj, vj) = out
+        theta_m = 2.0 * np.arccos(np.clip(np.abs(np.sum(Q[ni] * Q[nj], axis=-1)), 0.0, 1.0))
+        return _truncated_rms((self.theta_e[sel][None, :] - theta_m) ** 2, vi & vj, max(10, int(self.frac * sel.size)))
+
+    def fine(self, o: float) -> float:
+        """Cost at ``o`` with all pairs and slerped mocap (1e9 where too few pairs are inside the take)."""
+        s_i = sample_trajectory(self.ref, self.te[self.ii] + o, "interpolate", self.gate, explain=False)
+        s_j = sample_trajectory(self.ref, self.te[self.jj] + o, "interpolate", self.gate, explain=False)
+        v = s_i.ok & s_j.ok
+        d = np.abs(np.sum(np.where(v[:, None], s_i.q * s_j.q, 0.0), axis=-1))
+        theta_m = 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+        c = _truncated_rms(((self.theta_e - theta_m) ** 2)[None, :], v[None, :], self.min_valid)[0]
+        return float(c) if np.isfinite(c) else 1e9
+
+
+def _refuse_unclear_minimum(cost: np.ndarray, b: int, med: float, grid: np.ndarray, n_sub: int, best: float) -> None:
+    """Raise unless the grid minimum at ``b`` is well below the median and has no rival valley."""
+    c_grid = float(cost[b])
+    if not (c_grid < 0.5 * med):
+        raise GeometryError(
+            f"no clear time offset: the angle mismatch at the best offset ({math.degrees(c_grid):.2f} deg) "
+            f"is not well below its median over the search ({math.degrees(med):.2f} deg); the motion "
+            "may be too uniform; give --time-offset"
+        )
+    # another valley elsewhere as deep as this one, within the statistical noise of the cost (periodic
+    # motion), makes the answer ambiguous
+    level = c_grid + 0.5 * (med - c_grid)
+    left = b
+    while left > 0 and np.isfinite(cost[left - 1]) and cost[left - 1] < level:
+        left -= 1
+    right = b
+    while right < cost.size - 1 and np.isfinite(cost[right + 1]) and cost[right + 1] < level:
+        right += 1
+    outside = np.ones(cost.size, dtype=bool)
+    outside[left : right + 1] = False
+    rival = outside & np.isfinite(cost) & (cost < c_grid * (1.0 + max(0.1, 3.0 / math.sqrt(n_sub))))
+    if np.any(rival):
+        k = int(np.flatnonzero(rival)[np.argmin(cost[rival])])
+        raise GeometryError(
+            f"ambiguous time offset: {best:.4f} s and {grid[k]:.4f} s fit the rotations almost "
+            "equally well (periodic motion?); give --time-offset and a smaller --max-time-offset"
+        )
 
 
 def estimate_time_offset(
@@ -463,6 +596,18 @@ def estimate_time_offset(
     max_offset_s]`` (default: every offset where the two recordings overlap by at
     least half) with nearest samples, then a bounded refinement with slerp.
 
+    Args:
+        poses: the estimates (rows with status ``ok``, a pose and a timestamp are used).
+        mocap_b, mocap_a: rig B's body and, when rig A moves, rig A's.
+        initial_s: the centre of a bounded search (and the offset :func:`markercl.evaluation.pipeline.evaluate`
+            keeps when the estimate is not better).
+        max_offset_s: half-width of the search around ``initial_s`` (None: wherever the recordings overlap).
+        tolerance_s: the association tolerance (mocap samples nearer than this to the query times).
+        max_pair_dt_s: the longest time between the two estimates of a pair.
+
+    Returns:
+        The estimate (``refined`` False: the evaluation refines it on the aligned poses).
+
     Raises:
         GeometryError: too few estimates, too little rotation, or no clear
             minimum (motion too uniform or periodic to fix the offset).
@@ -474,25 +619,14 @@ def estimate_time_offset(
     if not ref.has_orientation or len(ref) < 2:
         raise MocapFormatError(mocap_b.source, "estimating the time offset needs the mocap orientations")
     use = poses.ok & np.isfinite(poses.timestamp)
-    te = poses.timestamp[use]
-    order = np.argsort(te)
-    te = te[order]
+    order = np.argsort(poses.timestamp[use])
+    te = poses.timestamp[use][order]
     Re = poses.R_ab[use][order]
-    n = te.size
-    if n < 10:
+    if te.size < 10:
         raise GeometryError(
-            f"estimating the time offset needs at least 10 estimates with a pose and a timestamp, got {n}"
+            f"estimating the time offset needs at least 10 estimates with a pose and a timestamp, got {te.size}"
         )
-    ii, jj = [], []
-    seps = np.unique(np.round(np.sqrt(2.0) ** np.arange(0, 2 * math.log2(max(n, 2)) + 1)).astype(int))
-    for k in seps[seps < n]:
-        i = np.arange(n - k)
-        j = i + k
-        keep = (te[j] - te[i] <= max_pair_dt_s) & (te[j] > te[i])
-        ii.append(i[keep])
-        jj.append(j[keep])
-    ii = np.concatenate(ii)
-    jj = np.concatenate(jj)
+    ii, jj = _rotation_pairs(te, max_pair_dt_s)
     if ii.size < 10:
         raise GeometryError(f"estimating the time offset needs estimates closer than {max_pair_dt_s} s to each other")
     theta_e = rotation_distance(np.swapaxes(Re[ii], -1, -2) @ Re[jj], np.eye(3))
@@ -501,106 +635,38 @@ def estimate_time_offset(
             "rig B hardly rotates relative to rig A between estimates: the time offset cannot be "
             "found from the data; give --time-offset"
         )
-    T = ref.time_s
-    Q = ref.quat_xyzw
-    step = float(np.median(np.diff(T)))
-    span_e = te[-1] - te[0]
-    span_m = T[-1] - T[0]
-    if max_offset_s is None:
-        half = 0.5 * min(span_e, span_m)
-        lo = T[0] - te[-1] + half
-        hi = T[-1] - te[0] - half
-    else:
-        lo, hi = initial_s - max_offset_s, initial_s + max_offset_s
-    if hi < lo:
-        raise GeometryError("the estimates' and the mocap's time spans cannot overlap by half within the search range")
-    n_grid = int(math.floor((hi - lo) / step)) + 1
-    if n_grid > 200_000:
-        step = (hi - lo) / 200_000
-        n_grid = 200_001
-    grid = lo + step * np.arange(n_grid)
-    frac = 0.5 if max_offset_s is None else 0.25
-    min_valid = max(10, int(frac * ii.size))
-    gate = max(tolerance_s, step)
-
-    def coarse(offsets, sel):
-        t_i = te[ii[sel]][None, :] + offsets[:, None]
-        t_j = te[jj[sel]][None, :] + offsets[:, None]
-        out = []
-        for tq in (t_i, t_j):
-            h = np.clip(np.searchsorted(T, tq), 1, T.size - 1)
-            near = np.where(tq - T[h - 1] <= T[h] - tq, h - 1, h)
-            out.append((near, np.abs(T[near] - tq) <= gate))
-        (ni, vi), (nj, vj) = out
-        d = np.abs(np.sum(Q[ni] * Q[nj], axis=-1))
-        theta_m = 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
-        return _truncated_rms((theta_e[sel][None, :] - theta_m) ** 2, vi & vj, max(10, int(frac * sel.size)))
+    grid, step, lo, hi = _offset_grid(te, ref.time_s, initial_s, max_offset_s)
+    match = _AngleMatch(
+        ref, te, ii, jj, theta_e, gate=max(tolerance_s, step), frac=0.5 if max_offset_s is None else 0.25
+    )
 
     # the whole range with at most 500 pairs, then all pairs around the best of it
     sub = np.unique(np.linspace(0, ii.size - 1, min(ii.size, 500)).astype(int))
     chunk = max(1, 2_000_000 // sub.size)
-    cost = np.concatenate([coarse(grid[s : s + chunk], sub) for s in range(0, n_grid, chunk)])
+    cost = np.concatenate([match.coarse(grid[s : s + chunk], sub) for s in range(0, grid.size, chunk)])
     if not np.any(np.isfinite(cost)):
         raise GeometryError("no offset in the search range puts enough estimates inside the mocap take")
     b = int(np.nanargmin(cost))
     med = float(np.nanmedian(cost))
-    allp = np.arange(ii.size)
-    near_b = np.arange(max(0, b - 10), min(n_grid, b + 11))
-    local = coarse(grid[near_b], allp)
-    if np.any(np.isfinite(local)):
-        b_all = int(near_b[np.nanargmin(local)])
-    else:
-        b_all = b
-    n_sub = sub.size
-
-    def fine(o):
-        s_i = sample_trajectory(ref, te[ii] + o, "interpolate", gate, explain=False)
-        s_j = sample_trajectory(ref, te[jj] + o, "interpolate", gate, explain=False)
-        v = s_i.ok & s_j.ok
-        d = np.abs(np.sum(np.where(v[:, None], s_i.q * s_j.q, 0.0), axis=-1))
-        theta_m = 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
-        c = _truncated_rms(((theta_e - theta_m) ** 2)[None, :], v[None, :], min_valid)[0]
-        return c if np.isfinite(c) else 1e9
-
+    near_b = np.arange(max(0, b - 10), min(grid.size, b + 11))
+    local = match.coarse(grid[near_b], np.arange(ii.size))
+    b_all = int(near_b[np.nanargmin(local)]) if np.any(np.isfinite(local)) else b
     res = minimize_scalar(
-        fine, bounds=(grid[b_all] - 2 * step, grid[b_all] + 2 * step), method="bounded", options={"xatol": 1e-6}
+        match.fine, bounds=(grid[b_all] - 2 * step, grid[b_all] + 2 * step), method="bounded", options={"xatol": 1e-6}
     )
-    best = float(res.x) if res.fun <= fine(grid[b_all]) else float(grid[b_all])
-    c_best = float(fine(best))
-    c_grid = float(cost[b])
-    if not (c_grid < 0.5 * med):
-        raise GeometryError(
-            f"no clear time offset: the angle mismatch at the best offset ({math.degrees(c_grid):.2f} deg) "
-            f"is not well below its median over the search ({math.degrees(med):.2f} deg); the motion "
-            "may be too uniform; give --time-offset"
-        )
-    # another valley elsewhere as deep as this one, within the statistical noise of the cost (periodic motion),
-    # makes the answer ambiguous
-    level = c_grid + 0.5 * (med - c_grid)
-    left = b
-    while left > 0 and np.isfinite(cost[left - 1]) and cost[left - 1] < level:
-        left -= 1
-    right = b
-    while right < n_grid - 1 and np.isfinite(cost[right + 1]) and cost[right + 1] < level:
-        right += 1
-    outside = np.ones(n_grid, dtype=bool)
-    outside[left : right + 1] = False
-    rival = outside & np.isfinite(cost) & (cost < c_grid * (1.0 + max(0.1, 3.0 / math.sqrt(n_sub))))
-    if np.any(rival):
-        k = int(np.flatnonzero(rival)[np.argmin(cost[rival])])
-        raise GeometryError(
-            f"ambiguous time offset: {best:.4f} s and {grid[k]:.4f} s fit the rotations almost "
-            "equally well (periodic motion?); give --time-offset and a smaller --max-time-offset"
-        )
+    best = float(res.x) if res.fun <= match.fine(grid[b_all]) else float(grid[b_all])
+    _refuse_unclear_minimum(cost, b, med, grid, sub.size, best)
     return TimeOffsetEstimate(
         offset_s=best,
-        search_lo_s=float(lo),
-        search_hi_s=float(hi),
+        search_lo_s=lo,
+        search_hi_s=hi,
         step_s=float(step),
         n_pairs=int(ii.size),
-        cost_rad=c_best,
+        cost_rad=float(match.fine(best)),
         cost_median_rad=med,
         grid_offset_s=grid,
         grid_cost_rad=cost,
         angle_offset_s=best,
+        estimated_s=best,
+        initial_s=float(initial_s),
     )

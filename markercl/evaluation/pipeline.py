@@ -47,12 +47,18 @@ from markercl.evaluation.association import (
     smoothed,
 )
 from markercl.evaluation.metrics import ErrorStats, error_stats, orientation_errors, position_errors
+from markercl.evaluation.plots import FIGURES
+from markercl.geometry import quat_xyzw_from_matrix, so3_log
+from markercl.io.files import atomic_write_text
 from markercl.io.mocap import BodyTrajectory, read_mocap
-from markercl.io.poses import PoseTable, atomic_write_text, format_float, read_poses
+from markercl.io.poses import PoseTable, format_float, read_poses
 
 __all__ = ["EvaluationResult", "evaluate", "evaluate_files", "write_evaluation", "ALIGN_CHOICES", "ASSOCIATION_CHOICES"]
 
 ALIGN_CHOICES = ("auto",) + METHODS
+#: The units of what ``markercl evaluate`` shows and writes (``metrics.json``, ``errors.csv``, figures);
+#: the Python API (:class:`EvaluationResult`) is in metres and radians.
+UNITS = {"position_error": "mm", "orientation_error": "deg", "position": "m", "distance": "m", "time": "s"}
 ASSOCIATION_CHOICES = ASSOCIATION_MODES + ("space",)
 LARGE_ERROR_FRACTION = 0.05  # mean position error above this fraction of the distance gets a note
 
@@ -140,22 +146,20 @@ class EvaluationResult:
         return out
 
     def metrics(self) -> dict:
-        """The content of ``metrics.json``."""
-        o = self.orientation.to_dict() if self.orientation.n else None
-        od = None
-        if o is not None:
-            od = {k: (v if k == "n" or v is None else math.degrees(v)) for k, v in o.items()}
+        """The content of ``metrics.json``: errors in mm and degrees, poses in metres (``units``)."""
         return {
             "markercl_version": __version__,
             "status": self.status,
+            "units": dict(UNITS),
             "poses": self.poses_source,
             "mocap": self.mocap_source,
             "body_b": self.body_b,
             "body_a": self.body_a,
             "n_frames": self.n_frames,
-            "position_error_m": self.position.to_dict(),
-            "orientation_error_rad": o,
-            "orientation_error_deg": od,
+            "position_error_mm": self.position.scaled(1e3).to_dict(),
+            "orientation_error_deg": self.orientation.scaled(math.degrees(1.0)).to_dict()
+            if self.orientation.n
+            else None,
             "alignment": self.alignment.to_dict(),
             "association": self.association.to_dict(),
             "time_offset": None if self.time_offset is None else self.time_offset.to_dict(),
@@ -163,7 +167,7 @@ class EvaluationResult:
         }
 
     def summary(self) -> str:
-        """A few lines for the terminal."""
+        """A few lines for the terminal (errors in mm and degrees, as in ``metrics.json`` and the figures)."""
         a = self.association.to_dict()
         lines = [
             f"evaluated {self.n_frames} of {self.association.n_rows} frames"
@@ -179,19 +183,20 @@ class EvaluationResult:
             + (f", {al.n_inliers}/{al.n_frames} inliers" if al.source == "estimated" else "")
             + ")"
         )
-        off = self.association.time_offset_s
-        lines.append(f"time offset: {off:+.6f} s" + (" (estimated)" if self.time_offset is not None else ""))
-        p = self.position
+        if self.time_offset is not None:
+            lines.append(self.time_offset.describe())
+        else:
+            lines.append(f"time offset: {self.association.time_offset_s:+.6f} s")
+        p = self.position.scaled(1e3)
         lines.append(
-            f"position error [mm]: mean {p.mean * 1e3:.3f}  median {p.median * 1e3:.3f}  "
-            f"rmse {p.rmse * 1e3:.3f}  p95 {p.p95 * 1e3:.3f}  max {p.max * 1e3:.3f}"
+            f"position error [mm]: mean {p.mean:.3f}  median {p.median:.3f}  "
+            f"rmse {p.rmse:.3f}  p95 {p.p95:.3f}  max {p.max:.3f}"
         )
         if self.orientation.n:
-            r = self.orientation
-            d = math.degrees
+            r = self.orientation.scaled(math.degrees(1.0))
             lines.append(
-                f"orientation error [deg]: mean {d(r.mean):.3f}  median {d(r.median):.3f}  "
-                f"rmse {d(r.rmse):.3f}  p95 {d(r.p95):.3f}  max {d(r.max):.3f}  (mean {r.mean:.5f} rad)"
+                f"orientation error [deg]: mean {r.mean:.3f}  median {r.median:.3f}  "
+                f"rmse {r.rmse:.3f}  p95 {r.p95:.3f}  max {r.max:.3f}"
             )
         for w in self.notes():
             lines.append(f"note: {w}")
@@ -236,55 +241,307 @@ def _no_association_error(poses: PoseTable, mocap_b: BodyTrajectory, assoc: Asso
     )
 
 
-def _refine_offset(
-    poses,
-    mocap_b,
-    mocap_a,
-    al: Alignment,
-    offset: float,
-    mode: str,
-    tolerance_s: float,
-    *,
-    half_width_s: float,
-    use_rotation: bool,
-) -> float | None:
-    """The offset in ``offset +- half_width_s`` minimising the robust aligned pose residuals (X, Y fixed).
+class _Fitter:
+    """Associates the estimates with the mocap at a clock offset and fits the alignment there."""
 
-    The mocap is lightly smoothed first and always interpolated (a nearest-sample
-    cost would be piecewise constant), see :func:`~markercl.evaluation.association.smoothed`.
+    def __init__(self, poses, mocap_b, mocap_a, method, alignment, reference, association, tolerance_s, robust):
+        self.poses, self.mocap_b, self.mocap_a = poses, mocap_b, mocap_a
+        self.method, self.alignment, self.reference = method, alignment, reference
+        self.association, self.tolerance_s, self.robust = association, tolerance_s, robust
+        self.ok_rows = np.flatnonzero(poses.ok)
+        self.R_est = poses.R_ab
+        self.ref_path = relative_trajectory(mocap_b, mocap_a, tolerance_s=tolerance_s)
+
+    def associate(self, offset: float) -> Association:
+        a = associate(
+            self.poses,
+            self.mocap_b,
+            self.mocap_a,
+            mode=self.association,
+            tolerance_s=self.tolerance_s,
+            time_offset_s=offset,
+        )
+        if a.n_associated == 0:
+            raise _no_association_error(self.poses, self.mocap_b, a)
+        return a
+
+    def fit(self, assoc: Association | None) -> Alignment:
+        if self.method == "file":
+            return self.alignment
+        if self.method == "none":
+            return identity_alignment(self.reference)
+        if self.method == "icp":
+            return fit_icp(self.ref_path.t_w_body, self.poses.t_ab[self.ok_rows], reference=self.reference)
+        try:
+            if self.method == "handeye":
+                return fit_handeye(
+                    assoc.R_ref_bodyb,
+                    assoc.t_ref_bodyb,
+                    self.R_est[assoc.index],
+                    self.poses.t_ab[assoc.index],
+                    reference=self.reference,
+                    robust=self.robust,
+                )
+            return fit_umeyama(assoc.t_ref_bodyb, self.poses.t_ab[assoc.index], reference=self.reference)
+        except GeometryError as exc:
+            n_pose = int(self.poses.ok.sum())
+            if assoc.n_associated >= n_pose:
+                raise
+            # too few frames for the fit: say which were left out and why
+            raise GeometryError(
+                f"{exc}; {assoc.n_associated} of {n_pose} estimates with a pose were "
+                f"associated {_association_context(self.poses, self.mocap_b, assoc)}"
+            ) from None
+
+    def associate_and_fit(self, offset: float) -> tuple[Association, Alignment]:
+        assoc = self.associate(offset)
+        return assoc, self.fit(assoc)
+
+
+class _PoseResiduals:
+    """Aligned pose residuals ``T_ab(t) - X M(t + offset) Y`` at any offset, on lightly smoothed mocap.
+
+    The mocap is smoothed and always interpolated (a nearest-sample cost would be piecewise constant),
+    see :func:`~markercl.evaluation.association.smoothed`.
     """
-    from scipy.optimize import minimize_scalar
 
-    R_est_all = poses.R_ab
-    mb = smoothed(mocap_b)
-    ma = None if mocap_a is None else smoothed(mocap_a)
+    def __init__(self, poses, mocap_b, mocap_a, tolerance_s: float, use_rotation: bool):
+        self.poses, self.tolerance_s, self.use_rotation = poses, tolerance_s, use_rotation
+        self.mb = smoothed(mocap_b)
+        self.ma = None if mocap_a is None else smoothed(mocap_a)
+        self.R_est = poses.R_ab
 
-    def residuals(o):
-        a = associate(poses, mb, ma, mode="interpolate", tolerance_s=tolerance_s, time_offset_s=o)
+    def at(self, al: Alignment, offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
+        """``(rows, r_t (K, 3) m, r_R (K, 3) rad or None)``, or None with fewer than 5 associated rows."""
+        a = associate(
+            self.poses, self.mb, self.ma, mode="interpolate", tolerance_s=self.tolerance_s, time_offset_s=offset
+        )
         if a.n_associated < 5:
             return None
         R, t = al.apply(a.R_ref_bodyb, a.t_ref_bodyb)
-        r_t = np.linalg.norm(t - poses.t_ab[a.index], axis=1)
-        r_R = orientation_errors(R_est_all[a.index], R) if use_rotation else None
-        return r_t, r_R
+        r_t = t - self.poses.t_ab[a.index]
+        r_R = so3_log(self.R_est[a.index] @ np.swapaxes(R, -1, -2)) if self.use_rotation else None
+        return a.index, r_t, r_R
 
-    r0 = residuals(offset)
+
+def _spreads(r_t: np.ndarray, r_R: np.ndarray | None) -> tuple[float, float]:
+    """Robust spreads: the median residual norm (m, rad), as the truncated cost's scales."""
+    sp = max(float(np.median(np.linalg.norm(r_t, axis=1))), 1e-9)
+    sr = max(float(np.median(np.linalg.norm(r_R, axis=1))), 1e-9) if r_R is not None else 1.0
+    return sp, sr
+
+
+def _frame_costs(res, sp: float, sr: float) -> dict[int, float]:
+    """Per row: the truncated quadratic ``min((|r_t|/sp)^2 + (|r_R|/sr)^2, 18)`` (outliers cannot drag it)."""
+    rows, r_t, r_R = res
+    z2 = np.sum(r_t**2, axis=1) / sp**2
+    if r_R is not None:
+        z2 = z2 + np.sum(r_R**2, axis=1) / sr**2
+    return dict(zip(rows.tolist(), np.minimum(z2, _TRUNCATE).tolist()))
+
+
+_TRUNCATE = 18.0
+
+
+def _refine_offset(pr: _PoseResiduals, al: Alignment, offset: float, half_width_s: float) -> float | None:
+    """The offset in ``offset +- half_width_s`` minimising the robust aligned pose residuals (X, Y fixed)."""
+    from scipy.optimize import minimize_scalar
+
+    r0 = pr.at(al, offset)
     if r0 is None:
         return None
-    sp = max(float(np.median(r0[0])), 1e-9)  # scales: the median residuals at the starting offset
-    sr = max(float(np.median(r0[1])), 1e-9) if use_rotation else 1.0
+    sp, sr = _spreads(r0[1], r0[2])  # scales: the median residuals at the starting offset
 
-    def cost(o):
-        r = residuals(o)
+    def cost(o: float) -> float:
+        r = pr.at(al, o)
         if r is None:
             return 1e30
-        z2 = (r[0] / sp) ** 2 + ((r[1] / sr) ** 2 if use_rotation else 0.0)
-        return float(np.mean(np.minimum(z2, 18.0)))  # truncated quadratic: outlier frames cannot drag the offset
+        return float(np.mean(list(_frame_costs(r, sp, sr).values())))
 
     res = minimize_scalar(
         cost, bounds=(offset - half_width_s, offset + half_width_s), method="bounded", options={"xatol": 1e-6}
     )
     return float(res.x) if res.fun <= cost(offset) else float(offset)
+
+
+def _offset_std(pr: _PoseResiduals, al: Alignment, offset: float, h: float = 1e-3) -> float:
+    """Standard deviation of the clock offset: ``1 / sqrt(sum |dr_t/do|^2 / s_t^2 + |dr_R/do|^2 / s_R^2)``.
+
+    The residuals' derivatives by central differences over ``+-h`` s, their noise ``s`` per axis from
+    the residuals' median absolute deviation, over the frames within the 99.9 % chi-square bound;
+    ``inf`` when the data do not fix the offset (a rig at rest at every estimate).
+    """
+    r0, rp, rm = pr.at(al, offset), pr.at(al, offset + h), pr.at(al, offset - h)
+    if r0 is None or rp is None or rm is None:
+        return math.inf
+    common = np.intersect1d(np.intersect1d(r0[0], rp[0]), rm[0])
+
+    def pick(r, k):
+        if r[k] is None:
+            return None
+        pos = {row: i for i, row in enumerate(r[0].tolist())}
+        return r[k][[pos[c] for c in common.tolist()]]
+
+    info = 0.0
+    inlier = np.ones(common.size, dtype=bool)
+    terms = []
+    for k in (1, 2):
+        v0 = pick(r0, k)
+        if v0 is None:
+            continue
+        s = max(1.4826 * float(np.median(np.abs(v0 - np.median(v0, axis=0)))), 1e-12)
+        inlier &= np.sum(v0**2, axis=1) / s**2 <= 16.27  # chi-square, 3 dof, 99.9 %
+        terms.append(((pick(rp, k) - pick(rm, k)) / (2 * h), s))
+    for J, s in terms:
+        info += float(np.sum(J[inlier] ** 2)) / s**2
+    return 1.0 / math.sqrt(info) if info > 0 else math.inf
+
+
+def _decide_offset(
+    fitter: _Fitter, pr: _PoseResiduals, est: TimeOffsetEstimate, offset: float, al: Alignment, half_width_s: float
+) -> TimeOffsetEstimate:
+    """Keep the estimated offset only where it is resolved and beats the given one by more than noise.
+
+    Both offsets are compared with their own fitted alignment, on the rows associated at both, by the
+    paired difference of the truncated costs (scales from the estimate's residuals).
+    """
+    std = _offset_std(pr, al, offset)
+    est = replace(est, estimated_s=float(offset), std_s=std, refined=True)
+    if not (math.isfinite(std) and 3.0 * std < half_width_s):
+        why = (
+            "the data do not fix it (the rigs hardly move relative to each other at the estimates' times)"
+            if not math.isfinite(std)
+            else f"its uncertainty ({std * 1e3:.1f} ms) is not small against the search (±{half_width_s * 1e3:.0f} ms)"
+        )
+        return replace(est, kept=False, offset_s=est.initial_s, reason=why)
+    r_est = pr.at(al, offset)
+    try:
+        al0 = fitter.fit(fitter.associate(est.initial_s))
+        r_init = pr.at(al0, est.initial_s)
+    except (GeometryError, MocapFormatError):
+        r_init = None  # the given offset does not even associate enough frames to fit
+    if r_init is None or r_est is None:
+        return replace(est, kept=True, offset_s=float(offset))
+    sp, sr = _spreads(r_est[1], r_est[2])
+    c_est, c_init = _frame_costs(r_est, sp, sr), _frame_costs(r_init, sp, sr)
+    rows = sorted(set(c_est) & set(c_init))
+    if len(rows) < 5:
+        return replace(est, kept=True, offset_s=float(offset))
+    d = np.array([c_init[k] - c_est[k] for k in rows])
+    drop, noise = float(d.mean()), float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.inf
+    est = replace(est, cost_drop=drop, cost_drop_noise=noise)
+    if drop > 2.0 * noise:
+        return replace(est, kept=True, offset_s=float(offset))
+    return replace(
+        est,
+        kept=False,
+        offset_s=est.initial_s,
+        reason=f"it does not lower the robust pose residuals by more than their noise ({drop:+.3g} ± {noise:.2g})",
+    )
+
+
+def _estimate_offset(
+    fitter: _Fitter,
+    use_rotation: bool,
+    time_offset_s: float,
+    max_time_offset_s: float | None,
+) -> tuple[float, TimeOffsetEstimate, Association, Alignment]:
+    """Clock offset in two stages (rotation angles, then the aligned pose residuals), then kept or not."""
+    est = estimate_time_offset(
+        fitter.poses,
+        fitter.mocap_b,
+        fitter.mocap_a,
+        initial_s=time_offset_s,
+        max_offset_s=max_time_offset_s,
+        tolerance_s=fitter.tolerance_s,
+    )
+    offset = est.offset_s
+    assoc, al = fitter.associate_and_fit(offset)
+    if fitter.method == "icp":  # positions without correspondences: nothing to refine on
+        return offset, est, assoc, al
+    # the angles fix the offset to a few sampling intervals; the aligned pose residuals pin it down
+    half_width = max(0.025, 4.0 * max(est.step_s, 1e-4))
+    pr = _PoseResiduals(fitter.poses, fitter.mocap_b, fitter.mocap_a, fitter.tolerance_s, use_rotation)
+    for _ in range(2):
+        new = _refine_offset(pr, al, offset, half_width)
+        if new is None:
+            break
+        moved = abs(new - offset)
+        offset = new
+        assoc, al = fitter.associate_and_fit(offset)
+        if moved < 1e-5:
+            break
+    est = _decide_offset(fitter, pr, est, offset, al, half_width)
+    if not est.kept:
+        assoc, al = fitter.associate_and_fit(est.offset_s)
+    return est.offset_s, est, assoc, al
+
+
+def _space_association(poses: PoseTable, ref_path: BodyTrajectory, t_track: np.ndarray, ok_rows, source):
+    """After an ``icp``/``none``/file alignment: each estimate with the mocap sample nearest in position."""
+    from scipy.spatial import cKDTree
+
+    if len(ref_path) == 0:
+        raise MocapFormatError(source, "rig B's body is never tracked")
+    ok_set = set(ok_rows.tolist())
+    reasons = [
+        REASON_OK
+        if i in ok_set
+        else (f"status {poses.status[i] or '(empty)'}" if poses.status[i] != "ok" else "status ok but no pose")
+        for i in range(len(poses))
+    ]
+    _, j = cKDTree(t_track).query(poses.t_ab[ok_rows])
+    assoc = Association(
+        mode="space",
+        tolerance_s=math.nan,
+        time_offset_s=0.0,
+        n_rows=len(poses),
+        index=ok_rows,
+        mocap_time_s=ref_path.time_s[j],
+        R_ref_bodyb=ref_path.R_w_body[j],
+        t_ref_bodyb=ref_path.t_w_body[j],
+        reasons=tuple(reasons),
+    )
+    if assoc.n_associated == 0:
+        raise GeometryError("no estimate with a pose to evaluate")
+    return assoc
+
+
+def _check_request(poses, mocap_b, mocap_a, align, alignment, association, estimate_offset) -> tuple[str, str, bool]:
+    """``(method, reference, has_orientation)``; the combinations that cannot work are refused."""
+    if association not in ASSOCIATION_CHOICES:
+        raise ValueError(f"association must be one of {ASSOCIATION_CHOICES}, got {association!r}")
+    reference = "body_a" if mocap_a is not None else "world"
+    if alignment is not None and alignment.reference != reference:
+        want = "with --body-a" if alignment.reference == "body_a" else "without --body-a"
+        raise NotSupportedError(
+            f"the alignment {alignment.source.removeprefix('file ')} maps {alignment.reference!r} "
+            f"poses (estimated {want}); evaluate {want} too"
+        )
+    has_q = mocap_b.has_orientation and (mocap_a is None or mocap_a.has_orientation)
+    method = _resolve_align(align, has_q, alignment)
+    if method == "handeye" and not has_q:
+        raise NotSupportedError(
+            "--align handeye needs mocap orientations; this mocap file gives positions only: use --align umeyama"
+        )
+    if association == "space" and method in ("handeye", "umeyama"):
+        raise NotSupportedError(
+            f"--align {method} needs correspondences in time; --association space matches "
+            "positions after an icp, none or saved alignment"
+        )
+    if estimate_offset and association == "space":
+        raise NotSupportedError("--estimate-time-offset needs a time association (interpolate or nearest)")
+    if not np.any(poses.ok):
+        from collections import Counter
+
+        counts = Counter(f"status {s or '(empty)'}" if s != "ok" else "no pose" for s in poses.status)
+        raise InputFileError(
+            poses.source,
+            "no row has status ok and a pose, nothing to evaluate ("
+            + ", ".join(f"{v} {k}" for k, v in counts.most_common())
+            + ")",
+        )
+    return method, reference, has_q
 
 
 def evaluate(
@@ -320,12 +577,17 @@ def evaluate(
             alignment: for estimates without usable timestamps).
         tolerance_s: time tolerance of the association (seconds).
         time_offset_s: ``t_mocap = t_poses + time_offset_s`` (the initial guess when
-            ``estimate_offset``).
+            ``estimate_offset``, and the offset kept when the estimate is not better).
         estimate_offset: find the clock offset from the data
-            (:func:`~markercl.evaluation.association.estimate_time_offset`).
+            (:func:`~markercl.evaluation.association.estimate_time_offset`, then
+            the aligned pose residuals); it is kept only where it is resolved and
+            lowers the robust cost by more than its noise (:class:`TimeOffsetEstimate`).
         max_time_offset_s: half-width of that search around ``time_offset_s``
             (default: every offset where the recordings overlap by half).
         robust: robust hand-eye refinement.
+
+    Returns:
+        The :class:`EvaluationResult` (metres and radians).
 
     Raises:
         GeometryError: degenerate data for the chosen alignment, an ambiguous
@@ -333,114 +595,17 @@ def evaluate(
         MocapFormatError: no estimate could be associated (with the reasons).
         NotSupportedError: an option combination that cannot work.
     """
-    if association not in ASSOCIATION_CHOICES:
-        raise ValueError(f"association must be one of {ASSOCIATION_CHOICES}, got {association!r}")
-    reference = "body_a" if mocap_a is not None else "world"
-    if alignment is not None and alignment.reference != reference:
-        want = "with --body-a" if alignment.reference == "body_a" else "without --body-a"
-        raise NotSupportedError(
-            f"the alignment {alignment.source.removeprefix('file ')} maps {alignment.reference!r} "
-            f"poses (estimated {want}); evaluate {want} too"
-        )
-    has_q = mocap_b.has_orientation and (mocap_a is None or mocap_a.has_orientation)
-    method = _resolve_align(align, has_q, alignment)
-    if method == "handeye" and not has_q:
-        raise NotSupportedError(
-            "--align handeye needs mocap orientations; this mocap file gives positions only: use --align umeyama"
-        )
-    if association == "space" and method in ("handeye", "umeyama"):
-        raise NotSupportedError(
-            f"--align {method} needs correspondences in time; --association space matches "
-            "positions after an icp, none or saved alignment"
-        )
-
-    ok_rows = np.flatnonzero(poses.ok)
-    if ok_rows.size == 0:
-        from collections import Counter
-
-        counts = Counter(f"status {s or '(empty)'}" if s != "ok" else "no pose" for s in poses.status)
-        raise InputFileError(
-            poses.source,
-            "no row has status ok and a pose, nothing to evaluate ("
-            + ", ".join(f"{v} {k}" for k, v in counts.most_common())
-            + ")",
-        )
-
+    method, reference, has_q = _check_request(poses, mocap_b, mocap_a, align, alignment, association, estimate_offset)
+    fitter = _Fitter(poses, mocap_b, mocap_a, method, alignment, reference, association, tolerance_s, robust)
     offset_est = None
-    if estimate_offset:
-        if association == "space":
-            raise NotSupportedError("--estimate-time-offset needs a time association (interpolate or nearest)")
-        offset_est = estimate_time_offset(
-            poses, mocap_b, mocap_a, initial_s=time_offset_s, max_offset_s=max_time_offset_s, tolerance_s=tolerance_s
-        )
-        time_offset_s = offset_est.offset_s
-
-    ref_path = relative_trajectory(mocap_b, mocap_a, tolerance_s=tolerance_s)
-    R_est_all = poses.R_ab
-
-    def fit(assoc):
-        if method == "file":
-            return alignment
-        if method == "none":
-            return identity_alignment(reference)
-        if method == "icp":
-            if len(ok_rows) == 0:
-                raise GeometryError("no estimate with a pose to align")
-            return fit_icp(ref_path.t_w_body, poses.t_ab[ok_rows], reference=reference)
-        if method == "handeye":
-            return fit_handeye(
-                assoc.R_ref_bodyb,
-                assoc.t_ref_bodyb,
-                R_est_all[assoc.index],
-                poses.t_ab[assoc.index],
-                reference=reference,
-                robust=robust,
-            )
-        return fit_umeyama(assoc.t_ref_bodyb, poses.t_ab[assoc.index], reference=reference)
-
-    def associate_at(offset):
-        a = associate(poses, mocap_b, mocap_a, mode=association, tolerance_s=tolerance_s, time_offset_s=offset)
-        if a.n_associated == 0:
-            raise _no_association_error(poses, mocap_b, a)
-        return a
-
     assoc = None
-    if association != "space":
-        assoc = associate_at(time_offset_s)
-    try:
-        al = fit(assoc)
-    except GeometryError as exc:
-        if assoc is None or assoc.n_associated >= int(poses.ok.sum()):
-            raise
-        # too few frames for the fit: say which were left out and why
-        raise GeometryError(
-            f"{exc}; {assoc.n_associated} of {int(poses.ok.sum())} estimates with a pose were "
-            f"associated {_association_context(poses, mocap_b, assoc)}"
-        ) from None
-    if offset_est is not None and method != "icp":
-        # the angles fix the offset to a few sampling intervals; the aligned pose residuals pin it down
-        step = max(offset_est.step_s, 1e-4)
-        for _ in range(2):
-            new = _refine_offset(
-                poses,
-                mocap_b,
-                mocap_a,
-                al,
-                time_offset_s,
-                association,
-                tolerance_s,
-                half_width_s=max(0.025, 4.0 * step),
-                use_rotation=has_q and method != "umeyama",
-            )
-            if new is None:
-                break
-            moved = abs(new - time_offset_s)
-            time_offset_s = new
-            assoc = associate_at(time_offset_s)
-            al = fit(assoc)
-            if moved < 1e-5:
-                break
-        offset_est = replace(offset_est, offset_s=float(time_offset_s), refined=True)
+    if estimate_offset:
+        use_rotation = has_q and method != "umeyama"
+        time_offset_s, offset_est, assoc, al = _estimate_offset(fitter, use_rotation, time_offset_s, max_time_offset_s)
+    elif association != "space":
+        assoc, al = fitter.associate_and_fit(time_offset_s)
+    else:
+        al = fitter.fit(None)
     if method != "file":
         al = replace(
             al,
@@ -448,58 +613,29 @@ def evaluate(
             body_a=None if mocap_a is None else (mocap_a.name or None),
             time_offset_s=float(time_offset_s),
         )
-
-    # --- the whole true track in A's frame ---
-    R_path = ref_path.R_w_body
-    R_track, t_track = al.apply(R_path, ref_path.t_w_body)
-    from markercl.geometry import quat_xyzw_from_matrix
-
+    # the whole true track in A's frame
+    ref_path = fitter.ref_path
+    R_track, t_track = al.apply(ref_path.R_w_body, ref_path.t_w_body)
     q_track = quat_xyzw_from_matrix(R_track) if ref_path.has_orientation else np.full((len(ref_path), 4), np.nan)
-
-    # --- space association (after alignment) ---
     if association == "space":
-        from scipy.spatial import cKDTree
+        assoc = _space_association(poses, ref_path, t_track, fitter.ok_rows, mocap_b.source)
+    return _result(poses, mocap_b, mocap_a, assoc, al, method, offset_est, ref_path, t_track, q_track)
 
-        if len(ref_path) == 0:
-            raise MocapFormatError(mocap_b.source, "rig B's body is never tracked")
-        ok_set = set(ok_rows.tolist())
-        reasons = np.array(
-            [
-                REASON_OK
-                if i in ok_set
-                else (f"status {poses.status[i] or '(empty)'}" if poses.status[i] != "ok" else "status ok but no pose")
-                for i in range(len(poses))
-            ],
-            dtype=object,
-        )
-        _, j = cKDTree(t_track).query(poses.t_ab[ok_rows])
-        assoc = Association(
-            mode="space",
-            tolerance_s=math.nan,
-            time_offset_s=0.0,
-            n_rows=len(poses),
-            index=ok_rows,
-            mocap_time_s=ref_path.time_s[j],
-            R_ref_bodyb=R_path[j],
-            t_ref_bodyb=ref_path.t_w_body[j],
-            reasons=tuple(reasons.tolist()),
-        )
-        if assoc.n_associated == 0:
-            raise GeometryError("no estimate with a pose to evaluate")
 
+def _result(poses, mocap_b, mocap_a, assoc, al, method, offset_est, ref_path, t_track, q_track) -> EvaluationResult:
+    """The per-frame errors and their statistics, packed read-only."""
     idx = assoc.index
     R_true, t_true = al.apply(assoc.R_ref_bodyb, assoc.t_ref_bodyb)
-    R_est = R_est_all[idx]
+    R_est = poses.R_ab[idx]
     t_est = poses.t_ab[idx]
     e_pos = position_errors(t_est, t_true)
     e_rot = orientation_errors(R_est, R_true)
     inlier = np.ones(idx.size, dtype=bool)
     if al.source == "estimated" and al.inlier is not None and al.inlier.shape == inlier.shape and method != "icp":
         inlier = al.inlier.copy()
-    frame = tuple(poses.frame[i] for i in idx)
     return EvaluationResult(
         status="ok",
-        frame=frame,
+        frame=tuple(poses.frame[i] for i in idx),
         row=_ro(idx.copy()),
         timestamp_s=_ro(poses.timestamp[idx].copy()),
         mocap_time_s=_ro(np.asarray(assoc.mocap_time_s, dtype=np.float64).copy()),
@@ -526,6 +662,59 @@ def evaluate(
     )
 
 
+@dataclass(frozen=True)
+class MocapSource:
+    """Where the ground truth comes from: a mocap file and its bodies, possibly named by a dataset.
+
+    Attributes:
+        path: the motion-capture file.
+        body_b, body_a: the rigid bodies of rig B and rig A (None: not given).
+        dataset: the ``dataset.yaml`` that named them, or None.
+    """
+
+    path: Path
+    body_b: str | None
+    body_a: str | None
+    dataset: Path | None = None
+
+    def describe(self) -> str:
+        """One line: the file, and the bodies the dataset named."""
+        if self.dataset is None:
+            return f"mocap: {self.path}"
+        bodies = ", ".join(f"rig {k}: {v!r}" for k, v in (("B", self.body_b), ("A", self.body_a)) if v)
+        return f"mocap: {self.path} (from {self.dataset}" + (f"; bodies {bodies}" if bodies else "") + ")"
+
+
+def resolve_mocap(mocap_path: str | os.PathLike, body_b: str | None = None, body_a: str | None = None) -> MocapSource:
+    """The mocap file and bodies: ``mocap_path`` itself, or a dataset's ``mocap`` and ``rigs.X.mocap_body``.
+
+    Args:
+        mocap_path: a mocap file, or a dataset (its folder or ``dataset.yaml``).
+        body_b, body_a: bodies given explicitly; they win over the dataset's.
+
+    Returns:
+        A :class:`MocapSource`.
+
+    Raises:
+        DatasetError: a dataset without a ``mocap`` file.
+    """
+    from markercl.dataset import DATASET_FILE, load_dataset
+    from markercl.errors import DatasetError
+
+    p = Path(mocap_path)
+    if not (p.is_dir() or p.name == DATASET_FILE):
+        return MocapSource(p, body_b, body_a)
+    ds = load_dataset(p)
+    if ds.mocap is None:
+        raise DatasetError(
+            ds.path,
+            "names no motion-capture file to evaluate against (key mocap); give the file itself as MOCAP"
+            + (f", or its ground truth {ds.groundtruth} with --align none" if ds.groundtruth else ""),
+            key="mocap",
+        )
+    return MocapSource(ds.mocap, body_b or ds.b.mocap_body, body_a or ds.a.mocap_body, ds.path)
+
+
 def evaluate_files(
     poses_path: str | os.PathLike,
     mocap_path: str | os.PathLike,
@@ -533,26 +722,37 @@ def evaluate_files(
     body_b: str | None = None,
     body_a: str | None = None,
     alignment_path: str | os.PathLike | None = None,
-    **options,
+    **options: object,
 ) -> EvaluationResult:
     """Read POSES and MOCAP (and a saved alignment) and :func:`evaluate` them.
 
-    ``options`` are those of :func:`evaluate` (``align``, ``association``,
-    ``tolerance_s``, ``time_offset_s``, ``estimate_offset``, ``max_time_offset_s``,
-    ``robust``).
+    Args:
+        poses_path: a ``markercl solve`` poses CSV or a TUM file.
+        mocap_path: a Motive export, a generic CSV, TUM or poses CSV trajectory, or a
+            dataset whose ``mocap`` and ``rigs.X.mocap_body`` name the file and the bodies
+            (:func:`resolve_mocap`).
+        body_b, body_a: the rigid bodies of rig B and (when it moves) rig A.
+        alignment_path: a saved alignment to apply.
+        **options: those of :func:`evaluate` (``align``, ``association``, ``tolerance_s``,
+            ``time_offset_s``, ``estimate_offset``, ``max_time_offset_s``, ``robust``).
+
+    Returns:
+        The :class:`EvaluationResult`.
 
     Raises:
-        InputFileError / MocapFormatError: unreadable files, unknown bodies.
+        InputFileError: unreadable files, unknown bodies (MocapFormatError), a
+            dataset without a mocap file (DatasetError); and those of :func:`evaluate`.
     """
+    src = resolve_mocap(mocap_path, body_b, body_a)
     poses = read_poses(poses_path)
     if len(poses) == 0:
         raise InputFileError(poses_path, "no poses in this file")
-    if body_a is not None and body_b is not None and body_a == body_b:
-        raise MocapFormatError(mocap_path, f"--body-a and --body-b both name {body_a!r}")
-    mocap_b = read_mocap(mocap_path, body_b)
-    mocap_a = read_mocap(mocap_path, body_a) if body_a is not None else None
+    if src.body_a is not None and src.body_b is not None and src.body_a == src.body_b:
+        raise MocapFormatError(src.path, f"--body-a and --body-b both name {src.body_a!r}")
+    mocap_b = read_mocap(src.path, src.body_b)
+    mocap_a = read_mocap(src.path, src.body_a) if src.body_a is not None else None
     alignment = (
-        load_alignment(alignment_path, reference="body_a" if body_a is not None else "world")
+        load_alignment(alignment_path, reference="body_a" if src.body_a is not None else "world")
         if alignment_path is not None
         else None
     )
@@ -577,17 +777,28 @@ _ERROR_COLUMNS = (
     "qy_true",
     "qz_true",
     "qw_true",
-    "position_error_m",
-    "orientation_error_rad",
+    "position_error_mm",
+    "orientation_error_deg",
     "distance_m",
     "inlier",
 )
 
+#: What :func:`write_evaluation` writes into its folder (besides a saved alignment).
+OUTPUT_FILES = ("metrics.json", "errors.csv") + FIGURES
+
 
 def errors_csv_text(result: EvaluationResult) -> str:
-    """``errors.csv``: one row per evaluated frame (poses in rig A's frame, metres, xyzw)."""
-    from markercl.geometry import quat_xyzw_from_matrix
+    """``errors.csv``: one row per evaluated frame.
 
+    Poses in rig A's frame (metres, quaternions ``xyzw``), errors in mm and degrees,
+    the true camera-to-camera distance in metres.
+
+    Args:
+        result: the evaluation.
+
+    Returns:
+        The CSV text.
+    """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(_ERROR_COLUMNS)
@@ -604,13 +815,46 @@ def errors_csv_text(result: EvaluationResult) -> str:
             + [format_float(v, 12) for v in result.t_true[k]]
             + [format_float(v, 12) for v in q_true[k]]
             + [
-                format_float(result.position_error_m[k], 9),
-                format_float(result.orientation_error_rad[k], 9),
+                format_float(result.position_error_m[k] * 1e3, 9),
+                format_float(math.degrees(result.orientation_error_rad[k]), 9),
                 format_float(result.distance_m[k], 9),
                 int(bool(result.inlier[k])),
             ]
         )
     return buf.getvalue()
+
+
+def check_evaluation_output(
+    out_dir: str | os.PathLike, *, overwrite: bool = False, save_alignment_path: str | os.PathLike | None = None
+) -> None:
+    """Refuse, before the work, outputs that cannot be written or would replace an earlier evaluation.
+
+    The rule is ``markercl solve``'s: an existing result is replaced only with ``overwrite``.
+
+    Args:
+        out_dir: the folder (it may not exist yet).
+        overwrite: replace an evaluation already in ``out_dir`` and an existing ``save_alignment_path``.
+        save_alignment_path: where the alignment will be saved, or None.
+
+    Raises:
+        OutputError: a folder that is a file or cannot be written in, or one that holds an evaluation
+            (without ``overwrite``); the same for the alignment file.
+    """
+    from markercl.errors import OutputError
+    from markercl.io.files import check_output_file, check_output_folder
+
+    out = check_output_folder(out_dir, "--out")
+    held = [f for f in OUTPUT_FILES if (out / f).exists()]
+    if held and not overwrite:
+        raise OutputError(
+            out,
+            f"holds an evaluation already ({', '.join(held[:3])}{', ...' if len(held) > 3 else ''}): "
+            "pass --overwrite to replace it, or give another --out",
+        )
+    if save_alignment_path is not None:
+        check_output_file(save_alignment_path, "--save-alignment")
+        if Path(save_alignment_path).exists() and not overwrite:
+            raise OutputError(save_alignment_path, "exists: pass --overwrite to replace it")
 
 
 def write_evaluation(
@@ -619,19 +863,31 @@ def write_evaluation(
     *,
     plots: bool = True,
     save_alignment_path: str | os.PathLike | None = None,
+    overwrite: bool = False,
 ) -> list[Path]:
     """Write ``metrics.json``, ``errors.csv``, the figures (and the alignment) into ``out_dir``.
+
+    Each file is written atomically, the numbers first: a failure later (no matplotlib, a full
+    disk) keeps them. With ``overwrite``, files of an earlier evaluation that this one does not
+    write again (e.g. an orientation figure) are removed, so the folder holds one evaluation.
+
+    Args:
+        result: the evaluation.
+        out_dir: the folder (created if needed).
+        plots: draw the figures (matplotlib).
+        save_alignment_path: also save the alignment there (YAML).
+        overwrite: replace an evaluation already in ``out_dir`` (see :func:`check_evaluation_output`).
 
     Returns:
         The paths written.
 
     Raises:
+        OutputError: see :func:`check_evaluation_output`.
         NotSupportedError: ``plots`` without matplotlib installed (the JSON and
             CSV are written first).
     """
+    check_evaluation_output(out_dir, overwrite=overwrite, save_alignment_path=save_alignment_path)
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputFileError(out, "--out must be a folder")
     out.mkdir(parents=True, exist_ok=True)
     written = [
         atomic_write_text(out / "metrics.json", json.dumps(result.metrics(), indent=2, allow_nan=False) + "\n"),
@@ -651,4 +907,7 @@ def write_evaluation(
         from markercl.evaluation.plots import save_figures
 
         written += save_figures(result, out)
+    for f in OUTPUT_FILES:  # what an earlier evaluation left and this one did not write again
+        if out / f not in written and (out / f).exists():
+            (out / f).unlink()
     return written

@@ -4,6 +4,9 @@ matplotlib is imported inside :func:`save_figures` only (``pip install
 markercl[plots]``); figures are drawn on ``matplotlib.figure.Figure`` objects
 with the Agg canvas, never through pyplot's global state.
 
+Units are those of ``metrics.json`` and the terminal: errors in millimetres and
+degrees, positions and distances in metres, time in seconds; every axis says so.
+
 * ``position_error_hist.png``, ``orientation_error_hist.png``: histograms with
   the mean marked (Figs. 7-8);
 * ``topview_xz.png``: estimated and true positions of rig B's camera in rig A's
@@ -16,10 +19,14 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from markercl.errors import NotSupportedError
+
+if TYPE_CHECKING:
+    from markercl.evaluation.pipeline import EvaluationResult
 
 __all__ = ["save_figures", "FIGURES"]
 
@@ -36,10 +43,18 @@ def _bins(n: int) -> int:
     return int(min(60, max(8, round(math.sqrt(max(n, 1)) * 1.5))))
 
 
-def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Path]:
+def save_figures(result: EvaluationResult, out_dir: str | os.PathLike, dpi: int = 120) -> list[Path]:
     """Draw the figures of an :class:`~markercl.evaluation.pipeline.EvaluationResult` into ``out_dir``.
 
     Orientation figures are skipped when the evaluation has no orientation errors.
+
+    Args:
+        result: the evaluation.
+        out_dir: the folder (created if needed).
+        dpi: resolution of the PNG files.
+
+    Returns:
+        The files written.
 
     Raises:
         NotSupportedError: matplotlib is not installed.
@@ -54,8 +69,8 @@ def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Pat
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    e_pos_cm = np.asarray(result.position_error_m) * 100.0
-    e_rot = np.asarray(result.orientation_error_rad)
+    e_pos_mm = np.asarray(result.position_error_m) * 1e3
+    e_rot_deg = np.degrees(np.asarray(result.orientation_error_rad))
     has_rot = result.orientation.n > 0
     inl = np.asarray(result.inlier, dtype=bool)
     title_tail = f"{result.alignment.method} alignment, {result.n_frames} frames"
@@ -71,11 +86,10 @@ def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Pat
     # histograms (Figs. 7-8)
     fig = Figure(figsize=(6.0, 4.0), layout="constrained")
     ax = fig.add_subplot()
-    ax.hist(e_pos_cm, bins=_bins(e_pos_cm.size), color="#4477aa", edgecolor="white")
-    ax.axvline(
-        result.position.mean * 100.0, color="#cc3311", lw=1.5, label=f"mean {result.position.mean * 100.0:.2f} cm"
-    )
-    ax.set_xlabel("position error [cm]")
+    ax.hist(e_pos_mm, bins=_bins(e_pos_mm.size), color="#4477aa", edgecolor="white")
+    m_mm = result.position.mean * 1e3
+    ax.axvline(m_mm, color="#cc3311", lw=1.5, label=f"mean {m_mm:.3g} mm")
+    ax.set_xlabel("position error [mm]")
     ax.set_ylabel("frames")
     ax.set_title(f"Position error ({title_tail})")
     ax.legend()
@@ -83,10 +97,11 @@ def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Pat
     if has_rot:
         fig = Figure(figsize=(6.0, 4.0), layout="constrained")
         ax = fig.add_subplot()
-        ax.hist(e_rot[np.isfinite(e_rot)], bins=_bins(e_rot.size), color="#228833", edgecolor="white")
-        m = result.orientation.mean
-        ax.axvline(m, color="#cc3311", lw=1.5, label=f"mean {m:.4f} rad ({math.degrees(m):.2f} deg)")
-        ax.set_xlabel("orientation error [rad]")
+        ok = np.isfinite(e_rot_deg)
+        ax.hist(e_rot_deg[ok], bins=_bins(int(ok.sum())), color="#228833", edgecolor="white")
+        m = math.degrees(result.orientation.mean)
+        ax.axvline(m, color="#cc3311", lw=1.5, label=f"mean {m:.3g} deg")
+        ax.set_xlabel("orientation error [deg]")
         ax.set_ylabel("frames")
         ax.set_title(f"Orientation error ({title_tail})")
         ax.legend()
@@ -121,12 +136,12 @@ def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Pat
     ):
         fig = Figure(figsize=(7.0, 5.0 if has_rot else 3.2), layout="constrained")
         axes = fig.subplots(2 if has_rot else 1, 1, sharex=True, squeeze=False)[:, 0]
-        axes[0].scatter(x, e_pos_cm, s=8, color="#4477aa")
-        axes[0].set_ylabel("position error [cm]")
+        axes[0].scatter(x, e_pos_mm, s=8, color="#4477aa")
+        axes[0].set_ylabel("position error [mm]")
         axes[0].grid(True, lw=0.3)
         if has_rot:
-            axes[1].scatter(x, e_rot, s=8, color="#228833")
-            axes[1].set_ylabel("orientation error [rad]")
+            axes[1].scatter(x, e_rot_deg, s=8, color="#228833")
+            axes[1].set_ylabel("orientation error [deg]")
             axes[1].grid(True, lw=0.3)
         axes[-1].set_xlabel(xlabel)
         axes[0].set_title(f"Errors against {'distance' if 'distance' in name else 'time'} ({title_tail})")
@@ -134,7 +149,7 @@ def save_figures(result, out_dir: str | os.PathLike, dpi: int = 120) -> list[Pat
     return written
 
 
-def _times(result) -> np.ndarray:
+def _times(result: EvaluationResult) -> np.ndarray:
     t = np.asarray(result.mocap_time_s, dtype=np.float64)
     if not np.all(np.isfinite(t)):
         t = np.arange(result.n_frames, dtype=np.float64)
