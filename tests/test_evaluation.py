@@ -471,3 +471,16 @@ def test_handeye_refinement_reaches_the_scipy_least_squares_optimum():
     R_X, t_X, R_Y, t_Y = A._unpack(ref.x, X0, Y0)
     assert float(rotation_distance(X[0], R_X)) < EVAL_SOLVER_AGREE and np.linalg.norm(X[1] - t_X) < EVAL_SOLVER_AGREE
     assert float(rotation_distance(Y[0], R_Y)) < EVAL_SOLVER_AGREE and np.linalg.norm(Y[1] - t_Y) < EVAL_SOLVER_AGREE
+
+
+def test_handeye_analytic_jacobian_is_the_central_difference_one():
+    import markercl.evaluation.alignment as A
+
+    sc = make_scenario()
+    a = associate(sc.poses, sc.mocap_b, tolerance_s=0.011, time_offset_s=sc.clock_offset)
+    R_est, t_est = sc.poses.R_ab[a.index], sc.poses.t_ab[a.index]
+    X = (so3_exp([0.01, 0.02, -0.03]) @ sc.R_a_w, sc.t_a_w + 0.01)  # off the optimum: residuals not small
+    Y = (so3_exp([0.2, -0.1, 0.1]) @ sc.R_bodyb_b.T, -sc.R_bodyb_b.T @ sc.t_bodyb_b + 0.02)
+    args = (a.R_ref_bodyb, a.t_ref_bodyb, R_est, t_est, X, Y, 0.01, 0.01)
+    Ja, Jn = A._jacobian(*args), A._jacobian_numeric(*args)
+    assert np.max(np.abs(Ja - Jn)) < 1e-6 * np.max(np.abs(Jn))

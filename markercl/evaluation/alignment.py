@@ -58,6 +58,7 @@ from markercl.geometry import (
     project_to_so3,
     quat_xyzw_from_matrix,
     rotation_distance,
+    skew,
     so3_exp,
     so3_log,
 )
@@ -412,8 +413,44 @@ def _refine(R_m, t_m, R_ab, t_ab, X0, Y0, sp, sr, robust, max_iter: int = 60):
     return X, Y
 
 
-def _jacobian(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, h: float = 1e-6) -> np.ndarray:
-    """Central-difference Jacobian ``(6N, 12)`` of the scaled residuals at ``(X, Y)``."""
+def _jacobian(R_m, t_m, R_ab, t_ab, X, Y, sp, sr) -> np.ndarray:
+    """Analytic Jacobian ``(6N, 12)`` of the scaled residuals at ``(X, Y)`` (left increments).
+
+    With ``v = R_X (R_m t_Y + t_m)`` and ``r_R = log(R_ab R_pred^T)``: ``dr_t = -[v]x dx + dt_X +
+    R_X R_m dt_Y`` and ``dr_R = -Jr^-1(r_R) (dx + R_X R_m dy)``, ``Jr^-1`` the inverse right Jacobian
+    of SO(3) (``_jacobian_numeric`` is the central-difference check the tests compare it with).
+    """
+    R_X, t_X = X
+    R_Y, t_Y = Y
+    n = R_m.shape[0]
+    A = R_X @ R_m  # (N, 3, 3)
+    v = np.einsum("ij,nj->ni", R_X, np.einsum("nij,j->ni", R_m, t_Y) + t_m)
+    _, r_R = _residuals(R_X, t_X, R_Y, t_Y, R_m, t_m, R_ab, t_ab)
+    Jinv = _right_jacobian_inverse(r_R)
+    J = np.zeros((n, 6, 12))
+    J[:, 0:3, 0:3] = -skew(v) / sp
+    J[:, 0:3, 3:6] = np.eye(3) / sp
+    J[:, 0:3, 9:12] = A / sp
+    J[:, 3:6, 0:3] = -Jinv / sr
+    J[:, 3:6, 6:9] = -(Jinv @ A) / sr
+    return J.reshape(6 * n, 12)
+
+
+def _right_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
+    """``Jr^-1(phi) = I + [phi]/2 + (1/t^2 - (1 + cos t) / (2 t sin t)) [phi]^2`` of SO(3), ``t = |phi|``.
+
+    Shapes: ``(N, 3) -> (N, 3, 3)``.
+    """
+    th = np.linalg.norm(phi, axis=1)
+    small = th < 1e-4
+    ts = np.where(small, 1.0, th)
+    c = np.where(small, 1.0 / 12.0 + th**2 / 720.0, 1.0 / ts**2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
+    K = skew(phi)
+    return np.eye(3) + 0.5 * K + c[:, None, None] * (K @ K)
+
+
+def _jacobian_numeric(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, h: float = 1e-6) -> np.ndarray:
+    """Central-difference Jacobian ``(6N, 12)`` of the scaled residuals at ``(X, Y)`` (a check of :func:`_jacobian`)."""
     cols = []
     for k in range(12):
         e = np.zeros(12)
@@ -597,16 +634,18 @@ def _icp_from(R, t, tree, ref, est, trim, max_iter):
     kept pairs change and the cost may rise for an iteration on the way to a better fit).
     """
     scale = max(float(np.linalg.norm(est - est.mean(axis=0), axis=1).max()), 1e-9)
+    n_keep = max(3, int(math.ceil(trim * est.shape[0])))
     for _ in range(max_iter):
         d, j = tree.query((est - t) @ R)  # estimates in the reference frame: R^T (p - t)
-        keep = d <= np.quantile(d, trim)
+        keep = np.argpartition(d, n_keep - 1)[:n_keep]
         R_new, t_new = umeyama(ref[j[keep]], est[keep])
-        moved = float(rotation_distance(R_new, R)) * scale + float(np.linalg.norm(t_new - t))
+        cos = np.clip((np.trace(R_new @ R.T) - 1.0) / 2.0, -1.0, 1.0)
+        moved = math.acos(cos) * scale + float(np.linalg.norm(t_new - t))
         R, t = R_new, t_new
         if moved < 1e-9 * scale:
             break
     d, _ = tree.query((est - t) @ R)
-    keep = d <= np.quantile(d, trim)
+    keep = d <= np.partition(d, n_keep - 1)[n_keep - 1]
     return R, t, float(np.sqrt(np.mean(d[keep] ** 2))), keep
 
 
@@ -623,26 +662,39 @@ _FLIPS = (np.diag([1.0, 1, 1]), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), 
 
 
 def _icp_starts(ref: np.ndarray, est: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Starting alignments: the estimates' principal axes onto those of the whole path and of stretches
-    of it (the estimates may cover part of the take), with the four proper sign choices each."""
+    """Starting alignments: the estimates' principal axes onto those of the whole path and of every
+    stretch of it (the estimates may cover part of the take) as long as theirs (first principal extent
+    within -15 %, +18 %), with the four proper sign choices each."""
     Ue = _proper_axes(est)
     mu_e = est.mean(axis=0)
+    e_est = position_extent(est)[0][0]
+    ref = ref[:: max(1, ref.shape[0] // 400)]  # the stretches' axes need no more than a few hundred points
     m = ref.shape[0]
+    stride = max(1, m // 16)
     windows = [(0, m)]
-    for frac in (0.75, 0.5, 1 / 3, 0.25):
+    for frac in np.arange(0.1, 0.96, 0.05):
         n = max(6, int(round(frac * m)))
-        stride = max(1, m // 8)
-        windows += [(s, s + n) for s in range(0, m - n + 1, stride)]
+        for lo in range(0, m - n + 1, stride):
+            e = position_extent(ref[lo : lo + n])[0]
+            if 0.85 * e_est <= e[0] <= 1.18 * e_est and e[1] > 1e-9:
+                windows.append((lo, lo + n))
+    if len(windows) > 41:  # at most 40 stretches, spread over lengths and positions
+        windows = [windows[0]] + [windows[k] for k in np.linspace(1, len(windows) - 1, 40).astype(int)]
     starts = []
     for lo, hi in windows:
         w = ref[lo:hi]
-        if position_extent(w)[0][1] < 1e-9:
-            continue
         Uw = _proper_axes(w)
         for F in _FLIPS:
             R0 = Ue @ F @ Uw.T
             starts.append((R0, mu_e - R0 @ w.mean(axis=0)))
     return starts
+
+
+def _displacement(fit_a, fit_b, est: np.ndarray) -> float:
+    """RMS distance between where two alignments put the estimates in the reference frame."""
+    a = (est - fit_a[1]) @ fit_a[0]
+    b = (est - fit_b[1]) @ fit_b[0]
+    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
 
 
 def fit_icp(
@@ -657,8 +709,10 @@ def fit_icp(
 ) -> Alignment:
     """``X`` without correspondences: trimmed ICP of the estimated positions onto the mocap path; ``Y = I``.
 
-    Many starts (:func:`_icp_starts`) run a few iterations; the best distinct ones run to
-    convergence; the best of all is kept and checked.
+    Many starts (:func:`_icp_starts`) run ten iterations; the best eight distinct ones run to
+    convergence; the best of all is kept and checked: its residual must be small against the
+    estimates' extent, and no other converged start may fit within 10 % while putting the
+    estimates elsewhere (by more than five times the residual and 2 % of their extent).
 
     Args:
         t_ref_path: ``(M, 3)`` the mocap positions of rig B's body (the whole path, in time order).
@@ -674,9 +728,9 @@ def fit_icp(
         An :class:`Alignment` (``method="icp"``).
 
     Raises:
-        GeometryError: too few points, static or straight-line clouds, an
-            ambiguous fit (another start fits within 10 % with a rotation 10 deg or
-            more away: a symmetric path), or no fit close enough.
+        GeometryError: too few points, static or straight-line clouds, no fit
+            close enough, or an ambiguous fit (a symmetric path, or one the
+            estimates can slide along).
     """
     from scipy.spatial import cKDTree
 
@@ -702,20 +756,21 @@ def fit_icp(
             break
     fits = sorted((_icp_from(R, t, tree, ref, est, trim, max_iter) for R, t in finalists), key=lambda f: f[2])
     R, t, cost, keep = fits[0]
-    for R2, _, c2, _ in fits[1:]:
-        if c2 <= 1.1 * cost + 1e-9 and float(rotation_distance(R, R2)) > math.radians(10.0):
-            raise GeometryError(
-                f"ambiguous --align icp: two alignments {math.degrees(float(rotation_distance(R, R2))):.0f} "
-                f"deg apart fit the path equally well ({cost:.3f} m vs {c2:.3f} m RMS): the path is too "
-                "symmetric (or the estimates can slide along it); use time correspondences (--align umeyama "
-                "or handeye)"
-            )
     if cost > max_residual_fraction * ext_est[1]:
         raise GeometryError(
             f"--align icp found no alignment that fits: the best leaves {cost * 1e3:.0f} mm RMS between the "
             f"estimates and the mocap path, against an extent of {ext_est[1] * 1e3:.0f} mm across the estimates; "
             "do they cover the same stretch of the take? Use time correspondences (--align umeyama or handeye)"
         )
+    for R2, t2, c2, _ in fits[1:]:  # another alignment that fits as well and puts the estimates elsewhere
+        moved = _displacement((R, t), (R2, t2), est)
+        if c2 <= 1.1 * cost + 1e-9 and moved > max(5.0 * cost, 0.02 * ext_est[0]):
+            raise GeometryError(
+                f"ambiguous --align icp: two alignments {math.degrees(float(rotation_distance(R, R2))):.0f} deg "
+                f"apart, placing the estimates {moved * 1e3:.0f} mm apart, fit the path equally well ({cost:.3f} m "
+                f"vs {c2:.3f} m RMS): the path is too symmetric, or the estimates can slide along it; use time "
+                "correspondences (--align umeyama or handeye)"
+            )
     return Alignment(
         method="icp",
         reference=reference,

@@ -39,6 +39,8 @@ __all__ = [
     "Association",
     "TimeOffsetEstimate",
     "associate",
+    "mocap_poses_at",
+    "kernel_sample",
     "sample_trajectory",
     "relative_trajectory",
     "estimate_time_offset",
@@ -232,6 +234,87 @@ def _compose_ref(s_b: _Sampled, s_a: _Sampled | None):
     R = R_aT @ R_b
     t = np.einsum("kij,kj->ki", R_aT, s_b.t - s_a.t)
     return R, t
+
+
+def kernel_sample(traj: BodyTrajectory, times: np.ndarray, tolerance_s: float, sigma_samples: float = 1.5) -> _Sampled:
+    """Poses of ``traj`` at ``times`` by Gaussian kernel regression over its samples (sigma in sample intervals).
+
+    For searches over the clock offset: with a kernel 1.5 intervals wide the noise of the result is the
+    same at every query time to 1e-9 (linear interpolation halves the noise variance midway between
+    two samples, so a cost on it ripples with the sampling period and pulls an offset estimate towards
+    mid-sample times when mocap noise dominates). A query is valid where linear interpolation is (no
+    gap bridged) and its whole window is gap-free; quaternions are sign-aligned, averaged, normalised.
+
+    Args:
+        traj: the trajectory.
+        times: ``(K,)`` query times (mocap clock).
+        tolerance_s: as :func:`sample_trajectory`.
+        sigma_samples: the kernel's standard deviation in median sample intervals.
+
+    Returns:
+        The sampled poses (``reason`` left empty).
+    """
+    times = np.asarray(times, dtype=np.float64).reshape(-1)
+    base = sample_trajectory(traj, times, "interpolate", tolerance_s, explain=False)
+    T = traj.time_s
+    dt = traj.median_interval_s
+    if T.size < 3 or not np.isfinite(dt) or not np.any(base.ok):
+        return base
+    sigma = sigma_samples * dt
+    m = int(math.ceil(3.0 * sigma_samples))
+    tq = np.where(base.ok, times, T[0])  # invalid queries: any finite time, masked below
+    k = np.clip(np.searchsorted(T, tq), 0, T.size - 1)
+    j = k[:, None] + np.arange(-m, m + 1)[None, :]
+    full = (j[:, 0] >= 0) & (j[:, -1] < T.size)
+    jc = np.clip(j, 0, T.size - 1)
+    full &= (T[jc[:, -1]] - T[jc[:, 0]]) <= (2 * m + 0.5) * dt
+    ok = base.ok & full
+    w = np.exp(-0.5 * ((T[jc] - tq[:, None]) / sigma) ** 2)
+    w /= w.sum(axis=1, keepdims=True)
+    t = np.einsum("kj,kjc->kc", w, traj.t_w_body[jc])
+    out_t = np.where(ok[:, None], t, np.nan)
+    out_q = np.full((times.size, 4), np.nan)
+    if traj.has_orientation:
+        Q = traj.quat_xyzw[jc]
+        sgn = np.where(np.sum(Q * Q[:, m : m + 1], axis=2) < 0, -1.0, 1.0)
+        q = np.einsum("kj,kjc->kc", w * sgn, Q)
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        out_q = np.where(ok[:, None], q, np.nan)
+    return _Sampled(out_t, out_q, np.where(ok, times, np.nan), ok, base.reason)
+
+
+def mocap_poses_at(
+    mocap_b: BodyTrajectory,
+    mocap_a: BodyTrajectory | None,
+    times: np.ndarray,
+    tolerance_s: float,
+    mode: str = "interpolate",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``M(t)`` at mocap times, fast (no reasons): for searches over the clock offset.
+
+    Args:
+        mocap_b, mocap_a: rig B's body and, when tracked, rig A's.
+        times: ``(K,)`` mocap times.
+        tolerance_s: as :func:`associate`.
+        mode: ``interpolate``, ``nearest`` or ``kernel`` (:func:`kernel_sample`).
+
+    Returns:
+        ``(ok (K,), R (K, 3, 3), t (K, 3))``; ``R``, ``t`` are meaningful where ``ok``.
+    """
+
+    def sample(traj):
+        if mode == "kernel":
+            return kernel_sample(traj, times, tolerance_s)
+        return sample_trajectory(traj, times, mode, tolerance_s, explain=False)
+
+    s_b = sample(mocap_b)
+    ok = s_b.ok.copy()
+    s_a = None
+    if mocap_a is not None:
+        s_a = sample(mocap_a)
+        ok &= s_a.ok
+    R, t = _compose_ref(s_b, s_a)
+    return ok, R, t
 
 
 def associate(

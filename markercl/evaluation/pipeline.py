@@ -43,8 +43,8 @@ from markercl.evaluation.association import (
     TimeOffsetEstimate,
     associate,
     estimate_time_offset,
+    mocap_poses_at,
     relative_trajectory,
-    smoothed,
 )
 from markercl.evaluation.metrics import ErrorStats, error_stats, orientation_errors, position_errors
 from markercl.evaluation.plots import FIGURES
@@ -251,6 +251,7 @@ class _Fitter:
         self.ok_rows = np.flatnonzero(poses.ok)
         self.R_est = poses.R_ab
         self.ref_path = relative_trajectory(mocap_b, mocap_a, tolerance_s=tolerance_s)
+        self._fits: dict[float, tuple[Association, Alignment]] = {}
 
     def associate(self, offset: float) -> Association:
         a = associate(
@@ -294,34 +295,40 @@ class _Fitter:
             ) from None
 
     def associate_and_fit(self, offset: float) -> tuple[Association, Alignment]:
-        assoc = self.associate(offset)
-        return assoc, self.fit(assoc)
+        """The association at ``offset`` and the alignment fitted on it (remembered per offset)."""
+        key = float(offset)
+        if key not in self._fits:
+            assoc = self.associate(offset)
+            self._fits[key] = (assoc, self.fit(assoc))
+        return self._fits[key]
 
 
 class _PoseResiduals:
-    """Aligned pose residuals ``T_ab(t) - X M(t + offset) Y`` at any offset, on lightly smoothed mocap.
+    """Aligned pose residuals ``T_ab(t) - X M(t + offset) Y`` at any offset.
 
-    The mocap is smoothed and always interpolated (a nearest-sample cost would be piecewise constant),
-    see :func:`~markercl.evaluation.association.smoothed`.
+    The mocap is sampled by Gaussian kernel regression (``kernel``, the default), whose noise is the same
+    at every offset (:func:`~markercl.evaluation.association.kernel_sample`; a cost on linearly
+    interpolated noisy samples ripples with the sampling period and would pull the offset), or by
+    linear interpolation (``interpolate``, as the evaluation itself).
     """
 
-    def __init__(self, poses, mocap_b, mocap_a, tolerance_s: float, use_rotation: bool):
-        self.poses, self.tolerance_s, self.use_rotation = poses, tolerance_s, use_rotation
-        self.mb = smoothed(mocap_b)
-        self.ma = None if mocap_a is None else smoothed(mocap_a)
-        self.R_est = poses.R_ab
+    def __init__(self, poses, mocap_b, mocap_a, tolerance_s: float, use_rotation: bool, mode: str = "kernel"):
+        self.tolerance_s, self.use_rotation, self.mode = tolerance_s, use_rotation, mode
+        self.mb, self.ma = mocap_b, mocap_a
+        self.rows = np.flatnonzero(poses.ok & np.isfinite(poses.timestamp))
+        self.te = poses.timestamp[self.rows]
+        self.t_est = poses.t_ab[self.rows]
+        self.R_est = poses.R_ab[self.rows]
 
     def at(self, al: Alignment, offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
         """``(rows, r_t (K, 3) m, r_R (K, 3) rad or None)``, or None with fewer than 5 associated rows."""
-        a = associate(
-            self.poses, self.mb, self.ma, mode="interpolate", tolerance_s=self.tolerance_s, time_offset_s=offset
-        )
-        if a.n_associated < 5:
+        ok, R_m, t_m = mocap_poses_at(self.mb, self.ma, self.te + offset, self.tolerance_s, self.mode)
+        if int(ok.sum()) < 5:
             return None
-        R, t = al.apply(a.R_ref_bodyb, a.t_ref_bodyb)
-        r_t = t - self.poses.t_ab[a.index]
-        r_R = so3_log(self.R_est[a.index] @ np.swapaxes(R, -1, -2)) if self.use_rotation else None
-        return a.index, r_t, r_R
+        R, t = al.apply(R_m[ok], t_m[ok])
+        r_t = t - self.t_est[ok]
+        r_R = so3_log(self.R_est[ok] @ np.swapaxes(R, -1, -2)) if self.use_rotation else None
+        return self.rows[ok], r_t, r_R
 
 
 def _spreads(r_t: np.ndarray, r_R: np.ndarray | None) -> tuple[float, float]:
@@ -343,8 +350,14 @@ def _frame_costs(res, sp: float, sr: float) -> dict[int, float]:
 _TRUNCATE = 18.0
 
 
-def _refine_offset(pr: _PoseResiduals, al: Alignment, offset: float, half_width_s: float) -> float | None:
-    """The offset in ``offset +- half_width_s`` minimising the robust aligned pose residuals (X, Y fixed)."""
+def _refine_offset(
+    pr: _PoseResiduals, al: Alignment, offset: float, half_width_s: float, step_s: float
+) -> float | None:
+    """The offset in ``offset +- half_width_s`` minimising the robust aligned pose residuals (X, Y fixed).
+
+    The truncated cost is flat away from a valley that may be a few ms wide: a grid at ``step_s``
+    finds the valley, then a bounded Brent search its bottom.
+    """
     from scipy.optimize import minimize_scalar
 
     r0 = pr.at(al, offset)
@@ -358,42 +371,83 @@ def _refine_offset(pr: _PoseResiduals, al: Alignment, offset: float, half_width_
             return 1e30
         return float(np.mean(list(_frame_costs(r, sp, sr).values())))
 
-    res = minimize_scalar(
-        cost, bounds=(offset - half_width_s, offset + half_width_s), method="bounded", options={"xatol": 1e-6}
-    )
-    return float(res.x) if res.fun <= cost(offset) else float(offset)
+    k = max(1, round(half_width_s / step_s))
+    grid = offset + step_s * np.arange(-k, k + 1)
+    costs = np.array([cost(o) for o in grid])
+    best = float(grid[int(np.argmin(costs))])
+    res = minimize_scalar(cost, bounds=(best - step_s, best + step_s), method="bounded", options={"xatol": 1e-6})
+    return float(res.x) if res.fun <= float(costs.min()) else best
 
 
-def _offset_std(pr: _PoseResiduals, al: Alignment, offset: float, h: float = 1e-3) -> float:
-    """Standard deviation of the clock offset: ``1 / sqrt(sum |dr_t/do|^2 / s_t^2 + |dr_R/do|^2 / s_R^2)``.
+def _mocap_noise(fitter: _Fitter, al: Alignment) -> tuple[float, float]:
+    """Per-axis noise of the aligned mocap ``X M(t) Y`` (m, rad), from second differences of its
+    samples at the mocap rate (motion contributes ``acceleration * dt^2``, far below the noise)."""
+    ref = fitter.ref_path
+    if len(ref) < 5:
+        return math.nan, math.nan
+    R, t = al.apply(ref.R_w_body, ref.t_w_body)
+    T = ref.time_s
+    d1, d2 = T[1:-1] - T[:-2], T[2:] - T[1:-1]
+    even = (np.abs(d1 - d2) < 0.05 * d1) & (d1 < 1.5 * np.median(np.diff(T)))
+    if int(even.sum()) < 5:
+        return math.nan, math.nan
+    k = np.flatnonzero(even) + 1
 
-    The residuals' derivatives by central differences over ``+-h`` s, their noise ``s`` per axis from
-    the residuals' median absolute deviation, over the frames within the 99.9 % chi-square bound;
-    ``inf`` when the data do not fix the offset (a rig at rest at every estimate).
+    def sigma(x: np.ndarray) -> float:
+        x = x.reshape(-1)
+        return 1.4826 * float(np.median(np.abs(x - np.median(x)))) / math.sqrt(6.0)
+
+    s_t = sigma(t[k + 1] - 2 * t[k] + t[k - 1])
+    s_R = math.nan
+    if ref.has_orientation:
+        a = so3_log(R[k + 1] @ np.swapaxes(R[k], -1, -2))
+        b = so3_log(R[k] @ np.swapaxes(R[k - 1], -1, -2))
+        s_R = sigma(a - b)
+    return s_t, s_R
+
+
+def _offset_std(fitter: _Fitter, al: Alignment, offset: float, use_rotation: bool) -> float:
+    """Standard deviation of the clock offset from the relative motion the mocap shows at the estimates.
+
+    ``1 / sqrt(sum |v_i|^2 / s_t^2 + |w_i|^2 / s_R^2)`` over the frames within the 99.9 % chi-square
+    bound, with ``v_i``, ``w_i`` the velocity and angular velocity of the aligned mocap at the frame
+    (central differences over 50 ms or three mocap intervals) less the part the mocap's own noise puts
+    into them (so a rig at rest at every frame gives ``inf``: the data do not fix the offset), and
+    ``s_t``, ``s_R`` the per-axis spread of the pose residuals.
     """
-    r0, rp, rm = pr.at(al, offset), pr.at(al, offset + h), pr.at(al, offset - h)
-    if r0 is None or rp is None or rm is None:
+    pr = _PoseResiduals(
+        fitter.poses, fitter.mocap_b, fitter.mocap_a, fitter.tolerance_s, use_rotation, mode="interpolate"
+    )
+    r0 = pr.at(al, offset)
+    if r0 is None:
         return math.inf
-    common = np.intersect1d(np.intersect1d(r0[0], rp[0]), rm[0])
+    dt_m = fitter.ref_path.median_interval_s
+    half = max(0.05, 3.0 * dt_m) if math.isfinite(dt_m) else 0.05
+    te = fitter.poses.timestamp[r0[0]] + offset
+    okp, Rp, tp = mocap_poses_at(fitter.mocap_b, fitter.mocap_a, te + half, 2 * half)
+    okm, Rm, tm = mocap_poses_at(fitter.mocap_b, fitter.mocap_a, te - half, 2 * half)
+    Rp, tp = al.apply(Rp, tp)
+    Rm, tm = al.apply(Rm, tm)
 
-    def pick(r, k):
-        if r[k] is None:
-            return None
-        pos = {row: i for i, row in enumerate(r[0].tolist())}
-        return r[k][[pos[c] for c in common.tolist()]]
+    def mad(x: np.ndarray) -> float:
+        return max(1.4826 * float(np.median(np.abs(x - np.median(x, axis=0)))), 1e-12)
 
-    info = 0.0
-    inlier = np.ones(common.size, dtype=bool)
-    terms = []
-    for k in (1, 2):
-        v0 = pick(r0, k)
-        if v0 is None:
-            continue
-        s = max(1.4826 * float(np.median(np.abs(v0 - np.median(v0, axis=0)))), 1e-12)
-        inlier &= np.sum(v0**2, axis=1) / s**2 <= 16.27  # chi-square, 3 dof, 99.9 %
-        terms.append(((pick(rp, k) - pick(rm, k)) / (2 * h), s))
-    for J, s in terms:
-        info += float(np.sum(J[inlier] ** 2)) / s**2
+    s_t = mad(r0[1])
+    z2 = np.sum(r0[1] ** 2, axis=1) / s_t**2
+    s_R = mad(r0[2]) if use_rotation and r0[2] is not None else math.nan
+    if math.isfinite(s_R):
+        z2 = z2 + np.sum(r0[2] ** 2, axis=1) / s_R**2
+    use = okp & okm & (z2 <= (32.91 if math.isfinite(s_R) else 16.27))  # chi-square 6 (3) dof, 99.9 %
+    n = int(use.sum())
+    if n < 5:
+        return math.inf
+    noise_t, noise_R = _mocap_noise(fitter, al)
+    floor = (3 * n + 2 * math.sqrt(6 * n)) / (2 * half**2)  # expected sum of squared noise velocities / s^2
+    v2 = float(np.sum(((tp - tm)[use] / (2 * half)) ** 2))
+    info = max(v2 - floor * (noise_t**2 if math.isfinite(noise_t) else 0.0), 0.0) / s_t**2
+    if math.isfinite(s_R):
+        w2 = float(np.sum((so3_log(Rp[use] @ np.swapaxes(Rm[use], -1, -2)) / (2 * half)) ** 2))
+        info += max(w2 - floor * (noise_R**2 if math.isfinite(noise_R) else 0.0), 0.0) / s_R**2
     return 1.0 / math.sqrt(info) if info > 0 else math.inf
 
 
@@ -402,10 +456,12 @@ def _decide_offset(
 ) -> TimeOffsetEstimate:
     """Keep the estimated offset only where it is resolved and beats the given one by more than noise.
 
-    Both offsets are compared with their own fitted alignment, on the rows associated at both, by the
-    paired difference of the truncated costs (scales from the estimate's residuals).
+    Resolved: ``3 std`` within the refinement's search. Better: at least ``3 std`` from the given offset,
+    and lowering the truncated cost of the aligned pose residuals (each offset with its own fitted
+    alignment, the rows associated at both, scales from the estimate's residuals) by more than twice
+    the standard error of that paired difference.
     """
-    std = _offset_std(pr, al, offset)
+    std = _offset_std(fitter, al, offset, pr.use_rotation)
     est = replace(est, estimated_s=float(offset), std_s=std, refined=True)
     if not (math.isfinite(std) and 3.0 * std < half_width_s):
         why = (
@@ -414,9 +470,16 @@ def _decide_offset(
             else f"its uncertainty ({std * 1e3:.1f} ms) is not small against the search (±{half_width_s * 1e3:.0f} ms)"
         )
         return replace(est, kept=False, offset_s=est.initial_s, reason=why)
+    if abs(offset - est.initial_s) < 3.0 * std:
+        return replace(
+            est,
+            kept=False,
+            offset_s=est.initial_s,
+            reason=f"it is within 3 standard deviations of the given {est.initial_s:+.4f} s",
+        )
     r_est = pr.at(al, offset)
     try:
-        al0 = fitter.fit(fitter.associate(est.initial_s))
+        _, al0 = fitter.associate_and_fit(est.initial_s)
         r_init = pr.at(al0, est.initial_s)
     except (GeometryError, MocapFormatError):
         r_init = None  # the given offset does not even associate enough frames to fit
@@ -428,7 +491,7 @@ def _decide_offset(
     if len(rows) < 5:
         return replace(est, kept=True, offset_s=float(offset))
     d = np.array([c_init[k] - c_est[k] for k in rows])
-    drop, noise = float(d.mean()), float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else math.inf
+    drop, noise = float(d.mean()), float(d.std(ddof=1) / math.sqrt(d.size))
     est = replace(est, cost_drop=drop, cost_drop_noise=noise)
     if drop > 2.0 * noise:
         return replace(est, kept=True, offset_s=float(offset))
@@ -462,18 +525,22 @@ def _estimate_offset(
     # the angles fix the offset to a few sampling intervals; the aligned pose residuals pin it down
     half_width = max(0.025, 4.0 * max(est.step_s, 1e-4))
     pr = _PoseResiduals(fitter.poses, fitter.mocap_b, fitter.mocap_a, fitter.tolerance_s, use_rotation)
-    for _ in range(2):
-        new = _refine_offset(pr, al, offset, half_width)
+    width, step = half_width, min(5e-4, half_width / 50)
+    for _ in range(4):  # alternate: the offset with X, Y fixed, then X, Y at that offset, until it settles
+        new = _refine_offset(pr, al, offset, width, step)
         if new is None:
             break
         moved = abs(new - offset)
         offset = new
-        assoc, al = fitter.associate_and_fit(offset)
-        if moved < 1e-5:
+        if moved < 1e-4:  # a tenth of a millisecond: X, Y would not change
             break
+        assoc, al = fitter.associate_and_fit(offset)
+        width, step = max(4 * moved, 4 * step), step / 2  # then near the last offset
     est = _decide_offset(fitter, pr, est, offset, al, half_width)
     if not est.kept:
         assoc, al = fitter.associate_and_fit(est.offset_s)
+    elif assoc.time_offset_s != est.offset_s:  # settled within 0.1 ms of the last fit: X, Y as they are
+        assoc = fitter.associate(est.offset_s)
     return est.offset_s, est, assoc, al
 
 
