@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +30,24 @@ from markercl.calibration.report import CalibrationReport, ImageResult, compute_
 __all__ = ["MIN_VIEWS", "NotEnoughViewsError", "calibrate_detections", "calibrate_images"]
 
 MIN_VIEWS = 3
+
+
+class BoardSizeError(FitError):
+    """``--cols``/``--rows`` do not match the board: views show it has more inner corners."""
+
+    def __init__(self, board: Board, views: Sequence[ImageResult]):
+        sizes = [r.detection.board_size for r in views if r.detection is not None and r.detection.board_size]
+        c, r = max(s[0] for s in sizes), max(s[1] for s in sizes)
+        self.views = tuple(views)
+        self.seen = (c, r)
+        super().__init__(
+            f"--cols {board.cols} --rows {board.rows} do not match the board: {len(views)} view"
+            f"{'s' if len(views) != 1 else ''} ({Path(views[0].path).name}"
+            f"{', ...' if len(views) > 1 else ''}) show it has at least {c}x{r} inner corners, and a "
+            f"{board.cols}x{board.rows} pattern found inside it would calibrate with the wrong corners. "
+            f"--cols/--rows count INNER corners (a board of {c + 1}x{r + 1} squares has {c}x{r}): "
+            f"try --cols {c} --rows {r}"
+        )
 
 
 class NotEnoughViewsError(FitError):
@@ -46,6 +65,11 @@ class NotEnoughViewsError(FitError):
             shown = "; ".join(f"{r.name}: {r.reason}" for r in bad[:5])
             if shown:
                 msg += f" ({shown}{'; ...' if len(bad) > 5 else ''})"
+            if bad and all(r.status == rp.NOT_FOUND for r in bad) and len(used) < needed:
+                msg += (
+                    "; is the board size right? --cols/--rows count INNER corners along a row and a column "
+                    "(a board of 10x7 squares is --cols 9 --rows 6)"
+                )
         super().__init__(msg)
 
 
@@ -106,6 +130,9 @@ def calibrate_images(
         sizes.append(size)
         if on_image is not None:
             on_image(k, n, res)
+    larger = [r for r in results if r.detection is not None and r.detection.status == "larger_board"]
+    if larger:
+        raise BoardSizeError(board, larger)
     readable = [s for s in sizes if s is not None]
     if not readable:
         raise NotEnoughViewsError(results, min_views)

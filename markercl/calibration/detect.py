@@ -28,6 +28,7 @@ is ``(0, 0)``, as in OpenCV.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -40,6 +41,8 @@ __all__ = [
     "DETECTORS",
     "corner_spacing_px",
     "detect_board",
+    "board_extent",
+    "is_junction",
     "refine_corners",
     "symmetry_score",
     "validate_corners",
@@ -62,12 +65,15 @@ class BoardDetection:
     """The board corners found in one image.
 
     Attributes:
-        status: ``"ok"``, ``"not_found"`` or ``"too_few_corners"`` (ChArUco).
+        status: ``"ok"``, ``"not_found"``, ``"too_few_corners"`` (ChArUco) or
+            ``"larger_board"`` (the pattern found is part of a board with more
+            inner corners: ``--cols``/``--rows`` do not match it).
         uv_px: ``(N, 2)`` corner pixels (``N = 0`` unless ``ok``).
         corner_ids: ``(N,)`` indices into :attr:`Board.object_points`.
         method: which detector found them (``"sb"``, ``"classic"``, ``"charuco"``).
         reason: why not, where not ``ok``.
         n_dropped: corners found but dropped by :func:`validate_corners`.
+        board_size: ``larger_board``: the inner corners the view shows at least, ``(cols, rows)``.
     """
 
     status: str
@@ -76,6 +82,7 @@ class BoardDetection:
     method: str = ""
     reason: str = ""
     n_dropped: int = 0
+    board_size: tuple[int, int] | None = None
 
     @property
     def ok(self) -> bool:
@@ -149,6 +156,88 @@ def validate_corners(gray: np.ndarray, uv_px: np.ndarray, corner_ids: np.ndarray
     return ~dup & (symmetry_score(gray, uv, half) <= MAX_SYMMETRY_SCORE)
 
 
+def is_junction(gray: np.ndarray, uv_px: np.ndarray, half_px: float) -> np.ndarray:
+    """Which points are checkerboard X junctions, ``(N,) bool``.
+
+    An X junction looks the same turned by 180 degrees (:func:`symmetry_score` at most
+    :data:`MAX_SYMMETRY_SCORE`) and inverted turned by 90 degrees (the patch correlates with
+    its quarter turn below -0.5); a flat area, an edge, an L or T corner of the board's
+    border and the middle of a square fail one or the other.
+    """
+    f = gray.astype(np.float32)
+    h = int(max(_WIN_MIN, half_px))
+    g = np.arange(-h, h + 1, dtype=np.float32)
+    X, Y = np.meshgrid(g, g)
+    out = np.zeros(len(uv_px), dtype=bool)
+    sym = symmetry_score(gray, uv_px, np.full(len(uv_px), h))
+    for k, (u, v) in enumerate(np.asarray(uv_px, dtype=np.float64)):
+        P = cv2.remap(f, (u + X).astype(np.float32), (v + Y).astype(np.float32), cv2.INTER_LINEAR).astype(np.float64)
+        P -= P.mean()
+        Q = np.rot90(P)
+        den = math.sqrt(float(np.sum(P * P)) * float(np.sum(Q * Q)))
+        out[k] = den > 0 and float(np.sum(P * Q)) / den < -0.2 and sym[k] <= MAX_SYMMETRY_SCORE
+    return out
+
+
+def _extra_lines(gray: np.ndarray, grid: np.ndarray, spacing: float) -> int:
+    """How many more lines of X junctions continue the grid beyond its last line ``grid[-1]``.
+
+    ``grid`` is ``(m, n, 2)``: ``m`` lines of ``n`` corners, the last one outermost. Each next line is
+    extrapolated from the last three (second order: it follows perspective and lens distortion),
+    its points snapped with ``cv2.cornerSubPix`` and tested with :func:`is_junction`; it counts when
+    at least 3 of its points lie in the image and 75 % of those are junctions near the prediction.
+    """
+    H, W = gray.shape
+    lines = [line for line in grid[-3:]]
+    found = 0
+    while found < 30:
+        if len(lines) >= 3:
+            nxt = 3 * lines[-1] - 3 * lines[-2] + lines[-3]
+        else:
+            nxt = 2 * lines[-1] - lines[-2]
+        m = spacing
+        inside = (nxt[:, 0] > m) & (nxt[:, 0] < W - 1 - m) & (nxt[:, 1] > m) & (nxt[:, 1] < H - 1 - m)
+        if int(inside.sum()) < 3:
+            break
+        pts = nxt[inside]
+        snapped = refine_corners(gray, pts, np.full(len(pts), spacing))
+        near = np.linalg.norm(snapped - pts, axis=1) < 0.35 * spacing
+        ok = near & is_junction(gray, snapped, _WIN_FRACTION * spacing)
+        if ok.mean() < 0.6:
+            break
+        line = nxt.copy()
+        line[inside] = np.where(ok[:, None], snapped, pts)
+        lines.append(line)
+        found += 1
+    return found
+
+
+def board_extent(gray: np.ndarray, uv_px: np.ndarray, cols: int, rows: int) -> tuple[int, int]:
+    """The inner corners a view shows at least, ``(cols, rows)``.
+
+    The detected ``cols x rows`` pattern's lines that are lines of X junctions (a detector may take
+    the board's outer edge for one), plus the lines of X junctions that continue it on each side:
+    a pattern smaller than the board (``--cols``/``--rows`` too small) is found as a part of it.
+
+    Args:
+        gray: ``(H, W)`` uint8 image.
+        uv_px: ``(cols * rows, 2)`` the detected corners, row by row (OpenCV's order).
+        cols, rows: the pattern size they were detected with.
+
+    Returns:
+        ``(cols, rows)`` seen, at least the pattern's own where it is all junctions.
+    """
+    g = np.asarray(uv_px, dtype=np.float64).reshape(rows, cols, 2)
+    spacing = float(np.median(corner_spacing_px(g.reshape(-1, 2), np.arange(rows * cols), cols)))
+    junction = is_junction(gray, g.reshape(-1, 2), _WIN_FRACTION * spacing).reshape(rows, cols)
+    valid_cols = int(np.sum(junction.mean(axis=0) >= 0.6))
+    valid_rows = int(np.sum(junction.mean(axis=1) >= 0.6))
+    by_col = np.swapaxes(g, 0, 1)
+    extra_c = _extra_lines(gray, by_col, spacing) + _extra_lines(gray, by_col[::-1], spacing)
+    extra_r = _extra_lines(gray, g, spacing) + _extra_lines(gray, g[::-1], spacing)
+    return valid_cols + extra_c, valid_rows + extra_r
+
+
 def corner_spacing_px(uv_px: np.ndarray, corner_ids: np.ndarray, cols: int) -> np.ndarray:
     """Local corner spacing in pixels: for each corner, the smallest pixel distance to
     another detected corner divided by their distance on the board grid (in squares).
@@ -206,6 +295,15 @@ def detect_board(gray: np.ndarray, board: Board, detector: str = "auto") -> Boar
     uv = corners.reshape(-1, 2).astype(np.float64)
     ids = np.arange(board.n_corners)
     uv = refine_corners(gray, uv, corner_spacing_px(uv, ids, board.cols))
+    seen = board_extent(gray, uv, board.cols, board.rows)
+    if seen[0] > board.cols or seen[1] > board.rows:
+        return BoardDetection(
+            "larger_board",
+            reason=f"the {board.cols}x{board.rows} pattern found is part of a board with at least "
+            f"{seen[0]}x{seen[1]} inner corners",
+            method=method,
+            board_size=seen,
+        )
     keep = validate_corners(gray, uv, ids, board.cols)
     n_bad = int((~keep).sum())
     if n_bad:

@@ -158,7 +158,7 @@ def command(
 
     from markercl.calibration import calibrate_images, format_report, write_coverage_png
     from markercl.io.calibration import save_camera
-    from markercl.io.poses import atomic_write_text
+    from markercl.io.files import atomic_write_text, check_output_file
 
     board = make_board(kind, cols, rows, square, marker, dictionary, legacy_pattern)
     if model == "fisheye" and coeffs is not None:
@@ -170,6 +170,11 @@ def command(
         raise click.UsageError("--min-views must be at least 1")
     if heatmap is not None and no_heatmap:
         raise click.UsageError("--heatmap and --no-heatmap contradict each other")
+    heatmap_path = None if no_heatmap else (heatmap or out.with_name(out.stem + "_coverage.png"))
+    # every output checked before the images are searched
+    for path, what in ((out, "--out"), (heatmap_path, "--heatmap"), (report_path, "--report")):
+        if path is not None:
+            check_output_file(path, what)
 
     def progress(k, n, res):
         if not quiet:
@@ -194,8 +199,8 @@ def command(
     else:
         click.echo(format_report(report))
     written = [save_camera(report.camera, out, fmt)]
-    if not no_heatmap:
-        written.append(write_coverage_png(report, heatmap or out.with_name(out.stem + "_coverage.png")))
+    if heatmap_path is not None:
+        written.append(write_coverage_png(report, heatmap_path))
     if report_path is not None:
         written.append(
             atomic_write_text(report_path, yaml.safe_dump(report.to_dict(), sort_keys=False, default_flow_style=None))
