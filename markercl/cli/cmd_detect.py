@@ -58,9 +58,15 @@ def command(
     from markercl.cli._progress import progress_bar
     from markercl.dataset import load_dataset
     from markercl.detect.run import detect_dataset
+    from markercl.io.files import check_output_file
 
     config = detector_config(threshold, centroid, rules, led_colors, roi, distance_range)
+    check_output_file(out, "--out")  # before any work
+    if report is not None:
+        check_output_file(report, "--report")
     ds = load_dataset(dataset)
+    for w in ds.warnings:
+        click.echo(f"WARNING: {w}", err=True)
     with progress_bar("detecting", quiet) as progress:
         summary = detect_dataset(
             ds, out, config, include_ambiguous=include_ambiguous, overwrite=overwrite, report=report, progress=progress

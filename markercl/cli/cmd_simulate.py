@@ -295,8 +295,13 @@ def command(
     Defaults follow the experiments of Dugas et al. (Section 4).
     docs/simulator.md describes the model and every option.
     """
+    from markercl.io.files import check_output_folder
     from markercl.sim.dataset import simulate_dataset
     from markercl.sim.scene import SimConfig, SimOptionError, parse_floats, parse_resolution
+
+    check_output_folder(out, "OUT")  # before any rendering
+    if calib_dir is not None:
+        check_output_folder(calib_dir, "--calib-dir")
 
     try:
         w = h = None

@@ -116,7 +116,10 @@ def command(
       markercl simulate-board /tmp/board --views 20 --seed 1 --cols 9 --rows 6 --square 0.03
     """
     from markercl.io.calibration import load_camera
+    from markercl.io.files import check_output_folder
     from markercl.sim.checkerboard import PRESET_POSES, preset_camera, write_board_views
+
+    check_output_folder(out, "OUT")  # before any rendering
 
     board = make_board(kind, cols, rows, square, marker, dictionary, legacy_pattern)
     if views < 1:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import csv
 import os
-import tempfile
 import time
 import traceback
 from collections import Counter
@@ -33,6 +32,7 @@ from markercl.detect.select import LedSelection
 from markercl.errors import MarkerclError
 from markercl.frames import FrameReadError, VideoReader, pair_frames, read_image
 from markercl.io.centroids import CENTROID_COLUMNS, centroid_rows
+from markercl.io.files import atomic_open
 
 __all__ = ["detect_dataset", "DetectSummary", "FrameProblem", "DETECT_COLUMNS"]
 
@@ -134,13 +134,12 @@ def detect_dataset(
     n_rows = 0
     roi_frames = 0
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + out.name + ".", suffix=".tmp", dir=out.parent)
     rep_f = open(report, "w", newline="", encoding="utf-8") if report is not None else None
     try:
         rep_w = csv.writer(rep_f, lineterminator="\n") if rep_f is not None else None
         if rep_w is not None:
             rep_w.writerow(["frame", "status", "detail", "n_blobs_a", "n_blobs_b"])
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
+        with atomic_open(out, "w") as f:  # the project's atomic write: an ordinary file mode, fsync, rename
             w = csv.writer(f, lineterminator="\n")
             w.writerow(DETECT_COLUMNS)
             prior, prior_age = None, 0
@@ -187,13 +186,6 @@ def detect_dataset(
                     rep_w.writerow([pair.frame, status, detail, nblobs[0], nblobs[1]])
                 if progress is not None:
                     progress(k + 1, len(pairs))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     finally:
         if rep_f is not None:
             rep_f.close()
