@@ -30,3 +30,22 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
             raise RuntimeError("disk full")
     assert p.read_text() == "old"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["keep.txt"]
+
+
+def test_detect_and_solve_write_their_csv_with_the_same_ordinary_mode(tmp_path):
+    from click.testing import CliRunner
+
+    from markercl.cli import cli
+    from tests.test_solve import small_copy
+
+    ds = small_copy(tmp_path, 1)
+    old = os.umask(0o022)
+    try:
+        for args in (["detect", ds, "--out", tmp_path / "c.csv"], ["solve", ds, "--out", tmp_path / "p.csv"]):
+            r = CliRunner().invoke(cli, [str(a) for a in args] + ["-q"])
+            assert r.exit_code == 0, r.output
+    finally:
+        os.umask(old)
+    modes = {stat.S_IMODE((tmp_path / f).stat().st_mode) for f in ("c.csv", "p.csv")}
+    assert modes == {0o644}  # not tempfile.mkstemp's 0600
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []  # no temporary left

@@ -775,7 +775,7 @@ def resolve_mocap(mocap_path: str | os.PathLike, body_b: str | None = None, body
     if ds.mocap is None:
         raise DatasetError(
             ds.path,
-            "names no motion-capture file to evaluate against (key mocap); give the file itself as MOCAP"
+            "names no motion-capture file to evaluate against; give the file itself as MOCAP"
             + (f", or its ground truth {ds.groundtruth} with --align none" if ds.groundtruth else ""),
             key="mocap",
         )
