@@ -513,7 +513,10 @@ def solve_dataset(
             "frames): pass --overwrite, or use --format csv for runs to be resumed"
         )
     if out.exists() and not (resume or overwrite):
-        raise MarkerclError(f"{out} exists: pass --resume to continue that run or --overwrite to replace it")
+        raise MarkerclError(
+            f"{out} exists: pass --resume (resume=True) to continue that run or --overwrite "
+            "(overwrite=True) to replace it"
+        )
     if not resume and partial_path(out).exists():
         if not overwrite:
             raise MarkerclError(
