@@ -155,8 +155,15 @@ class Alignment:
             and not (np.allclose(self.R_bodyb_b, np.eye(3)) and np.allclose(self.t_bodyb_b, 0.0))
         )
 
-    def apply(self, R_ref_bodyb, t_ref_bodyb) -> tuple[np.ndarray, np.ndarray]:
-        """``T_ab = X M Y``: ``(N, 3, 3), (N, 3) -> (N, 3, 3), (N, 3)``; ``R`` NaN where ``M`` has no rotation."""
+    def apply(self, R_ref_bodyb: np.ndarray, t_ref_bodyb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``T_ab = X M Y``.
+
+        Args:
+            R_ref_bodyb, t_ref_bodyb: ``(N, 3, 3), (N, 3)`` the mocap poses ``M`` (metres).
+
+        Returns:
+            ``(R_ab (N, 3, 3), t_ab (N, 3))``; ``R_ab`` NaN where ``M`` has no rotation.
+        """
         R_m = np.asarray(R_ref_bodyb, dtype=np.float64)
         t_m = np.asarray(t_ref_bodyb, dtype=np.float64)
         R_ab = self.R_a_ref @ R_m @ self.R_bodyb_b
@@ -211,19 +218,30 @@ def _floats(a) -> list:
 
 
 def identity_alignment(reference: str = "world") -> Alignment:
-    """``X = Y = I`` (``--align none``)."""
+    """``X = Y = I`` (``--align none``).
+
+    Args:
+        reference: ``world`` or ``body_a``.
+
+    Returns:
+        The identity :class:`Alignment`.
+    """
     return Alignment(method="none", reference=reference, R_a_ref=np.eye(3), t_a_ref=np.zeros(3), source="identity")
 
 
 # --- excitation ----------------------------------------------------------------------------------
 
 
-def rotation_spread(R) -> tuple[np.ndarray, np.ndarray]:
+def rotation_spread(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """RMS rotation about the principal axes of a set of rotations.
 
-    ``(N, 3, 3) -> (3,)`` radians, decreasing, and ``(3, 3)`` axes (rows) in the
-    rotations' outer frame: the singular values of the rotation vectors of
-    ``R_i R_mean^T`` divided by ``sqrt(N)``.
+    The singular values of the rotation vectors of ``R_i R_mean^T`` divided by ``sqrt(N)``.
+
+    Args:
+        R: ``(N, 3, 3)`` rotations.
+
+    Returns:
+        ``(3,)`` radians, decreasing, and ``(3, 3)`` the axes (rows) in the rotations' outer frame.
     """
     R = np.asarray(R, dtype=np.float64)
     R_mean = project_to_so3(R.sum(axis=0))
@@ -233,8 +251,15 @@ def rotation_spread(R) -> tuple[np.ndarray, np.ndarray]:
     return s, vt
 
 
-def position_extent(t) -> tuple[np.ndarray, np.ndarray]:
-    """RMS extent of points along their principal axes: ``(N, 3) -> (3,)`` metres, decreasing, and axes."""
+def position_extent(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """RMS extent of points along their principal axes.
+
+    Args:
+        t: ``(N, 3)`` points, metres.
+
+    Returns:
+        ``(3,)`` metres, decreasing, and ``(3, 3)`` the axes (rows).
+    """
     t = np.asarray(t, dtype=np.float64)
     c = t - t.mean(axis=0)
     _, s, vt = np.linalg.svd(c / math.sqrt(max(len(c), 1)), full_matrices=False)
@@ -247,15 +272,23 @@ def _axis_text(v) -> str:
 
 
 def check_rotation_excitation(
-    R_ref_bodyb, reference: str = "world", min_spread_rad: float = MIN_ROTATION_SPREAD_RAD
+    R_ref_bodyb: np.ndarray, reference: str = "world", min_spread_rad: float = MIN_ROTATION_SPREAD_RAD
 ) -> np.ndarray:
-    """Refuse ``M`` rotations that cannot fix ``X`` and ``Y``; returns the spread ``(3,)``.
+    """Refuse ``M`` rotations that cannot fix ``X`` and ``Y``.
 
     ``X M Y = X' M Y'`` for every ``M`` in the data exactly when ``X^-1 X'`` commutes
     with all relative motions ``M_j M_i^-1``: with rotation about two different
     axes only the identity does; with rotation about one axis a screw about that
     axis remains (and a translation along it for parallel axes, a planar robot);
     without rotation any translation does.
+
+    Args:
+        R_ref_bodyb: ``(N, 3, 3)`` the mocap rotations of ``M``.
+        reference: ``world`` or ``body_a`` (for the message).
+        min_spread_rad: the least RMS rotation about the first two principal axes.
+
+    Returns:
+        The spread ``(3,)``, radians (:func:`rotation_spread`).
 
     Raises:
         GeometryError: the RMS rotation about the first or second principal axis
@@ -284,9 +317,21 @@ def check_rotation_excitation(
 
 
 def check_position_excitation(
-    t, what: str = "the mocap positions", min_extent_m: float = MIN_EXTENT_M, min_line_ratio: float = MIN_LINE_RATIO
+    t: np.ndarray,
+    what: str = "the mocap positions",
+    min_extent_m: float = MIN_EXTENT_M,
+    min_line_ratio: float = MIN_LINE_RATIO,
 ) -> np.ndarray:
-    """Refuse static or straight-line positions for a position-only alignment; returns the extents ``(3,)``.
+    """Refuse static or straight-line positions for a position-only alignment.
+
+    Args:
+        t: ``(N, 3)`` positions, metres.
+        what: how the message names them.
+        min_extent_m: the least RMS extent along the first principal axis.
+        min_line_ratio: the least ratio of the second principal extent to the first.
+
+    Returns:
+        The extents ``(3,)``, metres (:func:`position_extent`).
 
     Raises:
         GeometryError: RMS extent below ``min_extent_m`` (static), or second
@@ -470,10 +515,10 @@ def _huber_cost(z2: np.ndarray) -> float:
 
 
 def fit_handeye(
-    R_ref_bodyb,
-    t_ref_bodyb,
-    R_ab,
-    t_ab,
+    R_ref_bodyb: np.ndarray,
+    t_ref_bodyb: np.ndarray,
+    R_ab: np.ndarray,
+    t_ab: np.ndarray,
     *,
     reference: str = "world",
     robust: bool = True,
@@ -577,10 +622,17 @@ def fit_handeye(
 # --- position only -------------------------------------------------------------------------------
 
 
-def umeyama(src, dst) -> tuple[np.ndarray, np.ndarray]:
+def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rigid ``(R, t)`` minimising ``sum |dst_i - (R src_i + t)|^2`` (Umeyama 1991, eqs. 38-41, no scale).
 
-    Shapes: ``(N, 3), (N, 3) -> (3, 3), (3,)``; points first, unlike evo's ``(3, N)``.
+    Args:
+        src, dst: ``(N, 3)`` corresponding points, ``N >= 3``; points first, unlike evo's ``(3, N)``.
+
+    Returns:
+        ``(R (3, 3), t (3,))``, a proper rotation (never a reflection).
+
+    Raises:
+        ValueError: shapes that do not match or fewer than 3 points.
     """
     src = np.asarray(src, dtype=np.float64)
     dst = np.asarray(dst, dtype=np.float64)
@@ -597,11 +649,16 @@ def umeyama(src, dst) -> tuple[np.ndarray, np.ndarray]:
     return R, mu_d - R @ mu_s
 
 
-def fit_umeyama(t_ref_bodyb, t_ab, *, reference: str = "world") -> Alignment:
+def fit_umeyama(t_ref_bodyb: np.ndarray, t_ab: np.ndarray, *, reference: str = "world") -> Alignment:
     """``X`` from positions with correspondences, ``Y = I`` (evo's ``-a``).
 
-    Shapes: ``(N, 3), (N, 3)``: the mocap body positions and the estimated
-    positions at the same times.
+    Args:
+        t_ref_bodyb: ``(N, 3)`` the mocap body positions.
+        t_ab: ``(N, 3)`` the estimated positions at the same times.
+        reference: ``world`` or ``body_a``.
+
+    Returns:
+        An :class:`Alignment` (``method="umeyama"``).
 
     Raises:
         GeometryError: fewer than 3 frames, static or straight-line positions.
@@ -789,11 +846,20 @@ def fit_icp(
 # --- files ---------------------------------------------------------------------------------------
 
 
-def save_alignment(path: str | os.PathLike, alignment: Alignment, **provenance) -> Path:
-    """Write an alignment as YAML (atomically), to be applied to another run with :func:`load_alignment`."""
+def save_alignment(path: str | os.PathLike, alignment: Alignment, **provenance: object) -> Path:
+    """Write an alignment as YAML (atomically), to be applied to another run with :func:`load_alignment`.
+
+    Args:
+        path: the file.
+        alignment: the alignment.
+        **provenance: what it was estimated from (written as text under ``estimated_from``).
+
+    Returns:
+        ``path``.
+    """
     import yaml
 
-    from markercl.io.poses import atomic_write_text
+    from markercl.io.files import atomic_write_text
 
     d = alignment.to_dict()
     doc = {
@@ -860,6 +926,13 @@ def load_alignment(path: str | os.PathLike, reference: str | None = None) -> Ali
     ``T_a_bodya`` and ``T_bodyb_b``: it gives the ``world`` alignment (or, with
     ``reference="body_a"`` or when rig A moves, the ``body_a`` one), to evaluate
     with the true transforms.
+
+    Args:
+        path: the file.
+        reference: the reference the evaluation needs (``world`` or ``body_a``), or None.
+
+    Returns:
+        The :class:`Alignment` (``source`` ``file <path>``).
 
     Raises:
         InputFileError: missing file, not YAML, missing or malformed keys, or a

@@ -45,7 +45,6 @@ __all__ = [
     "relative_trajectory",
     "estimate_time_offset",
     "slerp",
-    "smoothed",
     "ASSOCIATION_MODES",
     "REASON_OK",
 ]
@@ -85,6 +84,7 @@ class Association:
 
     @property
     def n_associated(self) -> int:
+        """Rows that got a mocap pose."""
         return int(self.index.shape[0])
 
     @property
@@ -96,6 +96,7 @@ class Association:
         return out
 
     def to_dict(self) -> dict:
+        """The content of ``metrics.json``'s ``association``: mode, tolerance, offset, counts with reasons."""
         not_assoc = {k: v for k, v in self.counts.items() if k != REASON_OK}
         return {
             "mode": self.mode,
@@ -107,11 +108,15 @@ class Association:
         }
 
 
-def slerp(q0, q1, u) -> np.ndarray:
+def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Spherical linear interpolation of unit quaternions (xyzw), shortest arc.
 
-    Shapes: ``(K, 4), (K, 4), (K,) -> (K, 4)``; ``u = 0`` gives ``q0``, ``u = 1``
-    gives ``±q1``.
+    Args:
+        q0, q1: ``(K, 4)`` unit quaternions.
+        u: ``(K,)`` fractions; ``u = 0`` gives ``q0``, ``u = 1`` gives ``±q1``.
+
+    Returns:
+        ``(K, 4)`` unit quaternions.
     """
     q0 = np.asarray(q0, dtype=np.float64)
     q1 = np.asarray(q1, dtype=np.float64)
@@ -140,15 +145,25 @@ class _Sampled:
 
 def sample_trajectory(
     traj: BodyTrajectory,
-    times,
+    times: np.ndarray,
     mode: str = "interpolate",
     tolerance_s: float = 0.01,
     who: str = "rig B's body",
     explain: bool = True,
 ) -> _Sampled:
-    """Poses of ``traj`` at ``times`` (mocap clock): positions ``(K, 3)``, quaternions ``(K, 4)``, validity, reasons.
+    """Poses of ``traj`` at ``times`` (mocap clock).
 
-    ``explain=False`` skips working out the reasons (faster, for searches).
+    Args:
+        traj: the trajectory.
+        times: ``(K,)`` mocap times.
+        mode: ``interpolate`` or ``nearest`` (module docstring).
+        tolerance_s: the largest time to the sample(s) used.
+        who: how the reasons name the body.
+        explain: work out why each invalid query is invalid (False: faster, for searches).
+
+    Returns:
+        Positions ``(K, 3)``, quaternions ``(K, 4)``, matched times ``(K,)``, validity ``(K,)``
+        and reasons ``(K,)``.
     """
     if mode not in ASSOCIATION_MODES:
         raise ValueError(f"mode must be one of {ASSOCIATION_MODES}, got {mode!r}")
@@ -386,7 +401,16 @@ def associate(
 def relative_trajectory(
     mocap_b: BodyTrajectory, mocap_a: BodyTrajectory | None = None, *, tolerance_s: float = 0.01
 ) -> BodyTrajectory:
-    """``M(t)`` at rig B's samples: ``T_w_bodyb`` itself, or ``T_bodya_bodyb`` with rig A interpolated."""
+    """``M(t)`` at rig B's samples: ``T_w_bodyb`` itself, or ``T_bodya_bodyb`` with rig A interpolated.
+
+    Args:
+        mocap_b: rig B's body.
+        mocap_a: rig A's body, or None (rig A static in the mocap world).
+        tolerance_s: rig A's interpolation tolerance.
+
+    Returns:
+        The trajectory of ``M`` (samples where rig A is not tracked are untracked).
+    """
     if mocap_a is None:
         return mocap_b
     s_a = sample_trajectory(mocap_a, mocap_b.time_s, "interpolate", tolerance_s, "rig A's body")
@@ -413,59 +437,6 @@ def relative_trajectory(
         source=mocap_b.source,
         reference=f"rig A's body {mocap_a.name!r}",
         kind=mocap_b.kind,
-    )
-
-
-def smoothed(traj: BodyTrajectory, window_s: float = 0.04) -> BodyTrajectory:
-    """A centred moving average of ``traj`` over about ``window_s`` (odd sample count), within tracked runs.
-
-    Used only to refine the clock offset: interpolating between two noisy samples
-    halves the noise variance midway between them, so a cost on interpolated
-    mocap ripples with the sampling period and pulls the offset by up to half an
-    interval when mocap noise dominates (e.g. rig A's orientation noise times the
-    distance to rig B); averaging a few samples first flattens that ripple.
-    Quaternions are sign-aligned to the centre sample, averaged and normalised.
-    """
-    n = len(traj)
-    dt = traj.median_interval_s
-    if n < 3 or not np.isfinite(dt):
-        return traj
-    k = int(round(window_s / dt))
-    k = k + 1 if k % 2 == 0 else k
-    if k < 3 or n < k:
-        return traj
-    half = k // 2
-    T = traj.time_s
-    run = np.concatenate([[0], np.cumsum(np.diff(T) > 1.5 * dt)])
-    idx = np.arange(n)
-    full = np.ones(n, dtype=bool)
-    P = np.zeros((n, 3))
-    Qs = np.zeros((n, 4))
-    has_q = traj.has_orientation
-    for d in range(-half, half + 1):
-        j = np.clip(idx + d, 0, n - 1)
-        full &= (idx + d >= 0) & (idx + d < n) & (run[j] == run)
-        P += traj.t_w_body[j]
-        if has_q:
-            qj = traj.quat_xyzw[j]
-            sgn = np.where(np.sum(qj * traj.quat_xyzw, axis=1) < 0, -1.0, 1.0)
-            Qs += sgn[:, None] * qj
-    t = np.where(full[:, None], P / k, traj.t_w_body)
-    if has_q:
-        qn = Qs / np.linalg.norm(Qs, axis=1, keepdims=True)
-        q = np.where(full[:, None], qn, traj.quat_xyzw)
-    else:
-        q = traj.quat_xyzw
-    return BodyTrajectory(
-        name=traj.name,
-        time_s=T,
-        t_w_body=t,
-        quat_xyzw=q,
-        untracked_time_s=traj.untracked_time_s,
-        frame=traj.frame,
-        source=traj.source,
-        reference=traj.reference,
-        kind=traj.kind,
     )
 
 

@@ -125,6 +125,7 @@ class EvaluationResult:
 
     @property
     def n_frames(self) -> int:
+        """Frames evaluated."""
         return int(self.row.shape[0])
 
     def notes(self) -> list[str]:

@@ -579,9 +579,19 @@ def _stereo_file(p: Path, doc: dict) -> CalibrationFile:
 
 # ---------------------------------------------------------------- writers
 def save_camera(cam: Camera, path: str | os.PathLike, fmt: str = "opencv") -> Path:
-    """Write ``cam`` to ``path`` in ``fmt`` (``opencv``, ``ros``, ``kalibr``), atomically.
+    """Write ``cam`` to ``path`` in ``fmt``, atomically; it reads back with :func:`load_camera` to the same camera.
 
-    The file reads back with :func:`load_camera` to the same camera.
+    Args:
+        cam: the camera.
+        path: the file.
+        fmt: ``opencv`` (FileStorage YAML), ``ros`` (camera_info) or ``kalibr`` (camchain).
+
+    Returns:
+        ``path``.
+
+    Raises:
+        ValueError: an unknown format, or a camera the format cannot hold (e.g. 8 radtan
+            coefficients or skew in a Kalibr camchain).
     """
     if fmt not in FORMATS:
         raise ValueError(f"unknown calibration format {fmt!r}; expected one of {FORMATS}")

@@ -69,6 +69,12 @@ class CentroidTable:
 def read_centroids(path: str | os.PathLike) -> CentroidTable:
     """Read a centroids CSV.
 
+    Args:
+        path: the file (``markercl detect`` output, or any CSV with its first five columns).
+
+    Returns:
+        The centroids by frame.
+
     Raises:
         InputFileError: missing file, a header that does not begin with
             ``frame,camera,marker,u,v``, an unknown camera or marker, a cell
@@ -129,9 +135,15 @@ def read_centroids(path: str | os.PathLike) -> CentroidTable:
 
 
 def centroid_rows(frame: str, uv: np.ndarray, extra: dict | None = None) -> list[list[str]]:
-    """CSV rows of one frame from a ``(2, 2, 2)`` ``[camera, marker, uv]`` array (NaN = absent).
+    """CSV rows of one frame, one per LED found.
 
-    ``extra`` maps ``(camera, marker)`` to a list of further cells.
+    Args:
+        frame: the frame name.
+        uv: ``(2, 2, 2)`` ``[camera A/B, marker L/R, u/v]`` pixels, NaN where absent.
+        extra: ``(camera, marker)`` to a list of further cells, or None.
+
+    Returns:
+        The rows (``frame, camera, marker, u, v`` and the extra cells).
     """
     rows = []
     for ci, cam in enumerate(_CAMERAS):

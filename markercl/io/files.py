@@ -170,6 +170,11 @@ def atomic_open(
 def atomic_write_bytes(path: str | os.PathLike, data: bytes, fsync: bool = True) -> Path:
     """Write ``data`` to ``path`` atomically (:func:`atomic_open`).
 
+    Args:
+        path: the file.
+        data: its content.
+        fsync: force it to disk before the rename.
+
     Returns:
         ``path``.
     """
@@ -180,6 +185,11 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes, fsync: bool = True)
 
 def atomic_write_text(path: str | os.PathLike, text: str, fsync: bool = True) -> Path:
     """Write ``text`` (UTF-8, line endings as given) to ``path`` atomically (:func:`atomic_open`).
+
+    Args:
+        path: the file.
+        text: its content.
+        fsync: force it to disk before the rename.
 
     Returns:
         ``path``.

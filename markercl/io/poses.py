@@ -43,7 +43,15 @@ POSE_COLUMNS = ("frame", "status", "x", "y", "z", "qx", "qy", "qz", "qw")
 
 
 def format_float(x: float | None, digits: int = 9) -> str:
-    """Compact text for a float: empty for None/NaN, ``repr``-like precision otherwise."""
+    """Compact text for a float.
+
+    Args:
+        x: the number, or None.
+        digits: significant digits.
+
+    Returns:
+        ``""`` for None and NaN, else the ``.{digits}g`` text.
+    """
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return ""
     return f"{float(x):.{digits}g}"
@@ -98,6 +106,18 @@ class PoseTable:
         timestamp: np.ndarray | None = None,
         status: Sequence[str] | None = None,
     ) -> PoseTable:
+        """A table from rotation matrices.
+
+        Args:
+            frame: ``(N,)`` frame names.
+            R_ab: ``(N, 3, 3)`` rotations.
+            t_ab: ``(N, 3)`` positions, metres.
+            timestamp: ``(N,)`` seconds, or None (unknown).
+            status: ``(N,)`` statuses, or None (all ``ok``).
+
+        Returns:
+            The table.
+        """
         n = len(frame)
         q = quat_xyzw_from_matrix(np.asarray(R_ab, dtype=np.float64))
         ts = np.full(n, np.nan) if timestamp is None else np.asarray(timestamp, dtype=np.float64)
@@ -215,12 +235,21 @@ def _read_csv(p: Path, lines: list[str], first: str) -> PoseTable:
     )
 
 
-def parse_tum(p: Path, lines: list[str], error=InputFileError) -> np.ndarray:
-    """The ``(N, 8)`` rows ``timestamp tx ty tz qx qy qz qw`` of a TUM trajectory.
+def parse_tum(p: Path, lines: list[str], error: type[InputFileError] = InputFileError) -> np.ndarray:
+    """The rows ``timestamp tx ty tz qx qy qz qw`` of a TUM trajectory.
 
-    ``#`` comments and blank lines are skipped; commas are accepted as
-    separators. A malformed line or a zero quaternion raises ``error(path, message)``
-    naming the line.
+    ``#`` comments and blank lines are skipped; commas are accepted as separators.
+
+    Args:
+        p: the file, for messages.
+        lines: its lines.
+        error: the :class:`~markercl.errors.InputFileError` class to raise.
+
+    Returns:
+        ``(N, 8)`` numbers.
+
+    Raises:
+        InputFileError: (``error``) a malformed line (named) or a zero quaternion.
     """
     rows = []
     for lineno, ln in enumerate(lines, start=1):
@@ -257,15 +286,33 @@ def _read_tum(p: Path, lines: list[str]) -> PoseTable:
     )
 
 
-def pose_row(frame: str, status: str, t_ab=None, quat_xyzw=None) -> list[str]:
-    """The first nine cells of a poses CSV row."""
+def pose_row(frame: str, status: str, t_ab: np.ndarray | None = None, quat_xyzw: np.ndarray | None = None) -> list[str]:
+    """The first nine cells of a poses CSV row.
+
+    Args:
+        frame, status: the first two cells.
+        t_ab: ``(3,)`` metres, or None.
+        quat_xyzw: ``(4,)``, or None.
+
+    Returns:
+        The cells; the pose cells are empty without a finite pose.
+    """
     if t_ab is None or quat_xyzw is None or not (np.all(np.isfinite(t_ab)) and np.all(np.isfinite(quat_xyzw))):
         return [frame, status] + [""] * 7
     return [frame, status] + [format_float(v, 12) for v in t_ab] + [format_float(v, 12) for v in quat_xyzw]
 
 
 def write_poses_csv(path: str | os.PathLike, table: PoseTable, extra_columns: Iterable[str] = ()) -> Path:
-    """Write a :class:`PoseTable` as a poses CSV, atomically; ``timestamp`` is written when known."""
+    """Write a :class:`PoseTable` as a poses CSV, atomically; ``timestamp`` is written when known.
+
+    Args:
+        path: the file.
+        table: the poses.
+        extra_columns: names of ``table.columns`` to write after the pose columns.
+
+    Returns:
+        ``path``.
+    """
     import io
 
     buf = io.StringIO()
@@ -283,7 +330,15 @@ def write_poses_csv(path: str | os.PathLike, table: PoseTable, extra_columns: It
 
 
 def write_tum(path: str | os.PathLike, table: PoseTable) -> Path:
-    """Write the rows with a pose as a TUM trajectory (timestamp, or the row index where unknown)."""
+    """Write the rows with a pose as a TUM trajectory, atomically.
+
+    Args:
+        path: the file.
+        table: the poses; a row without a timestamp gets its row index as its time.
+
+    Returns:
+        ``path``.
+    """
     lines = ["# timestamp tx ty tz qx qy qz qw  (markercl: pose of B's camera in A's camera frame)"]
     ok = table.ok
     for i in np.flatnonzero(ok):

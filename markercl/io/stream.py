@@ -19,6 +19,14 @@ __all__ = ["RowStream", "partial_path"]
 
 
 def partial_path(out: Path) -> Path:
+    """``<out>.partial``: where a run streams its rows until it finishes.
+
+    Args:
+        out: the final output.
+
+    Returns:
+        The path of the partial file beside it.
+    """
     return out.with_name(out.name + ".partial")
 
 
@@ -74,10 +82,12 @@ class RowStream:
         return {r[key_column]: r for r in rows[1:] if r}
 
     def write(self, row: Sequence[str]) -> None:
+        """Append one row and flush it to the file."""
         self._w.writerow(list(row))
         self._f.flush()
 
     def close(self) -> None:
+        """Flush, fsync and close the partial file (it stays, to be resumed or finished)."""
         if not self._f.closed:
             self._f.flush()
             os.fsync(self._f.fileno())
