@@ -43,7 +43,8 @@ class BoardSizeError(FitError):
         super().__init__(
             f"--cols {board.cols} --rows {board.rows} do not match the board: {len(views)} view"
             f"{'s' if len(views) != 1 else ''} ({Path(views[0].path).name}"
-            f"{', ...' if len(views) > 1 else ''}) show it has at least {c}x{r} inner corners, and a "
+            f"{', ...' if len(views) > 1 else ''}) {'show' if len(views) > 1 else 'shows'} it has at least "
+            f"{c}x{r} inner corners, and a "
             f"{board.cols}x{board.rows} pattern found inside it would calibrate with the wrong corners. "
             f"--cols/--rows count INNER corners (a board of {c + 1}x{r + 1} squares has {c}x{r}): "
             f"try --cols {c} --rows {r}"
