@@ -35,7 +35,7 @@ def one_line_error(r, *needles):
         assert n in r.output, (n, r.output)
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def poses_and_mocap(tmp_path_factory):
     """The sample's poses (solved once) and its Motive file."""
     d = tmp_path_factory.mktemp("pm")
