@@ -167,9 +167,15 @@ def _viewer_executable() -> str | None:
     return exe
 
 
-def _spawn_problem(rec: rr.RecordingStream) -> str | None:
-    """Start a viewer on :data:`VIEWER_PORT` (or use the one listening there); why not, or None."""
+def _spawn_problem() -> str | None:
+    """Start a viewer on :data:`VIEWER_PORT` (or use the one listening there); why not, or None.
+
+    The viewer is started as its own process (``rerun --port ...``, as ``rr.spawn`` does) and watched:
+    one that exits (no usable display) or does not listen within :data:`SPAWN_WAIT_S` is reported at
+    once, instead of after rerun's own wait and a failed flush at the end of the run.
+    """
     import os
+    import subprocess
     import sys
     import time
 
@@ -181,14 +187,27 @@ def _spawn_problem(rec: rr.RecordingStream) -> str | None:
     if exe is None:
         return "the rerun viewer ('rerun', installed with rerun-sdk) is not on PATH"
     try:
-        rec.spawn(port=VIEWER_PORT, connect=False, executable_path=exe)
-    except Exception as exc:  # the viewer's own start-up errors, whatever they are
-        return f"the viewer did not start ({str(exc).strip().splitlines()[0] if str(exc).strip() else exc!r})"
+        proc = subprocess.Popen(
+            [exe, "--port", str(VIEWER_PORT), "--memory-limit", "75%", "--expect-data-soon"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            env={**os.environ, "RERUN_APP_ONLY": "true"},
+            start_new_session=True,  # the viewer outlives the run, as rr.spawn's does
+        )
+    except OSError as exc:
+        return f"the viewer did not start ({exc.strerror or exc})"
+    display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or ""
     deadline = time.monotonic() + SPAWN_WAIT_S
     while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            return f"the viewer exited at once (code {proc.returncode}; is the display {display!r} usable?)"
         if _port_open("127.0.0.1", VIEWER_PORT):
-            return None
-        time.sleep(0.2)
+            time.sleep(0.5)  # one without a usable display may listen for a moment, then exit
+            if proc.poll() is None:
+                return None
+            return f"the viewer exited at once (code {proc.returncode}; is the display {display!r} usable?)"
+        time.sleep(0.1)
     return f"the viewer did not listen on port {VIEWER_PORT} within {SPAWN_WAIT_S:.0f} s"
 
 
@@ -221,7 +240,7 @@ def _recording(
         Path(rrd).parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(str(rrd)))
     if spawn:
-        problem = _spawn_problem(rec)
+        problem = _spawn_problem()
         if problem is None:
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"))
         else:

@@ -242,3 +242,19 @@ def test_evaluate_out_holding_an_evaluation_needs_overwrite(tmp_path, poses_and_
     al = tmp_path / "al.yaml"
     assert run(*args, "--overwrite", "--no-plots", "--save-alignment", al).exit_code == 0
     one_line_error(run(*args, "--no-plots", "--out", tmp_path / "e3", "--save-alignment", al), "al.yaml", "exists")
+
+
+@pytest.mark.skipif(os.name != "posix", reason="a shell script stands in for the viewer")
+def test_a_viewer_that_exits_at_once_is_a_warning_not_a_wait(tmp_path, monkeypatch):
+    pytest.importorskip("rerun")
+    fake = tmp_path / "rerun"
+    fake.write_text("#!/bin/sh\necho 'Failed to open connection to X server' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr("markercl.rerun_log.VIEWER_PORT", _closed_port())
+    monkeypatch.setattr("markercl.rerun_log._viewer_executable", lambda: str(fake))
+    ds = small_copy(tmp_path, 2)
+    r = run("solve", ds, "--out", tmp_path / "p.csv", "-q", "--workers", "1", "--spawn")
+    assert r.exit_code == 0 and "Traceback" not in r.output
+    assert "WARNING: --spawn: the viewer exited at once (code 1; is the display ':99' usable?)" in r.output
+    assert read_poses(tmp_path / "p.csv").status == ["ok", "ok"]
