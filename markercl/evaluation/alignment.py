@@ -15,9 +15,11 @@ body tracked too). ``X`` and ``Y`` are fixed and unknown. The methods:
     solves (Shah 2013): its "world to camera" is ``T_ab`` (rig B's camera to rig
     A's camera), "base to gripper" is ``M`` (rig B's body to the reference), and it
     returns "base to world" ``= Y^-1`` and "gripper to camera" ``= X``. Then a joint
-    nonlinear refinement of ``X`` and ``Y`` (``scipy.optimize.least_squares``,
-    Huber loss on residuals scaled by their robust spread, two passes and a
-    restart from the inliers) so that outlier frames do not pull the fit.
+    nonlinear refinement of ``X`` and ``Y``: Levenberg-Marquardt on the 12 x 12
+    normal equations (:func:`_refine`; it reaches the optimum
+    ``scipy.optimize.least_squares(loss="huber")`` reaches, which a test checks,
+    several times faster), Huber loss on residuals scaled by their robust spread,
+    two passes and a restart from the inliers, so that outlier frames do not pull the fit.
     Needs rotation about two different axes: with one axis (or none) part of
     ``X``/``Y`` is unobservable and the fit is refused.
 ``umeyama``
@@ -29,9 +31,12 @@ body tracked too). ``X`` and ``Y`` are fixed and unknown. The methods:
 ``icp``
     Position-only, without correspondences (for unsynchronised data, as Dugas
     et al. did): trimmed point-to-point ICP between the estimated positions and
-    the whole mocap path, from the principal-axes alignment of the two clouds
-    (four proper sign choices), the best fit kept; refused when another start
-    fits about as well (a symmetric path).
+    the whole mocap path, from many starts (the 24 axis-aligned rotations of the
+    principal axes of the two clouds, each centred on several stretches of the
+    path), the best fit kept and checked: refused when another start fits about
+    as well with another rotation (a symmetric path: a circle, an arc the
+    estimates can slide along), or when even the best fit leaves residuals that
+    are not small against the path (no alignment found).
 ``none``
     ``X = Y = I``: the ground truth is already ``T_ab`` (e.g. the simulator's
     ``groundtruth.csv``).
@@ -53,6 +58,7 @@ from markercl.geometry import (
     project_to_so3,
     quat_xyzw_from_matrix,
     rotation_distance,
+    skew,
     so3_exp,
     so3_log,
 )
@@ -149,8 +155,15 @@ class Alignment:
             and not (np.allclose(self.R_bodyb_b, np.eye(3)) and np.allclose(self.t_bodyb_b, 0.0))
         )
 
-    def apply(self, R_ref_bodyb, t_ref_bodyb) -> tuple[np.ndarray, np.ndarray]:
-        """``T_ab = X M Y``: ``(N, 3, 3), (N, 3) -> (N, 3, 3), (N, 3)``; ``R`` NaN where ``M`` has no rotation."""
+    def apply(self, R_ref_bodyb: np.ndarray, t_ref_bodyb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``T_ab = X M Y``.
+
+        Args:
+            R_ref_bodyb, t_ref_bodyb: ``(N, 3, 3), (N, 3)`` the mocap poses ``M`` (metres).
+
+        Returns:
+            ``(R_ab (N, 3, 3), t_ab (N, 3))``; ``R_ab`` NaN where ``M`` has no rotation.
+        """
         R_m = np.asarray(R_ref_bodyb, dtype=np.float64)
         t_m = np.asarray(t_ref_bodyb, dtype=np.float64)
         R_ab = self.R_a_ref @ R_m @ self.R_bodyb_b
@@ -162,9 +175,13 @@ class Alignment:
         return R_ab, t_ab
 
     def to_dict(self) -> dict:
+        """For ``metrics.json`` and the alignment file: the transforms in metres and quaternions,
+        the fit's residual spreads and standard deviations in mm and degrees (the units of the errors)."""
+
         def pose(R, t):
             return {"quat_xyzw": _floats(quat_xyzw_from_matrix(R)), "t_m": _floats(t)}
 
+        mm, deg = 1e3, math.degrees(1.0)
         return {
             "method": self.method,
             "reference": self.reference,
@@ -174,15 +191,15 @@ class Alignment:
             "body_b_to_camera_estimated": self.estimates_body_to_camera,
             "n_frames": self.n_frames,
             "n_inliers": self.n_inliers,
-            "sigma_position_m": _float(self.sigma_position_m),
-            "sigma_rotation_rad": _float(self.sigma_rotation_rad),
+            "sigma_position_mm": _float(self.sigma_position_m * mm),
+            "sigma_rotation_deg": _float(self.sigma_rotation_rad * deg),
             "std": {
-                "rot_a_ref_rad": _floats(self.std_rot_a_ref_rad),
-                "t_a_ref_m": _floats(self.std_t_a_ref_m),
-                "rot_bodyb_b_rad": _floats(self.std_rot_bodyb_b_rad),
-                "t_bodyb_b_m": _floats(self.std_t_bodyb_b_m),
+                "rot_a_ref_deg": _floats(self.std_rot_a_ref_rad * deg),
+                "t_a_ref_mm": _floats(self.std_t_a_ref_m * mm),
+                "rot_bodyb_b_deg": _floats(self.std_rot_bodyb_b_rad * deg),
+                "t_bodyb_b_mm": _floats(self.std_t_bodyb_b_m * mm),
             },
-            "rotation_spread_rad": _floats(self.rotation_spread_rad),
+            "rotation_spread_deg": _floats(self.rotation_spread_rad * deg),
             "position_extent_m": _floats(self.position_extent_m),
             "body_b": self.body_b,
             "body_a": self.body_a,
@@ -201,19 +218,30 @@ def _floats(a) -> list:
 
 
 def identity_alignment(reference: str = "world") -> Alignment:
-    """``X = Y = I`` (``--align none``)."""
+    """``X = Y = I`` (``--align none``).
+
+    Args:
+        reference: ``world`` or ``body_a``.
+
+    Returns:
+        The identity :class:`Alignment`.
+    """
     return Alignment(method="none", reference=reference, R_a_ref=np.eye(3), t_a_ref=np.zeros(3), source="identity")
 
 
 # --- excitation ----------------------------------------------------------------------------------
 
 
-def rotation_spread(R) -> tuple[np.ndarray, np.ndarray]:
+def rotation_spread(R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """RMS rotation about the principal axes of a set of rotations.
 
-    ``(N, 3, 3) -> (3,)`` radians, decreasing, and ``(3, 3)`` axes (rows) in the
-    rotations' outer frame: the singular values of the rotation vectors of
-    ``R_i R_mean^T`` divided by ``sqrt(N)``.
+    The singular values of the rotation vectors of ``R_i R_mean^T`` divided by ``sqrt(N)``.
+
+    Args:
+        R: ``(N, 3, 3)`` rotations.
+
+    Returns:
+        ``(3,)`` radians, decreasing, and ``(3, 3)`` the axes (rows) in the rotations' outer frame.
     """
     R = np.asarray(R, dtype=np.float64)
     R_mean = project_to_so3(R.sum(axis=0))
@@ -223,8 +251,15 @@ def rotation_spread(R) -> tuple[np.ndarray, np.ndarray]:
     return s, vt
 
 
-def position_extent(t) -> tuple[np.ndarray, np.ndarray]:
-    """RMS extent of points along their principal axes: ``(N, 3) -> (3,)`` metres, decreasing, and axes."""
+def position_extent(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """RMS extent of points along their principal axes.
+
+    Args:
+        t: ``(N, 3)`` points, metres.
+
+    Returns:
+        ``(3,)`` metres, decreasing, and ``(3, 3)`` the axes (rows).
+    """
     t = np.asarray(t, dtype=np.float64)
     c = t - t.mean(axis=0)
     _, s, vt = np.linalg.svd(c / math.sqrt(max(len(c), 1)), full_matrices=False)
@@ -237,15 +272,23 @@ def _axis_text(v) -> str:
 
 
 def check_rotation_excitation(
-    R_ref_bodyb, reference: str = "world", min_spread_rad: float = MIN_ROTATION_SPREAD_RAD
+    R_ref_bodyb: np.ndarray, reference: str = "world", min_spread_rad: float = MIN_ROTATION_SPREAD_RAD
 ) -> np.ndarray:
-    """Refuse ``M`` rotations that cannot fix ``X`` and ``Y``; returns the spread ``(3,)``.
+    """Refuse ``M`` rotations that cannot fix ``X`` and ``Y``.
 
     ``X M Y = X' M Y'`` for every ``M`` in the data exactly when ``X^-1 X'`` commutes
     with all relative motions ``M_j M_i^-1``: with rotation about two different
     axes only the identity does; with rotation about one axis a screw about that
     axis remains (and a translation along it for parallel axes, a planar robot);
     without rotation any translation does.
+
+    Args:
+        R_ref_bodyb: ``(N, 3, 3)`` the mocap rotations of ``M``.
+        reference: ``world`` or ``body_a`` (for the message).
+        min_spread_rad: the least RMS rotation about the first two principal axes.
+
+    Returns:
+        The spread ``(3,)``, radians (:func:`rotation_spread`).
 
     Raises:
         GeometryError: the RMS rotation about the first or second principal axis
@@ -274,9 +317,21 @@ def check_rotation_excitation(
 
 
 def check_position_excitation(
-    t, what: str = "the mocap positions", min_extent_m: float = MIN_EXTENT_M, min_line_ratio: float = MIN_LINE_RATIO
+    t: np.ndarray,
+    what: str = "the mocap positions",
+    min_extent_m: float = MIN_EXTENT_M,
+    min_line_ratio: float = MIN_LINE_RATIO,
 ) -> np.ndarray:
-    """Refuse static or straight-line positions for a position-only alignment; returns the extents ``(3,)``.
+    """Refuse static or straight-line positions for a position-only alignment.
+
+    Args:
+        t: ``(N, 3)`` positions, metres.
+        what: how the message names them.
+        min_extent_m: the least RMS extent along the first principal axis.
+        min_line_ratio: the least ratio of the second principal extent to the first.
+
+    Returns:
+        The extents ``(3,)``, metres (:func:`position_extent`).
 
     Raises:
         GeometryError: RMS extent below ``min_extent_m`` (static), or second
@@ -357,6 +412,9 @@ def _refine(R_m, t_m, R_ab, t_ab, X0, Y0, sp, sr, robust, max_iter: int = 60):
     Residuals are scaled to unit spread (``sp`` metres, ``sr`` radians) and the
     Huber threshold is :data:`_HUBER_K` in those units. Solving the 12x12 normal
     equations keeps it fast (no SVD of the tall Jacobian).
+
+    Returns:
+        ``(X, Y)``, each an ``(R, t)`` pair.
     """
 
     def scaled(X, Y):
@@ -397,11 +455,47 @@ def _refine(R_m, t_m, R_ab, t_ab, X0, Y0, sp, sr, robust, max_iter: int = 60):
         lam = max(lam / 10.0, 1e-12)
         if done:
             break
-    return X, Y, None
+    return X, Y
 
 
-def _jacobian(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, h: float = 1e-6) -> np.ndarray:
-    """Central-difference Jacobian ``(6N, 12)`` of the scaled residuals at ``(X, Y)``."""
+def _jacobian(R_m, t_m, R_ab, t_ab, X, Y, sp, sr) -> np.ndarray:
+    """Analytic Jacobian ``(6N, 12)`` of the scaled residuals at ``(X, Y)`` (left increments).
+
+    With ``v = R_X (R_m t_Y + t_m)`` and ``r_R = log(R_ab R_pred^T)``: ``dr_t = -[v]x dx + dt_X +
+    R_X R_m dt_Y`` and ``dr_R = -Jr^-1(r_R) (dx + R_X R_m dy)``, ``Jr^-1`` the inverse right Jacobian
+    of SO(3) (``_jacobian_numeric`` is the central-difference check the tests compare it with).
+    """
+    R_X, t_X = X
+    R_Y, t_Y = Y
+    n = R_m.shape[0]
+    A = R_X @ R_m  # (N, 3, 3)
+    v = np.einsum("ij,nj->ni", R_X, np.einsum("nij,j->ni", R_m, t_Y) + t_m)
+    _, r_R = _residuals(R_X, t_X, R_Y, t_Y, R_m, t_m, R_ab, t_ab)
+    Jinv = _right_jacobian_inverse(r_R)
+    J = np.zeros((n, 6, 12))
+    J[:, 0:3, 0:3] = -skew(v) / sp
+    J[:, 0:3, 3:6] = np.eye(3) / sp
+    J[:, 0:3, 9:12] = A / sp
+    J[:, 3:6, 0:3] = -Jinv / sr
+    J[:, 3:6, 6:9] = -(Jinv @ A) / sr
+    return J.reshape(6 * n, 12)
+
+
+def _right_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
+    """``Jr^-1(phi) = I + [phi]/2 + (1/t^2 - (1 + cos t) / (2 t sin t)) [phi]^2`` of SO(3), ``t = |phi|``.
+
+    Shapes: ``(N, 3) -> (N, 3, 3)``.
+    """
+    th = np.linalg.norm(phi, axis=1)
+    small = th < 1e-4
+    ts = np.where(small, 1.0, th)
+    c = np.where(small, 1.0 / 12.0 + th**2 / 720.0, 1.0 / ts**2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
+    K = skew(phi)
+    return np.eye(3) + 0.5 * K + c[:, None, None] * (K @ K)
+
+
+def _jacobian_numeric(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, h: float = 1e-6) -> np.ndarray:
+    """Central-difference Jacobian ``(6N, 12)`` of the scaled residuals at ``(X, Y)`` (a check of :func:`_jacobian`)."""
     cols = []
     for k in range(12):
         e = np.zeros(12)
@@ -421,10 +515,10 @@ def _huber_cost(z2: np.ndarray) -> float:
 
 
 def fit_handeye(
-    R_ref_bodyb,
-    t_ref_bodyb,
-    R_ab,
-    t_ab,
+    R_ref_bodyb: np.ndarray,
+    t_ref_bodyb: np.ndarray,
+    R_ab: np.ndarray,
+    t_ab: np.ndarray,
     *,
     reference: str = "world",
     robust: bool = True,
@@ -462,9 +556,8 @@ def fit_handeye(
     X, Y = (lambda r: ((r[0], r[1]), (r[2], r[3])))(_opencv_handeye(R_m, t_m, R_ab, t_ab, cv_method))
     r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
     sp, sr = _robust_sigma(r_t, 1e-9), _robust_sigma(r_R, 1e-9)
-    res = None
     for _ in range(2):
-        X, Y, res = _refine(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, robust)
+        X, Y = _refine(R_m, t_m, R_ab, t_ab, X, Y, sp, sr, robust)
         r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
         sp, sr = _robust_sigma(r_t, 1e-9), _robust_sigma(r_R, 1e-9)
 
@@ -480,7 +573,7 @@ def fit_handeye(
             X2, Y2 = (lambda r: ((r[0], r[1]), (r[2], r[3])))(
                 _opencv_handeye(R_m[inlier], t_m[inlier], R_ab[inlier], t_ab[inlier], cv_method)
             )
-            X2, Y2, res2 = _refine(R_m, t_m, R_ab, t_ab, X2, Y2, sp, sr, robust)
+            X2, Y2 = _refine(R_m, t_m, R_ab, t_ab, X2, Y2, sp, sr, robust)
             if _huber_cost(score(X2, Y2)) < _huber_cost(z2):
                 X, Y = X2, Y2
                 r_t, r_R = _residuals(*X, *Y, R_m, t_m, R_ab, t_ab)
@@ -529,10 +622,17 @@ def fit_handeye(
 # --- position only -------------------------------------------------------------------------------
 
 
-def umeyama(src, dst) -> tuple[np.ndarray, np.ndarray]:
+def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rigid ``(R, t)`` minimising ``sum |dst_i - (R src_i + t)|^2`` (Umeyama 1991, eqs. 38-41, no scale).
 
-    Shapes: ``(N, 3), (N, 3) -> (3, 3), (3,)``; points first, unlike evo's ``(3, N)``.
+    Args:
+        src, dst: ``(N, 3)`` corresponding points, ``N >= 3``; points first, unlike evo's ``(3, N)``.
+
+    Returns:
+        ``(R (3, 3), t (3,))``, a proper rotation (never a reflection).
+
+    Raises:
+        ValueError: shapes that do not match or fewer than 3 points.
     """
     src = np.asarray(src, dtype=np.float64)
     dst = np.asarray(dst, dtype=np.float64)
@@ -549,11 +649,16 @@ def umeyama(src, dst) -> tuple[np.ndarray, np.ndarray]:
     return R, mu_d - R @ mu_s
 
 
-def fit_umeyama(t_ref_bodyb, t_ab, *, reference: str = "world") -> Alignment:
+def fit_umeyama(t_ref_bodyb: np.ndarray, t_ab: np.ndarray, *, reference: str = "world") -> Alignment:
     """``X`` from positions with correspondences, ``Y = I`` (evo's ``-a``).
 
-    Shapes: ``(N, 3), (N, 3)``: the mocap body positions and the estimated
-    positions at the same times.
+    Args:
+        t_ref_bodyb: ``(N, 3)`` the mocap body positions.
+        t_ab: ``(N, 3)`` the estimated positions at the same times.
+        reference: ``world`` or ``body_a``.
+
+    Returns:
+        An :class:`Alignment` (``method="umeyama"``).
 
     Raises:
         GeometryError: fewer than 3 frames, static or straight-line positions.
@@ -580,39 +685,109 @@ def fit_umeyama(t_ref_bodyb, t_ab, *, reference: str = "world") -> Alignment:
 
 
 def _icp_from(R, t, tree, ref, est, trim, max_iter):
-    d = None
-    prev = math.inf
-    keep = None
+    """Trimmed point-to-point ICP from ``(R, t)``: ``(R, t, trimmed RMS distance, kept mask)``.
+
+    It runs until the alignment stops moving (not until the cost first rises: with trimming the
+    kept pairs change and the cost may rise for an iteration on the way to a better fit).
+    """
+    scale = max(float(np.linalg.norm(est - est.mean(axis=0), axis=1).max()), 1e-9)
+    n_keep = max(3, int(math.ceil(trim * est.shape[0])))
     for _ in range(max_iter):
-        x = (est - t) @ R  # estimates in the reference frame: R^T (p - t)
-        d, j = tree.query(x)
-        cut = np.quantile(d, trim)
-        keep = d <= cut
-        R, t = umeyama(ref[j[keep]], est[keep])
-        cost = float(np.sqrt(np.mean(d[keep] ** 2)))
-        if prev - cost <= 1e-10 * max(prev, 1e-12):
+        d, j = tree.query((est - t) @ R)  # estimates in the reference frame: R^T (p - t)
+        keep = np.argpartition(d, n_keep - 1)[:n_keep]
+        R_new, t_new = umeyama(ref[j[keep]], est[keep])
+        cos = np.clip((np.trace(R_new @ R.T) - 1.0) / 2.0, -1.0, 1.0)
+        moved = math.acos(cos) * scale + float(np.linalg.norm(t_new - t))
+        R, t = R_new, t_new
+        if moved < 1e-9 * scale:
             break
-        prev = cost
-    x = (est - t) @ R
-    d, j = tree.query(x)
-    cut = np.quantile(d, trim)
-    keep = d <= cut
+    d, _ = tree.query((est - t) @ R)
+    keep = d <= np.partition(d, n_keep - 1)[n_keep - 1]
     return R, t, float(np.sqrt(np.mean(d[keep] ** 2))), keep
 
 
+def _proper_axes(pts: np.ndarray) -> np.ndarray:
+    """Principal axes of a cloud as the columns of a rotation matrix (det +1)."""
+    _, vt = position_extent(pts)
+    U = vt.T.copy()
+    if np.linalg.det(U) < 0:
+        U[:, 2] *= -1
+    return U
+
+
+_FLIPS = (np.diag([1.0, 1, 1]), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1]))
+
+
+def _icp_starts(ref: np.ndarray, est: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Starting alignments: the estimates' principal axes onto those of the whole path and of every
+    stretch of it (the estimates may cover part of the take) as long as theirs (first principal extent
+    within -15 %, +18 %), with the four proper sign choices each."""
+    Ue = _proper_axes(est)
+    mu_e = est.mean(axis=0)
+    e_est = position_extent(est)[0][0]
+    ref = ref[:: max(1, ref.shape[0] // 400)]  # the stretches' axes need no more than a few hundred points
+    m = ref.shape[0]
+    stride = max(1, m // 16)
+    windows = [(0, m)]
+    for frac in np.arange(0.1, 0.96, 0.05):
+        n = max(6, int(round(frac * m)))
+        for lo in range(0, m - n + 1, stride):
+            e = position_extent(ref[lo : lo + n])[0]
+            if 0.85 * e_est <= e[0] <= 1.18 * e_est and e[1] > 1e-9:
+                windows.append((lo, lo + n))
+    if len(windows) > 41:  # at most 40 stretches, spread over lengths and positions
+        windows = [windows[0]] + [windows[k] for k in np.linspace(1, len(windows) - 1, 40).astype(int)]
+    starts = []
+    for lo, hi in windows:
+        w = ref[lo:hi]
+        Uw = _proper_axes(w)
+        for F in _FLIPS:
+            R0 = Ue @ F @ Uw.T
+            starts.append((R0, mu_e - R0 @ w.mean(axis=0)))
+    return starts
+
+
+def _displacement(fit_a, fit_b, est: np.ndarray) -> float:
+    """RMS distance between where two alignments put the estimates in the reference frame."""
+    a = (est - fit_a[1]) @ fit_a[0]
+    b = (est - fit_b[1]) @ fit_b[0]
+    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
+
+
 def fit_icp(
-    t_ref_path, t_ab, *, reference: str = "world", trim: float = 0.9, max_iter: int = 100, max_ref_points: int = 50_000
+    t_ref_path: np.ndarray,
+    t_ab: np.ndarray,
+    *,
+    reference: str = "world",
+    trim: float = 0.9,
+    max_iter: int = 100,
+    max_ref_points: int = 50_000,
+    max_residual_fraction: float = 0.25,
 ) -> Alignment:
     """``X`` without correspondences: trimmed ICP of the estimated positions onto the mocap path; ``Y = I``.
 
+    Many starts (:func:`_icp_starts`) run ten iterations; the best eight distinct ones run to
+    convergence; the best of all is kept and checked: its residual must be small against the
+    estimates' extent, and no other converged start may fit within 10 % while putting the
+    estimates elsewhere (by more than five times the residual and 2 % of their extent).
+
     Args:
-        t_ref_path: ``(M, 3)`` the mocap positions of rig B's body (the whole path).
+        t_ref_path: ``(M, 3)`` the mocap positions of rig B's body (the whole path, in time order).
         t_ab: ``(N, 3)`` the estimated positions (any order, no timestamps needed).
+        reference: ``world`` or ``body_a``.
         trim: fraction of nearest pairs kept each iteration.
+        max_iter: iterations of the final runs.
+        max_ref_points: the path is subsampled to at most this many points.
+        max_residual_fraction: the best fit is refused when its trimmed RMS residual exceeds
+            this fraction of the estimates' second principal extent (no alignment found).
+
+    Returns:
+        An :class:`Alignment` (``method="icp"``).
 
     Raises:
-        GeometryError: too few points, static or straight-line clouds, or an
-            ambiguous fit (another start fits within 10 %: a symmetric path).
+        GeometryError: too few points, static or straight-line clouds, no fit
+            close enough, or an ambiguous fit (a symmetric path, or one the
+            estimates can slide along).
     """
     from scipy.spatial import cKDTree
 
@@ -623,30 +798,35 @@ def fit_icp(
             f"--align icp needs at least 6 estimated and 6 mocap positions, got {est.shape[0]} and {ref.shape[0]}"
         )
     ext = check_position_excitation(ref, "rig B's mocap positions")
-    check_position_excitation(est, "the estimated positions")
+    ext_est = check_position_excitation(est, "the estimated positions")
     if ref.shape[0] > max_ref_points:
         ref = ref[np.linspace(0, ref.shape[0] - 1, max_ref_points).astype(int)]
     tree = cKDTree(ref)
-    _, ve = position_extent(est)
-    _, vr = position_extent(ref)
-    Ue, Ur = ve.T, vr.T
-    if np.linalg.det(Ue) < 0:
-        Ue[:, 2] *= -1
-    if np.linalg.det(Ur) < 0:
-        Ur[:, 2] *= -1
-    fits = []
-    for signs in ((1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)):
-        R0 = Ue @ np.diag(signs) @ Ur.T
-        t0 = est.mean(axis=0) - R0 @ ref.mean(axis=0)
-        fits.append(_icp_from(R0, t0, tree, ref, est, trim, max_iter))
-    fits.sort(key=lambda f: f[2])
+    quick = sorted(
+        (_icp_from(R0, t0, tree, ref, est, trim, 15) for R0, t0 in _icp_starts(ref, est)), key=lambda f: f[2]
+    )
+    finalists = []
+    for R, t, _, _ in quick:  # the best start of each distinct rotation, at most eight
+        if all(float(rotation_distance(R, F[0])) > math.radians(5.0) for F in finalists):
+            finalists.append((R, t))
+        if len(finalists) == 8:
+            break
+    fits = sorted((_icp_from(R, t, tree, ref, est, trim, max_iter) for R, t in finalists), key=lambda f: f[2])
     R, t, cost, keep = fits[0]
-    for R2, _, c2, _ in fits[1:]:
-        if c2 <= 1.1 * cost + 1e-9 and float(rotation_distance(R, R2)) > math.radians(10.0):
+    if cost > max_residual_fraction * ext_est[1]:
+        raise GeometryError(
+            f"--align icp found no alignment that fits: the best leaves {cost * 1e3:.0f} mm RMS between the "
+            f"estimates and the mocap path, against an extent of {ext_est[1] * 1e3:.0f} mm across the estimates; "
+            "do they cover the same stretch of the take? Use time correspondences (--align umeyama or handeye)"
+        )
+    for R2, t2, c2, _ in fits[1:]:  # another alignment that fits as well and puts the estimates elsewhere
+        moved = _displacement((R, t), (R2, t2), est)
+        if c2 <= 1.1 * cost + 1e-9 and moved > max(5.0 * cost, 0.02 * ext_est[0]):
             raise GeometryError(
-                f"ambiguous --align icp: two alignments {math.degrees(float(rotation_distance(R, R2))):.0f} "
-                f"deg apart fit the path equally well ({cost:.3f} m vs {c2:.3f} m RMS): the path is too "
-                "symmetric; use time correspondences (--align umeyama or handeye)"
+                f"ambiguous --align icp: two alignments {math.degrees(float(rotation_distance(R, R2))):.0f} deg "
+                f"apart, placing the estimates {moved * 1e3:.0f} mm apart, fit the path equally well ({cost:.3f} m "
+                f"vs {c2:.3f} m RMS): the path is too symmetric, or the estimates can slide along it; use time "
+                "correspondences (--align umeyama or handeye)"
             )
     return Alignment(
         method="icp",
@@ -666,11 +846,20 @@ def fit_icp(
 # --- files ---------------------------------------------------------------------------------------
 
 
-def save_alignment(path: str | os.PathLike, alignment: Alignment, **provenance) -> Path:
-    """Write an alignment as YAML (atomically), to be applied to another run with :func:`load_alignment`."""
+def save_alignment(path: str | os.PathLike, alignment: Alignment, **provenance: object) -> Path:
+    """Write an alignment as YAML (atomically), to be applied to another run with :func:`load_alignment`.
+
+    Args:
+        path: the file.
+        alignment: the alignment.
+        **provenance: what it was estimated from (written as text under ``estimated_from``).
+
+    Returns:
+        ``path``.
+    """
     import yaml
 
-    from markercl.io.poses import atomic_write_text
+    from markercl.io.files import atomic_write_text
 
     d = alignment.to_dict()
     doc = {
@@ -687,10 +876,10 @@ def save_alignment(path: str | os.PathLike, alignment: Alignment, **provenance) 
             for k in (
                 "n_frames",
                 "n_inliers",
-                "sigma_position_m",
-                "sigma_rotation_rad",
+                "sigma_position_mm",
+                "sigma_rotation_deg",
                 "std",
-                "rotation_spread_rad",
+                "rotation_spread_deg",
                 "position_extent_m",
                 "warnings",
             )
@@ -737,6 +926,13 @@ def load_alignment(path: str | os.PathLike, reference: str | None = None) -> Ali
     ``T_a_bodya`` and ``T_bodyb_b``: it gives the ``world`` alignment (or, with
     ``reference="body_a"`` or when rig A moves, the ``body_a`` one), to evaluate
     with the true transforms.
+
+    Args:
+        path: the file.
+        reference: the reference the evaluation needs (``world`` or ``body_a``), or None.
+
+    Returns:
+        The :class:`Alignment` (``source`` ``file <path>``).
 
     Raises:
         InputFileError: missing file, not YAML, missing or malformed keys, or a

@@ -31,147 +31,16 @@ import csv
 import math
 import os
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from markercl.errors import InputFileError, MocapFormatError
-from markercl.geometry import matrix_from_quat_xyzw
-from markercl.io.poses import parse_tum
+from markercl.io.motive import read_motive_csv
+from markercl.io.poses import parse_tum, read_poses
+from markercl.io.trajectory import BodyTrajectory, longest_gap, make_trajectory
 
-__all__ = ["BodyTrajectory", "read_mocap", "list_bodies", "mocap_kind"]
-
-
-@dataclass(frozen=True)
-class BodyTrajectory:
-    """Timed poses ``T_w_body(t)`` of one tracked body; tracked samples only.
-
-    Convention: ``X_w = R_w_body @ X_body + t_w_body``; ``w`` is the file's
-    reference frame (``reference``), metres, seconds, quaternions scalar last
-    (``docs/conventions.md``).
-
-    Attributes:
-        name: the body's name (Motive asset name; ``""`` for single-body files).
-        time_s: ``(N,)`` sample times, strictly increasing, in the file's clock.
-        t_w_body: ``(N, 3)`` positions of the body's origin in ``w`` (metres).
-        quat_xyzw: ``(N, 4)`` unit quaternions of ``R_w_body`` (``qw >= 0`` not
-            guaranteed; either sign is the same rotation). All NaN when the file
-            gives positions only (``has_orientation`` is False).
-        untracked_time_s: ``(K,)`` times of the rows where the body was not
-            tracked (blank cells): skipped, never read as zeros.
-        frame: ``(N,)`` the file's frame numbers, or None.
-        source: the file it came from.
-        reference: a short description of ``w``.
-        kind: what the file called it (``Rigid Body``, ``Bone``, ``TUM``, ...).
-    """
-
-    name: str
-    time_s: np.ndarray
-    t_w_body: np.ndarray
-    quat_xyzw: np.ndarray
-    untracked_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    frame: np.ndarray | None = None
-    source: str | None = None
-    reference: str = "mocap world"
-    kind: str = ""
-
-    def __post_init__(self):
-        n = np.asarray(self.time_s).shape[0]
-        if np.asarray(self.t_w_body).shape != (n, 3) or np.asarray(self.quat_xyzw).shape != (n, 4):
-            raise ValueError(
-                f"BodyTrajectory: expected (N,), (N, 3), (N, 4), got {np.shape(self.time_s)}, "
-                f"{np.shape(self.t_w_body)}, {np.shape(self.quat_xyzw)}"
-            )
-
-    def __len__(self) -> int:
-        return int(self.time_s.shape[0])
-
-    @property
-    def has_orientation(self) -> bool:
-        """True when every sample has a quaternion."""
-        return bool(len(self) > 0 and np.all(np.isfinite(self.quat_xyzw)))
-
-    @property
-    def R_w_body(self) -> np.ndarray:
-        """``(N, 3, 3)`` rotation matrices (NaN without orientation)."""
-        if not self.has_orientation:
-            return np.full((len(self), 3, 3), np.nan)
-        return matrix_from_quat_xyzw(self.quat_xyzw)
-
-    @property
-    def n_untracked(self) -> int:
-        return int(np.asarray(self.untracked_time_s).shape[0])
-
-    @property
-    def median_interval_s(self) -> float:
-        """Median time between consecutive samples (NaN for fewer than two)."""
-        if len(self) < 2:
-            return math.nan
-        return float(np.median(np.diff(self.time_s)))
-
-    def describe(self) -> str:
-        span = f"{self.time_s[0]:.3f}..{self.time_s[-1]:.3f} s" if len(self) else "empty"
-        what = f"{self.kind} {self.name!r}" if self.name else (self.kind or "trajectory")
-        return (
-            f"{what}: {len(self)} tracked samples ({span}), {self.n_untracked} untracked, "
-            f"{'pose' if self.has_orientation else 'position only'}, in {self.reference}"
-        )
-
-
-def make_trajectory(
-    name: str,
-    time_s,
-    t_w_body,
-    quat_xyzw,
-    *,
-    untracked_time_s=None,
-    frame=None,
-    source=None,
-    reference: str = "mocap world",
-    kind: str = "",
-) -> BodyTrajectory:
-    """Build a :class:`BodyTrajectory`: rows with NaN positions become untracked, times are sorted.
-
-    Exact duplicate times keep their first sample. Used by the readers; also
-    convenient in tests and scripts.
-    """
-    time_s = np.asarray(time_s, dtype=np.float64).reshape(-1)
-    n = time_s.size
-    t = np.asarray(t_w_body, dtype=np.float64).reshape(n, 3)
-    q = np.asarray(quat_xyzw, dtype=np.float64).reshape(n, 4) if quat_xyzw is not None else np.full((n, 4), np.nan)
-    fr = None if frame is None else np.asarray(frame).reshape(n)
-    has_q = bool(np.any(np.all(np.isfinite(q), axis=1)))
-    tracked = np.all(np.isfinite(t), axis=1) & np.isfinite(time_s)
-    if has_q:
-        tracked &= np.all(np.isfinite(q), axis=1)
-    un = [time_s[~tracked & np.isfinite(time_s)]]
-    if untracked_time_s is not None:
-        un.append(np.asarray(untracked_time_s, dtype=np.float64).reshape(-1))
-    untracked = np.sort(np.concatenate(un))
-    time_s, t, q = time_s[tracked], t[tracked], q[tracked]
-    fr = None if fr is None else fr[tracked]
-    order = np.argsort(time_s, kind="stable")
-    time_s, t, q = time_s[order], t[order], q[order]
-    fr = None if fr is None else fr[order]
-    keep = np.ones(time_s.size, dtype=bool)
-    keep[1:] = np.diff(time_s) > 0
-    if has_q:
-        nq = np.linalg.norm(q, axis=1, keepdims=True)
-        q = q / nq
-    else:
-        q = np.full_like(q, np.nan)
-    return BodyTrajectory(
-        name=name,
-        time_s=time_s[keep],
-        t_w_body=t[keep],
-        quat_xyzw=q[keep],
-        untracked_time_s=untracked,
-        frame=None if fr is None else fr[keep],
-        source=None if source is None else str(source),
-        reference=reference,
-        kind=kind,
-    )
+__all__ = ["BodyTrajectory", "make_trajectory", "read_mocap", "list_bodies", "mocap_kind", "describe_mocap"]
 
 
 def _read_text(p: Path) -> str:
@@ -202,7 +71,17 @@ def _looks_like_header(s: str) -> bool:
 
 
 def mocap_kind(path: str | os.PathLike) -> str:
-    """Which reader a file needs: ``motive``, ``poses``, ``csv`` or ``tum``."""
+    """Which reader a file needs, from its first line.
+
+    Args:
+        path: the file.
+
+    Returns:
+        ``motive``, ``poses``, ``csv`` or ``tum``.
+
+    Raises:
+        MocapFormatError: a missing or unreadable file.
+    """
     p = Path(path)
     first = _first_content_line(_read_text(p))
     return _kind_of(first)
@@ -212,7 +91,7 @@ def _kind_of(first: str) -> str:
     cells = [c.strip() for c in first.split(",")]
     if cells and cells[0].lstrip("\ufeff") == "Format Version":
         return "motive"
-    if cells[:2] == ["frame", "status"]:
+    if {"frame", "status"} <= {c.lower() for c in cells}:
         return "poses"
     tokens = first.replace(",", " ").split()
     try:
@@ -231,6 +110,9 @@ def read_mocap(path: str | os.PathLike, body: str | None = None) -> BodyTrajecto
             CSVs with a ``body`` column, ignored (may be None) for single-body
             files.
 
+    Returns:
+        The body's tracked samples (the untracked ones counted).
+
     Raises:
         MocapFormatError: unreadable file, unknown layout, a missing body (the
             message lists the bodies there are), a cell that is not a number.
@@ -239,8 +121,6 @@ def read_mocap(path: str | os.PathLike, body: str | None = None) -> BodyTrajecto
     text = _read_text(p)
     kind = _kind_of(_first_content_line(text))
     if kind == "motive":
-        from markercl.io.motive import read_motive_csv
-
         take = read_motive_csv(p)
         if body is None:
             if not take.bodies:
@@ -257,13 +137,21 @@ def read_mocap(path: str | os.PathLike, body: str | None = None) -> BodyTrajecto
 
 
 def list_bodies(path: str | os.PathLike) -> list[str]:
-    """The body names a file offers (``[""]`` for single-body files)."""
+    """The body names a file offers.
+
+    Args:
+        path: a Motive export, poses CSV, generic CSV or TUM file.
+
+    Returns:
+        The names (``[""]`` for single-body files).
+
+    Raises:
+        MocapFormatError: as :func:`read_mocap`.
+    """
     p = Path(path)
     text = _read_text(p)
     kind = _kind_of(_first_content_line(text))
     if kind == "motive":
-        from markercl.io.motive import read_motive_csv
-
         return list(read_motive_csv(p).bodies)
     if kind == "csv":
         header, rows = _csv_rows(p, text)
@@ -274,8 +162,6 @@ def list_bodies(path: str | os.PathLike) -> list[str]:
 
 
 def _read_poses_as_trajectory(p: Path) -> BodyTrajectory:
-    from markercl.io.poses import read_poses
-
     try:
         tab = read_poses(p)
     except InputFileError as exc:
@@ -435,3 +321,85 @@ def _read_generic_csv(p: Path, text: str, body: str | None) -> BodyTrajectory:
     return make_trajectory(
         body or "", a[:, 0] * tscale, a[:, 1:4], q, source=p, reference="the CSV's frame", kind="CSV"
     )
+
+
+# --- description -------------------------------------------------------------------------------
+
+_KIND_NAMES = {
+    "motive": "OptiTrack Motive CSV export",
+    "poses": "markercl poses CSV",
+    "csv": "generic CSV trajectory",
+    "tum": "TUM trajectory",
+}
+
+
+def _span(t: np.ndarray) -> str:
+    return f"{t[0]:.3f}..{t[-1]:.3f} s ({t[-1] - t[0]:.3f} s)" if t.size else "no rows"
+
+
+def _body_line(b: BodyTrajectory, total: int) -> str:
+    gap = longest_gap(b)
+    gap_text = (
+        "never lost"
+        if gap.n_rows == 0
+        else f"longest gap {gap.seconds:.3f} s ({gap.n_rows} rows, {gap.start_s:.3f}..{gap.end_s:.3f} s)"
+    )
+    what = f"{b.kind} " if b.kind else ""
+    name = repr(b.name) if b.name else "(the file's one body)"
+    return f"  {what}{name}: tracked in {len(b)} of {total} rows, {gap_text}" + (
+        "" if b.has_orientation else ", positions only"
+    )
+
+
+def describe_mocap(path: str | os.PathLike) -> list[str]:
+    """Lines for ``markercl info MOCAP``: format and version, rate, units, rotation type, rows, time
+    span; per body its name, tracked rows out of the total and its longest gap; the markers.
+
+    Args:
+        path: a Motive export, poses CSV, generic CSV or TUM file.
+
+    Returns:
+        The lines, without trailing newlines.
+
+    Raises:
+        MocapFormatError: as :func:`read_mocap`.
+    """
+    p = Path(path)
+    text = _read_text(p)
+    kind = _kind_of(_first_content_line(text))
+    lines = [f"motion capture: {p}"]
+    if kind == "motive":
+        take = read_motive_csv(p)
+        rate = take.frame_rate_hz
+        lines += [
+            f"format: {_KIND_NAMES[kind]}, format version {take.version or '(not given)'}",
+            f"rate: {f'{rate:g} Hz' if rate else 'not given'}; length units: {take.length_units} (read as metres); "
+            f"rotation: {take.rotation_type}"
+            + ("" if take.rotation_type == "Quaternion" else " Euler angles, degrees"),
+            f"rows: {take.n_rows}, time {_span(take.time_s)}",
+        ]
+        if take.bodies:
+            lines.append(f"rigid bodies: {len(take.bodies)}")
+            lines += [_body_line(b, take.n_rows) for b in take.bodies.values()]
+        else:
+            lines.append("rigid bodies: none; " + take.describe_bodies())
+        lines.append(f"markers: {len(take.markers)}")
+        lines += [f"warning: {w}" for w in take.warnings]
+        return lines
+    if kind == "csv":
+        bodies = list_bodies(p)
+        trajs = [_read_generic_csv(p, text, b or None) for b in bodies]
+    else:
+        trajs = [_read_poses_as_trajectory(p) if kind == "poses" else _read_tum(p, text)]
+    all_t = np.sort(np.concatenate([np.concatenate([t.time_s, t.untracked_time_s]) for t in trajs]))
+    dt = float(np.median(np.diff(np.unique(all_t)))) if np.unique(all_t).size > 1 else math.nan
+    lines += [
+        f"format: {_KIND_NAMES[kind]}",
+        f"rate: {1.0 / dt:.4g} Hz (median interval)" if math.isfinite(dt) and dt > 0 else "rate: unknown",
+        "length units: metres (as this format states); rotation: "
+        + ("quaternion qx qy qz qw" if any(t.has_orientation for t in trajs) else "none (positions only)"),
+        f"rows: {all_t.size}, time {_span(all_t)}",
+        f"bodies: {len(trajs)}",
+    ]
+    lines += [_body_line(t, len(t) + t.n_untracked) for t in trajs]
+    return lines

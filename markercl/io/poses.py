@@ -43,7 +43,15 @@ POSE_COLUMNS = ("frame", "status", "x", "y", "z", "qx", "qy", "qz", "qw")
 
 
 def format_float(x: float | None, digits: int = 9) -> str:
-    """Compact text for a float: empty for None/NaN, ``repr``-like precision otherwise."""
+    """Compact text for a float.
+
+    Args:
+        x: the number, or None.
+        digits: significant digits.
+
+    Returns:
+        ``""`` for None and NaN, else the ``.{digits}g`` text.
+    """
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return ""
     return f"{float(x):.{digits}g}"
@@ -98,6 +106,18 @@ class PoseTable:
         timestamp: np.ndarray | None = None,
         status: Sequence[str] | None = None,
     ) -> PoseTable:
+        """A table from rotation matrices.
+
+        Args:
+            frame: ``(N,)`` frame names.
+            R_ab: ``(N, 3, 3)`` rotations.
+            t_ab: ``(N, 3)`` positions, metres.
+            timestamp: ``(N,)`` seconds, or None (unknown).
+            status: ``(N,)`` statuses, or None (all ``ok``).
+
+        Returns:
+            The table.
+        """
         n = len(frame)
         q = quat_xyzw_from_matrix(np.asarray(R_ab, dtype=np.float64))
         ts = np.full(n, np.nan) if timestamp is None else np.asarray(timestamp, dtype=np.float64)
@@ -124,8 +144,21 @@ def _float_cell(path, lineno, name, s: str) -> float:
 def read_poses(path: str | os.PathLike) -> PoseTable:
     """Read a poses CSV (detected by its header) or a TUM trajectory.
 
+    A poses CSV is read by its column names, in any order and any
+    capitalisation, with more columns allowed: ``frame, status, x, y, z, qx, qy,
+    qz, qw`` are required, ``timestamp`` is optional.
+
+    Args:
+        path: the file.
+
+    Returns:
+        The table; rows without a pose hold NaN.
+
     Raises:
-        InputFileError: missing file, unknown layout, a cell that is not a number.
+        InputFileError: missing file, unknown layout, a missing column (named),
+            a cell that is not a number, or a motion-capture file given where
+            estimated poses were expected (the message says POSES and MOCAP may
+            be swapped).
     """
     p = Path(path)
     if not p.is_file():
@@ -133,32 +166,63 @@ def read_poses(path: str | os.PathLike) -> PoseTable:
     text = read_user_text(p, InputFileError, encoding="utf-8-sig")
     lines = text.splitlines()
     first = next((ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")), "")
-    if first.split(",")[:2] == ["frame", "status"]:
-        return _read_csv(p, lines)
+    cells = [c.strip() for c in next(csv.reader([first]))] if first else []
+    if cells and cells[0] == "Format Version":
+        raise InputFileError(p, f"this is an OptiTrack Motive export (motion capture), not estimated poses; {_SWAPPED}")
+    if cells and any(not _is_number(c) for c in first.replace(",", " ").split()):
+        return _read_csv(p, lines, first)
     return _read_tum(p, lines)
 
 
-def _read_csv(p: Path, lines: list[str]) -> PoseTable:
-    reader = csv.reader(lines)
+_SWAPPED = (
+    "were POSES and MOCAP given the other way round? (markercl evaluate POSES MOCAP: the estimates first, "
+    "then the motion capture)"
+)
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _read_csv(p: Path, lines: list[str], first: str) -> PoseTable:
+    start = lines.index(first)
+    reader = csv.reader(lines[start:])
     header = [h.strip() for h in next(reader)]
-    if tuple(header[: len(POSE_COLUMNS)]) != POSE_COLUMNS:
-        raise InputFileError(p, f"expected the header to begin with {','.join(POSE_COLUMNS)}, got {','.join(header)}")
-    idx = {h: i for i, h in enumerate(header)}
+    idx = {}
+    for i, h in enumerate(header):
+        idx.setdefault(h.lower(), i)
+    missing = [c for c in POSE_COLUMNS if c not in idx]
+    if missing:
+        names = set(idx)
+        mocap_like = bool(names & {"time", "t", "timestamp", "#timestamp"}) and not ({"frame", "status"} & names)
+        hint = f"; it looks like a motion-capture trajectory: {_SWAPPED}" if mocap_like else ""
+        raise InputFileError(
+            p,
+            f"a poses CSV needs the columns {','.join(POSE_COLUMNS)}; missing: {','.join(missing)} "
+            f"(the header is: {','.join(header)[:200]}){hint}",
+        )
+    known = set(POSE_COLUMNS) | {"timestamp"}
+    extra_names = [h for h in header if h.lower() not in known]
     frames, status, t, q, ts = [], [], [], [], []
-    extra = {h: [] for h in header[len(POSE_COLUMNS) :] if h != "timestamp"}
-    for lineno, row in enumerate(reader, start=2):
+    extra: dict[str, list[str]] = {h: [] for h in extra_names}
+    n_cols = len(header)
+    for lineno, row in enumerate(reader, start=start + 2):
         if not row or all(not c.strip() for c in row):
             continue
-        if len(row) < len(POSE_COLUMNS):
-            raise InputFileError(p, f"line {lineno}: {len(row)} cells, expected at least {len(POSE_COLUMNS)}")
-        row = row + [""] * (len(header) - len(row))
-        frames.append(row[0].strip())
-        status.append(row[1].strip())
+        if row[0].lstrip().startswith("#"):
+            continue
+        row = row + [""] * (n_cols - len(row))
+        frames.append(row[idx["frame"]].strip())
+        status.append(row[idx["status"]].strip())
         t.append([_float_cell(p, lineno, c, row[idx[c]]) for c in ("x", "y", "z")])
         q.append([_float_cell(p, lineno, c, row[idx[c]]) for c in ("qx", "qy", "qz", "qw")])
         ts.append(_float_cell(p, lineno, "timestamp", row[idx["timestamp"]]) if "timestamp" in idx else math.nan)
-        for h in extra:
-            extra[h].append(row[idx[h]])
+        for h in extra_names:
+            extra[h].append(row[header.index(h)])
     n = len(frames)
     return PoseTable(
         frame=frames,
@@ -171,12 +235,21 @@ def _read_csv(p: Path, lines: list[str]) -> PoseTable:
     )
 
 
-def parse_tum(p: Path, lines: list[str], error=InputFileError) -> np.ndarray:
-    """The ``(N, 8)`` rows ``timestamp tx ty tz qx qy qz qw`` of a TUM trajectory.
+def parse_tum(p: Path, lines: list[str], error: type[InputFileError] = InputFileError) -> np.ndarray:
+    """The rows ``timestamp tx ty tz qx qy qz qw`` of a TUM trajectory.
 
-    ``#`` comments and blank lines are skipped; commas are accepted as
-    separators. A malformed line or a zero quaternion raises ``error(path, message)``
-    naming the line.
+    ``#`` comments and blank lines are skipped; commas are accepted as separators.
+
+    Args:
+        p: the file, for messages.
+        lines: its lines.
+        error: the :class:`~markercl.errors.InputFileError` class to raise.
+
+    Returns:
+        ``(N, 8)`` numbers.
+
+    Raises:
+        InputFileError: (``error``) a malformed line (named) or a zero quaternion.
     """
     rows = []
     for lineno, ln in enumerate(lines, start=1):
@@ -213,15 +286,33 @@ def _read_tum(p: Path, lines: list[str]) -> PoseTable:
     )
 
 
-def pose_row(frame: str, status: str, t_ab=None, quat_xyzw=None) -> list[str]:
-    """The first nine cells of a poses CSV row."""
+def pose_row(frame: str, status: str, t_ab: np.ndarray | None = None, quat_xyzw: np.ndarray | None = None) -> list[str]:
+    """The first nine cells of a poses CSV row.
+
+    Args:
+        frame, status: the first two cells.
+        t_ab: ``(3,)`` metres, or None.
+        quat_xyzw: ``(4,)``, or None.
+
+    Returns:
+        The cells; the pose cells are empty without a finite pose.
+    """
     if t_ab is None or quat_xyzw is None or not (np.all(np.isfinite(t_ab)) and np.all(np.isfinite(quat_xyzw))):
         return [frame, status] + [""] * 7
     return [frame, status] + [format_float(v, 12) for v in t_ab] + [format_float(v, 12) for v in quat_xyzw]
 
 
 def write_poses_csv(path: str | os.PathLike, table: PoseTable, extra_columns: Iterable[str] = ()) -> Path:
-    """Write a :class:`PoseTable` as a poses CSV, atomically; ``timestamp`` is written when known."""
+    """Write a :class:`PoseTable` as a poses CSV, atomically; ``timestamp`` is written when known.
+
+    Args:
+        path: the file.
+        table: the poses.
+        extra_columns: names of ``table.columns`` to write after the pose columns.
+
+    Returns:
+        ``path``.
+    """
     import io
 
     buf = io.StringIO()
@@ -239,7 +330,15 @@ def write_poses_csv(path: str | os.PathLike, table: PoseTable, extra_columns: It
 
 
 def write_tum(path: str | os.PathLike, table: PoseTable) -> Path:
-    """Write the rows with a pose as a TUM trajectory (timestamp, or the row index where unknown)."""
+    """Write the rows with a pose as a TUM trajectory, atomically.
+
+    Args:
+        path: the file.
+        table: the poses; a row without a timestamp gets its row index as its time.
+
+    Returns:
+        ``path``.
+    """
     lines = ["# timestamp tx ty tz qx qy qz qw  (markercl: pose of B's camera in A's camera frame)"]
     ok = table.ok
     for i in np.flatnonzero(ok):
