@@ -23,7 +23,14 @@ STATUSES = {
     "alpha_free": "Systems 1, 2: l1 = l2 = 0 in eq. 14: eq. 8 does not involve alpha "
     "(a continuum of solutions or none); nothing returned",
     "bearings_parallel": "System 2: b1 parallel to b3, eqs. 5-6 vanish; nothing returned",
-    "no_real_root": "System 5: the quartic in d12 has no real root",
+    "no_real_root": "no real solution: every solution of the polynomial equations is complex "
+    "(System 5: the quartic in d12 has no real root)",
+    "incomplete": "homotopy: some paths failed along every route tried; the real solutions found are "
+    "returned, others may be missing",
+    "underdetermined": "Systems 3, 4: the measurements fix the pose only up to a rotation about a line "
+    "(the Jacobian of the 6 equations has rank 5 for all data); no isolated solution",
+    "rotation_free": "a free rotation: the equations do not involve one rotation angle "
+    "(e.g. a robot did not move between two steps); nothing returned",
     "l_det_zero": "System 5: l11 l22 - l12 l21 = 0, eq. 26 cannot be formed; nothing returned",
     "invalid_input": "non-finite or zero-length input vectors",
 }
