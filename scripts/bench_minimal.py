@@ -1,58 +1,109 @@
-"""Benchmark part ``minimal``: median time of the Zhou-Roumeliotis closed forms (run by scripts/bench.py).
+"""Benchmark part ``minimal``: time per solve of every Zhou-Roumeliotis base system (run by scripts/bench.py).
 
-Per registered system: the median wall time of one solve on random
-noise-free problems of the Section VI simulation (base form), and of
-``solve_minimal`` on the same problems with the robots swapped and the steps
-reordered (reduction + solve + mapping back). One run, medians; compare
-ratios within a run.
+Per base system (3 and 4 included: they return a family), ``RUNS`` runs; in
+each, the median wall time of one solve through the Python API,
+``solve_minimal``, on random noise-free problems of the Section VI
+simulation put in a non-base form (robots swapped, steps reversed, at steps
+1..k of k + 1: reduction + solve + mapping back), and of the base solver on
+the base form. Reported: the median of the run medians, with the lowest and
+highest run median beside it (the machine is shared: compare within a run).
+
+Standalone::
+
+    python scripts/bench_minimal.py            # all systems, 5 runs, prints a Markdown table
+    python scripts/bench_minimal.py --runs 7 --systems 13 14
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from markercl.minimal import SOLVERS, base_system, solve_minimal
-from markercl.minimal.simulate import measure, random_scenario
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from markercl.minimal import SOLVERS, base_system, solve_minimal  # noqa: E402
+from markercl.minimal.simulate import measure, random_scenario  # noqa: E402
+from markercl.minimal.taxonomy import swap_robots  # noqa: E402
+
+RUNS = 5
+#: problems per run: cheap closed forms get many, the homotopy systems fewer
+PER_RUN = {"closed form": 200, "family": 200, "homotopy": 24}
 
 
-def _median_us(fn, items, repeat):
+def _problems(number: int, n: int, rng):
+    comb = base_system(number).combination
+    k = len(comb)
+    base, other = [], []
+    for _ in range(n):
+        sc = random_scenario(rng, k + 1)
+        base.append(measure(sc, dict(zip(range(k), comb))))
+        other.append(measure(sc, dict(zip(list(range(1, k + 1))[::-1], swap_robots(comb)))))
+    return base, other
+
+
+def _median_ms(fn, items) -> float:
     times = []
-    for _ in range(repeat):
-        for x in items:
-            t0 = time.perf_counter()
-            fn(x)
-            times.append(time.perf_counter() - t0)
-    return 1e6 * float(np.median(times))
+    for x in items:
+        t0 = time.perf_counter()
+        fn(x)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def measure_system(number: int, runs: int, quick: bool, seed: int = 0) -> dict:
+    entry = SOLVERS[number]
+    n = PER_RUN[entry.method] // (4 if quick else 1)
+    rng = np.random.default_rng([seed, number])
+    api, base = [], []
+    for _ in range(runs):
+        b, o = _problems(number, max(n, 4), rng)
+        api.append(_median_ms(solve_minimal, o))
+        base.append(_median_ms(entry.solve, b))
+    return {"system": number, "method": entry.method, "n": n, "api": api, "base": base}
 
 
 def run(quick: bool) -> list[tuple[str, float, str]]:
-    rng = np.random.default_rng(0)
-    n = 200 if quick else 2000
     rows = []
-    for number, entry in sorted(SOLVERS.items()):
-        comb = base_system(number).combination
-        k = len(comb)
-        base, other = [], []
-        for _ in range(n):
-            sc = random_scenario(rng, k + 1)
-            base.append(measure(sc, dict(zip(range(k), comb))))
-            # swap the robots' roles and put the mutual-bearing step last: a non-base form
-            swapped = [frozenset({"b1": "b2", "b2": "b1"}.get(x, x) for x in s) for s in comb]
-            other.append(measure(sc, dict(zip(list(range(1, k + 1))[::-1], swapped))))
-        rows.append(
-            (
-                f"minimal_system{number}_us",
-                _median_us(entry.solve, base, 1),
-                f"median per solve, System {number} {entry.notation}, {n} problems",
+    for number in sorted(SOLVERS):
+        r = measure_system(number, 2 if quick else RUNS, quick)
+        for key, what in (("api", "solve_minimal, swapped + reordered form"), ("base", "base solver, base form")):
+            v = r[key]
+            rows.append(
+                (
+                    f"minimal_system{number}_{key}_ms",
+                    float(np.median(v)),
+                    f"median of {len(v)} run medians [{min(v):.3g}, {max(v):.3g}], {r['n']}/run, {what}",
+                )
             )
-        )
-        rows.append(
-            (
-                f"minimal_system{number}_reduced_us",
-                _median_us(solve_minimal, other, 1),
-                "median, solve_minimal on a swapped + reordered form",
-            )
-        )
     return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=RUNS)
+    ap.add_argument("--systems", type=int, nargs="+", default=sorted(SOLVERS))
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    print(
+        "| System | method | problems per run | solve_minimal (ms): median of run medians [lowest, highest] | "
+        "base solver (ms) |"
+    )
+    print("|---:|---|---:|---|---|")
+    for number in args.systems:
+        r = measure_system(number, args.runs, args.quick)
+        a, b = r["api"], r["base"]
+        print(
+            f"| {number} | {r['method']} | {r['n']} | {np.median(a):.3g} [{min(a):.3g}, {max(a):.3g}] | "
+            f"{np.median(b):.3g} [{min(b):.3g}, {max(b):.3g}] |",
+            flush=True,
+        )
+    print(f"\n(command: python scripts/bench_minimal.py --runs {args.runs}; {args.runs} runs per system)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Start solutions of the Zhou-Roumeliotis systems by monodromy, and their number of solutions.
 
-For each chosen base system: a random complex quaternion chart, a random
+For each chosen base system: a random complex quaternion chart and patch
+(``markercl.minimal.formulation``), a random
 complex instance built with one known solution (``Formulation.random_instance``),
 then monodromy loops (``markercl.minimal.homotopy.monodromy``) until
 ``--stop-after`` consecutive loops find no new solution. The number found is
@@ -15,7 +16,7 @@ Seeded: the same command writes the same file.
 
 Usage::
 
-    python scripts/zr_monodromy.py                      # Systems 11-14, writes the package data
+    python scripts/zr_monodromy.py                      # Systems 8-14, writes the package data
     python scripts/zr_monodromy.py --systems 1 2 5 6 7 8 9 10 11 12 13 14 --no-write   # counts only
 
 Requirements: numpy (the package's own tracker); nothing else.
@@ -38,7 +39,7 @@ from markercl.minimal.formulation import formulation  # noqa: E402
 from markercl.minimal.homotopy import TrackOptions, _Homotopy, _solve, monodromy  # noqa: E402
 from markercl.minimal.taxonomy import base_system  # noqa: E402
 
-SHIPPED = (11, 12, 13, 14)
+SHIPPED = (8, 9, 10, 11, 12, 13, 14)
 OUT = ROOT / "markercl" / "minimal" / "data" / "zr_start.npz"
 
 
@@ -58,7 +59,10 @@ def check(f, P, X):
 def run(number: int, seed: int, stop_after: int):
     rng = np.random.default_rng([seed, number])
     chart = (rng.standard_normal(4) + 1j * rng.standard_normal(4)) / np.sqrt(2)
-    f = formulation(base_system(number).combination, chart)
+    patch = (rng.standard_normal(4) + 1j * rng.standard_normal(4)) / np.sqrt(2)
+    comb = base_system(number).combination
+    k = formulation(comb, chart).n_y
+    f = formulation(comb, chart, patch[: k + 1] if k else None)
     P0, x0 = f.random_instance(rng)
     t0 = time.perf_counter()
     out = monodromy(f.system, P0, x0, rng, stop_after=stop_after, options=TrackOptions(predictor_tol=1e-4))
@@ -75,6 +79,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-write", action="store_true", help="do not write the package data")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
+    if not args.no_write and not set(SHIPPED) <= set(args.systems):
+        ap.error(f"writing the package data needs all of Systems {SHIPPED}; add --no-write for a partial run")
     arrays: dict = {}
     meta: dict = {"seed": args.seed, "stop_after": args.stop_after, "systems": {}}
     print("| System | Table I | unknowns | monomials | solutions | loops | history (solutions after each loop) |")
@@ -97,6 +103,8 @@ def main(argv=None) -> int:
         meta["systems"][str(number)] = {"solutions": len(out.X), "loops": out.loops, "history": hist, **info}
         if number in SHIPPED:
             arrays[f"s{number}_chart"] = f.chart
+            if f.patch is not None:
+                arrays[f"s{number}_patch"] = f.patch
             arrays[f"s{number}_P0"] = P0
             arrays[f"s{number}_X0"] = out.X
     if not args.no_write and arrays:

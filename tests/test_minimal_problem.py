@@ -9,7 +9,15 @@ import pytest
 from click.testing import CliRunner
 
 from markercl.cli import cli
-from markercl.minimal import ProblemError, load_problem, problem_from_dict, problem_to_dict, save_problem, solve_minimal
+from markercl.minimal import (
+    PoseFamily,
+    ProblemError,
+    load_problem,
+    problem_from_dict,
+    problem_to_dict,
+    save_problem,
+    solve_minimal,
+)
 from markercl.minimal.problem import ROTATION_TOL, UNIT_TOL
 from markercl.minimal.simulate import closest_solution, measure, random_scenario
 from tests.tolerances import POSE_EXACT_M, POSE_EXACT_RAD
@@ -179,8 +187,6 @@ def test_cli_all_real_includes_the_sign_flipped_roots(tmp_path):
     [
         ({0: {"b1", "b2"}, 1: {"d"}}, "5 constraints .*under-determined; a minimal problem needs exactly 6"),
         ({0: {"b1", "b2", "d"}, 2: {"b1", "b2"}}, "9 constraints .*over-determined; a minimal problem needs exactly 6"),
-        ({0: {"d", "b1"}, 1: {"d", "b1"}}, "System 3 \\{d12, b1; d34, b3\\} .*System 3 is not supported yet"),
-        ({0: {"b1"}, 1: {"d"}, 2: {"d"}, 3: {"d"}, 4: {"d"}}, "System 13 .*not supported yet"),
     ],
 )
 def test_cli_rejects_problems_it_cannot_solve(tmp_path, pattern, match):
@@ -190,6 +196,23 @@ def test_cli_rejects_problems_it_cannot_solve(tmp_path, pattern, match):
     assert "Traceback" not in r.output
     assert "PROBLEM.json" in r.output
     assert re.search(match, r.output), r.output
+
+
+@pytest.mark.parametrize(
+    "pattern, system", [({0: {"d", "b1"}, 1: {"d", "b1"}}, 3), ({2: {"d", "b2"}, 4: {"d", "b1"}}, 4)]
+)
+def test_cli_systems_3_and_4_print_the_family_that_holds_the_truth(tmp_path, pattern, system):
+    sc, obj = _scenario_and_dict(pattern, n_steps=5)
+    r = _run(_write(tmp_path, obj))
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert out["system"] == system and out["solutions"] == []
+    assert set(out["family"]) == {"R0", "p0", "axis", "point", "inconsistency"}
+    assert "only up to a rotation about the line" in r.stderr
+    f = out["family"]
+    fam = PoseFamily(np.array(f["R0"]), np.array(f["p0"]), np.array(f["axis"]), np.array(f["point"]))
+    rot, pos = fam.distance_to(sc.R_12, sc.t_12)
+    assert rot <= 1e-6 and pos <= 1e-6  # 6-decimal JSON input
 
 
 def test_cli_names_the_faulty_field(tmp_path):

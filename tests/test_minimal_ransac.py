@@ -212,12 +212,43 @@ def test_ransac_and_least_squares_on_noisy_data_with_outliers(seed):
     assert err @ np.linalg.solve(cov, err) < 22.46
 
 
-def test_estimator_needs_a_mutual_bearing_step():
+def test_estimator_refuses_data_without_an_allowed_system():
     rng = np.random.default_rng(7)
     sc = random_scenario(rng, 6)
     problem = measure(sc, {k: ("d", "b1") for k in range(6)})
-    with pytest.raises(GeometryError, match="no step has both bearings"):
-        estimate_pose(problem, 0.01, 0.1, rng=rng)
+    with pytest.raises(GeometryError, match="no minimal subset .*allowed: 1, 2, 5"):
+        estimate_pose(problem, 0.01, 0.1, rng=rng, systems=(1, 2, 5))
+    # distance + bearing at one step only: Systems 3 and 4 are never sampled, nothing else fits
+    problem = measure(sc, {0: ("d", "b1"), 1: ("d", "b1")})
+    with pytest.raises(GeometryError, match="Systems 3 and 4 only fix the pose up to a rotation"):
+        PoseEstimator(problem, 0.01, 0.1)
+
+
+@pytest.mark.parametrize(
+    "pattern, systems",
+    [
+        (("d", "b1"), (6,)),  # no mutual bearing: System 6's closed form (4 atoms)
+        (("b1",), (8,)),  # robot 1's bearings only: System 8 by homotopy (3 atoms)
+        (("d",), (14,)),  # distances only: System 14 (Stewart-Gough), 6 atoms
+    ],
+)
+def test_ransac_uses_the_new_systems_when_the_data_need_them(pattern, systems):
+    rng = np.random.default_rng(9)
+    sigma_b, sigma_d = 0.002, 0.02
+    n_steps = 12 if pattern != ("d",) else 14  # the inliers must give 6 + 6 constraints
+    sc = random_scenario(rng, n_steps)
+    clean = measure(sc, {k: pattern for k in range(n_steps)}, rng=rng, sigma_b=sigma_b, sigma_d=sigma_d)
+    problem, bad = with_outliers(rng, clean, 0.15 if pattern != ("d",) else 0.0)
+    est = PoseEstimator(problem, sigma_b, sigma_d)
+    assert est.systems == systems
+    out = estimate_pose(problem, sigma_b, sigma_d, rng=rng, options=RansacOptions(max_iterations=200))
+    assert out.status == "ok"
+    agrees = est.residuals((sc.R_12, sc.t_12)) <= 3.0
+    assert not np.any(out.inliers & bad & ~agrees)
+    atoms = [a for a, keep in zip(problem.atoms, out.inliers) if keep]
+    cov = predicted_covariance(problem, sc.R_12, sc.t_12, sigma_b, sigma_d, atoms)
+    err = np.concatenate([so3_log(out.R_12 @ sc.R_12.T), out.t_12 - sc.t_12])
+    assert err @ np.linalg.solve(cov, err) < 22.46  # 99.9 % quantile of chi^2(6)
 
 
 def test_a_model_only_its_own_sample_supports_is_not_returned():

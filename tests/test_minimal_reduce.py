@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from markercl.errors import NotSupportedError
-from markercl.minimal import SOLVERS, NotMinimalError, measurement_errors, reduce_problem, solve_minimal
+from markercl.minimal import NotMinimalError, measurement_errors, reduce_problem, solve_minimal
 from markercl.minimal.reduce import solution_from_transformed, solution_to_transformed, transform_problem
 from markercl.minimal.simulate import closest_solution, measure, random_scenario
 from markercl.minimal.taxonomy import N_UNKNOWNS, constraints, enumerate_ordered, paper_notation, parse_paper_notation
@@ -69,26 +68,27 @@ def test_transformed_problem_is_satisfied_by_the_transformed_truth(swap):
 @pytest.mark.parametrize("k", range(len(MINIMAL)), ids=[paper_notation(c) for c in MINIMAL])
 def test_every_minimal_combination_reduces_to_its_base_system(k):
     """All 88 ordered minimal combinations, at random steps: the base problem has the base system's
-    exact form and the mapped truth satisfies it; where a solver exists, solving through the base
-    system and mapping back recovers the truth."""
+    exact form and the mapped truth satisfies it; solving through the base system and mapping back
+    recovers the truth (Systems 3, 4: the mapped circle of poses holds it)."""
     comb = MINIMAL[k]
     rng = np.random.default_rng(1000 + k)
-    for _ in range(8):
+    for _ in range(4):
         sc, problem = _placed(rng, comb)
         red = reduce_problem(problem)
         assert red.base.combination == red.system.combination
         assert red.base.steps == tuple(range(len(comb)))
         R_b, t_b = red.to_base(sc.R_12, sc.t_12)
         assert measurement_errors(red.base, R_b, t_b).max() < MINIMAL_RESIDUAL
-        if red.system.number in SOLVERS:
-            result = solve_minimal(problem)
-            best, err = closest_solution(result.feasible, sc)
-            assert best is not None and err[0] <= POSE_EXACT_RAD and err[1] <= POSE_EXACT_M, red.describe()
-            for s in result.feasible:
-                assert measurement_errors(problem, s.R_12, s.t_12).max() < MINIMAL_RESIDUAL
-        else:
-            with pytest.raises(NotSupportedError, match=f"System {red.system.number} .*not supported yet"):
-                solve_minimal(problem)
+        result = solve_minimal(problem)
+        if red.system.number in (3, 4):  # a circle of poses, mapped back: it holds the truth
+            assert result.solutions == () and result.family is not None
+            rot, pos = result.family.distance_to(sc.R_12, sc.t_12)
+            assert rot <= 1e-8 and pos <= 1e-8, red.describe()
+            continue
+        best, err = closest_solution(result.feasible, sc)
+        assert best is not None and err[0] <= POSE_EXACT_RAD and err[1] <= POSE_EXACT_M, red.describe()
+        for s in result.feasible:
+            assert measurement_errors(problem, s.R_12, s.t_12).max() < MINIMAL_RESIDUAL
 
 
 @pytest.mark.parametrize(

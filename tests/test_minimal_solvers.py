@@ -1,4 +1,6 @@
-"""Generic tests of every registered Zhou-Roumeliotis solver (PoseLib manner), plus singular cases.
+"""Tests of the paper's closed forms, Systems 1, 2 and 5 (PoseLib manner), plus their singular cases.
+
+Every other base system is tested by ``tests/test_minimal_systems.py``.
 
 The random instances are the paper's simulation (Section VI): robots 1-2 m
 apart at the start, 3-6 m of motion between measurement steps, random
@@ -25,7 +27,7 @@ from markercl.minimal.simulate import (
 from tests.tolerances import MINIMAL_RESIDUAL, POSE_EXACT_M, POSE_EXACT_RAD
 
 N_TRIALS = 5000  # per solver: 99.9% means at most 5 misses
-SYSTEMS = sorted(SOLVERS)
+SYSTEMS = [1, 2, 5]  # the paper's closed forms
 
 
 def _instances(system, n, seed):
@@ -303,8 +305,8 @@ def test_random_rotation_is_a_rotation():
 def test_registry_matches_the_taxonomy():
     from markercl.minimal import base_systems, solver_table
 
-    assert sorted(SOLVERS) == [1, 2, 5]
+    assert sorted(SOLVERS) == list(range(1, 15))
     for n, e in SOLVERS.items():
         assert e.system == n and e.notation == base_system(n).notation
     table = solver_table()
-    assert table.count("not supported yet") == len(base_systems()) - len(SOLVERS) == 11
+    assert table.count("\n") == len(base_systems()) + 1 and "not supported" not in table

@@ -38,4 +38,5 @@ def bearing2_initial(problem: Problem, i: int) -> np.ndarray:
 
 
 def finite(*xs) -> bool:
+    """Whether every entry of every argument (scalars or arrays) is finite."""
     return bool(np.isfinite(np.concatenate([np.ravel(np.asarray(x, dtype=np.float64)) for x in xs])).all())

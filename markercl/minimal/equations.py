@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from markercl.geometry import so3_exp
+from markercl.minimal._base import bearing1_initial, bearing2_initial
 from markercl.minimal.formulation import normal_pair
 from markercl.minimal.problem import Problem
 from markercl.minimal.result import Solution
@@ -91,9 +92,9 @@ def base_data(problem: Problem) -> BaseData:
         if m.d is not None:
             d[k] = m.d
         if m.b1 is not None:
-            u[k] = problem.R1_k[k] @ m.b1
+            u[k] = bearing1_initial(problem, k)
         if m.b2 is not None:
-            w[k] = problem.R2_k[k] @ m.b2
+            w[k] = bearing2_initial(problem, k)
     lengths = np.concatenate([np.linalg.norm(s[1:], axis=1), np.linalg.norm(q[1:], axis=1), d[np.isfinite(d)]])
     lengths = lengths[np.isfinite(lengths)]
     scale = float(np.sqrt(np.mean(lengths**2))) if len(lengths) else 1.0
@@ -130,7 +131,9 @@ def _skew(v):
     )
 
 
-def equations(data: BaseData, C: np.ndarray, p: np.ndarray, jacobian: bool = True):
+def equations(
+    data: BaseData, C: np.ndarray, p: np.ndarray, jacobian: bool = True
+) -> tuple[np.ndarray, np.ndarray] | np.ndarray:
     """The six equations (module docstring) at poses ``C (N, 3, 3)``, ``p (N, 3)``.
 
     Returns:
@@ -177,7 +180,9 @@ def equations(data: BaseData, C: np.ndarray, p: np.ndarray, jacobian: bool = Tru
     return (g, G) if jacobian else g
 
 
-def polish(data: BaseData, C: np.ndarray, p: np.ndarray, iterations: int = 6):
+def polish(
+    data: BaseData, C: np.ndarray, p: np.ndarray, iterations: int = 6
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Newton's method on :func:`equations` from poses ``C (N, 3, 3)``, ``p (N, 3)`` (real).
 
     A step is kept only while it lowers the residual. Returns ``(C, p, g)``

@@ -35,9 +35,11 @@ from genuine start solutions does not reach them.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.minimal.polysys import CompiledSystem, Poly, PolyBuilder, compile_system, dot
 from markercl.minimal.taxonomy import paper_notation
@@ -98,6 +100,18 @@ def _vecmat(v, Q):
     return [dot(v, [Q[i][j] for i in range(3)]) for j in range(3)]
 
 
+def _homogenize(eq: Poly, yi: list[int], hi: int) -> Poly:
+    """Multiply each term of ``eq`` by the power of ``h`` that makes it homogeneous in ``(y, h)``."""
+    deg = {e: sum(e[i] for i in yi) for e in eq.terms}
+    top = max(deg.values())
+    out = {}
+    for e, c in eq.terms.items():
+        f = list(e)
+        f[hi] += top - deg[e]
+        out[tuple(f)] = c
+    return Poly(out, eq.nvars)
+
+
 def _step_kinds(comb) -> list[tuple[str, ...]]:
     return [tuple(k for k in ("d", "b1", "b2") if k in s) for s in comb]
 
@@ -122,6 +136,9 @@ class Formulation:
             lambda b1) or ``"free"`` (p unknown).
         mutual: whether the first step has both bearings.
         chart: ``a (4,)``, the quaternion chart ``a^T q = 1``.
+        patch: ``b (k + 1,)`` or None: the other unknowns ``y`` (``lambda`` or
+            ``p``) in projective coordinates ``(Y, h)``, ``y = Y / h``, on the
+            patch ``b^T (Y, h) = 1``.
     """
 
     combination: tuple
@@ -129,6 +146,24 @@ class Formulation:
     first: str
     mutual: bool
     chart: np.ndarray
+    patch: np.ndarray | None = None
+
+    @property
+    def n_y(self) -> int:
+        """Number of the unknowns besides the rotation (``lambda`` or ``p``)."""
+        return {"p": 0, "lambda": 1, "free": 3}[self.first]
+
+    def _to_unknowns(self, z: np.ndarray, y: np.ndarray) -> np.ndarray:
+        if self.patch is None:
+            return np.concatenate([z, y])
+        h = 1.0 / (self.patch @ np.concatenate([y, [1.0]]))
+        return np.concatenate([z, y * h, [h]])
+
+    def y_values(self, x: np.ndarray) -> np.ndarray:
+        """``y (N, k)`` (``lambda`` or ``p``) of unknown vectors ``x (N, n)``."""
+        k = self.n_y
+        y = x[:, 3 : 3 + k]
+        return y / x[:, -1:] if self.patch is not None else y
 
     @property
     def notation(self) -> str:
@@ -148,7 +183,16 @@ class Formulation:
             P[sl] = np.ravel(data[name])
         return P
 
-    def instance_data(self, u0, p, s, q, d, u, w) -> dict:
+    def instance_data(
+        self,
+        u0: np.ndarray | None,
+        p: np.ndarray | None,
+        s: np.ndarray,
+        q: np.ndarray,
+        d: np.ndarray,
+        u: np.ndarray,
+        w: np.ndarray,
+    ) -> dict:
         """Named parameter blocks of an instance in base form (scaled units).
 
         Args:
@@ -215,7 +259,7 @@ class Formulation:
             u0 = (p_near / max(np.linalg.norm(p_near.real), 1e-300) if np.any(p_near) else 0) + cn(3)
             p = lam * u0
             data["u0"] = u0
-            x = np.concatenate([z, [lam]])
+            x = self._to_unknowns(z, np.array([lam]))
         elif self.first == "p":
             p = p_near + cn(3)
             data["p"] = p
@@ -223,7 +267,7 @@ class Formulation:
         else:
             p = p_near + cn(3)
             data["dd0"] = np.array([p @ p])
-            x = np.concatenate([z, p])
+            x = self._to_unknowns(z, p)
 
         def normals(v):
             E = cn(2, 3)
@@ -247,11 +291,11 @@ class Formulation:
         qq = self.quaternion(x)
         C = quat_matrix(qq) / np.einsum("ni,ni->n", qq, qq)[:, None, None]
         if self.first == "lambda":
-            p = x[:, 3:4] * P[self.system.blocks["u0"]][None, :]
+            p = self.y_values(x) * P[self.system.blocks["u0"]][None, :]
         elif self.first == "p":
             p = np.broadcast_to(P[self.system.blocks["p"]], (len(x), 3))
         else:
-            p = x[:, 3:6]
+            p = self.y_values(x)
         return C, p
 
     def unknowns_from_pose(self, C: np.ndarray, p: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -262,22 +306,28 @@ class Formulation:
         z = np.conj(Nb).T @ (qq - c)  # N has orthonormal columns
         if self.first == "lambda":
             u0 = P[self.system.blocks["u0"]]
-            return np.concatenate([z, [(u0 @ p) / (u0 @ u0)]])
+            return self._to_unknowns(z, np.array([(u0 @ p) / (u0 @ u0)]))
         if self.first == "p":
             return z
-        return np.concatenate([z, p])
+        return self._to_unknowns(z, np.asarray(p, complex))
 
 
 _CACHE: dict = {}
 
 
-def formulation(combination, chart) -> Formulation:
+def formulation(combination: Sequence[frozenset], chart: ArrayLike, patch: ArrayLike | None = None) -> Formulation:
     """The polynomial formulation of a base combination in the quaternion chart ``a^T q = 1`` (cached).
 
     Args:
         combination: a base combination (Table I form, first step with ``b1``
             or ``d``).
         chart: ``a (4,)`` complex.
+        patch: ``b (k + 1,)`` complex or None: homogenise the unknowns ``y``
+            besides the rotation (``lambda``, ``k = 1``, or ``p``, ``k = 3``) as
+            ``(Y, h)`` on the patch ``b^T (Y, h) = 1``. Solutions with a large
+            ``y`` (near infinity, where affine coordinates lose precision and
+            the Jacobian degenerates) are then ordinary points; ignored when
+            there is no ``y``.
 
     Raises:
         ValueError: for a first step without robot 1's bearing or a distance
@@ -285,7 +335,8 @@ def formulation(combination, chart) -> Formulation:
     """
     comb = tuple(frozenset(s) for s in combination)
     chart = np.asarray(chart, dtype=complex)
-    key = (comb, chart.tobytes())
+    patch = None if patch is None else np.asarray(patch, dtype=complex)
+    key = (comb, chart.tobytes(), None if patch is None else patch.tobytes())
     if key in _CACHE:
         return _CACHE[key]
     kinds = _step_kinds(comb)
@@ -299,7 +350,12 @@ def formulation(combination, chart) -> Formulation:
     else:
         raise ValueError(f"no formulation for a first step {sorted(k0)}")
     mutual = "b2" in k0
-    unknowns = ["z1", "z2", "z3"] + {"p": [], "lambda": ["lam"], "free": ["px", "py", "pz"]}[first]
+    ynames = {"p": [], "lambda": ["lam"], "free": ["px", "py", "pz"]}[first]
+    if not ynames:
+        patch = None
+    if patch is not None and len(patch) != len(ynames) + 1:
+        raise ValueError(f"the patch needs {len(ynames) + 1} coefficients, got {len(patch)}")
+    unknowns = ["z1", "z2", "z3"] + ynames + (["h"] if patch is not None else [])
     params: list[tuple[str, int]] = []
     params += {"p": [("p", 3)], "lambda": [("u0", 3)], "free": [("dd0", 1)]}[first]
     if mutual:
@@ -367,6 +423,12 @@ def formulation(combination, chart) -> Formulation:
             for j in range(2):
                 fj = f[3 * j : 3 * j + 3]
                 eqs.append(dot(psQ, fj) + dot(fj, q) * nq)
-    out = Formulation(comb, compile_system(eqs, B), first, mutual, chart)
+    if patch is not None:
+        yi = [B.unknowns.index(n) for n in ynames]
+        hi = B.unknowns.index("h")
+        eqs = [_homogenize(eq, yi, hi) for eq in eqs]
+        yh = [B.x(n) for n in ynames] + [B.x("h")]
+        eqs.append(dot([B.const(complex(b)) for b in patch], yh) - 1.0)
+    out = Formulation(comb, compile_system(eqs, B), first, mutual, chart, patch)
     _CACHE[key] = out
     return out

@@ -65,6 +65,9 @@ class TrackOptions:
             correction), relative to ``1 + |x|``.
         corrector_tol: a corrector has converged when its last update is below
             this, relative to ``1 + |x|``.
+        stall_tol: a corrector whose updates stop contracting has still
+            converged (to the precision the point allows) when they are below
+            this, relative to ``1 + |x|``.
         max_corrector: Newton iterations per step.
         final_tol: Newton tolerance at ``t = 1``.
         max_final: Newton iterations at ``t = 1``.
@@ -77,6 +80,7 @@ class TrackOptions:
     h_min: float = 1e-7
     predictor_tol: float = 1e-5
     corrector_tol: float = 1e-9
+    stall_tol: float = 1e-7
     max_corrector: int = 3
     final_tol: float = 1e-13
     max_final: int = 8
@@ -117,7 +121,7 @@ class _Homotopy:
         self.FJ_T = np.ascontiguousarray(FJ.transpose(2, 0, 1).reshape(M, D1 * (n + n * n)))
         self.gamma = complex(gamma)
 
-    def evaluate(self, x, t):
+    def evaluate(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``F (N, n)``, ``J (N, n, n)``, ``H_t (N, n)`` at points ``x (N, n)``, times ``t (N,)``."""
         sys_ = self.system
         N, n, M, D = x.shape[0], self.n, sys_.M, self.D
@@ -136,19 +140,36 @@ class _Homotopy:
         return FJ[:, :n], FJ[:, n:].reshape(N, n, n), Ht
 
 
+try:  # numpy's own batched LAPACK solver without the per-call checks of np.linalg.solve (a third faster)
+    from numpy.linalg import _umath_linalg
+
+    def _raw_solve(J, B):
+        return _umath_linalg.solve(J, B, signature="DD->D")
+
+    _raw_solve(np.eye(2, dtype=complex)[None], np.ones((1, 2, 1), complex))
+except Exception:  # pragma: no cover - another numpy layout
+    _raw_solve = None
+
+
 def _solve(J, b):
-    """Batched ``J^{-1} b`` for ``b (N, n)`` or ``(N, n, k)``; a singular matrix gives inf (its path stops)."""
+    """Batched ``J^{-1} b`` for ``b (N, n)`` or ``(N, n, k)``; a singular matrix gives nan/inf (its path stops)."""
     vec = b.ndim == 2
     B = b[..., None] if vec else b
-    try:
-        out = np.linalg.solve(J, B)
-    except np.linalg.LinAlgError:
-        out = np.empty_like(B)
-        for i in range(len(B)):
-            try:
-                out[i] = np.linalg.solve(J[i], B[i])
-            except np.linalg.LinAlgError:
-                out[i] = np.inf
+    J = np.asarray(J, dtype=complex)
+    B = np.asarray(B, dtype=complex)
+    if _raw_solve is not None:
+        with np.errstate(all="ignore"):
+            out = _raw_solve(J, B)
+    else:
+        try:
+            out = np.linalg.solve(J, B)
+        except np.linalg.LinAlgError:
+            out = np.empty_like(B)
+            for i in range(len(B)):
+                try:
+                    out[i] = np.linalg.solve(J[i], B[i])
+                except np.linalg.LinAlgError:
+                    out[i] = np.inf
     return out[..., 0] if vec else out
 
 
@@ -240,8 +261,14 @@ def track(
                 if it == 0:
                     first = nd
                 todo = ok & ~conv
-                if it > 0:  # a corrector that does not contract is off the path
-                    ok &= ~todo | (nd <= 0.5 * last)
+                if it > 0:
+                    # a corrector that does not contract is off the path, unless it stalls at the
+                    # precision floor (far from the origin rounding limits the corrections)
+                    stalled = todo & ~(nd <= 0.5 * last)
+                    floor = stalled & (last <= o.stall_tol * scale)
+                    conv |= floor
+                    ok &= ~(stalled & ~floor)
+                    todo &= ~floor
                 good = np.isfinite(nd)
                 ok &= good | conv
                 upd = ok & todo
@@ -273,7 +300,7 @@ def track(
     return TrackResult(X, status, steps, iterations)
 
 
-def newton(H: _Homotopy, x: np.ndarray, t: np.ndarray, tol: float, max_iter: int):
+def newton(H: _Homotopy, x: np.ndarray, t: np.ndarray, tol: float, max_iter: int) -> tuple[np.ndarray, np.ndarray]:
     """Newton on ``H(., t)`` from ``x (N, n)``; returns ``(x, converged (N,))``."""
     x = x.copy()
     conv = np.zeros(len(x), dtype=bool)

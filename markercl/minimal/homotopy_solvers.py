@@ -1,10 +1,12 @@
-"""Systems 11-14 by parameter homotopy from start solutions shipped with the package.
+"""Systems 8-14 by parameter homotopy from start solutions shipped with the package.
 
-Systems 11 ``{b1; b3; d56; d78}``, 12 ``{b1; b4; d56; d78}``, 13 ``{b1; d34; d56;
-d78; d9,10}`` and 14 (six distances, the forward kinematics of a general
-Stewart-Gough platform) have no closed form in the paper (Section III: 14 was
-solved numerically in [19], 11-13 were left open). Their measurement
-equations (:mod:`markercl.minimal.formulation`) have 16, 16, 28 and 40 complex
+Systems 8 ``{b1; b3; b5}``, 9 ``{b1; b3; b6}``, 10 ``{d12, b1; d34; d56; d78}``,
+11 ``{b1; b3; d56; d78}``, 12 ``{b1; b4; d56; d78}``, 13 ``{b1; d34; d56; d78;
+d9,10}`` and 14 (six distances, the forward kinematics of a general
+Stewart-Gough platform) have no closed form in the paper (Section III: 8-10
+are deferred to the technical report [24], 14 was solved numerically in [19],
+11-13 were left open). Their measurement equations
+(:mod:`markercl.minimal.formulation`) have 8, 8, 8, 16, 16, 28 and 40 complex
 solutions for generic data; ``scripts/zr_monodromy.py`` computed all of them
 once, by monodromy, for one random complex instance per system, and
 ``markercl/minimal/data/zr_start.npz`` ships them (with the quaternion
@@ -12,9 +14,13 @@ chart). A problem is solved by moving those parameters to the problem's
 (:func:`markercl.minimal.homotopy.solve_parameter_homotopy`), every path at
 once; the endpoints are all the complex solutions of the problem.
 
-Robustness: a path that fails (its step collapses near a near-singularity)
-or that lands on another path's endpoint (path jumping) is tracked again
-along another route (another ``gamma``), up to three times. Real endpoints
+Robustness: along one route (one ``gamma``) start and target solutions
+correspond one to one. A path that fails (its step collapses near a
+near-singularity) or that lands on another path's endpoint (path jumping
+near two close solutions) is tracked again along the same route with a
+100 and then 10^4 times smaller predictor error; if that does not resolve
+it, every path takes another route (up to three). Every endpoint reached is
+a candidate. Real endpoints
 are polished by Newton's method on the measurement equations in real
 arithmetic and kept only when the equations hold to
 :data:`markercl.minimal.equations.RESIDUAL_TOL`
@@ -36,17 +42,34 @@ from markercl.minimal.problem import Problem
 from markercl.minimal.result import SolverResult
 from markercl.minimal.taxonomy import base_system
 
-__all__ = ["HOMOTOPY_SYSTEMS", "start_system", "solve_by_homotopy", "system11", "system12", "system13", "system14"]
+__all__ = [
+    "HOMOTOPY_SYSTEMS",
+    "start_system",
+    "solve_by_homotopy",
+    "system8",
+    "system9",
+    "system10",
+    "system11",
+    "system12",
+    "system13",
+    "system14",
+]
 
 #: The base systems solved by homotopy, with their number of complex solutions (generic data).
-HOMOTOPY_SYSTEMS = {11: 16, 12: 16, 13: 28, 14: 40}
+HOMOTOPY_SYSTEMS = {8: 8, 9: 8, 10: 8, 11: 16, 12: 16, 13: 28, 14: 40}
 
 #: The routes tried in turn: ``gamma`` of :func:`markercl.minimal.homotopy.track`.
-GAMMAS = tuple(np.exp(1j * a) for a in (0.9, 2.3, -1.1, -2.6))
+GAMMAS = tuple(np.exp(1j * a) for a in (0.9, 2.3, -1.1))
 #: An endpoint is a candidate real solution when ``|Im C| <= REAL_TOL`` and ``|Im p| <= REAL_TOL (1 + |p|)``
 #: (scaled units); Newton in real arithmetic then decides.
 REAL_TOL = 1e-6
-_OPTIONS = TrackOptions(predictor_tol=1e-4, h_max=0.5)
+_OPTIONS = TrackOptions(predictor_tol=1e-3, h_max=0.5)
+#: paths that failed or coincided are tracked again along the same route, more closely (close
+#: solutions of the target need small steps to stay apart)
+_RETRY_OPTIONS = (
+    TrackOptions(predictor_tol=1e-5, h_max=0.1, h0=0.01),
+    TrackOptions(predictor_tol=1e-7, h_max=0.05, h0=0.002),
+)
 
 
 @cache
@@ -66,7 +89,8 @@ def start_system(number: int) -> tuple[Formulation, np.ndarray, np.ndarray]:
     if number not in HOMOTOPY_SYSTEMS:
         raise KeyError(f"System {number} is not solved by homotopy")
     z = _data()
-    f = formulation(base_system(number).combination, z[f"s{number}_chart"])
+    patch = z.get(f"s{number}_patch")
+    f = formulation(base_system(number).combination, z[f"s{number}_chart"], patch)
     return f, z[f"s{number}_P0"], z[f"s{number}_X0"]
 
 
@@ -88,6 +112,15 @@ def _isolated(X: np.ndarray, ok: np.ndarray, tol: float = 1e-6) -> np.ndarray:
     return out
 
 
+def _n_distinct(X: np.ndarray, tol: float = 1e-6) -> int:
+    """Number of distinct rows of ``X`` (relative tolerance)."""
+    kept: list[np.ndarray] = []
+    for x in X:
+        if all(np.linalg.norm(x - y) > tol * (1.0 + np.linalg.norm(x)) for y in kept):
+            kept.append(x)
+    return len(kept)
+
+
 def solve_by_homotopy(number: int, problem: Problem) -> SolverResult:
     """All real solutions of base system ``number`` (11-14) in base form.
 
@@ -97,11 +130,11 @@ def solve_by_homotopy(number: int, problem: Problem) -> SolverResult:
 
     Returns:
         A :class:`~markercl.minimal.result.SolverResult`; ``details`` holds
-        ``n_complex`` (distinct endpoints reached), ``n_paths``, ``attempts``
-        and the complex endpoints ``x``. Status ``"ok"``, ``"no_real_root"``
-        (all solutions complex), ``"incomplete"`` (some paths failed even
-        along other routes: the real solutions found are returned, others may
-        be missing) or ``"invalid_input"``.
+        ``n_complex`` (distinct endpoints reached), ``n_paths``, ``attempts``,
+        ``failed_paths`` and the complex endpoints ``x``. Status ``"ok"``,
+        ``"no_real_root"`` (all solutions complex), ``"incomplete"`` (some
+        paths failed along every route: the real solutions found are
+        returned, others may be missing) or ``"invalid_input"``.
     """
     check_base_form(problem, number)
     data = base_data(problem)
@@ -120,33 +153,66 @@ def solve_by_homotopy(number: int, problem: Problem) -> SolverResult:
     )
     P1 = f.parameters(inst).astype(complex)
     N = len(X0)
-    X = np.array(X0, dtype=complex)
-    ok = np.zeros(N, dtype=bool)
-    todo = np.arange(N)
+    best = None
     attempts = 0
-    for gamma in GAMMAS:
-        attempts += 1
-        res = solve_parameter_homotopy(f.system, P0, X0[todo], P1, gamma, _OPTIONS)
-        X[todo] = res.x
-        ok[todo] = res.status == SUCCESS
-        ok = _isolated(X, ok)
-        todo = np.flatnonzero(~ok)
+    for gamma in GAMMAS[:3]:
+        # one route for every path: along it, start solutions and target solutions correspond one to
+        # one, so a path that failed or met another path's endpoint is tracked again along the SAME
+        # route, more closely; only if that does not resolve it, all paths take another route
+        X = np.array(X0, dtype=complex)
+        ok = np.zeros(N, dtype=bool)
+        todo = np.arange(N)
+        for options in (_OPTIONS,) + _RETRY_OPTIONS:
+            attempts += 1
+            res = solve_parameter_homotopy(f.system, P0, X0[todo], P1, gamma, options)
+            X[todo] = res.x
+            ok[todo] = res.status == SUCCESS
+            todo = np.flatnonzero(~_isolated(X, ok))
+            if len(todo) == 0:
+                break
+        score = N - len(todo)
+        if best is None or score > best[0]:
+            best = (score, X, ok)
         if len(todo) == 0:
             break
+    _, X, ok = best
+    # every endpoint reached is a candidate, coinciding ones too: two close solutions of the target
+    # (a near-double root) coincide to the tolerance along every route, and one may be the truth
     Xok = X[ok]
     C, p = f.pose(Xok, P1)  # the chart's z are complex even for a real rotation: test the pose
     real = (np.abs(C.imag).max(axis=(1, 2)) <= REAL_TOL) & (
         np.abs(p.imag).max(axis=1) <= REAL_TOL * (1.0 + np.abs(p).max(axis=1))
     )
     sols = finalize(data, np.real(C[real]), np.real(p[real]) * L)
-    details = {"n_complex": int(ok.sum()), "n_paths": N, "attempts": attempts, "x": Xok}
-    if ok.sum() < N:
+    details = {
+        "n_complex": _n_distinct(Xok),
+        "n_paths": N,
+        "attempts": attempts,
+        "failed_paths": int(N - ok.sum()),
+        "x": Xok,
+    }
+    if not ok.all():
         status = "incomplete"
     elif not sols:
         status = "no_real_root"
     else:
         status = "ok"
     return SolverResult(number, status, sols, details)
+
+
+def system8(problem: Problem) -> SolverResult:
+    """System 8 ``{b1; b3; b5}`` in base form, by homotopy (8 complex solutions)."""
+    return solve_by_homotopy(8, problem)
+
+
+def system9(problem: Problem) -> SolverResult:
+    """System 9 ``{b1; b3; b6}`` in base form, by homotopy (8 complex solutions)."""
+    return solve_by_homotopy(9, problem)
+
+
+def system10(problem: Problem) -> SolverResult:
+    """System 10 ``{d12, b1; d34; d56; d78}`` in base form, by homotopy (8 complex solutions)."""
+    return solve_by_homotopy(10, problem)
 
 
 def system11(problem: Problem) -> SolverResult:

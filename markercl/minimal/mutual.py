@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = [
     "MutualBasis",
@@ -52,7 +53,7 @@ B2X_ZERO_TOL = 1e-9
 _PARALLEL_TOL = 1e-12
 
 
-def cross3(a, b) -> np.ndarray:
+def cross3(a: ArrayLike, b: ArrayLike) -> np.ndarray:
     """Cross product of two (3,) vectors (np.cross is slow on single vectors)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
@@ -91,7 +92,7 @@ class MutualBasis:
         return {"E": self.E, "beta0": self.beta0, "b2x": self.b2x, "b2z": self.b2z}
 
 
-def mutual_basis(b1, b2) -> MutualBasis:
+def mutual_basis(b1: ArrayLike, b2: ArrayLike) -> MutualBasis:
     """Eqs. 9-13: ``E = [e1 e2 e3]`` from ``b1`` (frame {1}) and ``b2`` (frame {2}), unit (3,)."""
     e1 = -np.asarray(b1, dtype=np.float64)
     b2 = np.asarray(b2, dtype=np.float64)
@@ -126,7 +127,7 @@ def rotation_euler(basis: MutualBasis, alpha: float, beta: float, gamma: float) 
     )
 
 
-def solve_alpha_linear(basis: MutualBasis, v, q, a: float):
+def solve_alpha_linear(basis: MutualBasis, v: ArrayLike, q: ArrayLike, a: float) -> tuple[str, list, dict]:
     """Solve ``v^T C(alpha) q + a = 0`` (eq. 8) for alpha: eqs. 14-16.
 
     ``v``, ``q``: (3,) vectors (the paper's ``v`` and ``{}^2p_4``); ``a`` scalar.

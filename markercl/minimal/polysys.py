@@ -10,10 +10,10 @@ the parameters, real or complex coefficients), then compiled into a
 * the coefficient matrix is ``A(P) = sum_k phi_k(P) T_k``: ``phi`` are the
   monomials in the parameters ("features") that occur, ``T`` a fixed
   tensor ``(K, n_eq, M)``;
-* ``F(x) = A m(x)`` with ``m(x)`` the ``M`` monomials in the unknowns, a set
-  closed under division (every divisor of a monomial is in it), so that
-  ``m`` is computed degree by degree with one product per monomial, and
-  ``dm/dx`` is a scaled gather of ``m`` itself.
+* ``F(x) = A m(x)`` with ``m(x)`` the ``M`` monomials in the unknowns: those
+  of ``F``, their first-order divisors (``dm/dx`` is then a scaled gather of
+  ``m`` itself) and whatever parents the others need, so that ``m`` is
+  computed degree by degree with one product per monomial.
 
 Pure numpy, no symbolic package: the builder runs once per system when the
 solver module is imported (a few milliseconds).
@@ -166,11 +166,13 @@ class CompiledSystem:
                 continue
             parents, vars_ = [], []
             for k in ks:
-                i = int(np.flatnonzero(E[k])[0])
-                e = E[k].copy()
-                e[i] -= 1
-                parents.append(index[tuple(e)])
-                vars_.append(i)
+                for i in np.flatnonzero(E[k]):
+                    e = E[k].copy()
+                    e[i] -= 1
+                    if tuple(e) in index:
+                        parents.append(index[tuple(e)])
+                        vars_.append(int(i))
+                        break
             self._layers.append((ks, np.array(parents), np.array(vars_)))
         # dm_k/dx_i = E[k, i] * m[k - e_i]; index M points at a zero column
         self._d_idx = np.full((self.M, self.n), self.M, dtype=np.int64)
@@ -241,18 +243,25 @@ def compile_system(equations: Sequence[Poly], builder: PolyBuilder) -> CompiledS
             eu = e[:nu]
             monos.add(eu)
             feats.setdefault(e[nu:], len(feats))
-    # close under division
-    stack = list(monos)
-    while stack:
-        e = stack.pop()
+    # the monomials needed: those of F, their first-order divisors (for dF/dx), and for each a parent
+    # (one variable less) so that m is built degree by degree
+    need = set(monos)
+    for e in list(monos):
         for i in range(nu):
             if e[i] > 0:
                 f = list(e)
                 f[i] -= 1
-                f = tuple(f)
-                if f not in monos:
-                    monos.add(f)
-                    stack.append(f)
+                need.add(tuple(f))
+    stack = sorted(need, key=sum, reverse=True)
+    while stack:
+        e = stack.pop()
+        if sum(e) == 0:
+            continue
+        parents = [tuple(a - (j == i) for j, a in enumerate(e)) for i in range(nu) if e[i] > 0]
+        if not any(p in need for p in parents):
+            need.add(parents[0])
+            stack.append(parents[0])
+    monos = need
     exps = sorted(monos, key=lambda e: (sum(e), tuple(-a for a in e)))
     mindex = {e: k for k, e in enumerate(exps)}
     flist = sorted(feats, key=lambda f: (sum(f), f))

@@ -58,11 +58,14 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.errors import InputFileError
 from markercl.geometry import project_to_so3
@@ -167,7 +170,7 @@ class Problem:
                 return m
         return None
 
-    def select(self, atoms) -> Problem:
+    def select(self, atoms: Iterable[tuple[int, str]]) -> Problem:
         """A problem with only the given atoms (``(index, kind)`` pairs) of this one."""
         keep: dict[int, dict] = {}
         for i, k in atoms:
@@ -310,7 +313,7 @@ def _measurements(x, n1, n2, source):
     return tuple(out[s] for s in sorted(out))
 
 
-def problem_from_dict(obj, source: str | PathLike | None = None) -> Problem:
+def problem_from_dict(obj: Any, source: str | PathLike | None = None) -> Problem:
     """Validate a parsed PROBLEM.json object (see module docstring) into a :class:`Problem`.
 
     Raises :class:`ProblemError` naming ``source`` and the faulty field.
@@ -330,7 +333,12 @@ def problem_from_dict(obj, source: str | PathLike | None = None) -> Problem:
     return Problem(R1, p1, R2, p2, ms, source)
 
 
-def make_problem(robot1, robot2, measurements, source: str | None = None) -> Problem:
+def make_problem(
+    robot1: tuple[ArrayLike, ArrayLike],
+    robot2: tuple[ArrayLike, ArrayLike],
+    measurements: Iterable[Measurement | dict],
+    source: str | None = None,
+) -> Problem:
     """Build a validated :class:`Problem` from arrays.
 
     ``robot1 = (R1_k (K1, 3, 3), p1_k (K1, 3))``, ``robot2`` likewise;
@@ -392,7 +400,9 @@ def save_problem(problem: Problem, path: str | PathLike) -> None:
 # --------------------------------------------------------------------------- measurement model
 
 
-def relative_vectors(problem: Problem, R_12, t_12, steps=None) -> np.ndarray:
+def relative_vectors(
+    problem: Problem, R_12: ArrayLike, t_12: ArrayLike, steps: Sequence[int] | None = None
+) -> np.ndarray:
     """``r_k = t_12 + R_12 p2_k[k] - p1_k[k]`` for the measured (or given) steps. ``-> (N, 3)``.
 
     ``r_k`` points from robot 1 to robot 2 at step k, in robot 1's initial frame.
@@ -402,7 +412,7 @@ def relative_vectors(problem: Problem, R_12, t_12, steps=None) -> np.ndarray:
     return t_12 + problem.p2_k[s] @ np.asarray(R_12).T - problem.p1_k[s]
 
 
-def predict(problem: Problem, R_12, t_12) -> tuple:
+def predict(problem: Problem, R_12: ArrayLike, t_12: ArrayLike) -> tuple[Measurement, ...]:
     """The measurements the pose ``(R_12, t_12)`` predicts, as :class:`Measurement` s.
 
     Same steps and kinds as ``problem.measurements``. Bearings are in the step
@@ -425,7 +435,7 @@ def predict(problem: Problem, R_12, t_12) -> tuple:
     return tuple(out)
 
 
-def measurement_errors(problem: Problem, R_12, t_12, up_to_sign: bool = False) -> np.ndarray:
+def measurement_errors(problem: Problem, R_12: ArrayLike, t_12: ArrayLike, up_to_sign: bool = False) -> np.ndarray:
     """Per-atom errors of a pose, in ``problem.atoms`` order. ``-> (M,)``.
 
     A distance gives ``|d_pred - d|`` (metres), a bearing the angle between

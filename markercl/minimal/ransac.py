@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.errors import GeometryError
 from markercl.geometry import skew, so3_exp
@@ -69,9 +70,9 @@ class Estimator(Protocol):
 
     def generate_models(self, sample: np.ndarray) -> Sequence[Any]: ...
 
-    def residuals(self, model) -> np.ndarray: ...
+    def residuals(self, model: Any) -> np.ndarray: ...
 
-    def refine(self, model, inliers: np.ndarray): ...
+    def refine(self, model: Any, inliers: np.ndarray) -> Any: ...
 
 
 @dataclass(frozen=True)
@@ -182,8 +183,14 @@ def _atom_arrays(problem: Problem, atoms=None):
 
 
 def residuals_and_jacobian(
-    problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float, atoms=None, jacobian: bool = True
-):
+    problem: Problem,
+    R_12: ArrayLike,
+    t_12: ArrayLike,
+    sigma_b: float,
+    sigma_d: float,
+    atoms: Sequence[tuple[int, str]] | None = None,
+    jacobian: bool = True,
+) -> tuple[np.ndarray, np.ndarray] | np.ndarray:
     """Whitened residuals of the measurement equations and their Jacobian.
 
     A distance gives one residual ``(|r_k| - d) / sigma_d``, a bearing three,
@@ -241,7 +248,13 @@ class RefineResult:
 
 
 def refine_pose(
-    problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float, atoms=None, max_iterations: int = 50
+    problem: Problem,
+    R_12: ArrayLike,
+    t_12: ArrayLike,
+    sigma_b: float,
+    sigma_d: float,
+    atoms: Sequence[tuple[int, str]] | None = None,
+    max_iterations: int = 50,
 ) -> RefineResult:
     """Levenberg-Marquardt on SO(3) x R^3 over the given atoms (default all).
 
@@ -291,88 +304,122 @@ def refine_pose(
 # --------------------------------------------------------------------------- the pose estimator
 
 
-class PoseEstimator:
-    """:class:`Estimator` over the atoms of a problem, models from Systems 1, 2 and 5.
+def _realise(comb, kinds, rng=None):
+    """Distinct measurement indices whose step sets contain the step sets of ``comb``, or None.
 
-    Every registered system needs one step where both robots measure the
-    bearing (the *anchor*); a sample takes an anchor's two bearings and
-    then, chosen at random among what the data offer: one more bearing at
-    another step (System 2), the anchor's distance and one more distance
-    (System 1), or two more distances (System 5).
+    Depth-first search over the steps (in random order when ``rng`` is given).
+    """
+    order = list(range(len(kinds)))
+    used: list[int] = []
+
+    def dfs(j):
+        if j == len(comb):
+            return True
+        cand = [i for i in order if i not in used and comb[j] <= kinds[i]]
+        if rng is not None:
+            cand = [cand[k] for k in rng.permutation(len(cand))]
+        for i in cand:
+            used.append(i)
+            if dfs(j + 1):
+                return True
+            used.pop()
+        return False
+
+    return list(used) if dfs(0) else None
+
+
+class PoseEstimator:
+    """:class:`Estimator` over the atoms of a problem; models from the minimal solvers.
+
+    A sample is a minimal subset of the atoms that forms one of the allowed
+    base systems (its step sets placed at distinct steps, either robot as
+    robot 1, any order: the reduction handles the rest). With ``systems=None``
+    the choice is automatic: the closed forms (Systems 1, 2, 5, 6, 7) when the
+    data offer one, else the homotopy systems (8-14); among those, the ones
+    with the fewest atoms (an all-inlier sample is likelier), then the fewest
+    solutions. Systems 3 and 4 never give an isolated pose and are never
+    sampled. With explicit ``systems`` every one the data offer is sampled,
+    uniformly.
     """
 
-    sample_size = 4  # the largest minimal sample (Systems 1 and 5): the adaptive stop stays conservative
+    def __init__(self, problem: Problem, sigma_b: float, sigma_d: float, systems=None):
+        from markercl.minimal import SOLVERS, base_system
+        from markercl.minimal.taxonomy import swap_robots
 
-    def __init__(self, problem: Problem, sigma_b: float, sigma_d: float, systems=(1, 2, 5)):
         if not (sigma_b > 0 and sigma_d > 0):
             raise ValueError("sigma_b and sigma_d must be positive")
         self.problem = problem
         self.sigma_b, self.sigma_d = float(sigma_b), float(sigma_d)
         self.atoms = problem.atoms
         self.num_data = len(self.atoms)
-        self.systems = tuple(systems)
-        idx = {a: j for j, a in enumerate(self.atoms)}
-        self._idx = idx
-        ms = problem.measurements
-        self._anchors = [i for i, m in enumerate(ms) if m.b1 is not None and m.b2 is not None]
-        self._d = [i for i, m in enumerate(ms) if m.d is not None]
-        self._b = [(i, k) for i, m in enumerate(ms) for k in ("b1", "b2") if getattr(m, k) is not None]
-        if not self._anchors:
+        auto = systems is None
+        allowed = [n for n in (sorted(SOLVERS) if auto else systems) if SOLVERS[n].max_solutions is not None]
+        self._idx = {a: j for j, a in enumerate(self.atoms)}
+        self._kinds = [m.kinds for m in problem.measurements]
+        templates = []
+        for n in allowed:
+            comb = base_system(n).combination
+            for c in {comb, swap_robots(comb)}:
+                if _realise(c, self._kinds) is not None:
+                    templates.append((n, c))
+        if not templates:
+            names = ", ".join(str(n) for n in allowed)
             raise GeometryError(
-                f"{problem.source + ': ' if problem.source else ''}no step has both bearings "
-                f"(b1 and b2); Systems 1, 2 and 5 all need one"
+                f"{problem.source + ': ' if problem.source else ''}no minimal subset of these measurements forms "
+                f"a solvable base system (allowed: {names}); Systems 3 and 4 only fix the pose up to a rotation"
             )
-        _, self._steps, self._kinds, vals = _atom_arrays(problem)
-        self._is_d = self._kinds == "d"
-        self._dval = np.array([v if k == "d" else 0.0 for v, k in zip(vals, self._kinds)])
-        self._bval = np.array([np.zeros(3) if k == "d" else v for v, k in zip(vals, self._kinds)])
+        size = {t: sum(len(s) for s in t[1]) for t in templates}
+        if auto:
+            closed = [t for t in templates if SOLVERS[t[0]].method == "closed form"]
+            pool = closed or templates
+            best = min((size[t], SOLVERS[t[0]].max_solutions) for t in pool)
+            templates = [t for t in pool if (size[t], SOLVERS[t[0]].max_solutions) == best]
+        self.templates = tuple(templates)
+        self.systems = tuple(sorted({n for n, _ in templates}))
+        # the adaptive stop uses the largest sample drawn: conservative
+        self.sample_size = max(size[t] for t in templates)
+        _, self._steps, self._kinds_arr, vals = _atom_arrays(problem)
+        self._is_d = self._kinds_arr == "d"
+        self._dval = np.array([v if k == "d" else 0.0 for v, k in zip(vals, self._kinds_arr)])
+        self._bval = np.array([np.zeros(3) if k == "d" else v for v, k in zip(vals, self._kinds_arr)])
         self._R1T = np.swapaxes(problem.R1_k[self._steps], 1, 2)
         self._R2T = np.swapaxes(problem.R2_k[self._steps], 1, 2)
+        by_system: dict = {}
+        for t in self.templates:
+            by_system.setdefault(t[0], []).append(t)
+        self._by_system = [by_system[n] for n in sorted(by_system)]
 
-    def sample(self, rng: np.random.Generator):
-        a = self._anchors[rng.integers(len(self._anchors))]
-        others_b = [x for x in self._b if x[0] != a]
-        others_d = [i for i in self._d if i != a]
-        options = []
-        if 2 in self.systems and others_b:
-            options.append(2)
-        if 1 in self.systems and self.problem.measurements[a].d is not None and others_d:
-            options.append(1)
-        if 5 in self.systems and len(others_d) >= 2:
-            options.append(5)
-        if not options:
+    def sample(self, rng: np.random.Generator) -> np.ndarray | None:
+        """Indices of a random minimal sample (a system first, uniformly, then a placement of it)."""
+        group = self._by_system[rng.integers(len(self._by_system))]
+        _, comb = group[rng.integers(len(group))]
+        steps = _realise(comb, self._kinds, rng)
+        if steps is None:
             return None
-        system = options[rng.integers(len(options))]
-        atoms = [(a, "b1"), (a, "b2")]
-        if system == 2:
-            atoms.append(others_b[rng.integers(len(others_b))])
-        elif system == 1:
-            atoms += [(a, "d"), (others_d[rng.integers(len(others_d))], "d")]
-        else:
-            atoms += [(i, "d") for i in rng.choice(others_d, 2, replace=False)]
-        return np.array([self._idx[x] for x in atoms])
+        atoms = [(i, k) for i, ks in zip(steps, comb) for k in sorted(ks)]
+        return np.array([self._idx[a] for a in atoms])
 
-    def generate_models(self, sample):
+    def generate_models(self, sample: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         from markercl.minimal.solve import solve_minimal
 
         sub = self.problem.select([self.atoms[j] for j in sample])
         res = solve_minimal(sub)
         return [(s.R_12, s.t_12) for s in res.feasible]
 
-    def residuals(self, model) -> np.ndarray:
+    def residuals(self, model: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         R, t = model
         r = t + self.problem.p2_k[self._steps] @ R.T - self.problem.p1_k[self._steps]
         rho = np.linalg.norm(r, axis=1)
         n = r / rho[:, None]
         pred1 = np.einsum("nij,nj->ni", self._R1T, n)
         pred2 = -np.einsum("nij,nj->ni", self._R2T, n @ R)
-        pred = np.where((self._kinds == "b1")[:, None], pred1, pred2)
+        pred = np.where((self._kinds_arr == "b1")[:, None], pred1, pred2)
         cosang = np.einsum("ni,ni->n", pred, self._bval)
         sinang = np.linalg.norm(np.cross(pred, self._bval), axis=1)
         ang = np.arctan2(sinang, cosang)
         return np.where(self._is_d, np.abs(rho - self._dval) / self.sigma_d, ang / self.sigma_b)
 
-    def refine(self, model, inliers):
+    def refine(self, model: tuple[np.ndarray, np.ndarray], inliers: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         atoms = [a for a, keep in zip(self.atoms, inliers) if keep]
         if sum(1 if k == "d" else 2 for _, k in atoms) < 6:
             return None
@@ -408,15 +455,29 @@ def estimate_pose(
     sigma_d: float,
     rng: np.random.Generator | None = None,
     options: RansacOptions = RansacOptions(),
-    systems=(1, 2, 5),
+    systems: Sequence[int] | None = None,
     min_extra_constraints: int = 6,
 ) -> RobustResult:
     """Relative pose from any number of measurements: RANSAC over minimal subsets, then LS on inliers.
 
-    ``sigma_b`` (rad) and ``sigma_d`` (m) scale the residuals; ``options.threshold``
-    is in those units (default 3). The inliers must give at least
-    ``6 + min_extra_constraints`` constraints (a distance 1, a bearing 2),
-    else the status is ``"insufficient_support"``.
+    Args:
+        problem: any number of measurements (at least one minimal subset
+            forming a solvable system).
+        sigma_b: bearing noise scale (rad); residuals are divided by it.
+        sigma_d: distance noise scale (m).
+        rng: random generator (default: a fresh one).
+        options: RANSAC settings; ``options.threshold`` is in noise units (default 3).
+        systems: the base systems to sample (see :class:`PoseEstimator`);
+            None chooses automatically.
+        min_extra_constraints: the inliers must give at least ``6 +
+            min_extra_constraints`` constraints (a distance 1, a bearing 2),
+            else the status is ``"insufficient_support"``.
+
+    Returns:
+        A :class:`RobustResult`.
+
+    Raises:
+        GeometryError: when no minimal subset forms an allowed solvable system.
     """
     rng = np.random.default_rng() if rng is None else rng
     est = PoseEstimator(problem, sigma_b, sigma_d, systems)

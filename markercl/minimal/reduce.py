@@ -28,9 +28,11 @@ combination as Table I writes it) and maps solutions between the two.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.geometry import compose_poses, invert_pose
 from markercl.minimal.problem import Measurement, NotMinimalError, Problem
@@ -43,7 +45,7 @@ def _swap_measurement(m: Measurement) -> Measurement:
     return Measurement(m.step, m.d, m.b2, m.b1)
 
 
-def transform_problem(problem: Problem, swap: bool, order) -> Problem:
+def transform_problem(problem: Problem, swap: bool, order: Sequence[int]) -> Problem:
     """Apply Lemma 1: optionally swap the robots, then put the steps in ``order``.
 
     ``order`` lists the measured steps of ``problem`` (every one, once); step
@@ -73,7 +75,9 @@ def transform_problem(problem: Problem, swap: bool, order) -> Problem:
     return Problem(R1n, p1n, R2n, p2n, new, problem.source)
 
 
-def solution_from_transformed(problem: Problem, swap: bool, order, R_t, t_t):
+def solution_from_transformed(
+    problem: Problem, swap: bool, order: Sequence[int], R_t: ArrayLike, t_t: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
     """Map a solution of ``transform_problem(problem, swap, order)`` back to ``problem``.
 
     ``(R_t, t_t)``: (3, 3), (3,). Returns the original ``(R_12, t_12)``.
@@ -90,7 +94,9 @@ def solution_from_transformed(problem: Problem, swap: bool, order, R_t, t_t):
     return R, t
 
 
-def solution_to_transformed(problem: Problem, swap: bool, order, R_12, t_12):
+def solution_to_transformed(
+    problem: Problem, swap: bool, order: Sequence[int], R_12: ArrayLike, t_12: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
     """The inverse of :func:`solution_from_transformed` (used to check the mapping)."""
     R1, p1, R2, p2 = problem.R1_k, problem.p1_k, problem.R2_k, problem.p2_k
     R, t = np.asarray(R_12, float), np.asarray(t_12, float)
@@ -118,11 +124,11 @@ class Reduction:
     original: Problem
     base: Problem
 
-    def to_original(self, R_base, t_base):
+    def to_original(self, R_base: ArrayLike, t_base: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Map a base-system solution back to the original problem's ``(R_12, t_12)``."""
         return solution_from_transformed(self.original, self.swap, self.order, R_base, t_base)
 
-    def to_base(self, R_12, t_12):
+    def to_base(self, R_12: ArrayLike, t_12: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Map an original-problem pose to the base problem's unknown."""
         return solution_to_transformed(self.original, self.swap, self.order, R_12, t_12)
 

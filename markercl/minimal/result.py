@@ -7,11 +7,15 @@ the paper's ``(C, p) = ({}^1_2 C, {}^1 p_2)``: ``X_1 = R_12 @ X_2 + t_12``.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Solution", "SolverResult", "STATUSES"]
+from markercl.geometry import so3_log
+
+__all__ = ["Solution", "SolverResult", "PoseFamily", "STATUSES"]
 
 #: Every status a solver can report, with its meaning (docs/minimal.md repeats this table).
 STATUSES = {
@@ -60,6 +64,78 @@ class Solution:
 
 
 @dataclass(frozen=True)
+class PoseFamily:
+    """A one-parameter family of poses: robot 2's frame turned about a line fixed in robot 1's frame.
+
+    ``pose(theta) = (Rot(axis, theta) R0, point + Rot(axis, theta) (t0 - point))``:
+    the rotation by ``theta`` about the line through ``point`` with direction
+    ``axis`` (unit), both in robot 1's initial frame, applied to ``(R0, t0)``.
+    What Systems 3 and 4 determine (:mod:`markercl.minimal.system3_4`).
+
+    Attributes:
+        R0: (3, 3) one member's rotation.
+        t0: (3,) its translation.
+        axis: (3,) unit direction of the line, frame {1}.
+        point: (3,) a point of the line, frame {1}.
+        inconsistency: for Systems 3, 4 the length mismatch ``|a| - |v|`` (metres)
+            of the two vectors that ``C`` must map onto each other: 0 for
+            noise-free data; with noise no pose satisfies the measurements
+            exactly and the family fits all but this one.
+    """
+
+    R0: np.ndarray
+    t0: np.ndarray
+    axis: np.ndarray
+    point: np.ndarray
+    inconsistency: float = 0.0
+
+    def pose(self, theta: float) -> tuple[np.ndarray, np.ndarray]:
+        """The member at angle ``theta`` (radians): ``(R_12 (3, 3), t_12 (3,))``."""
+        n = self.axis
+        K = np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
+        R = np.eye(3) + math.sin(theta) * K + (1.0 - math.cos(theta)) * (K @ K)
+        return R @ self.R0, self.point + R @ (self.t0 - self.point)
+
+    def mapped(self, fn: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]) -> PoseFamily:
+        """The family after a rigid change of frames ``fn(R, t) -> (R', t')`` (e.g. Lemma 1's mapping).
+
+        The image of a family of rotations about a line is again one; its line
+        is recovered from the images of two members (angles 0 and pi/2).
+        """
+        R0, t0 = fn(*self.pose(0.0))
+        R1, t1 = fn(*self.pose(0.5 * math.pi))
+        dR = R1 @ R0.T
+        w = so3_log(dR)
+        axis = w / np.linalg.norm(w)
+        point = np.linalg.lstsq(np.eye(3) - dR, t1 - dR @ t0, rcond=None)[0]
+        point = point - (point @ axis) * axis + (t0 @ axis) * axis  # the point nearest t0 along the line
+        return PoseFamily(np.asarray(R0), np.asarray(t0), axis, point, self.inconsistency)
+
+    def distance_to(self, R: np.ndarray, t: np.ndarray, samples: int = 720) -> tuple[float, float]:
+        """``(rotation error (rad), position error (m))`` of the member nearest a pose (by sampling, then refined)."""
+        best = None
+        thetas = np.linspace(-math.pi, math.pi, samples, endpoint=False)
+        for th in thetas:
+            Rm, tm = self.pose(float(th))
+            e = float(np.linalg.norm(Rm - R)) + float(np.linalg.norm(tm - t))
+            if best is None or e < best[0]:
+                best = (e, float(th))
+        lo, hi = best[1] - 2 * math.pi / samples, best[1] + 2 * math.pi / samples
+        for _ in range(60):  # golden-section refinement
+            a = hi - (hi - lo) / 1.618033988749895
+            b = lo + (hi - lo) / 1.618033988749895
+            fa = sum(float(np.linalg.norm(x - y)) for x, y in zip(self.pose(a), (R, t)))
+            fb = sum(float(np.linalg.norm(x - y)) for x, y in zip(self.pose(b), (R, t)))
+            if fa < fb:
+                hi = b
+            else:
+                lo = a
+        Rm, tm = self.pose(0.5 * (lo + hi))
+        f = float(np.linalg.norm(Rm - R))
+        return 2.0 * math.asin(min(1.0, f / (2.0 * math.sqrt(2.0)))), float(np.linalg.norm(tm - t))
+
+
+@dataclass(frozen=True)
 class SolverResult:
     """What a minimal solver returns: every real solution, a status, intermediates.
 
@@ -74,6 +150,7 @@ class SolverResult:
     status: str
     solutions: tuple = ()
     details: dict = field(default_factory=dict, compare=False)
+    family: PoseFamily | None = None
 
     def __post_init__(self):
         if self.status not in STATUSES:

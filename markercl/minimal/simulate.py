@@ -10,9 +10,12 @@ with standard deviation ``sigma_d`` (the paper uses ``sigma_d = 10 sigma_b``).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.geometry import matrix_from_quat_xyzw
 from markercl.minimal.problem import Measurement, Problem
@@ -66,7 +69,10 @@ def random_rotation(rng: np.random.Generator, n: int | None = None) -> np.ndarra
 
 
 def random_scenario(
-    rng: np.random.Generator, n_steps: int, start_distance=(1.0, 2.0), step_length=(3.0, 6.0)
+    rng: np.random.Generator,
+    n_steps: int,
+    start_distance: tuple[float, float] = (1.0, 2.0),
+    step_length: tuple[float, float] = (3.0, 6.0),
 ) -> Scenario:
     """Random trajectories of ``n_steps`` steps (step 0 = the initial frames)."""
 
@@ -87,7 +93,7 @@ def random_scenario(
     return Scenario(R1, p1, R2, p2, R_12, t_12)
 
 
-def perturb_in_cone(rng: np.random.Generator, b, sigma: float) -> np.ndarray:
+def perturb_in_cone(rng: np.random.Generator, b: ArrayLike, sigma: float) -> np.ndarray:
     """A unit vector uniform over the cone of half-angle ``sigma`` (rad) around unit ``b`` (3,)."""
     b = np.asarray(b, float)
     if sigma <= 0:
@@ -130,13 +136,15 @@ def measure(
     return Problem(sc.R1_k, sc.p1_k, sc.R2_k, sc.p2_k, tuple(ms))
 
 
-def measure_combination(sc: Scenario, combination, steps=None, **kw) -> Problem:
+def measure_combination(
+    sc: Scenario, combination: Sequence[frozenset], steps: Sequence[int] | None = None, **kw: Any
+) -> Problem:
     """:func:`measure` for a combination (tuple of step sets) placed at ``steps`` (default 0, 1, ...)."""
     steps = range(len(combination)) if steps is None else steps
     return measure(sc, dict(zip(steps, combination)), **kw)
 
 
-def pose_error(R_12, t_12, sc: Scenario) -> tuple[float, float]:
+def pose_error(R_12: ArrayLike, t_12: ArrayLike, sc: Scenario) -> tuple[float, float]:
     """``(rotation error (rad), position error (m))`` of a pose against the truth.
 
     The rotation error is the angle of ``R_true R_est^T``, i.e. ``|delta theta|`` of
@@ -148,7 +156,7 @@ def pose_error(R_12, t_12, sc: Scenario) -> tuple[float, float]:
     return theta, float(np.linalg.norm(np.asarray(t_12) - sc.t_12))
 
 
-def closest_solution(solutions, sc: Scenario):
+def closest_solution(solutions: Iterable[Any], sc: Scenario) -> tuple[Any, tuple[float, float] | None]:
     """The solution closest to the truth (footnote 6 of the paper), or None; ``-> (solution, (rot, pos))``.
 
     "Closest" is the larger of the rotation error (rad) and position error (m).
@@ -161,7 +169,7 @@ def closest_solution(solutions, sc: Scenario):
     return best, best_err
 
 
-def with_outliers(rng: np.random.Generator, problem: Problem, fraction: float):
+def with_outliers(rng: np.random.Generator, problem: Problem, fraction: float) -> tuple[Problem, np.ndarray]:
     """Replace a random ``fraction`` of the single measurements by outliers.
 
     An outlier distance is uniform in [0.5, 30] m, an outlier bearing a
@@ -180,7 +188,14 @@ def with_outliers(rng: np.random.Generator, problem: Problem, fraction: float):
     return out, bad
 
 
-def predicted_covariance(problem: Problem, R_12, t_12, sigma_b: float, sigma_d: float, atoms) -> np.ndarray:
+def predicted_covariance(
+    problem: Problem,
+    R_12: ArrayLike,
+    t_12: ArrayLike,
+    sigma_b: float,
+    sigma_d: float,
+    atoms: Sequence[tuple[int, str]],
+) -> np.ndarray:
     """Covariance ``(6, 6)`` of the least-squares pose under this module's noise model.
 
     First-order (sandwich) propagation through :func:`markercl.minimal.ransac.refine_pose`'s

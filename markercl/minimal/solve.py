@@ -7,11 +7,10 @@ from os import PathLike
 
 import numpy as np
 
-from markercl.errors import NotSupportedError
 from markercl.minimal import SOLVERS
 from markercl.minimal.problem import Problem, load_problem
 from markercl.minimal.reduce import Reduction, reduce_problem
-from markercl.minimal.result import Solution, SolverResult
+from markercl.minimal.result import PoseFamily, Solution, SolverResult
 
 __all__ = ["MinimalResult", "solve_minimal", "solve_minimal_file"]
 
@@ -20,17 +19,22 @@ __all__ = ["MinimalResult", "solve_minimal", "solve_minimal_file"]
 class MinimalResult:
     """A minimal problem solved through its base system.
 
-    ``solutions`` are all real solutions mapped back to the original
-    problem's frames (``R_12``: robot-2-initial into robot-1-initial,
-    ``t_12``: robot 2's initial position in robot 1's initial frame);
-    ``base`` is the base solver's result (solutions in the base problem's
-    frames), ``reduction`` the Lemma-1 transformation.
+    Attributes:
+        system: the base system (Table I number).
+        reduction: the Lemma-1 transformation.
+        base: the base solver's result (solutions in the base problem's frames).
+        solutions: all real solutions mapped back to the original problem's
+            frames (``R_12``: robot-2-initial into robot-1-initial, ``t_12``:
+            robot 2's initial position in robot 1's initial frame).
+        family: for Systems 3 and 4, the circle of poses the measurements
+            determine, in the original frames; else None.
     """
 
     system: int
     reduction: Reduction
     base: SolverResult
     solutions: tuple
+    family: PoseFamily | None = None
 
     @property
     def status(self) -> str:
@@ -38,40 +42,54 @@ class MinimalResult:
 
     @property
     def feasible(self) -> tuple:
-        """The solutions consistent with the measurements (positive distances)."""
+        """The solutions consistent with the measurements (every bearing pointing the measured way)."""
         return tuple(s for s in self.solutions if s.feasible)
 
     def to_json_dict(self, all_real: bool = False) -> dict:
         """``{"system": N, "solutions": [{"p": [x, y, z], "R": [[...], [...], [...]]}, ...]}``.
 
-        Only the feasible solutions unless ``all_real``.
+        Only the feasible solutions unless ``all_real``. For Systems 3 and 4
+        the key ``"family"`` is added: ``{"R0", "p0", "axis", "point",
+        "inconsistency"}``, the poses ``(Rot(axis, theta) R0, point +
+        Rot(axis, theta) (p0 - point))`` for every angle ``theta``.
         """
         sols = self.solutions if all_real else self.feasible
-        return {"system": self.system, "solutions": [{"p": s.t_12.tolist(), "R": s.R_12.tolist()} for s in sols]}
+        out = {"system": self.system, "solutions": [{"p": s.t_12.tolist(), "R": s.R_12.tolist()} for s in sols]}
+        if self.family is not None:
+            f = self.family
+            out["family"] = {
+                "R0": f.R0.tolist(),
+                "p0": f.t0.tolist(),
+                "axis": f.axis.tolist(),
+                "point": f.point.tolist(),
+                "inconsistency": float(f.inconsistency),
+            }
+        return out
 
 
 def solve_minimal(problem: Problem) -> MinimalResult:
     """Solve a minimal problem of any of the 14 families.
 
-    Raises ``NotMinimalError`` when the measurements do not give 6
-    constraints, ``NotSupportedError`` when the base system has no solver
-    (see :data:`markercl.minimal.SOLVERS`).
+    Reduces it to its base system (Lemma 1), solves that, maps every
+    solution back.
+
+    Args:
+        problem: a problem with exactly 6 constraints.
+
+    Returns:
+        A :class:`MinimalResult`.
+
+    Raises:
+        NotMinimalError: when the measurements do not give 6 constraints.
     """
     red = reduce_problem(problem)
-    entry = SOLVERS.get(red.system.number)
-    if entry is None:
-        have = ", ".join(f"{n} {e.notation}" for n, e in sorted(SOLVERS.items()))
-        raise NotSupportedError(
-            f"{problem.source + ': ' if problem.source else ''}the measurements form System "
-            f"{red.system.number} {red.system.notation} (Table I); solving System {red.system.number} "
-            f"is not supported yet (solvers exist for Systems {have})"
-        )
-    base = entry.solve(red.base)
+    base = SOLVERS[red.system.number].solve(red.base)
     sols = []
     for s in base.solutions:
         R, t = red.to_original(s.R_12, s.t_12)
         sols.append(Solution(R, np.asarray(t), s.feasible, s.distances))
-    return MinimalResult(red.system.number, red, base, tuple(sols))
+    family = None if base.family is None else base.family.mapped(red.to_original)
+    return MinimalResult(red.system.number, red, base, tuple(sols), family)
 
 
 def solve_minimal_file(path: str | PathLike) -> MinimalResult:

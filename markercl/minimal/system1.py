@@ -16,6 +16,7 @@ Both solutions share ``p``; they differ in the rotation about ``b1``.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.minimal._base import check_base_form, finite
 from markercl.minimal.mutual import mutual_basis, rotation_family, solve_alpha_linear
@@ -25,7 +26,9 @@ from markercl.minimal.result import Solution, SolverResult
 __all__ = ["solve_system1", "system1"]
 
 
-def solve_system1(d12: float, b1, b2, p1_3, p2_4, d34: float) -> SolverResult:
+def solve_system1(
+    d12: float, b1: ArrayLike, b2: ArrayLike, p1_3: ArrayLike, p2_4: ArrayLike, d34: float
+) -> SolverResult:
     """All real solutions of System 1 from the paper's quantities.
 
     Parameters

@@ -16,6 +16,7 @@ rotation comes from :func:`markercl.minimal.mutual.solve_alpha_linear`, then
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.minimal._base import bearing1_initial, check_base_form, finite
 from markercl.minimal.mutual import cross3, mutual_basis, rotation_family, solve_alpha_linear
@@ -27,7 +28,7 @@ __all__ = ["solve_system2", "system2"]
 _PARALLEL_TOL = 1e-12
 
 
-def solve_system2(b1, b2, b3, p1_3, p2_4) -> SolverResult:
+def solve_system2(b1: ArrayLike, b2: ArrayLike, b3: ArrayLike, p1_3: ArrayLike, p2_4: ArrayLike) -> SolverResult:
     """All real solutions of System 2 from the paper's quantities.
 
     Parameters

@@ -31,6 +31,7 @@ from their starting points (``1p5 || 1p3`` and ``2p6 || 2p4``).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.minimal._base import check_base_form, finite
 from markercl.minimal.mutual import cross3, mutual_basis, rotation_family
@@ -113,7 +114,16 @@ def _newton_eqs_22_23(basis, b1, data, d12, alpha, iterations=4):
     return d12, alpha
 
 
-def solve_system5(b1, b2, p1_3, p2_4, d34: float, p1_5, p2_6, d56: float) -> SolverResult:
+def solve_system5(
+    b1: ArrayLike,
+    b2: ArrayLike,
+    p1_3: ArrayLike,
+    p2_4: ArrayLike,
+    d34: float,
+    p1_5: ArrayLike,
+    p2_6: ArrayLike,
+    d56: float,
+) -> SolverResult:
     """All real solutions of System 5 from the paper's quantities.
 
     Parameters

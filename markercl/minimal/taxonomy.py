@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import itertools
 import re
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import cache, lru_cache
 
@@ -109,7 +110,7 @@ STEP_SETS = (
 _ORDER = {s: i for i, s in enumerate(STEP_SETS)}
 
 
-def constraints(comb) -> int:
+def constraints(comb: frozenset | Sequence[frozenset]) -> int:
     """Number of scalar constraints of a step set or of a combination."""
     if isinstance(comb, frozenset):
         return sum(WEIGHT[k] for k in comb)
@@ -120,7 +121,7 @@ def _swap_set(s: frozenset) -> frozenset:
     return frozenset({"b1": "b2", "b2": "b1"}.get(k, k) for k in s)
 
 
-def swap_robots(comb) -> tuple:
+def swap_robots(comb: Sequence[frozenset]) -> tuple:
     """Lemma 1, operation 1: rename robot 1 as robot 2 and vice versa."""
     return tuple(_swap_set(s) for s in comb)
 
@@ -129,7 +130,7 @@ def _sorted_key(comb) -> tuple[int, ...]:
     return tuple(sorted(_ORDER[s] for s in comb))
 
 
-def canonical(comb) -> tuple[int, ...]:
+def canonical(comb: Sequence[frozenset]) -> tuple[int, ...]:
     """Key of the Lemma-1 class of ``comb``: equal keys <=> equivalent combinations.
 
     The key is the sorted tuple of step-set indices (reordering the steps does
@@ -138,7 +139,7 @@ def canonical(comb) -> tuple[int, ...]:
     return min(_sorted_key(comb), _sorted_key(swap_robots(comb)))
 
 
-def equivalence(comb, target) -> str | None:
+def equivalence(comb: Sequence[frozenset], target: Sequence[frozenset]) -> str | None:
     """How ``comb`` turns into ``target`` by Lemma 1, or None if it does not.
 
     Returns ``"identical"``, ``"reorder"``, ``"swap"`` or ``"swap+reorder"``
@@ -161,7 +162,7 @@ def equivalence(comb, target) -> str | None:
 # --------------------------------------------------------------------------- notation
 
 
-def paper_notation(comb) -> str:
+def paper_notation(comb: Sequence[frozenset]) -> str:
     """The paper's notation, e.g. ``{d12, b1, b2; d34}`` (steps separated by ``;``).
 
     Time step ``t`` (1-based) pairs poses ``i = 2t-1`` (robot 1) and
@@ -242,7 +243,7 @@ class TreeNode:
     def notation(self) -> str:
         return paper_notation(self.combination)
 
-    def walk(self):
+    def walk(self) -> Iterator[TreeNode]:
         """This node and all its descendants, depth first, in tree order."""
         yield self
         for c in self.children:
@@ -360,7 +361,7 @@ def _class_index() -> dict:
     return {canonical(s.combination): s for s in base_systems()}
 
 
-def classify(comb) -> BaseSystem | None:
+def classify(comb: Sequence[Iterable[str]]) -> BaseSystem | None:
     """The base system equivalent to ``comb``; None when it is not minimal."""
     comb = tuple(frozenset(s) for s in comb)
     if constraints(comb) != N_UNKNOWNS:
@@ -368,7 +369,7 @@ def classify(comb) -> BaseSystem | None:
     return _class_index().get(canonical(comb))
 
 
-def enumerate_ordered(max_constraints: int = N_UNKNOWNS):
+def enumerate_ordered(max_constraints: int = N_UNKNOWNS) -> Iterator[tuple]:
     """Every ordered combination of the 7 step sets with at most ``max_constraints``.
 
     This is the paper's "naive analysis" (at most 6 time steps, 7 choices
