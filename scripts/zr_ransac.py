@@ -1,8 +1,11 @@
 #!/usr/bin/env python
 """RANSAC over the Zhou-Roumeliotis minimal solvers + least squares, on simulated data with outliers.
 
-For each seed: 20 time steps with all three measurements (60 single
-measurements), bearings uniform in a cone of half-angle sigma_b, Gaussian
+For each seed: 20 time steps with the measurements of ``--pattern`` at every
+step (``all``: distance and both bearings, 60 single measurements, sampled
+with System 2; ``d,b1``: no mutual bearing, System 6; ``b1``: robot 1's
+bearings only, System 8 by homotopy; ``d``: distances only, System 14 by
+homotopy), bearings uniform in a cone of half-angle sigma_b, Gaussian
 distances sigma_d, a fraction of the measurements replaced by outliers
 (uniform random bearings, distances uniform in [0.5, 30] m). Reports per
 setting: outliers accepted (inconsistent with the truth), good measurements
@@ -12,8 +15,8 @@ the error under the noise-propagated covariance (chi^2 with 6 dof: mean 6).
 
 Usage::
 
-    python scripts/zr_ransac.py                  # 200 seeds per setting
-    python scripts/zr_ransac.py --seeds 20
+    python scripts/zr_ransac.py                  # 200 seeds per setting, all measurements
+    python scripts/zr_ransac.py --pattern b1 --seeds 20
 """
 
 from __future__ import annotations
@@ -41,11 +44,14 @@ def steps_with_good_mutual(problem, bad) -> int:
     return sum(1 for kinds in good.values() if {"b1", "b2"} <= kinds)
 
 
-def one(seed, sigma_b, fraction, n_steps=20, threshold=3.0):
+PATTERNS = {"all": ("d", "b1", "b2"), "d,b1": ("d", "b1"), "b1": ("b1",), "d": ("d",)}
+
+
+def one(seed, sigma_b, fraction, n_steps=20, threshold=3.0, pattern=("d", "b1", "b2")):
     rng = np.random.default_rng(seed)
     sigma_d = 10 * sigma_b
     sc = random_scenario(rng, n_steps)
-    clean = measure(sc, {k: ("d", "b1", "b2") for k in range(n_steps)}, rng=rng, sigma_b=sigma_b, sigma_d=sigma_d)
+    clean = measure(sc, {k: pattern for k in range(n_steps)}, rng=rng, sigma_b=sigma_b, sigma_d=sigma_d)
     problem, bad = with_outliers(rng, clean, fraction)
     t0 = time.perf_counter()
     out = estimate_pose(problem, sigma_b, sigma_d, rng=rng, options=RansacOptions(threshold=threshold))
@@ -75,16 +81,20 @@ def one(seed, sigma_b, fraction, n_steps=20, threshold=3.0):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=200)
+    ap.add_argument("--pattern", choices=sorted(PATTERNS), default="all")
+    ap.add_argument("--fractions", type=float, nargs="+", default=[0.0, 0.25, 0.5])
+    ap.add_argument("--sigmas", type=float, nargs="+", default=[0.002, 0.01])
     args = ap.parse_args(argv)
+    pattern = PATTERNS[args.pattern]
     print(
         "| sigma_b (rad) | outliers | failed (status) | outliers accepted | good missed | RANSAC iterations "
         "(median) | max diff to LS optimum | rot. error median (rad) | pos. error median (m) | "
         "mean Mahalanobis^2 (expect 6) | time median (ms) |"
     )
     print("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for sigma_b in (0.002, 0.01):
-        for fraction in (0.0, 0.25, 0.5):
-            every = [one(1000 + s, sigma_b, fraction) for s in range(args.seeds)]
+    for sigma_b in args.sigmas:
+        for fraction in args.fractions:
+            every = [one(1000 + s, sigma_b, fraction, pattern=pattern) for s in range(args.seeds)]
             rs = [r for r in every if r["status"] == "ok"]
             failed = [r for r in every if r["status"] != "ok"]
             note = ", ".join(sorted({r["status"] for r in failed}))
@@ -100,7 +110,10 @@ def main(argv=None) -> int:
                 f"{1e3 * np.median([r['seconds'] for r in every]):.0f} |",
                 flush=True,
             )
-    print(f"\n(command: python scripts/zr_ransac.py --seeds {args.seeds})")
+    print(
+        f"\n(command: python scripts/zr_ransac.py --pattern {args.pattern} --seeds {args.seeds} "
+        f"--fractions {' '.join(map(str, args.fractions))} --sigmas {' '.join(map(str, args.sigmas))})"
+    )
     return 0
 
 

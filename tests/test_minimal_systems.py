@@ -194,6 +194,15 @@ def test_systems_6_7_no_real_root_when_the_lengths_cannot_match(system):
     assert found == 100
 
 
+@pytest.mark.parametrize("system", sorted(HOMOTOPY_SYSTEMS))
+def test_homotopy_systems_rotation_free_when_robot_2_never_moves(system):
+    comb = base_system(system).combination
+    sc = random_scenario(np.random.default_rng(10), len(comb))
+    sc = Scenario(sc.R1_k, sc.p1_k, sc.R2_k, np.zeros_like(sc.p2_k), sc.R_12, sc.t_12)
+    res = SOLVERS[system].solve(measure_combination(sc, comb))
+    assert res.status == "rotation_free" and res.solutions == ()
+
+
 # --------------------------------------------------------------------------- the shipped start systems
 
 

@@ -142,6 +142,10 @@ def solve_by_homotopy(number: int, problem: Problem) -> SolverResult:
         return SolverResult(number, "invalid_input")
     f, P0, X0 = start_system(number)
     L = data.scale
+    if not np.abs(data.q).max() > 1e-9 * L:
+        # robot 2 never moved: C enters only through robot 2's bearings (two constraints at most in
+        # these systems), so a rotation is free
+        return SolverResult(number, "rotation_free", (), {"reason": "robot 2 did not move (all 2p_j = 0)"})
     inst = f.instance_data(
         u0=data.u[0],
         p=data.d[0] * data.u[0] / L if f.first == "p" else None,
