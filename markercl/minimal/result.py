@@ -111,28 +111,26 @@ class PoseFamily:
         point = point - (point @ axis) * axis + (t0 @ axis) * axis  # the point nearest t0 along the line
         return PoseFamily(np.asarray(R0), np.asarray(t0), axis, point, self.inconsistency)
 
-    def distance_to(self, R: np.ndarray, t: np.ndarray, samples: int = 720) -> tuple[float, float]:
-        """``(rotation error (rad), position error (m))`` of the member nearest a pose (by sampling, then refined)."""
-        best = None
-        thetas = np.linspace(-math.pi, math.pi, samples, endpoint=False)
-        for th in thetas:
-            Rm, tm = self.pose(float(th))
-            e = float(np.linalg.norm(Rm - R)) + float(np.linalg.norm(tm - t))
-            if best is None or e < best[0]:
-                best = (e, float(th))
-        lo, hi = best[1] - 2 * math.pi / samples, best[1] + 2 * math.pi / samples
-        for _ in range(60):  # golden-section refinement
-            a = hi - (hi - lo) / 1.618033988749895
-            b = lo + (hi - lo) / 1.618033988749895
-            fa = sum(float(np.linalg.norm(x - y)) for x, y in zip(self.pose(a), (R, t)))
-            fb = sum(float(np.linalg.norm(x - y)) for x, y in zip(self.pose(b), (R, t)))
-            if fa < fb:
-                hi = b
-            else:
-                lo = a
-        Rm, tm = self.pose(0.5 * (lo + hi))
-        f = float(np.linalg.norm(Rm - R))
-        return 2.0 * math.asin(min(1.0, f / (2.0 * math.sqrt(2.0)))), float(np.linalg.norm(tm - t))
+    def distance_to(self, R: np.ndarray, t: np.ndarray) -> tuple[float, float]:
+        """``(rotation error (rad), position error (m))`` of the member nearest a pose ``(R, t)``.
+
+        "Nearest" minimises ``|R(theta) - R|_F^2 + |t(theta) - t|^2``, which is
+        ``const - (alpha + beta cos(theta) + gamma sin(theta))`` for a rotation
+        about a line: three evaluations give ``beta, gamma``, the minimum is at
+        ``theta = atan2(gamma, beta)``.
+        """
+        R, t = np.asarray(R, float), np.asarray(t, float)
+
+        def f(theta):
+            Rm, tm = self.pose(theta)
+            return -(float(np.sum((Rm - R) ** 2)) + float(np.sum((tm - t) ** 2)))
+
+        f0, f1, f2 = f(0.0), f(0.5 * math.pi), f(math.pi)
+        alpha = 0.5 * (f0 + f2)
+        theta = math.atan2(f1 - alpha, 0.5 * (f0 - f2))
+        Rm, tm = self.pose(theta)
+        fro = float(np.linalg.norm(Rm - R))
+        return 2.0 * math.asin(min(1.0, fro / (2.0 * math.sqrt(2.0)))), float(np.linalg.norm(tm - t))
 
 
 @dataclass(frozen=True)
