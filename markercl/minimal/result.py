@@ -44,17 +44,16 @@ STATUSES = {
 class Solution:
     """One real solution of a minimal problem.
 
-    Attributes
-    ----------
-    R_12 : (3, 3) rotation, robot-2-initial vectors into robot-1-initial (the paper's C).
-    t_12 : (3,) robot 2's initial position in robot 1's initial frame (the paper's p).
-    feasible : the implied distances are all positive, i.e. the solution
-        satisfies the measurement equations with the bearings pointing the
-        measured way. A real root with a negative distance satisfies the
-        paper's polynomial equations (the bearings as lines) but not the
-        measurements; the paper counts it among the real solutions (Fig. 5).
-    distances : the distances the solver computed on the way (e.g. ``d12``,
-        ``d34`` for System 2), in the order of the system's time steps.
+    Attributes:
+        R_12: (3, 3) rotation, robot-2-initial vectors into robot-1-initial (the paper's C).
+        t_12: (3,) robot 2's initial position in robot 1's initial frame (the paper's p).
+        feasible: the implied distances are all positive, i.e. the solution
+            satisfies the measurement equations with the bearings pointing the
+            measured way. A real root with a negative distance satisfies the
+            paper's polynomial equations (the bearings as lines) but not the
+            measurements; the paper counts it among the real solutions (Fig. 5).
+        distances: the distances the solver computed on the way (e.g. ``d12``,
+            ``d34`` for System 2), in the order of the system's time steps.
     """
 
     R_12: np.ndarray

@@ -31,17 +31,17 @@ def solve_system1(
 ) -> SolverResult:
     """All real solutions of System 1 from the paper's quantities.
 
-    Parameters
-    ----------
-    d12 : distance at the first step (metres, > 0).
-    b1 : (3,) unit bearing robot 1 -> robot 2 at the first step, frame {1}.
-    b2 : (3,) unit bearing robot 2 -> robot 1 at the first step, frame {2}.
-    p1_3 : (3,) ``{}^1p_3``, robot 1's position at the second step in frame {1}.
-    p2_4 : (3,) ``{}^2p_4``, robot 2's position at the second step in frame {2}.
-    d34 : distance at the second step.
+    Args:
+        d12: distance at the first step (metres, > 0).
+        b1: (3,) unit bearing robot 1 -> robot 2 at the first step, frame {1}.
+        b2: (3,) unit bearing robot 2 -> robot 1 at the first step, frame {2}.
+        p1_3: (3,) ``{}^1p_3``, robot 1's position at the second step in frame {1}.
+        p2_4: (3,) ``{}^2p_4``, robot 2's position at the second step in frame {2}.
+        d34: distance at the second step.
 
-    Returns a :class:`SolverResult` with up to two :class:`Solution` s
-    ``(R_12, t_12) = (C, p)``.
+    Returns:
+        A :class:`SolverResult` with up to two :class:`Solution` s
+        ``(R_12, t_12) = (C, p)``.
     """
     b1, b2 = np.asarray(b1, float), np.asarray(b2, float)
     p1_3, p2_4 = np.asarray(p1_3, float), np.asarray(p2_4, float)

@@ -31,15 +31,15 @@ _PARALLEL_TOL = 1e-12
 def solve_system2(b1: ArrayLike, b2: ArrayLike, b3: ArrayLike, p1_3: ArrayLike, p2_4: ArrayLike) -> SolverResult:
     """All real solutions of System 2 from the paper's quantities.
 
-    Parameters
-    ----------
-    b1 : (3,) unit bearing robot 1 -> robot 2 at the first step, frame {1}.
-    b2 : (3,) unit bearing robot 2 -> robot 1 at the first step, frame {2}.
-    b3 : (3,) unit bearing robot 1 -> robot 2 at the second step, **in frame {1}**
-        (``b3 := {}^1_3C {}^3b_4``).
-    p1_3, p2_4 : (3,) ``{}^1p_3`` and ``{}^2p_4``, the robots' positions at the second step.
+    Args:
+        b1: (3,) unit bearing robot 1 -> robot 2 at the first step, frame {1}.
+        b2: (3,) unit bearing robot 2 -> robot 1 at the first step, frame {2}.
+        b3: (3,) unit bearing robot 1 -> robot 2 at the second step, **in frame {1}**
+            (``b3 := {}^1_3C {}^3b_4``).
+        p1_3, p2_4: (3,) ``{}^1p_3`` and ``{}^2p_4``, the robots' positions at the second step.
 
-    Returns up to two solutions; ``Solution.distances = (d12, d34)``.
+    Returns:
+        A :class:`SolverResult` with up to two solutions; ``Solution.distances = (d12, d34)``.
     """
     b1, b2, b3 = (np.asarray(x, float) for x in (b1, b2, b3))
     p1_3, p2_4 = np.asarray(p1_3, float), np.asarray(p2_4, float)

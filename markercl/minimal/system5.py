@@ -126,19 +126,19 @@ def solve_system5(
 ) -> SolverResult:
     """All real solutions of System 5 from the paper's quantities.
 
-    Parameters
-    ----------
-    b1 : (3,) unit bearing robot 1 -> robot 2 at the first step, frame {1}.
-    b2 : (3,) unit bearing robot 2 -> robot 1 at the first step, frame {2}.
-    p1_3, p2_4 : (3,) the robots' positions at the second step (frames {1}, {2}).
-    d34 : distance at the second step.
-    p1_5, p2_6 : (3,) the robots' positions at the third step.
-    d56 : distance at the third step.
+    Args:
+        b1: (3,) unit bearing robot 1 -> robot 2 at the first step, frame {1}.
+        b2: (3,) unit bearing robot 2 -> robot 1 at the first step, frame {2}.
+        p1_3, p2_4: (3,) the robots' positions at the second step (frames {1}, {2}).
+        d34: distance at the second step.
+        p1_5, p2_6: (3,) the robots' positions at the third step.
+        d56: distance at the third step.
 
-    Returns up to four solutions; ``Solution.distances = (d12, d34, d56)``;
-    a root ``d12 <= 0`` gives an infeasible solution (bearings reversed).
-    ``details`` holds ``L`` (the 2x2 matrix of eq. 26), ``det``, the quartic
-    coefficients (low -> high) and all its complex roots.
+    Returns:
+        A :class:`SolverResult` with up to four solutions; ``Solution.distances
+        = (d12, d34, d56)``; a root ``d12 <= 0`` gives an infeasible solution
+        (bearings reversed). ``details`` holds ``L`` (the 2x2 matrix of eq. 26),
+        ``det``, the quartic coefficients (low -> high) and all its complex roots.
     """
     b1, b2 = np.asarray(b1, float), np.asarray(b2, float)
     p1_3, p2_4, p1_5, p2_6 = (np.asarray(x, float) for x in (p1_3, p2_4, p1_5, p2_6))
