@@ -235,3 +235,29 @@ def test_cli_no_real_solution_prints_an_empty_list_and_a_note(tmp_path):
 def test_cli_missing_file(tmp_path):
     r = _run(tmp_path / "nope.json")
     assert r.exit_code == 1 and "nope.json: file not found" in r.output
+
+
+@pytest.mark.parametrize("system", range(1, 15))
+def test_cli_answers_every_base_system_in_a_swapped_reordered_form(tmp_path, system):
+    from markercl.minimal import base_system
+    from markercl.minimal.taxonomy import swap_robots
+
+    comb = swap_robots(base_system(system).combination)[::-1]  # robots swapped, steps reversed
+    sc = random_scenario(np.random.default_rng(50 + system), len(comb) + 1)
+    obj = problem_to_dict(measure(sc, dict(zip(range(1, len(comb) + 1), comb))))
+    r = _run(_write(tmp_path, obj))
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert out["system"] == system
+    assert set(out) == ({"system", "solutions", "family"} if system in (3, 4) else {"system", "solutions"})
+    if system in (3, 4):
+        return
+    for s in out["solutions"]:
+        assert set(s) == {"p", "R"}
+
+    class Sol:
+        def __init__(self, d):
+            self.t_12, self.R_12 = np.array(d["p"]), np.array(d["R"])
+
+    best, err = closest_solution([Sol(s) for s in out["solutions"]], sc)
+    assert best is not None and err[0] <= POSE_EXACT_RAD and err[1] <= POSE_EXACT_M
