@@ -190,7 +190,7 @@ def polish(
     """
     C, p = C.copy(), p.copy()
     g, G = equations(data, C, p)
-    tiny = 4 * np.finfo(float).eps
+    tiny = 16 * np.finfo(float).eps
     for _ in range(iterations):
         nrm = np.abs(g).max(axis=1)
         todo = nrm > tiny
@@ -214,6 +214,8 @@ def polish(
             break
         b = idx[better]
         C[b], p[b], g[b], G[b] = Cn[better], pn[better], gn[better], Gn[better]
+        if np.abs(step).max() < 1e-12:  # quadratic convergence: the next step would be ~1e-24
+            break
     return C, p, g
 
 
