@@ -90,12 +90,16 @@ class TrackOptions:
 
 @dataclass(frozen=True)
 class TrackResult:
-    """Endpoints ``x (N, n)`` complex, ``status (N,)`` (SUCCESS / FAILED / DIVERGED), steps taken ``(N,)``."""
+    """Endpoints ``x (N, n)`` complex, ``status (N,)`` (SUCCESS / FAILED / DIVERGED), steps taken ``(N,)``.
+
+    ``t (N,)``: where each path stopped (1 for the successful ones).
+    """
 
     x: np.ndarray
     status: np.ndarray
     steps: np.ndarray
     iterations: int
+    t: np.ndarray | None = None
 
 
 class _Homotopy:
@@ -213,6 +217,7 @@ def track(
     N, n = X.shape
     status = np.zeros(N, dtype=np.int64)
     steps = np.zeros(N, dtype=np.int64)
+    T = np.zeros(N)
     iterations = 0
     with np.errstate(all="ignore"):
         # the working set: the paths still running, compacted when half of them have stopped
@@ -228,7 +233,7 @@ def track(
             if nrun == 0:
                 break
             if nrun <= len(W) // 2:
-                X[W], status[W], steps[W] = x, st, nst
+                X[W], status[W], steps[W], T[W] = x, st, nst, t
                 keep = np.flatnonzero(run)
                 W, x, t, h, v, st, nst = W[keep], x[keep], t[keep], h[keep], v[keep], st[keep], nst[keep]
                 run = np.ones(len(W), dtype=bool)
@@ -291,13 +296,13 @@ def track(
             st[ok & (_norm(x) > o.x_max)] = DIVERGED
             st[rej & (h < o.h_min)] = FAILED
             st[(st == RUNNING) & (nst >= o.max_steps)] = FAILED
-        X[W], status[W], steps[W] = x, st, nst
+        X[W], status[W], steps[W], T[W] = x, st, nst, t
         # Newton at t = 1 on the target system
         fin = np.flatnonzero(status == SUCCESS)
         if len(fin):
             X[fin], conv = newton(H, X[fin], np.ones(len(fin)), o.final_tol, o.max_final)
             status[fin[~conv]] = FAILED
-    return TrackResult(X, status, steps, iterations)
+    return TrackResult(X, status, steps, iterations, T)
 
 
 def newton(H: _Homotopy, x: np.ndarray, t: np.ndarray, tol: float, max_iter: int) -> tuple[np.ndarray, np.ndarray]:

@@ -19,8 +19,10 @@ correspond one to one. A path that fails (its step collapses near a
 near-singularity) or that lands on another path's endpoint (path jumping
 near two close solutions) is tracked again along the same route with a
 100 and then 10^4 times smaller predictor error; if that does not resolve
-it, every path takes another route (up to three). Every endpoint reached is
-a candidate. Real endpoints
+it, every path takes another route (up to three). A path still failing that
+stopped beyond ``t = 0.8`` gets Newton's method on the problem from where it
+stopped (an endgame for nearly singular solutions). Every endpoint reached
+is a candidate. Real endpoints
 are polished by Newton's method on the measurement equations in real
 arithmetic and kept only when the equations hold to
 :data:`markercl.minimal.equations.RESIDUAL_TOL`
@@ -37,7 +39,7 @@ import numpy as np
 from markercl.minimal._base import check_base_form
 from markercl.minimal.equations import base_data, finalize
 from markercl.minimal.formulation import Formulation, formulation
-from markercl.minimal.homotopy import SUCCESS, TrackOptions, solve_parameter_homotopy
+from markercl.minimal.homotopy import SUCCESS, TrackOptions, _Homotopy, newton, solve_parameter_homotopy
 from markercl.minimal.problem import Problem
 from markercl.minimal.result import SolverResult
 from markercl.minimal.taxonomy import base_system
@@ -165,21 +167,32 @@ def solve_by_homotopy(number: int, problem: Problem) -> SolverResult:
         # route, more closely; only if that does not resolve it, all paths take another route
         X = np.array(X0, dtype=complex)
         ok = np.zeros(N, dtype=bool)
+        tstop = np.zeros(N)
         todo = np.arange(N)
         for options in (_OPTIONS,) + _RETRY_OPTIONS:
             attempts += 1
             res = solve_parameter_homotopy(f.system, P0, X0[todo], P1, gamma, options)
             X[todo] = res.x
+            tstop[todo] = res.t
             ok[todo] = res.status == SUCCESS
             todo = np.flatnonzero(~_isolated(X, ok))
             if len(todo) == 0:
                 break
         score = N - len(todo)
         if best is None or score > best[0]:
-            best = (score, X, ok)
+            best = (score, X, ok, tstop, gamma)
         if len(todo) == 0:
             break
-    _, X, ok = best
+    _, X, ok, tstop, gamma = best
+    if not ok.all():
+        # endgame for paths that stopped close to the end (near a nearly singular solution, e.g. two
+        # real solutions about to merge): Newton on the target from where they stopped
+        late = np.flatnonzero(~ok & (tstop > 0.8))
+        if len(late):
+            H = _Homotopy(f.system, f.system.line_coefficients(P0, P1), gamma)
+            xe, conv = newton(H, X[late], np.ones(len(late)), 1e-13, 30)
+            X[late[conv]] = xe[conv]
+            ok[late[conv]] = True
     # every endpoint reached is a candidate, coinciding ones too: two close solutions of the target
     # (a near-double root) coincide to the tolerance along every route, and one may be the truth
     Xok = X[ok]
