@@ -31,6 +31,7 @@ from their starting points (``1p5 || 1p3`` and ``2p6 || 2p4``).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.minimal._base import check_base_form, finite
 from markercl.minimal.mutual import cross3, mutual_basis, rotation_family
@@ -113,22 +114,31 @@ def _newton_eqs_22_23(basis, b1, data, d12, alpha, iterations=4):
     return d12, alpha
 
 
-def solve_system5(b1, b2, p1_3, p2_4, d34: float, p1_5, p2_6, d56: float) -> SolverResult:
+def solve_system5(
+    b1: ArrayLike,
+    b2: ArrayLike,
+    p1_3: ArrayLike,
+    p2_4: ArrayLike,
+    d34: float,
+    p1_5: ArrayLike,
+    p2_6: ArrayLike,
+    d56: float,
+) -> SolverResult:
     """All real solutions of System 5 from the paper's quantities.
 
-    Parameters
-    ----------
-    b1 : (3,) unit bearing robot 1 -> robot 2 at the first step, frame {1}.
-    b2 : (3,) unit bearing robot 2 -> robot 1 at the first step, frame {2}.
-    p1_3, p2_4 : (3,) the robots' positions at the second step (frames {1}, {2}).
-    d34 : distance at the second step.
-    p1_5, p2_6 : (3,) the robots' positions at the third step.
-    d56 : distance at the third step.
+    Args:
+        b1: (3,) unit bearing robot 1 -> robot 2 at the first step, frame {1}.
+        b2: (3,) unit bearing robot 2 -> robot 1 at the first step, frame {2}.
+        p1_3, p2_4: (3,) the robots' positions at the second step (frames {1}, {2}).
+        d34: distance at the second step.
+        p1_5, p2_6: (3,) the robots' positions at the third step.
+        d56: distance at the third step.
 
-    Returns up to four solutions; ``Solution.distances = (d12, d34, d56)``;
-    a root ``d12 <= 0`` gives an infeasible solution (bearings reversed).
-    ``details`` holds ``L`` (the 2x2 matrix of eq. 26), ``det``, the quartic
-    coefficients (low -> high) and all its complex roots.
+    Returns:
+        A :class:`SolverResult` with up to four solutions; ``Solution.distances
+        = (d12, d34, d56)``; a root ``d12 <= 0`` gives an infeasible solution
+        (bearings reversed). ``details`` holds ``L`` (the 2x2 matrix of eq. 26),
+        ``det``, the quartic coefficients (low -> high) and all its complex roots.
     """
     b1, b2 = np.asarray(b1, float), np.asarray(b2, float)
     p1_3, p2_4, p1_5, p2_6 = (np.asarray(x, float) for x in (p1_3, p2_4, p1_5, p2_6))
