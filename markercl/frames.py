@@ -14,6 +14,11 @@ Pairing (``dataset.yaml`` ``pairing``, ``docs/datasets.md``):
     The k-th frame of A with the k-th frame of B (sorted by name; the usual
     choice for two videos started together).
 
+Sources: a run walks a :class:`FrameSource`, a stream of :class:`SourceFrame` items (the
+frame's name, each camera's own timestamp, and each image or a reference to read it).
+:class:`DatasetSource` is the source of a ``dataset.yaml`` with image folders or videos;
+another source (a ROS bag, a live camera) yields the same items, and nothing after it changes.
+
 Reading: images in PNG, JPEG, TIFF, BMP, PNM, 8 or 16 bit, grey or colour;
 videos through OpenCV's ``VideoCapture``. Problems are reported as a
 :class:`FrameReadError` whose ``status`` is the machine-readable reason that
@@ -28,6 +33,8 @@ import csv
 import math
 import os
 import re
+from abc import ABC, abstractmethod
+from collections.abc import Container, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,7 +54,11 @@ __all__ = [
     "timestamp_from_stem",
     "pair_frames",
     "read_image",
+    "check_image",
     "VideoReader",
+    "SourceFrame",
+    "FrameSource",
+    "DatasetSource",
 ]
 
 
@@ -507,3 +518,131 @@ class VideoReader:
 
     def close(self):
         self._cap.release()
+
+
+# ------------------------------------------------------------------ sources
+@dataclass(frozen=True, eq=False)
+class SourceFrame:
+    """One item of a :class:`FrameSource`: a frame pair as a run sees it.
+
+    ``pair`` names the frame and gives each camera's :class:`FrameRef` with that image's own
+    timestamp (``pair.a.timestamp``, ``pair.b.timestamp``; ``pair.timestamp`` is the pair's, A's
+    when known). An image is either already decoded (``image_a`` / ``image_b``: videos and other
+    sources that must be decoded in order, in the process that reads them) or read later from its
+    reference by :meth:`images` (image files: read by the worker that processes the frame).
+    ``error_a`` / ``error_b`` hold a decoding failure of the source, reported when the frame is
+    processed.
+    """
+
+    pair: FramePair
+    image_a: np.ndarray | None = None
+    image_b: np.ndarray | None = None
+    error_a: FrameReadError | None = None
+    error_b: FrameReadError | None = None
+
+    @property
+    def frame(self) -> str:
+        return self.pair.frame
+
+    @property
+    def time_a(self) -> float | None:
+        """Rig A's image time (seconds), when known."""
+        return None if self.pair.a is None else self.pair.a.timestamp
+
+    @property
+    def time_b(self) -> float | None:
+        """Rig B's image time (seconds), when known."""
+        return None if self.pair.b is None else self.pair.b.timestamp
+
+    def images(self, size_a: tuple[int, int] | None, size_b: tuple[int, int] | None) -> tuple[np.ndarray, np.ndarray]:
+        """Both images, checked against the calibrations' ``(width, height)``.
+
+        Raises:
+            FrameReadError: an image is missing, unreadable, empty or of the wrong size.
+        """
+        return (
+            _one_image("A", self.pair.a, self.image_a, self.error_a, size_a),
+            _one_image("B", self.pair.b, self.image_b, self.error_b, size_b),
+        )
+
+
+def _one_image(which: str, ref: FrameRef | None, img, error, size) -> np.ndarray:
+    if ref is None:
+        raise FrameReadError("missing_image", f"no image from camera {which} for this frame")
+    if error is not None:
+        raise error
+    if img is not None:
+        return check_image(img, f"{ref.path}#{ref.index}" if ref.is_video else ref.path, size)
+    if ref.is_video:
+        raise FrameReadError("unreadable_image", f"{ref.path}: frame {ref.index} was not decoded")
+    return read_image(ref.path, size)
+
+
+class FrameSource(ABC):
+    """A stream of frame pairs, in the order they are to be processed (time order).
+
+    A source knows its frames before it is read (:attr:`report`: the pairs, their number, what
+    could not be paired), and :meth:`frames` yields them as :class:`SourceFrame` items, decoding
+    in order what cannot be read at random (videos, bags). Frames named in ``skip`` (those a
+    resumed run already has) are yielded by no one and cost (almost) nothing.
+    """
+
+    report: PairingReport
+
+    def __len__(self) -> int:
+        return len(self.report.pairs)
+
+    @property
+    def decodes_in_order(self) -> bool:
+        """Whether :meth:`frames` decodes images itself (then it runs in the main process and
+        hands the pixels to the workers); ``False``: workers read the files."""
+        return False
+
+    @abstractmethod
+    def frames(self, skip: Container[str] = ()) -> Iterator[SourceFrame]:
+        """The frames not in ``skip``, in order."""
+
+
+class DatasetSource(FrameSource):
+    """The frames of a ``dataset.yaml``: image folders or videos, paired as ``ds.pairing`` says.
+
+    Video frames are decoded here, in order, one reader per video; image files are left to be
+    read by whoever processes the frame.
+    """
+
+    def __init__(self, ds: Dataset, report: PairingReport | None = None):
+        self.dataset = ds
+        self.report = pair_frames(ds) if report is None else report
+
+    @property
+    def decodes_in_order(self) -> bool:
+        return self.dataset.a.is_video or self.dataset.b.is_video
+
+    def frames(self, skip: Container[str] = ()) -> Iterator[SourceFrame]:
+        if not self.decodes_in_order:
+            for p in self.report.pairs:
+                if p.frame not in skip:
+                    yield SourceFrame(p)
+            return
+        readers: dict[Path, VideoReader] = {}
+        try:
+            for p in self.report.pairs:
+                if p.frame in skip:
+                    continue
+                decoded = []
+                for ref in (p.a, p.b):
+                    if ref is None or not ref.is_video:
+                        decoded.append((None, None))
+                        continue
+                    r = readers.get(ref.path)
+                    if r is None:
+                        r = readers[ref.path] = VideoReader(ref.path)
+                    try:
+                        decoded.append((r.read(ref.index), None))
+                    except FrameReadError as exc:
+                        decoded.append((None, exc))
+                (ia, ea), (ib, eb) = decoded
+                yield SourceFrame(p, image_a=ia, image_b=ib, error_a=ea, error_b=eb)
+        finally:
+            for r in readers.values():
+                r.close()

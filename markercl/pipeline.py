@@ -27,27 +27,29 @@ keeps what it wrote and can be resumed.
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
-import os
-import sys
 import time
 import traceback
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from markercl.dataset import Dataset
-from markercl.errors import DatasetError, MarkerclError
-from markercl.frames import FramePair, FrameReadError, PairingReport, VideoReader, check_image, pair_frames, read_image
+from markercl.errors import DatasetError
+from markercl.frameloop import run_frames
+from markercl.frames import DatasetSource, FrameReadError, PairingReport, SourceFrame
 from markercl.geometry import quat_xyzw_from_matrix
 from markercl.io.centroids import CentroidTable
-from markercl.io.files import atomic_write_text
 from markercl.io.poses import POSE_COLUMNS, format_float, pose_row, read_poses, write_tum
-from markercl.io.stream import RowStream, partial_path
+from markercl.io.stream import RowStream, RunOutput
 from markercl.rig import Rig
+
+if TYPE_CHECKING:
+    from markercl.detect import DetectorConfig, LedSelection
+    from markercl.solver import MutualPoseResult
 
 __all__ = [
     "SolveOptions",
@@ -57,6 +59,8 @@ __all__ = [
     "process_pair",
     "solve_dataset",
     "solve_centroids_frame",
+    "SolveJob",
+    "CentroidJob",
 ]
 
 OUTPUT_COLUMNS = POSE_COLUMNS + (
@@ -84,8 +88,8 @@ class SolveOptions:
     workers: int | None = None  # None: all cores
     sigma_px: float | None = None  # None: the detector's per-blob estimate
     refine: bool = True
-    detector: object | None = None  # markercl.detect.DetectorConfig; None: defaults
-    chunk: int = 8  # frames per task: temporal continuity holds within a chunk
+    detector: DetectorConfig | None = None  # None: defaults
+    chunk: int = 8  # frames per task: the prior (markercl.frameloop) holds within a chunk
     encode_images: bool = False  # keep JPEG copies of the images (for the rerun logger)
 
 
@@ -95,8 +99,13 @@ class FrameResult:
 
     Shapes: ``R_ab`` (3, 3), ``t_ab`` (3,), ``covariance`` (6, 6),
     ``blobs_a`` / ``blobs_b`` (M, 2) all candidate blobs in A's / B's image,
+    ``blob_sigma_a`` / ``blob_sigma_b`` (M,) their centroid standard deviations (px),
     ``uv_a`` (2, 2) the chosen pixels of [B's L, B's R] in A's image,
     ``uv_b`` (2, 2) of [A's L, A's R] in B's image (NaN where absent).
+
+    Times (seconds, ``None`` where unknown): ``timestamp`` the pair's (A's image time when
+    known, else B's), ``time_a`` / ``time_b`` each image's own, ``skew = time_b - time_a``.
+    A field is ``None`` where that stage did not run (no images read, no detection).
     """
 
     frame: str
@@ -104,6 +113,8 @@ class FrameResult:
     detail: str = ""
     timestamp: float | None = None
     skew: float | None = None
+    time_a: float | None = None
+    time_b: float | None = None
     R_ab: np.ndarray | None = None
     t_ab: np.ndarray | None = None
     residual_px: float | None = None
@@ -111,13 +122,15 @@ class FrameResult:
     n_hypotheses: int | None = None
     blobs_a: np.ndarray | None = None
     blobs_b: np.ndarray | None = None
+    blob_sigma_a: np.ndarray | None = None
+    blob_sigma_b: np.ndarray | None = None
     uv_a: np.ndarray | None = None
     uv_b: np.ndarray | None = None
     labels_by: str = ""
     jpeg_a: bytes | None = None
     jpeg_b: bytes | None = None
     time_ms: float = 0.0
-    selection: object | None = None  # the detector's LedSelection (for the next frame's prior)
+    selection: LedSelection | None = None  # the detector's choice (the next frame's prior)
 
     @property
     def ok(self) -> bool:
@@ -204,30 +217,39 @@ def process_pair(
     rig_a: Rig,
     rig_b: Rig,
     options: SolveOptions = SolveOptions(),
-    prior=None,
+    prior: LedSelection | FrameResult | None = None,
     frame: str = "",
     timestamp: float | None = None,
 ) -> FrameResult:
     """One pair of images already in memory to a :class:`FrameResult`.
 
-    ``img_a`` is rig A's image (it shows B's LEDs), ``img_b`` rig B's.
-    ``prior`` is the previous frame's result (temporal continuity).
+    Args:
+        img_a: rig A's image (it shows B's LEDs); img_b: rig B's.
+        rig_a, rig_b: the rigs.
+        options: see :class:`SolveOptions`.
+        prior: an earlier frame's LED selection (or its :class:`FrameResult`), for the
+            ``temporal`` L/R rule and the region of interest (the rule: :mod:`markercl.frameloop`).
+        frame, timestamp: the frame's name and time, copied to the result.
     """
     from markercl.detect import DetectorConfig, detect_pair
 
     t0 = time.perf_counter()
     cfg = options.detector or DetectorConfig()
+    if isinstance(prior, FrameResult):
+        prior = prior.selection
     # both detections (in a region of interest around the previous LEDs with use_roi) and the choice
-    det = detect_pair(img_a, img_b, rig_a, rig_b, cfg, prior=None if prior is None else prior.selection)
+    det = detect_pair(img_a, img_b, rig_a, rig_b, cfg, prior=prior)
     blobs_a, blobs_b, sel = det.blobs_a, det.blobs_b, det.selection
     base = dict(
         frame=frame,
         timestamp=timestamp,
         blobs_a=blobs_a.uv,
         blobs_b=blobs_b.uv,
-        uv_a=getattr(sel, "uv_a", None),
-        uv_b=getattr(sel, "uv_b", None),
-        labels_by=str(getattr(sel, "labels_by", "")),
+        blob_sigma_a=blobs_a.sigma,
+        blob_sigma_b=blobs_b.sigma,
+        uv_a=sel.uv_a,
+        uv_b=sel.uv_b,
+        labels_by=str(sel.labels_by),
         selection=sel,
     )
     if options.encode_images:
@@ -235,9 +257,7 @@ def process_pair(
 
         base.update(jpeg_a=display_jpeg(img_a), jpeg_b=display_jpeg(img_b))
     if sel.status != "ok":
-        return FrameResult(
-            status=sel.status, detail=getattr(sel, "detail", ""), time_ms=1e3 * (time.perf_counter() - t0), **base
-        )
+        return FrameResult(status=sel.status, detail=sel.detail, time_ms=1e3 * (time.perf_counter() - t0), **base)
     sigma = options.sigma_px
     if sigma is None:
         sigma = np.stack([sel.sigma_a, sel.sigma_b])  # (2 cameras, 2 LEDs)
@@ -248,10 +268,18 @@ def process_pair(
     )
 
 
-def _solve_one(uv_a, uv_b, rig_a, rig_b, sigma, refine: bool, selection=None) -> FrameResult:
+def _solve_one(
+    uv_a: np.ndarray,
+    uv_b: np.ndarray,
+    rig_a: Rig,
+    rig_b: Rig,
+    sigma: float | np.ndarray,
+    refine: bool,
+    selection: LedSelection | None = None,
+) -> FrameResult:
     """Solve one frame from labelled pixels; see :func:`solve_centroids_frame`.
 
-    ``selection`` (a :class:`markercl.detect.LedSelection` of these pixels) hands its rays and
+    ``selection`` (the :class:`markercl.detect.LedSelection` of these pixels) hands its rays and
     closed form to the solver, which then does not compute them again (same result).
     """
     from markercl.solver import solve
@@ -259,8 +287,8 @@ def _solve_one(uv_a, uv_b, rig_a, rig_b, sigma, refine: bool, selection=None) ->
     sig = np.asarray(sigma, dtype=np.float64)
     sig_arg = sig if sig.ndim == 0 else sig.reshape(1, 2, 2)
     extra = {}
-    cf = getattr(selection, "closed_form", None)
-    if cf is not None and getattr(cf, "method", None) == "exact":
+    cf = None if selection is None else selection.closed_form
+    if cf is not None and cf.method == "exact":
         extra = dict(closed_form_init=cf, rays=(selection.rays_a[None], selection.rays_b[None]))
     r = solve(
         np.asarray(uv_a, dtype=np.float64)[None],
@@ -295,24 +323,13 @@ def _solve_one(uv_a, uv_b, rig_a, rig_b, sigma, refine: bool, selection=None) ->
     )
 
 
-def _n_hypotheses(r) -> int | None:
-    hyp = getattr(r, "hypotheses", None)
-    if hyp is None:
-        return None
-    valid = getattr(hyp, "valid", None)
-    if valid is not None:
-        return int(np.asarray(valid)[0].sum())
-    return None
+def _n_hypotheses(r: MutualPoseResult) -> int:
+    """Candidate poses the geometry admitted (valid hypotheses of the one frame)."""
+    return int(np.asarray(r.hypotheses.valid)[0].sum())
 
 
-def _detail(r) -> str:
-    d = getattr(r, "detail", None)
-    if d is None:
-        return ""
-    try:
-        return str(d[0])
-    except (TypeError, IndexError):
-        return str(d)
+def _detail(r: MutualPoseResult) -> str:
+    return str(r.detail[0])
 
 
 def solve_centroids_frame(
@@ -365,110 +382,71 @@ def solve_centroids_frame(
     return replace(res, frame=frame, timestamp=timestamp, time_ms=1e3 * (time.perf_counter() - t0))
 
 
-# ----------------------------------------------------------------- workers
-_CTX: dict = {}
+# ----------------------------------------------------------------- the jobs
+@dataclass(frozen=True)
+class SolveJob:
+    """One frame pair of images to a :class:`FrameResult` (a :class:`markercl.frameloop.FrameJob`)."""
 
+    rig_a: Rig
+    rig_b: Rig
+    options: SolveOptions
 
-def _init_pool_worker(ctx: dict) -> None:
-    """A pool worker: Ctrl-C is the main process's to handle (it stops the pool, keeping the rows
-    written so far), so the workers ignore it instead of each printing a traceback."""
-    import signal
+    @property
+    def sequential(self) -> bool:
+        # the temporal L/R rule carries the labels from frame to frame: one process, in order, so
+        # that no chunk starts without its previous frame (and falls back to another rule)
+        return "temporal" in tuple(getattr(self.options.detector, "identify", ()))
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _init_worker(ctx)
-
-
-def _init_worker(ctx: dict) -> None:
-    global _CTX
-    _CTX = ctx
-    # one BLAS / OpenCV thread per worker: parallelism is across frames
-    try:
-        import cv2
-
-        cv2.setNumThreads(1)
-    except Exception:  # pragma: no cover - cv2 always present in practice
-        pass
-
-
-def _read(ref, size, payload):
-    if ref is None:
-        raise FrameReadError("missing_image", "no image")
-    if payload is not None:
-        return check_image(payload, f"{ref.path}#{ref.index}", size)
-    return read_image(ref.path, size)
-
-
-def _process_task(task, prior: FrameResult | None = None) -> list[FrameResult]:
-    """A chunk of consecutive frame pairs, processed in order (temporal continuity within the chunk;
-    ``prior`` is the frame before the chunk, when the caller has it)."""
-    pairs, payloads = task
-    ctx = _CTX
-    rig_a: Rig = ctx["rig_a"]
-    rig_b: Rig = ctx["rig_b"]
-    options: SolveOptions = ctx["options"]
-    out = []
-    for pair, payload in zip(pairs, payloads):
+    def process(self, item: SourceFrame, prior: LedSelection | None) -> FrameResult:
+        pair = item.pair
         t0 = time.perf_counter()
+        stamp = dict(timestamp=pair.timestamp, skew=pair.skew, time_a=item.time_a, time_b=item.time_b)
         try:
-            if pair.a is None or pair.b is None:
-                which = "A" if pair.a is None else "B"
-                raise FrameReadError("missing_image", f"no image from camera {which} for this frame")
-            img_a = _read(pair.a, rig_a.camera.size, payload[0] if payload else None)
-            img_b = _read(pair.b, rig_b.camera.size, payload[1] if payload else None)
-            res = process_pair(
-                img_a, img_b, rig_a, rig_b, options, prior=prior, frame=pair.frame, timestamp=pair.timestamp
-            )
-            res = replace(res, skew=pair.skew)
+            img_a, img_b = item.images(self.rig_a.camera.size, self.rig_b.camera.size)
+            res = process_pair(img_a, img_b, self.rig_a, self.rig_b, self.options, prior=prior, frame=pair.frame)
+            return replace(res, **stamp)
         except FrameReadError as exc:
-            res = FrameResult(
-                frame=pair.frame,
-                status=exc.status,
-                detail=str(exc),
-                timestamp=pair.timestamp,
-                skew=pair.skew,
-                time_ms=1e3 * (time.perf_counter() - t0),
-            )
+            status, detail = exc.status, str(exc)
         except Exception as exc:  # one bad frame never stops a run
-            tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
-            res = FrameResult(
-                frame=pair.frame,
-                status="error",
-                detail=tb,
-                timestamp=pair.timestamp,
-                skew=pair.skew,
-                time_ms=1e3 * (time.perf_counter() - t0),
+            status, detail = "error", traceback.format_exception_only(type(exc), exc)[-1].strip()
+        return FrameResult(
+            frame=pair.frame, status=status, detail=detail, time_ms=1e3 * (time.perf_counter() - t0), **stamp
+        )
+
+
+@dataclass(frozen=True)
+class CentroidFrame:
+    """One frame of a centroids table: ``uv`` (2, 2, 2) and ``sigma`` (2, 2) (NaN where not given)."""
+
+    frame: str
+    uv: np.ndarray
+    sigma: np.ndarray | None
+    timestamp: float | None
+
+
+@dataclass(frozen=True)
+class CentroidJob:
+    """One frame of labelled centroids to a :class:`FrameResult` (no detection)."""
+
+    rig_a: Rig
+    rig_b: Rig
+    options: SolveOptions
+    sequential: bool = True  # a solve from pixels costs less than handing it to a worker
+
+    def process(self, item: CentroidFrame, prior: LedSelection | None) -> FrameResult:
+        try:
+            return solve_centroids_frame(
+                item.frame, item.uv, self.rig_a, self.rig_b, self.options, timestamp=item.timestamp, sigma=item.sigma
             )
-        prior = res if res.ok else None
-        out.append(res)
-    return out
+        except Exception as exc:
+            return FrameResult(frame=item.frame, status="error", detail=repr(exc), timestamp=item.timestamp)
 
 
-def _chunks(seq: Sequence, n: int) -> Iterator[Sequence]:
-    for i in range(0, len(seq), n):
-        yield seq[i : i + n]
-
-
-def _video_payloads(ds: Dataset, pairs: list[FramePair]) -> Iterator[tuple]:
-    """Decode video frames in order in the main process (videos do not seek well)."""
-    readers = {}
-    try:
-        for p in pairs:
-            pl = []
-            for src, ref in ((ds.a, p.a), (ds.b, p.b)):
-                if ref is None or not ref.is_video:
-                    pl.append(None)
-                    continue
-                r = readers.get(src.images)
-                if r is None:
-                    r = readers[src.images] = VideoReader(src.images)
-                try:
-                    pl.append(r.read(ref.index))
-                except FrameReadError:
-                    pl.append(None)
-            yield tuple(pl)
-    finally:
-        for r in readers.values():
-            r.close()
+def _centroid_frames(table: CentroidTable, ds: Dataset, skip) -> Iterator[CentroidFrame]:
+    ts = _centroid_timestamps(ds)
+    for f in table.order:
+        if f not in skip:
+            yield CentroidFrame(f, table.frame_uv(f), table.frame_sigma(f), ts.get(f))
 
 
 # ----------------------------------------------------------------- the run
@@ -505,140 +483,82 @@ def solve_dataset(
     out = Path(out)
     if fmt not in ("csv", "tum"):
         raise ValueError("fmt must be 'csv' or 'tum'")
-    if out.is_dir():
-        raise MarkerclError(f"{out} is a folder: the output needs a file name, e.g. {out / 'poses.csv'}")
-    if resume and fmt == "tum" and out.exists():
-        raise MarkerclError(
-            f"{out} exists and a finished TUM output cannot be resumed (it keeps no failed "
-            "frames): pass --overwrite, or use --format csv for runs to be resumed"
-        )
-    if out.exists() and not (resume or overwrite):
-        raise MarkerclError(f"{out} exists: pass --resume to continue that run or --overwrite to replace it")
-    if not resume and partial_path(out).exists():
-        if not overwrite:
-            raise MarkerclError(
-                f"{partial_path(out)} holds an interrupted run: pass --resume to continue it "
-                "or --overwrite to start again"
-            )
-        partial_path(out).unlink()
-    settings = _settings_path(out)
-    fingerprint = _settings(options, centroids, fmt)
-    continuing = resume and partial_path(out).exists()
-    if continuing and settings.exists():
-        before = settings.read_text(encoding="utf-8")
-        if before != fingerprint:
-            raise MarkerclError(
-                f"{partial_path(out)} was started with other settings "
-                f"({_settings_diff(before, fingerprint)}): resume with the same options, or pass "
-                "--overwrite to start again"
-            )
+    run = RunOutput(
+        out,
+        _settings(options, centroids, fmt),
+        resume=resume,
+        overwrite=overwrite,
+        finished_final=None
+        if fmt == "csv"
+        else (
+            "a finished TUM output cannot be resumed (it keeps no failed frames): pass --overwrite, "
+            "or use --format csv for runs to be resumed"
+        ),
+    )
     t_start = time.perf_counter()
-    if centroids is not None:
-        report = None
-        ts = _centroid_timestamps(ds)
-        frames = [(f, ts.get(f)) for f in centroids.order]
-    else:
-        report = pair_frames(ds)
-        frames = None
-        if not report.pairs:
-            raise DatasetError(
-                ds.path,
-                "no frames to solve: "
-                + ("; ".join(f"rig {k}: no images in {src.images}" for k, src in (("A", ds.a), ("B", ds.b)))),
-            )
-    if not continuing:
-        atomic_write_text(settings, fingerprint)
+    source = None if centroids is not None else _image_source(ds)
+    run.start()
     stream = RowStream(out, OUTPUT_COLUMNS, resume=resume)
-    statuses: Counter = Counter()
-    resumed = 0
-    workers = 1
+    statuses: Counter = Counter(row[1] for row in stream.done.values())
+    resumed = len(stream.done)
+    total = len(centroids.order) if centroids is not None else len(source)
+    done = resumed
+
+    def emit(res: FrameResult) -> None:
+        nonlocal done
+        stream.write(res.row())
+        statuses[res.status] += 1
+        if logger is not None:
+            logger.log_frame(res)
+        done += 1
+        if progress:
+            progress(done, total)
+
     try:
-        for row in stream.done.values():
-            statuses[row[1]] += 1
-        resumed = len(stream.done)
         if centroids is not None:
-            todo = [(f, t) for f, t in frames if f not in stream.done]
-            total = len(frames)
-            for k, (f, t) in enumerate(todo):
-                try:
-                    res = solve_centroids_frame(
-                        f,
-                        centroids.frame_uv(f),
-                        ds.rig_a,
-                        ds.rig_b,
-                        options,
-                        timestamp=t,
-                        sigma=centroids.frame_sigma(f),
-                    )
-                except Exception as exc:
-                    res = FrameResult(frame=f, status="error", detail=repr(exc), timestamp=t)
-                _emit(res, stream, statuses, logger)
-                if progress:
-                    progress(resumed + k + 1, total)
+            job = CentroidJob(ds.rig_a, ds.rig_b, options)
+            items = _centroid_frames(centroids, ds, stream.done)
         else:
-            pairs = [p for p in report.pairs if p.frame not in stream.done]
-            total = len(report.pairs)
-            workers = _n_workers(options.workers, len(pairs))
-            if "temporal" in tuple(getattr(options.detector, "identify", ())):
-                # the temporal L/R rule carries the labels from frame to frame: one process, in order,
-                # so that no chunk starts without its previous frame (and falls back to another rule)
-                workers = 1
-            video = ds.a.is_video or ds.b.is_video
-            # chunks of consecutive frames (temporal continuity within a chunk), but at least
-            # ~4 chunks per worker so that short runs use every worker
-            chunk = max(1, min(options.chunk, -(-len(pairs) // (4 * workers))))
-            payload_iter = _video_payloads(ds, pairs) if video else None
-            ctx = {"rig_a": ds.rig_a, "rig_b": ds.rig_b, "options": options}
-
-            def tasks():
-                for ch in _chunks(pairs, chunk):
-                    pls = [next(payload_iter) for _ in ch] if payload_iter is not None else [None] * len(ch)
-                    yield (list(ch), pls)
-
-            done = resumed
-            if workers <= 1:
-                _init_worker(ctx)
-                prior = None  # carried across chunks: one process sees every frame in order
-                for t in tasks():
-                    batch = _process_task(t, prior)
-                    for res in batch:
-                        _emit(res, stream, statuses, logger)
-                        done += 1
-                        if progress:
-                            progress(done, total)
-                    prior = batch[-1] if batch and batch[-1].ok else None
-            else:
-                mpctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-                with mpctx.Pool(workers, initializer=_init_pool_worker, initargs=(ctx,)) as pool:
-                    for batch in pool.imap(_process_task, tasks()):
-                        for res in batch:
-                            _emit(res, stream, statuses, logger)
-                            done += 1
-                            if progress:
-                                progress(done, total)
+            job = SolveJob(ds.rig_a, ds.rig_b, options)
+            items = source.frames(skip=stream.done)
+        workers = run_frames(items, total - resumed, job, emit, workers=options.workers, chunk=options.chunk)
         seconds = time.perf_counter() - t_start
     except BaseException:
         stream.close()  # keep the .partial file: a later --resume continues it
         raise
-    if fmt == "csv":
-        final = stream.finish()
-    else:
-        stream.close()
-        table = read_poses(stream.path)
-        write_tum(out, table)
-        stream.path.unlink()
-        final = out
-    settings.unlink(missing_ok=True)  # it belongs to the .partial file, which is gone
-    n = sum(statuses.values())
+    final = _finish(stream, out, fmt)
+    run.done()
     return RunSummary(
-        out=final, n_frames=n, statuses=statuses, seconds=seconds, pairing=report, resumed=resumed, workers=workers
+        out=final,
+        n_frames=sum(statuses.values()),
+        statuses=statuses,
+        seconds=seconds,
+        pairing=None if source is None else source.report,
+        resumed=resumed,
+        workers=workers,
     )
 
 
-def _settings_path(out: Path) -> Path:
-    """Beside ``OUT.partial``: the settings of the interrupted run, so that ``--resume`` does not mix two."""
-    p = partial_path(out)
-    return p.with_name(p.name + ".settings")
+def _image_source(ds: Dataset) -> DatasetSource:
+    """The dataset's frames, paired; a dataset without a single image is an error."""
+    source = DatasetSource(ds)
+    if not source.report.pairs:
+        raise DatasetError(
+            ds.path,
+            "no frames to solve: "
+            + ("; ".join(f"rig {k}: no images in {src.images}" for k, src in (("A", ds.a), ("B", ds.b)))),
+        )
+    return source
+
+
+def _finish(stream: RowStream, out: Path, fmt: str) -> Path:
+    """The finished run's file: the ``.partial`` CSV renamed, or converted to TUM."""
+    if fmt == "csv":
+        return stream.finish()
+    stream.close()
+    write_tum(out, read_poses(stream.path))
+    stream.path.unlink()
+    return out
 
 
 def _settings(options: SolveOptions, centroids: CentroidTable | None, fmt: str) -> str:
@@ -654,27 +574,6 @@ def _settings(options: SolveOptions, centroids: CentroidTable | None, fmt: str) 
         f"detector={det!r}",
     ]
     return "\n".join(lines) + "\n"
-
-
-def _settings_diff(before: str, now: str) -> str:
-    a = dict(line.split("=", 1) for line in before.splitlines() if "=" in line)
-    b = dict(line.split("=", 1) for line in now.splitlines() if "=" in line)
-    keys = [k for k in dict.fromkeys(list(a) + list(b)) if a.get(k) != b.get(k)]
-    return ", ".join(f"{k}: {a.get(k)} then, {b.get(k)} now" if k != "detector" else "detection options" for k in keys)
-
-
-def _emit(res: FrameResult, stream: RowStream, statuses: Counter, logger) -> None:
-    stream.write(res.row())
-    statuses[res.status] += 1
-    if logger is not None:
-        logger.log_frame(res)
-
-
-def _n_workers(requested: int | None, n_tasks: int) -> int:
-    n = (os.cpu_count() or 1) if requested is None else requested
-    if n < 1:
-        raise MarkerclError(f"--workers must be at least 1, got {n}")
-    return max(1, min(n, n_tasks))
 
 
 def _centroid_timestamps(ds: Dataset) -> dict[str, float]:

@@ -81,3 +81,43 @@ def test_user_errors(tmp_path, simulated):
     assert r.exit_code == 2 and "purple" in r.output
     r = CliRunner().invoke(cli, ["detect", str(simulated), "--identify", "sideways", "--out", str(tmp_path / "x.csv")])
     assert r.exit_code == 2 and "sideways" in r.output
+
+
+def test_workers_and_an_interrupted_run_resumed_give_the_same_file(simulated, tmp_path):
+    from markercl.dataset import load_dataset
+    from markercl.detect.run import detect_dataset
+
+    ds = load_dataset(simulated)
+    one = detect_dataset(ds, tmp_path / "one.csv", workers=1, report=tmp_path / "r1.csv")
+    detect_dataset(ds, tmp_path / "two.csv", workers=2, report=tmp_path / "r2.csv")
+    assert (tmp_path / "one.csv").read_text() == (tmp_path / "two.csv").read_text()
+    assert (tmp_path / "r1.csv").read_text() == (tmp_path / "r2.csv").read_text()
+
+    class Stop(Exception):
+        pass
+
+    def stop(done, total):
+        if done == 3:
+            raise Stop
+
+    out = tmp_path / "c.csv"
+    with pytest.raises(Stop):
+        detect_dataset(ds, out, workers=1, progress=stop)
+    assert not out.exists() and (tmp_path / "c.csv.partial").exists()
+    # the run stopped after writing frame 3's rows but before its status: those rows are dropped, redone
+    with open(tmp_path / "c.csv.partial", "a") as f:
+        f.write("000003,A,L,1,1,0.1,ok,upright,1,1\n")
+    r = CliRunner().invoke(cli, ["detect", str(simulated), "--out", str(out)])
+    assert r.exit_code == 1 and "--resume" in r.output
+    r = CliRunner().invoke(cli, ["detect", str(simulated), "--out", str(out), "--resume", "--roi"])
+    assert r.exit_code == 1 and "other settings" in r.output
+    r = CliRunner().invoke(
+        cli, ["detect", str(simulated), "--out", str(out), "--resume", "--report", str(tmp_path / "r.csv")]
+    )
+    assert r.exit_code == 0, r.output
+    assert out.read_text() == (tmp_path / "one.csv").read_text()
+    assert (tmp_path / "r.csv").read_text() == (tmp_path / "r1.csv").read_text()
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("c.csv")) == ["c.csv"]
+    assert one.n_rows == 20
+    r = CliRunner().invoke(cli, ["detect", str(simulated), "--out", str(out), "--resume"])
+    assert r.exit_code == 1 and "nothing to resume" in r.output

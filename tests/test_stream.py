@@ -46,3 +46,43 @@ def test_resume_of_a_finished_file_and_header_mismatch(tmp_path):
     out.write_text("a,b,c\n")
     with pytest.raises(InputFileError, match="cannot resume"):
         RowStream(out, HEADER, resume=True)
+
+
+def test_run_output_rules(tmp_path):
+    from markercl.errors import MarkerclError
+    from markercl.io.stream import RunOutput, settings_path
+
+    out = tmp_path / "p.csv"
+    with pytest.raises(MarkerclError, match="is a folder"):
+        RunOutput(tmp_path, "a=1\n", resume=False, overwrite=True)
+    run = RunOutput(out, "a=1\n", resume=False, overwrite=False)
+    run.start()
+    assert settings_path(out).read_text() == "a=1\n"
+    RowStream(out, HEADER).close()  # interrupted
+    with pytest.raises(MarkerclError, match="interrupted run"):
+        RunOutput(out, "a=1\n", resume=False, overwrite=False)
+    with pytest.raises(MarkerclError, match="a: 1 then, 2 now"):
+        RunOutput(out, "a=2\n", resume=True, overwrite=False)
+    run = RunOutput(out, "a=1\n", resume=True, overwrite=False)
+    assert run.continuing
+    run.done()
+    assert not settings_path(out).exists()
+    RunOutput(out, "a=2\n", resume=False, overwrite=True)  # starts again: the interrupted run is dropped
+    assert not partial_path(out).exists()
+    out.write_text("frame,status,x\n")
+    with pytest.raises(MarkerclError, match="exists: pass --resume"):
+        RunOutput(out, "a=1\n", resume=False, overwrite=False)
+    with pytest.raises(MarkerclError, match="cannot go on"):
+        RunOutput(out, "a=1\n", resume=True, overwrite=False, finished_final="cannot go on")
+
+
+def test_resume_keeps_only_the_rows_it_is_told_to(tmp_path):
+    out = tmp_path / "c.csv"
+    s = RowStream(out, HEADER)
+    for row in (["0", "ok", "1"], ["0", "ok", "2"], ["1", "ok", "3"]):
+        s.write(row)
+    s.close()
+    s = RowStream(out, HEADER, resume=True, keep={"0"}.__contains__)
+    assert set(s.done) == {"0"}
+    s.finish()
+    assert out.read_text().splitlines() == ["frame,status,x", "0,ok,1", "0,ok,2"]

@@ -20,6 +20,10 @@ from markercl.cli._detector_options import detector_config, detector_options
     help="Centroids CSV to write (frame,camera,marker,u,v,...).",
 )
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
+@click.option("--resume", is_flag=True, help="Continue an interrupted run; finished frames are not redone.")
+@click.option(
+    "--workers", "-j", type=click.IntRange(min=1), default=None, help="Parallel worker processes. Default: all cores."
+)
 @detector_options
 @click.option(
     "--include-ambiguous",
@@ -37,6 +41,8 @@ def command(
     dataset,
     out,
     overwrite,
+    resume,
+    workers,
     threshold,
     centroid,
     rules,
@@ -53,7 +59,8 @@ def command(
     camera that took the image), marker (L or R, the other rig's LED seen),
     u, v (raw pixels, OpenCV origin), then sigma_px, status, labels_by,
     margin, chi2. Frames without a confident choice get no rows and are
-    reported (docs/detection.md); they never stop the run.
+    reported (docs/detection.md); they never stop the run. The rows stream to
+    OUT.partial, renamed at the end; --resume continues an interrupted run.
     """
     from markercl.cli._progress import progress_bar
     from markercl.dataset import load_dataset
@@ -61,9 +68,25 @@ def command(
 
     config = detector_config(threshold, centroid, rules, led_colors, roi, distance_range)
     ds = load_dataset(dataset)
-    with progress_bar("detecting", quiet) as progress:
-        summary = detect_dataset(
-            ds, out, config, include_ambiguous=include_ambiguous, overwrite=overwrite, report=report, progress=progress
+    try:
+        with progress_bar("detecting", quiet) as progress:
+            summary = detect_dataset(
+                ds,
+                out,
+                config,
+                include_ambiguous=include_ambiguous,
+                overwrite=overwrite,
+                resume=resume,
+                report=report,
+                workers=workers,
+                progress=progress,
+            )
+    except KeyboardInterrupt:
+        click.echo(
+            f"\ninterrupted: the frames finished so far are kept in {out}.partial; run the same command "
+            "with --resume to continue",
+            err=True,
         )
+        raise SystemExit(130) from None
     if not quiet:
         click.echo(summary.text(), err=True)

@@ -1,24 +1,23 @@
 """``markercl detect``: every frame pair of a dataset to a labelled centroids CSV.
 
-:func:`detect_dataset` is the one library call behind the command. It pairs
-the frames (:func:`markercl.frames.pair_frames`), reads each pair, runs
-:func:`markercl.detect.detect_pair` with the last ``ok`` selection of the
-previous ``PRIOR_MAX_AGE`` (3) frames as prior (temporal rule, ROI), and
-streams the rows to the output: exactly the
-centroids format of :mod:`markercl.io.centroids` (``frame,camera,marker,u,v``)
-followed by the extra columns ``sigma_px,status,labels_by,margin,chi2``.
-One row per labelled LED; frames without an ``ok`` choice give no rows
-(``include_ambiguous`` also writes the best guess of ``ambiguous`` frames,
-marked in the ``status`` column), and are reported: unreadable or missing
-images, no LEDs, inconsistent, ambiguous. A problem frame never stops the
-run. The file is written to a temporary name and renamed at the end.
+:func:`detect_dataset` is the one library call behind the command. It runs the frame loop of
+:mod:`markercl.frameloop` (the one ``markercl solve`` runs: pairing, video decoding, workers,
+chunks, the prior rule, streaming and resume) with a job that runs
+:func:`markercl.detect.detect_pair` on each pair and streams the rows to the output: exactly the
+centroids format of :mod:`markercl.io.centroids` (``frame,camera,marker,u,v``) followed by the
+extra columns ``sigma_px,status,labels_by,margin,chi2``. One row per labelled LED; frames
+without an ``ok`` choice give no rows (``include_ambiguous`` also writes the best guess of
+``ambiguous`` frames, marked in the ``status`` column), and are reported: unreadable or missing
+images, no LEDs, inconsistent, ambiguous. A problem frame never stops the run.
+
+The rows stream to ``OUT.partial`` and every frame's status to ``OUT.partial.frames`` (the
+``--report`` file when one is asked for); both are renamed into place at the end. An
+interrupted run is continued by ``resume``: the frames in ``OUT.partial.frames`` are not redone.
 """
 
 from __future__ import annotations
 
-import csv
 import os
-import tempfile
 import time
 import traceback
 from collections import Counter
@@ -30,14 +29,17 @@ from markercl.dataset import Dataset
 from markercl.detect.blobs import DetectorConfig
 from markercl.detect.pair import detect_pair
 from markercl.detect.select import LedSelection
-from markercl.errors import MarkerclError
-from markercl.frames import FrameReadError, VideoReader, pair_frames, read_image
+from markercl.frameloop import run_frames
+from markercl.frames import DatasetSource, FrameReadError, SourceFrame
 from markercl.io.centroids import CENTROID_COLUMNS, centroid_rows
+from markercl.io.files import atomic_write_text
+from markercl.io.stream import RowStream, RunOutput, partial_path
+from markercl.rig import Rig
 
-__all__ = ["detect_dataset", "DetectSummary", "FrameProblem", "DETECT_COLUMNS"]
+__all__ = ["detect_dataset", "DetectSummary", "FrameProblem", "DetectedFrame", "DETECT_COLUMNS", "REPORT_COLUMNS"]
 
 DETECT_COLUMNS = CENTROID_COLUMNS + ("sigma_px", "status", "labels_by", "margin", "chi2")
-PRIOR_MAX_AGE = 3  # frames: the last ok selection is the prior (temporal rule, ROI) for this many frames
+REPORT_COLUMNS = ("frame", "status", "detail", "n_blobs_a", "n_blobs_b")
 
 
 @dataclass(frozen=True)
@@ -97,6 +99,63 @@ def _rows(frame: str, sel: LedSelection) -> list[list[str]]:
     return centroid_rows(frame, sel.uv, extra)
 
 
+@dataclass(frozen=True, eq=False)
+class DetectedFrame:
+    """What one frame pair gave: its centroid rows (none without an ``ok`` choice), status, report row."""
+
+    frame: str
+    status: str
+    detail: str
+    rows: list[list[str]]
+    n_blobs: tuple[int | str, int | str] = ("", "")
+    used_roi: bool = False
+    selection: LedSelection | None = None
+
+    def report_row(self) -> list[str]:
+        return [self.frame, self.status, self.detail, str(self.n_blobs[0]), str(self.n_blobs[1])]
+
+
+@dataclass(frozen=True)
+class DetectJob:
+    """One frame pair to a :class:`DetectedFrame` (a :class:`markercl.frameloop.FrameJob`)."""
+
+    rig_a: Rig
+    rig_b: Rig
+    config: DetectorConfig
+    include_ambiguous: bool = False
+
+    @property
+    def sequential(self) -> bool:
+        return "temporal" in tuple(self.config.identify)  # labels carried through the whole run
+
+    def process(self, item: SourceFrame, prior: LedSelection | None) -> DetectedFrame:
+        frame = item.frame
+        try:
+            img_a, img_b = item.images(self.rig_a.camera.size, self.rig_b.camera.size)
+            det = detect_pair(img_a, img_b, self.rig_a, self.rig_b, self.config, prior=prior)
+        except FrameReadError as exc:
+            return DetectedFrame(frame, exc.status, str(exc), [])
+        except Exception as exc:  # one bad frame never stops a run
+            return DetectedFrame(frame, "error", traceback.format_exception_only(type(exc), exc)[-1].strip(), [])
+        sel = det.selection
+        keep = sel.ok or (self.include_ambiguous and sel.status == "ambiguous" and sel.has_guess)
+        return DetectedFrame(
+            frame,
+            sel.status,
+            sel.detail,
+            _rows(frame, sel) if keep else [],
+            n_blobs=(len(det.blobs_a), len(det.blobs_b)),
+            used_roi=bool(det.used_roi),
+            selection=sel,
+        )
+
+
+def _ledger_path(out: Path) -> Path:
+    """``OUT.partial.frames``: every frame's status while the run goes on."""
+    p = partial_path(out)
+    return p.with_name(p.name + ".frames")
+
+
 def detect_dataset(
     ds: Dataset,
     out: str | os.PathLike,
@@ -104,7 +163,9 @@ def detect_dataset(
     *,
     include_ambiguous: bool = False,
     overwrite: bool = False,
+    resume: bool = False,
     report: str | os.PathLike | None = None,
+    workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> DetectSummary:
     """Detect and label the LEDs of every frame pair of ``ds``; write the centroids CSV ``out``.
@@ -115,97 +176,81 @@ def detect_dataset(
         config: detection options.
         include_ambiguous: also write the best guess of ``ambiguous`` frames.
         overwrite: replace an existing ``out``.
+        resume: continue an interrupted run (``OUT.partial``); its finished frames are not redone.
         report: optional CSV of every frame's status (``frame,status,detail,n_blobs_a,n_blobs_b``).
+        workers: worker processes (``None``: all cores).
         progress: called with ``(done, total)`` after each frame.
 
     Raises:
-        MarkerclError: ``out`` exists (without ``overwrite``); the dataset cannot be paired.
+        MarkerclError: ``out`` exists (without ``overwrite``); the dataset cannot be paired; an
+            interrupted run exists (without ``resume`` or ``overwrite``) or had other settings.
     """
     out = Path(out)
-    if out.exists() and not overwrite:
-        raise MarkerclError(f"{out} exists: pass --overwrite to replace it")
+    run = RunOutput(
+        out,
+        f"detector={config!r}\ninclude_ambiguous={include_ambiguous}\n",
+        resume=resume,
+        overwrite=overwrite,
+        finished_final="is a finished run: there is nothing to resume (pass --overwrite to redo it)",
+    )
     t0 = time.perf_counter()
-    pairing = pair_frames(ds)
-    pairs = pairing.pairs
-    sizes = (ds.rig_a.camera.size, ds.rig_b.camera.size)
-    readers: dict = {}
-    statuses: Counter = Counter()
-    problems: list[FrameProblem] = []
-    n_rows = 0
-    roi_frames = 0
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + out.name + ".", suffix=".tmp", dir=out.parent)
-    rep_f = open(report, "w", newline="", encoding="utf-8") if report is not None else None
-    try:
-        rep_w = csv.writer(rep_f, lineterminator="\n") if rep_f is not None else None
-        if rep_w is not None:
-            rep_w.writerow(["frame", "status", "detail", "n_blobs_a", "n_blobs_b"])
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
-            w = csv.writer(f, lineterminator="\n")
-            w.writerow(DETECT_COLUMNS)
-            prior, prior_age = None, 0
-            for k, pair in enumerate(pairs):
-                nblobs = ("", "")
-                try:
-                    imgs = []
-                    for which, ref, size in (("A", pair.a, sizes[0]), ("B", pair.b, sizes[1])):
-                        if ref is None:
-                            raise FrameReadError("missing_image", f"no image from camera {which} for this frame")
-                        if ref.is_video:
-                            r = readers.get(ref.path)
-                            if r is None:
-                                r = readers[ref.path] = VideoReader(ref.path)
-                            from markercl.frames import check_image
+    source = DatasetSource(ds)
+    run.start()
+    ledger_path = _ledger_path(out)
+    if not run.continuing:
+        ledger_path.unlink(missing_ok=True)
+    ledger = RowStream(out, REPORT_COLUMNS, resume=run.continuing, path=ledger_path)
+    done_frames = ledger.done
+    # rows of a frame whose status was not written yet (the run stopped between the two) are redone
+    rows = RowStream(out, DETECT_COLUMNS, resume=run.continuing, keep=done_frames.__contains__)
+    statuses: Counter = Counter(r[1] for r in done_frames.values())
+    problems = [FrameProblem(r[0], r[1], r[2]) for r in done_frames.values() if r[1] != "ok"]
+    counts = {"rows": sum(1 for _ in _data_lines(rows.path)), "roi": 0, "done": len(done_frames)}
+    total = len(source)
 
-                            imgs.append(check_image(r.read(ref.index), f"{ref.path}#{ref.index}", size))
-                        else:
-                            imgs.append(read_image(ref.path, size))
-                    det = detect_pair(imgs[0], imgs[1], ds.rig_a, ds.rig_b, config, prior=prior)
-                    sel = det.selection
-                    roi_frames += int(det.used_roi)
-                    nblobs = (len(det.blobs_a), len(det.blobs_b))
-                    status, detail = sel.status, sel.detail
-                    if sel.ok or (include_ambiguous and sel.status == "ambiguous" and sel.has_guess):
-                        rows = _rows(pair.frame, sel)
-                        w.writerows(rows)
-                        n_rows += len(rows)
-                    if sel.ok:
-                        prior, prior_age = sel, 0
-                except FrameReadError as exc:
-                    status, detail = exc.status, str(exc)
-                except Exception as exc:  # one bad frame never stops a run
-                    status = "error"
-                    detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
-                # the last ok selection stays the prior through a few frames without one
-                prior_age += 1
-                if prior_age > PRIOR_MAX_AGE:
-                    prior = None
-                statuses[status] += 1
-                if status != "ok":
-                    problems.append(FrameProblem(pair.frame, status, detail))
-                if rep_w is not None:
-                    rep_w.writerow([pair.frame, status, detail, nblobs[0], nblobs[1]])
-                if progress is not None:
-                    progress(k + 1, len(pairs))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, out)
+    def emit(res: DetectedFrame) -> None:
+        if res.rows:
+            for row in res.rows:
+                rows.write(row)
+            counts["rows"] += len(res.rows)
+        ledger.write(res.report_row())
+        statuses[res.status] += 1
+        counts["roi"] += int(res.used_roi)
+        if res.status != "ok":
+            problems.append(FrameProblem(res.frame, res.status, res.detail))
+        counts["done"] += 1
+        if progress is not None:
+            progress(counts["done"], total)
+
+    job = DetectJob(ds.rig_a, ds.rig_b, config, include_ambiguous)
+    try:
+        run_frames(source.frames(skip=done_frames), total - len(done_frames), job, emit, workers=workers)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        rows.close()
+        ledger.close()  # both kept: a later --resume continues them
         raise
-    finally:
-        if rep_f is not None:
-            rep_f.close()
-        for r in readers.values():
-            r.close()
+    rows.finish()
+    ledger.close()
+    if report is not None:
+        atomic_write_text(report, ledger.path.read_text(encoding="utf-8"))
+    ledger.path.unlink()
+    run.done()
     return DetectSummary(
         out=out,
-        n_frames=len(pairs),
+        n_frames=len(source),
         statuses=statuses,
-        n_rows=n_rows,
+        n_rows=counts["rows"],
         seconds=time.perf_counter() - t0,
         problems=problems,
-        pairing=pairing.summary(),
-        roi_frames=roi_frames,
+        pairing=source.report.summary(),
+        roi_frames=counts["roi"],
     )
+
+
+def _data_lines(path: Path):
+    """The rows (after the header) of a streamed CSV."""
+    with open(path, encoding="utf-8") as f:
+        next(f, None)
+        for line in f:
+            if line.strip():
+                yield line
