@@ -49,6 +49,7 @@ from markercl.rig import Rig
 
 if TYPE_CHECKING:
     from markercl.detect import DetectorConfig, LedSelection
+    from markercl.sequence import SequenceOptions, SequenceSummary
     from markercl.solver import MutualPoseResult
 
 __all__ = [
@@ -76,6 +77,8 @@ OUTPUT_COLUMNS = POSE_COLUMNS + (
     "time_ms",
     "detail",
 )
+#: ``markercl solve --sequence``: the same columns and ``n_leds``, the LED pixels the smoother used
+SEQUENCE_COLUMNS = OUTPUT_COLUMNS + ("n_leds",)
 
 
 DEFAULT_CENTROID_SIGMA_PX = 0.3  # pixel noise of given centroids without a sigma_px column
@@ -91,6 +94,7 @@ class SolveOptions:
     detector: DetectorConfig | None = None  # None: defaults
     chunk: int = 8  # frames per task: the prior (markercl.frameloop) holds within a chunk
     encode_images: bool = False  # keep JPEG copies of the images (for the rerun logger)
+    sequence: SequenceOptions | None = None  # smooth over time (docs/sequence.md); None: per pair
 
 
 @dataclass(frozen=True)
@@ -131,6 +135,8 @@ class FrameResult:
     jpeg_b: bytes | None = None
     time_ms: float = 0.0
     selection: LedSelection | None = None  # the detector's choice (the next frame's prior)
+    led_sigma: np.ndarray | None = None  # (2, 2) [camera A/B, LED L/R] pixel noise of uv_a / uv_b, px
+    n_leds: int | None = None  # --sequence: LED pixels the smoother used (0-4)
 
     @property
     def ok(self) -> bool:
@@ -173,6 +179,10 @@ class FrameResult:
         ]
         return cells
 
+    def sequence_row(self) -> list[str]:
+        """:meth:`row` and ``n_leds`` (:data:`SEQUENCE_COLUMNS`)."""
+        return self.row() + ["" if self.n_leds is None else str(self.n_leds)]
+
 
 @dataclass
 class RunSummary:
@@ -185,6 +195,7 @@ class RunSummary:
     pairing: PairingReport | None = None
     resumed: int = 0
     workers: int = 1
+    sequence: SequenceSummary | None = None
 
     @property
     def n_ok(self) -> int:
@@ -204,6 +215,8 @@ class RunSummary:
                 f"time: {self.seconds:.2f} s, {1e3 * self.seconds / done:.2f} ms per frame pair "
                 f"({self.workers} worker{'s' if self.workers != 1 else ''})"
             )
+        if self.sequence is not None:
+            lines.append(self.sequence.text())
         if self.pairing is not None:
             lines.append(f"pairing: {self.pairing.summary()}")
         lines.append(f"output: {self.out}")
@@ -249,6 +262,7 @@ def process_pair(
         blob_sigma_b=blobs_b.sigma,
         uv_a=sel.uv_a,
         uv_b=sel.uv_b,
+        led_sigma=sel.sigma,
         labels_by=str(sel.labels_by),
         selection=sel,
     )
@@ -350,6 +364,7 @@ def solve_centroids_frame(
     missing = [
         f"{c}:{m}" for ci, c in enumerate("AB") for mi, m in enumerate("LR") if not np.all(np.isfinite(uv[ci, mi]))
     ]
+    led_sigma = None if sigma is None else np.asarray(sigma, dtype=np.float64)
     if missing:
         return FrameResult(
             frame=frame,
@@ -358,6 +373,7 @@ def solve_centroids_frame(
             timestamp=timestamp,
             uv_a=uv[0],
             uv_b=uv[1],
+            led_sigma=led_sigma,
         )
     outside = []
     for ci, (c, rig) in enumerate((("A", rig_a), ("B", rig_b))):
@@ -379,7 +395,7 @@ def solve_centroids_frame(
     else:
         sig = DEFAULT_CENTROID_SIGMA_PX
     res = _solve_one(uv[0], uv[1], rig_a, rig_b, sig, options.refine)
-    return replace(res, frame=frame, timestamp=timestamp, time_ms=1e3 * (time.perf_counter() - t0))
+    return replace(res, frame=frame, timestamp=timestamp, led_sigma=led_sigma, time_ms=1e3 * (time.perf_counter() - t0))
 
 
 # ----------------------------------------------------------------- the jobs
@@ -416,12 +432,14 @@ class SolveJob:
 
 @dataclass(frozen=True)
 class CentroidFrame:
-    """One frame of a centroids table: ``uv`` (2, 2, 2) and ``sigma`` (2, 2) (NaN where not given)."""
+    """One frame of a centroids table: ``uv`` (2, 2, 2) and ``sigma`` (2, 2) (NaN where not given);
+    ``timestamp`` rig A's image time (the row's), ``time_b`` rig B's, from the rigs' timestamps files."""
 
     frame: str
     uv: np.ndarray
     sigma: np.ndarray | None
     timestamp: float | None
+    time_b: float | None = None
 
 
 @dataclass(frozen=True)
@@ -434,19 +452,22 @@ class CentroidJob:
     sequential: bool = True  # a solve from pixels costs less than handing it to a worker
 
     def process(self, item: CentroidFrame, prior: LedSelection | None) -> FrameResult:
+        times = dict(timestamp=item.timestamp, time_a=item.timestamp, time_b=item.time_b)
         try:
-            return solve_centroids_frame(
+            res = solve_centroids_frame(
                 item.frame, item.uv, self.rig_a, self.rig_b, self.options, timestamp=item.timestamp, sigma=item.sigma
             )
+            return replace(res, **times)
         except Exception as exc:
-            return FrameResult(frame=item.frame, status="error", detail=repr(exc), timestamp=item.timestamp)
+            return FrameResult(frame=item.frame, status="error", detail=repr(exc), **times)
 
 
 def _centroid_frames(table: CentroidTable, ds: Dataset, skip) -> Iterator[CentroidFrame]:
     ts = _centroid_timestamps(ds)
+    ts_b = _centroid_timestamps(ds, "b")
     for f in table.order:
         if f not in skip:
-            yield CentroidFrame(f, table.frame_uv(f), table.frame_sigma(f), ts.get(f))
+            yield CentroidFrame(f, table.frame_uv(f), table.frame_sigma(f), ts.get(f), ts_b.get(f))
 
 
 # ----------------------------------------------------------------- the run
@@ -497,22 +518,38 @@ def solve_dataset(
     )
     t_start = time.perf_counter()
     source = None if centroids is not None else _image_source(ds)
+    if options.sequence is not None:
+        _check_times(ds, source, centroids)
     run.start()
-    stream = RowStream(out, OUTPUT_COLUMNS, resume=resume)
+    seq = options.sequence is not None
+    stream = RowStream(out, SEQUENCE_COLUMNS if seq else OUTPUT_COLUMNS, resume=resume)
     statuses: Counter = Counter(row[1] for row in stream.done.values())
     resumed = len(stream.done)
     total = len(centroids.order) if centroids is not None else len(source)
     done = resumed
 
-    def emit(res: FrameResult) -> None:
+    def write(res: FrameResult) -> None:
         nonlocal done
-        stream.write(res.row())
+        stream.write(res.sequence_row() if seq else res.row())
         statuses[res.status] += 1
-        if logger is not None:
-            logger.log_frame(res)
         done += 1
         if progress:
             progress(done, total)
+
+    stage = None
+    if seq:
+        from markercl.sequence import SequenceStage
+
+        on_node = getattr(logger, "log_smoothed", None)
+        stage = SequenceStage(ds.rig_a, ds.rig_b, options.sequence, write, options.sigma_px, on_node=on_node)
+
+    def emit(res: FrameResult) -> None:
+        if logger is not None:
+            logger.log_frame(res)  # the per-pair pose, as it comes
+        if stage is not None:
+            stage.push(res)  # the smoothed row follows, at most the lag later
+        else:
+            write(res)
 
     try:
         if centroids is not None:
@@ -522,6 +559,8 @@ def solve_dataset(
             job = SolveJob(ds.rig_a, ds.rig_b, options)
             items = source.frames(skip=stream.done)
         workers = run_frames(items, total - resumed, job, emit, workers=options.workers, chunk=options.chunk)
+        if stage is not None:
+            stage.close()
         seconds = time.perf_counter() - t_start
     except BaseException:
         stream.close()  # keep the .partial file: a later --resume continues it
@@ -536,7 +575,26 @@ def solve_dataset(
         pairing=None if source is None else source.report,
         resumed=resumed,
         workers=workers,
+        sequence=None if stage is None else stage.summary,
     )
+
+
+def _check_times(ds: Dataset, source: DatasetSource | None, centroids: CentroidTable | None) -> None:
+    """``--sequence`` places every image on the time axis: the frames need timestamps.
+
+    Raises:
+        DatasetError: no frame has a timestamp.
+    """
+    if source is not None:
+        known = any(p.timestamp is not None for p in source.report.pairs)
+    else:
+        known = bool(_centroid_timestamps(ds))
+    if not known:
+        raise DatasetError(
+            ds.path,
+            "--sequence needs the time of every image: a timestamps file per rig (rigs.A.timestamps, "
+            "rigs.B.timestamps: frame,timestamp), a video, or times in the file names with pairing by timestamp",
+        )
 
 
 def _image_source(ds: Dataset) -> DatasetSource:
@@ -573,12 +631,15 @@ def _settings(options: SolveOptions, centroids: CentroidTable | None, fmt: str) 
         f"centroids={None if centroids is None else Path(centroids.source).resolve()}",
         f"detector={det!r}",
     ]
-    return "\n".join(lines) + "\n"
+    text = "\n".join(lines) + "\n"
+    return text if options.sequence is None else text + options.sequence.settings()
 
 
-def _centroid_timestamps(ds: Dataset) -> dict[str, float]:
+def _centroid_timestamps(ds: Dataset, rig: str = "a") -> dict[str, float]:
+    """Frame name to time from a rig's timestamps file (empty without one)."""
     from markercl.frames import read_timestamps
 
-    if ds.a.timestamps is not None:
-        return read_timestamps(ds.a.timestamps)
+    src = ds.a if rig == "a" else ds.b
+    if src.timestamps is not None:
+        return read_timestamps(src.timestamps)
     return {}

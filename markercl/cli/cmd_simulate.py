@@ -128,6 +128,26 @@ def _opt(field: str) -> str:
     "--motion-period", type=float, default=2.0, show_default=True, help="smooth: seconds between random control poses."
 )
 @click.option("--a-moving/--a-static", default=False, show_default=True, help="Whether rig A moves too.")
+@click.option(
+    "--speed",
+    type=float,
+    default=None,
+    help="smooth: mean speed of B relative to A, m/s (sets the period between control poses).",
+)
+@click.option(
+    "--camera-offset-ms",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Rig B's images this many ms after rig A's (unsynchronised cameras; timestamps files say so).",
+)
+@click.option(
+    "--occlude",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Fraction of the images in which one LED (L or R at random) is hidden.",
+)
 # image formation
 @click.option(
     "--led-brightness",
@@ -260,6 +280,9 @@ def command(
     fps,
     motion_period,
     a_moving,
+    speed,
+    camera_offset_ms,
+    occlude,
     led_brightness,
     led_blur,
     led_size,
@@ -332,6 +355,9 @@ def command(
             fps=fps,
             motion_period=motion_period,
             a_moving=a_moving,
+            speed=speed,
+            camera_offset_ms=camera_offset_ms,
+            occlude=occlude,
             led_brightness=led_brightness,
             led_blur_px=led_blur,
             led_size=led_size,

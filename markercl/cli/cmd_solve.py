@@ -16,6 +16,26 @@ def _positive(ctx, param, value):
     return value
 
 
+def _sequence_options(lag, max_gap, motion_noise, smoother):
+    from markercl.errors import MarkerclError
+    from markercl.sequence import SequenceOptions
+
+    text = str(motion_noise).strip().lower()
+    if text == "auto":
+        mn = "auto"
+    else:
+        try:
+            mn = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise click.BadParameter(
+                f"expected ANGULAR,LINEAR or auto, got {motion_noise!r}", param_hint="'--motion-noise'"
+            ) from None
+    try:
+        return SequenceOptions(lag=lag, max_gap=max_gap, motion_noise=mn, smoother=smoother)
+    except MarkerclError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
 @click.command("solve")
 @click.argument("dataset", type=click.Path(path_type=Path))
 @click.option(
@@ -60,6 +80,41 @@ def _positive(ctx, param, value):
     "estimate (with --centroids: their sigma_px column, else 0.3 px).",
 )
 @click.option("--no-refine", is_flag=True, help="Report the closed form without refinement.")
+@click.option(
+    "--sequence",
+    is_flag=True,
+    help="Smooth the relative trajectory over time: images at their own times (unsynchronised cameras), "
+    "frames with 1-3 LEDs, a constant-velocity motion model (docs/sequence.md).",
+)
+@click.option(
+    "--lag",
+    type=click.IntRange(min=0),
+    default=10,
+    show_default=True,
+    help="--sequence: later frames a pose waits for.",
+)
+@click.option(
+    "--max-gap",
+    type=float,
+    default=0.5,
+    show_default=True,
+    help="--sequence: seconds without LEDs that end a track (a new one starts at the next full frame).",
+)
+@click.option(
+    "--motion-noise",
+    default="1,1",
+    show_default=True,
+    metavar="ANG,LIN|auto",
+    help="--sequence: acceleration noise densities, angular rad/s^2/sqrt(Hz) and linear m/s^2/sqrt(Hz), "
+    "or 'auto' (estimated from the first frames' per-pair poses).",
+)
+@click.option(
+    "--smoother",
+    type=click.Choice(["auto", "gtsam", "scipy"]),
+    default="auto",
+    show_default=True,
+    help="--sequence: GTSAM's iSAM2 fixed-lag smoother (auto: when gtsam is installed) or scipy least_squares.",
+)
 @detector_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted run; finished frames are not redone.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
@@ -75,6 +130,11 @@ def command(
     workers,
     sigma_px,
     no_refine,
+    sequence,
+    lag,
+    max_gap,
+    motion_noise,
+    smoother,
     threshold,
     centroid,
     rules,
@@ -109,7 +169,12 @@ def command(
 
         logger = RerunLogger(ds.rig_a, ds.rig_b, rrd=rrd, spawn=spawn, connect=connect_addr, name=ds.path.parent.name)
     options = SolveOptions(
-        workers=workers, sigma_px=sigma_px, refine=not no_refine, detector=detector, encode_images=logger is not None
+        workers=workers,
+        sigma_px=sigma_px,
+        refine=not no_refine,
+        detector=detector,
+        encode_images=logger is not None,
+        sequence=_sequence_options(lag, max_gap, motion_noise, smoother) if sequence else None,
     )
     try:
         with progress_bar("solving", quiet) as progress:

@@ -84,7 +84,7 @@ class SimulationResult:
         path: the dataset folder; dataset_yaml: its ``dataset.yaml``.
         frames: frame pairs written.
         leds_visible: LED images rendered (of ``4 * frames``).
-        leds_dropped: LEDs removed by ``drop_prob``.
+        leds_dropped: LEDs removed by ``drop_prob`` or hidden by ``occlude``.
         leds_out_of_view: LEDs outside an image, behind a camera or facing away.
         mocap_samples: rows of ``mocap.csv`` (0 without mocap).
         mocap_untracked: blank rows per body.
@@ -121,7 +121,8 @@ class FrameRender:
         uv_px: ``(2, 2, 2)`` true projections ``[camera A/B, marker L/R]``.
         visible: ``(2, 2)`` bool; reason: ``(2, 2)`` ``ok``/``dropped``/``outside``/...
         peak: ``(2, 2)`` rendered peak (full-scale units, before clipping); sigma_px: ``(2, 2)``.
-        R_ab, t_ab: the true pose.
+        R_ab, t_ab: the true pose at rig A's image time (rig B's image is taken
+            ``camera_offset_ms`` later, from the pose at its own time).
     """
 
     image_a: np.ndarray
@@ -160,6 +161,10 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
     R_ab, t_ab = scene.trajectory.relative_at(t)
     R_ab, t_ab = R_ab[0], t_ab[0]
     view = project_leds(scene.rig_a, scene.rig_b, R_ab, t_ab)
+    if cfg.camera_offset != 0.0:
+        # rig B's image is taken later: it sees rig A's LEDs from the pose at B's own time
+        R_b, t_b = scene.trajectory.relative_at(scene.frame_times_b[k : k + 1])
+        view = _camera_views(view, project_leds(scene.rig_a, scene.rig_b, R_b[0], t_b[0]))
     bgr = cfg.led_bgr()  # [rig, L/R]
     color = cfg.is_color
     images = []
@@ -182,6 +187,11 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
         for m in range(2):
             if reason[ci, m] == "ok" and drop[m]:
                 reason[ci, m] = "dropped"
+        if cfg.occlude > 0:  # its own random stream: the other draws stay as they were
+            orng = np.random.default_rng([cfg.seed, 7, k, ci])
+            hide, which = orng.random() < cfg.occlude, int(orng.integers(2))
+            if hide and reason[ci, which] == "ok":
+                reason[ci, which] = "occluded"
         vis = reason[ci] == "ok"
         visible[ci] = vis
         sigma[ci] = s
@@ -228,6 +238,20 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
         sigma_px=sigma,
         R_ab=R_ab,
         t_ab=t_ab,
+    )
+
+
+def _camera_views(view_a, view_b):
+    """Camera A's row of ``view_a`` and camera B's row of ``view_b`` (each image at its own time)."""
+    from markercl.sim.scene import LedView
+
+    pick = lambda x, y: np.stack([x[0], y[1]])  # noqa: E731
+    return LedView(
+        uv_px=pick(view_a.uv_px, view_b.uv_px),
+        reason=pick(view_a.reason, view_b.reason),
+        distance=pick(view_a.distance, view_b.distance),
+        off_axis=pick(view_a.off_axis, view_b.off_axis),
+        depth=pick(view_a.depth, view_b.depth),
     )
 
 
@@ -341,9 +365,8 @@ def simulate_dataset(
             write_image(out / "a" / f"{name}{ext}", fr.image_a)
             write_image(out / "b" / f"{name}{ext}", fr.image_b)
             R_all[k], t_all[k] = fr.R_ab, fr.t_ab
-            ts = format_float(scene.frame_times[k], 17)
-            wa.writerow([name, ts])
-            wb.writerow([name, ts])
+            wa.writerow([name, format_float(scene.frame_times[k], 17)])
+            wb.writerow([name, format_float(scene.frame_times_b[k], 17)])
             for ci in range(2):
                 for m in range(2):
                     u, v = fr.uv_px[ci, m]
@@ -361,7 +384,7 @@ def simulate_dataset(
                         ]
                     )
             n_vis += int(fr.visible.sum())
-            n_drop += int((fr.reason == "dropped").sum())
+            n_drop += int(np.isin(fr.reason, ("dropped", "occluded")).sum())
             n_out += int(np.isin(fr.reason, ("outside", "behind", "facing_away")).sum())
             if progress is not None:
                 progress(k + 1, n)

@@ -211,6 +211,9 @@ class SimConfig:
     fps: float | None = None  # camera frame rate; None: 1 Hz static, 15 Hz smooth
     motion_period: float = 2.0  # smooth: seconds between random control poses
     a_moving: bool = False  # rig A moves too (smoothly, small motions)
+    speed: float | None = None  # smooth: mean speed of B relative to A, m/s (sets the period); None: period
+    camera_offset_ms: float = 0.0  # rig B's images this long after rig A's (unsynchronised cameras)
+    occlude: float = 0.0  # fraction of the images with one LED hidden (occluded)
     # LEDs and image formation
     led_brightness: float = 0.7  # peak (fraction of full scale) on axis at 5 m
     led_blur_px: float = 1.0  # Gaussian blur sigma (defocus, optics), pixels
@@ -307,6 +310,11 @@ class SimConfig:
         num("motion_period", 0.0, lo_open=True)
         if not isinstance(self.a_moving, bool):
             raise SimOptionError("a_moving", f"expected true or false, got {self.a_moving!r}")
+        num("speed", 0.0, 100.0, lo_open=True, allow_none=True)
+        if self.speed is not None and self.motion != "smooth":
+            raise SimOptionError("speed", "needs the smooth motion (--motion smooth)")
+        num("camera_offset_ms", -1000.0, 1000.0)
+        num("occlude", 0.0, 1.0)
         num("led_brightness", 0.0)
         num("led_blur_px", 0.0, 1000.0, lo_open=True)
         num("led_size", 0.0, 1.0)
@@ -378,6 +386,11 @@ class SimConfig:
         if self.fps is not None:
             return float(self.fps)
         return 1.0 if self.motion == "static" else 15.0
+
+    @property
+    def camera_offset(self) -> float:
+        """Rig B's image time minus rig A's, seconds."""
+        return self.camera_offset_ms / 1000.0
 
     @property
     def is_color(self) -> bool:
@@ -611,12 +624,17 @@ class Scene:
     rig_a: Rig
     rig_b: Rig
     trajectory: Trajectory
-    frame_times: np.ndarray  # (N,) camera clock, seconds
+    frame_times: np.ndarray  # (N,) camera clock, seconds: rig A's image times
     frame_names: tuple
 
     @property
     def cameras(self) -> tuple[Camera, Camera]:
         return self.rig_a.camera, self.rig_b.camera
+
+    @property
+    def frame_times_b(self) -> np.ndarray:
+        """``(N,)`` rig B's image times: A's plus ``config.camera_offset_ms``."""
+        return self.frame_times + self.config.camera_offset
 
 
 @dataclass(frozen=True, eq=False)
@@ -795,17 +813,56 @@ def build_scene(cfg: SimConfig, camera_a: Camera, camera_b: Camera, rng: np.rand
     t0 = lead - cfg.mocap_time_offset  # camera time of the first frame
     times = t0 + dt * np.arange(n)
     base_a = _sample_a(cfg, rng)
+    span = times[-1] - t0 + max(cfg.camera_offset, 0.0)  # B's last image may come after A's
+
+    def control(k):
+        pa = _a_wobble(base_a, rng) if cfg.a_moving else base_a
+        return pa, _draw_valid(cfg, rig_a, rig_b, pa, rng, f"pose {k}")
+
     if cfg.motion == "static":
         K = n
         period = dt
-    else:
+    elif cfg.speed is None:
         period = cfg.motion_period
-        K = int(math.ceil((times[-1] - t0) / period)) + 2
-    a_params = np.empty((K, 6))
-    b_params = np.empty((K, 6))
-    for k in range(K):
-        a_params[k] = _a_wobble(base_a, rng) if cfg.a_moving else base_a
-        b_params[k] = _draw_valid(cfg, rig_a, rig_b, a_params[k], rng, f"pose {k}")
+        K = int(math.ceil(span / period)) + 2
+    else:
+        period, ctrl = _period_for_speed(cfg.speed, span, control)
+        a_params, b_params = (np.array(x) for x in zip(*ctrl))
+        K = 0
+    if K:
+        a_params = np.empty((K, 6))
+        b_params = np.empty((K, 6))
+        for k in range(K):
+            a_params[k], b_params[k] = control(k)
     traj = Trajectory(kind=cfg.motion, t0=t0, dt=dt, period=period, a_params=a_params, b_params=b_params)
     names = tuple(f"{k:06d}" for k in range(n))
     return Scene(config=cfg, rig_a=rig_a, rig_b=rig_b, trajectory=traj, frame_times=times, frame_names=names)
+
+
+def _period_for_speed(speed: float, span: float, control) -> tuple[float, list]:
+    """Smooth motion at a given mean relative speed: the control poses are drawn one at a time and
+    the period between them is set so that B's camera moves, relative to A's, at ``speed`` m/s on
+    average over the spline drawn so far; drawing stops when the spline covers ``span`` seconds."""
+    ctrl = [control(k) for k in range(4)]
+    while True:
+        v_s = relative_speeds(np.array([c[0] for c in ctrl]), np.array([c[1] for c in ctrl]))[0]
+        period = v_s / speed
+        need = int(math.ceil(span / period)) + 2
+        if len(ctrl) >= need:
+            return period, ctrl
+        ctrl += [control(k) for k in range(len(ctrl), need)]
+
+
+def relative_speeds(a_params: np.ndarray, b_params: np.ndarray, samples_per_span: int = 50) -> tuple[float, float]:
+    """Mean linear (m per unit) and angular (rad per unit) speed of B relative to A along the smooth
+    spline through these control poses, per unit of the spline parameter (one control period)."""
+    M = a_params.shape[0]
+    s = np.linspace(0.0, M - 1, samples_per_span * (M - 1) + 1)
+    R_wa, t_wa, R_wb, t_wb = poses_from_params(_bspline(a_params, s), _bspline(b_params, s))
+    R_aw, t_aw = invert_pose(R_wa, t_wa)
+    R_ab, t_ab = compose_poses(R_aw, t_aw, R_wb, t_wb)
+    ds = s[1] - s[0]
+    v = np.linalg.norm(np.diff(t_ab, axis=0), axis=1) / ds
+    dR = np.einsum("nji,njk->nik", R_ab[:-1], R_ab[1:])
+    w = np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)) / ds
+    return float(v.mean()), float(w.mean())
