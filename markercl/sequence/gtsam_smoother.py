@@ -216,6 +216,7 @@ class GtsamSmoother:
         time: float,
         observations: list[Observation],
         pose: tuple[np.ndarray, np.ndarray] | None = None,
+        velocity: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> list[SmoothedNode]:
         """See :meth:`markercl.sequence.smoother.FixedLagSmoother.add`."""
         g = self.g
@@ -230,7 +231,7 @@ class GtsamSmoother:
             if pose is None:
                 raise ValueError("the first node of a track needs a starting pose")
             R0, p0 = np.asarray(pose[0], dtype=np.float64), np.asarray(pose[1], dtype=np.float64)
-            w0, v0 = np.zeros(3), np.zeros(3)
+            w0, v0 = (np.zeros(3), np.zeros(3)) if velocity is None else (np.asarray(x, float) for x in velocity)
             s = self.initial_sigma
             graph.add(
                 g.PriorFactorPose3(
@@ -241,7 +242,9 @@ class GtsamSmoother:
             )
             graph.add(
                 g.PriorFactorVector(
-                    self._V(k), np.zeros(6), g.noiseModel.Diagonal.Sigmas(np.array([s[2]] * 3 + [s[3]] * 3))
+                    self._V(k),
+                    np.concatenate([w0, v0]),
+                    g.noiseModel.Diagonal.Sigmas(np.array([s[2]] * 3 + [s[3]] * 3)),
                 )
             )
         else:

@@ -189,7 +189,8 @@ def led_residuals(
     Rk, pk, wk, vk = R[node], p[node], w[node], v[node]
     d = dtime[:, None]
     phi = d * wk
-    E = so3_exp(phi)
+    at_node = not np.any(dtime)  # every image at its node's time (rig A's, as a rule): E = I
+    E = np.broadcast_to(np.eye(3), Rk.shape) if at_node else so3_exp(phi)
     pt = pk + d * vk
     if camera == 0:
         EX = np.einsum("nij,nj->ni", E, points)
@@ -203,7 +204,7 @@ def led_residuals(
         return (pred - uv) / sigma[:, None]
     pred, G = cam.pixels_from_rays(Y, jacobian=True)
     r = (pred - uv) / sigma[:, None]
-    Jr = right_jacobian(phi)
+    Jr = np.broadcast_to(np.eye(3), Rk.shape) if at_node else right_jacobian(phi)
     M = node.shape[0]
     D = np.zeros((M, 3, 12))  # dY / d[dtheta, dp, dw, dv]
     if camera == 0:

@@ -185,6 +185,7 @@ class FixedLagSmoother:
         time: float,
         observations: list[Observation],
         pose: tuple[np.ndarray, np.ndarray] | None = None,
+        velocity: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> list[SmoothedNode]:
         """Add a frame (a node at ``time``) with its LED pixels, solve the window, and return the
         nodes that leave it (at most one).
@@ -195,6 +196,7 @@ class FixedLagSmoother:
             observations: its LED pixels (each at its image's own time).
             pose: a starting pose (the per-pair solver's); the first node of a track needs one,
                 later nodes start from the motion model's prediction when ``pose`` is ``None``.
+            velocity: ``(w, v)`` the centre of the first node's velocity prior (default zero).
 
         Raises:
             ValueError: ``time`` not after the previous node; a first node without ``pose``.
@@ -205,7 +207,7 @@ class FixedLagSmoother:
             if pose is None:
                 raise ValueError("the first node of a track needs a starting pose")
             R0, p0 = np.asarray(pose[0], dtype=np.float64), np.asarray(pose[1], dtype=np.float64)
-            w0, v0 = np.zeros(3), np.zeros(3)
+            w0, v0 = (np.zeros(3), np.zeros(3)) if velocity is None else (np.asarray(x, float) for x in velocity)
             s = np.repeat(np.asarray(self.initial_sigma, dtype=np.float64), 3)
             self.prior = _Prior(A=np.diag(1.0 / s), b=np.zeros(12), R=R0, p=p0, w=w0, v=v0)
         else:
