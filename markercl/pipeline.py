@@ -537,14 +537,24 @@ def solve_dataset(
             progress(done, total)
 
     stage = None
+    skip: set = set(stream.done)
+    warm: set = set()
     if seq:
         from markercl.sequence import SequenceStage
 
+        # a resumed run first re-reads the frames just before the resume point, without writing
+        # them again, so that the track goes on as it would have (frames without all four LEDs
+        # there would otherwise wait for a new track to start)
+        names = list(centroids.order) if centroids is not None else [p.frame for p in source.report.pairs]
+        warm = _warmup_frames(names, stream.done, 3 * options.sequence.lag + 10)
+        skip -= warm
         on_node = getattr(logger, "log_smoothed", None)
-        stage = SequenceStage(ds.rig_a, ds.rig_b, options.sequence, write, options.sigma_px, on_node=on_node)
+        stage = SequenceStage(
+            ds.rig_a, ds.rig_b, options.sequence, write, options.sigma_px, on_node=on_node, replay=warm
+        )
 
     def emit(res: FrameResult) -> None:
-        if logger is not None:
+        if logger is not None and res.frame not in warm:
             logger.log_frame(res)  # the per-pair pose, as it comes
         if stage is not None:
             stage.push(res)  # the smoothed row follows, at most the lag later
@@ -554,11 +564,12 @@ def solve_dataset(
     try:
         if centroids is not None:
             job = CentroidJob(ds.rig_a, ds.rig_b, options)
-            items = _centroid_frames(centroids, ds, stream.done)
+            items = _centroid_frames(centroids, ds, skip)
         else:
             job = SolveJob(ds.rig_a, ds.rig_b, options)
-            items = source.frames(skip=stream.done)
-        workers = run_frames(items, total - resumed, job, emit, workers=options.workers, chunk=options.chunk)
+            items = source.frames(skip=skip)
+        n_items = total - resumed + len(warm)
+        workers = run_frames(items, n_items, job, emit, workers=options.workers, chunk=options.chunk)
         if stage is not None:
             stage.close()
         seconds = time.perf_counter() - t_start
@@ -577,6 +588,14 @@ def solve_dataset(
         workers=workers,
         sequence=None if stage is None else stage.summary,
     )
+
+
+def _warmup_frames(names: list[str], done, n: int) -> set[str]:
+    """The (at most ``n``) finished frames just before the first unfinished one."""
+    first = next((i for i, f in enumerate(names) if f not in done), None)
+    if first is None or first == 0:
+        return set()
+    return {f for f in names[max(0, first - n) : first] if f in done}
 
 
 def _check_times(ds: Dataset, source: DatasetSource | None, centroids: CentroidTable | None) -> None:

@@ -154,6 +154,8 @@ class SequenceStage:
         sigma_px: pixel noise for every LED (``--sigma-px``), else the detector's per-blob value.
         on_node: called with each smoothed :class:`~markercl.pipeline.FrameResult` as it is
             emitted (the rerun logger), or ``None``.
+        replay: frames a resumed run gives again only to rebuild the track (their rows were
+            written before): processed, not emitted.
     """
 
     rig_a: Rig
@@ -162,6 +164,7 @@ class SequenceStage:
     emit: Callable
     sigma_px: float | None = None
     on_node: Callable | None = None
+    replay: set = field(default_factory=set)
     summary: SequenceSummary = field(default_factory=SequenceSummary)
 
     def __post_init__(self):
@@ -236,7 +239,9 @@ class SequenceStage:
 
     def _release(self) -> None:
         while self.pending and self.pending[0].final is not None:
-            self.emit(self.pending.popleft().final)
+            final = self.pending.popleft().final
+            if final.frame not in self.replay:
+                self.emit(final)
 
     # ------------------------------------------------------------ tracks
     def _start_track(self, p: _Pending) -> None:
@@ -259,7 +264,7 @@ class SequenceStage:
         for n in nodes:
             p: _Pending = n.key
             p.final = self._smoothed(p.res, n)
-            if self.on_node is not None and p.final.has_pose:
+            if self.on_node is not None and p.final.has_pose and p.final.frame not in self.replay:
                 self.on_node(p.final)
 
     # ------------------------------------------------------------ rows
@@ -273,12 +278,13 @@ class SequenceStage:
             detail = "the track rejects every LED pixel of this frame" + (f"; {res.detail}" if res.detail else "")
             status = res.status if res.status != "ok" else "inconsistent"
             return replace(res, status=status, detail=detail, R_ab=None, t_ab=None, covariance=None, n_leds=0)
-        self.summary.carried += 1
+        counted = res.frame not in self.replay
+        self.summary.carried += counted
         used = {(o.camera, o.marker) for o, ok in zip(node.observations, node.inlier) if ok}
         if n == 4:
             status, detail = "ok", ""
         else:
-            self.summary.partial += 1
+            self.summary.partial += counted
             missing = [f"{'AB'[c]}:{'LR'[m]}" for c in (0, 1) for m in (0, 1) if (c, m) not in used]
             status = "partial"
             detail = f"{n} of 4 LEDs (no {', '.join(missing)})" + (
