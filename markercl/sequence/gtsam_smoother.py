@@ -91,7 +91,7 @@ class GtsamSmoother:
         g = self.g
         params = g.ISAM2Params()
         params.relinearizeSkip = 1
-        params.setRelinearizeThreshold(0.001)
+        params.setRelinearizeThreshold(1e-5)
         # nodes stay in GTSAM's window until they are emitted (by count): before each update its
         # lag in time is set to cover the last lag + 1 intervals between nodes (see add)
         self.sm = g.IncrementalFixedLagSmoother((self.lag + 2) * self.max_gap, params)
