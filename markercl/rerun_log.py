@@ -32,6 +32,14 @@ and, for ``markercl evaluate --rrd`` (:func:`log_evaluation`; rig A's frame afte
     metrics/ok                         time series
     log/status                         per-frame status text
 
+and, for ``markercl solve --sequence`` (:meth:`RerunLogger.log_smoothed`, at each frame's row and
+time, beside the per-pair poses above)::
+
+    world/smoothed/rig_b               B at its smoothed pose
+    world/smoothed/trajectory/<block>  the smoothed positions so far
+    world/smoothed/uncertainty         the 3-sigma ellipsoid of B's position (the smoother's covariance)
+    metrics/smoothed_sigma_pos_m, metrics/n_leds   time series
+
 Timelines: ``frame`` (sequence: the row number) and, where timestamps exist,
 ``time`` (seconds).
 """
@@ -82,6 +90,11 @@ ENTITY = {
     "err_rot": "errors/orientation_rad",
     "err_dist": "errors/distance_m",
     "err_inlier": "errors/inlier",
+    "smooth_rig_b": "world/smoothed/rig_b",
+    "smooth_traj": "world/smoothed/trajectory",
+    "smooth_ellipsoid": "world/smoothed/uncertainty",
+    "smooth_sigma_pos": "metrics/smoothed_sigma_pos_m",
+    "n_leds": "metrics/n_leds",
 }
 
 _COL_A = (66, 135, 245)
@@ -90,6 +103,7 @@ _COL_L = (230, 50, 50)
 _COL_R = (40, 200, 70)
 _COL_BLOB = (180, 180, 180)
 _COL_TRUTH = (120, 120, 255)
+_COL_SMOOTH = (200, 60, 200)
 
 
 def blueprint() -> rrb.Blueprint:
@@ -104,7 +118,10 @@ def blueprint() -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.TimeSeriesView(origin=ENTITY["residual"], name="residual (px)"),
                 rrb.TimeSeriesView(origin=ENTITY["range"], name="range (m)"),
-                rrb.TimeSeriesView(contents=[ENTITY["sigma_pos"], ENTITY["sigma_rot"]], name="1-sigma (m, rad)"),
+                rrb.TimeSeriesView(
+                    contents=[ENTITY["sigma_pos"], ENTITY["sigma_rot"], ENTITY["smooth_sigma_pos"]],
+                    name="1-sigma (m, rad)",
+                ),
                 rrb.TextLogView(origin="log", name="status"),
             ),
             column_shares=[1, 2, 1],
@@ -185,6 +202,7 @@ class RerunLogger:
         self.rec = _recording(name, rrd, spawn, connect, blueprint())
         self._row = 0
         self._traj: dict[str, list[np.ndarray]] = {}
+        self._rows: dict[str, int] = {}  # frame -> its row, for the smoothed poses that come later
         self._log_static()
 
     # ------------------------------------------------------------- static
@@ -227,6 +245,8 @@ class RerunLogger:
             (ENTITY["sigma_pos"], "sigma position m"),
             (ENTITY["sigma_rot"], "sigma orientation rad"),
             (ENTITY["range"], "range m"),
+            (ENTITY["smooth_sigma_pos"], "smoothed sigma position m"),
+            (ENTITY["n_leds"], "LEDs used"),
         ):
             self.rec.log(ent, rr.SeriesLines(names=name), static=True)
 
@@ -239,6 +259,7 @@ class RerunLogger:
     def log_frame(self, res) -> None:
         """Log one :class:`markercl.pipeline.FrameResult`."""
         self._set_time(self._row, res.timestamp)
+        self._rows[res.frame] = self._row
         self._row += 1
         for jpeg, ent in ((res.jpeg_a, ENTITY["img_a"]), (res.jpeg_b, ENTITY["img_b"])):
             if jpeg:
@@ -289,6 +310,34 @@ class RerunLogger:
             ENTITY["rays_b"],
             rr.LineStrips3D([[t, p] for p in self.rig_a.markers], colors=[_COL_L, _COL_R], radii=0.004),
         )
+
+    def log_smoothed(self, res) -> None:
+        """Log a smoothed :class:`markercl.pipeline.FrameResult` (``--sequence``) at its frame's row and
+        time: B's pose, the path so far, and the 3-sigma ellipsoid of the position covariance."""
+        row = self._rows.pop(res.frame, self._row)
+        self._set_time(row, res.timestamp)
+        R, t = np.asarray(res.R_ab), np.asarray(res.t_ab)
+        self.rec.log(ENTITY["smooth_rig_b"], rr.Transform3D(translation=t, mat3x3=R))
+        self._log_path(ENTITY["smooth_traj"], t, _COL_SMOOTH)
+        if res.n_leds is not None:
+            self.rec.log(ENTITY["n_leds"], rr.Scalars(float(res.n_leds)))
+        if res.covariance is not None and np.all(np.isfinite(res.covariance)):
+            C = 0.5 * (res.covariance[3:, 3:] + res.covariance[3:, 3:].T)
+            val, vec = np.linalg.eigh(C)
+            if np.linalg.det(vec) < 0:
+                vec[:, 0] = -vec[:, 0]
+            from markercl.geometry import quat_xyzw_from_matrix
+
+            self.rec.log(
+                ENTITY["smooth_ellipsoid"],
+                rr.Ellipsoids3D(
+                    centers=[t],
+                    half_sizes=[3.0 * np.sqrt(np.maximum(val, 0.0))],
+                    quaternions=[rr.Quaternion(xyzw=quat_xyzw_from_matrix(vec))],
+                    colors=_COL_SMOOTH,
+                ),
+            )
+            self.rec.log(ENTITY["smooth_sigma_pos"], rr.Scalars(float(np.sqrt(max(np.trace(C), 0.0)))))
 
     def _log_path(self, ent: str, p: np.ndarray, colour) -> None:
         _append_path(self.rec, self._traj.setdefault(ent, []), ent, p, colour, radius=0.015)

@@ -120,3 +120,32 @@ def test_sequence_needs_timestamps(tmp_path):
     (ds / "dataset.yaml").write_text("\n".join(ln for ln in text.splitlines() if "timestamps" not in ln) + "\n")
     with pytest.raises(DatasetError, match="--sequence needs the time of every image"):
         solve_dataset(load_dataset(ds), tmp_path / "p.csv", options=SolveOptions(sequence=SequenceOptions()))
+
+
+def test_rerun_has_the_smoothed_trajectory_beside_the_per_pair_poses(moving, tmp_path):
+    pytest.importorskip("rerun")
+    from tests.conftest import read_rrd
+
+    out, rrd = tmp_path / "s.csv", tmp_path / "s.rrd"
+    r = CliRunner().invoke(
+        cli, ["solve", str(moving), "-o", str(out), "--rrd", str(rrd), "-q", "--sequence", "-j", "1"]
+    )
+    assert r.exit_code == 0, r.output
+    table = read_rrd(rrd)
+    cols = set(table.column_names)
+    for ent in (
+        "/world/rig_b:Transform3D:translation",
+        "/world/smoothed/rig_b:Transform3D:translation",
+        "/world/smoothed/uncertainty:Ellipsoids3D:half_sizes",
+        "/metrics/smoothed_sigma_pos_m:Scalars:scalars",
+        "/metrics/n_leds:Scalars:scalars",
+    ):
+        assert ent in cols, ent
+    poses = read_poses(out)
+    frames = table.column("frame").to_pylist()
+    tr = table.column("/world/smoothed/rig_b:Transform3D:translation").to_pylist()
+    got = {f: np.array(t[0]) for f, t in zip(frames, tr) if t is not None}
+    assert sorted(got) == list(range(24))  # every smoothed pose at its own frame's row
+    for k in range(24):
+        np.testing.assert_allclose(got[k], poses.t_ab[k], atol=1e-5)
+    assert "time" in cols
