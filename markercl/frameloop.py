@@ -72,16 +72,22 @@ class FrameJob(Protocol):
 _JOB: FrameJob | None = None
 
 
-def _init_worker(job: FrameJob) -> None:
-    global _JOB
-    _JOB = job
-    # one BLAS / OpenCV thread per worker: parallelism is across frames
+def _one_cv2_thread() -> None:
+    """One OpenCV thread: parallelism is across frames. Called in the main process too before the
+    pool forks: a process whose OpenCV thread pool is running forks children whose first OpenCV
+    call waits for threads they do not have (a deadlock, seen when a program used OpenCV before)."""
     try:
         import cv2
 
         cv2.setNumThreads(1)
     except Exception:  # pragma: no cover - cv2 always present in practice
         pass
+
+
+def _init_worker(job: FrameJob) -> None:
+    global _JOB
+    _JOB = job
+    _one_cv2_thread()
 
 
 def _init_pool_worker(job: FrameJob) -> None:
@@ -161,6 +167,7 @@ def run_frames(
             for res in _process_chunk(ch, tracker):
                 emit(res)
         return 1
+    _one_cv2_thread()
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     with ctx.Pool(nw, initializer=_init_pool_worker, initargs=(job,)) as pool:
         for batch in pool.imap(_process_chunk, _chunks(items, size)):

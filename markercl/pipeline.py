@@ -411,7 +411,8 @@ class SolveJob:
     def sequential(self) -> bool:
         # the temporal L/R rule carries the labels from frame to frame: one process, in order, so
         # that no chunk starts without its previous frame (and falls back to another rule)
-        return "temporal" in tuple(getattr(self.options.detector, "identify", ()))
+        det = self.options.detector
+        return det is not None and "temporal" in tuple(det.identify)
 
     def process(self, item: SourceFrame, prior: LedSelection | None) -> FrameResult:
         pair = item.pair
@@ -521,57 +522,20 @@ def solve_dataset(
     if options.sequence is not None:
         _check_times(ds, source, centroids)
     run.start()
-    seq = options.sequence is not None
-    stream = RowStream(out, SEQUENCE_COLUMNS if seq else OUTPUT_COLUMNS, resume=resume)
-    statuses: Counter = Counter(row[1] for row in stream.done.values())
-    resumed = len(stream.done)
-    total = len(centroids.order) if centroids is not None else len(source)
-    done = resumed
-
-    def write(res: FrameResult) -> None:
-        nonlocal done
-        stream.write(res.sequence_row() if seq else res.row())
-        statuses[res.status] += 1
-        done += 1
-        if progress:
-            progress(done, total)
-
-    stage = None
-    skip: set = set(stream.done)
-    warm: set = set()
-    if seq:
-        from markercl.sequence import SequenceStage
-
-        # a resumed run first re-reads the frames just before the resume point, without writing
-        # them again, so that the track goes on as it would have (frames without all four LEDs
-        # there would otherwise wait for a new track to start)
-        names = list(centroids.order) if centroids is not None else [p.frame for p in source.report.pairs]
-        warm = _warmup_frames(names, stream.done, 3 * options.sequence.lag + 10)
-        skip -= warm
-        on_node = getattr(logger, "log_smoothed", None)
-        stage = SequenceStage(
-            ds.rig_a, ds.rig_b, options.sequence, write, options.sigma_px, on_node=on_node, replay=warm
-        )
-
-    def emit(res: FrameResult) -> None:
-        if logger is not None and res.frame not in warm:
-            logger.log_frame(res)  # the per-pair pose, as it comes
-        if stage is not None:
-            stage.push(res)  # the smoothed row follows, at most the lag later
-        else:
-            write(res)
-
+    stream = RowStream(out, SEQUENCE_COLUMNS if options.sequence else OUTPUT_COLUMNS, resume=resume)
+    names = list(centroids.order) if centroids is not None else [p.frame for p in source.report.pairs]
+    rows = _Rows(stream, ds, options, names, logger, progress)
     try:
         if centroids is not None:
             job = CentroidJob(ds.rig_a, ds.rig_b, options)
-            items = _centroid_frames(centroids, ds, skip)
+            items = _centroid_frames(centroids, ds, rows.skip)
         else:
             job = SolveJob(ds.rig_a, ds.rig_b, options)
-            items = source.frames(skip=skip)
-        n_items = total - resumed + len(warm)
-        workers = run_frames(items, n_items, job, emit, workers=options.workers, chunk=options.chunk)
-        if stage is not None:
-            stage.close()
+            items = source.frames(skip=rows.skip)
+        workers = run_frames(
+            items, len(names) - len(rows.skip), job, rows, workers=options.workers, chunk=options.chunk
+        )
+        rows.close()
         seconds = time.perf_counter() - t_start
     except BaseException:
         stream.close()  # keep the .partial file: a later --resume continues it
@@ -580,14 +544,66 @@ def solve_dataset(
     run.done()
     return RunSummary(
         out=final,
-        n_frames=sum(statuses.values()),
-        statuses=statuses,
+        n_frames=sum(rows.statuses.values()),
+        statuses=rows.statuses,
         seconds=seconds,
         pairing=None if source is None else source.report,
-        resumed=resumed,
+        resumed=len(stream.done),
         workers=workers,
-        sequence=None if stage is None else stage.summary,
+        sequence=None if rows.stage is None else rows.stage.summary,
     )
+
+
+class _Rows:
+    """Where the frame loop's results go, in frame order: the rerun logger (per-pair poses), the
+    sequence stage with ``--sequence`` (smoothed rows, at most the lag later), the row stream, the
+    counts and the progress.
+
+    A resumed ``--sequence`` run first re-reads the frames just before the resume point
+    (:attr:`replay`), without writing them again, so that the track goes on as it would have
+    (frames without all four LEDs there would otherwise wait for a new track to start).
+    """
+
+    def __init__(self, stream: RowStream, ds: Dataset, options: SolveOptions, names: list[str], logger, progress):
+        self.stream, self.logger, self.progress = stream, logger, progress
+        self.statuses: Counter = Counter(row[1] for row in stream.done.values())
+        self.total, self.done = len(names), len(stream.done)
+        self.sequence = options.sequence is not None
+        self.replay: set[str] = set()
+        self.stage = None
+        if options.sequence is not None:
+            from markercl.sequence import SequenceStage
+
+            self.replay = _warmup_frames(names, stream.done, 3 * options.sequence.lag + 10)
+            self.stage = SequenceStage(
+                ds.rig_a,
+                ds.rig_b,
+                options.sequence,
+                self.write,
+                options.sigma_px,
+                on_node=getattr(logger, "log_smoothed", None),
+                replay=self.replay,
+            )
+        self.skip = set(stream.done) - self.replay  # frames the loop does not give again
+
+    def __call__(self, res: FrameResult) -> None:
+        if self.logger is not None and res.frame not in self.replay:
+            self.logger.log_frame(res)  # the per-pair pose, as it comes
+        if self.stage is not None:
+            self.stage.push(res)
+        else:
+            self.write(res)
+
+    def write(self, res: FrameResult) -> None:
+        self.stream.write(res.sequence_row() if self.sequence else res.row())
+        self.statuses[res.status] += 1
+        self.done += 1
+        if self.progress:
+            self.progress(self.done, self.total)
+
+    def close(self) -> None:
+        if self.stage is not None:
+            self.stage.close()
 
 
 def _warmup_frames(names: list[str], done, n: int) -> set[str]:
