@@ -302,8 +302,8 @@ def _centroid_dataset(path: Path, frames: int, seed: int = 1) -> Path:
         fa.write("frame,timestamp\n")
         fb.write("frame,timestamp\n")
         for k in range(frames):
-            fa.write(f"{k:06d},{ta[k]!r}\n")
-            fb.write(f"{k:06d},{tb[k]!r}\n")
+            fa.write(f"{k:06d},{float(ta[k])!r}\n")
+            fb.write(f"{k:06d},{float(tb[k])!r}\n")
     Ra, pa = scene.trajectory.relative_at(ta)
     Rb, pb = scene.trajectory.relative_at(tb)
     with open(path / "centroids.csv", "w") as f:

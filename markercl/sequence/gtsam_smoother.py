@@ -2,9 +2,11 @@
 
 The factors are those of :mod:`markercl.sequence.model` (the residuals and analytic Jacobians
 that the scipy smoother uses), wrapped as ``gtsam.CustomFactor``: per node a ``Pose3`` key
-``X(k)`` (``R_ab, t_ab``) and a 6-vector key ``V(k)`` ``[w (B's frame), v (A's frame)]``; per LED
-pixel a factor with a Cauchy robust noise model (``robust_scale`` standard deviations); between
-consecutive nodes the white-noise-acceleration factor; a prior on a track's first node. iSAM2
+``X(k)`` (``R_ab, t_ab``) and a 6-vector key ``V(k)`` ``[w (B's frame), v (A's frame)]``; per node
+one factor of its LED pixels, each pixel with its own Cauchy weight (``robust_scale`` standard
+deviations; what ``noiseModel.Robust`` would give one factor per LED: the same numbers, a quarter
+of the Python calls); between consecutive nodes the white-noise-acceleration factor; a prior on a
+track's first node. iSAM2
 updates the solution incrementally and the smoother marginalises the nodes older than its lag,
 so time and memory per frame are bounded. A node is emitted ``lag`` nodes after it was added,
 with its joint marginal covariance.
@@ -90,6 +92,9 @@ class GtsamSmoother:
     def _reset(self) -> None:
         g = self.g
         params = g.ISAM2Params()
+        # relinearise whatever moved: a new node's pixels are linearised at its predicted pose, and
+        # with the detector's small pixel sigmas the prediction's offset (tens of sigmas) would
+        # leave them a tiny Cauchy weight, and the node a too large covariance, if kept
         params.relinearizeSkip = 1
         params.setRelinearizeThreshold(1e-5)
         # nodes stay in GTSAM's window until they are emitted (by count): before each update its
@@ -164,32 +169,51 @@ class GtsamSmoother:
         return pred, J @ C @ np.swapaxes(J, 1, 2)
 
     # ------------------------------------------------------------ factors
-    def _led_factor(self, k: int, o: Observation, t_node: float):
+    def _pixels_factor(self, k: int, obs: list[Observation], t_node: float):
+        """One factor for all of a node's LED pixels (one Python call per linearisation instead of one
+        per LED): each pixel's residual whitened by its sigma and scaled by the square root of its
+        Cauchy weight at the linearisation point, as ``noiseModel.Robust`` does per factor."""
         g = self.g
-        cam, pts = o.camera, self._markers[o.camera][[o.marker]]
-        uv = np.asarray(o.uv, dtype=np.float64)[None]
-        dtime = np.array([o.time - t_node])
-        camera = self._cams[cam]
-        X, V = self._X(k), self._V(k)
+        groups = []
+        for cam in (0, 1):
+            idx = [i for i, o in enumerate(obs) if o.camera == cam]
+            if not idx:
+                continue
+            groups.append(
+                (
+                    cam,
+                    np.asarray(idx),
+                    self._markers[cam][[obs[i].marker for i in idx]],
+                    np.array([obs[i].uv for i in idx], dtype=np.float64).reshape(-1, 2),
+                    np.array([obs[i].sigma for i in idx], dtype=np.float64),
+                    np.array([obs[i].time - t_node for i in idx], dtype=np.float64),
+                )
+            )
+        n = len(obs)
+        c2 = self.robust_scale**2
         state = self._state
+        cams = self._cams
 
         def err(this, values, H):
             R, p, w, v = state(values, k)
-            r, J = led_residuals(
-                R[None], p[None], w[None], v[None], np.zeros(1, np.int64), dtime, cam, pts, uv, np.ones(1), camera, True
-            )
-            r, J = r[0], J[0]
-            if not np.all(np.isfinite(r)):
-                r, J = np.full(2, 1e3), np.zeros((2, 12))
+            st = (R[None], p[None], w[None], v[None])
+            r = np.zeros((n, 2))
+            J = np.zeros((n, 2, 12))
+            for cam, idx, pts, uv, sg, dtime in groups:
+                ri, Ji = led_residuals(*st, np.zeros(idx.size, np.int64), dtime, cam, pts, uv, sg, cams[cam], True)
+                bad = ~np.all(np.isfinite(ri), axis=1)
+                ri[bad], Ji[bad] = 1e3, 0.0
+                r[idx], J[idx] = ri, Ji
+            sw = 1.0 / np.sqrt(1.0 + np.sum(r * r, axis=1) / c2)  # sqrt of each pixel's Cauchy weight
+            r = r * sw[:, None]
+            J = J * sw[:, None, None]
             if H is not None:
+                J = J.reshape(2 * n, 12)
                 H[0] = np.hstack([J[:, 0:3], J[:, 3:6] @ R])
                 H[1] = J[:, 6:12]
-            return r
+            return r.ravel()
 
-        noise = g.noiseModel.Robust.Create(
-            g.noiseModel.mEstimator.Cauchy.Create(self.robust_scale), g.noiseModel.Isotropic.Sigma(2, float(o.sigma))
-        )
-        return g.CustomFactor(noise, [X, V], err)
+        return g.CustomFactor(g.noiseModel.Unit.Create(2 * n), [self._X(k), self._V(k)], err)
 
     def _motion_factor(self, k0: int, k1: int, dt: float):
         g = self.g
@@ -260,8 +284,8 @@ class GtsamSmoother:
         init.insert(self._V(k), np.concatenate([w0, v0]))
         stamps.insert((self._X(k), time))
         stamps.insert((self._V(k), time))
-        for o in observations:
-            graph.add(self._led_factor(k, o, time))
+        if observations:
+            graph.add(self._pixels_factor(k, list(observations), time))
         self.window.append((k, key, float(time), list(observations)))
         self.sm.update(graph, init, stamps)
         self.nfev += 1
