@@ -1,17 +1,30 @@
 #!/usr/bin/env python
-"""Detection time of this checkout against an earlier revision, interleaved in one process.
+"""Detection of this checkout against an earlier revision, in one process: time and output.
 
-Loads ``markercl/detect/blobs.py`` of git revision ``REV`` beside the
-current one and times ``detect_blobs`` of both, alternately, on the frames of
+Loads the ``markercl`` package of git revision ``REV`` (``git archive``) beside
+the checkout's, under its own ``sys.modules`` entries, so that both can be
+called alternately in one process.
+
+Timing (default): ``detect_blobs`` of both, alternately, on the frames of
 ``scripts/bench_detect.py`` (two LEDs; three distractors and hot pixels),
 every call from the same start as there (8 MB of other data read, then the
 frame). Prints the medians and the median of the paired ratios new / old:
 on a shared machine this is the way to see a change of a few percent, which
 separate benchmark runs do not resolve.
 
+``--check``: the blobs of both, field by field and bit for bit (centroids,
+covariances, fluxes, shapes, boxes, rejected candidates and their reasons),
+for every centroid estimator, on the images of ``data/sample``, on frames of
+the centroid and clutter studies (``scripts/study_centroids.py``,
+``scripts/study_clutter.py``: every variant and run, ``--frames`` each, their
+seeds), and on the benchmark frames; and the LED choice of ``detect_pair`` on
+each frame pair. Prints the first differences and exits 1 if there are any:
+what a pure refactoring must leave unchanged.
+
 Usage::
 
     python scripts/compare_detect.py REV [--reps 400]
+    python scripts/compare_detect.py REV --check [--frames 6]
 """
 
 from __future__ import annotations
@@ -22,7 +35,7 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse
-import importlib.util
+import importlib
 import subprocess
 import sys
 import tempfile
@@ -32,34 +45,127 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+BLOB_FIELDS = (
+    "uv",
+    "cov",
+    "flux",
+    "peak",
+    "area",
+    "saturated",
+    "at_edge",
+    "sigma_px",
+    "angle",
+    "background",
+    "bbox",
+    "color_bgr",
+    "rejected_uv",
+    "rejected_reason",
+)
+SELECTION_FIELDS = ("status", "uv_a", "uv_b", "sigma_a", "sigma_b", "index_a", "index_b", "labels_by", "margin", "chi2")
 
 
 def _load_revision(rev: str):
-    src = subprocess.run(
-        ["git", "-C", str(HERE.parent), "show", f"{rev}:markercl/detect/blobs.py"],
-        capture_output=True,
-        text=True,
-        check=True,
+    """``markercl.detect`` of revision ``rev``, imported from an archive of its ``markercl`` package.
+
+    The checkout's modules are set aside while the revision's are imported and put back after, so
+    both live in the process (the revision's functions keep their own module globals).
+    """
+    import markercl.detect  # noqa: F401  (the checkout's, imported first)
+
+    tmp = tempfile.mkdtemp(prefix="markercl_rev_")
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", rev, "markercl"], capture_output=True, check=True
     ).stdout
-    path = Path(tempfile.mkdtemp()) / "blobs_at_revision.py"
-    path.write_text(src)
-    spec = importlib.util.spec_from_file_location("blobs_at_revision", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
+    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+    mine = {k: v for k, v in sys.modules.items() if k == "markercl" or k.startswith("markercl.")}
+    for k in mine:
+        del sys.modules[k]
+    sys.path.insert(0, tmp)
+    try:
+        mod = importlib.import_module("markercl.detect")
+    finally:
+        for k in [k for k in sys.modules if k == "markercl" or k.startswith("markercl.")]:
+            del sys.modules[k]
+        sys.path.remove(tmp)
+        sys.modules.update(mine)
     return mod
 
 
-def main(argv=None) -> int:
+def _same(a, b) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    if isinstance(a, (str, tuple)) or isinstance(b, (str, tuple)):
+        return a == b
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+
+
+def _images():
+    """``(name, image_a, image_b, rigs or None)`` of the sample, the studies' frames and the bench frames."""
+    from markercl.dataset import load_dataset
+    from markercl.frames import pair_frames, read_image
+    from markercl.sim.dataset import render_frame
+    from markercl.sim.render import HotPixels
+    from markercl.sim.scene import SimConfig, build_scene, make_camera
+
+    ds = load_dataset(ROOT / "data" / "sample")
+    for p in pair_frames(ds).pairs:
+        yield f"sample {p.frame}", read_image(p.a.path), read_image(p.b.path), (ds.rig_a, ds.rig_b)
+    sys.path.insert(0, str(HERE))
+    import study_centroids
+    import study_clutter
+    from bench_detect import _frames
+
+    clean, clutter, _ = _frames()
+    yield "bench clean/clutter", clean, clutter, None
+    runs = [(f"centroids {k}", v, 5) for k, v in study_centroids.VARIANTS.items()]
+    runs += [(f"clutter {k}", v, 11) for k, v in study_clutter.RUNS.items()]
+    for name, extra, seed in runs:
+        cfg = SimConfig(frames=ARGS.frames, seed=seed, **extra)
+        rng = np.random.default_rng(cfg.seed)
+        cam_a, cam_b = make_camera(cfg, "A", rng), make_camera(cfg, "B", rng)
+        scene = build_scene(cfg, cam_a, cam_b, rng)
+        hot = (None, None)
+        if cfg.hot_pixels:
+            hr = np.random.default_rng([seed, 99])
+            hot = tuple(HotPixels.random(c.width, c.height, cfg.hot_pixels, hr) for c in (cam_a, cam_b))
+        for k in range(ARGS.frames):
+            fr = render_frame(scene, k, hot)
+            yield f"{name} frame {k}", fr.image_a, fr.image_b, (scene.rig_a, scene.rig_b)
+
+
+def check(old, new) -> int:
+    """Compare the blobs and the choices of both revisions; the number of differences."""
+    methods = ("windowed", "weighted", "binary", "contour")
+    n_img = n_diff = 0
+    for name, img_a, img_b, rigs in _images():
+        for which, img in (("A", img_a), ("B", img_b)):
+            n_img += 1
+            for m in methods:
+                bo = old.detect_blobs(img, old.DetectorConfig(centroid=m))
+                bn = new.detect_blobs(img, new.DetectorConfig(centroid=m))
+                for f in BLOB_FIELDS:
+                    if not _same(getattr(bo, f), getattr(bn, f)):
+                        n_diff += 1
+                        if n_diff <= 20:
+                            print(f"DIFFERENT {name} image {which} centroid={m}: {f}")
+                            print(f"   old {getattr(bo, f)}\n   new {getattr(bn, f)}")
+        if rigs is not None:
+            so = old.detect_pair(img_a, img_b, *rigs).selection
+            sn = new.detect_pair(img_a, img_b, *rigs).selection
+            for f in SELECTION_FIELDS:
+                if not _same(getattr(so, f), getattr(sn, f)):
+                    n_diff += 1
+                    if n_diff <= 20:
+                        print(f"DIFFERENT {name} selection: {f}: old {getattr(so, f)} new {getattr(sn, f)}")
+    print(f"{n_img} images x {len(methods)} estimators, their pairs' LED choices: {n_diff} differences")
+    return n_diff
+
+
+def timing(old, new, reps: int) -> None:
     import cv2
 
-    from markercl.detect import blobs as new
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("rev", help="git revision to compare with (e.g. HEAD~3, a commit id)")
-    ap.add_argument("--reps", type=int, default=400)
-    args = ap.parse_args(argv)
-    old = _load_revision(args.rev)
     sys.path.insert(0, str(HERE))
     from bench_detect import _frames
 
@@ -74,7 +180,7 @@ def main(argv=None) -> int:
         "new_clutter": (clutter, lambda a: new.detect_blobs(a, cfg_new)),
     }
     t = {k: [] for k in ops}
-    for i in range(20 + args.reps):
+    for i in range(20 + reps):
         for k, (src, op) in ops.items():
             evict.max()
             src.max()
@@ -83,13 +189,33 @@ def main(argv=None) -> int:
             if i >= 20:
                 t[k].append(time.perf_counter() - t0)
     t = {k: np.asarray(v) for k, v in t.items()}
-    print(f"revision {args.rev} against this checkout, {args.reps} repetitions, medians:")
+    print(f"revision {ARGS.rev} against this checkout, {reps} repetitions, medians:")
     for k, v in t.items():
         print(f"  {k:12s} {1e3 * np.median(v):.3f} ms")
-    print(f"  new / old, two LEDs:  {np.median(t['new'] / t['old']):.3f}")
-    print(f"  new / old, clutter:   {np.median(t['new_clutter'] / t['old_clutter']):.3f}")
+    for label, a, b in (("two LEDs", "new", "old"), ("clutter", "new_clutter", "old_clutter")):
+        r = t[a] / t[b]
+        q1, q3 = np.percentile(r, [25, 75])
+        print(f"  new / old, {label + ':':10s} {np.median(r):.3f} (paired ratios, quartiles {q1:.3f}-{q3:.3f})")
+
+
+def main(argv=None) -> int:
+    global ARGS
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("rev", help="git revision to compare with (e.g. HEAD~3, a commit id)")
+    ap.add_argument("--reps", type=int, default=400)
+    ap.add_argument("--check", action="store_true", help="compare outputs bit for bit instead of timing")
+    ap.add_argument("--frames", type=int, default=6, help="--check: frame pairs per study variant")
+    ARGS = ap.parse_args(argv)
+    import markercl.detect as new
+
+    old = _load_revision(ARGS.rev)
+    if ARGS.check:
+        return 1 if check(old, new) else 0
+    timing(old, new, ARGS.reps)
     return 0
 
+
+ARGS = None
 
 if __name__ == "__main__":
     raise SystemExit(main())
