@@ -8,7 +8,8 @@ called alternately in one process.
 Timing (default): ``detect_blobs`` of both, alternately, on the frames of
 ``scripts/bench_detect.py`` (two LEDs; three distractors and hot pixels),
 every call from the same start as there (8 MB of other data read, then the
-frame). Prints the medians and the median of the paired ratios new / old:
+frame), in an order reversed every other repetition. Prints the medians and
+the median of the paired ratios new / old (and their quartiles):
 on a shared machine this is the way to see a change of a few percent, which
 separate benchmark runs do not resolve.
 
@@ -180,8 +181,11 @@ def timing(old, new, reps: int) -> None:
         "new_clutter": (clutter, lambda a: new.detect_blobs(a, cfg_new)),
     }
     t = {k: [] for k in ops}
+    names = list(ops)
     for i in range(20 + reps):
-        for k, (src, op) in ops.items():
+        # the order of the four calls reversed every other repetition: neither revision always goes first
+        for k in names if i % 2 == 0 else names[::-1]:
+            src, op = ops[k]
             evict.max()
             src.max()
             t0 = time.perf_counter()

@@ -8,24 +8,24 @@ Public API (``docs/detection.md``)::
     detect_dataset(ds, out, config=DetectorConfig(), ...) -> DetectSummary   # markercl detect
     Roi, roi_around(uv_px, image_size, margin_px)
 
+Modules, in the order of the stages: ``config`` (the options), ``stats`` (background, noise,
+threshold), ``windows`` (where the bright pixels are), ``segment`` (components and the filters),
+``centroid`` with ``background`` and ``moments`` (sub-pixel centroids and covariances), ``results``
+(``Blobs``), ``blobs`` (``detect_blobs``, running the stages), then ``select`` and ``identify`` (the
+two LEDs and their labels), ``pair`` (both images), ``roi`` and ``run`` (``markercl detect``).
+
 This layer talks to OpenCV (imported lazily, inside the functions that use it).
 """
 
-from markercl.detect.blobs import (
-    BACKGROUND_MODELS,
-    CENTROID_METHODS,
-    REJECT_REASONS,
-    Blobs,
-    DetectorConfig,
-    ImageStats,
-    detect_blobs,
-    image_statistics,
-)
+from markercl.detect.blobs import detect_blobs
+from markercl.detect.config import BACKGROUND_MODELS, CENTROID_METHODS, DetectorConfig
 from markercl.detect.identify import LABELINGS, NAMED_COLORS_BGR, LabelDecision, identify_labels, parse_led_colors
 from markercl.detect.pair import PairDetection, detect_pair
+from markercl.detect.results import REJECT_REASONS, Blobs
 from markercl.detect.roi import Roi, roi_around
 from markercl.detect.run import DETECT_COLUMNS, DetectSummary, detect_dataset
 from markercl.detect.select import SELECT_STATUSES, LedSelection, choose_leds
+from markercl.detect.stats import ImageStats, image_statistics
 
 __all__ = [
     "DetectorConfig",

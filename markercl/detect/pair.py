@@ -15,7 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from markercl.detect.blobs import Blobs, DetectorConfig, detect_blobs
+from markercl.detect.blobs import detect_blobs
+from markercl.detect.config import DetectorConfig
+from markercl.detect.results import Blobs
 from markercl.detect.roi import roi_around
 from markercl.detect.select import LedSelection, choose_leds
 from markercl.rig import Rig

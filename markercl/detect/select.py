@@ -59,8 +59,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from markercl.detect.blobs import Blobs, DetectorConfig
+from markercl.detect.config import DetectorConfig
 from markercl.detect.identify import LABELINGS, LabelDecision, identify_labels
+from markercl.detect.results import Blobs
 from markercl.rig import Rig
 
 __all__ = ["LedSelection", "choose_leds", "SELECT_STATUSES"]
