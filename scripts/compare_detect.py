@@ -11,7 +11,10 @@ every call from the same start as there (8 MB of other data read, then the
 frame), in an order reversed every other repetition. Prints the medians and
 the median of the paired ratios new / old (and their quartiles):
 on a shared machine this is the way to see a change of a few percent, which
-separate benchmark runs do not resolve.
+separate benchmark runs do not resolve. Run it against ``HEAD`` with a clean
+checkout to see the tool's own bias (the checkout against the same code from
+the archive): 1.03 on the two-LED frame, 0.98 on the cluttered one, measured
+on 2026-12-14, so read a ratio against that, not against 1.
 
 ``--check``: the blobs of both, field by field and bit for bit (centroids,
 covariances, fluxes, shapes, boxes, rejected candidates and their reasons),

@@ -65,10 +65,16 @@ NAMED_COLORS_BGR = {
 }
 
 
-def parse_led_colors(spec) -> tuple:
+def parse_led_colors(spec: str) -> tuple:
     """LED colours ``((A.L, A.R), (B.L, B.R))`` BGR from ``"red,green"`` (L, R of both rigs),
     ``"red,green,blue,yellow"`` (A.L, A.R, B.L, B.R) or ``"distinct"`` (L red, R green); each item a
     name of :data:`NAMED_COLORS_BGR` or ``B/G/R`` numbers.
+
+    Args:
+        spec: the colours, comma-separated.
+
+    Returns:
+        ``((A.L, A.R), (B.L, B.R))``, each a BGR triple (maximum 1).
 
     Raises:
         ValueError: an unknown colour or a wrong count (the message says what is accepted).
@@ -182,6 +188,13 @@ def identify_labels(
             from the previous frame's, or ``None``.
         separation: ``(4,)`` the image separation (px) that each
             displacement is compared with.
+        chi2_max, min_margin, upright_margin, max_motion_fraction: the
+            :class:`~markercl.detect.config.DetectorConfig` fields of those
+            names.
+
+    Returns:
+        :class:`LabelDecision`: the labeling, what decided it, and whether
+        it stays ambiguous.
     """
     chi2 = np.where(np.isfinite(chi2), chi2, np.inf)
     best_chi2 = float(np.min(chi2))

@@ -40,6 +40,7 @@ class PairDetection:
 
     @property
     def status(self) -> str:
+        """The selection's status (``SELECT_STATUSES``)."""
         return self.selection.status
 
 
@@ -54,10 +55,14 @@ def detect_pair(
     """Detect, choose and label the LEDs of one pair of images.
 
     Args:
-        image_a: rig A's image (it shows B's LEDs); image_b: rig B's.
+        image_a: rig A's image (it shows B's LEDs).
+        image_b: rig B's image (it shows A's LEDs).
         rig_a, rig_b: the rigs.
         config: :class:`DetectorConfig`.
         prior: the previous frame's selection (temporal rule, ROI).
+
+    Returns:
+        :class:`PairDetection`: both images' blobs and the chosen LEDs.
     """
     usable_prior = prior is not None and getattr(prior, "status", "") == "ok"
     if config.use_roi and usable_prior:

@@ -89,7 +89,7 @@ class Blobs:
         return hue_from_bgr(self.color_bgr)
 
     def subset(self, index: np.ndarray | list[int]) -> Blobs:
-        """The blobs at ``index`` (integer array or boolean mask), same image."""
+        """The blobs at ``index`` (integer array or boolean mask), same image and rejections."""
         idx = np.asarray(index)
         if idx.dtype == bool:
             idx = np.flatnonzero(idx)
@@ -144,7 +144,14 @@ class Blobs:
 
 
 def hue_from_bgr(bgr: np.ndarray) -> np.ndarray:
-    """Hue in degrees ``[0, 360)`` of BGR colours ``(..., 3)`` (HSV hue; 0 for greys)."""
+    """Hue in degrees ``[0, 360)`` of BGR colours (HSV hue; 0 for greys).
+
+    Args:
+        bgr: ``(..., 3)`` BGR colours (any scale).
+
+    Returns:
+        ``(...)`` hues, degrees: 0 red, 120 green, 240 blue.
+    """
     c = np.asarray(bgr, dtype=np.float64)
     b, g, r = c[..., 0], c[..., 1], c[..., 2]
     mx = c.max(axis=-1)

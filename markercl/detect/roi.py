@@ -40,10 +40,12 @@ class Roi:
 
     @property
     def width(self) -> int:
+        """Columns, ``x1 - x0``."""
         return self.x1 - self.x0
 
     @property
     def height(self) -> int:
+        """Rows, ``y1 - y0``."""
         return self.y1 - self.y0
 
     def clip(self, width: int, height: int) -> Roi | None:
@@ -54,7 +56,7 @@ class Roi:
             return None
         return Roi(x0, y0, x1, y1)
 
-    def contains(self, uv_px) -> np.ndarray:
+    def contains(self, uv_px: np.ndarray) -> np.ndarray:
         """``(N,)`` bool: pixels ``(N, 2)`` inside the rectangle."""
         uv = np.asarray(uv_px, dtype=np.float64).reshape(-1, 2)
         return (
@@ -65,7 +67,9 @@ class Roi:
         )
 
 
-def roi_around(uv_px, image_size: tuple[int, int], margin_px: float = 40.0, margin_fraction: float = 0.5) -> Roi | None:
+def roi_around(
+    uv_px: np.ndarray, image_size: tuple[int, int], margin_px: float = 40.0, margin_fraction: float = 0.5
+) -> Roi | None:
     """The rectangle around pixels ``(K, 2)`` (NaN rows ignored), grown by a margin.
 
     The margin is ``max(margin_px, margin_fraction * extent)`` where
@@ -75,6 +79,8 @@ def roi_around(uv_px, image_size: tuple[int, int], margin_px: float = 40.0, marg
     Args:
         uv_px: ``(K, 2)`` pixels (the previous frame's LEDs in one image).
         image_size: ``(width, height)``.
+        margin_px: least margin, pixels.
+        margin_fraction: margin as a fraction of the pixels' extent, if larger.
 
     Returns:
         the clipped :class:`Roi`, or ``None`` when no pixel is finite.

@@ -139,6 +139,7 @@ class LedSelection:
 
     @property
     def ok(self) -> bool:
+        """The status is ``ok``."""
         return self.status == "ok"
 
     @property

@@ -154,6 +154,17 @@ def image_statistics(
     statistics are those of the original integer data (without it the
     interpolated medians come out quantised: the noise 30 % off at 1.5
     levels).
+
+    Args:
+        image: ``(H, W)`` grey or ``(H, W, 3)`` BGR, ``uint8``, ``uint16`` or
+            float.
+        config: the detection options (``threshold``, ``k_sigma``,
+            ``min_contrast``, ``bit_depth``, ``saturation_level``).
+        image_max: the image's maximum if already known (it sets the full
+            scale of 16-bit data); ``None`` computes it.
+
+    Returns:
+        :class:`ImageStats`, in image units.
     """
     H, W = image.shape[:2]
     # whole rows, evenly spaced (row-strided views: no copies), about 10 000 pixels

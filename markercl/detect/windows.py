@@ -59,6 +59,13 @@ def block_max(image: np.ndarray, block: int) -> np.ndarray:
     transposed result. (:func:`~markercl.detect.detect_blobs` does not need the maxima, only
     which blocks exceed its threshold: :func:`bright_blocks`, which is
     cheaper.)
+
+    Args:
+        image: ``(H, W)`` or ``(H, W, 3)``, any numeric type.
+        block: tile side, pixels.
+
+    Returns:
+        ``(ceil(H/block), ceil(W/block))`` maxima, the image's type.
     """
     import cv2
 
@@ -153,6 +160,13 @@ def bright_blocks(image: np.ndarray, config: DetectorConfig = DetectorConfig()) 
     set byte. Where many bands are bright the row-group maxima of the whole frame are thresholded
     instead (:func:`_row_block_max`). (:func:`~markercl.detect.detect_blobs` uses the blocks only in that case; with
     few bright bands it cuts them into windows directly.)
+
+    Args:
+        image: ``(H, W)`` or ``(H, W, 3)`` image.
+        config: the detection options (``block`` and the threshold's).
+
+    Returns:
+        ``(blocks, stats)``: the bright blocks and the :class:`ImageStats`.
     """
     import cv2
 
