@@ -14,7 +14,7 @@ on a shared machine this is the way to see a change of a few percent, which
 separate benchmark runs do not resolve. Run it against ``HEAD`` with a clean
 checkout to see the tool's own bias (the checkout against the same code from
 the archive): 1.03 on the two-LED frame, 0.98 on the cluttered one, measured
-on 2026-12-14, so read a ratio against that, not against 1.
+on 2026-12-17, so read a ratio against that, not against 1.
 
 ``--check``: the blobs of both, field by field and bit for bit (centroids,
 covariances, fluxes, shapes, boxes, rejected candidates and their reasons),
