@@ -23,6 +23,79 @@ def _opt(field: str) -> str:
     return _OPTION_OF.get(field, "--" + field.replace("_", "-"))
 
 
+# LEDs as real cameras show them (docs/simulator.md): option -> SimConfig field
+_REAL_LED_FIELDS = {
+    "led_profile": "led_profile",
+    "led_halo": "led_halo",
+    "led_halo_radius": "led_halo_px",
+    "led_halo_beta": "led_halo_beta",
+    "defocus": "defocus_px",
+    "motion_blur": "motion_blur_px",
+    "column_bloom": "column_bloom",
+    "column_bloom_up": "column_bloom_up",
+    "gamma": "gamma",
+    "jpeg_quality": "jpeg_quality",
+}
+_OPTION_OF.update({v: "--" + k.replace("_", "-") for k, v in _REAL_LED_FIELDS.items()})
+
+
+def _real_led_options(f):
+    """The options of the real-LED image formation: emitter disc, halo, defocus, motion, blooming, tone, JPEG."""
+    opts = [
+        click.option(
+            "--led-profile",
+            type=click.Choice(["gaussian", "disc"]),
+            default="gaussian",
+            show_default=True,
+            help="LED image: one Gaussian (blur and emitter size), or the emitter's disc (--led-size, a "
+            "diffuser) blurred by --led-blur; bright discs clip into plateaus.",
+        ),
+        click.option(
+            "--led-halo", type=float, default=0.0, show_default=True, help="Fraction of LED light in a faint halo."
+        ),
+        click.option(
+            "--led-halo-radius",
+            default="6",
+            show_default=True,
+            metavar="MIN,MAX",
+            help="Halo core radius, px (Moffat profile; one draw per image).",
+        ),
+        click.option(
+            "--led-halo-beta", type=float, default=2.0, show_default=True, help="Halo power (1 + r^2/r0^2)^-beta."
+        ),
+        click.option("--defocus", type=float, default=0.0, show_default=True, help="Defocus disc radius, px."),
+        click.option(
+            "--motion-blur",
+            default="0",
+            show_default=True,
+            metavar="MIN,MAX",
+            help="Motion streak length per image, px (random direction, constant brightness).",
+        ),
+        click.option(
+            "--column-bloom",
+            type=float,
+            default=0.0,
+            show_default=True,
+            help="Fraction of the charge above full well that fills its column up to full well (CCD blooming).",
+        ),
+        click.option(
+            "--column-bloom-up", type=float, default=0.5, show_default=True, help="The part of it flowing up."
+        ),
+        click.option(
+            "--gamma", type=float, default=1.0, show_default=True, help="Tone curve x^(1/gamma) (2.2: a webcam's)."
+        ),
+        click.option(
+            "--jpeg-quality",
+            type=int,
+            default=None,
+            help="Write JPEG images of this quality (4:2:0 chroma for colour), as webcams and MJPEG recorders do.",
+        ),
+    ]
+    for opt in reversed(opts):
+        f = opt(f)
+    return f
+
+
 @click.command("simulate")
 @click.argument("out", type=click.Path(path_type=Path, file_okay=False))
 @click.option("--frames", "-n", type=int, default=30, show_default=True, help="Frame pairs to simulate.")
@@ -157,10 +230,10 @@ def _opt(field: str) -> str:
 @click.option("--bit-depth", type=click.Choice(["8", "16"]), default="8", show_default=True)
 @click.option(
     "--image-format",
-    type=click.Choice(["png", "pnm"]),
+    type=click.Choice(["png", "pnm", "jpg"]),
     default="png",
     show_default=True,
-    help="png, or pnm (.pgm grey / .ppm colour).",
+    help="png, pnm (.pgm grey / .ppm colour), or jpg (--jpeg-quality, 90 by default).",
 )
 @click.option(
     "--background", type=float, default=0.01, show_default=True, help="Ambient light, fraction of full scale."
@@ -228,6 +301,7 @@ def _opt(field: str) -> str:
 @click.option(
     "--mocap-units", type=click.Choice(["Meters", "Centimeters", "Millimeters"]), default="Meters", show_default=True
 )
+@_real_led_options
 def command(
     out: Path,
     frames,
@@ -285,6 +359,7 @@ def command(
     mocap_time_offset,
     mocap_version,
     mocap_units,
+    **real_leds,
 ):
     """Simulate a dataset into the folder OUT.
 
@@ -357,6 +432,7 @@ def command(
             mocap_time_offset=mocap_time_offset,
             mocap_version=mocap_version,
             mocap_units=mocap_units,
+            **{_REAL_LED_FIELDS[k]: v for k, v in real_leds.items()},
         )
     except SimOptionError as exc:
         raise click.BadParameter(exc.problem, param_hint=f"'{_opt(exc.option)}'") from None

@@ -37,10 +37,11 @@ import yaml
 from markercl import __version__
 from markercl.errors import CalibrationError, DatasetError
 from markercl.io.calibration import load_camera, save_camera
+from markercl.io.files import atomic_write_bytes
 from markercl.io.motive import write_motive_csv_chunks
 from markercl.io.poses import PoseTable, atomic_write_text, format_float, write_poses_csv
 from markercl.sim.mocap import BODY_NAMES, mocap_sample_count, mocap_truth, random_mount, simulate_mocap
-from markercl.sim.render import HotPixels, SensorNoise, Spots, random_distractors, render_image
+from markercl.sim.render import HotPixels, SensorNoise, Spots, compress_jpeg, random_distractors, render_image
 from markercl.sim.scene import (
     Scene,
     SimConfig,
@@ -122,6 +123,8 @@ class FrameRender:
         visible: ``(2, 2)`` bool; reason: ``(2, 2)`` ``ok``/``dropped``/``outside``/...
         peak: ``(2, 2)`` rendered peak (full-scale units, before clipping); sigma_px: ``(2, 2)``.
         R_ab, t_ab: the true pose.
+        encoded: the JPEG files' bytes of the two images (``jpeg_quality``;
+            the images are their decoded pixels), else ``(None, None)``.
     """
 
     image_a: np.ndarray
@@ -133,6 +136,7 @@ class FrameRender:
     sigma_px: np.ndarray
     R_ab: np.ndarray
     t_ab: np.ndarray
+    encoded: tuple = (None, None)
 
 
 def _noise(cfg: SimConfig) -> SensorNoise:
@@ -142,9 +146,22 @@ def _noise(cfg: SimConfig) -> SensorNoise:
 
 
 def _spot_sigma(cfg: SimConfig, fx: float, distance) -> np.ndarray:
-    """Blur combined with the LED's image size (a disc of diameter D has sigma D/4)."""
+    """Blur combined with the LED's image size (a disc of diameter D has sigma D/4); the blur alone for
+    the ``disc`` profile (the disc is drawn)."""
+    if cfg.led_profile == "disc":
+        return np.full(np.shape(distance), float(cfg.led_blur_px))
     size_px = fx * cfg.led_size / np.asarray(distance, dtype=np.float64)
     return np.sqrt(cfg.led_blur_px**2 + (size_px / 4.0) ** 2)
+
+
+def _peak_area(cfg: SimConfig, fx: float, distance) -> np.ndarray:
+    """``flux / peak`` of an LED image: ``2 pi sigma^2`` for a Gaussian; for a disc of radius ``R``
+    blurred by ``sigma``, ``pi R^2 / (1 - exp(-R^2 / 2 sigma^2))`` (its centre's value)."""
+    s = _spot_sigma(cfg, fx, distance)
+    if cfg.led_profile != "disc" or cfg.led_size == 0:
+        return 2 * np.pi * s**2
+    R = 0.5 * fx * cfg.led_size / np.asarray(distance, dtype=np.float64)
+    return np.pi * R**2 / -np.expm1(-(R**2) / (2 * s**2))
 
 
 def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | None] = (None, None)) -> FrameRender:
@@ -162,7 +179,7 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
     view = project_leds(scene.rig_a, scene.rig_b, R_ab, t_ab)
     bgr = cfg.led_bgr()  # [rig, L/R]
     color = cfg.is_color
-    images = []
+    images, encoded = [], []
     visible = np.zeros((2, 2), dtype=bool)
     reason = view.reason.copy()
     peak = np.zeros((2, 2))
@@ -171,8 +188,7 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
         rng = np.random.default_rng([cfg.seed, 5, k, ci])
         other = 1 - ci
         s = _spot_sigma(cfg, cam.fx, view.distance[ci])
-        sig_ref = float(_spot_sigma(cfg, cam.fx, REFERENCE_DISTANCE_M))
-        flux_ref = cfg.led_brightness * 2 * np.pi * sig_ref**2
+        flux_ref = cfg.led_brightness * float(_peak_area(cfg, cam.fx, REFERENCE_DISTANCE_M))
         flux = (
             flux_ref
             * (REFERENCE_DISTANCE_M / view.distance[ci]) ** 2
@@ -185,13 +201,14 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
         vis = reason[ci] == "ok"
         visible[ci] = vis
         sigma[ci] = s
-        peak[ci] = flux / (2 * np.pi * s**2)
+        peak[ci] = flux / _peak_area(cfg, cam.fx, view.distance[ci])
         leds = Spots.make(
             view.uv_px[ci][vis],
             s[vis],
             flux=flux[vis],
             color_bgr=bgr[other][vis],
             label=tuple(f"{'AB'[other]}.{'LR'[m]}" for m in range(2) if vis[m]),
+            **_extended(cfg, cam.fx, view.distance[ci][vis], rng),
         )
         lo, hi = cfg.distractors
         n_d = int(rng.integers(lo, hi + 1)) if hi > 0 else 0
@@ -216,7 +233,13 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
             rng=rng,
             bloom=cfg.bloom,
             hot_pixels=hot[ci],
+            column_bloom=cfg.column_bloom,
+            column_bloom_up=cfg.column_bloom_up,
+            gamma=cfg.gamma,
         )
+        if cfg.jpeg_quality is not None:
+            data, img = compress_jpeg(img, cfg.jpeg_quality)
+            encoded.append(data)
         images.append(img)
     return FrameRender(
         image_a=images[0],
@@ -228,7 +251,31 @@ def render_frame(scene: Scene, k: int, hot: tuple[HotPixels | None, HotPixels | 
         sigma_px=sigma,
         R_ab=R_ab,
         t_ab=t_ab,
+        encoded=tuple(encoded) if encoded else (None, None),
     )
+
+
+def _extended(cfg: SimConfig, fx: float, distance: np.ndarray, rng: np.random.Generator) -> dict:
+    """The extended-source fields of one image's LEDs (:class:`~markercl.sim.render.Spots`): the
+    ``disc`` profile's emitter, the halo, defocus and one motion streak shared by the image's LEDs.
+
+    Draws from ``rng`` only for the options that are on, so that images without them stay the same.
+    """
+    out = {}
+    n = len(distance)
+    if cfg.led_profile == "disc" and cfg.led_size > 0:
+        out["disc_px"] = fx * cfg.led_size / np.asarray(distance, dtype=np.float64)
+    if cfg.led_halo > 0:
+        lo, hi = cfg.led_halo_px
+        out.update(
+            halo_fraction=cfg.led_halo, halo_px=rng.uniform(lo, hi) if hi > lo else lo, halo_beta=cfg.led_halo_beta
+        )
+    if cfg.defocus_px > 0:
+        out["defocus_px"] = cfg.defocus_px
+    lo, hi = cfg.motion_blur_px
+    if hi > 0:
+        out.update(motion_px=rng.uniform(lo, hi) if hi > lo else lo, motion_angle=rng.uniform(0.0, np.pi))
+    return {k: np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)).copy() for k, v in out.items()}
 
 
 def _load_given_camera(path: str, which: str, cfg: SimConfig):
@@ -338,8 +385,11 @@ def simulate_dataset(
         for k in range(n):
             name = scene.frame_names[k]
             fr = render_frame(scene, k, hot)
-            write_image(out / "a" / f"{name}{ext}", fr.image_a)
-            write_image(out / "b" / f"{name}{ext}", fr.image_b)
+            for folder, img, data in (("a", fr.image_a, fr.encoded[0]), ("b", fr.image_b, fr.encoded[1])):
+                if data is not None:  # the JPEG as compressed, not compressed again
+                    atomic_write_bytes(out / folder / f"{name}{ext}", data, fsync=False)
+                else:
+                    write_image(out / folder / f"{name}{ext}", img)
             R_all[k], t_all[k] = fr.R_ab, fr.t_ab
             ts = format_float(scene.frame_times[k], 17)
             wa.writerow([name, ts])

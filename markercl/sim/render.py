@@ -30,13 +30,26 @@ Image formation model (in this order)
    with differences of ``erf``; rotated ones by supersampling. Hot pixels
    (a fixed pattern per camera) add their level.
 2. *Blooming* (optional): a fraction ``bloom`` of the charge above full well
-   spills along the column, decaying as ``exp(-|dv| / bloom_length_px)``.
+   spills along the column, decaying as ``exp(-|dv| / bloom_length_px)``;
+   or (``column_bloom``) fills the neighbouring pixels of the column up to
+   the full well, as a CCD's blooming streak.
 3. *Shot noise*: ``E * full_well_e`` electrons, Poisson.
 4. *Saturation*: electrons clip at the full well.
 5. *Read noise*: Gaussian, ``read_noise`` full-scale units (std), then the
    black level is added and the ADC clips to ``[0, 1]``.
-6. *Quantisation* to ``bit_depth`` bits (``round(x * (2**bits - 1))``),
+6. *Tone curve* (optional): ``x ** (1 / gamma)``.
+7. *Quantisation* to ``bit_depth`` bits (``round(x * (2**bits - 1))``),
    ``uint8`` or ``uint16``; ``bit_depth=None`` returns the float image.
+8. *JPEG* (optional): baseline JPEG at a quality, 4:2:0 chroma for colour
+   (8 x 8 blocks of luma, 16 x 16 for chroma), decoded again.
+
+Extended sources (real LEDs): a spot may be drawn as an emitting disc or
+ellipse (an LED behind its diffuser) convolved with a motion streak, a
+defocus disc and the optics' Gaussian, plus a faint Moffat halo (glare),
+on a supersampled grid, exactly point-symmetric about its centre
+(:func:`_extended_parts`); with enough exposure its core clips at the full
+well into a plateau. Blooming may also fill the column above and below a
+clipped plateau with charge, up to the full well (``column_bloom``).
 
 Colour images are BGR (OpenCV's order); each spot's ``color_bgr`` (a triple
 with maximum 1) scales its flux per channel, and noise is independent per
@@ -52,6 +65,7 @@ Public API
 ``render_image(...)``     the full model above, 8/16-bit or float
 ``random_distractors(...)``  reflections, lamps, small blobs (as ``Spots``)
 ``quantize(...)``         float full-scale image to uint8/uint16
+``compress_jpeg(...)``    a JPEG file's bytes and the decoded image
 
 Everything is deterministic given the ``rng`` passed in.
 """
@@ -73,6 +87,7 @@ __all__ = [
     "render_image",
     "random_distractors",
     "quantize",
+    "compress_jpeg",
     "DISTRACTOR_KINDS",
     "WINDOW_SIGMAS",
 ]
@@ -86,6 +101,15 @@ _SUPERSAMPLE_BELOW_PX = 2.5
 _MAX_SUPERSAMPLE = 8
 
 DISTRACTOR_KINDS = ("reflection", "lamp", "blob")
+# the extended-source fields of Spots (besides disc_px) and their "off" values
+_EXTENDED_DEFAULTS = {
+    "motion_px": 0.0,
+    "motion_angle": 0.0,
+    "defocus_px": 0.0,
+    "halo_fraction": 0.0,
+    "halo_px": 1.0,
+    "halo_beta": 2.0,
+}
 
 
 def _as_1d(x, n: int, name: str) -> np.ndarray:
@@ -127,9 +151,26 @@ class Spots:
             maximum 1 (ignored in grey images).
         label: ``(N,)`` free text per spot (``"A.L"``, ``"lamp"``, ...), for
             bookkeeping only.
+        disc_px: ``(N, 2)`` diameters (px) of the emitting surface along the
+            spot's first axis (``angle``) and across it: an LED behind a
+            diffuser is a uniformly bright disc or ellipse, which the optics'
+            Gaussian (``sigma_px``, then round: its mean) blurs. ``0`` (the
+            default): a point source, the Gaussian alone.
+        motion_px: ``(N,)`` length (px) of a straight motion streak during
+            the exposure, at constant speed and brightness (``0``: none).
+        motion_angle: ``(N,)`` its direction, radians from ``u`` towards ``v``.
+        defocus_px: ``(N,)`` radius (px) of the defocus disc (pillbox) the
+            spot is also blurred by (``0``: none).
+        halo_fraction: ``(N,)`` fraction of the flux scattered into a faint,
+            wide halo (lens glare, diffuser scatter), ``0..1``.
+        halo_px: ``(N,)`` core radius (px) of the halo's Moffat profile
+            ``(1 + r^2 / halo_px^2)^-halo_beta``.
+        halo_beta: ``(N,)`` its power (``> 1``; 1.5 has long ``r^-3`` wings).
 
     Build with :meth:`make` (broadcasts scalars, accepts ``peak`` instead of
-    ``flux``) and join with :meth:`concat`.
+    ``flux``) and join with :meth:`concat`. A spot with any of the extended
+    fields set is drawn by :func:`_extended_patch` (supersampled), the others
+    as exact pixel integrals of a Gaussian.
     """
 
     uv_px: np.ndarray
@@ -138,6 +179,13 @@ class Spots:
     angle: np.ndarray
     color_bgr: np.ndarray
     label: tuple = field(default=())
+    disc_px: np.ndarray | None = None
+    motion_px: np.ndarray | None = None
+    motion_angle: np.ndarray | None = None
+    defocus_px: np.ndarray | None = None
+    halo_fraction: np.ndarray | None = None
+    halo_px: np.ndarray | None = None
+    halo_beta: np.ndarray | None = None
 
     def __post_init__(self):
         uv = np.asarray(self.uv_px, dtype=np.float64).reshape(-1, 2)
@@ -166,11 +214,40 @@ class Spots:
         label = tuple(self.label) if len(self.label) else ("",) * n
         if len(label) != n:
             raise ValueError(f"Spots: {len(label)} labels for {n} spots")
-        for name, a in (("uv_px", uv), ("sigma_px", sig), ("flux", flux), ("angle", angle), ("color_bgr", col)):
+        disc = _as_sigma(0.0 if self.disc_px is None else self.disc_px, n)
+        ext = {}
+        for name, default in _EXTENDED_DEFAULTS.items():
+            v = getattr(self, name)
+            ext[name] = _as_1d(default if v is None else v, n, name)
+        if not (np.all(np.isfinite(disc)) and all(np.all(np.isfinite(a)) for a in ext.values())):
+            raise ValueError("Spots: all values must be finite")
+        if np.any(disc < 0) or np.any(ext["motion_px"] < 0) or np.any(ext["defocus_px"] < 0):
+            raise ValueError("Spots: disc_px, motion_px and defocus_px must be >= 0")
+        hf = ext["halo_fraction"]
+        if np.any(hf < 0) or np.any(hf > 1):
+            raise ValueError("Spots: halo_fraction must be in [0, 1]")
+        if np.any((hf > 0) & ((ext["halo_px"] <= 0) | (ext["halo_beta"] <= 1))):
+            raise ValueError("Spots: a halo needs halo_px > 0 and halo_beta > 1")
+        for name, a in (
+            ("uv_px", uv),
+            ("sigma_px", sig),
+            ("flux", flux),
+            ("angle", angle),
+            ("color_bgr", col),
+            ("disc_px", disc),
+            *ext.items(),
+        ):
             a = np.array(a)
             a.setflags(write=False)
             object.__setattr__(self, name, a)
         object.__setattr__(self, "label", label)
+
+    @property
+    def extended(self) -> np.ndarray:
+        """``(N,)`` bool: drawn as an extended source (a disc, a streak, defocus or a halo)."""
+        return (
+            np.any(self.disc_px > 0, axis=1) | (self.motion_px > 0) | (self.defocus_px > 0) | (self.halo_fraction > 0)
+        )
 
     def __len__(self) -> int:
         return self.uv_px.shape[0]
@@ -182,7 +259,16 @@ class Spots:
 
     @classmethod
     def make(
-        cls, uv_px, sigma_px=1.0, *, flux=None, peak=None, angle=0.0, color_bgr=(1.0, 1.0, 1.0), label=()
+        cls,
+        uv_px,
+        sigma_px=1.0,
+        *,
+        flux=None,
+        peak=None,
+        angle=0.0,
+        color_bgr=(1.0, 1.0, 1.0),
+        label=(),
+        **extended,
     ) -> Spots:
         """Spots from broadcastable inputs.
 
@@ -196,7 +282,15 @@ class Spots:
             angle: radians, scalar or ``(N,)``.
             color_bgr: ``(3,)`` or ``(N, 3)``.
             label: ``N`` strings or empty.
+            **extended: ``disc_px``, ``motion_px``, ``motion_angle``,
+                ``defocus_px``, ``halo_fraction``, ``halo_px``, ``halo_beta``
+                (see the class), scalars or per spot. With ``peak``, the peak
+                is that of the Gaussian alone (the flux is
+                ``peak * 2 pi sigma_major sigma_minor`` whatever the shape).
         """
+        unknown = set(extended) - set(_EXTENDED_DEFAULTS) - {"disc_px"}
+        if unknown:
+            raise TypeError(f"Spots.make: unknown arguments {sorted(unknown)}")
         uv = np.asarray(uv_px, dtype=np.float64).reshape(-1, 2)
         n = uv.shape[0]
         s = _as_sigma(sigma_px, n)
@@ -211,6 +305,7 @@ class Spots:
             angle=_as_1d(angle, n, "angle"),
             color_bgr=color_bgr,
             label=tuple(label),
+            **extended,
         )
 
     @classmethod
@@ -236,6 +331,8 @@ class Spots:
             angle=np.concatenate([p.angle for p in parts]),
             color_bgr=np.concatenate([p.color_bgr for p in parts]),
             label=sum((p.label for p in parts), ()),
+            disc_px=np.concatenate([p.disc_px for p in parts]),
+            **{name: np.concatenate([getattr(p, name) for p in parts]) for name in _EXTENDED_DEFAULTS},
         )
 
 
@@ -364,9 +461,18 @@ def render_signal(
             ) from None
     if not isinstance(spots, Spots):
         raise TypeError("spots must be a markercl.sim.render.Spots (use Spots.make)")
+    extended = spots.extended
     for k in range(len(spots)):
         u, v = spots.uv_px[k]
         s1, s2 = spots.sigma_px[k]
+        if extended[k]:
+            if spots.flux[k] > 0:
+                for patch, (i0, i1, j0, j1) in _extended_parts(spots, k, width, height):
+                    if color:
+                        img[i0:i1, j0:j1, :] += patch[:, :, None] * spots.color_bgr[k][None, None, :]
+                    else:
+                        img[i0:i1, j0:j1] += patch
+            continue
         w = _spot_window(u, v, max(s1, s2), width, height)
         if w is None or spots.flux[k] == 0:
             continue
@@ -393,6 +499,144 @@ def render_signal(
     return img
 
 
+# ------------------------------------------------------------------ extended sources
+def _supersampling(sigma: float) -> int:
+    """Sub-pixels per pixel side for an extended source whose sharpest detail is the PSF ``sigma``."""
+    return 8 if sigma < 0.8 else 6 if sigma < 1.5 else 4
+
+
+def _symmetric_disc(half: int, a: float, b: float, angle: float) -> np.ndarray:
+    """``(2 half + 1)^2`` coverage of an ellipse of semi-axes ``a``, ``b`` (fine pixels) centred on the
+    middle sample, its first axis at ``angle``: 1 inside, 0 outside, a linear ramp one sample wide at the
+    edge (point-symmetric about the centre, so its discrete centroid is the centre exactly)."""
+    t = np.arange(-half, half + 1, dtype=np.float64)
+    X, Y = t[None, :], t[:, None]
+    ca, sa = math.cos(angle), math.sin(angle)
+    p, q = ca * X + sa * Y, -sa * X + ca * Y
+    r = np.hypot(p, q)
+    rho = np.sqrt((p / a) ** 2 + (q / b) ** 2)
+    # distance to the edge along the ray from the centre: the edge's radius r / rho, less r
+    r_edge = np.where(rho > 0, r / np.maximum(rho, 1e-300), min(a, b))
+    return np.clip(0.5 + r_edge - r, 0.0, 1.0)
+
+
+def _line_kernel(length: float, angle: float) -> np.ndarray:
+    """Normalised point-symmetric kernel of a straight segment ``length`` fine pixels long at ``angle``:
+    samples every 0.25 fine pixel, splatted bilinearly."""
+    half = int(math.ceil(0.5 * length)) + 1
+    k = np.zeros((2 * half + 1, 2 * half + 1))
+    n = max(2, int(math.ceil(4 * length)) + 1)
+    t = (np.arange(n) + 0.5) / n - 0.5  # midpoints, symmetric about 0
+    x, y = half + t * length * math.cos(angle), half + t * length * math.sin(angle)
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = x - x0, y - y0
+    for dy, wy in ((0, 1 - fy), (1, fy)):
+        for dx, wx in ((0, 1 - fx), (1, fx)):
+            np.add.at(k, (y0 + dy, x0 + dx), wx * wy)
+    return (k + k[::-1, ::-1]) / (2.0 * k.sum())
+
+
+def _shift_bilinear(a: np.ndarray, dx: float, dy: float) -> np.ndarray:
+    """``a`` moved by ``(dx, dy)`` samples (``|d| <= 1``) by linear interpolation, one sample of margin
+    added on each side; the first moment moves by exactly ``(dx, dy)``."""
+    out = np.zeros((a.shape[0] + 2, a.shape[1] + 2))
+    for oy, wy in ((0, 1.0 - abs(dy)), (int(math.copysign(1, dy)), abs(dy))):
+        for ox, wx in ((0, 1.0 - abs(dx)), (int(math.copysign(1, dx)), abs(dx))):
+            if wx * wy:
+                out[1 + oy : 1 + oy + a.shape[0], 1 + ox : 1 + ox + a.shape[1]] += wx * wy * a
+    return out
+
+
+def _extended_core(spots: Spots, k: int) -> tuple[np.ndarray, int, int, float, float]:
+    """The core of extended spot ``k`` (emitter disc, motion streak, defocus disc, Gaussian PSF) on a
+    fine grid of ``s`` samples per pixel, normalised to unit sum and exactly point-symmetric about its
+    middle sample (the caller moves it to the exact centre).
+
+    Returns ``(core, s, half)``: the ``(2 half + 1)^2`` fine array, centred on its middle sample, and
+    the supersampling ``s``.
+    """
+    import cv2
+
+    sigma = float(np.sqrt(spots.sigma_px[k, 0] * spots.sigma_px[k, 1]))
+    s = _supersampling(sigma)
+    a, b = 0.5 * spots.disc_px[k]
+    L, phi = float(spots.motion_px[k]), float(spots.motion_angle[k])
+    rd = float(spots.defocus_px[k])
+    reach = max(a, b) + 0.5 * L + rd + WINDOW_SIGMAS * sigma + 1.0
+    half = int(math.ceil(reach * s)) + 1
+    if a > 0 and b > 0:
+        core = _symmetric_disc(half, a * s, b * s, float(spots.angle[k]))
+    else:
+        core = np.zeros((2 * half + 1, 2 * half + 1))
+        core[half, half] = 1.0
+    core = core.astype(np.float32)
+    for kern in (
+        _line_kernel(L * s, phi) if L > 0 else None,
+        _symmetric_disc(int(math.ceil(rd * s)) + 1, rd * s, rd * s, 0.0) if rd > 0 else None,
+    ):
+        if kern is not None:
+            kern = (kern / kern.sum()).astype(np.float32)
+            core = cv2.filter2D(core, -1, kern, borderType=cv2.BORDER_CONSTANT)
+    ks = 2 * int(math.ceil(4.5 * sigma * s)) + 1
+    core = cv2.GaussianBlur(core, (ks, ks), sigma * s, borderType=cv2.BORDER_CONSTANT).astype(np.float64)
+    core = 0.5 * (core + core[::-1, ::-1])  # exactly point-symmetric (float32 filtering rounds)
+    return core / core.sum(), s, half
+
+
+def _extended_parts(spots: Spots, k: int, width: int, height: int):
+    """``(patch, (i0, i1, j0, j1))`` pieces of extended spot ``k`` (the core, the halo) cut to the image,
+    each pixel-integrated, together holding the spot's flux (less what falls outside the image)."""
+    u, v = spots.uv_px[k]
+    flux = float(spots.flux[k])
+    hf = float(spots.halo_fraction[k])
+    out = []
+    if hf < 1.0:
+        core, s, half = _extended_core(spots, k)
+        # fine samples of pixel j sit at j - 1/2 + (q + 1/2) / s; the one nearest the centre, and the offset
+        qx = math.floor(u * s + 0.5 * s - 0.5 + 0.5)
+        qy = math.floor(v * s + 0.5 * s - 0.5 + 0.5)
+        dx = u * s + 0.5 * s - 0.5 - qx
+        dy = v * s + 0.5 * s - 0.5 - qy
+        fine = _shift_bilinear(core, dx, dy)  # first sample at fine index (qx - half - 1, qy - half - 1)
+        fx0, fy0 = qx - half - 1, qy - half - 1
+        # pad to whole pixels and bin
+        px0, py0 = fx0 // s, fy0 // s
+        ox, oy = fx0 - px0 * s, fy0 - py0 * s
+        nw = -(-(ox + fine.shape[1]) // s)
+        nh = -(-(oy + fine.shape[0]) // s)
+        grid = np.zeros((nh * s, nw * s))
+        grid[oy : oy + fine.shape[0], ox : ox + fine.shape[1]] = fine
+        pix = grid.reshape(nh, s, nw, s).sum(axis=(1, 3)) * (flux * (1.0 - hf))
+        out.append(_cut(pix, py0, px0, width, height))
+    if hf > 0.0:
+        out.append(_cut(*_halo(u, v, float(spots.halo_px[k]), float(spots.halo_beta[k]), flux * hf), width, height))
+    return [p for p in out if p is not None]
+
+
+def _halo(u: float, v: float, r0: float, beta: float, flux: float):
+    """A Moffat halo ``(1 + r^2 / r0^2)^-beta`` of ``flux``, cut where it falls below 1e-4 of its peak (a
+    circle about the centre), sampled 3 x 3 per pixel; ``(patch, i0, j0)``."""
+    R = r0 * math.sqrt(1e-4 ** (-1.0 / beta) - 1.0)
+    i0, j0 = int(math.floor(v - R)), int(math.floor(u - R))
+    n, m = int(math.ceil(v + R)) - i0 + 1, int(math.ceil(u + R)) - j0 + 1
+    off = (np.arange(3) + 0.5) / 3 - 0.5
+    xs = (j0 + np.arange(m)[:, None] + off[None, :]).reshape(-1) - u
+    ys = (i0 + np.arange(n)[:, None] + off[None, :]).reshape(-1) - v
+    r2 = xs[None, :] ** 2 + ys[:, None] ** 2
+    g = np.where(r2 <= R * R, (1.0 + r2 / (r0 * r0)) ** (-beta), 0.0)
+    g = g.reshape(n, 3, m, 3).mean(axis=(1, 3))
+    return g * (flux / g.sum()), i0, j0
+
+
+def _cut(patch: np.ndarray, i0: int, j0: int, width: int, height: int):
+    """``(patch, (i0, i1, j0, j1))`` of the part of ``patch`` (first pixel ``(i0, j0)``) inside the image."""
+    a0, b0 = max(i0, 0), max(j0, 0)
+    a1, b1 = min(i0 + patch.shape[0], height), min(j0 + patch.shape[1], width)
+    if a1 <= a0 or b1 <= b0:
+        return None
+    return patch[a0 - i0 : a1 - i0, b0 - j0 : b1 - j0], (a0, a1, b0, b1)
+
+
 def _check_size(width, height) -> tuple[int, int]:
     if int(width) != width or int(height) != height or width <= 0 or height <= 0:
         raise ValueError(f"image size must be positive integers, got {width}x{height}")
@@ -410,6 +654,78 @@ def _bloom(signal: np.ndarray, fraction: float, length_px: float) -> np.ndarray:
     k[half] = 0.0
     k /= k.sum()
     return signal + fraction * convolve1d(excess, k, axis=0, mode="constant", cval=0.0)
+
+
+def _column_bloom(signal: np.ndarray, fraction: float, up: float) -> np.ndarray:
+    """Charge above the full well spilt along the columns, filling the neighbouring pixels up to it.
+
+    In each column, each run of over-full pixels is clipped at the full well
+    and ``fraction`` of its excess charge (the rest is drained by the
+    anti-blooming structure) flows out of the run's ends, ``up`` of it towards
+    the top, ``1 - up`` towards the bottom, each pixel taking what it can
+    hold before passing the rest on (charge is conserved; what reaches the
+    sensor's edge is lost). A colour image blooms per channel.
+    """
+    if signal.ndim == 3:
+        return np.stack([_column_bloom(signal[:, :, ch], fraction, up) for ch in range(signal.shape[2])], axis=2)
+    out = np.array(signal, dtype=np.float64)
+    for j in np.flatnonzero((out > 1.0).any(axis=0)).tolist():
+        col = out[:, j]
+        idx = np.flatnonzero(col > 1.0)
+        cut = np.flatnonzero(np.diff(idx) > 1)
+        for a, b in zip(np.r_[idx[0], idx[cut + 1]].tolist(), np.r_[idx[cut], idx[-1]].tolist()):
+            excess = float(np.sum(col[a : b + 1] - 1.0)) * fraction
+            col[a : b + 1] = np.minimum(col[a : b + 1], 1.0)
+            for share, seq in (
+                (up * excess, np.arange(a - 1, -1, -1)),
+                ((1.0 - up) * excess, np.arange(b + 1, col.size)),
+            ):
+                if share <= 0 or seq.size == 0:
+                    continue
+                room = np.maximum(1.0 - col[seq], 0.0)
+                filled = np.cumsum(room)
+                n_full = int(np.searchsorted(filled, share))
+                col[seq[:n_full]] = np.maximum(col[seq[:n_full]], 1.0)
+                if n_full < seq.size:
+                    col[seq[n_full]] += share - (float(filled[n_full - 1]) if n_full else 0.0)
+    return out
+
+
+def compress_jpeg(image: np.ndarray, quality: int, chroma: str = "420") -> tuple[bytes, np.ndarray]:
+    """A baseline JPEG of an 8-bit image, and the image a decoder gets back from it.
+
+    Args:
+        image: ``(H, W)`` grey or ``(H, W, 3)`` BGR ``uint8``.
+        quality: the libjpeg quality, 1-100 (webcams and MJPEG streams: 60-95).
+        chroma: chroma subsampling of colour images, ``420`` (half resolution in
+            both directions, as cameras and MJPEG streams write), ``422`` or ``444``.
+
+    Returns:
+        ``(data, decoded)``: the file's bytes and the decoded ``uint8`` image
+        (OpenCV's libjpeg, as :func:`markercl.frames.read_image` reads it).
+    """
+    import cv2
+
+    if image.dtype != np.uint8:
+        raise ValueError(f"JPEG needs 8-bit images, got {image.dtype}")
+    if not 1 <= int(quality) <= 100:
+        raise ValueError(f"JPEG quality must be 1-100, got {quality!r}")
+    factors = {
+        "420": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420,
+        "422": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_422,
+        "444": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444,
+    }
+    if chroma not in factors:
+        raise ValueError(f"JPEG chroma subsampling must be one of {tuple(factors)}, got {chroma!r}")
+    params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+    if image.ndim == 3:
+        params += [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, factors[chroma]]
+    ok, buf = cv2.imencode(".jpg", image, params)
+    if not ok:
+        raise RuntimeError("OpenCV could not encode the JPEG")
+    data = buf.tobytes()
+    decoded = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    return data, decoded
 
 
 def quantize(image: np.ndarray, bit_depth: int) -> np.ndarray:
@@ -435,6 +751,10 @@ def render_image(
     bloom: float = 0.0,
     bloom_length_px: float = 3.0,
     hot_pixels: HotPixels | None = None,
+    column_bloom: float = 0.0,
+    column_bloom_up: float = 0.5,
+    gamma: float = 1.0,
+    jpeg_quality: int | None = None,
 ) -> np.ndarray:
     """Render spots into a camera image (the module docstring lists the model).
 
@@ -453,6 +773,17 @@ def render_image(
         bloom: fraction (0..1) of the charge above full well spilt along
             the column; ``bloom_length_px`` its decay length.
         hot_pixels: a fixed pattern of hot pixels.
+        column_bloom: fraction (0..1) of the charge above full well that
+            fills the column's neighbouring pixels up to full well (a CCD's
+            blooming streak; :func:`_column_bloom`), the rest drained.
+        column_bloom_up: the part of it flowing towards the top (0.5:
+            symmetric).
+        gamma: the camera's tone curve: the clipped linear signal ``x`` is
+            written as ``x ** (1 / gamma)`` (2.2 for a webcam's sRGB-like
+            output; 1: linear).
+        jpeg_quality: compress the 8-bit image as a JPEG of this quality
+            (4:2:0 chroma for colour) and return what a decoder gets back
+            (:func:`compress_jpeg`); ``None``: no compression.
 
     Returns:
         ``(H, W)`` or ``(H, W, 3)`` ``uint8`` / ``uint16`` / ``float64``.
@@ -465,9 +796,17 @@ def render_image(
         raise ValueError(f"bloom_length_px must be > 0, got {bloom_length_px}")
     if noise is not None and rng is None:
         raise ValueError("render_image: pass rng (a numpy Generator) when noise is on, for determinism")
+    if not (0.0 <= column_bloom <= 1.0 and 0.0 <= column_bloom_up <= 1.0):
+        raise ValueError(f"column_bloom and column_bloom_up must be in [0, 1], got {column_bloom}, {column_bloom_up}")
+    if not (gamma > 0 and math.isfinite(gamma)):
+        raise ValueError(f"gamma must be a positive number, got {gamma}")
+    if jpeg_quality is not None and bit_depth != 8:
+        raise ValueError("jpeg_quality needs bit_depth=8")
     sig = render_signal(width, height, spots, background=background, color=color, hot_pixels=hot_pixels)
     if bloom:
         sig = _bloom(sig, bloom, bloom_length_px)
+    if column_bloom:
+        sig = _column_bloom(sig, column_bloom, column_bloom_up)
     if noise is not None:
         fw = noise.full_well_e
         if fw and math.isfinite(fw):
@@ -477,11 +816,16 @@ def render_image(
         if noise.read_noise:
             sig += rng.normal(0.0, noise.read_noise, size=sig.shape)
         sig += noise.black_level
+    if gamma != 1.0:
+        sig = np.clip(sig, 0.0, 1.0) ** (1.0 / gamma)
     if bit_depth is None:
         if saturation:
             np.clip(sig, 0.0, 1.0, out=sig)
         return sig
-    return quantize(sig, bit_depth)
+    img = quantize(sig, bit_depth)
+    if jpeg_quality is not None:
+        img = compress_jpeg(img, jpeg_quality)[1]
+    return img
 
 
 # ------------------------------------------------------------------ distractors

@@ -226,6 +226,17 @@ class SimConfig:
     black_level: float = 2.0  # 8-bit grey levels
     hot_pixels: int = 0  # per camera, fixed pattern
     bloom: float = 0.0  # fraction of charge above full well spilt along columns
+    # real LEDs (docs/simulator.md "LEDs as real cameras show them")
+    led_profile: str = "gaussian"  # gaussian (blur and emitter size as one Gaussian) or disc (a diffuser's disc)
+    led_halo: float = 0.0  # fraction of each LED's light in a faint wide halo (glare)
+    led_halo_px: tuple = (6.0, 6.0)  # halo core radius range, px (Moffat profile)
+    led_halo_beta: float = 2.0  # halo power: (1 + r^2/r0^2)^-beta
+    defocus_px: float = 0.0  # radius of a defocus disc the LEDs are blurred with, px
+    motion_blur_px: tuple = (0.0, 0.0)  # length range of a motion streak per image, px (random direction)
+    column_bloom: float = 0.0  # fraction of the charge above full well filling its column up to full well
+    column_bloom_up: float = 0.5  # the part of it flowing towards the top
+    gamma: float = 1.0  # tone curve: signal ** (1 / gamma) (2.2: a webcam's sRGB-like output)
+    jpeg_quality: int | None = None  # write JPEG images of this quality (4:2:0 chroma for colour)
     distractors: tuple = (0, 0)  # per image, (min, max)
     distractor_kinds: tuple = ("reflection", "lamp", "blob")
     drop_prob: float = 0.0  # probability that an LED is missing from an image
@@ -332,8 +343,19 @@ class SimConfig:
             raise SimOptionError("color", f"expected true, false or none, got {self.color!r}")
         if self.bit_depth not in (8, 16) or isinstance(self.bit_depth, bool):
             raise SimOptionError("bit_depth", f"expected 8 or 16, got {self.bit_depth!r}")
-        if self.image_format not in ("png", "pnm"):
-            raise SimOptionError("image_format", f"expected png or pnm, got {self.image_format!r}")
+        if self.image_format not in ("png", "pnm", "jpg"):
+            raise SimOptionError("image_format", f"expected png, pnm or jpg, got {self.image_format!r}")
+        if self.jpeg_quality is not None:
+            q = self.jpeg_quality
+            if isinstance(q, bool) or not isinstance(q, int) or not 1 <= q <= 100:
+                raise SimOptionError("jpeg_quality", f"expected a whole number 1-100, got {q!r}")
+            if self.image_format == "pnm":
+                raise SimOptionError("jpeg_quality", "JPEG images cannot be written as pnm")
+            object.__setattr__(self, "image_format", "jpg")
+        elif self.image_format == "jpg":
+            object.__setattr__(self, "jpeg_quality", 90)
+        if self.image_format == "jpg" and self.bit_depth != 8:
+            raise SimOptionError("jpeg_quality", f"JPEG images are 8 bit, got bit_depth {self.bit_depth}")
         num("background", 0.0, 1.0)
         num("read_noise", 0.0, 255.0)
         num("full_well", 0.0, 1e9)
@@ -341,6 +363,16 @@ class SimConfig:
         if isinstance(self.hot_pixels, bool) or not isinstance(self.hot_pixels, int) or self.hot_pixels < 0:
             raise SimOptionError("hot_pixels", f"expected a whole number >= 0, got {self.hot_pixels!r}")
         num("bloom", 0.0, 1.0)
+        if self.led_profile not in ("gaussian", "disc"):
+            raise SimOptionError("led_profile", f"expected gaussian or disc, got {self.led_profile!r}")
+        num("led_halo", 0.0, 1.0)
+        rng_("led_halo_px", 0.0, 1000.0, lo_open=True)
+        num("led_halo_beta", 1.0, 10.0, lo_open=True)
+        num("defocus_px", 0.0, 1000.0)
+        rng_("motion_blur_px", 0.0, 10000.0)
+        num("column_bloom", 0.0, 1.0)
+        num("column_bloom_up", 0.0, 1.0)
+        num("gamma", 0.1, 10.0)
         lo, hi = parse_range(self.distractors, "distractors", integer=True)
         if lo < 0 or hi > 1000:
             raise SimOptionError("distractors", f"expected counts in [0, 1000], got {lo}-{hi}")

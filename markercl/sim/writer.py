@@ -97,9 +97,11 @@ def encode_pnm(img: np.ndarray) -> bytes:
 
 
 def image_extension(fmt: str, color: bool) -> str:
-    """``.png``, ``.pgm`` or ``.ppm``."""
+    """``.png``, ``.pgm``, ``.ppm`` or ``.jpg`` (the simulator writes JPEG bytes itself)."""
     if fmt == "png":
         return ".png"
+    if fmt == "jpg":
+        return ".jpg"
     if fmt == "pnm":
         return ".ppm" if color else ".pgm"
     raise ValueError(f"unknown image format {fmt!r}; expected png or pnm")
