@@ -149,7 +149,9 @@ def test_hidden_led_with_a_reflection_in_its_place_is_not_ok():
     missing = [(fr, det) for fr, det in res if not np.all(fr.visible)]
     assert len(missing) >= 8
     assert all(not det.selection.ok for _, det in missing)
-    assert {det.selection.status for _, det in missing} <= {"inconsistent", "one_led", "leds_not_found", "ambiguous"}
+    # a lone reflection (elongated, now a candidate: a motion streak is an elongated LED) reads as merged LEDs
+    allowed = {"inconsistent", "one_led", "leds_not_found", "ambiguous", "leds_merged"}
+    assert {det.selection.status for _, det in missing} <= allowed
 
 
 def test_identify_labels_rules():

@@ -45,10 +45,13 @@ from here too (``block_max``, ``bright_blocks``, ``image_statistics``,
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from markercl.detect import windows as _windows
 from markercl.detect.config import BACKGROUND_MODELS, CENTROID_METHODS, IDENTIFY_RULES, DetectorConfig
+from markercl.detect.limits import ImageLimits, config_limits
 from markercl.detect.results import REJECT_REASONS, Blobs, hue_from_bgr
 from markercl.detect.roi import Roi
 from markercl.detect.segment import _Ctx, _segment_window, _sharp_spots
@@ -70,6 +73,8 @@ __all__ = [
     "REJECT_REASONS",
 ]
 
+JPEG_MCU_PX = 16  # a JPEG's minimum coded unit with 4:2:0 chroma: how far from an edge compression rings
+
 # above this fraction of bright bands (a bright scene, big lights) the windows are groups of bright blocks
 # of the whole frame, below it cut from the few bright bands (the orchestration's choice; tests set it to 0
 # to take the block path everywhere)
@@ -81,7 +86,12 @@ def _many_bands(bands: list, image: np.ndarray, config: DetectorConfig) -> bool:
     return _windows._many_bands(bands, image, config, _GATHER_BANDS_FRACTION)
 
 
-def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), roi: Roi | None = None) -> Blobs:
+def detect_blobs(
+    image: np.ndarray,
+    config: DetectorConfig = DetectorConfig(),
+    roi: Roi | None = None,
+    limits: ImageLimits | None = None,
+) -> Blobs:
     """All candidate LED blobs of one image (the module docstring gives the algorithm).
 
     Args:
@@ -90,6 +100,11 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
         config: :class:`DetectorConfig`.
         roi: look only inside this rectangle (coordinates stay those of the
             full image).
+        limits: the sizes an LED's image can have
+            (:func:`markercl.detect.limits.image_limits`, from the rigs, as
+            :func:`~markercl.detect.detect_pair` passes them); ``None``: the
+            configuration's (``max_spot_sigma_px``, ``max_extent_px``,
+            ``max_area``).
 
     Returns:
         :class:`Blobs`, brightest (largest flux) first, at most
@@ -110,7 +125,7 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
     k = int(config.block)
     stats, bands, flat = _bright_bands(view, config)
     thr = stats.threshold
-    rejected: list = []  # (u, v, reason) in view coordinates
+    rejected: list = []  # (u, v, reason, detail) in view coordinates
     if not bands:
         return Blobs.empty((W, H), stats, roi, color=color)
     ctx = _Ctx(
@@ -121,28 +136,91 @@ def detect_blobs(image: np.ndarray, config: DetectorConfig = DetectorConfig(), r
         gain=0.0 if not config.full_well_e else stats.full_scale / float(config.full_well_e),
         found=[],
         rejected=rejected,
+        limits=limits if limits is not None else config_limits(config),
     )
     if _many_bands(bands, view, config):  # a bright scene, big lights: windows from groups of bright blocks
         windows = _block_windows(view, thr, k)
     else:  # LEDs on a dark background: windows cut from the few bright bands, disjoint
         windows = _band_windows(flat, bands, thr, k, view.shape[2] if color else 1)
     for y0, y1, x0, x1, extent, owner in windows:
-        if extent > config.max_extent_px:
+        if extent > ctx.limits.max_extent_px:
             # a lamp or a wide reflection: reject it, but look for sharp spots (an LED) on it
-            rejected.append((0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1), "too_large"))
+            rejected.append(
+                (
+                    0.5 * (x0 + x1 - 1),
+                    0.5 * (y0 + y1 - 1),
+                    "too_large",
+                    f"{extent} px across > {ctx.limits.max_extent_px} px",
+                )
+            )
             _sharp_spots(ctx, y0, y1, x0, x1)
             continue
         _segment_window(ctx, y0, y1, x0, x1, owner)
     found = ctx.found
     if len(found) > 1 and ctx.sharp_found:
         found = _unique(found)
+    if len(found) > 1:
+        found = _merge_fragments(found, rejected, config)
     return _assemble(found, rejected, config, stats, (W, H), roi, ox, oy, color)
 
 
+def _merge_fragments(found: list, rejected: list, config: DetectorConfig) -> list:
+    """The pieces of one light are one blob: drop each blob that is a fragment of a brighter one.
+
+    A blob is a fragment of a brighter blob when their spots overlap (centres closer than the sum of
+    their spreads: two LED images are disjoint), when both are clipped and it lies inside the other's
+    box (a piece of a blooming streak or of a plateau that JPEG broke up), or when it is much fainter (less than
+    ``1 / flux_ratio_max^2`` of the flux: the two LEDs of a rig are alike) and lies within the brighter
+    blob's reach: half its extent plus a JPEG MCU (``JPEG_MCU_PX``), where a bloomed or compressed LED
+    rings and its halo breaks up. Sharp spots found on a light are not dropped for being faint (an LED
+    in front of a lamp is much fainter than the lamp); they were checked against the light's plateau
+    when found. Nothing is a fragment of a wide blob (spread beyond ``max_spot_sigma_px``: a lamp), in
+    whose light an LED may stand.
+    """
+    # blobs measured on their own components first (brightest first), then the sharp spots found on lights
+    order = sorted(range(len(found)), key=lambda i: (bool(found[i][0].get("sharp")), -found[i][0]["flux"]))
+    kept: list = []
+    faint = 1.0 / config.flux_ratio_max**2
+    for i in order:
+        r, s_maj = found[i][0], found[i][5]
+        why = None
+        for j in kept:
+            q = found[j][0]
+            if (found[j][6] if q["saturated"] else found[j][5]) > config.max_spot_sigma_px:
+                continue  # a lamp (or an LED very near): what lies in its light may be an LED in front of it
+            d = math.hypot(r["u"] - q["u"], r["v"] - q["v"])
+            if d < s_maj + found[j][5]:
+                why = (
+                    f"{d:.1f} px from the blob at ({q['u']:.1f}, {q['v']:.1f}) "
+                    f"< their spreads {s_maj + found[j][5]:.1f} px"
+                )
+                break
+            x0, y0, x1, y1 = found[j][2]
+            if r["saturated"] and q["saturated"] and x0 - 1 <= r["u"] <= x1 and y0 - 1 <= r["v"] <= y1:
+                why = (
+                    f"a clipped piece inside the clipped blob at ({q['u']:.1f}, {q['v']:.1f}) "
+                    f"(its box {x0}-{x1 - 1} x {y0}-{y1 - 1}): a blooming streak or a plateau broken by JPEG"
+                )
+                break
+            reach = 0.5 * max(x1 - x0, y1 - y0) + JPEG_MCU_PX
+            if not r.get("sharp") and r["flux"] < faint * q["flux"] and d < reach:
+                why = (
+                    f"{r['flux'] / q['flux']:.3f} of the light of the blob at ({q['u']:.1f}, {q['v']:.1f}) "
+                    f"(< {faint:.3g}), {d:.1f} px away (< {reach:.1f} px)"
+                )
+                break
+        if why is None:
+            kept.append(i)
+        else:
+            rejected.append((r["u"], r["v"], "fragment", why))
+    return [found[i] for i in sorted(kept)]
+
+
 def _unique(found: list) -> list:
-    """The sharp-spot search of a lamp's rectangle may find a spot also found on its own: keep the first."""
+    """The sharp-spot search of a lamp's rectangle may find a spot also found on its own: keep the spot's
+    own measurement (of its component), else the first."""
     uniq = []
-    for item in found:
+    for item in sorted(found, key=lambda it: bool(it[0].get("sharp"))):
         r = item[0]
         if all(abs(r["u"] - q[0]["u"]) > 1.5 or abs(r["v"] - q[0]["v"]) > 1.5 for q in uniq):
             uniq.append(item)
@@ -168,12 +246,15 @@ def _assemble(
     kept = [(item, item[5], item[6], item[7]) for item in found]
     kept.sort(key=lambda t: -t[0][0]["flux"])
     for t in kept[config.max_blobs :]:
-        rejected.append((t[0][0]["u"], t[0][0]["v"], "too_many"))
+        rejected.append(
+            (t[0][0]["u"], t[0][0]["v"], "too_many", f"beyond the {config.max_blobs} brightest (max_blobs)")
+        )
     kept = kept[: config.max_blobs]
-    rej_uv = np.array([(u + ox, v + oy) for u, v, _ in rejected], dtype=np.float64).reshape(-1, 2)
+    rej_uv = np.array([(x[0] + ox, x[1] + oy) for x in rejected], dtype=np.float64).reshape(-1, 2)
     rej_reason = tuple(x[2] for x in rejected)
+    rej_detail = tuple(x[3] for x in rejected)
     if not kept:
-        return Blobs.empty((W, H), stats, roi, rej_uv, rej_reason, color=color)
+        return Blobs.empty((W, H), stats, roi, rej_uv, rej_reason, color=color, rejected_detail=rej_detail)
     method = config.centroid
     # one table, one array: u v flux peak background s_maj s_min angle saturated edge area bbox (and the covariances)
     rows = []
@@ -227,6 +308,7 @@ def _assemble(
         roi=roi,
         rejected_uv=rej_uv,
         rejected_reason=rej_reason,
+        rejected_detail=rej_detail,
     )
 
 

@@ -135,12 +135,27 @@ def _measure_one(
     mxx, myy, mxy = Sxx / F - xc * xc, Syy / F - yc * yc, Sxy / F - xc * yc
     peak = g_max - (b0 + bx * xc + by * yc)
     got = None
-    if centroid == "windowed":
+    plateau = 0
+    tr, dd = 0.5 * (mxx + myy), math.hypot(0.5 * (mxx - myy), mxy)
+    robust = h > ROBUST_MOMENTS_HALF_PX or tr - dd < 0.1
+    if centroid == "windowed" or saturated or robust:
         if Ninv is None:
             S = G - b0
         else:
             S = G - (b0 + bx * _powers(xa, m)[1][None, :] + by * _powers(ya, n)[1][:, None])
-        got = _windowed(S, xa, ya, xc, yc, (mxx, myy, mxy), h, noise, gain * shot)
+        if robust:
+            got = _robust_moments(S, xa, ya, max(3.0 * noise, 0.1 * peak))
+            if got is not None:  # the shape, and a start for the windowed centroid, from what stands out
+                xs, ys, mxx, myy, mxy = got
+                if centroid == "windowed":
+                    xc, yc = xs, ys
+            got = None
+        if saturated:
+            got, plateau = _plateau_centroid(S, xa, ya, noise, gain * shot)
+        if got is None and centroid == "windowed":
+            got = _windowed(
+                S, xa, ya, xc, yc, (mxx, myy, mxy), h, noise, gain * shot, ROBUST_EVALUATIONS if robust else 0
+            )
     if got is not None:
         xc, yc, cov = got
     else:  # the plain centroid's covariance (the windowed one has its own)
@@ -159,7 +174,123 @@ def _measure_one(
         background=b0 + bx * xc + by * yc,
         color=colour,
         snr=F / (noise * math.sqrt(n * m)) if noise > 0 else math.inf,
+        plateau=plateau,
     )
+
+
+# above this window half-size the second moments are taken over the pixels that stand out of the noise
+# (in a large window a background error of a tenth of a grey level moves them by pixels^2)
+ROBUST_MOMENTS_HALF_PX = 6
+# windowed-centroid evaluations beyond the first for such spots (streaks, plateaus, defocus: not Gaussian, so
+# that one step does not land on the centre), until a step is below WINDOWED_TOLERANCE_PX
+ROBUST_EVALUATIONS = 6
+WINDOWED_TOLERANCE_PX = 0.002
+
+
+def _robust_moments(S: np.ndarray, xa: int, ya: int, level: float) -> tuple[float, float, float, float, float] | None:
+    """Centroid and second moments ``(x, y, mxx, myy, mxy)`` of the pixels of the background-subtracted
+    window ``S`` above ``level`` (3 noise sigmas, a tenth of the peak): the spot's shape, for its window,
+    its spread and its elongation, and a start for the windowed centroid (which then takes every pixel,
+    weighted). ``None`` if nothing stands out."""
+    Sm = np.where(S > level, S, 0.0)
+    M00, M10, M01, M20, M11, M02 = _moments(Sm, xa, ya)
+    if not M00 > 0:
+        return None
+    x, y = M10 / M00, M01 / M00
+    return x, y, M20 / M00 - x * x, M02 / M00 - y * y, M11 / M00 - x * y
+
+
+# the flank of a clipped spot, as fractions of its plateau above the background: below PLATEAU_BAND[0] the
+# wings and any halo are left out, above PLATEAU_BAND[1] a pixel is on the plateau (whatever JPEG's ringing)
+PLATEAU_BAND = (0.1, 0.9)
+MIN_PLATEAU_PX = 3  # a spot with fewer clipped pixels is measured as an unclipped one
+
+
+def _plateau_centroid(
+    S: np.ndarray, xa: int, ya: int, noise: float, gain_shot: float
+) -> tuple[tuple[float, float, tuple[float, float, float]] | None, int]:
+    """Centroid of a clipped spot from its plateau and the plateau's edge: the centre of its footprint.
+
+    Each pixel's membership of the plateau, ``g(s) = clip((s - lo) / (hi - lo), 0, 1)`` of its
+    background-subtracted value ``s`` (``lo``, ``hi``: ``PLATEAU_BAND`` of the plateau level ``max(S)``), is
+    1 on the plateau, 0 in the wings, and in between on the unclipped flank, where it places the
+    plateau's edge to a fraction of a pixel; ``c = sum g x / sum g``. The clipped values are not taken as
+    light (a plateau pixel counts as inside, however far above the full well its light was; JPEG's
+    ringing on the plateau is ignored), nor is a faint halo. Any point-symmetric spot (a clipped disc, a
+    streak, with a halo, a symmetric blooming streak) has a footprint centred on its centre. Covariance,
+    by linearising ``c`` in the pixel values (``dc = sum (x - c) g'(s) ds / sum g``; only the flank
+    pixels carry noise into it)::
+
+        C = sum_i (x_i - c)(x_i - c)^T g'(s_i)^2 var_i / (sum g)^2,   var_i = noise^2 + gain * s_i
+
+    Args:
+        S: ``(n, m)`` background-subtracted window, pixel coordinates ``xa ..`` (columns), ``ya ..`` (rows).
+        xa, ya: coordinates of ``S``'s first pixel.
+        noise: the pixels' read/background noise sigma.
+        gain_shot: shot-noise variance per unit of signal.
+
+    Returns:
+        ``((xc, yc, (cxx, cxy, cyy)), n_plateau)``, or ``(None, n_plateau)`` when fewer than
+        ``MIN_PLATEAU_PX`` pixels are on the plateau (the spot is then measured as an unclipped one).
+        ``n_plateau``: pixels at or above ``hi``.
+    """
+    top = float(S.max())
+    lo, hi = PLATEAU_BAND[0] * top, PLATEAU_BAND[1] * top
+    n_plateau = int(np.count_nonzero(S >= hi))
+    if n_plateau < MIN_PLATEAU_PX or not top > 0:
+        return None, n_plateau
+    t = (S - lo) / (hi - lo)
+    g = np.clip(t, 0.0, 1.0)
+    G = float(g.sum())
+    n, m = S.shape
+    x = _powers(xa, m)[1]
+    y = _powers(ya, n)[1]
+    xc = float(g.sum(axis=0) @ x) / G
+    yc = float(g.sum(axis=1) @ y) / G
+    # g'(s)^2 var(s) on the flank
+    dg2 = np.where((t > 0.0) & (t < 1.0), 1.0 / (hi - lo) ** 2, 0.0) * (noise * noise + gain_shot * np.maximum(S, 0.0))
+    ex, ey = x - xc, y - yc
+    G2 = G * G
+    cov = (float(dg2.sum(axis=0) @ (ex * ex)) / G2, float(ey @ dg2 @ ex) / G2, float(dg2.sum(axis=1) @ (ey * ey)) / G2)
+    on = S >= hi
+    cols = np.flatnonzero(on.any(axis=0))
+    rows = np.flatnonzero(on.any(axis=1))
+    if rows.size >= cols.size + BLOOM_EXCESS_ROWS:
+        # a plateau taller than wide: charge may have bloomed along the columns, unevenly up and down; the
+        # columns beside it did not bloom (they were not full), and their light is the spot's own
+        got = _clean_column_row(S, y, on.any(axis=0), noise, gain_shot)
+        if got is not None:
+            # the two rows, of the whole footprint (shifted by uneven blooming) and of the columns beside it
+            # (its faint wings: noisy, and rung by JPEG along the streak), bound the row: half their
+            # difference is added to the uncertainty
+            y_clean, var_clean = got
+            cov = (cov[0], 0.0, var_clean + 0.25 * (yc - y_clean) ** 2)
+            yc = y_clean
+    return (xc, yc, cov), n_plateau
+
+
+BLOOM_EXCESS_ROWS = 3  # a plateau this many rows taller than it is wide is taken as bloomed
+
+
+def _clean_column_row(
+    S: np.ndarray, y: np.ndarray, bloomed: np.ndarray, noise: float, gain_shot: float
+) -> tuple[float, float] | None:
+    """The row of a spot from the columns that did not bloom, and its variance.
+
+    The intensity-weighted row ``sum y s / sum s`` of the pixels of the columns without a plateau pixel
+    (``~bloomed``) that stand out of the noise (``s > 2 noise``): the wings of the spot beside its
+    plateau, symmetric about its centre whatever the blooming did in the clipped columns. ``None`` if
+    they hold too little light (a spot with no wings beside its plateau).
+    """
+    Sc = S[:, ~bloomed]
+    Sc = np.where(Sc > 2.0 * noise, Sc, 0.0)
+    row = Sc.sum(axis=1)
+    F = float(row.sum())
+    if not F > 10.0 * noise:
+        return None
+    yc = float(row @ y) / F
+    var = (noise * noise * np.count_nonzero(Sc, axis=1) + gain_shot * row) @ ((y - yc) ** 2)
+    return yc, float(var) / (F * F)
 
 
 def _plain_covariance(
@@ -217,6 +348,7 @@ def _windowed(
     h: int,
     noise: float,
     gain_shot: float,
+    extra: int = 0,
 ) -> tuple[float, float, tuple[float, float, float]] | None:
     """Gaussian-windowed intensity-weighted centroid of a background-subtracted window ``S (n, m)``.
 
@@ -259,7 +391,7 @@ def _windowed(
     cx, cy = xc, yc
     n, m = S.shape
     Px, PyT = _powers(xa, m), _powers(ya, n).T
-    for _ in range(WINDOWED_EVALUATIONS):
+    for it in range(WINDOWED_EVALUATIONS + extra):
         # the window's exponent -e^T Sw^-1 e / 2 as a polynomial sum_{p,q} C[q][p] x^p y^q, evaluated on the
         # pixel grid by two small matrix products
         C = [
@@ -276,6 +408,8 @@ def _windowed(
         cy += f * dy
         if abs(cx - xc) > 1.0 or abs(cy - yc) > 1.0:
             return None
+        if it >= WINDOWED_EVALUATIONS - 1 and math.hypot(dx, dy) * f < WINDOWED_TOLERANCE_PX:
+            break
     # linearisation at the last evaluation point p
     px, py = cx - f * dx, cy - f * dy
     Mxx = w20 - 2 * px * w10 + px * px * w00

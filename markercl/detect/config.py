@@ -46,11 +46,16 @@ class DetectorConfig:
         max_extent_px: most pixels across (the larger bounding-box side).
         max_elongation: largest ratio of the major to the minor standard
             deviation of the intensity distribution (not applied to
-            saturated spots, which bloom along the columns).
-        max_spot_sigma_px: largest major standard deviation of an
-            unsaturated spot, and twice the largest minor one of a saturated
-            spot (a lamp or a wide reflection is wider; sharp spots on it are
-            still searched for).
+            saturated spots, which bloom along the columns); ``None`` (the
+            default): no limit (a motion streak is an elongated LED; the
+            choice tells a reflection from it).
+        max_spot_sigma_px: largest spread (major standard deviation) of an
+            LED spot, and of the minor axis of a saturated one, when
+            :func:`~markercl.detect.detect_blobs` is called without a rig;
+            :func:`~markercl.detect.detect_pair` allows what the rigs allow
+            (:mod:`markercl.detect.limits`), at least this. Wider blobs are
+            rejected and searched for sharp spots (an LED in front of a
+            lamp).
         hot_pixel_fraction: a blob whose two brightest pixels hold more
             than this fraction of the light of the 3 x 3 pixels around its
             peak is a hot pixel (or two): a spot of sigma 0.5 px has 0.62
@@ -80,8 +85,11 @@ class DetectorConfig:
     Choice of the two LEDs (:func:`markercl.detect.choose_leds`):
 
     Attributes:
-        distance_range_m: plausible camera-to-camera distances (metres),
-            bounds the image separation of the two LEDs of a rig.
+        distance_range_m: plausible camera-to-camera distances
+            ``(min, max)`` (metres): they bound the image separation and size
+            of the two LEDs of a rig, and a choice implying a distance
+            outside them is not ``ok``. ``None`` (the default): the widest
+            range the geometry allows (:func:`markercl.detect.limits.distance_range`).
         flux_ratio_max: largest plausible flux ratio between the two LEDs of
             one rig (soft: a penalty beyond it).
         max_candidates: candidate blobs per image that enter the pairing
@@ -132,7 +140,7 @@ class DetectorConfig:
     min_area: int = 2
     max_area: int = 4000
     max_extent_px: int = 120
-    max_elongation: float = 4.0
+    max_elongation: float | None = None
     max_spot_sigma_px: float = 6.0
     hot_pixel_fraction: float = 0.8
     min_snr: float = 5.0
@@ -145,7 +153,7 @@ class DetectorConfig:
     saturated_inflation: float = 4.0
     max_blobs: int = 32
     # selection
-    distance_range_m: tuple = (0.3, 100.0)
+    distance_range_m: tuple | None = None
     flux_ratio_max: float = 4.0
     max_candidates: int = 8
     max_pairs: int = 8
@@ -180,7 +188,6 @@ class DetectorConfig:
             "window_sigmas",
             "hot_pixel_fraction",
             "min_snr",
-            "max_elongation",
             "max_spot_sigma_px",
             "saturated_inflation",
             "flux_ratio_max",
@@ -215,12 +222,16 @@ class DetectorConfig:
             raise ValueError(f"DetectorConfig.centroid must be one of {CENTROID_METHODS}, got {self.centroid!r}")
         if self.background not in BACKGROUND_MODELS:
             raise ValueError(f"DetectorConfig.background must be one of {BACKGROUND_MODELS}, got {self.background!r}")
-        lo, hi = self.distance_range_m
-        if not (0 < lo < hi):
-            raise ValueError(
-                f"DetectorConfig.distance_range_m must be (min, max) with 0 < min < max, got {self.distance_range_m!r}"
-            )
-        object.__setattr__(self, "distance_range_m", (float(lo), float(hi)))
+        if self.max_elongation is not None:
+            pos("max_elongation")
+        if self.distance_range_m is not None:
+            lo, hi = self.distance_range_m
+            if not (0 < lo < hi):
+                raise ValueError(
+                    "DetectorConfig.distance_range_m must be (min, max) with 0 < min < max, "
+                    f"got {self.distance_range_m!r}"
+                )
+            object.__setattr__(self, "distance_range_m", (float(lo), float(hi)))
         ident = (self.identify,) if isinstance(self.identify, str) else tuple(self.identify)
         for r in ident:
             if r not in IDENTIFY_RULES:

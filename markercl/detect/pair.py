@@ -6,7 +6,9 @@ with status ``ok``), each image is first searched only in a region around
 the previous LEDs (:func:`~markercl.detect.roi.roi_around`, margin
 ``roi_margin_px`` or half the LED separation); if that region holds fewer
 than two blobs, or the choice is not ``ok``, the whole frames are searched
-again, so the ROI can only save time, never lose the LEDs.
+again, so the ROI can only save time, never lose the LEDs. The blobs of each
+image may be as large as the rigs allow there
+(:func:`markercl.detect.limits.image_limits`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 
 from markercl.detect.blobs import detect_blobs
 from markercl.detect.config import DetectorConfig
+from markercl.detect.limits import distance_range, image_limits
 from markercl.detect.results import Blobs
 from markercl.detect.roi import roi_around
 from markercl.detect.select import LedSelection, choose_leds
@@ -65,19 +68,23 @@ def detect_pair(
         :class:`PairDetection`: both images' blobs and the chosen LEDs.
     """
     usable_prior = prior is not None and getattr(prior, "status", "") == "ok"
+    # the sizes the other rig's LEDs can have in each image (A's image shows B's LEDs)
+    l_range = distance_range(rig_a, rig_b, config)
+    lim_a = image_limits(rig_a.camera, rig_b.baseline, l_range, config)
+    lim_b = image_limits(rig_b.camera, rig_a.baseline, l_range, config)
     if config.use_roi and usable_prior:
         ha, wa = image_a.shape[:2]
         hb, wb = image_b.shape[:2]
         roi_a = roi_around(prior.uv_a, (wa, ha), config.roi_margin_px)
         roi_b = roi_around(prior.uv_b, (wb, hb), config.roi_margin_px)
         if roi_a is not None and roi_b is not None:
-            ba = detect_blobs(image_a, config, roi=roi_a)
-            bb = detect_blobs(image_b, config, roi=roi_b)
+            ba = detect_blobs(image_a, config, roi=roi_a, limits=lim_a)
+            bb = detect_blobs(image_b, config, roi=roi_b, limits=lim_b)
             if len(ba) >= 2 and len(bb) >= 2:
                 sel = choose_leds(ba, bb, rig_a, rig_b, config, prior=prior)
                 if sel.ok:
                     return PairDetection(ba, bb, sel, used_roi=True)
-    ba = detect_blobs(image_a, config)
-    bb = detect_blobs(image_b, config)
+    ba = detect_blobs(image_a, config, limits=lim_a)
+    bb = detect_blobs(image_b, config, limits=lim_b)
     sel = choose_leds(ba, bb, rig_a, rig_b, config, prior=prior if usable_prior else None)
     return PairDetection(ba, bb, sel, used_roi=False)

@@ -15,7 +15,17 @@ from markercl.detect.stats import ImageStats
 
 __all__ = ["Blobs", "REJECT_REASONS", "hue_from_bgr"]
 
-REJECT_REASONS = ("too_small", "too_sharp", "too_large", "too_wide", "elongated", "compound", "no_signal", "too_many")
+REJECT_REASONS = (
+    "too_small",
+    "too_sharp",
+    "too_large",
+    "too_wide",
+    "elongated",
+    "compound",
+    "fragment",
+    "no_signal",
+    "too_many",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +58,8 @@ class Blobs:
         roi: the region searched (``None``: the whole image).
         rejected_uv: ``(K, 2)`` rough positions of rejected candidates.
         rejected_reason: ``K`` reasons (``REJECT_REASONS``).
+        rejected_detail: ``K`` lines, each with the number that decided the
+            rejection and the limit it was held against (what to change).
     """
 
     uv: np.ndarray
@@ -67,6 +79,7 @@ class Blobs:
     roi: Roi | None = None
     rejected_uv: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     rejected_reason: tuple = ()
+    rejected_detail: tuple = ()
 
     def __len__(self) -> int:
         return int(self.uv.shape[0])
@@ -120,6 +133,7 @@ class Blobs:
         rejected_uv: np.ndarray | None = None,
         rejected_reason: tuple = (),
         color: bool = False,
+        rejected_detail: tuple = (),
     ) -> Blobs:
         """No blobs (an image without light above the threshold), with the image's statistics."""
         return cls(
@@ -140,7 +154,29 @@ class Blobs:
             roi=roi,
             rejected_uv=np.zeros((0, 2)) if rejected_uv is None else rejected_uv,
             rejected_reason=tuple(rejected_reason),
+            rejected_detail=tuple(rejected_detail),
         )
+
+    def rejections(self, near: np.ndarray | None = None, radius_px: float = 50.0) -> list[str]:
+        """One line per rejected candidate, ``(u, v) reason: detail``, optionally only those within
+        ``radius_px`` of a pixel of ``near`` ``(K, 2)`` (e.g. where the LEDs were expected).
+
+        Args:
+            near: pixels ``(K, 2)`` to look around, or ``None`` for all.
+            radius_px: the radius around them.
+
+        Returns:
+            the lines, in the order the candidates were rejected.
+        """
+        out = []
+        for k, (u, v) in enumerate(self.rejected_uv.tolist()):
+            if near is not None:
+                pts = np.asarray(near, dtype=np.float64).reshape(-1, 2)
+                if not np.any(np.hypot(pts[:, 0] - u, pts[:, 1] - v) <= radius_px):
+                    continue
+            detail = self.rejected_detail[k] if k < len(self.rejected_detail) else ""
+            out.append(f"({u:.1f}, {v:.1f}) {self.rejected_reason[k]}" + (f": {detail}" if detail else ""))
+        return out
 
 
 def hue_from_bgr(bgr: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ window (:mod:`markercl.detect.windows`) is thresholded and labelled
    (:func:`_window_half`, :func:`_measure_centred`,
    :func:`markercl.detect.centroid._measure_one`);
 3. judged by its shape (:func:`_shape_verdict`): a hot pixel (the light in
-   one or two pixels, :func:`_is_hot`), too wide, too elongated;
+   one or two pixels, :func:`_hot_fraction`), too wide, too elongated;
 4. a component rejected as too large or too wide, or a compound one (a sharp
    core on a broader base), is searched for sharp spots (an LED in front of a
    lamp, an LED touching a reflection) with a high-pass
@@ -27,12 +27,15 @@ import numpy as np
 from markercl.detect.background import BACKGROUND_GAP_PX
 from markercl.detect.centroid import _measure_one
 from markercl.detect.config import DetectorConfig
+from markercl.detect.limits import ImageLimits
 from markercl.detect.stats import ImageStats
 
 # peak * 2 pi s_major s_minor / flux: about 0.92 for one pixel-integrated Gaussian spot of sigma 1 px (1 at
 # large sigma); above this a blob is a sharp core on a broader base and is searched for sharp spots
 COMPOUND_PEAK_EXCESS = 1.4
 SHARP_SIGMA_PX = 2.0  # high-pass of the sharp-spot search: image minus its Gaussian blur of this sigma
+SHARP_RECENTRE_PX = 2  # how far a sharp spot's centroid window may be moved onto its centroid
+JPEG_BLOCK_PX = 8  # a JPEG's DCT block: compression rings within the blocks an edge crosses
 
 
 @dataclass
@@ -40,7 +43,9 @@ class _Ctx:
     """What the per-component steps of :func:`markercl.detect.detect_blobs` share.
 
     ``found`` collects the accepted blobs (:func:`_component`'s tuples),
-    ``rejected`` the ``(u, v, reason)`` of the rejected ones (view pixels).
+    ``rejected`` the ``(u, v, reason, detail)`` of the rejected ones (view
+    pixels; ``detail`` says with the number that decided it); ``limits``
+    the LED sizes allowed (:mod:`markercl.detect.limits`).
     """
 
     view: np.ndarray
@@ -50,6 +55,7 @@ class _Ctx:
     gain: float
     found: list
     rejected: list
+    limits: ImageLimits
     sharp_found: bool = False
 
 
@@ -88,63 +94,97 @@ def _component(
     t_rel: float,
     sharp_search: bool,
     background: str | None = None,
+    parent: dict | None = None,
 ) -> None:
     """Filter and measure component ``f`` of a labelled window at ``(y0, x0)``; append to ``ctx``.
 
     ``seg`` is the window's (grey or channel-maximum, or high-passed) image
     the component was thresholded on, ``t_rel`` that threshold above the
-    background. A component too wide to be an LED spot (area, extent, or a
-    spread beyond ``max_spot_sigma_px`` or ``max_elongation`` for an
-    unsaturated spot) is rejected and, if ``sharp_search``, searched for
-    sharp spots on it (:func:`_sharp_spots`). ``background`` (``plane`` for
-    the sharp spots found on a light) overrides the configured model and puts
-    the background ring at the window's border.
+    background. A component too large or too wide to be an LED spot (beyond
+    ``ctx.limits``) is rejected and, if ``sharp_search``, searched for
+    sharp spots on it (:func:`_sharp_spots`); so is one wider than a compact
+    spot (a lamp), which stays a candidate if it is saturated (an LED's
+    clipped plateau may be wide; the choice tells the two apart).
+    ``background`` (``plane`` for the sharp spots found on a light)
+    overrides the configured model and puts the background ring at the
+    window's border; ``parent`` is the measurement of the light a sharp spot
+    was found on.
     """
-    config = ctx.config
+    config, lim = ctx.config, ctx.limits
     left, top, w, hgt, area = st[f].tolist()
     bu, bv = cen[f].tolist()
     bu, bv = x0 + bu, y0 + bv
     box = (y0 + top, y0 + top + hgt, x0 + left, x0 + left + w)
     if area < config.min_area:
-        ctx.rejected.append((bu, bv, "too_small"))
+        ctx.rejected.append((bu, bv, "too_small", f"{area} px above the threshold < min_area {config.min_area}"))
         return
     ext = max(w, hgt)
-    if area > config.max_area or ext > config.max_extent_px:
-        ctx.rejected.append((bu, bv, "too_large"))
+    if area > lim.max_area or ext > lim.max_extent_px:
+        ctx.rejected.append(
+            (bu, bv, "too_large", f"{area} px, {ext} px across > {lim.max_area} px, {lim.max_extent_px} px")
+        )
         if sharp_search:
             _sharp_spots(ctx, *box)
         return
-    pk = float(seg[top : top + hgt, left : left + w].max()) - (0.0 if background else ctx.stats.background)
-    half = _window_half(area, ext, pk, t_rel, config)
-    r = _measure_centred(ctx, bu, bv, half, background)
+    patch = seg[top : top + hgt, left : left + w]
+    pk_raw = float(patch.max())
+    pk = pk_raw - (0.0 if background else ctx.stats.background)
+    half = _window_half(area, ext, pk, t_rel, config, lim)
+    cu, cv = bu, bv
+    if background is None and pk_raw >= ctx.stats.saturation_level:
+        # a clipped plateau: centre the window on it, not on the component (which may hold a halo's or
+        # JPEG's ringing fragments on one side)
+        ys, xs = np.nonzero((patch >= ctx.stats.saturation_level) & (lab[top : top + hgt, left : left + w] == f))
+        cu, cv = x0 + left + float(xs.mean()), y0 + top + float(ys.mean())
+    r = _measure_centred(ctx, cu, cv, half, background)
     if r is None:
-        ctx.rejected.append((bu, bv, "no_signal"))
+        ctx.rejected.append((bu, bv, "no_signal", "no light above the local background"))
+        return
+    y_0, y_1, x_0, x_1 = box
+    if not (x_0 - 1.5 <= r["u"] <= x_1 + 0.5 and y_0 - 1.5 <= r["v"] <= y_1 + 0.5):
+        # the light in its window centres outside it: a piece (a halo's, JPEG's ringing) of a brighter light
+        ctx.rejected.append(
+            (bu, bv, "fragment", f"the light around it centres at ({r['u']:.1f}, {r['v']:.1f}), outside it")
+        )
         return
     mxx, myy, mxy = r["mom"]
     tr, dd = 0.5 * (mxx + myy), math.hypot(0.5 * (mxx - myy), mxy)
     s_maj, s_min = math.sqrt(max(tr + dd, 0.0)), math.sqrt(max(tr - dd, 0.0))
     if r["snr"] < config.min_snr or not s_maj > 0:
         # too little light in the window to be measured (e.g. a noise bump found on a lamp's slope)
-        ctx.rejected.append((r["u"], r["v"], "no_signal"))
+        ctx.rejected.append((r["u"], r["v"], "no_signal", f"SNR {r['snr']:.3g} < min_snr {config.min_snr:g}"))
         return
-    why = _shape_verdict(ctx, r, s_maj, s_min)
-    if why is not None:
-        ctx.rejected.append((r["u"], r["v"], why))
-        if why != "too_sharp" and sharp_search:
+    verdict = _shape_verdict(ctx, r, s_maj, s_min)
+    if verdict is None and parent is not None:
+        verdict = _fragment_of_plateau(ctx, r, parent)
+    if verdict is not None:
+        why, detail = verdict
+        ctx.rejected.append((r["u"], r["v"], why, detail))
+        if why in ("too_wide", "elongated") and sharp_search:
             _sharp_spots(ctx, *box)
         return
-    if (
-        sharp_search
-        and not r["saturated"]
-        and r["peak"] * 2.0 * math.pi * s_maj * s_min > COMPOUND_PEAK_EXCESS * r["flux"]
-    ):
+    if sharp_search and r["saturated"] and s_min > 0.5 * config.max_spot_sigma_px:
+        # a wide clipped plateau: an LED near the camera, or a lamp; look for LEDs in front of it too
+        _sharp_spots(ctx, *box, parent=r)
+    excess = r["peak"] * 2.0 * math.pi * s_maj * s_min / r["flux"]
+    if sharp_search and not r["saturated"] and (excess > COMPOUND_PEAK_EXCESS or s_maj > config.max_spot_sigma_px):
         # a sharp core on a broader base (an LED touching a reflection or another light): its peak is
-        # higher than a single spot of this flux and spread would have; look for the sharp spots in it
+        # higher than a single spot of this flux and spread would have; or wider than a compact spot (a
+        # lamp, a defocused LED): look for the sharp spots in it
         n_before = len(ctx.found)
         _sharp_spots(ctx, *box)
         if len(ctx.found) > n_before:
-            ctx.rejected.append((r["u"], r["v"], "compound"))
+            ctx.rejected.append(
+                (
+                    r["u"],
+                    r["v"],
+                    "compound",
+                    f"split into {len(ctx.found) - n_before} sharp spot(s): peak {excess:.2f} x that of one "
+                    f"spot of its flux and spread (> {COMPOUND_PEAK_EXCESS:g}), spread {s_maj:.2f} px",
+                )
+            )
             return
+    r["sharp"] = parent is not None or background is not None
     cuv = (math.nan, math.nan)
     if config.centroid == "contour":
         cuv = _contour_centroid(lab, f, top, left, hgt, w, y0, x0, (bu, bv))
@@ -162,7 +202,7 @@ def _component(
     )
 
 
-def _window_half(area: int, ext: int, pk: float, t_rel: float, config: DetectorConfig) -> int:
+def _window_half(area: int, ext: int, pk: float, t_rel: float, config: DetectorConfig, lim: ImageLimits) -> int:
     """Half-size of the centroid window of a component of ``area`` pixels above the threshold, ``ext``
     pixels across, with its peak ``pk`` and the threshold ``t_rel`` above the background.
 
@@ -170,7 +210,7 @@ def _window_half(area: int, ext: int, pk: float, t_rel: float, config: DetectorC
     ``area = 2 pi s^2 ln(peak / threshold)``) and of its major axis from its
     extent (an elongated spot needs the window along that axis); the window
     reaches ``window_sigmas`` of it, at least the component's half-extent and
-    ``min_window_px``, at most ``max_extent_px``.
+    ``min_window_px``, at most the largest LED extent ``lim.max_extent_px``.
     """
     if pk > 1.5 * t_rel:
         lr = math.log(pk / t_rel)
@@ -178,7 +218,7 @@ def _window_half(area: int, ext: int, pk: float, t_rel: float, config: DetectorC
     else:
         s_est = 0.5 * ext
     half = max(int(config.min_window_px), (ext + 1) // 2, int(math.ceil(config.window_sigmas * s_est)))
-    return min(half, int(config.max_extent_px))
+    return min(half, int(lim.max_extent_px))
 
 
 def _measure_centred(ctx: _Ctx, bu: float, bv: float, half: int, background: str | None) -> dict | None:
@@ -194,43 +234,47 @@ def _measure_centred(ctx: _Ctx, bu: float, bv: float, half: int, background: str
     r = _measure_one(ctx.view, ci, cj, half, ctx.stats, bgm, ctx.gain, method, gap)
     if r is not None:
         ci2, cj2 = int(round(r["v"])), int(round(r["u"]))
-        if 1 < max(abs(ci2 - ci), abs(cj2 - cj)) <= half:
+        # a sharp spot's window is not moved by more than its own size (it would slide onto a brighter
+        # light beside it, measured better on its own)
+        reach = half if background is None else min(half, SHARP_RECENTRE_PX)
+        if 1 < max(abs(ci2 - ci), abs(cj2 - cj)) <= reach:
             r2 = _measure_one(ctx.view, ci2, cj2, half, ctx.stats, bgm, ctx.gain, method, gap)
             r = r2 if r2 is not None else r
     return r
 
 
-def _shape_verdict(ctx: _Ctx, r: dict, s_maj: float, s_min: float) -> str | None:
-    """Why a measured blob is not an LED spot (``too_sharp``, ``too_wide``, ``elongated``), or ``None``.
+def _shape_verdict(ctx: _Ctx, r: dict, s_maj: float, s_min: float) -> tuple[str, str] | None:
+    """Why a measured blob is not an LED spot, and the number that decided it, or ``None``.
 
-    ``s_maj``, ``s_min``: the standard deviations of its intensity along its
-    major and minor axes (px).
+    ``too_sharp`` (a hot pixel: no optics spreads light so little), ``too_wide`` (beyond what the rig
+    allows, ``ctx.limits.max_sigma_px``: along the major axis, or the minor one for a saturated spot,
+    whose blooming widens it along the columns), ``elongated`` (``max_elongation``, when set).
+    ``s_maj``, ``s_min``: the standard deviations of its intensity along its major and minor axes (px).
     """
-    config = ctx.config
-    if r["peak"] > 0.25 * r["flux"] and _is_hot(ctx, r, config):
-        return "too_sharp"  # hot pixels (even two side by side, saturated): no optics spreads light so little
-    if not r["saturated"]:
-        if s_maj > config.max_spot_sigma_px:
-            return "too_wide"
-        if s_maj > config.max_elongation * max(s_min, 1e-6):
-            return "elongated"
-        return None
-    if s_min > 0.5 * config.max_spot_sigma_px:
-        # saturated and wide in every direction: a lamp, not an LED (a saturated LED's clipped plateau has
-        # a spread of at most ~3 px even at 1000x full well; blooming widens it along the columns only)
-        return "too_wide"
+    config, lim = ctx.config, ctx.limits
+    if r["peak"] > 0.25 * r["flux"]:
+        hot = _hot_fraction(ctx, r)
+        if hot > config.hot_pixel_fraction:
+            return "too_sharp", f"{hot:.0%} of the light around its peak in 2 pixels > {config.hot_pixel_fraction:.0%}"
+    spread = s_min if r["saturated"] else s_maj
+    if spread > lim.max_sigma_px:
+        axis = "minor" if r["saturated"] else "major"
+        return "too_wide", f"spread ({axis} axis) {spread:.2f} px > {lim.max_sigma_px:.3g} px"
+    if config.max_elongation is not None and not r["saturated"] and s_maj > config.max_elongation * max(s_min, 1e-6):
+        return "elongated", f"elongation {s_maj / max(s_min, 1e-6):.2f} > max_elongation {config.max_elongation:g}"
     return None
 
 
-def _is_hot(ctx: _Ctx, r: dict, config: DetectorConfig) -> bool:
-    """The blob's light is in one or two pixels: the two brightest (background-subtracted) pixels of
-    the 3 x 3 around the brightest hold more than ``hot_pixel_fraction`` of it."""
+def _hot_fraction(ctx: _Ctx, r: dict) -> float:
+    """The part of the blob's light in one or two pixels: the two brightest (background-subtracted) pixels
+    of the 3 x 3 around the brightest, over the sum of the 3 x 3 (0 if it holds no light); a hot pixel
+    (or two) when above ``hot_pixel_fraction``."""
     view = ctx.view
     Hv, Wv = view.shape[:2]
     i, j = int(round(r["v"])), int(round(r["u"]))
     P = view[max(i - 2, 0) : min(i + 3, Hv), max(j - 2, 0) : min(j + 3, Wv)]
     if P.size == 0:
-        return False
+        return 0.0
     if P.ndim == 3:
         P = P.max(axis=2)
     a = np.asarray(P, dtype=np.float64) - r["background"]
@@ -239,9 +283,30 @@ def _is_hot(ctx: _Ctx, r: dict, config: DetectorConfig) -> bool:
     box = a[max(pi - 1, 0) : pi + 2, max(pj - 1, 0) : pj + 2].reshape(-1)
     tot = float(box.sum())
     if not tot > 0 or box.size < 2:
-        return False
-    top2 = float(np.sum(np.partition(box, box.size - 2)[-2:]))
-    return top2 > config.hot_pixel_fraction * tot
+        return 0.0
+    return float(np.sum(np.partition(box, box.size - 2)[-2:])) / tot
+
+
+def _fragment_of_plateau(ctx: _Ctx, r: dict, parent: dict) -> tuple[str, str] | None:
+    """A sharp spot found on a clipped plateau is a piece of it, not an LED in front of it, when it touches
+    the plateau (a saturated pixel next to its peak) or lies within a JPEG block (``JPEG_BLOCK_PX``) of the
+    plateau's edge, where the high-pass and the compression's ringing make rims and bumps of one light."""
+    if not parent["saturated"]:
+        return None
+    view, stats = ctx.view, ctx.stats
+    Hv, Wv = view.shape[:2]
+    i, j = int(round(r["v"])), int(round(r["u"]))
+    P = view[max(i - 1, 0) : min(i + 2, Hv), max(j - 1, 0) : min(j + 2, Wv)]
+    dist = math.hypot(r["u"] - parent["u"], r["v"] - parent["v"])
+    edge = dist - math.sqrt(max(parent.get("plateau", 0), 1) / math.pi)
+    if P.size and float(P.max()) >= stats.saturation_level:
+        return "fragment", f"touches the clipped plateau of the light at ({parent['u']:.1f}, {parent['v']:.1f})"
+    if edge < JPEG_BLOCK_PX:
+        return "fragment", (
+            f"{edge:.1f} px from the edge of the clipped plateau at ({parent['u']:.1f}, {parent['v']:.1f}) "
+            f"< {JPEG_BLOCK_PX} px"
+        )
+    return None
 
 
 def _contour_centroid(
@@ -258,7 +323,7 @@ def _contour_centroid(
     return fallback
 
 
-def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int) -> None:
+def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, parent: dict | None = None) -> None:
     """Sharp spots (LEDs) on a broad light (a lamp, a wide reflection) in the rectangle ``[y0, y1) x [x0, x1)``.
 
     High-pass ``D = I - blur(I, SHARP_SIGMA_PX)`` keeps most of a compact
@@ -267,7 +332,9 @@ def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int) -> None:
     components of ``D`` above ``k_sigma`` times the local noise (read +
     shot noise of the light) are measured on the original image with a
     plane background (the light's local slope; its curvature is even about
-    the spot and does not move the centroid to first order).
+    the spot and does not move the centroid to first order). ``parent``: the
+    measurement of a clipped light searched this way, whose rims are not spots
+    (:func:`_fragment_of_plateau`).
     """
     import cv2
 
@@ -288,4 +355,4 @@ def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int) -> None:
     t_rel = max(cfg.k_sigma * stats.noise, t_abs, 1e-12 * stats.full_scale)
     for f in range(1, ncomp):
         ctx.sharp_found = True
-        _component(ctx, D, lab, st, cen, f, ya, xa, t_rel, sharp_search=False, background="plane")
+        _component(ctx, D, lab, st, cen, f, ya, xa, t_rel, sharp_search=False, background="plane", parent=parent)

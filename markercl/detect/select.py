@@ -61,6 +61,7 @@ import numpy as np
 
 from markercl.detect.config import DetectorConfig
 from markercl.detect.identify import LABELINGS, LabelDecision, identify_labels
+from markercl.detect.limits import MAX_FORESHORTENING_DEG, MIN_SEPARATION_PX, distance_range
 from markercl.detect.results import Blobs
 from markercl.rig import Rig
 
@@ -77,6 +78,21 @@ SELECT_STATUSES = {
 
 _NAN22 = np.full((2, 2), np.nan)
 MAX_BLOB_SIGMA_PX = 1.0  # cap of a blob's sigma in the consistency test
+RANGE_SLACK = 0.1  # a pose may imply a distance this fraction beyond distance_range_m (noise)
+
+
+def _rejected_detail(blobs: Blobs, which: str, k: int = 3) -> str:
+    """``"; rejected in A's image: (u, v) reason: detail, ..."``: the first ``k`` rejected candidates that
+    were measured (not the noise pixels rejected as too small), with the numbers that decided."""
+    lines = [
+        line
+        for line, reason in zip(blobs.rejections(), blobs.rejected_reason)
+        if reason not in ("too_small", "too_many", "no_signal")
+    ]
+    if not lines:
+        return ""
+    more = f" and {len(lines) - k} more" if len(lines) > k else ""
+    return f"; rejected in {which}'s image: " + "; ".join(lines[:k]) + more
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,41 +176,68 @@ class LedSelection:
 
 # ------------------------------------------------------------------ scores
 def _unary(blobs: Blobs) -> np.ndarray:
-    """(M,) log-likelihood that a blob is an LED, from its own shape (<= 0)."""
+    """(M,) log-likelihood that a blob is an LED, from its own shape (<= 0): mildly against elongated
+    unsaturated blobs (a motion streak is an elongated LED; that the two LEDs of a rig are alike is the
+    pair's term), strongly against blobs cut by the image border."""
     el = blobs.elongation
-    shape = np.where(blobs.saturated, 0.0, -0.5 * ((np.maximum(el, 1.0) - 1.0) / 0.6) ** 2)
+    shape = np.where(blobs.saturated, 0.0, -0.5 * np.log(np.maximum(el, 1.0)) ** 2)
     return shape - 4.0 * blobs.at_edge
 
 
-def _candidates(blobs: Blobs, unary: np.ndarray, k: int) -> np.ndarray:
-    """Indices of the ``k`` most LED-like blobs (bright and well-shaped first)."""
+def _candidates(blobs: Blobs, unary: np.ndarray, k: int, config: DetectorConfig) -> np.ndarray:
+    """Indices of the ``k`` most LED-like blobs: compact ones (spread within ``max_spot_sigma_px``) before
+    wider ones (a lamp, or a clipped LED very near: the rigs allow them, they must not crowd the compact
+    ones out), bright and well-shaped first in each group."""
     key = np.log(np.maximum(blobs.flux, 1e-300)) + unary
-    return np.argsort(-key, kind="stable")[:k]
+    wide = np.where(blobs.saturated, blobs.sigma_px[:, 1], blobs.sigma_px[:, 0]) > config.max_spot_sigma_px
+    return np.lexsort((-key, wide))[:k]
 
 
 def _pairs(
-    blobs: Blobs, idx: np.ndarray, rays: np.ndarray, unary: np.ndarray, baseline: float, config: DetectorConfig, k: int
+    blobs: Blobs,
+    idx: np.ndarray,
+    rays: np.ndarray,
+    unary: np.ndarray,
+    baseline: float,
+    l_range: tuple[float, float],
+    config: DetectorConfig,
+    k: int,
 ):
-    """The best ``k`` unordered pairs of candidates of one image: ``(P, 2)`` blob indices, ``(P,)`` scores."""
+    """The best ``k`` unordered pairs of candidates of one image: ``(P, 2)`` blob indices, ``(P,)`` scores,
+    and the number of pairs the hard rules excluded (``(too close, too unlike, wrong angle)``).
+
+    Hard rules, each a physical impossibility for the two LEDs of one rig: the two blobs closer than the
+    sum of their spreads or than ``MIN_SEPARATION_PX`` (one light: LEDs a pixel apart, a fragment), a
+    flux ratio beyond ``flux_ratio_max ** 2`` (the LEDs of a rig are alike; a fragment of a bloomed or
+    compressed LED carries a few percent of its light), an angle apart that the other rig's baseline
+    cannot subtend from ``l_range``. Soft scores: the flux ratio, the sizes and the elongations alike.
+    """
     m = idx.size
     if m < 2:
-        return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0), (0, 0, 0)
     ii, jj = np.triu_indices(m, 1)
     bi, bj = idx[ii], idx[jj]
     with np.errstate(invalid="ignore"):
         ang = np.arccos(np.clip(np.einsum("pk,pk->p", rays[ii], rays[jj]), -1.0, 1.0))
-    l_min, l_max = config.distance_range_m
+    l_min, l_max = l_range
     a_max = 2.0 * math.atan(baseline / (2.0 * l_min))
-    a_min = baseline * math.cos(math.radians(80.0)) / l_max
-    ok = np.isfinite(ang) & (ang <= a_max) & (ang >= a_min)
-    s_flux = math.log(config.flux_ratio_max) / 2.0
+    a_min = baseline * math.cos(math.radians(MAX_FORESHORTENING_DEG)) / l_max
+    sep = np.linalg.norm(blobs.uv[bi] - blobs.uv[bj], axis=1)
+    apart = (sep >= MIN_SEPARATION_PX) & (sep >= blobs.sigma_px[bi, 0] + blobs.sigma_px[bj, 0])
     lr = np.log(np.maximum(blobs.flux[bi], 1e-300) / np.maximum(blobs.flux[bj], 1e-300))
-    both_sat = blobs.saturated[bi] & blobs.saturated[bj]
+    alike = np.abs(lr) <= 2.0 * math.log(config.flux_ratio_max)
+    angle_ok = np.isfinite(ang) & (ang <= a_max) & (ang >= a_min)
+    ok = apart & alike & angle_ok
+    excluded = (int(np.sum(~apart)), int(np.sum(apart & ~alike)), int(np.sum(apart & alike & ~angle_ok)))
+    s_flux = math.log(config.flux_ratio_max) / 2.0
+    any_sat = blobs.saturated[bi] | blobs.saturated[bj]
     size = np.log(np.maximum(blobs.sigma_px[bi, 0], 1e-3) / np.maximum(blobs.sigma_px[bj, 0], 1e-3))
-    score = -0.5 * (lr / s_flux) ** 2 - np.where(both_sat, 0.0, 0.5 * (size / 0.4) ** 2) + unary[bi] + unary[bj]
+    el = np.log(np.maximum(blobs.elongation[bi], 1.0) / np.maximum(blobs.elongation[bj], 1.0))
+    shape = np.where(any_sat, 0.0, 0.5 * (size / 0.4) ** 2 + 0.5 * (el / 0.35) ** 2)
+    score = -0.5 * (lr / s_flux) ** 2 - shape + unary[bi] + unary[bj]
     keep = np.flatnonzero(ok)
     keep = keep[np.argsort(-score[keep], kind="stable")[:k]]
-    return np.stack([bi[keep], bj[keep]], axis=1), score[keep]
+    return np.stack([bi[keep], bj[keep]], axis=1), score[keep], excluded
 
 
 def _color_cost(blobs: Blobs, index: np.ndarray, expected: np.ndarray) -> float:
@@ -208,6 +251,7 @@ def _color_cost(blobs: Blobs, index: np.ndarray, expected: np.ndarray) -> float:
 
 
 def _single(blobs: Blobs, which: str) -> tuple[str, str]:
+    """``(status, detail)`` when an image has fewer than two blobs, else ``("", "")``."""
     if len(blobs) == 0:
         st = getattr(blobs, "stats", None)
         if st is not None and st.threshold >= st.saturation_level:
@@ -215,12 +259,15 @@ def _single(blobs: Blobs, which: str) -> tuple[str, str]:
                 f"no usable blob in {which}'s image: the threshold {st.threshold:g} is at or "
                 f"above the image's saturation level {st.saturation_level:g}"
             )
-        return "leds_not_found", f"no usable blob in {which}'s image"
+        return "leds_not_found", f"no usable blob in {which}'s image" + _rejected_detail(blobs, which)
     if len(blobs) == 1:
         el = float(blobs.elongation[0])
         if el > 1.6 and not blobs.saturated[0]:
-            return "leds_merged", f"one elongated blob in {which}'s image (elongation {el:.2f}): the LEDs merge"
-        return "one_led", f"one usable blob in {which}'s image"
+            return "leds_merged", (
+                f"one elongated blob in {which}'s image (elongation {el:.2f}): the LEDs merge, or one is hidden"
+                + _rejected_detail(blobs, which)
+            )
+        return "one_led", f"one usable blob in {which}'s image" + _rejected_detail(blobs, which)
     return "", ""
 
 
@@ -259,8 +306,9 @@ def choose_leds(
                 why += "; " + other[1]
             return LedSelection(status=st, detail=why, n_candidates=nc)
     ua, ub = _unary(blobs_a), _unary(blobs_b)
-    ca = _candidates(blobs_a, ua, config.max_candidates)
-    cb = _candidates(blobs_b, ub, config.max_candidates)
+    ca = _candidates(blobs_a, ua, config.max_candidates, config)
+    cb = _candidates(blobs_b, ub, config.max_candidates, config)
+    l_range = distance_range(rig_a, rig_b, config)
     rays_a_all = np.full((len(blobs_a), 3), np.nan)
     rays_b_all = np.full((len(blobs_b), 3), np.nan)
     rays_a_all[ca] = rig_a.camera.rays_from_pixels(blobs_a.uv[ca])
@@ -275,16 +323,18 @@ def choose_leds(
                 detail=f"{c.size} blob(s) of {which}'s image inside the part of the image the camera model can invert",
             )
     # A's image shows B's rod (baseline of B), B's image shows A's
-    pa, sa = _pairs(blobs_a, ca, rays_a_all[ca], ua, rig_b.baseline, config, config.max_pairs)
-    pb, sb = _pairs(blobs_b, cb, rays_b_all[cb], ub, rig_a.baseline, config, config.max_pairs)
+    pa, sa, xa = _pairs(blobs_a, ca, rays_a_all[ca], ua, rig_b.baseline, l_range, config, config.max_pairs)
+    pb, sb, xb = _pairs(blobs_b, cb, rays_b_all[cb], ub, rig_a.baseline, l_range, config, config.max_pairs)
     nc = (int(ca.size), int(cb.size))
     if len(pa) == 0 or len(pb) == 0:
-        which = "A" if len(pa) == 0 else "B"
+        which, blobs, (close, unlike, angle) = ("A", blobs_a, xa) if len(pa) == 0 else ("B", blobs_b, xb)
         return LedSelection(
-            status="inconsistent",
+            status="one_led" if angle == 0 and (close or unlike) else "inconsistent",
             n_candidates=nc,
-            detail=f"no two blobs in {which}'s image are as far apart as the other rig's LEDs can "
-            f"be from {config.distance_range_m[0]:g}-{config.distance_range_m[1]:g} m",
+            detail=f"no two blobs of {which}'s image can be the other rig's two LEDs: {close} pair(s) are one "
+            f"light (closer than their spreads or {MIN_SEPARATION_PX:g} px), {unlike} differ more than "
+            f"{config.flux_ratio_max**2:g} x in flux, {angle} are not as far apart as its LEDs can be from "
+            f"{l_range[0]:.3g}-{l_range[1]:.3g} m" + _rejected_detail(blobs, which),
         )
     # every (pair in A, pair in B, labeling): rows ordered set-major, labeling-minor
     P, Q = len(pa), len(pb)
@@ -301,6 +351,11 @@ def choose_leds(
     score = np.where(np.isfinite(cf.score), cf.score, np.inf)
     has_pose = np.all(np.isfinite(cf.R_ab), axis=(1, 2))
     score = np.where(has_pose, score, np.inf)
+    # the distance each pose implies: outside the plausible range (10 % of slack for the noise), not a choice
+    dist = np.linalg.norm(cf.t_ab, axis=1)
+    plausible = (dist >= l_range[0] / (1.0 + RANGE_SLACK)) & (dist <= l_range[1] * (1.0 + RANGE_SLACK))
+    implausible_best = float(dist[int(np.argmin(score))]) if np.any(np.isfinite(score)) else math.nan
+    score = np.where(plausible, score, np.inf)
     f_mean = 0.25 * (rig_a.camera.fx + rig_a.camera.fy + rig_b.camera.fx + rig_b.camera.fy)
     # the blobs' own sigmas, capped: a vague blob must not make any hypothesis look consistent
     sa2 = np.minimum(blobs_a.sigma, MAX_BLOB_SIGMA_PX) ** 2
@@ -325,14 +380,18 @@ def choose_leds(
     status, detail = "ok", decision.detail
     if not best_chi2 <= config.chi2_max:
         status = "inconsistent"
-        detail = (
-            (
+        if np.isfinite(best_chi2):
+            detail = (
                 f"best choice of LEDs leaves {score[row] * f_mean:.3g} px RMS (chi2 {best_chi2:.3g} > "
                 f"{config.chi2_max:g})"
             )
-            if np.isfinite(best_chi2)
-            else "no choice of LEDs has a mutual-bearing pose"
-        )
+        elif not np.any(plausible & has_pose):
+            detail = (
+                f"every choice of LEDs implies a distance outside {l_range[0]:.3g}-{l_range[1]:.3g} m "
+                f"(the most consistent: {implausible_best:.3g} m)"
+            )
+        else:
+            detail = "no choice of LEDs has a mutual-bearing pose"
     elif margin < config.min_margin:
         other = int(order[1])
         status = "ambiguous"
