@@ -136,6 +136,9 @@ def _value_grid(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, 
     return base, unit
 
 
+NOISE_LAG_PX = 4  # the noise is also measured on pixels this far apart (the larger of the two is used)
+
+
 def image_statistics(
     image: np.ndarray, config: DetectorConfig = DetectorConfig(), image_max: float | None = None
 ) -> ImageStats:
@@ -169,8 +172,10 @@ def image_statistics(
     H, W = image.shape[:2]
     # whole rows, evenly spaced (row-strided views: no copies), about 10 000 pixels
     step = max(1, H // max(1, min(H, int(math.ceil(10000.0 / W)))))
-    sub = image[step // 2 :: step, : W - 1]
-    nbr = image[step // 2 :: step, 1:]
+    rows = image[step // 2 :: step]
+    sub = rows[:, : W - 1]
+    nbr = rows[:, 1:]
+    lag = NOISE_LAG_PX if W > 2 * NOISE_LAG_PX else 1
     integer = image.dtype.kind in "ui"
     if image_max is None:
         image_max = float(image.max())
@@ -182,16 +187,26 @@ def image_statistics(
         if grid is not None:  # statistics of the levels of the grid, converted back below
             base, unit = grid
             lv = np.rint((image[step // 2 :: step].astype(np.float64) - base) / unit).astype(np.int64)
-            sub, nbr, integer = lv[:, : W - 1], lv[:, 1:], True
+            rows, sub, nbr, integer = lv, lv[:, : W - 1], lv[:, 1:], True
     q = 0.5 if integer else 0.0  # floor of the noise: quantisation, half a level
     noise_ch = ()
+    # pixels `lag` apart (the same rows): noise correlated over a few pixels (JPEG, demosaicing, denoising)
+    # shows in their differences, not in neighbours'
+    far_a, far_b = rows[:, : W - lag], rows[:, lag:]
     if image.ndim == 3:
         bg = _median_level(np.ascontiguousarray(sub.max(axis=2)), integer)
-        noise_ch = tuple(max(_diff_noise(sub[:, :, c], nbr[:, :, c], integer), q) for c in range(image.shape[2]))
+        noise_ch = tuple(
+            max(
+                _diff_noise(sub[:, :, c], nbr[:, :, c], integer),
+                _diff_noise(far_a[:, :, c], far_b[:, :, c], integer),
+                q,
+            )
+            for c in range(image.shape[2])
+        )
         noise = max(noise_ch)
     else:
         bg = _median_level(sub, integer)
-        noise = _diff_noise(sub, nbr, integer)
+        noise = max(_diff_noise(sub, nbr, integer), _diff_noise(far_a, far_b, integer))
     if unit != 1.0 or base != 0.0:
         bg, noise, q = base + unit * bg, unit * noise, unit * q
         noise_ch = tuple(unit * c for c in noise_ch)
