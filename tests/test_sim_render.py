@@ -157,3 +157,84 @@ def test_bad_spots():
         Spots.make([1.0, 1.0], 1.0)
     with pytest.raises(ValueError, match="distractor kind"):
         random_distractors(np.random.default_rng(0), 10, 10, 1, kinds=("ghost",))
+
+
+# ------------------------------------------------------------------ LEDs as real cameras show them (issue 19)
+@pytest.mark.parametrize(
+    "ext",
+    [
+        dict(disc_px=5.0),
+        dict(disc_px=np.array([[7.0, 3.0]]), angle=0.6),
+        dict(motion_px=12.0, motion_angle=0.4),
+        dict(defocus_px=2.5),
+        dict(disc_px=4.0, halo_fraction=0.1, halo_px=6.0, halo_beta=1.8),
+        dict(disc_px=3.0, motion_px=9.0, motion_angle=2.0, defocus_px=1.0),
+    ],
+)
+def test_extended_led_is_centred_and_holds_its_flux(ext):
+    """A diffuser's disc, a streak, defocus and a halo: each drawn point-symmetric about the true centre
+    (noise-free centroid within SIM_CENTROID_PX), holding its flux (the halo is cut at 1e-4 of its peak)."""
+    rng = np.random.default_rng(19)
+    for _ in range(6):
+        uv = rng.uniform(150, 160, size=2)
+        sp = Spots.make(uv, rng.uniform(0.7, 1.6), flux=25.0, **ext)
+        assert sp.extended[0]
+        img = render_signal(310, 310, sp)
+        assert np.max(np.abs(_centroid(img, *uv, r=150) - uv)) < SIM_CENTROID_PX
+        assert img.sum() == pytest.approx(25.0, rel=2e-3 if "halo_fraction" in ext else 1e-6)
+
+
+def test_a_disc_led_clips_into_a_plateau_of_its_size():
+    sp = Spots.make([60.3, 59.8], 0.8, flux=20.0 * np.pi * 9.0, disc_px=6.0)  # 20 x full scale on a 6 px disc
+    img = render_image(120, 120, sp, bit_depth=8)
+    rows, cols = np.nonzero(img == 255)
+    # the disc, and the flank where 20 x its light still exceeds the full well: 6 px + 2 x 2 sigma at most
+    assert 6 <= np.ptp(cols) + 1 <= 10 and 6 <= np.ptp(rows) + 1 <= 10
+
+
+def test_column_blooming_conserves_charge_fills_columns_and_can_be_uneven():
+    from markercl.sim.render import _column_bloom
+
+    sig = np.zeros((40, 5))
+    sig[18:21, 2] = [4.0, 6.0, 3.0]  # 10 units of excess charge in one column
+    out = _column_bloom(sig, 1.0, 0.5)
+    assert out.sum() == pytest.approx(sig.sum())
+    assert np.all(out <= 1.0 + 1e-12) and np.count_nonzero(out[:, 2] == 1.0) == 13  # 3 clipped + 10 filled
+    np.testing.assert_array_equal(out[:, [0, 1, 3, 4]], 0.0)  # along the column only
+    up = _column_bloom(sig, 1.0, 0.8)
+    assert np.count_nonzero(up[:18, 2]) > np.count_nonzero(up[21:, 2])  # more of it upwards
+    half = _column_bloom(sig, 0.5, 0.5)  # half the excess drained
+    assert half.sum() == pytest.approx(3.0 + 0.5 * 10.0)
+
+
+def test_jpeg_frames_are_what_a_decoder_reads_back(tmp_path):
+    import cv2
+
+    from markercl.sim.render import compress_jpeg
+
+    rng = np.random.default_rng(20)
+    sp = Spots.make([[40.2, 30.7], [80.9, 50.1]], 1.2, peak=0.9)
+    for color in (False, True):
+        img = render_image(128, 96, sp, noise=SensorNoise(), rng=rng, color=color)
+        data, dec = compress_jpeg(img, 75)
+        assert data[:2] == b"\xff\xd8" and dec.shape == img.shape and dec.dtype == np.uint8
+        np.testing.assert_array_equal(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED), dec)
+        assert 0 < np.abs(dec.astype(int) - img).max() < 60  # lossy, not broken
+    with pytest.raises(ValueError, match="8-bit"):
+        compress_jpeg(np.zeros((8, 8), np.uint16), 75)
+
+
+def test_gamma_is_the_cameras_tone_curve():
+    flat = render_image(16, 16, Spots.empty(), background=0.25, bit_depth=None, gamma=2.0)
+    np.testing.assert_allclose(flat, 0.5)
+    with pytest.raises(ValueError, match="gamma"):
+        render_image(16, 16, Spots.empty(), gamma=0.0)
+
+
+def test_bad_extended_spots():
+    with pytest.raises(ValueError, match="disc_px"):
+        Spots.make([1.0, 1.0], 1.0, flux=1.0, disc_px=-1.0)
+    with pytest.raises(ValueError, match="halo"):
+        Spots.make([1.0, 1.0], 1.0, flux=1.0, halo_fraction=0.1, halo_beta=1.0)
+    with pytest.raises(TypeError, match="unknown"):
+        Spots.make([1.0, 1.0], 1.0, flux=1.0, disk_px=2.0)

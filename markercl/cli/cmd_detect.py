@@ -33,6 +33,14 @@ from markercl.cli._detector_options import detector_config, detector_options
     help="Also write every frame's status to this CSV (frame,status,detail,n_blobs_a,n_blobs_b).",
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary.")
+@click.option(
+    "--explain",
+    "explain",
+    metavar="FRAME",
+    default=None,
+    help="Instead of the CSV: detect frame FRAME (its stem, e.g. 000012, or its index in the run) and print "
+    "every blob, every rejected candidate with the number that decided it, and the choice.",
+)
 def command(
     dataset,
     out,
@@ -46,6 +54,7 @@ def command(
     include_ambiguous,
     report,
     quiet,
+    explain,
 ):
     """Detect, choose and label the LEDs of every frame pair of DATASET.
 
@@ -61,9 +70,48 @@ def command(
 
     config = detector_config(threshold, centroid, rules, led_colors, roi, distance_range)
     ds = load_dataset(dataset)
+    if explain is not None:
+        _explain(ds, explain, config)
+        return
     with progress_bar("detecting", quiet) as progress:
         summary = detect_dataset(
             ds, out, config, include_ambiguous=include_ambiguous, overwrite=overwrite, report=report, progress=progress
         )
     if not quiet:
         click.echo(summary.text(), err=True)
+
+
+def _explain(ds, frame: str, config) -> None:
+    """``--explain FRAME``: the blobs and rejections of one frame pair (:func:`markercl.detect.explain`)."""
+    from markercl.detect.explain import explain_pair
+    from markercl.frames import FrameReadError, VideoReader, check_image, pair_frames, read_image
+
+    pairs = pair_frames(ds).pairs
+    match = [p for p in pairs if p.frame == frame]
+    if not match and frame.isdigit() and int(frame) < len(pairs):
+        match = [pairs[int(frame)]]
+    if not match:
+        raise click.BadParameter(
+            f"no frame {frame!r} in {ds.path} ({len(pairs)} frame pairs, e.g. {pairs[0].frame if pairs else '-'})",
+            param_hint="--explain",
+        )
+    pair = match[0]
+    imgs = []
+    for which, ref, cam in (("A", pair.a, ds.rig_a.camera), ("B", pair.b, ds.rig_b.camera)):
+        if ref is None:
+            raise click.ClickException(f"frame {pair.frame}: no image from camera {which}")
+        try:
+            if ref.is_video:
+                r = VideoReader(ref.path)
+                try:
+                    imgs.append(check_image(r.read(ref.index), f"{ref.path}#{ref.index}", cam.size))
+                finally:
+                    r.close()
+            else:
+                imgs.append(read_image(ref.path, cam.size))
+        except FrameReadError as exc:
+            raise click.ClickException(f"frame {pair.frame}: {exc}") from None
+    click.echo(f"frame {pair.frame}: {pair.image_a} | {pair.image_b}")
+    _, lines = explain_pair(imgs[0], imgs[1], ds.rig_a, ds.rig_b, config)
+    for line in lines:
+        click.echo(line)

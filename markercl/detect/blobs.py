@@ -203,7 +203,7 @@ def _merge_fragments(found: list, rejected: list, config: DetectorConfig) -> lis
                 )
                 break
             reach = 0.5 * max(x1 - x0, y1 - y0) + JPEG_MCU_PX
-            if not r.get("sharp") and r["flux"] < faint * q["flux"] and d < reach:
+            if not r.get("on_lamp") and r["flux"] < faint * q["flux"] and d < reach:
                 why = (
                     f"{r['flux'] / q['flux']:.3f} of the light of the blob at ({q['u']:.1f}, {q['v']:.1f}) "
                     f"(< {faint:.3g}), {d:.1f} px away (< {reach:.1f} px)"

@@ -204,6 +204,10 @@ def _robust_moments(S: np.ndarray, xa: int, ya: int, level: float) -> tuple[floa
 # wings and any halo are left out, above PLATEAU_BAND[1] a pixel is on the plateau (whatever JPEG's ringing)
 PLATEAU_BAND = (0.1, 0.9)
 MIN_PLATEAU_PX = 3  # a spot with fewer clipped pixels is measured as an unclipped one
+# what the footprint's pixels do not say about its edge: a flank steeper than a pixel is placed to about this
+# (noise-free renders of clipped discs blurred by sigma 0.7-1.6 px: errors up to 0.04 px, RMS about 0.01 per axis,
+# of which the saturated spots' inflation, saturated_inflation, already covers part)
+PLATEAU_FLOOR_PX = 0.006
 
 
 def _plateau_centroid(
@@ -219,9 +223,10 @@ def _plateau_centroid(
     ringing on the plateau is ignored), nor is a faint halo. Any point-symmetric spot (a clipped disc, a
     streak, with a halo, a symmetric blooming streak) has a footprint centred on its centre. Covariance,
     by linearising ``c`` in the pixel values (``dc = sum (x - c) g'(s) ds / sum g``; only the flank
-    pixels carry noise into it)::
+    pixels carry noise into it), plus ``PLATEAU_FLOOR_PX`` squared for the placing of a flank steeper
+    than a pixel::
 
-        C = sum_i (x_i - c)(x_i - c)^T g'(s_i)^2 var_i / (sum g)^2,   var_i = noise^2 + gain * s_i
+        C = sum_i (x_i - c)(x_i - c)^T g'(s_i)^2 var_i / (sum g)^2 + floor^2 I,   var_i = noise^2 + gain * s_i
 
     Args:
         S: ``(n, m)`` background-subtracted window, pixel coordinates ``xa ..`` (columns), ``ya ..`` (rows).
@@ -251,7 +256,12 @@ def _plateau_centroid(
     dg2 = np.where((t > 0.0) & (t < 1.0), 1.0 / (hi - lo) ** 2, 0.0) * (noise * noise + gain_shot * np.maximum(S, 0.0))
     ex, ey = x - xc, y - yc
     G2 = G * G
-    cov = (float(dg2.sum(axis=0) @ (ex * ex)) / G2, float(ey @ dg2 @ ex) / G2, float(dg2.sum(axis=1) @ (ey * ey)) / G2)
+    f2 = PLATEAU_FLOOR_PX**2
+    cov = (
+        float(dg2.sum(axis=0) @ (ex * ex)) / G2 + f2,
+        float(ey @ dg2 @ ex) / G2,
+        float(dg2.sum(axis=1) @ (ey * ey)) / G2 + f2,
+    )
     on = S >= hi
     cols = np.flatnonzero(on.any(axis=0))
     rows = np.flatnonzero(on.any(axis=1))

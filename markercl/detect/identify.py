@@ -204,9 +204,8 @@ def identify_labels(
         cand = [int(np.argmin(chi2))]
     if len(cand) == 1:
         others = np.sort(chi2)[1]
-        return LabelDecision(
-            cand[0], "consistency", False, float(0.5 * (others - chi2[cand[0]])), "the other labelings are inconsistent"
-        )
+        gap = float(0.5 * (others - chi2[cand[0]])) if np.isfinite(chi2[cand[0]]) else math.nan
+        return LabelDecision(cand[0], "consistency", False, gap, "the other labelings are inconsistent")
     guess = None
     for rule in rules:
         if rule == "upright":

@@ -95,6 +95,7 @@ def _component(
     sharp_search: bool,
     background: str | None = None,
     parent: dict | None = None,
+    on_lamp: bool = False,
 ) -> None:
     """Filter and measure component ``f`` of a labelled window at ``(y0, x0)``; append to ``ctx``.
 
@@ -108,7 +109,8 @@ def _component(
     ``background`` (``plane`` for the sharp spots found on a light)
     overrides the configured model and puts the background ring at the
     window's border; ``parent`` is the measurement of the light a sharp spot
-    was found on.
+    was found on, ``on_lamp`` says that light was wide (a lamp: the spot is
+    then not taken for a fragment of a compact blob for being faint).
     """
     config, lim = ctx.config, ctx.limits
     left, top, w, hgt, area = st[f].tolist()
@@ -172,7 +174,7 @@ def _component(
         # higher than a single spot of this flux and spread would have; or wider than a compact spot (a
         # lamp, a defocused LED): look for the sharp spots in it
         n_before = len(ctx.found)
-        _sharp_spots(ctx, *box)
+        _sharp_spots(ctx, *box, on_lamp=s_maj > config.max_spot_sigma_px)
         if len(ctx.found) > n_before:
             ctx.rejected.append(
                 (
@@ -184,7 +186,8 @@ def _component(
                 )
             )
             return
-    r["sharp"] = parent is not None or background is not None
+    r["sharp"] = background is not None  # found by the sharp-spot search (measured after the blobs' own)
+    r["on_lamp"] = on_lamp  # found on a wide light: not a fragment of a compact blob for being faint
     cuv = (math.nan, math.nan)
     if config.centroid == "contour":
         cuv = _contour_centroid(lab, f, top, left, hgt, w, y0, x0, (bu, bv))
@@ -323,7 +326,9 @@ def _contour_centroid(
     return fallback
 
 
-def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, parent: dict | None = None) -> None:
+def _sharp_spots(
+    ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, parent: dict | None = None, on_lamp: bool = True
+) -> None:
     """Sharp spots (LEDs) on a broad light (a lamp, a wide reflection) in the rectangle ``[y0, y1) x [x0, x1)``.
 
     High-pass ``D = I - blur(I, SHARP_SIGMA_PX)`` keeps most of a compact
@@ -334,7 +339,8 @@ def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, parent: dict | N
     plane background (the light's local slope; its curvature is even about
     the spot and does not move the centroid to first order). ``parent``: the
     measurement of a clipped light searched this way, whose rims are not spots
-    (:func:`_fragment_of_plateau`).
+    (:func:`_fragment_of_plateau`); ``on_lamp``: the rectangle is a wide light
+    (a lamp; ``False`` for a compound compact blob).
     """
     import cv2
 
@@ -355,4 +361,18 @@ def _sharp_spots(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, parent: dict | N
     t_rel = max(cfg.k_sigma * stats.noise, t_abs, 1e-12 * stats.full_scale)
     for f in range(1, ncomp):
         ctx.sharp_found = True
-        _component(ctx, D, lab, st, cen, f, ya, xa, t_rel, sharp_search=False, background="plane", parent=parent)
+        _component(
+            ctx,
+            D,
+            lab,
+            st,
+            cen,
+            f,
+            ya,
+            xa,
+            t_rel,
+            sharp_search=False,
+            background="plane",
+            parent=parent,
+            on_lamp=on_lamp,
+        )

@@ -383,7 +383,7 @@ def choose_leds(
         if np.isfinite(best_chi2):
             detail = (
                 f"best choice of LEDs leaves {score[row] * f_mean:.3g} px RMS (chi2 {best_chi2:.3g} > "
-                f"{config.chi2_max:g})"
+                f"{config.chi2_max:g})" + _rejected_detail(blobs_a, "A", 2) + _rejected_detail(blobs_b, "B", 2)
             )
         elif not np.any(plausible & has_pose):
             detail = (
