@@ -16,7 +16,12 @@ Estimators (``DetectorConfig.centroid``), on the same segmentation:
 ``contour``   moments of the component's outer contour polygon
 
 Also the mean of ``e^T C^-1 e`` for the windowed centroid (2 for a calibrated
-covariance; unsaturated spots; ``min_sigma_px`` floor off).
+covariance; unsaturated spots; ``min_sigma_px`` floor off), and, for the
+variants of LEDs as real cameras show them (issue 19: a diffuser's disc
+clipped into a plateau, a halo, JPEG, column blooming, motion streaks,
+defocus), the same over all spots (clipped ones included: the default
+estimator measures a clipped spot from its footprint, with its own
+covariance; the other estimators take its clipped values as light).
 
 Usage::
 
@@ -44,7 +49,29 @@ VARIANTS = {
     "16 bit": dict(bit_depth=16),
     "distinct colours (BGR)": dict(led_colors=("distinct",)),
     "blur 2 px": dict(led_blur_px=2.0),
+    # LEDs as real cameras show them (issue 19)
+    "saturated plateau (15 mm disc, x20)": dict(led_profile="disc", led_size=0.015, led_brightness=20.0),
+    "saturated + halo 8 %": dict(
+        led_profile="disc", led_size=0.015, led_brightness=20.0, led_halo=0.08, led_halo_px=(4.0, 10.0)
+    ),
+    "saturated + halo, JPEG q75": dict(
+        led_profile="disc",
+        led_size=0.015,
+        led_brightness=20.0,
+        led_halo=0.08,
+        led_halo_px=(4.0, 10.0),
+        jpeg_quality=75,
+    ),
+    "saturated + column blooming 0.2": dict(
+        led_profile="disc", led_size=0.015, led_brightness=20.0, column_bloom=0.2, column_bloom_up=0.5
+    ),
+    "plain, JPEG q75": dict(jpeg_quality=75),
+    "motion streak 6-16 px": dict(led_brightness=2.0, motion_blur_px=(6.0, 16.0)),
+    "defocus disc 2.5 px": dict(defocus_px=2.5, led_brightness=1.5),
 }
+
+
+REAL = ("led_profile", "led_halo", "jpeg_quality", "column_bloom", "motion_blur_px", "defocus_px")
 
 
 def run_variant(extra: dict, frames: int, seed: int) -> dict:
@@ -53,6 +80,7 @@ def run_variant(extra: dict, frames: int, seed: int) -> dict:
     from markercl.sim.scene import SimConfig, build_scene, make_camera
 
     cfg = SimConfig(frames=frames, seed=seed, **extra)
+    real = any(k in extra for k in REAL)
     rng = np.random.default_rng(cfg.seed)
     cam_a, cam_b = make_camera(cfg, "A", rng), make_camera(cfg, "B", rng)
     scene = build_scene(cfg, cam_a, cam_b, rng)
@@ -78,7 +106,8 @@ def run_variant(extra: dict, frames: int, seed: int) -> dict:
                     us = ~b.saturated[j[found]]
                     sat += int((~us).sum())
                     C = b.cov[j[found]]
-                    chi2 += list(np.einsum("ni,nij,nj->n", dv, np.linalg.inv(C), dv)[us])
+                    keep = us if not real else np.ones_like(us)
+                    chi2 += list(np.einsum("ni,nij,nj->n", dv, np.linalg.inv(C), dv)[keep])
                 errs[m] += list(e[found])
     return dict(errs={m: np.array(v) for m, v in errs.items()}, chi2=np.array(chi2), missed=missed, sat=sat)
 

@@ -23,6 +23,11 @@ Runs (``--only`` to pick some):
 ``roll90``      the same up to +-90 deg (beyond the upright rule's reach: ambiguous, not wrong)
 ``roll180_color``  roll up to +-180 deg, distinct LED colours (L red, R green), colour rule
 ``roll180_temporal``  roll up to +-180 deg, smooth motion at 15 Hz, temporal rule then upright
+``real_clutter``  LEDs as real cameras show them: a 15 mm diffuser clipped into a plateau (x20) with an 8 %
+                halo, and 1-3 distractors
+``real_clutter_jpeg``  the same, JPEG quality 75
+``real_dropped_jpeg``  the same, and each LED missing with probability 0.1
+``real_motion``  smooth motion at 15 Hz with 4-12 px motion streaks, and 1-3 distractors
 
 Usage::
 
@@ -47,6 +52,7 @@ from collections import Counter
 
 import numpy as np
 
+_REAL = dict(led_profile="disc", led_size=0.015, led_brightness=20.0, led_halo=0.08, led_halo_px=(4.0, 10.0))
 RUNS = {
     "clean": dict(),
     "clutter": dict(distractors=(1, 3)),
@@ -56,6 +62,11 @@ RUNS = {
     "roll90": dict(roll=(-90.0, 90.0)),
     "roll180_color": dict(roll=(-180.0, 180.0), led_colors=("distinct",)),
     "roll180_temporal": dict(roll=(-180.0, 180.0), motion="smooth"),
+    # LEDs as real cameras show them (issue 19): clipped discs with a halo, JPEG q75, with the clutter
+    "real_clutter": dict(distractors=(1, 3), **_REAL),
+    "real_clutter_jpeg": dict(distractors=(1, 3), jpeg_quality=75, **_REAL),
+    "real_dropped_jpeg": dict(distractors=(1, 3), drop_prob=0.1, jpeg_quality=75, **_REAL),
+    "real_motion": dict(distractors=(1, 3), motion="smooth", motion_blur_px=(4.0, 12.0), led_brightness=2.0),
 }
 DETECT = {
     "roll180_color": dict(identify=("color", "upright"), led_colors="distinct"),

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from markercl.detect.background import BACKGROUND_GAP_PX
-from markercl.detect.centroid import _measure_one
+from markercl.detect.centroid import MIN_PLATEAU_PX, PLATEAU_BAND, _measure_one
 from markercl.detect.config import DetectorConfig
 from markercl.detect.limits import ImageLimits
 from markercl.detect.stats import ImageStats
@@ -34,6 +34,7 @@ from markercl.detect.stats import ImageStats
 # large sigma); above this a blob is a sharp core on a broader base and is searched for sharp spots
 COMPOUND_PEAK_EXCESS = 1.4
 SHARP_SIGMA_PX = 2.0  # high-pass of the sharp-spot search: image minus its Gaussian blur of this sigma
+PLATEAU_FLANK_PX = 4  # the window of one of several touching plateaus reaches this far beyond it
 SHARP_RECENTRE_PX = 2  # how far a sharp spot's centroid window may be moved onto its centroid
 JPEG_BLOCK_PX = 8  # a JPEG's DCT block: compression rings within the blocks an edge crosses
 
@@ -135,10 +136,66 @@ def _component(
     cu, cv = bu, bv
     if background is None and pk_raw >= ctx.stats.saturation_level:
         # a clipped plateau: centre the window on it, not on the component (which may hold a halo's or
-        # JPEG's ringing fragments on one side)
-        ys, xs = np.nonzero((patch >= ctx.stats.saturation_level) & (lab[top : top + hgt, left : left + w] == f))
-        cu, cv = x0 + left + float(xs.mean()), y0 + top + float(ys.mean())
+        # JPEG's ringing fragments on one side); two plateaus in one component are two lights touching
+        plateaus = _plateaus(ctx, patch, lab[top : top + hgt, left : left + w] == f, x0 + left, y0 + top)
+        if len(plateaus) > 1:
+            ctx.rejected.append(
+                (bu, bv, "compound", f"{len(plateaus)} clipped plateaus in one blob: lights touching, split")
+            )
+            for k, (pu, pv, p_box, p_area) in enumerate(plateaus):
+                gap = min(math.hypot(pu - qu, pv - qv) for i, (qu, qv, _, _) in enumerate(plateaus) if i != k)
+                # a window just around this plateau and its flank (the other light's slope is the plane background)
+                ext_k = max(p_box[1] - p_box[0], p_box[3] - p_box[2])
+                half_k = max(int(config.min_window_px), min(half, int(0.5 * gap), (ext_k + 1) // 2 + PLATEAU_FLANK_PX))
+                _finish(
+                    ctx,
+                    _measure_centred(ctx, pu, pv, half_k, None),
+                    lab,
+                    f,
+                    top,
+                    left,
+                    hgt,
+                    w,
+                    y0,
+                    x0,
+                    pu,
+                    pv,
+                    p_box,
+                    p_area,
+                    False,
+                    None,
+                    None,
+                    on_lamp,
+                )
+            return
+        cu, cv = plateaus[0][0], plateaus[0][1]
     r = _measure_centred(ctx, cu, cv, half, background)
+    _finish(ctx, r, lab, f, top, left, hgt, w, y0, x0, bu, bv, box, area, sharp_search, background, parent, on_lamp)
+
+
+def _finish(
+    ctx: _Ctx,
+    r: dict | None,
+    lab: np.ndarray,
+    f: int,
+    top: int,
+    left: int,
+    hgt: int,
+    w: int,
+    y0: int,
+    x0: int,
+    bu: float,
+    bv: float,
+    box: tuple,
+    area: int,
+    sharp_search: bool,
+    background: str | None,
+    parent: dict | None,
+    on_lamp: bool,
+) -> None:
+    """Judge the measurement ``r`` of component ``f`` (or of one plateau of it: ``box``, ``area``) and keep
+    it in ``ctx.found`` or say why not in ``ctx.rejected`` (the tail of :func:`_component`)."""
+    config = ctx.config
     if r is None:
         ctx.rejected.append((bu, bv, "no_signal", "no light above the local background"))
         return
@@ -195,7 +252,7 @@ def _component(
         (
             r,
             area,
-            (x0 + left, y0 + top, x0 + left + w, y0 + top + hgt),
+            (box[2], box[0], box[3], box[1]),
             (bu, bv),
             cuv,
             s_maj,
@@ -203,6 +260,29 @@ def _component(
             0.5 * math.atan2(2 * mxy, mxx - myy),
         )
     )
+
+
+def _plateaus(ctx: _Ctx, patch: np.ndarray, mine: np.ndarray, px0: int, py0: int) -> list[tuple]:
+    """The clipped plateaus of a component: connected sets of its pixels at 90 % of the way from the
+    background to the saturation level or above (JPEG's ringing leaves a plateau whole at that level), of at
+    least ``MIN_PLATEAU_PX``; ``(u, v, box, area)`` each, the largest first (the component's clipped
+    pixels' centre when none is that large). ``patch`` is the component's box, ``mine`` its pixels, ``(px0,
+    py0)`` the box's first pixel."""
+    import cv2
+
+    st = ctx.stats
+    hi = st.background + PLATEAU_BAND[1] * (st.saturation_level - st.background)
+    on = ((patch >= hi) & mine).astype(np.uint8)
+    n, lab, sts, cen = cv2.connectedComponentsWithStats(on, connectivity=8)
+    out = []
+    for k in range(1, n):
+        left, top, w, h, area = sts[k].tolist()
+        if area >= MIN_PLATEAU_PX:
+            out.append((px0 + cen[k][0], py0 + cen[k][1], (py0 + top, py0 + top + h, px0 + left, px0 + left + w), area))
+    if not out:
+        ys, xs = np.nonzero((patch >= st.saturation_level) & mine)
+        return [(px0 + float(xs.mean()), py0 + float(ys.mean()), None, int(ys.size))]
+    return sorted(out, key=lambda t: -t[3])
 
 
 def _window_half(area: int, ext: int, pk: float, t_rel: float, config: DetectorConfig, lim: ImageLimits) -> int:
@@ -292,18 +372,20 @@ def _hot_fraction(ctx: _Ctx, r: dict) -> float:
 
 def _fragment_of_plateau(ctx: _Ctx, r: dict, parent: dict) -> tuple[str, str] | None:
     """A sharp spot found on a clipped plateau is a piece of it, not an LED in front of it, when it touches
-    the plateau (a saturated pixel next to its peak) or lies within a JPEG block (``JPEG_BLOCK_PX``) of the
+    the plateau (a pixel next to its peak belongs to the plateau's connected clipped pixels; an LED that is
+    clipped itself, beside the plateau, does not) or lies within a JPEG block (``JPEG_BLOCK_PX``) of the
     plateau's edge, where the high-pass and the compression's ringing make rims and bumps of one light."""
     if not parent["saturated"]:
         return None
-    view, stats = ctx.view, ctx.stats
-    Hv, Wv = view.shape[:2]
     i, j = int(round(r["v"])), int(round(r["u"]))
-    P = view[max(i - 1, 0) : min(i + 2, Hv), max(j - 1, 0) : min(j + 2, Wv)]
     dist = math.hypot(r["u"] - parent["u"], r["v"] - parent["v"])
     edge = dist - math.sqrt(max(parent.get("plateau", 0), 1) / math.pi)
-    if P.size and float(P.max()) >= stats.saturation_level:
-        return "fragment", f"touches the clipped plateau of the light at ({parent['u']:.1f}, {parent['v']:.1f})"
+    if "_plateau" in parent:
+        sat_lab, big, ya, xa = parent["_plateau"]
+        n, m = sat_lab.shape
+        P = sat_lab[max(i - 1 - ya, 0) : max(min(i + 2 - ya, n), 0), max(j - 1 - xa, 0) : max(min(j + 2 - xa, m), 0)]
+        if big and P.size and np.any(P == big):
+            return "fragment", f"touches the clipped plateau of the light at ({parent['u']:.1f}, {parent['v']:.1f})"
     if edge < JPEG_BLOCK_PX:
         return "fragment", (
             f"{edge:.1f} px from the edge of the clipped plateau at ({parent['u']:.1f}, {parent['v']:.1f}) "
@@ -359,6 +441,13 @@ def _sharp_spots(
     mask[: m - 1, :] = 0  # the frame's margin only carries the blur's edge effects
     ncomp, lab, st, cen = cv2.connectedComponentsWithStats(mask, connectivity=8)
     t_rel = max(cfg.k_sigma * stats.noise, t_abs, 1e-12 * stats.full_scale)
+    if parent is not None and parent["saturated"] and ncomp > 1:
+        # the parent's plateau: the largest connected set of clipped pixels in the rectangle
+        n_sat, sat_lab, sat_st, _ = cv2.connectedComponentsWithStats(
+            (g >= stats.saturation_level).astype(np.uint8), connectivity=8
+        )
+        big = 1 + int(np.argmax(sat_st[1:, cv2.CC_STAT_AREA])) if n_sat > 1 else 0
+        parent = {**parent, "_plateau": (sat_lab, big, ya, xa)}
     for f in range(1, ncomp):
         ctx.sharp_found = True
         _component(
