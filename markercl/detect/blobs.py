@@ -12,13 +12,19 @@
    cut at their dark columns into windows, or, where many bands are bright,
    the frame's bright ``block x block`` blocks are grouped into windows.
 3. **Segmentation** (:mod:`~markercl.detect.segment`) of each window:
-   threshold, connected components, filtered on area and extent.
+   threshold, connected components, filtered on area and extent against
+   what an LED can be (:mod:`~markercl.detect.limits`: from the rigs when
+   :func:`~markercl.detect.detect_pair` passes them, else the
+   configuration's); a clipped plateau is measured where it is, two
+   plateaus in one component are two lights.
 4. **Centroid** (:mod:`~markercl.detect.centroid`) of each component in a
    square window centred on it, the local background fitted on a ring just
    outside it (:mod:`~markercl.detect.background`) and subtracted: the
    plain intensity-weighted centroid starts a Gaussian-windowed one (the
    fixed point of SExtractor's ``XWIN`` iteration), from the window's
-   moments (:mod:`~markercl.detect.moments`).
+   moments (:mod:`~markercl.detect.moments`); a clipped spot's centroid is
+   the centre of its footprint (plateau and unclipped flank), its row from
+   the columns that did not bloom when it is a blooming streak.
 5. **Uncertainty**: each centroid's covariance, propagated from the noise
    model ``var(I_i) = noise^2 + gain * signal_i`` and the error of the
    fitted background.
@@ -27,8 +33,11 @@
    in front of a lamp) are searched for on what is rejected as too large or
    too wide.
 
-Then the accepted blobs are ordered by flux and gathered into one
-:class:`~markercl.detect.results.Blobs` (:func:`_assemble`).
+Then the fragments of one light (a bloomed or JPEG-ringed LED's pieces, its
+broken halo) are merged into it (:func:`_merge_fragments`), and the accepted
+blobs are ordered by flux and gathered into one
+:class:`~markercl.detect.results.Blobs` (:func:`_assemble`); every rejection
+keeps the number that decided it.
 
 Colour images (BGR) are segmented on the per-pixel maximum over channels;
 each blob's colour (background-subtracted flux per channel) is measured and

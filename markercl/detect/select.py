@@ -4,16 +4,19 @@
 whatever else is bright) and of B's image, and returns the four labelled
 LED pixels, or a status that says why not. It uses everything known:
 
-1. **Each blob** (unary): compact and round unless saturated, not cut by
-   the image border; the brightest such blobs are the candidates
-   (``max_candidates`` per image).
+1. **Each blob** (unary): not cut by the image border, mildly against
+   elongation (a streak is an LED too); the brightest are the candidates
+   (``max_candidates`` per image), compact ones before wide ones (lamps).
 2. **Each pair in one image**: the two LEDs of one rig are alike (flux
    ratio, a soft penalty ``-1/2 (ln ratio / sigma)^2`` with
    ``sigma = ln(flux_ratio_max) / 2``; spot size likewise), and their
    angular separation is what the other rig's baseline ``d`` can subtend
-   from a plausible distance (``distance_range_m``): between
-   ``d cos(80 deg) / l_max`` and ``2 atan(d / (2 l_min))``. The best
-   ``max_pairs`` pairs of each image go on.
+   from a plausible distance (``distance_range_m``, or the widest range the
+   rigs allow: :func:`markercl.detect.limits.distance_range`): between
+   ``d cos(80 deg) / l_max`` and ``2 atan(d / (2 l_min))``. Two blobs closer
+   than their spreads or 2 px (one light), or 16 x unlike in flux (a
+   fragment), are never a pair. The best ``max_pairs`` pairs of each image go
+   on.
 3. **The pair of pairs**: for every pair in A's image, every pair in B's
    and each of the four labelings, the exact closed form of the
    mutual-bearing solver (:func:`markercl.solver.closed_form`, one batched
@@ -25,7 +28,8 @@ LED pixels, or a status that says why not. It uses everything known:
    mean focal length and ``sigma`` the blobs' mean centroid sigma combined
    with ``consistency_sigma_px`` (each blob's sigma capped at
    ``MAX_BLOB_SIGMA_PX``, so that a vague blob cannot make a hypothesis
-   look consistent).
+   look consistent). A pose that puts the cameras outside the distance range
+   is no choice (no confident pose at an implausible distance).
 
 The log-likelihood of a hypothesis is ``-chi2 / 2`` plus the two pairs'
 scores. The LED set (two blobs per image) with the best labeling wins; its

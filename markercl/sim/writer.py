@@ -1,8 +1,9 @@
 """Image files for simulated datasets: PNG and PNM encoders in numpy + zlib.
 
-The simulator writes its own images so that it needs no image library (only
-the detection layer and the camera model talk to OpenCV) and so that a seed
-gives byte-identical files. Both encoders take ``uint8`` or ``uint16``
+The simulator writes its own PNG and PNM images so that a seed gives
+byte-identical files whatever the image library's version (JPEG files, for
+``--jpeg-quality``, are the bytes of OpenCV's libjpeg, written by
+:func:`markercl.sim.render.compress_jpeg` as cameras write them). Both encoders take ``uint8`` or ``uint16``
 arrays, grey ``(H, W)`` or BGR ``(H, W, 3)`` (OpenCV's channel order; PNG and
 PPM store RGB, so the channels are swapped on the way out and
 ``cv2.imread`` gives the BGR array back).
