@@ -105,8 +105,9 @@ def _component(
     background. A component too large or too wide to be an LED spot (beyond
     ``ctx.limits``) is rejected and, if ``sharp_search``, searched for
     sharp spots on it (:func:`_sharp_spots`); so is one wider than a compact
-    spot (a lamp), which stays a candidate if it is saturated (an LED's
-    clipped plateau may be wide; the choice tells the two apart).
+    spot (a lamp), which stays a candidate unless sharp spots are found on an
+    unsaturated one (an LED's clipped plateau may be wide, a defocused LED
+    smooth; the choice tells them from lamps).
     ``background`` (``plane`` for the sharp spots found on a light)
     overrides the configured model and puts the background ring at the
     window's border; ``parent`` is the measurement of the light a sharp spot
@@ -118,6 +119,7 @@ def _component(
     bu, bv = cen[f].tolist()
     bu, bv = x0 + bu, y0 + bv
     box = (y0 + top, y0 + top + hgt, x0 + left, x0 + left + w)
+    comp = (lab, f, top, left, hgt, w, y0, x0)
     if area < config.min_area:
         ctx.rejected.append((bu, bv, "too_small", f"{area} px above the threshold < min_area {config.min_area}"))
         return
@@ -147,55 +149,32 @@ def _component(
                 # a window just around this plateau and its flank (the other light's slope is the plane background)
                 ext_k = max(p_box[1] - p_box[0], p_box[3] - p_box[2])
                 half_k = max(int(config.min_window_px), min(half, int(0.5 * gap), (ext_k + 1) // 2 + PLATEAU_FLANK_PX))
-                _finish(
-                    ctx,
-                    _measure_centred(ctx, pu, pv, half_k, None),
-                    lab,
-                    f,
-                    top,
-                    left,
-                    hgt,
-                    w,
-                    y0,
-                    x0,
-                    pu,
-                    pv,
-                    p_box,
-                    p_area,
-                    False,
-                    None,
-                    None,
-                    on_lamp,
-                )
+                r = _measure_centred(ctx, pu, pv, half_k, None)
+                _finish(ctx, r, comp, (pu, pv), p_box, p_area, sharp_search=False, on_lamp=on_lamp)
             return
         cu, cv = plateaus[0][0], plateaus[0][1]
     r = _measure_centred(ctx, cu, cv, half, background)
-    _finish(ctx, r, lab, f, top, left, hgt, w, y0, x0, bu, bv, box, area, sharp_search, background, parent, on_lamp)
+    _finish(ctx, r, comp, (bu, bv), box, area, sharp_search, background, parent, on_lamp)
 
 
 def _finish(
     ctx: _Ctx,
     r: dict | None,
-    lab: np.ndarray,
-    f: int,
-    top: int,
-    left: int,
-    hgt: int,
-    w: int,
-    y0: int,
-    x0: int,
-    bu: float,
-    bv: float,
+    comp: tuple,
+    at: tuple[float, float],
     box: tuple,
     area: int,
     sharp_search: bool,
-    background: str | None,
-    parent: dict | None,
-    on_lamp: bool,
+    background: str | None = None,
+    parent: dict | None = None,
+    on_lamp: bool = False,
 ) -> None:
-    """Judge the measurement ``r`` of component ``f`` (or of one plateau of it: ``box``, ``area``) and keep
-    it in ``ctx.found`` or say why not in ``ctx.rejected`` (the tail of :func:`_component`)."""
+    """Judge the measurement ``r`` of a component (or of one plateau of it) and keep it in ``ctx.found``
+    or say why not in ``ctx.rejected``: the tail of :func:`_component`, whose arguments these are
+    (``comp = (lab, f, top, left, hgt, w, y0, x0)`` the labelled component, ``at`` its centroid,
+    ``box = (y0, y1, x0, x1)`` and ``area`` its pixels, or the plateau's)."""
     config = ctx.config
+    bu, bv = at
     if r is None:
         ctx.rejected.append((bu, bv, "no_signal", "no light above the local background"))
         return
@@ -247,7 +226,7 @@ def _finish(
     r["on_lamp"] = on_lamp  # found on a wide light: not a fragment of a compact blob for being faint
     cuv = (math.nan, math.nan)
     if config.centroid == "contour":
-        cuv = _contour_centroid(lab, f, top, left, hgt, w, y0, x0, (bu, bv))
+        cuv = _contour_centroid(*comp, (bu, bv))
     ctx.found.append(
         (
             r,
