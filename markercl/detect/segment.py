@@ -353,8 +353,13 @@ def _fragment_of_plateau(ctx: _Ctx, r: dict, parent: dict) -> tuple[str, str] | 
     """A sharp spot found on a clipped plateau is a piece of it, not an LED in front of it, when it touches
     the plateau (a pixel next to its peak belongs to the plateau's connected clipped pixels; an LED that is
     clipped itself, beside the plateau, does not) or lies within a JPEG block (``JPEG_BLOCK_PX``) of the
-    plateau's edge, where the high-pass and the compression's ringing make rims and bumps of one light."""
+    plateau's edge, where the high-pass and the compression's ringing make rims and bumps of one light.
+    Not on a wide light (its minor spread beyond ``max_spot_sigma_px``: a lamp), where a clipped LED may
+    touch the lamp's own plateau."""
     if not parent["saturated"]:
+        return None
+    mxx, myy, mxy = parent["mom"]
+    if 0.5 * (mxx + myy) - math.hypot(0.5 * (mxx - myy), mxy) > ctx.config.max_spot_sigma_px**2:
         return None
     i, j = int(round(r["v"])), int(round(r["u"]))
     dist = math.hypot(r["u"] - parent["u"], r["v"] - parent["v"])
