@@ -56,7 +56,9 @@ def detector_options(f):
             "--distance-range",
             default=None,
             metavar="MIN,MAX",
-            help="Plausible camera-to-camera distances in metres (default 0.3,100).",
+            help="Plausible camera-to-camera distances in metres: they bound the LEDs' image sizes and "
+            "separations, and a choice implying a distance outside them is not ok. Default: the widest range "
+            "the rigs allow (both LEDs in the image, at least 2 px apart).",
         ),
     ]
     for opt in reversed(opts):
