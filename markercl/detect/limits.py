@@ -31,6 +31,7 @@ __all__ = ["ImageLimits", "distance_range", "image_limits", "MIN_SEPARATION_PX",
 
 MIN_SEPARATION_PX = 2.0  # two blobs closer than this are one light, not the two LEDs of a rig
 MAX_FORESHORTENING_DEG = 80.0  # the rod is seen at most this far from across the line of sight
+MIN_DISTANCE_M = 1e-3  # the nearest distance when the images' size is not known
 
 
 @dataclass(frozen=True)
@@ -84,8 +85,9 @@ def distance_range(rig_a, rig_b, config: DetectorConfig = DetectorConfig()) -> t
         f = 0.5 * (cam.fx + cam.fy)
         lo = max(lo, f * d / _diagonal(cam))
         hi = min(hi, f * d / MIN_SEPARATION_PX)
+    lo = max(lo, MIN_DISTANCE_M)  # a camera without an image size: only the LEDs' separation bounds it
     if not hi > lo:  # a degenerate rig (no baseline): nothing can be said
-        return (1e-3, 1e6)
+        return (MIN_DISTANCE_M, 1e6)
     return (lo, hi)
 
 
