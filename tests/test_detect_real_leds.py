@@ -7,6 +7,8 @@ study is scripts/study_real_leds.py.
 
 from __future__ import annotations
 
+import csv
+
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -213,3 +215,12 @@ def test_explain_prints_every_blob_and_rejection(tmp_path):
     assert "fragment" in r.output
     r = CliRunner().invoke(cli, ["detect", str(ds), "--explain", "nope"])
     assert r.exit_code != 0 and "no frame 'nope'" in r.output
+    # --report: a frame without a choice says why, with the rejections and their numbers
+    rep = tmp_path / "report.csv"
+    r = CliRunner().invoke(
+        cli, ["detect", str(ds), "-o", str(tmp_path / "c.csv"), "--report", str(rep), "--distance-range", "20,50"]
+    )
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader(open(rep)))
+    assert rows and all(x["status"] != "ok" for x in rows)
+    assert any("20-50 m" in x["detail"] and "rejected in" in x["detail"] for x in rows), rows
