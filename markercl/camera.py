@@ -29,6 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.geometry import as_points
 
@@ -80,6 +81,15 @@ class Camera:
             file does not say).
         name: a label, for messages and logs.
         source: the file it was loaded from, if any.
+
+    Raises:
+        ValueError: an unknown model, non-finite parameters, a ``K`` that is
+            not an intrinsic matrix, a number of coefficients the model does
+            not take, a tilted sensor (14 radtan coefficients with
+            ``tau_x, tau_y != 0``), or a size that is not a positive integer.
+
+    Convention:
+        OpenCV camera frame and raw pixels (``docs/conventions.md``, "Pixels and rays").
     """
 
     K: np.ndarray
@@ -92,7 +102,7 @@ class Camera:
     _max_radius: float = field(default=np.inf, init=False, repr=False)
     _coeffs: tuple = field(default=(), init=False, repr=False)  # radtan: 12 Python floats
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         K = np.array(self.K, dtype=np.float64).reshape(3, 3)
         dist = np.array(self.dist, dtype=np.float64).reshape(-1)
         if self.model not in MODELS:
@@ -128,18 +138,22 @@ class Camera:
     # ------------------------------------------------------------------ basics
     @property
     def fx(self) -> float:
+        """Focal length along ``u`` (pixels)."""
         return float(self.K[0, 0])
 
     @property
     def fy(self) -> float:
+        """Focal length along ``v`` (pixels)."""
         return float(self.K[1, 1])
 
     @property
     def cx(self) -> float:
+        """Principal point ``u`` (pixels, OpenCV origin at the centre of the top-left pixel)."""
         return float(self.K[0, 2])
 
     @property
     def cy(self) -> float:
+        """Principal point ``v`` (pixels)."""
         return float(self.K[1, 2])
 
     @property
@@ -157,6 +171,7 @@ class Camera:
         return self._max_radius
 
     def with_name(self, name: str) -> Camera:
+        """The same camera under another label."""
         return replace(self, name=name)
 
     def __repr__(self) -> str:
@@ -167,7 +182,14 @@ class Camera:
         )
 
     def diagonal_fov(self) -> float:
-        """Diagonal field of view in radians from the image corners (needs the size)."""
+        """Diagonal field of view: the angle between the rays of two opposite image corners.
+
+        Returns:
+            The angle in radians (NaN if a corner is outside the invertible part of the image).
+
+        Raises:
+            ValueError: the camera's image size is not known.
+        """
         if self.size is None:
             raise ValueError("diagonal_fov needs the image size")
         w, h = self.size
@@ -187,12 +209,24 @@ class Camera:
         x = (uv[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
         return np.stack([x, y], axis=-1)
 
-    def distort_normalized(self, xy, jacobian: bool = False):
-        """Radtan: normalised pinhole coordinates ``(x/z, y/z)`` to distorted ones.
+    def distort_normalized(self, xy: ArrayLike, jacobian: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Radtan distortion: normalised pinhole coordinates ``(x/z, y/z)`` to distorted ones.
 
-        Shapes ``(..., 2) -> (..., 2)``; with ``jacobian=True`` also the
-        ``(..., 2, 2)`` derivative. Only for the radtan model (the fisheye
-        model is defined on rays, see :meth:`pixels_from_rays`).
+        OpenCV's ``projectPoints`` model (radial, optionally rational,
+        tangential and thin-prism terms) before the intrinsic matrix.
+
+        Args:
+            xy: (..., 2) undistorted normalised coordinates.
+            jacobian: also return the derivative.
+
+        Returns:
+            (..., 2) distorted normalised coordinates; with ``jacobian`` also
+            their (..., 2, 2) derivative ``d xy_d / d xy``.
+
+        Raises:
+            ValueError: the model is not ``radtan`` (the fisheye model is
+                defined on rays, see :meth:`pixels_from_rays`), or the last
+                axis of ``xy`` is not 2 long.
         """
         if self.model != "radtan":
             raise ValueError("distort_normalized is defined for the radtan model only")
@@ -250,17 +284,26 @@ class Camera:
         dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
         return td, dtd
 
-    def pixels_from_rays(self, rays, jacobian: bool = False):
+    def pixels_from_rays(self, rays: ArrayLike, jacobian: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Project directions or points in the camera frame to raw pixels.
 
         Args:
-            rays: ``(..., 3)`` directions or points (need not be unit).
-            jacobian: also return ``d uv / d ray``, ``(..., 2, 3)``.
+            rays: (..., 3) directions or points in the camera frame (need not be unit).
+            jacobian: also return ``d uv / d ray``.
 
         Returns:
-            ``(..., 2)`` pixel coordinates; NaN where the point does not
-            project into the model's valid domain (behind a pinhole camera,
-            beyond the radius where the distortion folds back).
+            (..., 2) pixel coordinates, NaN where the point does not project
+            into the model's valid domain (behind a pinhole camera, beyond the
+            radius where the distortion folds back); with ``jacobian`` also
+            the (..., 2, 3) derivative (NaN where the pixel is).
+
+        Raises:
+            ValueError: the last axis of ``rays`` is not 3 long.
+
+        Convention:
+            Camera frame x right, y down, z forward; raw pixels with the
+            origin at the centre of the top-left pixel (``docs/conventions.md``,
+            "Pixels and rays").
         """
         X = as_points(rays, "rays")
         x, y, z = X[..., 0], X[..., 1], X[..., 2]
@@ -320,15 +363,25 @@ class Camera:
             J = np.where(valid[..., None, None], J, np.nan)
             return uv, J
 
-    project_points = pixels_from_rays
-
     # ----------------------------------------------------------- inverse model
-    def rays_from_pixels(self, uv_px) -> np.ndarray:
-        """Unit rays ``(..., 3)`` in the camera frame from raw pixels ``(..., 2)``.
+    def rays_from_pixels(self, uv_px: ArrayLike) -> np.ndarray:
+        """Unit rays in the camera frame from raw pixels (exact undistortion).
 
-        NaN (and a NaN ray) for non-finite pixels and for pixels outside the
-        part of the image the model can invert. Accurate to machine precision
-        (round trip pixel -> ray -> pixel well below 1e-6 px).
+        Accurate to machine precision: the round trip pixel -> ray -> pixel
+        stays well below 1e-6 px, and every ray is checked by re-projecting it.
+
+        Args:
+            uv_px: (..., 2) raw (distorted) pixel coordinates.
+
+        Returns:
+            (..., 3) unit rays; NaN rays for non-finite pixels and for pixels
+            outside the part of the image the model can invert.
+
+        Raises:
+            ValueError: the last axis of ``uv_px`` is not 2 long.
+
+        Convention:
+            ``docs/conventions.md``, "Pixels and rays".
         """
         uv = as_points(uv_px, "uv_px", dim=2)
         shape = uv.shape[:-1]
@@ -338,13 +391,6 @@ class Camera:
         if np.any(finite):
             out[finite] = self._rays_finite(flat[finite])
         return out.reshape(shape + (3,))
-
-    def normalized_from_pixels(self, uv_px) -> np.ndarray:
-        """Undistorted normalised coordinates ``(x/z, y/z)``, ``(..., 2)``; NaN where invalid."""
-        r = self.rays_from_pixels(uv_px)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            z = np.where(r[..., 2] > 0, r[..., 2], np.nan)
-            return r[..., :2] / z[..., None]
 
     def _rays_finite(self, uv: np.ndarray) -> np.ndarray:
         xy_d = self._distorted_from_pixels(uv)

@@ -30,14 +30,27 @@ __all__ = ["Rig"]
 
 @dataclass(frozen=True, eq=False)
 class Rig:
-    """A rig: name, camera and the LED positions ``L``, ``R`` in the camera frame (metres)."""
+    """A rig: one camera and the positions of its two LEDs in the camera frame.
+
+    Attributes:
+        name: a label (``"A"``, ``"B"``), for messages and logs.
+        camera: the calibrated :class:`~markercl.camera.Camera`.
+        L, R: (3,) LED positions in metres, read-only float64 arrays.
+
+    Raises:
+        ValueError: ``L`` or ``R`` is not a finite 3-vector, or they coincide.
+
+    Convention:
+        The rig frame is the camera's OpenCV frame, metres; ``L`` is the rig's
+        own left LED (``docs/conventions.md``, "The rig frame").
+    """
 
     name: str
     camera: Camera
     L: np.ndarray
     R: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         L = np.array(self.L, dtype=np.float64).reshape(-1)
         R = np.array(self.R, dtype=np.float64).reshape(-1)
         if L.shape != (3,) or R.shape != (3,):
