@@ -25,6 +25,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from numpy.typing import ArrayLike
 
 from markercl.solver.closedform import (
     METHODS,
@@ -39,6 +42,9 @@ from markercl.solver.from_pixels import MutualPoseResult, solve
 from markercl.solver.refinement import BearingModel, CameraModel, RefineResult, refine
 from markercl.solver.rigs import RigGeometry
 from markercl.solver.status import FINITE_POSE, STATUSES
+
+if TYPE_CHECKING:
+    from markercl.rig import Rig
 
 __all__ = [
     "closed_form",
@@ -67,19 +73,29 @@ __all__ = [
 
 @dataclass(frozen=True)
 class SolverInfo:
-    """One closed-form solver: what it consumes, what it assumes, where it comes from."""
+    """One closed-form solver: what it consumes, what it assumes, where it comes from.
+
+    Attributes:
+        name: the ``method`` of :func:`closed_form`.
+        solve: ``solve(rays_a, rays_b, rig_a, rig_b, **kw) -> ClosedFormResult``.
+        data: the measurements it consumes.
+        max_hypotheses: candidates per pose at most.
+        exact: noise-free input of any rig is solved to machine precision.
+        assumptions: what it assumes of the rigs.
+        reference: paper, sections and equations.
+    """
 
     name: str
     solve: Callable[..., ClosedFormResult]
     data: str
     max_hypotheses: int
-    exact: bool  # noise-free input of any rig solved to machine precision
+    exact: bool
     assumptions: str
     reference: str
 
 
-def _method(name):
-    def f(rays_a, rays_b, rig_a, rig_b, **kw):
+def _method(name: str) -> Callable[..., ClosedFormResult]:
+    def f(rays_a: ArrayLike, rays_b: ArrayLike, rig_a: Rig | RigGeometry, rig_b: Rig | RigGeometry, **kw: Any):
         return closed_form(rays_a, rays_b, rig_a, rig_b, name, **kw)
 
     f.__name__ = f"closed_form_{name}"

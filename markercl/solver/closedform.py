@@ -44,11 +44,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.solver import _vec as V
 from markercl.solver.rigs import RigGeometry, as_geometry
+
+if TYPE_CHECKING:
+    from markercl.rig import Rig
 
 __all__ = ["closed_form", "consistency_score", "ClosedFormResult", "Hypotheses", "METHODS", "N_HYPOTHESES"]
 
@@ -102,15 +107,24 @@ class Hypotheses:
 
     @cached_property
     def distance(self) -> np.ndarray:
+        """(N, H) ``|t_ab|``: the distance between the two camera centres (metres)."""
         return np.linalg.norm(self.t_ab, axis=-1)
 
     @cached_property
     def camera_point_b(self) -> np.ndarray:
+        """(N, H, 3) ``-R_ab^T t_ab / |t_ab|``: B's unit ray towards A's camera centre (B's frame)."""
         v = -np.einsum("nhji,nhj->nhi", self.R_ab, self.t_ab)
         return v / self.distance[..., None]
 
-    def take(self, rows) -> Hypotheses:
-        """The candidates of batch rows ``rows`` (an index array or slice)."""
+    def take(self, rows: ArrayLike | slice) -> Hypotheses:
+        """The candidates of some batch rows.
+
+        Args:
+            rows: an index array, boolean mask or slice of the batch axis.
+
+        Returns:
+            A :class:`Hypotheses` of those rows (copies for index arrays, views for slices).
+        """
         opt = {
             k: None if getattr(self, k) is None else getattr(self, k)[rows]
             for k in ("beta", "camera_point_a", "iterations", "in_front")
@@ -146,6 +160,7 @@ class ClosedFormResult:
 
     @property
     def n(self) -> int:
+        """The batch size N."""
         return int(self.status.shape[0])
 
     @property
@@ -153,9 +168,17 @@ class ClosedFormResult:
         """(N,) bool: status ``"ok"``."""
         return self.status == "ok"
 
-    def take(self, rows) -> ClosedFormResult:
-        """The batch rows ``rows`` (an index array or slice), e.g. the chosen LED labelling
-        among many tested, to hand to :func:`markercl.solver.solve` as ``closed_form_init``."""
+    def take(self, rows: ArrayLike | slice) -> ClosedFormResult:
+        """Some batch rows, e.g. the chosen LED labelling among many tested.
+
+        Args:
+            rows: an index array, boolean mask or slice of the batch axis.
+
+        Returns:
+            A :class:`ClosedFormResult` of those rows, to hand to
+            :func:`markercl.solver.solve` (or :func:`markercl.solver.solve_one`)
+            as ``closed_form_init``.
+        """
         return ClosedFormResult(
             method=self.method,
             R_ab=self.R_ab[rows],
@@ -171,8 +194,8 @@ class ClosedFormResult:
 
 
 # ------------------------------------------------------- distance equation
-def distance_roots(c, cot_alpha, ga: RigGeometry):
-    """Roots ``(l_big, l_small)`` (N,) of the distance equation along the unit ray ``c`` (3, N).
+def distance_roots(c: np.ndarray, cot_alpha: np.ndarray, ga: RigGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """The two roots of the distance equation along the unit ray ``c``: where C_B can be on that ray.
 
     C_B = l c must see A's rod under the angle alpha: in the plane of A's rod
     and C_B, with ``s`` the coordinate along the rod from ``L_A`` and ``rho``
@@ -186,7 +209,15 @@ def distance_roots(c, cot_alpha, ga: RigGeometry):
     for ``d_L = d_R = d/2`` its positive root is the paper's eq. 8. For an
     offset rig ``rho = |l c_perp + S|`` is replaced by ``l |c_perp| +
     (c.S)/|c_perp|`` (its large-``l`` expansion), and :func:`distance_newton`
-    polishes the root. NaN where there is no real root.
+    polishes the root.
+
+    Args:
+        c: (3, N) unit rays of A towards B's camera (component layout).
+        cot_alpha: (N,) ``cot`` of the angle between B's two LED rays (eq. 5).
+        ga: A's geometry (batch size 1 or N).
+
+    Returns:
+        ``(l_big, l_small)``, each (N,), metres; NaN where there is no real root.
     """
     cu = V.dot(c, ga.u)
     s = np.sqrt(np.maximum(1.0 - cu * cu, 0.0))
@@ -205,11 +236,22 @@ def distance_roots(c, cot_alpha, ga: RigGeometry):
     return np.maximum(q, r2), np.minimum(q, r2)
 
 
-def distance_newton(l, c, cot_alpha, ga: RigGeometry, steps: int = 3):
+def distance_newton(
+    l: np.ndarray, c: np.ndarray, cot_alpha: np.ndarray, ga: RigGeometry, steps: int = 3
+) -> tuple[np.ndarray, np.ndarray]:
     """Newton's method on the exact distance equation of an offset rig (see :func:`distance_roots`).
 
-    Returns ``(l, err)``: the root and the size of the last step relative to
-    ``l`` (0 for a collinear rig, whose quadratic is exact).
+    Args:
+        l: (N,) starting distances (metres).
+        c: (3, N) unit rays of A towards B's camera.
+        cot_alpha: (N,) ``cot`` of B's LED angle.
+        ga: A's geometry (batch size 1 or N).
+        steps: Newton steps.
+
+    Returns:
+        ``(l, err)``, each (N,): the root and the size of the last step
+        relative to ``l`` (``l`` unchanged and 0 for a collinear rig, whose
+        quadratic is exact).
     """
     if ga.collinear:
         return l, np.zeros_like(l)
@@ -375,28 +417,37 @@ def _vector_step(c, l_prev, D, ga, gb, root: int, first: bool):
 
 
 def exact_core(
-    a1,
-    a2,
-    b1,
-    b2,
+    a1: np.ndarray,
+    a2: np.ndarray,
+    b1: np.ndarray,
+    b2: np.ndarray,
     ga: RigGeometry,
     gb: RigGeometry,
     *,
     max_iter: int = MAX_ITER,
     tol: float = TOL,
     vector: bool = False,
-):
-    """The exact closed form on component arrays (3, N). Returns one dict per hypothesis.
-
-    Each dict (or ``None`` where no row has that root): ``R`` (3, 3, N),
-    ``t`` (3, N), ``l`` (N,), ``c`` (3, N) the camera point in A's image,
-    ``iters`` (N,), ``ok`` (N,) computed and converged.
+) -> list[dict[str, np.ndarray] | None]:
+    """The exact closed form on component arrays, one candidate per root of the distance equation.
 
     Iteration k computes ``c_{k+1}`` from ``c_k``; a row stops when the
     change ``delta_k`` times the observed contraction ``delta_k / delta_{k-1}``
     (the predicted error of ``c_{k+1}``) is below ``tol``, or when ``delta_k``
-    itself is; its pose is then computed once from ``c_{k+1}``. ``vector``
-    forces the 3-vector iteration also for collinear rigs (for tests).
+    itself is; its pose is then computed once from ``c_{k+1}``.
+
+    Args:
+        a1, a2: (3, N) A's unit rays to B's L and R.
+        b1, b2: (3, N) B's unit rays to A's L and R.
+        ga, gb: the rigs' geometries (batch size 1 or N).
+        max_iter: camera-point iterations at most.
+        tol: on the predicted error of the unit camera-point ray.
+        vector: force the 3-vector iteration also for collinear rigs (for tests).
+
+    Returns:
+        One entry per root (larger first): ``None`` where no row has that
+        root, else a dict of ``R`` (3, 3, N), ``t`` (3, N), ``l`` (N,),
+        ``c`` (3, N) the camera point in A's image, ``iters`` (N,), ``ok``
+        (N,) computed and converged.
     """
     n = a1.shape[1]
     mb = V.cross(b1, b2)
@@ -694,10 +745,10 @@ def _rays_soa(r):
 
 
 def closed_form(
-    rays_a,
-    rays_b,
-    rig_a,
-    rig_b,
+    rays_a: ArrayLike,
+    rays_b: ArrayLike,
+    rig_a: Rig | RigGeometry,
+    rig_b: Rig | RigGeometry,
     method: str = "exact",
     *,
     min_separation: float = MIN_SEPARATION_RAD,
@@ -727,6 +778,14 @@ def closed_form(
         ``ok``, ``ill_conditioned`` (finite pose), ``invalid_input``,
         ``degenerate``, ``behind_camera``, ``no_solution`` (NaN pose); see
         :data:`markercl.solver.status.STATUSES`.
+
+    Raises:
+        ValueError: an unknown method, rays of the wrong shape, batches of
+            different sizes, or rig geometries of another batch size.
+
+    Convention:
+        Rig frames are the cameras' OpenCV frames; the pose maps B into A,
+        ``X_a = R_ab X_b + t_ab`` (``docs/conventions.md``, "Poses").
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
@@ -822,15 +881,23 @@ def _closed_form(rays_a, rays_b, rig_a, rig_b, method, min_separation, max_beta,
     )
 
 
-def consistency_score(rays_a, rays_b, rig_a, rig_b) -> np.ndarray:
-    """(N,) the cheapest check that four rays (and their L/R labels) belong to one pose.
+def consistency_score(
+    rays_a: ArrayLike, rays_b: ArrayLike, rig_a: Rig | RigGeometry, rig_b: Rig | RigGeometry
+) -> np.ndarray:
+    """The cheapest check that four rays (and their L/R labels) belong to one pose.
 
-    The RMS angle (radians) between the four measured rays and those
-    predicted by the best exact closed-form candidate; ``inf`` where there is
-    none (wrong geometry, LED behind a camera). With noise sigma (radians,
-    about sigma_px / f) a right labelling scores about ``sigma / 2`` (two
-    redundant coordinates among eight). Note that swapping L and R in *both*
-    images of symmetric rigs yields another nearly consistent pose (B turned
-    about the line of sight by about 180 degrees); see ``docs/solver.md``.
+    With noise sigma (radians, about sigma_px / f) a right labelling scores
+    about ``sigma / 2`` (two redundant coordinates among eight). Note that
+    swapping L and R in *both* images of symmetric rigs yields another nearly
+    consistent pose (B turned about the line of sight by about 180 degrees);
+    see ``docs/solver.md``.
+
+    Args:
+        rays_a, rays_b, rig_a, rig_b: as for :func:`closed_form`.
+
+    Returns:
+        (N,) the RMS angle (radians) between the four measured rays and those
+        predicted by the best exact closed-form candidate; ``inf`` where there
+        is none (wrong geometry, LED behind a camera).
     """
     return closed_form(rays_a, rays_b, rig_a, rig_b, "exact").score

@@ -13,19 +13,46 @@ configurations is ``sqrt(mean(trace(C_tt)))``, on the RMS orientation angle
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
-from markercl.solver.refinement import _spd_inverse, residuals
+import numpy as np
+from numpy.typing import ArrayLike
+
+from markercl.solver.refinement import ProjectionModel, _spd_inverse, residuals
 from markercl.solver.rigs import RigGeometry, as_geometry
+
+if TYPE_CHECKING:
+    from markercl.rig import Rig
 
 __all__ = ["fisher_information", "pose_covariance", "rms_bounds", "closed_form_covariance"]
 
 
-def fisher_information(R_ab, t_ab, rig_a: RigGeometry, rig_b: RigGeometry, model_a, model_b, sigma) -> np.ndarray:
-    """(N, 6, 6) Fisher information at the poses ``R_ab`` (N, 3, 3), ``t_ab`` (N, 3).
+def fisher_information(
+    R_ab: ArrayLike,
+    t_ab: ArrayLike,
+    rig_a: Rig | RigGeometry,
+    rig_b: Rig | RigGeometry,
+    model_a: ProjectionModel,
+    model_b: ProjectionModel,
+    sigma: ArrayLike,
+) -> np.ndarray:
+    """Fisher information ``J^T J`` of the sigma-weighted reprojection Jacobian at given poses.
 
-    ``sigma`` scalar, (N, 2, 2) ``[image A/B, LED L/R]`` or broadcastable to it:
-    noise std in the models' units (pixels for :class:`CameraModel`).
+    Args:
+        R_ab: (N, 3, 3) poses of B in A (rotation).
+        t_ab: (N, 3) translations (metres).
+        rig_a, rig_b: the rigs (or their geometries, shared or one per pose).
+        model_a, model_b: the projections of A's and B's images
+            (:class:`~markercl.solver.refinement.CameraModel`, ``BearingModel``).
+        sigma: noise std in the models' units (pixels for ``CameraModel``):
+            scalar, (N, 2, 2) ``[image A/B, LED L/R]`` or broadcastable to it.
+
+    Returns:
+        (N, 6, 6) information matrices of ``(dtheta, dt)``.
+
+    Convention:
+        Left rotation vector in A, then translation in A (radians, metres;
+        module docstring).
     """
     R_ab = np.asarray(R_ab, dtype=np.float64)
     t_ab = np.asarray(t_ab, dtype=np.float64)
@@ -42,13 +69,37 @@ def fisher_information(R_ab, t_ab, rig_a: RigGeometry, rig_b: RigGeometry, model
     return np.swapaxes(J, 1, 2) @ J
 
 
-def pose_covariance(R_ab, t_ab, rig_a, rig_b, model_a, model_b, sigma) -> np.ndarray:
-    """(N, 6, 6) the Cramer-Rao bound ``F^-1`` at the given poses (NaN where singular)."""
+def pose_covariance(
+    R_ab: ArrayLike,
+    t_ab: ArrayLike,
+    rig_a: Rig | RigGeometry,
+    rig_b: Rig | RigGeometry,
+    model_a: ProjectionModel,
+    model_b: ProjectionModel,
+    sigma: ArrayLike,
+) -> np.ndarray:
+    """The Cramer-Rao bound ``F^-1`` at given poses.
+
+    Args:
+        R_ab, t_ab, rig_a, rig_b, model_a, model_b, sigma: as for :func:`fisher_information`.
+
+    Returns:
+        (N, 6, 6) covariances of ``(dtheta, dt)`` (radians, metres); NaN where
+        the information is singular.
+    """
     return _spd_inverse(fisher_information(R_ab, t_ab, rig_a, rig_b, model_a, model_b, sigma))
 
 
-def rms_bounds(cov) -> tuple[float, float]:
-    """``(position, orientation)`` RMS bounds over a batch of (N, 6, 6) covariances."""
+def rms_bounds(cov: ArrayLike) -> tuple[float, float]:
+    """RMS error bounds over a set of configurations.
+
+    Args:
+        cov: (N, 6, 6) covariances of ``(dtheta, dt)``.
+
+    Returns:
+        ``(position, orientation)``: ``sqrt(mean(trace(C_tt)))`` in metres and
+        ``sqrt(mean(trace(C_thth)))`` in radians.
+    """
     cov = np.asarray(cov, dtype=np.float64)
     pos = float(np.sqrt(np.mean(np.einsum("nii->n", cov[:, 3:, 3:]))))
     rot = float(np.sqrt(np.mean(np.einsum("nii->n", cov[:, :3, :3]))))
@@ -56,9 +107,17 @@ def rms_bounds(cov) -> tuple[float, float]:
 
 
 def closed_form_covariance(
-    uv_a, uv_b, rig_a, rig_b, R_ab, t_ab, sigma, method: str = "exact", h_px: float = 1e-3
+    uv_a: ArrayLike,
+    uv_b: ArrayLike,
+    rig_a: Rig,
+    rig_b: Rig,
+    R_ab: ArrayLike,
+    t_ab: ArrayLike,
+    sigma: ArrayLike,
+    method: str = "exact",
+    h_px: float = 1e-3,
 ) -> np.ndarray:
-    """(N, 6, 6) first-order covariance of a closed-form pose from pixel noise ``sigma``.
+    """First-order covariance of a closed-form pose from pixel noise.
 
     The closed form is differentiated numerically with respect to the 8
     measured pixel coordinates (central differences of ``h_px`` pixels, all
@@ -68,9 +127,17 @@ def closed_form_covariance(
     own spread: it uses 6 of the 8 coordinates (``scripts/study_accuracy.py``
     compares both with the Monte Carlo errors).
 
-    ``uv_a``, ``uv_b`` (N, 2, 2) raw pixels; ``rig_a``, ``rig_b``
-    :class:`markercl.rig.Rig`; ``R_ab``, ``t_ab`` the closed-form pose at
-    these pixels; ``sigma`` broadcastable to (N, 2, 2) ``[image A/B, LED L/R]``.
+    Args:
+        uv_a: (N, 2, 2) raw pixels in A's image of [B's L, B's R].
+        uv_b: (N, 2, 2) raw pixels in B's image of [A's L, A's R].
+        rig_a, rig_b: the rigs (their cameras turn the pixels into rays).
+        R_ab, t_ab: (N, 3, 3), (N, 3) the closed-form pose at these pixels.
+        sigma: pixel noise std, broadcastable to (N, 2, 2) ``[image A/B, LED L/R]``.
+        method: the closed form (:data:`markercl.solver.closedform.METHODS`).
+        h_px: the finite-difference step (pixels).
+
+    Returns:
+        (N, 6, 6) covariances of ``(dtheta, dt)`` (radians, metres).
     """
     from markercl.geometry import so3_log
     from markercl.solver.closedform import closed_form

@@ -41,6 +41,7 @@ What the printed equations leave open, and how it is read here:
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.solver import _vec as V
 from markercl.solver.rigs import RigGeometry
@@ -51,13 +52,24 @@ __all__ = ["paper_core", "general_triangle", "eq8", "camera_point_linear", "EQ26
 EQ26_READING = (+1, +1, +1)
 
 
-def eq8(alpha, beta, d):
-    """Eq. 8 (camera midway between its LEDs): ``l = d/(2 sin a) (cos a cos b + sqrt(1 - cos^2 a sin^2 b))``."""
+def eq8(alpha: ArrayLike, beta: ArrayLike, d: ArrayLike) -> np.ndarray:
+    """Eq. 8 (camera midway between its LEDs): ``l = d/(2 sin a) (cos a cos b + sqrt(1 - cos^2 a sin^2 b))``.
+
+    Args:
+        alpha: (N,) eq. 5's angle between B's two LED rays (radians).
+        beta: (N,) eq. 6's angle (radians).
+        d: A's baseline (metres), scalar or (N,).
+
+    Returns:
+        (N,) the distance ``|C_A C_B|`` (metres).
+    """
     ca = np.cos(alpha)
     return d / (2.0 * np.sin(alpha)) * (ca * np.cos(beta) + np.sqrt(1.0 - ca * ca * np.sin(beta) ** 2))
 
 
-def general_triangle(alpha, beta, d_L, d_R):
+def general_triangle(
+    alpha: ArrayLike, beta: ArrayLike, d_L: ArrayLike, d_R: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
     """The distance ``l = |C_A C_B|`` for a camera anywhere on the L-R line (replaces eq. 8).
 
     With ``C_A`` on the rod, ``d_L`` from ``L_A`` and ``d_R`` from ``R_A``,
@@ -67,8 +79,14 @@ def general_triangle(alpha, beta, d_L, d_R):
 
         l^2 + l ((d_L - d_R) sin(beta) - d cos(beta) cot(alpha)) - d_L d_R = 0.
 
-    Returns ``(l_big, l_small)``: for ``d_L, d_R > 0`` only ``l_big`` is
-    positive; for ``d_L = d_R = d/2`` it is eq. 8. ``d = d_L + d_R``.
+    Args:
+        alpha: (N,) the angle ``L_A C_B R_A`` (radians).
+        beta: (N,) eq. 6's angle (radians).
+        d_L, d_R: A's signed distances (metres, ``d = d_L + d_R``), scalar or (N,).
+
+    Returns:
+        ``(l_big, l_small)``, each (N,): for ``d_L, d_R > 0`` only ``l_big``
+        is positive; for ``d_L = d_R = d/2`` it is eq. 8.
     """
     d = d_L + d_R
     B = (d_L - d_R) * np.sin(beta) - d * np.cos(beta) / np.tan(alpha)
@@ -79,11 +97,17 @@ def general_triangle(alpha, beta, d_L, d_R):
     return np.maximum(q, r2), np.minimum(q, r2)
 
 
-def camera_point_linear(p_L, p_R, d_L, d_R):
+def camera_point_linear(p_L: np.ndarray, p_R: np.ndarray, d_L: ArrayLike, d_R: ArrayLike) -> np.ndarray:
     """Eqs. 1-2: the other camera's image ``p_R + d_R / (d_L + d_R) (p_L - p_R)``, as a unit ray.
 
-    ``p_L``, ``p_R`` (3, N) are unit rays to the other rig's L and R; the
-    interpolation is done in the normalised image plane ``z = 1``.
+    The interpolation is done in the normalised image plane ``z = 1``.
+
+    Args:
+        p_L, p_R: (3, N) unit rays to the other rig's L and R (component layout).
+        d_L, d_R: the other rig's signed distances (metres), scalar or (N,).
+
+    Returns:
+        (3, N) unit rays towards the other rig's camera.
     """
     with np.errstate(invalid="ignore", divide="ignore"):
         qL = p_L / p_L[2]
@@ -110,21 +134,28 @@ def _align(nb, na):
 
 
 def paper_core(
-    a1,
-    a2,
-    b1,
-    b2,
+    a1: np.ndarray,
+    a2: np.ndarray,
+    b1: np.ndarray,
+    b2: np.ndarray,
     ga: RigGeometry,
     gb: RigGeometry,
     *,
     correction: bool = False,
     reading: tuple[int, int, int] = EQ26_READING,
-):
-    """Eqs. 1-18 (and with ``correction`` eqs. 19-26) on component arrays (3, N).
+) -> list[dict[str, np.ndarray]]:
+    """Eqs. 1-18 (and with ``correction`` eqs. 19-26) on component arrays.
 
-    ``a1, a2``: A's rays to B's L, R; ``b1, b2``: B's rays to A's L, R.
-    Returns one dict per root of the distance equation (see
-    :func:`markercl.solver.closedform.exact_core`).
+    Args:
+        a1, a2: (3, N) A's unit rays to B's L, R.
+        b1, b2: (3, N) B's unit rays to A's L, R.
+        ga, gb: the rigs' geometries (batch size 1 or N).
+        correction: apply Section 6's eqs. 19-26.
+        reading: the signs of eq. 26's reading (:data:`EQ26_READING`).
+
+    Returns:
+        One dict per root of the distance equation, as
+        :func:`markercl.solver.closedform.exact_core` returns.
     """
     n = a1.shape[1]
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -11,11 +11,17 @@ frames are OpenCV camera frames; rays are unit vectors.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.geometry import normalize, rotation_about_axis
 from markercl.solver.rigs import RigGeometry
+
+if TYPE_CHECKING:
+    from markercl.camera import Camera
+    from markercl.rig import Rig
 
 __all__ = [
     "MutualProblem",
@@ -50,11 +56,22 @@ class MutualProblem:
 
     @property
     def n(self) -> int:
+        """The number of problems N."""
         return int(self.t_ab.shape[0])
 
 
-def cap_directions(rng: np.random.Generator, n: int, axis, half_angle: float) -> np.ndarray:
-    """(n, 3) unit vectors uniform on the spherical cap of ``half_angle`` around ``axis`` (3,) or (n, 3)."""
+def cap_directions(rng: np.random.Generator, n: int, axis: ArrayLike, half_angle: float) -> np.ndarray:
+    """Unit vectors uniform on a spherical cap.
+
+    Args:
+        rng: the random generator.
+        n: how many.
+        axis: (3,) or (n, 3) the cap's centre direction (need not be unit).
+        half_angle: the cap's half angle (radians).
+
+    Returns:
+        (n, 3) unit vectors.
+    """
     axis = normalize(np.broadcast_to(np.asarray(axis, dtype=np.float64), (n, 3)))
     cos_t = rng.uniform(np.cos(half_angle), 1.0, n)
     phi = rng.uniform(0.0, 2 * np.pi, n)
@@ -72,7 +89,7 @@ def random_rigs(
     baseline: float = 0.8,
     *,
     max_offset: float = 0.0,
-    foot_range=(0.5, 0.5),
+    foot_range: tuple[float, float] = (0.5, 0.5),
     axis_tilt: float = 0.0,
 ) -> RigGeometry:
     """One random rig per problem.
@@ -97,7 +114,7 @@ def random_rigs(
 def random_poses(
     rng: np.random.Generator,
     n: int,
-    distance=(3.5, 6.5),
+    distance: tuple[float, float] = (3.5, 6.5),
     *,
     cone_a: float = np.radians(30),
     cone_b: float = np.radians(30),
@@ -108,7 +125,16 @@ def random_poses(
     B's camera is at a distance uniform in ``distance`` in a direction within
     ``cone_a`` of A's optical axis; B's optical axis points within ``cone_b``
     of A's camera; B's roll about its optical axis is uniform in ``[-roll, roll]``
-    (0: upright, facing A). Returns ``R_ab`` (n, 3, 3), ``t_ab`` (n, 3).
+    (0: upright, facing A).
+
+    Args:
+        rng: the random generator.
+        n: how many poses.
+        distance: range of ``|t_ab|`` (metres).
+        cone_a, cone_b, roll: the angles above (radians).
+
+    Returns:
+        ``R_ab`` (n, 3, 3), ``t_ab`` (n, 3).
     """
     l = rng.uniform(distance[0], distance[1], n)
     t = cap_directions(rng, n, [0.0, 0.0, 1.0], cone_a) * l[:, None]
@@ -121,8 +147,16 @@ def random_poses(
     return R @ Rz, t
 
 
-def observe(R_ab, t_ab, rig_a: RigGeometry, rig_b: RigGeometry) -> tuple[np.ndarray, np.ndarray]:
-    """Noise-free rays: ``rays_a`` (N, 2, 3) to [B's L, B's R], ``rays_b`` (N, 2, 3) to [A's L, A's R]."""
+def observe(R_ab: ArrayLike, t_ab: ArrayLike, rig_a: RigGeometry, rig_b: RigGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free rays of given poses.
+
+    Args:
+        R_ab, t_ab: (N, 3, 3), (N, 3) poses of B in A.
+        rig_a, rig_b: the geometries (batch size 1 or N).
+
+    Returns:
+        ``rays_a`` (N, 2, 3) A's unit rays to [B's L, B's R], ``rays_b`` (N, 2, 3) B's to [A's L, A's R].
+    """
     R_ab = np.asarray(R_ab, dtype=np.float64)
     t_ab = np.asarray(t_ab, dtype=np.float64)
     LB, RB = rig_b.L_m, rig_b.R_m
@@ -138,10 +172,10 @@ def random_problems(
     rng: np.random.Generator,
     n: int,
     *,
-    distance=(3.5, 6.5),
-    baselines=(0.831, 0.757),
+    distance: tuple[float, float] = (3.5, 6.5),
+    baselines: tuple[float, float] = (0.831, 0.757),
     max_offset: float = 0.0,
-    foot_range=(0.5, 0.5),
+    foot_range: tuple[float, float] = (0.5, 0.5),
     axis_tilt: float = 0.0,
     cone_a: float = np.radians(30),
     cone_b: float = np.radians(30),
@@ -155,9 +189,17 @@ def random_problems(
     return MutualProblem(R_ab=R, t_ab=t, rays_a=ra, rays_b=rb, rig_a=ga, rig_b=gb)
 
 
-def project(P: MutualProblem, camera_a, camera_b) -> tuple[np.ndarray, np.ndarray]:
-    """Noise-free raw pixels of a problem: ``uv_a`` (N, 2, 2) in A's image of [B's L, B's R],
-    ``uv_b`` (N, 2, 2) in B's image of [A's L, A's R] (NaN where a point does not project)."""
+def project(P: MutualProblem, camera_a: Camera, camera_b: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free raw pixels of a problem.
+
+    Args:
+        P: the problems.
+        camera_a, camera_b: the cameras of rigs A and B.
+
+    Returns:
+        ``uv_a`` (N, 2, 2) in A's image of [B's L, B's R], ``uv_b`` (N, 2, 2)
+        in B's image of [A's L, A's R]; NaN where a point does not project.
+    """
     LB, RB = np.broadcast_to(P.rig_b.L_m, P.t_ab.shape), np.broadcast_to(P.rig_b.R_m, P.t_ab.shape)
     LA, RA = np.broadcast_to(P.rig_a.L_m, P.t_ab.shape), np.broadcast_to(P.rig_a.R_m, P.t_ab.shape)
     Xa = np.einsum("nij,nkj->nki", P.R_ab, np.stack([LB, RB], axis=1)) + P.t_ab[:, None]
@@ -165,8 +207,17 @@ def project(P: MutualProblem, camera_a, camera_b) -> tuple[np.ndarray, np.ndarra
     return camera_a.pixels_from_rays(Xa), camera_b.pixels_from_rays(Xb)
 
 
-def in_image(uv, camera, margin_px: float = 0.0) -> np.ndarray:
-    """(N,) True where every pixel of ``uv`` (N, K, 2) is at least ``margin_px`` inside the image."""
+def in_image(uv: np.ndarray, camera: Camera, margin_px: float = 0.0) -> np.ndarray:
+    """Which rows of pixels lie inside the image.
+
+    Args:
+        uv: (N, K, 2) pixels.
+        camera: the camera (its size is needed).
+        margin_px: how far inside the image border (pixels).
+
+    Returns:
+        (N,) True where every pixel of the row is at least ``margin_px`` inside the image.
+    """
     w, h = camera.size
     return np.all(np.isfinite(uv), axis=(1, 2)) & np.all(
         (uv[..., 0] >= margin_px - 0.5)
@@ -177,8 +228,8 @@ def in_image(uv, camera, margin_px: float = 0.0) -> np.ndarray:
     )
 
 
-def take(P: MutualProblem, idx) -> MutualProblem:
-    """The problems ``idx`` of ``P``."""
+def take(P: MutualProblem, idx: ArrayLike | slice) -> MutualProblem:
+    """The problems ``idx`` (index array, mask or slice) of ``P``."""
     return MutualProblem(
         R_ab=P.R_ab[idx],
         t_ab=P.t_ab[idx],
@@ -190,14 +241,26 @@ def take(P: MutualProblem, idx) -> MutualProblem:
 
 
 def visible_problems(
-    rng: np.random.Generator, n: int, rig_a, rig_b, *, margin_px: float = 10.0, **pose_kw
+    rng: np.random.Generator, n: int, rig_a: Rig, rig_b: Rig, *, margin_px: float = 10.0, **pose_kw: Any
 ) -> tuple[MutualProblem, np.ndarray, np.ndarray]:
     """``n`` random poses of two :class:`markercl.rig.Rig` with all four LEDs inside both images.
 
     Draws poses with :func:`random_poses` (keyword arguments passed on) and
     keeps those whose LEDs project at least ``margin_px`` inside both images.
-    Returns the problem (shared rig geometry) and its noise-free pixels
-    ``uv_a``, ``uv_b`` (n, 2, 2).
+
+    Args:
+        rng: the random generator.
+        n: how many problems.
+        rig_a, rig_b: the rigs (their cameras need the image size).
+        margin_px: how far inside both images every LED must be.
+        **pose_kw: passed on to :func:`random_poses`.
+
+    Returns:
+        The problem (shared rig geometry) and its noise-free pixels ``uv_a``,
+        ``uv_b`` (n, 2, 2).
+
+    Raises:
+        RuntimeError: the cones and images leave too few visible configurations.
     """
     ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
     keep_R, keep_t = [], []
@@ -223,12 +286,16 @@ def visible_problems(
     return P, uv_a, uv_b
 
 
-def c905_like_camera(distortion: bool = True, name: str = "C905-like"):
+def c905_like_camera(distortion: bool = True, name: str = "C905-like") -> Camera:
     """A camera like the Logitech C905 of Dugas et al. (Section 4): 1600 x 1200 px, 75 deg diagonal.
 
     Pinhole focal length for a 75-degree diagonal (1303.2 px) and, with
     ``distortion``, a mild barrel distortion (k1 = -0.05, k2 = 0.02) typical
     of such webcams; principal point at the image centre.
+
+    Args:
+        distortion: with the barrel distortion (else all coefficients 0).
+        name: the camera's label.
     """
     from markercl.camera import Camera
 

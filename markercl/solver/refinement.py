@@ -27,14 +27,29 @@ Jacobian): A's image ``[p x g, g]`` for each row ``g`` of ``G``, with
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.geometry import so3_exp
 from markercl.solver import _vec as V
 from markercl.solver.rigs import RigGeometry, as_geometry
 
-__all__ = ["refine", "RefineResult", "CameraModel", "BearingModel", "residuals", "MAX_ITER", "TOL"]
+if TYPE_CHECKING:
+    from markercl.camera import Camera
+    from markercl.rig import Rig
+
+__all__ = [
+    "refine",
+    "RefineResult",
+    "ProjectionModel",
+    "CameraModel",
+    "BearingModel",
+    "residuals",
+    "MAX_ITER",
+    "TOL",
+]
 
 MAX_ITER = 20
 # A step whose squared Mahalanobis length d^T (J^T J) d is below TOL (shorter than 1% of the
@@ -44,16 +59,38 @@ TOL = 1e-4
 LAMBDA0 = 1e-6  # initial Marquardt damping (relative to diag(J^T J)): Gauss-Newton in practice
 
 
-class CameraModel:
-    """Raw-pixel projection through a :class:`markercl.camera.Camera`."""
+class ProjectionModel(Protocol):
+    """What the refinement needs of a projection: points in a camera frame to measurement coordinates.
 
-    def __init__(self, camera):
+    :class:`CameraModel` (raw pixels) and :class:`BearingModel` (ray angles)
+    implement it.
+    """
+
+    def __call__(self, X: np.ndarray, jacobian: bool) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """(N, 2, 3) points to (N, 2, 2) coordinates, with ``jacobian`` also (N, 2, 2, 3) derivatives."""
+        ...
+
+    def take(self, idx: np.ndarray) -> ProjectionModel:
+        """The model of some batch rows (itself where the model is shared)."""
+        ...
+
+
+class CameraModel:
+    """Raw-pixel projection through a :class:`markercl.camera.Camera` (shared by the whole batch).
+
+    Args:
+        camera: the camera whose image the observations are in.
+    """
+
+    def __init__(self, camera: Camera) -> None:
         self.camera = camera
 
-    def __call__(self, X, jacobian: bool):
+    def __call__(self, X: np.ndarray, jacobian: bool) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """:meth:`markercl.camera.Camera.pixels_from_rays` of (..., 3) points (NaN outside the model's domain)."""
         return self.camera.pixels_from_rays(X, jacobian=jacobian)
 
-    def take(self, idx):
+    def take(self, idx: np.ndarray) -> CameraModel:
+        """Itself: one camera serves every row."""
         return self
 
 
@@ -64,9 +101,12 @@ class BearingModel:
     every ray and the residual of a predicted point ``X`` is
     ``(e1.X, e2.X) / (m.X)`` (radians to first order), ``e1, e2`` an
     orthonormal basis perpendicular to the measured ray ``m``.
+
+    Args:
+        rays: (N, 2, 3) the measured rays (need not be unit).
     """
 
-    def __init__(self, rays):
+    def __init__(self, rays: ArrayLike) -> None:
         m = np.asarray(rays, dtype=np.float64)
         m = m / np.linalg.norm(m, axis=-1, keepdims=True)
         helper = np.where(np.abs(m[..., :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
@@ -75,7 +115,8 @@ class BearingModel:
         e2 = np.cross(m, e1)
         self.m, self.e1, self.e2 = m, e1, e2
 
-    def __call__(self, X, jacobian: bool):
+    def __call__(self, X: np.ndarray, jacobian: bool) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Gnomonic coordinates (N, 2, 2) of points (N, 2, 3) about the measured rays; NaN behind them."""
         z = np.sum(self.m * X, axis=-1)
         zs = np.where(z > 0, z, np.nan)
         x = np.sum(self.e1 * X, axis=-1) / zs
@@ -89,24 +130,34 @@ class BearingModel:
         )
         return uv, J
 
-    def take(self, idx):
+    def take(self, idx: np.ndarray) -> BearingModel:
+        """The model of batch rows ``idx``."""
         out = BearingModel.__new__(BearingModel)
         out.m, out.e1, out.e2 = self.m[idx], self.e1[idx], self.e2[idx]
         return out
 
     @property
-    def observation(self):
+    def observation(self) -> np.ndarray:
+        """(N, 2, 2) zeros: what every measured ray observes in its own gnomonic coordinates."""
         return np.zeros(self.m.shape[:-1] + (2,))
 
 
 @dataclass(frozen=True, eq=False)
 class RefineResult:
-    """Refined poses. Shapes: ``R_ab`` (N, 3, 3), ``t_ab`` (N, 3), ``cost`` (N,) the
-    sigma-weighted sum of squares, ``residual`` (N,) RMS residual over the 8
-    coordinates (pixels; radians for :class:`BearingModel`), ``covariance``
-    (N, 6, 6) of ``(dtheta, dt)`` (module docstring), ``iterations`` (N,),
-    ``converged`` (N,) bool, ``finite`` (N,) bool (False: the start could not
-    be evaluated, e.g. an LED behind a camera; the pose is then NaN)."""
+    """Refined poses of a batch (see :func:`refine`).
+
+    Attributes:
+        R_ab: (N, 3, 3) refined rotations.
+        t_ab: (N, 3) refined translations (metres).
+        cost: (N,) the sigma-weighted sum of squares at the returned pose.
+        residual: (N,) RMS residual over the 8 coordinates (pixels; radians
+            for :class:`BearingModel`).
+        covariance: (N, 6, 6) of ``(dtheta, dt)`` (module docstring).
+        iterations: (N,) steps taken.
+        converged: (N,) bool, the last step was below the tolerance.
+        finite: (N,) bool; False: the start could not be evaluated (e.g. an
+            LED behind a camera), the pose is then NaN.
+    """
 
     R_ab: np.ndarray
     t_ab: np.ndarray
@@ -126,13 +177,35 @@ def _cross_last(a, b):
     return out
 
 
-def residuals(R_ab, t_ab, XB, XA, model_a, model_b, obs_a, obs_b, w_a, w_b, jacobian: bool = True):
-    """Weighted residuals (N, 8) and, with ``jacobian``, their Jacobian (N, 8, 6).
+def residuals(
+    R_ab: np.ndarray,
+    t_ab: np.ndarray,
+    XB: np.ndarray,
+    XA: np.ndarray,
+    model_a: ProjectionModel,
+    model_b: ProjectionModel,
+    obs_a: np.ndarray,
+    obs_b: np.ndarray,
+    w_a: np.ndarray,
+    w_b: np.ndarray,
+    jacobian: bool = True,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Weighted reprojection residuals of the four LED observations and their Jacobian.
 
-    ``XB`` (N|1, 2, 3) B's LEDs in B's frame, ``XA`` (N|1, 2, 3) A's LEDs in
-    A's frame; ``obs_a`` (N, 2, 2) measured in A's image (of B's LEDs),
-    ``obs_b`` (N, 2, 2) in B's image; ``w_a``, ``w_b`` (N|1, 2) weights
-    ``1 / sigma`` per LED. Rows: A's image L(u, v), R(u, v), then B's image.
+    Args:
+        R_ab, t_ab: (N, 3, 3), (N, 3) poses of B in A.
+        XB: (N|1, 2, 3) B's LEDs [L, R] in B's frame (metres).
+        XA: (N|1, 2, 3) A's LEDs in A's frame.
+        model_a, model_b: the projections of A's and B's images.
+        obs_a: (N, 2, 2) measured in A's image (of B's LEDs).
+        obs_b: (N, 2, 2) measured in B's image (of A's LEDs).
+        w_a, w_b: (N|1, 2) weights ``1 / sigma`` per LED.
+        jacobian: also return the Jacobian.
+
+    Returns:
+        (N, 8) residuals ``(predicted - measured) * w``, rows A's image
+        L(u, v), R(u, v), then B's image; with ``jacobian`` also their
+        (N, 8, 6) derivative with respect to ``(dtheta, dt)`` (module docstring).
     """
     RT = np.swapaxes(R_ab, 1, 2)
     p = XB @ RT  # (N, 2, 3): rows R_ab X_b
@@ -199,23 +272,27 @@ CHUNK = 8192  # rows per block (see markercl.solver.closedform.CHUNK)
 
 
 def refine(
-    R_ab,
-    t_ab,
-    obs_a,
-    obs_b,
-    rig_a: RigGeometry,
-    rig_b: RigGeometry,
-    model_a,
-    model_b,
-    w_a,
-    w_b,
+    R_ab: ArrayLike,
+    t_ab: ArrayLike,
+    obs_a: ArrayLike,
+    obs_b: ArrayLike,
+    rig_a: Rig | RigGeometry,
+    rig_b: Rig | RigGeometry,
+    model_a: ProjectionModel,
+    model_b: ProjectionModel,
+    w_a: ArrayLike,
+    w_b: ArrayLike,
     *,
     max_iter: int = MAX_ITER,
     tol: float = TOL,
 ) -> RefineResult:
-    """Levenberg-Marquardt from ``(R_ab, t_ab)`` (N, 3, 3), (N, 3) on the four observations.
+    """Levenberg-Marquardt on the four observations, from given starting poses.
+
+    Rows that converge leave the batch, so the cost follows the slowest rows
+    only where they are. Batches are processed in blocks of CHUNK rows.
 
     Args:
+        R_ab, t_ab: (N, 3, 3), (N, 3) starting poses of B in A.
         obs_a, obs_b: (N, 2, 2) measured pixels (or the models' observations).
         rig_a, rig_b: :class:`markercl.rig.Rig` or :class:`RigGeometry` (shared or one per problem).
         model_a, model_b: projections (:class:`CameraModel`, :class:`BearingModel`).
@@ -226,9 +303,16 @@ def refine(
             the step after it would be ~1e-6 of it). Pass e.g. 1e-24 to iterate to
             machine precision.
 
-    Rows that converge leave the batch, so the cost follows the slowest rows
-    only where they are. Poses that cannot be evaluated at the start come back
-    NaN with ``finite = False``. Batches are processed in blocks of CHUNK rows.
+    Returns:
+        :class:`RefineResult`; poses that cannot be evaluated at the start
+        come back NaN with ``finite = False``.
+
+    Raises:
+        ValueError: a rig geometry of another batch size.
+
+    Convention:
+        Covariance of the left perturbation ``(dtheta, dt)`` in A's frame
+        (module docstring; ``docs/conventions.md``, "Poses").
     """
     R_ab = np.asarray(R_ab, dtype=np.float64)
     t_ab = np.asarray(t_ab, dtype=np.float64)

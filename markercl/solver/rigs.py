@@ -17,10 +17,15 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.solver import _vec as V
+
+if TYPE_CHECKING:
+    from markercl.rig import Rig
 
 __all__ = ["RigGeometry", "as_geometry"]
 
@@ -47,19 +52,32 @@ class RigGeometry:
 
     @property
     def size(self) -> int:
+        """``M``: 1 for a rig shared by the batch, else the batch size."""
         return int(self.d.shape[0])
 
     @property
     def L_m(self) -> np.ndarray:
+        """(M, 3) the ``L`` LEDs, batch first."""
         return V.aos(self.L)
 
     @property
     def R_m(self) -> np.ndarray:
+        """(M, 3) the ``R`` LEDs, batch first."""
         return V.aos(self.R)
 
     @classmethod
-    def from_markers(cls, L, R) -> RigGeometry:
-        """From LED positions ``L``, ``R``: ``(3,)`` or ``(M, 3)`` each, metres, camera frame."""
+    def from_markers(cls, L: ArrayLike, R: ArrayLike) -> RigGeometry:
+        """The geometry of rigs with given LED positions.
+
+        Args:
+            L, R: (3,) or (M, 3) LED positions each, metres, camera frame.
+
+        Returns:
+            The geometry, batch size M (1 for (3,) inputs).
+
+        Raises:
+            ValueError: wrong shapes, non-finite positions, or ``L`` and ``R`` within 1e-9 m.
+        """
         L = np.atleast_2d(np.asarray(L, dtype=np.float64))
         R = np.atleast_2d(np.asarray(R, dtype=np.float64))
         if L.shape[-1] != 3 or R.shape[-1] != 3 or L.ndim != 2 or R.ndim != 2:
@@ -82,8 +100,8 @@ class RigGeometry:
         return cls(L=Lc, R=Rc, u=u, F=F, S=S, d=d, d_L=d_L, d_R=d_R, collinear=collinear)
 
     @classmethod
-    def from_rig(cls, rig) -> RigGeometry:
-        """From a :class:`markercl.rig.Rig` (cached per rig object: rigs are immutable)."""
+    def from_rig(cls, rig: Rig) -> RigGeometry:
+        """The geometry of a :class:`markercl.rig.Rig`, batch size 1 (cached per rig object: rigs are immutable)."""
         try:
             return _CACHE[rig]
         except (KeyError, TypeError):
@@ -95,8 +113,12 @@ class RigGeometry:
             pass
         return g
 
-    def take(self, idx) -> RigGeometry:
-        """The geometry of a subset of the batch (no-op for a shared rig)."""
+    def take(self, idx: ArrayLike | slice) -> RigGeometry:
+        """The geometry of some batch rows (itself for a shared rig).
+
+        Args:
+            idx: an index array, boolean mask or slice of the batch axis.
+        """
         if self.size == 1:
             return self
         return RigGeometry(
@@ -115,8 +137,17 @@ class RigGeometry:
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def as_geometry(rig, n: int, name: str) -> RigGeometry:
-    """A :class:`RigGeometry` from a ``Rig`` or ``RigGeometry``, checked against batch size ``n``."""
+def as_geometry(rig: Rig | RigGeometry, n: int, name: str) -> RigGeometry:
+    """A :class:`RigGeometry` from a ``Rig`` or ``RigGeometry``, checked against a batch size.
+
+    Args:
+        rig: the rig or its geometry.
+        n: the batch size it must serve (geometry size 1 or ``n``).
+        name: the argument's name, for the error message.
+
+    Raises:
+        ValueError: the geometry holds another number of rigs.
+    """
     g = rig if isinstance(rig, RigGeometry) else RigGeometry.from_rig(rig)
     if g.size not in (1, n):
         raise ValueError(f"{name}: geometry for {g.size} problems, but the batch has {n}")
