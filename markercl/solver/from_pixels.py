@@ -18,14 +18,19 @@ in A's frame (radians, metres).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.geometry import quat_xyzw_from_matrix
 from markercl.solver.closedform import MAX_BETA_RAD, ClosedFormResult, Hypotheses, closed_form
 from markercl.solver.refinement import CameraModel
 from markercl.solver.refinement import refine as _refine
 from markercl.solver.rigs import RigGeometry
+
+if TYPE_CHECKING:
+    from markercl.rig import Rig
 
 __all__ = ["solve", "MutualPoseResult", "as_pixel_pairs", "as_sigma"]
 
@@ -71,10 +76,12 @@ class MutualPoseResult:
 
     @property
     def n(self) -> int:
+        """The batch size N."""
         return int(self.status.shape[0])
 
     @property
     def ok(self) -> np.ndarray:
+        """(N,) bool: status ``"ok"``."""
         return self.status == "ok"
 
     @property
@@ -97,8 +104,19 @@ class MutualPoseResult:
         return np.sqrt(np.einsum("nii->n", self.covariance[:, :3, :3]))
 
 
-def as_pixel_pairs(uv, name: str) -> np.ndarray:
-    """``(N, 2, 2)`` or ``(2, 2)`` pixels -> ``(N, 2, 2)`` float64."""
+def as_pixel_pairs(uv: ArrayLike, name: str) -> np.ndarray:
+    """LED pixels of one image as a batch.
+
+    Args:
+        uv: (N, 2, 2) or (2, 2) pixels ``[LED L/R, u/v]``.
+        name: the argument's name, for the error message.
+
+    Returns:
+        (N, 2, 2) float64 (N = 1 for (2, 2) input).
+
+    Raises:
+        ValueError: any other shape.
+    """
     a = np.asarray(uv, dtype=np.float64)
     if a.ndim == 2:
         a = a[None]
@@ -107,8 +125,20 @@ def as_pixel_pairs(uv, name: str) -> np.ndarray:
     return a
 
 
-def as_sigma(sigma_px, n: int) -> np.ndarray:
-    """Pixel noise to (N, 2, 2) ``[image A/B, LED L/R]``: scalar, (N,), (2, 2) or (N, 2, 2)."""
+def as_sigma(sigma_px: ArrayLike, n: int) -> np.ndarray:
+    """Pixel noise of every observation of a batch.
+
+    Args:
+        sigma_px: std in pixels, a scalar, (N,), (2, 2) or (N, 2, 2) ``[image A/B, LED L/R]``.
+        n: the batch size N.
+
+    Returns:
+        (N, 2, 2) float64 (a read-only broadcast view where the input broadcasts).
+
+    Raises:
+        ValueError: another shape, shape (2,) when N is 2 (ambiguous), or a
+            value that is not finite and positive.
+    """
     s = np.asarray(sigma_px, dtype=np.float64)
     if s.ndim == 1 and s.shape[0] == n and n != 2:
         s = s[:, None, None]
@@ -126,6 +156,33 @@ def as_sigma(sigma_px, n: int) -> np.ndarray:
     return s
 
 
+# --------------------------------------------------------------- status details
+# (one wording for the batched and the one-pose paths)
+def _detail_separation(sep_a: float, sep_b: float, limit_px: float) -> str:
+    """Why a pose is ``degenerate``: the closer pair of LED images and the limit."""
+    which = "A" if sep_a <= sep_b else "B"
+    return f"LED images {min(sep_a, sep_b):.2f} px apart in {which}'s image (limit {limit_px:g} px)"
+
+
+_DETAIL_LOST = "the closed-form pose puts an LED outside a camera's model domain"
+
+
+def _detail_ill_conditioned(sigma_pos: float, range_m: float, max_rel_sigma: float) -> str:
+    """Why a refined pose is ``ill_conditioned``."""
+    return f"predicted position std {sigma_pos:.3g} m at range {range_m:.3g} m (limit {max_rel_sigma:g} of the range)"
+
+
+def _detail_not_converged(iterations: int) -> str:
+    """Why a refined pose is ``not_converged``."""
+    return f"refinement stopped after {iterations} steps"
+
+
+def _detail_inconsistent(residual_px: float, max_residual_px: float) -> str:
+    """Why a refined pose is ``inconsistent``."""
+    return f"RMS residual {residual_px:.3g} px (limit {max_residual_px:g} px)"
+
+
+# ------------------------------------------------------------------------- solve
 def _pixel_residual(R, t, uv_a, uv_b, rig_a, rig_b, ga, gb):
     """RMS reprojection residual (N,) of given poses; NaN where a point does not project."""
     from markercl.solver.refinement import residuals
@@ -151,11 +208,11 @@ def _pixel_residual(R, t, uv_a, uv_b, rig_a, rig_b, ga, gb):
 
 
 def solve(
-    uv_a,
-    uv_b,
-    rig_a,
-    rig_b,
-    sigma_px=0.3,
+    uv_a: ArrayLike,
+    uv_b: ArrayLike,
+    rig_a: Rig,
+    rig_b: Rig,
+    sigma_px: ArrayLike = 0.3,
     refine: bool = True,
     *,
     method: str = "exact",
@@ -195,19 +252,19 @@ def solve(
         Statuses (:data:`markercl.solver.status.STATUSES`): ``ok``, ``ill_conditioned``,
         ``not_converged``, ``inconsistent`` (finite pose), ``invalid_input``, ``degenerate``,
         ``behind_camera``, ``no_solution`` (NaN pose).
+
+    Raises:
+        ValueError: pixels, sigmas, rays or ``closed_form_init`` of the wrong shape,
+            batch size or method.
+
+    Convention:
+        ``X_a = R_ab X_b + t_ab``; the covariance is that of ``(dtheta, dt)``,
+        a left rotation vector in A then the translation error in A (module
+        docstring; ``docs/conventions.md``, "Poses").
     """
-    uv_a = as_pixel_pairs(uv_a, "uv_a")
-    uv_b = as_pixel_pairs(uv_b, "uv_b")
-    if uv_a.shape[0] != uv_b.shape[0]:
-        raise ValueError(f"uv_a has {uv_a.shape[0]} rows, uv_b {uv_b.shape[0]}")
+    uv_a, uv_b, sig, rays_a, rays_b = _inputs(uv_a, uv_b, rig_a, rig_b, sigma_px, rays)
     n = uv_a.shape[0]
-    sig = as_sigma(sigma_px, n)
     ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
-    if rays is not None:
-        rays_a, rays_b = (np.asarray(r, dtype=np.float64).reshape(n, 2, 3) for r in rays)
-    else:
-        rays_a = rig_a.camera.rays_from_pixels(uv_a)
-        rays_b = rig_b.camera.rays_from_pixels(uv_b)
     if closed_form_init is not None:
         if closed_form_init.n != n or closed_form_init.method != method:
             raise ValueError(
@@ -219,7 +276,79 @@ def solve(
         cf = closed_form(rays_a, rays_b, ga, gb, method, min_separation=0.0, max_beta=max_beta)
     status = cf.status.copy()
     detail = cf.detail.copy()
-    # pixel separation of the two LED images (degenerate below min_separation_px)
+    _mark_close_leds(status, detail, uv_a, uv_b, min_separation_px)
+    # every candidate of the poses that have one, refined (or scored) on its own
+    H = cf.hypotheses
+    had = (status == "ok") | (status == "ill_conditioned")
+    rows, hs = np.nonzero(H.valid & had[:, None])
+    R_k, t_k = H.R_ab[rows, hs], H.t_ab[rows, hs]
+    kw = dict(max_iter=max_iter, tol=tol, method=method)
+    Rf, tf, res_k, cov_k, it_k, conv_k = _fit_candidates(R_k, t_k, rows, uv_a, uv_b, rig_a, rig_b, sig, refine, **kw)
+    hyp, flat = _rank_candidates(rows, hs, n, H.valid.shape[1], Rf, tf, res_k)
+    # the best candidate of each pose
+    got = had & hyp.valid[:, 0]
+    lost = had & ~hyp.valid[:, 0]
+    status[lost] = "no_solution"
+    detail[lost] = _DETAIL_LOST
+    g = np.flatnonzero(got)
+    bg = flat[g, 0]
+    cov = np.full((n, 6, 6), np.nan)
+    cov[g] = cov_k[bg]
+    iters = np.zeros(n, dtype=np.int64)
+    iters[g] = it_k[bg]
+    R0 = np.full((n, 3, 3), np.nan)
+    t0 = np.full((n, 3), np.nan)
+    R0[g], t0[g] = R_k[bg], t_k[bg]
+    if refine and g.size:
+        limits = dict(max_rel_sigma=max_rel_sigma, max_residual_px=max_residual_px)
+        status[g], detail[g] = _refined_statuses(
+            hyp.t_ab[g, 0], cov[g], conv_k[bg], it_k[bg], hyp.score[g, 0], status.dtype, **limits
+        )
+    finite = (status == "ok") | (status == "ill_conditioned") | (status == "not_converged") | (status == "inconsistent")
+    R_best = hyp.R_ab[:, 0].copy()
+    t_best = hyp.t_ab[:, 0].copy()
+    nf = ~finite
+    R_best[nf], t_best[nf], cov[nf], R0[nf], t0[nf], iters[nf] = np.nan, np.nan, np.nan, np.nan, np.nan, 0
+    return MutualPoseResult(
+        R_ab=R_best,
+        t_ab=t_best,
+        status=status,
+        detail=detail,
+        residual_px=np.where(finite, hyp.score[:, 0], np.nan),
+        covariance=cov,
+        iterations=iters,
+        hypotheses=hyp,
+        closed_form=cf,
+        R_ab_init=R0,
+        t_ab_init=t0,
+        rays_a=rays_a,
+        rays_b=rays_b,
+        sigma_px=np.array(sig),
+    )
+
+
+def _inputs(uv_a, uv_b, rig_a, rig_b, sigma_px, rays):
+    """Checked pixels (N, 2, 2), sigmas (N, 2, 2) and rays (N, 2, 3) (computed unless given)."""
+    uv_a = as_pixel_pairs(uv_a, "uv_a")
+    uv_b = as_pixel_pairs(uv_b, "uv_b")
+    if uv_a.shape[0] != uv_b.shape[0]:
+        raise ValueError(f"uv_a has {uv_a.shape[0]} rows, uv_b {uv_b.shape[0]}")
+    n = uv_a.shape[0]
+    sig = as_sigma(sigma_px, n)
+    if rays is not None:
+        rays_a, rays_b = (np.asarray(r, dtype=np.float64).reshape(n, 2, 3) for r in rays)
+    else:
+        rays_a = rig_a.camera.rays_from_pixels(uv_a)
+        rays_b = rig_b.camera.rays_from_pixels(uv_b)
+    return uv_a, uv_b, sig, rays_a, rays_b
+
+
+def _mark_close_leds(status, detail, uv_a, uv_b, min_separation_px):
+    """``degenerate`` (in place) where the two LED images of a camera are closer than ``min_separation_px``.
+
+    Applies to the poses the closed form solved or failed on for lack of a solution; a pose
+    already ``invalid_input`` or ``degenerate`` keeps its reason.
+    """
     with np.errstate(invalid="ignore"):
         sep_a = np.linalg.norm(uv_a[:, 0] - uv_a[:, 1], axis=1)
         sep_b = np.linalg.norm(uv_b[:, 0] - uv_b[:, 1], axis=1)
@@ -228,18 +357,17 @@ def solve(
     ) & ~((sep_a >= min_separation_px) & (sep_b >= min_separation_px))
     if np.any(close):
         status[close] = "degenerate"
-        detail[close] = [
-            f"LED images {min(x, y):.2f} px apart in {'A' if x <= y else 'B'}'s image (limit {min_separation_px:g} px)"
-            for x, y in zip(sep_a[close], sep_b[close])
-        ]
-    H = cf.hypotheses
-    nh = H.valid.shape[1]
-    had = (status == "ok") | (status == "ill_conditioned")
-    live = H.valid & had[:, None]
-    rows, hs = np.nonzero(live)
+        detail[close] = [_detail_separation(x, y, min_separation_px) for x, y in zip(sep_a[close], sep_b[close])]
+
+
+def _fit_candidates(R_k, t_k, rows, uv_a, uv_b, rig_a, rig_b, sig, refine, *, max_iter, tol, method):
+    """Every live candidate (k flat rows, of poses ``rows``) refined, or with ``refine`` False scored as it is.
+
+    Returns ``(R, t, residual_px, covariance, iterations, converged)`` per candidate; the residual
+    is ``inf`` where the candidate cannot be evaluated (an LED outside a camera's model domain).
+    """
     k = rows.size
-    # results per live candidate (flat, k rows), then the best candidate per pose
-    R_k, t_k = H.R_ab[rows, hs], H.t_ab[rows, hs]
+    ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
     if k and refine:
         rr = _refine(
             R_k,
@@ -255,25 +383,32 @@ def solve(
             max_iter=max_iter,
             tol=tol,
         )
-        Rf, tf, res_k, cov_k, it_k, conv_k = (
-            rr.R_ab,
-            rr.t_ab,
-            np.where(rr.finite, rr.residual, np.inf),
-            rr.covariance,
-            rr.iterations,
-            rr.converged,
-        )
-    elif k:
+        res = np.where(rr.finite, rr.residual, np.inf)
+        return rr.R_ab, rr.t_ab, res, rr.covariance, rr.iterations, rr.converged
+    if k:
         from markercl.solver.crlb import closed_form_covariance
 
-        Rf, tf = R_k, t_k
-        res_k = _pixel_residual(R_k, t_k, uv_a[rows], uv_b[rows], rig_a, rig_b, ga, gb)
-        res_k = np.where(np.isfinite(res_k), res_k, np.inf)
-        cov_k = closed_form_covariance(uv_a[rows], uv_b[rows], rig_a, rig_b, R_k, t_k, sig[rows], method)
-        it_k, conv_k = np.zeros(k, dtype=np.int64), np.ones(k, dtype=bool)
-    else:
-        Rf, tf, res_k = np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0)
-        cov_k, it_k, conv_k = np.zeros((0, 6, 6)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
+        res = _pixel_residual(R_k, t_k, uv_a[rows], uv_b[rows], rig_a, rig_b, ga, gb)
+        res = np.where(np.isfinite(res), res, np.inf)
+        cov = closed_form_covariance(uv_a[rows], uv_b[rows], rig_a, rig_b, R_k, t_k, sig[rows], method)
+        return R_k, t_k, res, cov, np.zeros(k, dtype=np.int64), np.ones(k, dtype=bool)
+    return (
+        np.zeros((0, 3, 3)),
+        np.zeros((0, 3)),
+        np.zeros(0),
+        np.zeros((0, 6, 6)),
+        np.zeros(0, dtype=np.int64),
+        np.zeros(0, dtype=bool),
+    )
+
+
+def _rank_candidates(rows, hs, n, nh, Rf, tf, res_k):
+    """The fitted candidates back in (n, nh) slots, duplicates dropped, best (smallest residual) first.
+
+    Returns the :class:`Hypotheses` (``score`` = residual in pixels, ``inf`` in empty slots) and
+    the (n, nh) index of each slot's candidate in the flat arrays (-1 where empty).
+    """
+    k = rows.size
     flat = np.full((n, nh), -1, dtype=np.int64)
     flat[rows, hs] = np.arange(k)
     res_h = np.full((n, nh), np.inf)
@@ -300,60 +435,25 @@ def solve(
     vr, vh = np.nonzero(valid_h)
     R_h[vr, vh] = Rf[flat[vr, vh]]
     t_h[vr, vh] = tf[flat[vr, vh]]
-    hyp = Hypotheses(R_ab=R_h, t_ab=t_h, score=res_h, valid=valid_h)
-    best = flat[:, 0]
-    got = had & valid_h[:, 0]
-    lost = had & ~valid_h[:, 0]
-    status[lost] = "no_solution"
-    detail[lost] = "the closed-form pose puts an LED outside a camera's model domain"
-    g = np.flatnonzero(got)
-    bg = best[g]
-    cov = np.full((n, 6, 6), np.nan)
-    cov[g] = cov_k[bg]
-    iters = np.zeros(n, dtype=np.int64)
-    iters[g] = it_k[bg]
-    R0 = np.full((n, 3, 3), np.nan)
-    t0 = np.full((n, 3), np.nan)
-    R0[g], t0[g] = R_k[bg], t_k[bg]
-    if refine and g.size:
-        rng_m = np.linalg.norm(t_h[g, 0], axis=1)
-        with np.errstate(invalid="ignore"):
-            sig_pos = np.sqrt(np.einsum("nii->n", cov[g, 3:, 3:]))
-        st = np.full(g.size, "ok", dtype=status.dtype)
-        dt = np.full(g.size, "", dtype=object)
-        bad_cond = ~(sig_pos <= max_rel_sigma * rng_m)
-        st[bad_cond] = "ill_conditioned"
-        dt[bad_cond] = [
-            f"predicted position std {s:.3g} m at range {r:.3g} m (limit {max_rel_sigma:g} of the range)"
-            for s, r in zip(sig_pos[bad_cond], rng_m[bad_cond])
-        ]
-        nc = ~conv_k[bg]
-        st[nc] = "not_converged"
-        dt[nc] = [f"refinement stopped after {j} steps" for j in it_k[bg][nc]]
-        # a residual above the limit says more than a missed tolerance: it wins
-        incons = res_h[g, 0] > max_residual_px
-        st[incons] = "inconsistent"
-        dt[incons] = [f"RMS residual {x:.3g} px (limit {max_residual_px:g} px)" for x in res_h[g, 0][incons]]
-        status[g] = st
-        detail[g] = dt
-    finite = (status == "ok") | (status == "ill_conditioned") | (status == "not_converged") | (status == "inconsistent")
-    R_best = R_h[:, 0].copy()
-    t_best = t_h[:, 0].copy()
-    nf = ~finite
-    R_best[nf], t_best[nf], cov[nf], R0[nf], t0[nf], iters[nf] = np.nan, np.nan, np.nan, np.nan, np.nan, 0
-    return MutualPoseResult(
-        R_ab=R_best,
-        t_ab=t_best,
-        status=status,
-        detail=detail,
-        residual_px=np.where(finite, res_h[:, 0], np.nan),
-        covariance=cov,
-        iterations=iters,
-        hypotheses=hyp,
-        closed_form=cf,
-        R_ab_init=R0,
-        t_ab_init=t0,
-        rays_a=rays_a,
-        rays_b=rays_b,
-        sigma_px=np.array(sig),
-    )
+    return Hypotheses(R_ab=R_h, t_ab=t_h, score=res_h, valid=valid_h), flat
+
+
+def _refined_statuses(t, cov, converged, iterations, residual, dtype, *, max_rel_sigma, max_residual_px):
+    """Statuses and details of refined poses (m rows): ``ok``, ``ill_conditioned``, ``not_converged``,
+    ``inconsistent``, each later check overriding the earlier ones."""
+    rng_m = np.linalg.norm(t, axis=1)
+    with np.errstate(invalid="ignore"):
+        sig_pos = np.sqrt(np.einsum("nii->n", cov[:, 3:, 3:]))
+    st = np.full(t.shape[0], "ok", dtype=dtype)
+    dt = np.full(t.shape[0], "", dtype=object)
+    bad_cond = ~(sig_pos <= max_rel_sigma * rng_m)
+    st[bad_cond] = "ill_conditioned"
+    dt[bad_cond] = [_detail_ill_conditioned(s, r, max_rel_sigma) for s, r in zip(sig_pos[bad_cond], rng_m[bad_cond])]
+    nc = ~converged
+    st[nc] = "not_converged"
+    dt[nc] = [_detail_not_converged(j) for j in iterations[nc]]
+    # a residual above the limit says more than a missed tolerance: it wins
+    incons = residual > max_residual_px
+    st[incons] = "inconsistent"
+    dt[incons] = [_detail_inconsistent(x, max_residual_px) for x in residual[incons]]
+    return st, dt
