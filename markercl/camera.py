@@ -43,6 +43,7 @@ MODELS = ("radtan", "fisheye")
 # lazily so that importing the camera model (e.g. from the solvers) does not load OpenCV.
 _CV_CRITERIA = (1 + 2, 200, 1e-12)
 _NEWTON_STEPS = 8
+_NEWTON_STEPS_FALLBACK = 30  # from the radial inverse, where OpenCV's first guess failed
 # A pixel whose re-projection misses it by more than this is declared
 # outside the invertible part of the image.
 _ROUNDTRIP_TOL_PX = 1e-6
@@ -400,37 +401,75 @@ class Camera:
                 xy = init.reshape(-1, 2).astype(np.float64)
                 bad = ~np.all(np.isfinite(xy), axis=1)
                 xy[bad] = xy_d[bad]
-                for _ in range(_NEWTON_STEPS):
-                    f, J = self.distort_normalized(xy, jacobian=True)
-                    res = f - xy_d
-                    with np.errstate(invalid="ignore", divide="ignore"):
-                        step = np.linalg.solve(J, res[..., None])[..., 0]
-                    step = np.where(np.isfinite(step), step, 0.0)
-                    xy = xy - step
-                    if np.all(np.abs(step) < 1e-15 * (1 + np.abs(xy))):
-                        break
+                xy = self._undistort_newton(xy, xy_d, _NEWTON_STEPS)
             else:
                 xy = xy_d
-            rays = np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
-            rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-            r = np.hypot(xy[:, 0], xy[:, 1])
-            ok = r <= self._max_radius
-        else:
-            rd = np.hypot(xy_d[:, 0], xy_d[:, 1])
-            theta = self._fisheye_solve_theta(rd)
-            ok = np.isfinite(theta) & (theta <= self._max_radius)
-            theta = np.where(ok, theta, 0.0)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                scale = np.where(rd > 0, np.sin(theta) / np.where(rd > 0, rd, 1.0), 1.0)
-            rays = np.stack([xy_d[:, 0] * scale, xy_d[:, 1] * scale, np.cos(theta)], axis=1)
-            # on the axis, sin(theta)/rd -> 1 (theta_d ~ theta); keep unit norm
-            rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+            rays, ok = self._radtan_rays(xy, uv)
+            if not np.all(ok) and np.any(self.dist != 0):
+                # OpenCV's fixed-point iteration diverges where the distortion is strong (a wide
+                # pincushion lens far off axis): start again from the exact inverse of the radial part
+                redo = np.flatnonzero(~ok)
+                xy = self._undistort_newton(self._radial_inverse(xy_d[redo]), xy_d[redo], _NEWTON_STEPS_FALLBACK)
+                rays[redo], ok[redo] = self._radtan_rays(xy, uv[redo])
+            rays[~ok] = np.nan
+            return rays
+        rd = np.hypot(xy_d[:, 0], xy_d[:, 1])
+        theta = self._fisheye_solve_theta(rd)
+        ok = np.isfinite(theta) & (theta <= self._max_radius)
+        theta = np.where(ok, theta, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(rd > 0, np.sin(theta) / np.where(rd > 0, rd, 1.0), 1.0)
+        rays = np.stack([xy_d[:, 0] * scale, xy_d[:, 1] * scale, np.cos(theta)], axis=1)
+        # on the axis, sin(theta)/rd -> 1 (theta_d ~ theta); keep unit norm
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
         # verify: re-project and compare with the input pixel
         back = self.pixels_from_rays(rays)
         err = np.linalg.norm(back - uv, axis=1)
         ok = ok & (err < _ROUNDTRIP_TOL_PX)
         rays[~ok] = np.nan
         return rays
+
+    def _radtan_rays(self, xy: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit rays of undistorted points ``xy`` (M, 2) and whether each is right: inside the invertible
+        radius and re-projecting onto its pixel ``uv`` (M, 2)."""
+        rays = np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        r = np.hypot(xy[:, 0], xy[:, 1])
+        back = self.pixels_from_rays(rays)
+        err = np.linalg.norm(back - uv, axis=1)
+        return rays, (r <= self._max_radius) & (err < _ROUNDTRIP_TOL_PX)
+
+    def _undistort_newton(self, xy: np.ndarray, xy_d: np.ndarray, steps: int) -> np.ndarray:
+        """Newton's method on ``distort_normalized(xy) = xy_d`` from ``xy`` (M, 2), at most ``steps`` steps."""
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            for _ in range(steps):
+                f, J = self.distort_normalized(xy, jacobian=True)
+                res = f - xy_d
+                step = np.linalg.solve(J, res[..., None])[..., 0]
+                step = np.where(np.isfinite(step), step, 0.0)
+                xy = xy - step
+                if np.all(np.abs(step) < 1e-15 * (1 + np.abs(xy))):
+                    break
+        return xy
+
+    def _radial_inverse(self, xy_d: np.ndarray) -> np.ndarray:
+        """Undistorted points (M, 2) with the radial part of the model inverted exactly (bisection on the
+        radius, where the radial map increases) and the tangential and thin-prism terms ignored."""
+        k1, k2, _, _, k3, k4, k5, k6 = self._coeffs[:8]
+        rd = np.hypot(xy_d[:, 0], xy_d[:, 1])
+        lo = np.zeros_like(rd)
+        hi = np.full_like(rd, min(self._max_radius, 20.0))
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            m2 = mid * mid
+            f = mid * (1 + m2 * (k1 + m2 * (k2 + m2 * k3))) / (1 + m2 * (k4 + m2 * (k5 + m2 * k6)))
+            below = f < rd
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        r = 0.5 * (lo + hi)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(rd > 0, r / np.where(rd > 0, rd, 1.0), 1.0)
+        return xy_d * scale[:, None]
 
     def _fisheye_solve_theta(self, rd: np.ndarray) -> np.ndarray:
         """Solve theta_d(theta) = rd for theta in [0, max_radius] (Newton, bracketed)."""
@@ -455,8 +494,8 @@ class Camera:
             r2 = r * r
             num = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
             den = 1 + k4 * r2 + k5 * r2**2 + k6 * r2**3
-            f = r * num / den
-            with np.errstate(invalid="ignore"):
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # a pole of the rational model
+                f = r * num / den
                 bad = (np.diff(f) <= 0) | (den[1:] <= 0)
             if not np.any(bad):
                 return np.inf

@@ -134,3 +134,23 @@ def test_fov_of_a_paper_like_camera():
     f = 1000.0 / np.tan(np.radians(37.5))
     cam = Camera(K=[[f, 0, 799.5], [0, f, 599.5], [0, 0, 1]], dist=[], width=1600, height=1200)
     assert np.degrees(cam.diagonal_fov()) == pytest.approx(75.0, abs=0.1)
+
+
+def test_strong_pincushion_far_off_axis_is_inverted_where_opencv_diverges():
+    """A wide lens with k1 = 0.34: OpenCV's fixed-point undistortion diverges beyond about 55 degrees,
+    inside the image; the inverse of the radial part then starts Newton (found by tests/test_properties.py)."""
+    cam = Camera(
+        K=[[380.0, 0, 799.5], [0, 380.0, 599.5], [0, 0, 1]],
+        dist=[0.3425, -0.0099, 0.0004, 0.001, -0.0138],
+        width=1600,
+        height=1200,
+    )
+    th = np.radians(np.arange(40.0, 58.5, 1.0))  # towards the image corner, out to 58 degrees
+    rays = np.stack([np.sin(th) * np.cos(0.64), np.sin(th) * np.sin(0.64), np.cos(th)], axis=1)
+    uv = cam.pixels_from_rays(rays)
+    assert np.all((uv > 0) & (uv < [1599, 1199])), "every pixel inside the image"
+    from markercl.camera import _cv_undistort
+
+    first = _cv_undistort(uv.reshape(-1, 1, 2), cam.K, cam.dist).reshape(-1, 2)
+    assert np.max(np.linalg.norm(first - rays[:, :2] / rays[:, 2:], axis=1)) > 0.1
+    np.testing.assert_allclose(cam.rays_from_pixels(uv), rays, rtol=0, atol=1e-12)
