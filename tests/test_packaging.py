@@ -1,5 +1,6 @@
 """The package as a newcomer meets it: the CLI, the README commands, the layering."""
 
+import ast
 import re
 import subprocess
 import sys
@@ -42,24 +43,80 @@ def test_ci_runs_exactly_the_readme_test_command():
     assert cmd[0] in readme, "README.md must give the command .ci/run runs"
 
 
-# Layers point downward: geometry and solvers are pure numpy (no OpenCV, no rerun, no plotting)
-PURE = ["markercl.geometry", "markercl.rig", "markercl.camera"]
-PURE_OPTIONAL = ["markercl.solver", "markercl.minimal"]
+# Which modules talk to OpenCV (docs/development.md, "Layout"). The math layers never import
+# cv2 and importing them does not load it; the camera model imports it lazily, inside the one
+# function that uses it (the first guess of the undistortion in Camera.rays_from_pixels), so the
+# solver works on rays without OpenCV and reaches it from pixels only through the camera.
+# Entries are modules or whole packages (every module below them).
+OPENCV_ALLOWED = {
+    "markercl.camera": "first guess of the undistortion (cv2.undistortPoints), imported lazily",
+    "markercl.detect": "thresholding, connected components, image statistics",
+    "markercl.calibration": "board detection and camera calibration",
+    "markercl.frames": "image and video decoding",
+    "markercl.io.calibration": "OpenCV FileStorage calibration files (cv2.FileStorage)",
+    "markercl.evaluation.alignment": "OpenCV's hand-eye methods (cv2.calibrateRobotWorldHandEye)",
+    "markercl.pipeline": "one OpenCV thread per worker process (cv2.setNumThreads)",
+    "markercl.rerun_log": "JPEG encoding of the images logged to the viewer",
+    "markercl.sim": "image encoding of simulated boards",
+}
+# pure numpy (and scipy): no cv2, rerun or matplotlib import anywhere in their source
+PURE = ["markercl.geometry", "markercl.rig", "markercl.solver", "markercl.minimal"]
+# importing these must not load cv2, rerun or matplotlib (the camera imports cv2 lazily)
+IMPORT_LIGHT = PURE + ["markercl.camera"]
 
 
-@pytest.mark.parametrize("module", PURE + PURE_OPTIONAL)
-def test_pure_layers_do_not_import_opencv_rerun_or_matplotlib(module):
+def _module_name(path):
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def _imports(path):
+    """Top-level names of every module imported anywhere in a file (function bodies included)."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def _under(module, entries):
+    return [e for e in entries if module == e or module.startswith(e + ".")]
+
+
+def _importers(name):
+    return sorted(_module_name(p) for p in (ROOT / "markercl").rglob("*.py") if name in _imports(p))
+
+
+def test_only_the_listed_modules_talk_to_opencv():
+    users = _importers("cv2")
+    assert [m for m in users if not _under(m, OPENCV_ALLOWED)] == [], "cv2 outside the modules allowed to use it"
+    # the list is exact: an entry nothing under it needs any more is dropped (here and in docs/development.md)
+    assert [e for e in OPENCV_ALLOWED if not any(_under(m, [e]) for m in users)] == []
+    layout = (ROOT / "docs" / "development.md").read_text()
+    for e in OPENCV_ALLOWED:
+        path = e.removeprefix("markercl.").replace(".", "/")
+        assert f"`{path}.py`" in layout or f"`{path}/`" in layout, f"docs/development.md does not name {e}"
+
+
+def test_pure_layers_never_import_opencv_rerun_or_matplotlib():
+    files = [p for p in (ROOT / "markercl").rglob("*.py") if _under(_module_name(p), PURE)]
+    assert len(files) > 20
+    bad = {_module_name(p): sorted(_imports(p) & {"cv2", "rerun", "matplotlib"}) for p in files}
+    assert {m: v for m, v in bad.items() if v} == {}
+
+
+@pytest.mark.parametrize("module", IMPORT_LIGHT)
+def test_importing_the_math_layers_loads_no_opencv_rerun_or_matplotlib(module):
     code = (
-        "import importlib, importlib.util, sys\n"
-        f"m = {module!r}\n"
-        "if importlib.util.find_spec(m) is None: sys.exit(3)\n"
-        "importlib.import_module(m)\n"
+        "import importlib, sys\n"
+        f"importlib.import_module({module!r})\n"
         "bad = sorted(k for k in ('cv2', 'rerun', 'matplotlib') if k in sys.modules)\n"
         "print(','.join(bad)); sys.exit(1 if bad else 0)\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    if r.returncode == 3:
-        pytest.skip(f"{module} does not exist yet")
     assert r.returncode == 0, f"{module} pulls in {r.stdout.strip()} {r.stderr[-500:]}"
 
 
