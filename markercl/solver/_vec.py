@@ -38,15 +38,18 @@ def mat_soa(M: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(M, dtype=np.float64).transpose(1, 2, 0))
 
 
-def dot(a, b):
+def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a . b`` of (3, ...) component arrays."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def norm(a):
+def norm(a: np.ndarray) -> np.ndarray:
+    """``|a|`` of a (3, ...) component array."""
     return np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
 
-def cross(a, b):
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` of (3, ...) component arrays (broadcasting)."""
     n = np.broadcast_shapes(np.shape(a[0]), np.shape(b[0]))
     out = np.empty((3,) + n)
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -55,7 +58,7 @@ def cross(a, b):
     return out
 
 
-def unit(a):
+def unit(a: np.ndarray) -> np.ndarray:
     """Unit vectors; zero vectors give NaN (never a silent wrong direction).
 
     Callers run under ``np.errstate(invalid="ignore", divide="ignore")``.
@@ -63,17 +66,17 @@ def unit(a):
     return a / norm(a)
 
 
-def matvec(M, v):
+def matvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``M @ v`` for ``M`` (3, 3, N|1) and ``v`` (3, N|1)."""
     return M[:, 0] * v[0] + M[:, 1] * v[1] + M[:, 2] * v[2]
 
 
-def matTvec(M, v):
+def matTvec(M: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``M^T @ v``."""
     return M[0] * v[0] + M[1] * v[1] + M[2] * v[2]
 
 
-def matmul(A, B):
+def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``A @ B`` for (3, 3, N) matrices."""
     out = np.empty(np.broadcast_shapes(A.shape, B.shape))
     for i in range(3):
@@ -81,7 +84,7 @@ def matmul(A, B):
     return out
 
 
-def frame_from_pair(x, y):
+def frame_from_pair(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Orthonormal frame ``[e1 e2 e3]`` (3, 3, N) from two unit vectors ``x``, ``y``.
 
     ``e1`` bisects them, ``e2`` is along ``x - y``, ``e3 = e1 x e2``; for two
@@ -99,7 +102,7 @@ def frame_from_pair(x, y):
     return F  # columns e1 e2 e3
 
 
-def rodrigues(axis_unit, angle):
+def rodrigues(axis_unit: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Eq. (12) of Dugas et al.: ``I + [e]x sin(t) + (1 - cos(t)) (e e^T - I)``. -> (3, 3, N)."""
     e = axis_unit
     s = np.sin(angle)
@@ -118,19 +121,19 @@ def rodrigues(axis_unit, angle):
     return M
 
 
-def chord_angle(x, y):
+def chord_angle(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Angle between unit vectors from their chord, accurate for small angles."""
     c = norm(x - y)
     return 2.0 * np.arcsin(np.minimum(0.5 * c, 1.0))
 
 
-def vec_angle(x, y):
+def vec_angle(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Angle between (not necessarily unit) vectors, ``atan2(|x^y|, x.y)``."""
     return np.arctan2(norm(cross(x, y)), dot(x, y))
 
 
 # ------------------------------------------------------- small SPD systems
-def cholesky_soa(A):
+def cholesky_soa(A: np.ndarray) -> np.ndarray:
     """Cholesky factor of SPD matrices in component layout ``A`` (k, k, N): lower ``L`` (k, k, N).
 
     Non-positive pivots give NaN rows (the caller treats them as singular).
@@ -156,7 +159,7 @@ def cholesky_soa(A):
     return L
 
 
-def _cholesky_one(A):
+def _cholesky_one(A: np.ndarray) -> np.ndarray:
     """:func:`cholesky_soa` of a single matrix (N = 1) on Python floats: the same operations in the same
     order (so the same result to the last bit) without numpy's per-operation overhead, which is
     what a one-pose refinement spends its time on."""
@@ -178,7 +181,7 @@ def _cholesky_one(A):
     return np.array(L, dtype=A.dtype).reshape(k, k, 1)
 
 
-def cholesky_solve_soa(L, b):
+def cholesky_solve_soa(L: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Solve ``L L^T x = b`` for ``L`` (k, k, N) from :func:`cholesky_soa` and ``b`` (k, N)."""
     k = L.shape[0]
     if L.ndim == 3 and L.shape[-1] == 1 and b.ndim == 2:
@@ -198,7 +201,7 @@ def cholesky_solve_soa(L, b):
     return x
 
 
-def _cholesky_solve_one(L, b):
+def _cholesky_solve_one(L: np.ndarray, b: np.ndarray) -> np.ndarray:
     """:func:`cholesky_solve_soa` for N = 1 on Python floats (same operations, same order)."""
     k = L.shape[0]
     Lf = L[:, :, 0].tolist()
@@ -218,7 +221,7 @@ def _cholesky_solve_one(L, b):
     return np.array(x, dtype=b.dtype).reshape(k, 1)
 
 
-def _cholesky_inverse_one(L):
+def _cholesky_inverse_one(L: np.ndarray) -> np.ndarray:
     """:func:`cholesky_inverse_soa` for N = 1 on Python floats (same operations, same order)."""
     k = L.shape[0]
     Lf = L[:, :, 0].tolist()
@@ -242,7 +245,7 @@ def _cholesky_inverse_one(L):
     return np.array(C, dtype=L.dtype).reshape(k, k, 1)
 
 
-def cholesky_inverse_soa(L):
+def cholesky_inverse_soa(L: np.ndarray) -> np.ndarray:
     """``(L L^T)^-1`` (k, k, N) from the Cholesky factor ``L`` (k, k, N)."""
     k = L.shape[0]
     if L.ndim == 3 and L.shape[-1] == 1:
