@@ -373,3 +373,20 @@ def test_small_spd_solvers_single_matrix_path_equals_the_batch_path(rng):
     xb1 = V.cholesky_solve_soa(Lb1, np.ones((6, 1)))
     xb2 = V.cholesky_solve_soa(Lb2, np.ones((6, 2)))
     assert np.array_equal(np.isnan(xb1[:, 0]), np.isnan(xb2[:, 0]))
+
+
+def test_a_poses_covariance_does_not_depend_on_its_batch():
+    """A row refined alone (N = 1, or the last row left in its block) gets the covariance it gets in a
+    batch: the undamped J^T J, not the Levenberg-Marquardt matrix with its damping (a bug until the
+    damping was added to a copy: for one row the transposed J^T J was a view)."""
+    rng = np.random.default_rng(21)
+    P, uv_a, uv_b = visible_problems(rng, 8, RIG_A, RIG_B, **VIEW)
+    uv_a = uv_a + rng.normal(scale=0.3, size=uv_a.shape)
+    uv_b = uv_b + rng.normal(scale=0.3, size=uv_b.shape)
+    batch = solve(uv_a, uv_b, RIG_A, RIG_B)
+    assert np.all(batch.status == "ok")
+    for i in range(P.n):
+        one = solve(uv_a[i], uv_b[i], RIG_A, RIG_B)
+        scale = np.sqrt(np.outer(np.diag(batch.covariance[i]), np.diag(batch.covariance[i])))
+        np.testing.assert_allclose(one.t_ab[0], batch.t_ab[i], rtol=0, atol=1e-12)
+        assert np.max(np.abs(one.covariance[0] - batch.covariance[i]) / scale) < 1e-12

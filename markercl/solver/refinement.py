@@ -391,7 +391,9 @@ def _refine_block(R_ab, t_ab, obs_a, obs_b, rig_a, rig_b, model_a, model_b, w_a,
             g = (JT @ r[..., None])[..., 0]
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
                 # (J^T J + lam diag(J^T J)) delta = -J^T r by a batched Cholesky (component layout)
-                As = np.ascontiguousarray(JTJ.transpose(1, 2, 0))
+                # a copy (for one row the transpose is already contiguous and would be a view of JTJ:
+                # the damping would leak into the covariance of a row left alone in its block)
+                As = JTJ.transpose(1, 2, 0).copy()
                 gs = np.ascontiguousarray(g.T)
                 damp = lam * np.maximum(np.stack([As[i, i] for i in range(6)]), 1e-300)
                 for i in range(6):
