@@ -160,11 +160,16 @@ def cholesky_soa(A: np.ndarray) -> np.ndarray:
 
 
 def _cholesky_one(A: np.ndarray) -> np.ndarray:
-    """:func:`cholesky_soa` of a single matrix (N = 1) on Python floats: the same operations in the same
-    order (so the same result to the last bit) without numpy's per-operation overhead, which is
-    what a one-pose refinement spends its time on."""
+    """:func:`cholesky_soa` of a single matrix (N = 1) on Python floats (:func:`cholesky_list`)."""
     k = A.shape[0]
-    a = A[:, :, 0].tolist()
+    return np.array(cholesky_list(A[:, :, 0].tolist()), dtype=A.dtype).reshape(k, k, 1)
+
+
+def cholesky_list(a: list[list[float]]) -> list[list[float]]:
+    """:func:`cholesky_soa` of one k x k matrix given as lists of Python floats: the same operations in
+    the same order (so the same result to the last bit) without numpy's per-operation overhead, which
+    is what a one-pose refinement spends its time on. A non-positive pivot gives NaN rows."""
+    k = len(a)
     L = [[0.0] * k for _ in range(k)]
     for j in range(k):
         s = a[j][j]
@@ -178,7 +183,7 @@ def _cholesky_one(A: np.ndarray) -> np.ndarray:
             for m in range(j):
                 s -= L[i][m] * L[j][m]
             L[i][j] = s * inv
-    return np.array(L, dtype=A.dtype).reshape(k, k, 1)
+    return L
 
 
 def cholesky_solve_soa(L: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -202,10 +207,14 @@ def cholesky_solve_soa(L: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _cholesky_solve_one(L: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """:func:`cholesky_solve_soa` for N = 1 on Python floats (same operations, same order)."""
+    """:func:`cholesky_solve_soa` for N = 1 on Python floats (:func:`cholesky_solve_list`)."""
     k = L.shape[0]
-    Lf = L[:, :, 0].tolist()
-    bf = b[:, 0].tolist()
+    return np.array(cholesky_solve_list(L[:, :, 0].tolist(), b[:, 0].tolist()), dtype=b.dtype).reshape(k, 1)
+
+
+def cholesky_solve_list(Lf: list[list[float]], bf: list[float]) -> list[float]:
+    """:func:`cholesky_solve_soa` for one system on lists of Python floats (same operations, same order)."""
+    k = len(Lf)
     y = [0.0] * k
     for i in range(k):
         s = bf[i]
@@ -218,13 +227,18 @@ def _cholesky_solve_one(L: np.ndarray, b: np.ndarray) -> np.ndarray:
         for m in range(i + 1, k):
             s -= Lf[m][i] * x[m]
         x[i] = s / Lf[i][i] if Lf[i][i] != 0 else math.copysign(math.inf, s) if s != 0 else math.nan
-    return np.array(x, dtype=b.dtype).reshape(k, 1)
+    return x
 
 
 def _cholesky_inverse_one(L: np.ndarray) -> np.ndarray:
-    """:func:`cholesky_inverse_soa` for N = 1 on Python floats (same operations, same order)."""
+    """:func:`cholesky_inverse_soa` for N = 1 on Python floats (:func:`cholesky_inverse_list`)."""
     k = L.shape[0]
-    Lf = L[:, :, 0].tolist()
+    return np.array(cholesky_inverse_list(L[:, :, 0].tolist()), dtype=L.dtype).reshape(k, k, 1)
+
+
+def cholesky_inverse_list(Lf: list[list[float]]) -> list[list[float]]:
+    """:func:`cholesky_inverse_soa` for one factor on lists of Python floats (same operations, same order)."""
+    k = len(Lf)
     M = [[0.0] * k for _ in range(k)]
     for j in range(k):
         M[j][j] = 1.0 / Lf[j][j] if Lf[j][j] != 0 else math.inf
@@ -242,7 +256,7 @@ def _cholesky_inverse_one(L: np.ndarray) -> np.ndarray:
                 s = s + M[m][i] * M[m][j]
             C[i][j] = s
             C[j][i] = s
-    return np.array(C, dtype=L.dtype).reshape(k, k, 1)
+    return C
 
 
 def cholesky_inverse_soa(L: np.ndarray) -> np.ndarray:
