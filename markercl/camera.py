@@ -26,6 +26,7 @@ distortion is monotonic) come back as NaN rays, never as a wrong ray.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -102,6 +103,7 @@ class Camera:
     source: str | None = None
     _max_radius: float = field(default=np.inf, init=False, repr=False)
     _coeffs: tuple = field(default=(), init=False, repr=False)  # radtan: 12 Python floats
+    _intrinsics: tuple = field(default=(), init=False, repr=False)  # fx, skew, cx, fy, cy as Python floats
 
     def __post_init__(self) -> None:
         K = np.array(self.K, dtype=np.float64).reshape(3, 3)
@@ -134,6 +136,9 @@ class Camera:
         if self.height is not None:
             object.__setattr__(self, "height", int(self.height))
         object.__setattr__(self, "_coeffs", tuple(float(c) for c in _radtan_coeffs(dist)))
+        object.__setattr__(
+            self, "_intrinsics", tuple(float(K[i, j]) for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2)))
+        )
         object.__setattr__(self, "_max_radius", self._compute_max_radius())
 
     # ------------------------------------------------------------------ basics
@@ -363,6 +368,119 @@ class Camera:
                 J = A @ Jxy
             J = np.where(valid[..., None, None], J, np.nan)
             return uv, J
+
+    def _project_one(self, x: float, y: float, z: float, jacobian: bool = True) -> tuple[float, ...] | None:
+        """:meth:`pixels_from_rays` (with the Jacobian) of one point, on Python floats.
+
+        The same model, term for term, for the solvers' one-pose path (``markercl.solver.solve_one``),
+        where numpy's per-call overhead on a handful of points is the whole cost.
+
+        Returns:
+            ``(u, v, du/dx, du/dy, du/dz, dv/dx, dv/dy, dv/dz)`` (``(u, v)`` without ``jacobian``),
+            or None where the point does not project into the model's valid domain (where
+            :meth:`pixels_from_rays` gives NaN).
+        """
+        fx, sk, cx, fy, cy = self._intrinsics
+        if self.model == "radtan":
+            if not z > 0.0:
+                return None
+            xn = x / z
+            yn = y / z
+            if not math.hypot(xn, yn) <= self._max_radius:
+                return None
+            k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = self._coeffs
+            r2 = xn * xn + yn * yn
+            r4 = r2 * r2
+            num = 1 + k1 * r2 + k2 * r4 + k3 * (r4 * r2)
+            rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
+            if rational:
+                den = 1 + k4 * r2 + k5 * r4 + k6 * (r4 * r2)
+                rad = num / den
+            else:
+                rad = num
+            xd = xn * rad + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)
+            yd = yn * rad + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
+            prism = s1 != 0.0 or s2 != 0.0 or s3 != 0.0 or s4 != 0.0
+            if prism:
+                xd = xd + s1 * r2 + s2 * r4
+                yd = yd + s3 * r2 + s4 * r4
+            if not jacobian:
+                return (fx * xd + sk * yd + cx, fy * yd + cy)
+            dnum = k1 + 2 * k2 * r2 + 3 * k3 * r4
+            if rational:
+                drad = (dnum * den - num * (k4 + 2 * k5 * r2 + 3 * k6 * r4)) / (den * den)
+            else:
+                drad = dnum
+            a = rad + xn * drad * 2 * xn + 2 * p1 * yn + p2 * 6 * xn
+            b = xn * drad * 2 * yn + 2 * p1 * xn + p2 * 2 * yn
+            c = yn * drad * 2 * xn + p1 * 2 * xn + 2 * p2 * yn
+            d = rad + yn * drad * 2 * yn + p1 * 6 * yn + 2 * p2 * xn
+            if prism:
+                e = s1 + 2 * s2 * r2
+                f = s3 + 2 * s4 * r2
+                a += e * 2 * xn
+                b += e * 2 * yn
+                c += f * 2 * xn
+                d += f * 2 * yn
+            # K[:2, :2] @ d(xd, yd)/d(xn, yn) @ d(xn, yn)/dX, d(xn, yn)/dX = [[1/z, 0, -x/z^2], [0, 1/z, -y/z^2]]
+            m00, m01 = fx * a + sk * c, fx * b + sk * d
+            m10, m11 = fy * c, fy * d
+            iz = 1 / z
+            ex = -x / (z * z)
+            ey = -y / (z * z)
+            return (
+                fx * xd + sk * yd + cx,
+                fy * yd + cy,
+                m00 * iz,
+                m01 * iz,
+                m00 * ex + m01 * ey,
+                m10 * iz,
+                m11 * iz,
+                m10 * ex + m11 * ey,
+            )
+        rho = math.hypot(x, y)
+        theta = math.atan2(rho, z)
+        if not (theta <= self._max_radius and abs(x) + abs(y) + abs(z) > 0):
+            return None
+        k1, k2, k3, k4 = self._coeffs[:4]
+        t2 = theta * theta
+        td = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+        if not jacobian:
+            if rho < 1e-12 * max(abs(z), 1e-300):
+                if not z > 0.0:
+                    return None
+                g = 1.0 / z
+            else:
+                g = td / rho
+            return (fx * (g * x) + sk * (g * y) + cx, fy * (g * y) + cy)
+        dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
+        if rho < 1e-12 * max(abs(z), 1e-300):  # on the axis: a pinhole to first order
+            if not z > 0.0:
+                return None
+            g = 1.0 / z
+            j00, j01, j02, j10, j11, j12 = g, 0.0, 0.0, 0.0, g, 0.0
+        else:
+            g = td / rho
+            n2 = rho * rho + z * z
+            rn = rho * n2
+            r2 = rho * rho
+            # g = td / rho: dg = (dtd * dtheta * rho - td * drho) / rho^2, dtheta = (z x, z y, -rho^2) / (rho n2)
+            dgx = (dtd * (z * x / rn) * rho - td * (x / rho)) / r2
+            dgy = (dtd * (z * y / rn) * rho - td * (y / rho)) / r2
+            dgz = (dtd * (-rho / n2) * rho - td * 0.0) / r2
+            j00, j01, j02 = x * dgx + g, x * dgy, x * dgz
+            j10, j11, j12 = y * dgx, y * dgy + g, y * dgz
+        xd, yd = g * x, g * y
+        return (
+            fx * xd + sk * yd + cx,
+            fy * yd + cy,
+            fx * j00 + sk * j10,
+            fx * j01 + sk * j11,
+            fx * j02 + sk * j12,
+            fy * j10,
+            fy * j11,
+            fy * j12,
+        )
 
     # ----------------------------------------------------------- inverse model
     def rays_from_pixels(self, uv_px: ArrayLike) -> np.ndarray:

@@ -10,6 +10,8 @@ Public API::
 
     closed_form(rays_a, rays_b, rig_a, rig_b, method="exact") -> ClosedFormResult
     solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine=True) -> MutualPoseResult
+    solve_one(uv_a, uv_b, rig_a, rig_b, ...) -> PoseResult    # one pose: solve(...).row(0), faster
+    closed_form_one(rays_a, rays_b, rig_a, rig_b) -> ClosedFormResult  # one pose, batch of 1
     consistency_score(rays_a, rays_b, rig_a, rig_b) -> (N,) radians
     refine(R_ab, t_ab, obs_a, obs_b, geo_a, geo_b, model_a, model_b, w_a, w_b) -> RefineResult
     fisher_information(...), pose_covariance(...)       # Cramer-Rao bound
@@ -18,7 +20,8 @@ Public API::
     STATUSES                                            # status -> meaning
 
 Everything is pure numpy and vectorised over the batch axis N (float64,
-batch first); a single pair is N = 1.
+batch first); a single pair is N = 1, and ``solve_one`` / ``closed_form_one``
+compute that case on Python floats (``markercl.solver.one``), several times faster.
 """
 
 from __future__ import annotations
@@ -38,7 +41,8 @@ from markercl.solver.closedform import (
     consistency_score,
 )
 from markercl.solver.crlb import closed_form_covariance, fisher_information, pose_covariance, rms_bounds
-from markercl.solver.from_pixels import MutualPoseResult, solve
+from markercl.solver.from_pixels import MutualPoseResult, PoseResult, solve
+from markercl.solver.one import closed_form_one, solve_one
 from markercl.solver.refinement import BearingModel, CameraModel, RefineResult, refine
 from markercl.solver.rigs import RigGeometry
 from markercl.solver.status import FINITE_POSE, STATUSES
@@ -49,6 +53,8 @@ if TYPE_CHECKING:
 __all__ = [
     "closed_form",
     "solve",
+    "solve_one",
+    "closed_form_one",
     "consistency_score",
     "refine",
     "fisher_information",
@@ -57,6 +63,7 @@ __all__ = [
     "rms_bounds",
     "ClosedFormResult",
     "MutualPoseResult",
+    "PoseResult",
     "Hypotheses",
     "RefineResult",
     "RigGeometry",

@@ -162,7 +162,8 @@ def cholesky_soa(A: np.ndarray) -> np.ndarray:
 def _cholesky_one(A: np.ndarray) -> np.ndarray:
     """:func:`cholesky_soa` of a single matrix (N = 1) on Python floats (:func:`cholesky_list`)."""
     k = A.shape[0]
-    return np.array(cholesky_list(A[:, :, 0].tolist()), dtype=A.dtype).reshape(k, k, 1)
+    f = cholesky_6 if k == 6 else cholesky_list
+    return np.array(f(A[:, :, 0].tolist()), dtype=A.dtype).reshape(k, k, 1)
 
 
 def cholesky_list(a: list[list[float]]) -> list[list[float]]:
@@ -172,17 +173,19 @@ def cholesky_list(a: list[list[float]]) -> list[list[float]]:
     k = len(a)
     L = [[0.0] * k for _ in range(k)]
     for j in range(k):
+        Lj = L[j]
         s = a[j][j]
         for m in range(j):
-            s -= L[j][m] * L[j][m]
+            s -= Lj[m] * Lj[m]
         d = math.sqrt(s) if s > 0 else math.nan
-        L[j][j] = d
+        Lj[j] = d
         inv = 1.0 / d if d == d else math.nan
         for i in range(j + 1, k):
+            Li = L[i]
             s = a[i][j]
             for m in range(j):
-                s -= L[i][m] * L[j][m]
-            L[i][j] = s * inv
+                s -= Li[m] * Lj[m]
+            Li[j] = s * inv
     return L
 
 
@@ -209,7 +212,8 @@ def cholesky_solve_soa(L: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _cholesky_solve_one(L: np.ndarray, b: np.ndarray) -> np.ndarray:
     """:func:`cholesky_solve_soa` for N = 1 on Python floats (:func:`cholesky_solve_list`)."""
     k = L.shape[0]
-    return np.array(cholesky_solve_list(L[:, :, 0].tolist(), b[:, 0].tolist()), dtype=b.dtype).reshape(k, 1)
+    f = cholesky_solve_6 if k == 6 else cholesky_solve_list
+    return np.array(f(L[:, :, 0].tolist(), b[:, 0].tolist()), dtype=b.dtype).reshape(k, 1)
 
 
 def cholesky_solve_list(Lf: list[list[float]], bf: list[float]) -> list[float]:
@@ -233,7 +237,8 @@ def cholesky_solve_list(Lf: list[list[float]], bf: list[float]) -> list[float]:
 def _cholesky_inverse_one(L: np.ndarray) -> np.ndarray:
     """:func:`cholesky_inverse_soa` for N = 1 on Python floats (:func:`cholesky_inverse_list`)."""
     k = L.shape[0]
-    return np.array(cholesky_inverse_list(L[:, :, 0].tolist()), dtype=L.dtype).reshape(k, k, 1)
+    f = cholesky_inverse_6 if k == 6 else cholesky_inverse_list
+    return np.array(f(L[:, :, 0].tolist()), dtype=L.dtype).reshape(k, k, 1)
 
 
 def cholesky_inverse_list(Lf: list[list[float]]) -> list[list[float]]:
@@ -241,20 +246,23 @@ def cholesky_inverse_list(Lf: list[list[float]]) -> list[list[float]]:
     k = len(Lf)
     M = [[0.0] * k for _ in range(k)]
     for j in range(k):
-        M[j][j] = 1.0 / Lf[j][j] if Lf[j][j] != 0 else math.inf
+        Mjj = M[j][j] = 1.0 / Lf[j][j] if Lf[j][j] != 0 else math.inf
         for i in range(j + 1, k):
-            s = Lf[i][j] * M[j][j]
+            Li = Lf[i]
+            s = Li[j] * Mjj
             for m in range(j + 1, i):
-                s = s + Lf[i][m] * M[m][j]
-            M[i][j] = -s / Lf[i][i] if Lf[i][i] != 0 else math.nan
+                s = s + Li[m] * M[m][j]
+            M[i][j] = -s / Li[i] if Li[i] != 0 else math.nan
     C = [[0.0] * k for _ in range(k)]
     for i in range(k):
+        Ci = C[i]
         for j in range(i + 1):
-            m0 = max(i, j)
-            s = M[m0][i] * M[m0][j]
-            for m in range(m0 + 1, k):
-                s = s + M[m][i] * M[m][j]
-            C[i][j] = s
+            # m0 = max(i, j) = i
+            s = M[i][i] * M[i][j]
+            for m in range(i + 1, k):
+                Mm = M[m]
+                s = s + Mm[i] * Mm[j]
+            Ci[j] = s
             C[j][i] = s
     return C
 
@@ -283,3 +291,66 @@ def cholesky_inverse_soa(L: np.ndarray) -> np.ndarray:
             C[i, j] = s
             C[j, i] = s
     return C
+
+
+# ----------------------------------------------- the list kernels, unrolled
+# For the one-pose path every Python-level loop iteration costs about as much as the arithmetic
+# it does: the three list kernels above, written out for k = 6 without loops, cost about a
+# quarter. The straight-line code is generated from the loops' structure (the same operations in
+# the same order, so the same results to the last bit: tests/test_solver_one.py), not kept by hand.
+def _unrolled_sources(k: int) -> str:
+    a = [f"a{i}" for i in range(k)]
+    out = [f"def cholesky_{k}(a):", f"    {', '.join(a)} = a"]
+    for j in range(k):
+        out.append(f"    s = a{j}[{j}]")
+        out += [f"    s -= L{j}_{m} * L{j}_{m}" for m in range(j)]
+        out.append(f"    L{j}_{j} = sqrt(s) if s > 0 else nan")
+        out.append(f"    v = 1.0 / L{j}_{j} if L{j}_{j} == L{j}_{j} else nan")
+        for i in range(j + 1, k):
+            out.append(f"    s = a{i}[{j}]")
+            out += [f"    s -= L{i}_{m} * L{j}_{m}" for m in range(j)]
+            out.append(f"    L{i}_{j} = s * v")
+    rows = ", ".join("[" + ", ".join(f"L{i}_{j}" if j <= i else "0.0" for j in range(k)) + "]" for i in range(k))
+    out.append(f"    return [{rows}]")
+    # solve L L^T x = b
+    out += ["", f"def cholesky_solve_{k}(L, b):"]
+    out.append(f"    {', '.join(f'L{i}' for i in range(k))} = L")
+    out.append(f"    {', '.join(f'b{i}' for i in range(k))} = b")
+    for i in range(k):
+        out.append(f"    s = b{i}")
+        out += [f"    s -= L{i}[{m}] * y{m}" for m in range(i)]
+        out.append(f"    d = L{i}[{i}]")
+        out.append(f"    y{i} = s / d if d != 0 else copysign(inf, s) if s != 0 else nan")
+    for i in range(k - 1, -1, -1):
+        out.append(f"    s = y{i}")
+        out += [f"    s -= L{m}[{i}] * x{m}" for m in range(i + 1, k)]
+        out.append(f"    d = L{i}[{i}]")
+        out.append(f"    x{i} = s / d if d != 0 else copysign(inf, s) if s != 0 else nan")
+    out.append(f"    return [{', '.join(f'x{i}' for i in range(k))}]")
+    # (L L^T)^-1 = M^T M, M = L^-1
+    out += ["", f"def cholesky_inverse_{k}(L):"]
+    out.append(f"    {', '.join(f'L{i}' for i in range(k))} = L")
+    for j in range(k):
+        out.append(f"    d = L{j}[{j}]")
+        out.append(f"    M{j}_{j} = 1.0 / d if d != 0 else inf")
+        for i in range(j + 1, k):
+            out.append(f"    s = L{i}[{j}] * M{j}_{j}")
+            out += [f"    s = s + L{i}[{m}] * M{m}_{j}" for m in range(j + 1, i)]
+            out.append(f"    d = L{i}[{i}]")
+            out.append(f"    M{i}_{j} = -s / d if d != 0 else nan")
+    for i in range(k):
+        for j in range(i + 1):
+            out.append(f"    s = M{i}_{i} * M{i}_{j}")
+            out += [f"    s = s + M{m}_{i} * M{m}_{j}" for m in range(i + 1, k)]
+            out.append(f"    C{i}_{j} = s")
+    rows = ", ".join("[" + ", ".join(f"C{max(i, j)}_{min(i, j)}" for j in range(k)) + "]" for i in range(k))
+    out.append(f"    return [{rows}]")
+    return "\n".join(out) + "\n"
+
+
+_ns = {"sqrt": math.sqrt, "nan": math.nan, "inf": math.inf, "copysign": math.copysign}
+exec(compile(_unrolled_sources(6), "<markercl.solver._vec: unrolled 6 x 6 kernels>", "exec"), _ns)
+cholesky_6 = _ns["cholesky_6"]  # cholesky_list for k = 6
+cholesky_solve_6 = _ns["cholesky_solve_6"]  # cholesky_solve_list for k = 6
+cholesky_inverse_6 = _ns["cholesky_inverse_6"]  # cholesky_inverse_list for k = 6
+del _ns

@@ -32,7 +32,7 @@ from markercl.solver.rigs import RigGeometry
 if TYPE_CHECKING:
     from markercl.rig import Rig
 
-__all__ = ["solve", "MutualPoseResult", "as_pixel_pairs", "as_sigma"]
+__all__ = ["solve", "MutualPoseResult", "PoseResult", "as_pixel_pairs", "as_sigma"]
 
 MIN_SEPARATION_PX = 2.0  # LED images closer than this (pixels) are one blob: degenerate
 MAX_RESIDUAL_PX = 3.0  # RMS reprojection residual above this: the observations do not fit one pose
@@ -102,6 +102,93 @@ class MutualPoseResult:
     def sigma_rotation(self) -> np.ndarray:
         """(N,) ``sqrt(trace)`` of the rotation block (radians)."""
         return np.sqrt(np.einsum("nii->n", self.covariance[:, :3, :3]))
+
+    def row(self, i: int) -> PoseResult:
+        """Batch row ``i`` as a :class:`PoseResult` (views of this result's arrays, no batch axis)."""
+        i = range(self.n)[i]  # a negative index counts from the end; out of range raises IndexError
+        rows = slice(i, i + 1)
+        return PoseResult(
+            R_ab=self.R_ab[i],
+            t_ab=self.t_ab[i],
+            status=str(self.status[i]),
+            detail=str(self.detail[i]),
+            residual_px=float(self.residual_px[i]),
+            covariance=self.covariance[i],
+            iterations=int(self.iterations[i]),
+            hypotheses=self.hypotheses.take(rows),
+            closed_form=self.closed_form.take(rows),
+            R_ab_init=self.R_ab_init[i],
+            t_ab_init=self.t_ab_init[i],
+            rays_a=self.rays_a[i],
+            rays_b=self.rays_b[i],
+            sigma_px=self.sigma_px[i],
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class PoseResult:
+    """The pose of B in A from one observation pair: a row of :class:`MutualPoseResult` without the
+    batch axis (:func:`markercl.solver.solve_one`, :meth:`MutualPoseResult.row`).
+
+    Attributes:
+        R_ab: (3, 3) and ``t_ab`` (3,): the pose, ``X_a = R_ab X_b + t_ab``; NaN exactly where
+            ``status`` is not in :data:`markercl.solver.status.FINITE_POSE`.
+        t_ab: (3,) metres.
+        status: one of :data:`markercl.solver.status.STATUSES`.
+        detail: human-readable reason ("" for ok).
+        residual_px: RMS reprojection residual over the 8 coordinates (pixels; NaN without a pose).
+        covariance: (6, 6) of ``(dtheta, dt)`` (module docstring), from ``sigma_px``.
+        iterations: refinement steps of the chosen candidate.
+        hypotheses: every candidate after refinement, best first, batch size 1.
+        closed_form: the closed-form result (candidates before refinement), batch size 1.
+        R_ab_init: (3, 3) and ``t_ab_init`` (3,): the closed-form pose the chosen candidate started from.
+        t_ab_init: (3,).
+        rays_a: (2, 3) A's calibrated rays to [B's L, B's R].
+        rays_b: (2, 3) B's rays to [A's L, A's R].
+        sigma_px: (2, 2) pixel noise ``[image A/B, LED L/R]``.
+    """
+
+    R_ab: np.ndarray
+    t_ab: np.ndarray
+    status: str
+    detail: str
+    residual_px: float
+    covariance: np.ndarray
+    iterations: int
+    hypotheses: Hypotheses
+    closed_form: ClosedFormResult
+    R_ab_init: np.ndarray
+    t_ab_init: np.ndarray
+    rays_a: np.ndarray
+    rays_b: np.ndarray
+    sigma_px: np.ndarray
+
+    @property
+    def ok(self) -> bool:
+        """Status ``"ok"``."""
+        return self.status == "ok"
+
+    @property
+    def n_hypotheses(self) -> int:
+        """The number of distinct candidates left after refinement."""
+        return int(np.count_nonzero(self.hypotheses.valid[0]))
+
+    @property
+    def quat_xyzw(self) -> np.ndarray:
+        """(4,) ``qx, qy, qz, qw`` of ``R_ab`` (``qw >= 0``; NaN without a pose)."""
+        if not np.all(np.isfinite(self.R_ab)):
+            return np.full(4, np.nan)
+        return quat_xyzw_from_matrix(self.R_ab)
+
+    @property
+    def sigma_position(self) -> float:
+        """``sqrt(trace)`` of the translation block (metres)."""
+        return float(np.sqrt(np.trace(self.covariance[3:, 3:])))
+
+    @property
+    def sigma_rotation(self) -> float:
+        """``sqrt(trace)`` of the rotation block (radians)."""
+        return float(np.sqrt(np.trace(self.covariance[:3, :3])))
 
 
 def as_pixel_pairs(uv: ArrayLike, name: str) -> np.ndarray:
