@@ -278,3 +278,23 @@ def test_shapes_options_and_the_batched_cases():
     assert batch.row(-1).status == batch.status[2] and np.array_equal(batch.row(-1).t_ab, batch.t_ab[2])
     with pytest.raises(IndexError):
         batch.row(3)
+
+
+def test_unrolled_kernels_are_the_loops_to_the_last_bit():
+    """The 6 x 6 Cholesky kernels written out without loops (generated from the loops' structure)."""
+    from markercl.solver import _vec as V
+
+    rng = np.random.default_rng(9)
+    for t in range(300):
+        M = rng.normal(size=(6, 6)) * 10.0 ** rng.uniform(-3, 3, size=6)
+        A = M @ M.T
+        if t % 5 == 0:
+            A[t % 6, t % 6] = -1.0  # not positive definite: NaN rows, as the batch gives
+        a, b = A.tolist(), rng.normal(size=6).tolist()
+        L = V.cholesky_list(a)
+        for x, y in (
+            (V.cholesky_6(a), L),
+            ([V.cholesky_solve_6(L, b)], [V.cholesky_solve_list(L, b)]),
+            (V.cholesky_inverse_6(L), V.cholesky_inverse_list(L)),
+        ):
+            np.testing.assert_array_equal(np.array(x), np.array(y))
