@@ -511,6 +511,133 @@ class Camera:
             out[finite] = self._rays_finite(flat[finite])
         return out.reshape(shape + (3,))
 
+    def rays_from_few_pixels(self, uv_px: ArrayLike) -> np.ndarray:
+        """:meth:`rays_from_pixels` for a handful of pixels (the LEDs of one frame), several times faster.
+
+        The same model and the same checks on Python floats: OpenCV's first guess, Newton's method
+        on the distortion, the re-projection test. Rays agree with :meth:`rays_from_pixels` to a few
+        units in the last place (the 2 x 2 Newton solves are rounded differently); where a pixel
+        needs more (OpenCV's guess diverges, a fisheye pixel far off axis), the whole call is
+        :meth:`rays_from_pixels`'s. For more than a few points :meth:`rays_from_pixels` is faster.
+
+        Args:
+            uv_px: (..., 2) raw (distorted) pixel coordinates.
+
+        Returns:
+            (..., 3) unit rays; NaN rays for non-finite pixels and for pixels outside the part of
+            the image the model can invert.
+
+        Raises:
+            ValueError: the last axis of ``uv_px`` is not 2 long.
+        """
+        uv = as_points(uv_px, "uv_px", dim=2)
+        flat = uv.reshape(-1, 2)
+        pts = flat.tolist()
+        if not all(math.isfinite(u) and math.isfinite(v) for u, v in pts):
+            return self.rays_from_pixels(uv)
+        fx, sk, cx, fy, cy = self._intrinsics
+        xy_d = [((u - cx - sk * ((v - cy) / fy)) / fx, (v - cy) / fy) for u, v in pts]
+        if self.model == "radtan":
+            if self._coeffs == (0.0,) * 12:
+                xy = xy_d
+            else:
+                first = _cv_undistort(flat.reshape(-1, 1, 2), self.K, self.dist).reshape(-1, 2).tolist()
+                xy = [p0 if math.isfinite(p0[0]) and math.isfinite(p0[1]) else d for p0, d in zip(first, xy_d)]
+                xy = self._undistort_newton_one(xy, xy_d)
+                if xy is None:
+                    return self.rays_from_pixels(uv)
+            rays = []
+            for (x, y), (u, v) in zip(xy, pts):
+                n = math.sqrt(x * x + y * y + 1.0)
+                ray = (x / n, y / n, 1.0 / n)
+                back = self._project_one(*ray, jacobian=False)
+                if not math.hypot(x, y) <= self._max_radius or back is None:
+                    return self.rays_from_pixels(uv)
+                du, dv = back[0] - u, back[1] - v
+                if not math.sqrt(du * du + dv * dv) < _ROUNDTRIP_TOL_PX:
+                    return self.rays_from_pixels(uv)
+                rays.append(ray)
+        else:
+            rays = []
+            for (xd, yd), (u, v) in zip(xy_d, pts):
+                rd = math.hypot(xd, yd)
+                theta = self._fisheye_theta_one(rd)
+                if not (math.isfinite(theta) and theta <= self._max_radius):
+                    return self.rays_from_pixels(uv)
+                scale = math.sin(theta) / rd if rd > 0 else 1.0
+                x, y, z = xd * scale, yd * scale, math.cos(theta)
+                n = math.sqrt(x * x + y * y + z * z)
+                ray = (x / n, y / n, z / n)
+                back = self._project_one(*ray, jacobian=False)
+                if back is None:
+                    return self.rays_from_pixels(uv)
+                du, dv = back[0] - u, back[1] - v
+                if not math.sqrt(du * du + dv * dv) < _ROUNDTRIP_TOL_PX:
+                    return self.rays_from_pixels(uv)
+                rays.append(ray)
+        return np.array(rays).reshape(uv.shape[:-1] + (3,))
+
+    def _undistort_newton_one(self, xy: list, xy_d: list) -> list | None:
+        """:meth:`_undistort_newton` on Python floats (None if a step is not finite)."""
+        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = self._coeffs
+        rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
+        prism = s1 != 0.0 or s2 != 0.0 or s3 != 0.0 or s4 != 0.0
+        xy = [list(p0) for p0 in xy]
+        for _ in range(_NEWTON_STEPS):
+            small = True
+            for p0, (xt, yt) in zip(xy, xy_d):
+                x, y = p0
+                r2 = x * x + y * y
+                r4 = r2 * r2
+                num = 1 + k1 * r2 + k2 * r4 + k3 * (r4 * r2)
+                dnum = k1 + 2 * k2 * r2 + 3 * k3 * r4
+                if rational:
+                    den = 1 + k4 * r2 + k5 * r4 + k6 * (r4 * r2)
+                    rad = num / den
+                    drad = (dnum * den - num * (k4 + 2 * k5 * r2 + 3 * k6 * r4)) / (den * den)
+                else:
+                    rad, drad = num, dnum
+                fx_ = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+                fy_ = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+                a = rad + x * drad * 2 * x + 2 * p1 * y + p2 * 6 * x
+                b = x * drad * 2 * y + 2 * p1 * x + p2 * 2 * y
+                c = y * drad * 2 * x + p1 * 2 * x + 2 * p2 * y
+                d = rad + y * drad * 2 * y + p1 * 6 * y + 2 * p2 * x
+                if prism:
+                    fx_ = fx_ + s1 * r2 + s2 * r4
+                    fy_ = fy_ + s3 * r2 + s4 * r4
+                    e = s1 + 2 * s2 * r2
+                    f = s3 + 2 * s4 * r2
+                    a, b, c, d = a + e * 2 * x, b + e * 2 * y, c + f * 2 * x, d + f * 2 * y
+                ex, ey = fx_ - xt, fy_ - yt
+                det = a * d - b * c
+                if not (math.isfinite(det) and det != 0.0):
+                    return None
+                sx = (d * ex - b * ey) / det
+                sy = (a * ey - c * ex) / det
+                if not (math.isfinite(sx) and math.isfinite(sy)):
+                    return None
+                p0[0], p0[1] = x - sx, y - sy
+                small = small and abs(sx) < 1e-15 * (1 + abs(p0[0])) and abs(sy) < 1e-15 * (1 + abs(p0[1]))
+            if small:
+                break
+        return xy
+
+    def _fisheye_theta_one(self, rd: float) -> float:
+        """:meth:`_fisheye_solve_theta` for one radius on Python floats."""
+        k1, k2, k3, k4 = self._coeffs[:4]
+        theta = min(rd, self._max_radius if math.isfinite(self._max_radius) else math.pi)
+        for _ in range(50):
+            t2 = theta * theta
+            td = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+            dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
+            theta_new = min(max(theta - (td - rd) / (dtd if dtd > 1e-12 else 1e-12), 0.0), math.pi)
+            done = abs(theta_new - theta) < 1e-16 * (1 + theta)
+            theta = theta_new
+            if done:
+                break
+        return theta
+
     def _rays_finite(self, uv: np.ndarray) -> np.ndarray:
         xy_d = self._distorted_from_pixels(uv)
         if self.model == "radtan":

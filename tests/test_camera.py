@@ -154,3 +154,39 @@ def test_strong_pincushion_far_off_axis_is_inverted_where_opencv_diverges():
     first = _cv_undistort(uv.reshape(-1, 1, 2), cam.K, cam.dist).reshape(-1, 2)
     assert np.max(np.linalg.norm(first - rays[:, :2] / rays[:, 2:], axis=1)) > 0.1
     np.testing.assert_allclose(cam.rays_from_pixels(uv), rays, rtol=0, atol=1e-12)
+    # the few-pixel path hands such pixels to the array path
+    np.testing.assert_array_equal(cam.rays_from_few_pixels(uv[-2:]), cam.rays_from_pixels(uv[-2:]))
+
+
+@pytest.mark.parametrize(
+    "cam",
+    [
+        STRONG[1],
+        STRONG[2],
+        Camera(K=[[700.0, 0, 640], [0, 700, 360], [0, 0, 1]], dist=[0, 0, 0, 0, 0], width=1280, height=720),
+        Camera(
+            K=[[450.0, 0, 639.5], [0, 450, 479.5], [0, 0, 1]],
+            dist=[0.05, -0.02, 0.004, -0.0008],
+            model="fisheye",
+            width=1280,
+            height=960,
+        ),
+    ],
+    ids=["k1k2pt", "rational", "pinhole", "fisheye"],
+)
+def test_rays_from_few_pixels_are_rays_from_pixels(cam, rng):
+    """The Python-float undistortion for a frame's few LEDs: the same rays (radtan: to the last bit),
+    NaN where rays_from_pixels gives NaN, any shape."""
+    for k in range(200):
+        uv = rng.uniform([-0.5, -0.5], [cam.width - 0.5, cam.height - 0.5], size=(1 + k % 4, 2))
+        if k % 25 == 0:
+            uv[0, 1] = np.nan
+        ref, got = cam.rays_from_pixels(uv), cam.rays_from_few_pixels(uv)
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+        if cam.model == "radtan":
+            np.testing.assert_array_equal(got, ref)
+        else:
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)
+    grid = full_image_grid(cam.width, cam.height, 9).reshape(-1, 3, 2)
+    np.testing.assert_allclose(cam.rays_from_few_pixels(grid), cam.rays_from_pixels(grid), rtol=0, atol=1e-15)
+    assert cam.rays_from_few_pixels(np.zeros(2)).shape == (3,)

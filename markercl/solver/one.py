@@ -192,7 +192,8 @@ def solve_one(
             handed to it).
         closed_form_init: the closed form of these very observations (a batch of one, e.g.
             ``selection.closed_form``); skips the closed form. Must have been computed with ``method``.
-        rays: ``(rays_a, rays_b)``, (2, 3) or (1, 2, 3) each, of these pixels; skips the undistortion.
+        rays: ``(rays_a, rays_b)``, (2, 3) or (1, 2, 3) each, of these pixels; skips the undistortion
+            (otherwise :meth:`markercl.camera.Camera.rays_from_few_pixels`).
 
     Returns:
         :class:`PoseResult`: the fields of row 0 of :func:`markercl.solver.solve` on the same input
@@ -218,8 +219,8 @@ def solve_one(
         ra = _one(rays[0], (2, 3), "rays[0]", "[rays to L, R]")
         rb = _one(rays[1], (2, 3), "rays[1]", "[rays to L, R]")
     else:
-        ra = rig_a.camera.rays_from_pixels(ua)
-        rb = rig_b.camera.rays_from_pixels(ub)
+        ra = rig_a.camera.rays_from_few_pixels(ua)
+        rb = rig_b.camera.rays_from_few_pixels(ub)
     kw = dict(
         method=method,
         min_separation_px=min_separation_px,
