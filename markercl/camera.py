@@ -690,7 +690,12 @@ class Camera:
             for _ in range(steps):
                 f, J = self.distort_normalized(xy, jacobian=True)
                 res = f - xy_d
-                step = np.linalg.solve(J, res[..., None])[..., 0]
+                try:
+                    step = np.linalg.solve(J, res[..., None])[..., 0]
+                except np.linalg.LinAlgError:  # a point exactly where the distortion folds: no step there
+                    step = np.zeros_like(xy)
+                    good = np.linalg.det(J) != 0
+                    step[good] = np.linalg.solve(J[good], res[good][..., None])[..., 0]
                 step = np.where(np.isfinite(step), step, 0.0)
                 xy = xy - step
                 if np.all(np.abs(step) < 1e-15 * (1 + np.abs(xy))):

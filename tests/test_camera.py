@@ -190,3 +190,14 @@ def test_rays_from_few_pixels_are_rays_from_pixels(cam, rng):
     grid = full_image_grid(cam.width, cam.height, 9).reshape(-1, 3, 2)
     np.testing.assert_allclose(cam.rays_from_few_pixels(grid), cam.rays_from_pixels(grid), rtol=0, atol=1e-15)
     assert cam.rays_from_few_pixels(np.zeros(2)).shape == (3,)
+
+
+def test_a_pixel_beyond_the_fold_gives_nan_not_an_error():
+    """A pixel past where the radial map folds: the inverse of the radial part lands on the fold, where
+    the Jacobian is singular; the ray is NaN and the other pixels of the call keep theirs (found by
+    tests/test_properties.py with MARKERCL_PROPERTY_EXAMPLES=600: np.linalg.solve raised)."""
+    dist = [-0.25, 0, -6.1e-04, -6.9e-04, 0, -0.0625, 0.015625, 0, 0, 1e-12, 0, 1.7e-03]
+    cam = Camera(K=[[300.0, 0, 300], [0, 304.6875, 400], [0, 0, 1]], dist=dist, width=1600, height=1200)
+    rays = cam.rays_from_pixels([[799.5, 599.5], [300.0, 400.0], [310.0, 420.0]])
+    assert np.all(np.isnan(rays[0])) and np.all(np.isfinite(rays[1:]))
+    np.testing.assert_array_equal(cam.rays_from_few_pixels([[799.5, 599.5], [300.0, 400.0]]), rays[:2])
