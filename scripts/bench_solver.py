@@ -7,16 +7,25 @@ B at 3.5-6.5 m within 25 deg of each optical axis, roll within +-0.5 rad,
 sit 35% of the baseline off their rods. Medians over repetitions of this
 process's CPU time (one core's worth; the 2-core machine is shared), the main
 two also in wall-clock time, in one process (``python scripts/bench.py solver``).
+
+The one-pose part (:func:`one_pose`: ``solve_one`` / ``closed_form_one`` against
+the batched calls with N = 1, interleaved round by round) also runs alone::
+
+    python scripts/bench_solver.py --one-pose [--quick]
 """
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 from markercl.rig import Rig
-from markercl.solver import CameraModel, RigGeometry, closed_form, refine, solve
+from markercl.solver import CameraModel, RigGeometry, closed_form, closed_form_one, refine, solve, solve_one
 from markercl.solver.problems import c905_like_camera, visible_problems
 
 SIGMA_PX = 0.3
@@ -125,4 +134,117 @@ def run(quick: bool) -> list[tuple[str, float, str]]:
     )
     t1 = _median_time(lambda: [solve(uv_a[i], uv_b[i], rig_a, rig_b) for i in range(n_loop // 2)], 1)
     out.append(("solve_loop_poses_per_s", (n_loop // 2) / t1, "solve() once per pose (N=1)"))
+    out += one_pose(uv_a, uv_b, ra, rb, rig_a, rig_b, quick)
     return out
+
+
+def _interleaved(fa, fb, reps: int) -> tuple[list[float], list[float]]:
+    """CPU times of ``fa`` and ``fb``, one after the other in each of ``reps`` rounds (paired)."""
+    ta, tb = [], []
+    for _ in range(reps):
+        t0 = time.process_time()
+        fa()
+        t1 = time.process_time()
+        fb()
+        t2 = time.process_time()
+        ta.append(t1 - t0)
+        tb.append(t2 - t1)
+    return ta, tb
+
+
+def _spread(x) -> str:
+    return f"{min(x):.3g}-{max(x):.3g}"
+
+
+def one_pose(uv_a, uv_b, ra, rb, rig_a, rig_b, quick: bool) -> list[tuple[str, float, str]]:
+    """The one-pose fast path (solve_one, closed_form_one) against the batched calls with N = 1,
+    interleaved: medians over the rounds of the time per pose, their spread, and the median of the
+    paired ratios. "as process_pair" is the pipeline's call: the LED selection's closed form and rays
+    handed over, so the solver's part is the refinement, the covariance and the statuses."""
+    n = 100 if quick else 300
+    reps = 5 if quick else 9
+    sig = np.full((n, 2, 2), SIGMA_PX)
+    cfs = [closed_form(ra[i], rb[i], rig_a, rig_b) for i in range(n)]
+    calls = {
+        "as_process_pair": (
+            lambda i: solve(
+                uv_a[i][None],
+                uv_b[i][None],
+                rig_a,
+                rig_b,
+                sig[i][None],
+                closed_form_init=cfs[i],
+                rays=(ra[i][None], rb[i][None]),
+            ),  # fmt: skip
+            lambda i: solve_one(uv_a[i], uv_b[i], rig_a, rig_b, sig[i], closed_form_init=cfs[i], rays=(ra[i], rb[i])),
+            "refinement, covariance and statuses (the closed form and rays given, as process_pair gives them)",
+        ),
+        "closed_form_refine_cov": (
+            lambda i: solve(uv_a[i][None], uv_b[i][None], rig_a, rig_b, sig[i][None], rays=(ra[i][None], rb[i][None])),
+            lambda i: solve_one(uv_a[i], uv_b[i], rig_a, rig_b, sig[i], rays=(ra[i], rb[i])),
+            "closed form, refinement, covariance and statuses (rays given)",
+        ),
+        "closed_form": (
+            lambda i: closed_form(ra[i], rb[i], rig_a, rig_b),
+            lambda i: closed_form_one(ra[i], rb[i], rig_a, rig_b),
+            "the exact closed form alone",
+        ),
+        "from_pixels": (
+            lambda i: solve(uv_a[i], uv_b[i], rig_a, rig_b, SIGMA_PX),
+            lambda i: solve_one(uv_a[i], uv_b[i], rig_a, rig_b, SIGMA_PX),
+            "pixels -> rays (Camera.rays_from_pixels, the same in both) -> closed form -> refinement",
+        ),
+    }
+    out = []
+    for name, (batched, one, what) in calls.items():
+        one(0), batched(0)  # warm up (imports, caches)
+        tb, to = _interleaved(lambda: [batched(i) for i in range(n)], lambda: [one(i) for i in range(n)], reps)  # noqa: B023
+        us_b = [1e6 * t / n for t in tb]
+        us_o = [1e6 * t / n for t in to]
+        ratio = [b / o for b, o in zip(tb, to)]
+        out.append(
+            (
+                f"one_pose_{name}_us",
+                float(np.median(us_o)),
+                f"solve_one/closed_form_one, us per pose (CPU), {_spread(us_o)} over {reps} rounds of {n}: {what}",
+            )
+        )
+        out.append(
+            (
+                f"one_pose_{name}_batched_us",
+                float(np.median(us_b)),
+                f"the batched call with N = 1, same rounds interleaved, {_spread(us_b)}",
+            )
+        )
+        out.append(
+            (
+                f"one_pose_{name}_speedup",
+                float(np.median(ratio)),
+                f"median of the {reps} paired ratios batched / one-pose, {_spread(ratio)}",
+            )
+        )
+    return out
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--one-pose", action="store_true", help="only the one-pose part")
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    args = ap.parse_args(argv)
+    if args.one_pose:
+        cam = c905_like_camera()
+        rig_a = Rig("A", cam, L=[-0.4155, 0, 0], R=[0.4155, 0, 0])
+        rig_b = Rig("B", cam, L=[-0.3785, 0, 0], R=[0.3785, 0, 0])
+        _, uv_a, uv_b, ra, rb = _problem(300, rig_a, rig_b, 1)
+        rows = one_pose(uv_a, uv_b, ra, rb, rig_a, rig_b, args.quick)
+    else:
+        rows = run(args.quick)
+    for name, value, note in rows:
+        print(f"{name:<40} {value:>12.4g}  {note}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -31,7 +31,7 @@ import numpy as np
 
 from markercl.geometry import rotation_distance
 from markercl.rig import Rig
-from markercl.solver import CameraModel, RigGeometry, closed_form, pose_covariance, solve
+from markercl.solver import CameraModel, RigGeometry, closed_form, pose_covariance, solve, solve_one
 from markercl.solver.problems import c905_like_camera, visible_problems
 
 
@@ -115,6 +115,24 @@ def accuracy(n: int, seed: int, sigma: float) -> str:
             f"{1e3 * np.sqrt(np.mean(np.einsum('nii->n', Cc[:, :3, :3]))):.4f} mrad (noise only, without the "
             f"method's own bias)"
         )
+    # the one-pose fast path (what the pipeline calls per frame) on the first configurations
+    k = min(n, 5000)
+    one = [solve_one(na[i], nb[i], rig_a, rig_b, sigma) for i in range(k)]
+    ok1 = np.array([r.status == "ok" for r in one])
+    t1 = np.stack([r.t_ab for r in one])
+    R1 = np.stack([r.R_ab for r in one])
+    ep1 = np.linalg.norm(t1 - P.t_ab[:k], axis=1)[ok1]
+    er1 = rotation_distance(R1, P.R_ab[:k])[ok1]
+    rp1, hp1 = _ratio(ep1**2, b_pos2[:k][ok1])
+    rr1, hr1 = _ratio(er1**2, b_rot2[:k][ok1])
+    ref = results["(c) refined (LM, 4 LEDs)"]
+    dt1 = np.max(np.abs(t1 - ref.t_ab[:k])[ok1])
+    pred.append(
+        f"(c) one pose at a time (solve_one), first {k} configurations: ok {ok1.mean():.4f}, RMS pos "
+        f"{1e3 * np.sqrt(np.mean(ep1**2)):.3f} mm = {rp1:.4f} +- {hp1:.4f} x CRLB, RMS rot "
+        f"{1e3 * np.sqrt(np.mean(er1**2)):.4f} mrad = {rr1:.4f} +- {hr1:.4f} x CRLB; "
+        f"max |t - t(batched)| {dt1:.1e} m"
+    )
     dist = np.linalg.norm(P.t_ab, axis=1)
     lines = [
         f"n = {n} configurations (seed {seed}), sigma = {sigma} px, range {dist.min():.2f}-{dist.max():.2f} m, "

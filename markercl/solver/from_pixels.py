@@ -131,9 +131,9 @@ class PoseResult:
     batch axis (:func:`markercl.solver.solve_one`, :meth:`MutualPoseResult.row`).
 
     Attributes:
-        R_ab: (3, 3) and ``t_ab`` (3,): the pose, ``X_a = R_ab X_b + t_ab``; NaN exactly where
-            ``status`` is not in :data:`markercl.solver.status.FINITE_POSE`.
-        t_ab: (3,) metres.
+        R_ab: (3, 3) the pose's rotation, ``X_a = R_ab X_b + t_ab``; NaN exactly where ``status``
+            is not in :data:`markercl.solver.status.FINITE_POSE` (and so is ``t_ab``).
+        t_ab: (3,) the position of B's camera in A's frame (metres).
         status: one of :data:`markercl.solver.status.STATUSES`.
         detail: human-readable reason ("" for ok).
         residual_px: RMS reprojection residual over the 8 coordinates (pixels; NaN without a pose).
@@ -141,8 +141,8 @@ class PoseResult:
         iterations: refinement steps of the chosen candidate.
         hypotheses: every candidate after refinement, best first, batch size 1.
         closed_form: the closed-form result (candidates before refinement), batch size 1.
-        R_ab_init: (3, 3) and ``t_ab_init`` (3,): the closed-form pose the chosen candidate started from.
-        t_ab_init: (3,).
+        R_ab_init: (3, 3) the closed-form rotation the chosen candidate started from.
+        t_ab_init: (3,) the closed-form translation it started from.
         rays_a: (2, 3) A's calibrated rays to [B's L, B's R].
         rays_b: (2, 3) B's rays to [A's L, A's R].
         sigma_px: (2, 2) pixel noise ``[image A/B, LED L/R]``.
