@@ -26,9 +26,11 @@ distortion is monotonic) come back as NaN rays, never as a wrong ray.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.geometry import as_points
 
@@ -42,6 +44,7 @@ MODELS = ("radtan", "fisheye")
 # lazily so that importing the camera model (e.g. from the solvers) does not load OpenCV.
 _CV_CRITERIA = (1 + 2, 200, 1e-12)
 _NEWTON_STEPS = 8
+_NEWTON_STEPS_FALLBACK = 30  # from the radial inverse, where OpenCV's first guess failed
 # A pixel whose re-projection misses it by more than this is declared
 # outside the invertible part of the image.
 _ROUNDTRIP_TOL_PX = 1e-6
@@ -80,6 +83,15 @@ class Camera:
             file does not say).
         name: a label, for messages and logs.
         source: the file it was loaded from, if any.
+
+    Raises:
+        ValueError: an unknown model, non-finite parameters, a ``K`` that is
+            not an intrinsic matrix, a number of coefficients the model does
+            not take, a tilted sensor (14 radtan coefficients with
+            ``tau_x, tau_y != 0``), or a size that is not a positive integer.
+
+    Convention:
+        OpenCV camera frame and raw pixels (``docs/conventions.md``, "Pixels and rays").
     """
 
     K: np.ndarray
@@ -91,8 +103,9 @@ class Camera:
     source: str | None = None
     _max_radius: float = field(default=np.inf, init=False, repr=False)
     _coeffs: tuple = field(default=(), init=False, repr=False)  # radtan: 12 Python floats
+    _intrinsics: tuple = field(default=(), init=False, repr=False)  # fx, skew, cx, fy, cy as Python floats
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         K = np.array(self.K, dtype=np.float64).reshape(3, 3)
         dist = np.array(self.dist, dtype=np.float64).reshape(-1)
         if self.model not in MODELS:
@@ -123,23 +136,30 @@ class Camera:
         if self.height is not None:
             object.__setattr__(self, "height", int(self.height))
         object.__setattr__(self, "_coeffs", tuple(float(c) for c in _radtan_coeffs(dist)))
+        object.__setattr__(
+            self, "_intrinsics", tuple(float(K[i, j]) for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2)))
+        )
         object.__setattr__(self, "_max_radius", self._compute_max_radius())
 
     # ------------------------------------------------------------------ basics
     @property
     def fx(self) -> float:
+        """Focal length along ``u`` (pixels)."""
         return float(self.K[0, 0])
 
     @property
     def fy(self) -> float:
+        """Focal length along ``v`` (pixels)."""
         return float(self.K[1, 1])
 
     @property
     def cx(self) -> float:
+        """Principal point ``u`` (pixels, OpenCV origin at the centre of the top-left pixel)."""
         return float(self.K[0, 2])
 
     @property
     def cy(self) -> float:
+        """Principal point ``v`` (pixels)."""
         return float(self.K[1, 2])
 
     @property
@@ -157,6 +177,7 @@ class Camera:
         return self._max_radius
 
     def with_name(self, name: str) -> Camera:
+        """The same camera under another label."""
         return replace(self, name=name)
 
     def __repr__(self) -> str:
@@ -167,7 +188,14 @@ class Camera:
         )
 
     def diagonal_fov(self) -> float:
-        """Diagonal field of view in radians from the image corners (needs the size)."""
+        """Diagonal field of view: the angle between the rays of two opposite image corners.
+
+        Returns:
+            The angle in radians (NaN if a corner is outside the invertible part of the image).
+
+        Raises:
+            ValueError: the camera's image size is not known.
+        """
         if self.size is None:
             raise ValueError("diagonal_fov needs the image size")
         w, h = self.size
@@ -187,12 +215,24 @@ class Camera:
         x = (uv[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
         return np.stack([x, y], axis=-1)
 
-    def distort_normalized(self, xy, jacobian: bool = False):
-        """Radtan: normalised pinhole coordinates ``(x/z, y/z)`` to distorted ones.
+    def distort_normalized(self, xy: ArrayLike, jacobian: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Radtan distortion: normalised pinhole coordinates ``(x/z, y/z)`` to distorted ones.
 
-        Shapes ``(..., 2) -> (..., 2)``; with ``jacobian=True`` also the
-        ``(..., 2, 2)`` derivative. Only for the radtan model (the fisheye
-        model is defined on rays, see :meth:`pixels_from_rays`).
+        OpenCV's ``projectPoints`` model (radial, optionally rational,
+        tangential and thin-prism terms) before the intrinsic matrix.
+
+        Args:
+            xy: (..., 2) undistorted normalised coordinates.
+            jacobian: also return the derivative.
+
+        Returns:
+            (..., 2) distorted normalised coordinates; with ``jacobian`` also
+            their (..., 2, 2) derivative ``d xy_d / d xy``.
+
+        Raises:
+            ValueError: the model is not ``radtan`` (the fisheye model is
+                defined on rays, see :meth:`pixels_from_rays`), or the last
+                axis of ``xy`` is not 2 long.
         """
         if self.model != "radtan":
             raise ValueError("distort_normalized is defined for the radtan model only")
@@ -250,17 +290,26 @@ class Camera:
         dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
         return td, dtd
 
-    def pixels_from_rays(self, rays, jacobian: bool = False):
+    def pixels_from_rays(self, rays: ArrayLike, jacobian: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Project directions or points in the camera frame to raw pixels.
 
         Args:
-            rays: ``(..., 3)`` directions or points (need not be unit).
-            jacobian: also return ``d uv / d ray``, ``(..., 2, 3)``.
+            rays: (..., 3) directions or points in the camera frame (need not be unit).
+            jacobian: also return ``d uv / d ray``.
 
         Returns:
-            ``(..., 2)`` pixel coordinates; NaN where the point does not
-            project into the model's valid domain (behind a pinhole camera,
-            beyond the radius where the distortion folds back).
+            (..., 2) pixel coordinates, NaN where the point does not project
+            into the model's valid domain (behind a pinhole camera, beyond the
+            radius where the distortion folds back); with ``jacobian`` also
+            the (..., 2, 3) derivative (NaN where the pixel is).
+
+        Raises:
+            ValueError: the last axis of ``rays`` is not 3 long.
+
+        Convention:
+            Camera frame x right, y down, z forward; raw pixels with the
+            origin at the centre of the top-left pixel (``docs/conventions.md``,
+            "Pixels and rays").
         """
         X = as_points(rays, "rays")
         x, y, z = X[..., 0], X[..., 1], X[..., 2]
@@ -320,15 +369,138 @@ class Camera:
             J = np.where(valid[..., None, None], J, np.nan)
             return uv, J
 
-    project_points = pixels_from_rays
+    def _project_one(self, x: float, y: float, z: float, jacobian: bool = True) -> tuple[float, ...] | None:
+        """:meth:`pixels_from_rays` (with the Jacobian) of one point, on Python floats.
+
+        The same model, term for term, for the solvers' one-pose path (``markercl.solver.solve_one``),
+        where numpy's per-call overhead on a handful of points is the whole cost.
+
+        Returns:
+            ``(u, v, du/dx, du/dy, du/dz, dv/dx, dv/dy, dv/dz)`` (``(u, v)`` without ``jacobian``),
+            or None where the point does not project into the model's valid domain (where
+            :meth:`pixels_from_rays` gives NaN).
+        """
+        fx, sk, cx, fy, cy = self._intrinsics
+        if self.model == "radtan":
+            if not z > 0.0:
+                return None
+            xn = x / z
+            yn = y / z
+            if not math.hypot(xn, yn) <= self._max_radius:
+                return None
+            k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = self._coeffs
+            r2 = xn * xn + yn * yn
+            r4 = r2 * r2
+            num = 1 + k1 * r2 + k2 * r4 + k3 * (r4 * r2)
+            rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
+            if rational:
+                den = 1 + k4 * r2 + k5 * r4 + k6 * (r4 * r2)
+                rad = num / den
+            else:
+                rad = num
+            xd = xn * rad + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)
+            yd = yn * rad + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
+            prism = s1 != 0.0 or s2 != 0.0 or s3 != 0.0 or s4 != 0.0
+            if prism:
+                xd = xd + s1 * r2 + s2 * r4
+                yd = yd + s3 * r2 + s4 * r4
+            if not jacobian:
+                return (fx * xd + sk * yd + cx, fy * yd + cy)
+            dnum = k1 + 2 * k2 * r2 + 3 * k3 * r4
+            if rational:
+                drad = (dnum * den - num * (k4 + 2 * k5 * r2 + 3 * k6 * r4)) / (den * den)
+            else:
+                drad = dnum
+            a = rad + xn * drad * 2 * xn + 2 * p1 * yn + p2 * 6 * xn
+            b = xn * drad * 2 * yn + 2 * p1 * xn + p2 * 2 * yn
+            c = yn * drad * 2 * xn + p1 * 2 * xn + 2 * p2 * yn
+            d = rad + yn * drad * 2 * yn + p1 * 6 * yn + 2 * p2 * xn
+            if prism:
+                e = s1 + 2 * s2 * r2
+                f = s3 + 2 * s4 * r2
+                a += e * 2 * xn
+                b += e * 2 * yn
+                c += f * 2 * xn
+                d += f * 2 * yn
+            # K[:2, :2] @ d(xd, yd)/d(xn, yn) @ d(xn, yn)/dX, d(xn, yn)/dX = [[1/z, 0, -x/z^2], [0, 1/z, -y/z^2]]
+            m00, m01 = fx * a + sk * c, fx * b + sk * d
+            m10, m11 = fy * c, fy * d
+            iz = 1 / z
+            ex = -x / (z * z)
+            ey = -y / (z * z)
+            return (
+                fx * xd + sk * yd + cx,
+                fy * yd + cy,
+                m00 * iz,
+                m01 * iz,
+                m00 * ex + m01 * ey,
+                m10 * iz,
+                m11 * iz,
+                m10 * ex + m11 * ey,
+            )
+        rho = math.hypot(x, y)
+        theta = math.atan2(rho, z)
+        if not (theta <= self._max_radius and abs(x) + abs(y) + abs(z) > 0):
+            return None
+        k1, k2, k3, k4 = self._coeffs[:4]
+        t2 = theta * theta
+        td = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+        if not jacobian:
+            if rho < 1e-12 * max(abs(z), 1e-300):
+                if not z > 0.0:
+                    return None
+                g = 1.0 / z
+            else:
+                g = td / rho
+            return (fx * (g * x) + sk * (g * y) + cx, fy * (g * y) + cy)
+        dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
+        if rho < 1e-12 * max(abs(z), 1e-300):  # on the axis: a pinhole to first order
+            if not z > 0.0:
+                return None
+            g = 1.0 / z
+            j00, j01, j02, j10, j11, j12 = g, 0.0, 0.0, 0.0, g, 0.0
+        else:
+            g = td / rho
+            n2 = rho * rho + z * z
+            rn = rho * n2
+            r2 = rho * rho
+            # g = td / rho: dg = (dtd * dtheta * rho - td * drho) / rho^2, dtheta = (z x, z y, -rho^2) / (rho n2)
+            dgx = (dtd * (z * x / rn) * rho - td * (x / rho)) / r2
+            dgy = (dtd * (z * y / rn) * rho - td * (y / rho)) / r2
+            dgz = (dtd * (-rho / n2) * rho - td * 0.0) / r2
+            j00, j01, j02 = x * dgx + g, x * dgy, x * dgz
+            j10, j11, j12 = y * dgx, y * dgy + g, y * dgz
+        xd, yd = g * x, g * y
+        return (
+            fx * xd + sk * yd + cx,
+            fy * yd + cy,
+            fx * j00 + sk * j10,
+            fx * j01 + sk * j11,
+            fx * j02 + sk * j12,
+            fy * j10,
+            fy * j11,
+            fy * j12,
+        )
 
     # ----------------------------------------------------------- inverse model
-    def rays_from_pixels(self, uv_px) -> np.ndarray:
-        """Unit rays ``(..., 3)`` in the camera frame from raw pixels ``(..., 2)``.
+    def rays_from_pixels(self, uv_px: ArrayLike) -> np.ndarray:
+        """Unit rays in the camera frame from raw pixels (exact undistortion).
 
-        NaN (and a NaN ray) for non-finite pixels and for pixels outside the
-        part of the image the model can invert. Accurate to machine precision
-        (round trip pixel -> ray -> pixel well below 1e-6 px).
+        Accurate to machine precision: the round trip pixel -> ray -> pixel
+        stays well below 1e-6 px, and every ray is checked by re-projecting it.
+
+        Args:
+            uv_px: (..., 2) raw (distorted) pixel coordinates.
+
+        Returns:
+            (..., 3) unit rays; NaN rays for non-finite pixels and for pixels
+            outside the part of the image the model can invert.
+
+        Raises:
+            ValueError: the last axis of ``uv_px`` is not 2 long.
+
+        Convention:
+            ``docs/conventions.md``, "Pixels and rays".
         """
         uv = as_points(uv_px, "uv_px", dim=2)
         shape = uv.shape[:-1]
@@ -339,12 +511,132 @@ class Camera:
             out[finite] = self._rays_finite(flat[finite])
         return out.reshape(shape + (3,))
 
-    def normalized_from_pixels(self, uv_px) -> np.ndarray:
-        """Undistorted normalised coordinates ``(x/z, y/z)``, ``(..., 2)``; NaN where invalid."""
-        r = self.rays_from_pixels(uv_px)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            z = np.where(r[..., 2] > 0, r[..., 2], np.nan)
-            return r[..., :2] / z[..., None]
+    def rays_from_few_pixels(self, uv_px: ArrayLike) -> np.ndarray:
+        """:meth:`rays_from_pixels` for a handful of pixels (the LEDs of one frame), several times faster.
+
+        The same model and the same checks on Python floats: OpenCV's first guess, Newton's method
+        on the distortion, the re-projection test. Rays agree with :meth:`rays_from_pixels` to a few
+        units in the last place (the 2 x 2 Newton solves are rounded differently); where a pixel
+        needs more (OpenCV's guess diverges, a fisheye pixel far off axis), the whole call is
+        :meth:`rays_from_pixels`'s. For more than a few points :meth:`rays_from_pixels` is faster.
+
+        Args:
+            uv_px: (..., 2) raw (distorted) pixel coordinates.
+
+        Returns:
+            (..., 3) unit rays; NaN rays for non-finite pixels and for pixels outside the part of
+            the image the model can invert.
+
+        Raises:
+            ValueError: the last axis of ``uv_px`` is not 2 long.
+        """
+        uv = as_points(uv_px, "uv_px", dim=2)
+        flat = uv.reshape(-1, 2)
+        pts = flat.tolist()
+        if not all(math.isfinite(u) and math.isfinite(v) for u, v in pts):
+            return self.rays_from_pixels(uv)
+        fx, sk, cx, fy, cy = self._intrinsics
+        xy_d = [((u - cx - sk * ((v - cy) / fy)) / fx, (v - cy) / fy) for u, v in pts]
+        if self.model == "radtan":
+            if self._coeffs == (0.0,) * 12:
+                xy = xy_d
+            else:
+                first = _cv_undistort(flat.reshape(-1, 1, 2), self.K, self.dist).reshape(-1, 2).tolist()
+                xy = [p0 if math.isfinite(p0[0]) and math.isfinite(p0[1]) else d for p0, d in zip(first, xy_d)]
+                xy = self._undistort_newton_one(xy, xy_d)
+                if xy is None:
+                    return self.rays_from_pixels(uv)
+            rays = []
+            for (x, y), (u, v) in zip(xy, pts):
+                n = math.sqrt(x * x + y * y + 1.0)
+                ray = (x / n, y / n, 1.0 / n)
+                back = self._project_one(*ray, jacobian=False)
+                if not math.hypot(x, y) <= self._max_radius or back is None:
+                    return self.rays_from_pixels(uv)
+                du, dv = back[0] - u, back[1] - v
+                if not math.sqrt(du * du + dv * dv) < _ROUNDTRIP_TOL_PX:
+                    return self.rays_from_pixels(uv)
+                rays.append(ray)
+        else:
+            rays = []
+            for (xd, yd), (u, v) in zip(xy_d, pts):
+                rd = math.hypot(xd, yd)
+                theta = self._fisheye_theta_one(rd)
+                if not (math.isfinite(theta) and theta <= self._max_radius):
+                    return self.rays_from_pixels(uv)
+                scale = math.sin(theta) / rd if rd > 0 else 1.0
+                x, y, z = xd * scale, yd * scale, math.cos(theta)
+                n = math.sqrt(x * x + y * y + z * z)
+                ray = (x / n, y / n, z / n)
+                back = self._project_one(*ray, jacobian=False)
+                if back is None:
+                    return self.rays_from_pixels(uv)
+                du, dv = back[0] - u, back[1] - v
+                if not math.sqrt(du * du + dv * dv) < _ROUNDTRIP_TOL_PX:
+                    return self.rays_from_pixels(uv)
+                rays.append(ray)
+        return np.array(rays).reshape(uv.shape[:-1] + (3,))
+
+    def _undistort_newton_one(self, xy: list, xy_d: list) -> list | None:
+        """:meth:`_undistort_newton` on Python floats (None if a step is not finite)."""
+        k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4 = self._coeffs
+        rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
+        prism = s1 != 0.0 or s2 != 0.0 or s3 != 0.0 or s4 != 0.0
+        xy = [list(p0) for p0 in xy]
+        for _ in range(_NEWTON_STEPS):
+            small = True
+            for p0, (xt, yt) in zip(xy, xy_d):
+                x, y = p0
+                r2 = x * x + y * y
+                r4 = r2 * r2
+                num = 1 + k1 * r2 + k2 * r4 + k3 * (r4 * r2)
+                dnum = k1 + 2 * k2 * r2 + 3 * k3 * r4
+                if rational:
+                    den = 1 + k4 * r2 + k5 * r4 + k6 * (r4 * r2)
+                    rad = num / den
+                    drad = (dnum * den - num * (k4 + 2 * k5 * r2 + 3 * k6 * r4)) / (den * den)
+                else:
+                    rad, drad = num, dnum
+                fx_ = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+                fy_ = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+                a = rad + x * drad * 2 * x + 2 * p1 * y + p2 * 6 * x
+                b = x * drad * 2 * y + 2 * p1 * x + p2 * 2 * y
+                c = y * drad * 2 * x + p1 * 2 * x + 2 * p2 * y
+                d = rad + y * drad * 2 * y + p1 * 6 * y + 2 * p2 * x
+                if prism:
+                    fx_ = fx_ + s1 * r2 + s2 * r4
+                    fy_ = fy_ + s3 * r2 + s4 * r4
+                    e = s1 + 2 * s2 * r2
+                    f = s3 + 2 * s4 * r2
+                    a, b, c, d = a + e * 2 * x, b + e * 2 * y, c + f * 2 * x, d + f * 2 * y
+                ex, ey = fx_ - xt, fy_ - yt
+                det = a * d - b * c
+                if not (math.isfinite(det) and det != 0.0):
+                    return None
+                sx = (d * ex - b * ey) / det
+                sy = (a * ey - c * ex) / det
+                if not (math.isfinite(sx) and math.isfinite(sy)):
+                    return None
+                p0[0], p0[1] = x - sx, y - sy
+                small = small and abs(sx) < 1e-15 * (1 + abs(p0[0])) and abs(sy) < 1e-15 * (1 + abs(p0[1]))
+            if small:
+                break
+        return xy
+
+    def _fisheye_theta_one(self, rd: float) -> float:
+        """:meth:`_fisheye_solve_theta` for one radius on Python floats."""
+        k1, k2, k3, k4 = self._coeffs[:4]
+        theta = min(rd, self._max_radius if math.isfinite(self._max_radius) else math.pi)
+        for _ in range(50):
+            t2 = theta * theta
+            td = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+            dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
+            theta_new = min(max(theta - (td - rd) / (dtd if dtd > 1e-12 else 1e-12), 0.0), math.pi)
+            done = abs(theta_new - theta) < 1e-16 * (1 + theta)
+            theta = theta_new
+            if done:
+                break
+        return theta
 
     def _rays_finite(self, uv: np.ndarray) -> np.ndarray:
         xy_d = self._distorted_from_pixels(uv)
@@ -354,37 +646,80 @@ class Camera:
                 xy = init.reshape(-1, 2).astype(np.float64)
                 bad = ~np.all(np.isfinite(xy), axis=1)
                 xy[bad] = xy_d[bad]
-                for _ in range(_NEWTON_STEPS):
-                    f, J = self.distort_normalized(xy, jacobian=True)
-                    res = f - xy_d
-                    with np.errstate(invalid="ignore", divide="ignore"):
-                        step = np.linalg.solve(J, res[..., None])[..., 0]
-                    step = np.where(np.isfinite(step), step, 0.0)
-                    xy = xy - step
-                    if np.all(np.abs(step) < 1e-15 * (1 + np.abs(xy))):
-                        break
+                xy = self._undistort_newton(xy, xy_d, _NEWTON_STEPS)
             else:
                 xy = xy_d
-            rays = np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
-            rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-            r = np.hypot(xy[:, 0], xy[:, 1])
-            ok = r <= self._max_radius
-        else:
-            rd = np.hypot(xy_d[:, 0], xy_d[:, 1])
-            theta = self._fisheye_solve_theta(rd)
-            ok = np.isfinite(theta) & (theta <= self._max_radius)
-            theta = np.where(ok, theta, 0.0)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                scale = np.where(rd > 0, np.sin(theta) / np.where(rd > 0, rd, 1.0), 1.0)
-            rays = np.stack([xy_d[:, 0] * scale, xy_d[:, 1] * scale, np.cos(theta)], axis=1)
-            # on the axis, sin(theta)/rd -> 1 (theta_d ~ theta); keep unit norm
-            rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+            rays, ok = self._radtan_rays(xy, uv)
+            if not np.all(ok) and np.any(self.dist != 0):
+                # OpenCV's fixed-point iteration diverges where the distortion is strong (a wide
+                # pincushion lens far off axis): start again from the exact inverse of the radial part
+                redo = np.flatnonzero(~ok)
+                xy = self._undistort_newton(self._radial_inverse(xy_d[redo]), xy_d[redo], _NEWTON_STEPS_FALLBACK)
+                rays[redo], ok[redo] = self._radtan_rays(xy, uv[redo])
+            rays[~ok] = np.nan
+            return rays
+        rd = np.hypot(xy_d[:, 0], xy_d[:, 1])
+        theta = self._fisheye_solve_theta(rd)
+        ok = np.isfinite(theta) & (theta <= self._max_radius)
+        theta = np.where(ok, theta, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(rd > 0, np.sin(theta) / np.where(rd > 0, rd, 1.0), 1.0)
+        rays = np.stack([xy_d[:, 0] * scale, xy_d[:, 1] * scale, np.cos(theta)], axis=1)
+        # on the axis, sin(theta)/rd -> 1 (theta_d ~ theta); keep unit norm
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
         # verify: re-project and compare with the input pixel
         back = self.pixels_from_rays(rays)
         err = np.linalg.norm(back - uv, axis=1)
         ok = ok & (err < _ROUNDTRIP_TOL_PX)
         rays[~ok] = np.nan
         return rays
+
+    def _radtan_rays(self, xy: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unit rays of undistorted points ``xy`` (M, 2) and whether each is right: inside the invertible
+        radius and re-projecting onto its pixel ``uv`` (M, 2)."""
+        rays = np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        r = np.hypot(xy[:, 0], xy[:, 1])
+        back = self.pixels_from_rays(rays)
+        err = np.linalg.norm(back - uv, axis=1)
+        return rays, (r <= self._max_radius) & (err < _ROUNDTRIP_TOL_PX)
+
+    def _undistort_newton(self, xy: np.ndarray, xy_d: np.ndarray, steps: int) -> np.ndarray:
+        """Newton's method on ``distort_normalized(xy) = xy_d`` from ``xy`` (M, 2), at most ``steps`` steps."""
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            for _ in range(steps):
+                f, J = self.distort_normalized(xy, jacobian=True)
+                res = f - xy_d
+                try:
+                    step = np.linalg.solve(J, res[..., None])[..., 0]
+                except np.linalg.LinAlgError:  # a point exactly where the distortion folds: no step there
+                    step = np.zeros_like(xy)
+                    good = np.linalg.det(J) != 0
+                    step[good] = np.linalg.solve(J[good], res[good][..., None])[..., 0]
+                step = np.where(np.isfinite(step), step, 0.0)
+                xy = xy - step
+                if np.all(np.abs(step) < 1e-15 * (1 + np.abs(xy))):
+                    break
+        return xy
+
+    def _radial_inverse(self, xy_d: np.ndarray) -> np.ndarray:
+        """Undistorted points (M, 2) with the radial part of the model inverted exactly (bisection on the
+        radius, where the radial map increases) and the tangential and thin-prism terms ignored."""
+        k1, k2, _, _, k3, k4, k5, k6 = self._coeffs[:8]
+        rd = np.hypot(xy_d[:, 0], xy_d[:, 1])
+        lo = np.zeros_like(rd)
+        hi = np.full_like(rd, min(self._max_radius, 20.0))
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            m2 = mid * mid
+            f = mid * (1 + m2 * (k1 + m2 * (k2 + m2 * k3))) / (1 + m2 * (k4 + m2 * (k5 + m2 * k6)))
+            below = f < rd
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        r = 0.5 * (lo + hi)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(rd > 0, r / np.where(rd > 0, rd, 1.0), 1.0)
+        return xy_d * scale[:, None]
 
     def _fisheye_solve_theta(self, rd: np.ndarray) -> np.ndarray:
         """Solve theta_d(theta) = rd for theta in [0, max_radius] (Newton, bracketed)."""
@@ -409,8 +744,8 @@ class Camera:
             r2 = r * r
             num = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
             den = 1 + k4 * r2 + k5 * r2**2 + k6 * r2**3
-            f = r * num / den
-            with np.errstate(invalid="ignore"):
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # a pole of the rational model
+                f = r * num / den
                 bad = (np.diff(f) <= 0) | (den[1:] <= 0)
             if not np.any(bad):
                 return np.inf

@@ -134,3 +134,70 @@ def test_fov_of_a_paper_like_camera():
     f = 1000.0 / np.tan(np.radians(37.5))
     cam = Camera(K=[[f, 0, 799.5], [0, f, 599.5], [0, 0, 1]], dist=[], width=1600, height=1200)
     assert np.degrees(cam.diagonal_fov()) == pytest.approx(75.0, abs=0.1)
+
+
+def test_strong_pincushion_far_off_axis_is_inverted_where_opencv_diverges():
+    """A wide lens with k1 = 0.34: OpenCV's fixed-point undistortion diverges beyond about 55 degrees,
+    inside the image; the inverse of the radial part then starts Newton (found by tests/test_properties.py)."""
+    cam = Camera(
+        K=[[380.0, 0, 799.5], [0, 380.0, 599.5], [0, 0, 1]],
+        dist=[0.3425, -0.0099, 0.0004, 0.001, -0.0138],
+        width=1600,
+        height=1200,
+    )
+    th = np.radians(np.arange(40.0, 58.5, 1.0))  # towards the image corner, out to 58 degrees
+    rays = np.stack([np.sin(th) * np.cos(0.64), np.sin(th) * np.sin(0.64), np.cos(th)], axis=1)
+    uv = cam.pixels_from_rays(rays)
+    assert np.all((uv > 0) & (uv < [1599, 1199])), "every pixel inside the image"
+    from markercl.camera import _cv_undistort
+
+    first = _cv_undistort(uv.reshape(-1, 1, 2), cam.K, cam.dist).reshape(-1, 2)
+    assert np.max(np.linalg.norm(first - rays[:, :2] / rays[:, 2:], axis=1)) > 0.1
+    np.testing.assert_allclose(cam.rays_from_pixels(uv), rays, rtol=0, atol=1e-12)
+    # the few-pixel path hands such pixels to the array path
+    np.testing.assert_array_equal(cam.rays_from_few_pixels(uv[-2:]), cam.rays_from_pixels(uv[-2:]))
+
+
+@pytest.mark.parametrize(
+    "cam",
+    [
+        STRONG[1],
+        STRONG[2],
+        Camera(K=[[700.0, 0, 640], [0, 700, 360], [0, 0, 1]], dist=[0, 0, 0, 0, 0], width=1280, height=720),
+        Camera(
+            K=[[450.0, 0, 639.5], [0, 450, 479.5], [0, 0, 1]],
+            dist=[0.05, -0.02, 0.004, -0.0008],
+            model="fisheye",
+            width=1280,
+            height=960,
+        ),
+    ],
+    ids=["k1k2pt", "rational", "pinhole", "fisheye"],
+)
+def test_rays_from_few_pixels_are_rays_from_pixels(cam, rng):
+    """The Python-float undistortion for a frame's few LEDs: the same rays (radtan: to the last bit),
+    NaN where rays_from_pixels gives NaN, any shape."""
+    for k in range(200):
+        uv = rng.uniform([-0.5, -0.5], [cam.width - 0.5, cam.height - 0.5], size=(1 + k % 4, 2))
+        if k % 25 == 0:
+            uv[0, 1] = np.nan
+        ref, got = cam.rays_from_pixels(uv), cam.rays_from_few_pixels(uv)
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+        if cam.model == "radtan":
+            np.testing.assert_array_equal(got, ref)
+        else:
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)
+    grid = full_image_grid(cam.width, cam.height, 9).reshape(-1, 3, 2)
+    np.testing.assert_allclose(cam.rays_from_few_pixels(grid), cam.rays_from_pixels(grid), rtol=0, atol=1e-15)
+    assert cam.rays_from_few_pixels(np.zeros(2)).shape == (3,)
+
+
+def test_a_pixel_beyond_the_fold_gives_nan_not_an_error():
+    """A pixel past where the radial map folds: the inverse of the radial part lands on the fold, where
+    the Jacobian is singular; the ray is NaN and the other pixels of the call keep theirs (found by
+    tests/test_properties.py with MARKERCL_PROPERTY_EXAMPLES=600: np.linalg.solve raised)."""
+    dist = [-0.25, 0, -6.1e-04, -6.9e-04, 0, -0.0625, 0.015625, 0, 0, 1e-12, 0, 1.7e-03]
+    cam = Camera(K=[[300.0, 0, 300], [0, 304.6875, 400], [0, 0, 1]], dist=dist, width=1600, height=1200)
+    rays = cam.rays_from_pixels([[799.5, 599.5], [300.0, 400.0], [310.0, 420.0]])
+    assert np.all(np.isnan(rays[0])) and np.all(np.isfinite(rays[1:]))
+    np.testing.assert_array_equal(cam.rays_from_few_pixels([[799.5, 599.5], [300.0, 400.0]]), rays[:2])

@@ -10,6 +10,8 @@ Public API::
 
     closed_form(rays_a, rays_b, rig_a, rig_b, method="exact") -> ClosedFormResult
     solve(uv_a, uv_b, rig_a, rig_b, sigma_px=0.3, refine=True) -> MutualPoseResult
+    solve_one(uv_a, uv_b, rig_a, rig_b, ...) -> PoseResult    # one pose: solve(...).row(0), faster
+    closed_form_one(rays_a, rays_b, rig_a, rig_b) -> ClosedFormResult  # one pose, batch of 1
     consistency_score(rays_a, rays_b, rig_a, rig_b) -> (N,) radians
     refine(R_ab, t_ab, obs_a, obs_b, geo_a, geo_b, model_a, model_b, w_a, w_b) -> RefineResult
     fisher_information(...), pose_covariance(...)       # Cramer-Rao bound
@@ -18,13 +20,17 @@ Public API::
     STATUSES                                            # status -> meaning
 
 Everything is pure numpy and vectorised over the batch axis N (float64,
-batch first); a single pair is N = 1.
+batch first); a single pair is N = 1, and ``solve_one`` / ``closed_form_one``
+compute that case on Python floats (``markercl.solver.one``), several times faster.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from numpy.typing import ArrayLike
 
 from markercl.solver.closedform import (
     METHODS,
@@ -35,14 +41,20 @@ from markercl.solver.closedform import (
     consistency_score,
 )
 from markercl.solver.crlb import closed_form_covariance, fisher_information, pose_covariance, rms_bounds
-from markercl.solver.from_pixels import MutualPoseResult, solve
+from markercl.solver.from_pixels import MutualPoseResult, PoseResult, solve
+from markercl.solver.one import closed_form_one, solve_one
 from markercl.solver.refinement import BearingModel, CameraModel, RefineResult, refine
 from markercl.solver.rigs import RigGeometry
 from markercl.solver.status import FINITE_POSE, STATUSES
 
+if TYPE_CHECKING:
+    from markercl.rig import Rig
+
 __all__ = [
     "closed_form",
     "solve",
+    "solve_one",
+    "closed_form_one",
     "consistency_score",
     "refine",
     "fisher_information",
@@ -51,6 +63,7 @@ __all__ = [
     "rms_bounds",
     "ClosedFormResult",
     "MutualPoseResult",
+    "PoseResult",
     "Hypotheses",
     "RefineResult",
     "RigGeometry",
@@ -67,19 +80,29 @@ __all__ = [
 
 @dataclass(frozen=True)
 class SolverInfo:
-    """One closed-form solver: what it consumes, what it assumes, where it comes from."""
+    """One closed-form solver: what it consumes, what it assumes, where it comes from.
+
+    Attributes:
+        name: the ``method`` of :func:`closed_form`.
+        solve: ``solve(rays_a, rays_b, rig_a, rig_b, **kw) -> ClosedFormResult``.
+        data: the measurements it consumes.
+        max_hypotheses: candidates per pose at most.
+        exact: noise-free input of any rig is solved to machine precision.
+        assumptions: what it assumes of the rigs.
+        reference: paper, sections and equations.
+    """
 
     name: str
     solve: Callable[..., ClosedFormResult]
     data: str
     max_hypotheses: int
-    exact: bool  # noise-free input of any rig solved to machine precision
+    exact: bool
     assumptions: str
     reference: str
 
 
-def _method(name):
-    def f(rays_a, rays_b, rig_a, rig_b, **kw):
+def _method(name: str) -> Callable[..., ClosedFormResult]:
+    def f(rays_a: ArrayLike, rays_b: ArrayLike, rig_a: Rig | RigGeometry, rig_b: Rig | RigGeometry, **kw: Any):
         return closed_form(rays_a, rays_b, rig_a, rig_b, name, **kw)
 
     f.__name__ = f"closed_form_{name}"
