@@ -16,6 +16,11 @@ implementation. The minimum::
 Optional keys are listed in ``_TOP_KEYS`` and ``_RIG_KEYS`` below and in the
 docs. Unknown keys, wrong types and missing files are
 :class:`~markercl.errors.DatasetError` naming the key or the path.
+
+A rig's images may also be a ROS bag (a ROS 1 ``.bag``, a ROS 2 bag folder, or one ``.db3`` /
+``.mcap`` file; ``docs/ros.md``), with ``image_topic`` naming the camera's topic and, instead of
+``camera``, ``camera_info_topic`` naming its ``sensor_msgs/CameraInfo`` topic. Frames from a
+bag pair by their header stamps (``pairing: {by: timestamp, tolerance: 0.005}`` by default).
 """
 
 from __future__ import annotations
@@ -34,14 +39,35 @@ from markercl.io.calibration import load_camera
 from markercl.io.files import read_user_text
 from markercl.rig import Rig
 
-__all__ = ["Dataset", "RigSource", "Pairing", "load_dataset", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS", "DATASET_FILE"]
+__all__ = [
+    "Dataset",
+    "RigSource",
+    "Pairing",
+    "load_dataset",
+    "is_dataset_file",
+    "IMAGE_EXTENSIONS",
+    "VIDEO_EXTENSIONS",
+    "DATASET_FILE",
+    "BAG_PAIRING",
+]
 
 DATASET_FILE = "dataset.yaml"
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm", ".pnm")
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mjpeg", ".mjpg")
 
 _TOP_KEYS = {"rigs", "pairing", "groundtruth", "mocap", "description", "name", "simulation"}
-_RIG_KEYS = {"camera", "camera_name", "images", "markers", "timestamps", "mocap_body"}
+_RIG_KEYS = {
+    "camera",
+    "camera_name",
+    "images",
+    "markers",
+    "timestamps",
+    "mocap_body",
+    "image_topic",
+    "camera_info_topic",
+    "stamp",
+}
+_STAMPS = ("header", "receive")
 _PAIRING_KEYS = {"by", "tolerance", "unit"}
 _TIME_UNITS = ("auto", "s", "ms", "us", "ns")
 _PAIRING_MODES = ("stem", "timestamp", "index")
@@ -61,6 +87,10 @@ class Pairing:
     unit: str = "auto"  # unit of timestamps parsed from file names: s, ms, us, ns or auto
 
 
+#: the pairing of a dataset with a ROS bag that does not give one: header stamps within 5 ms
+BAG_PAIRING = Pairing(by="timestamp", tolerance=0.005)
+
+
 @dataclass(frozen=True)
 class RigSource:
     """A rig and where its camera's frames come from.
@@ -68,13 +98,17 @@ class RigSource:
     Attributes:
         rig: the rig (its camera's ``width``/``height`` come from the images when
             the calibration file does not give them).
-        images: the folder of images, or the video file.
+        images: the folder of images, the video file, or the ROS bag.
         timestamps: the ``frame,timestamp`` file, or None.
         mocap_body: the rig's rigid body in the mocap file (``markercl evaluate``), or None.
-        camera_file: the calibration file.
+        camera_file: the calibration file (None when the camera comes from ``camera_info_topic``).
         camera_name: which camera of that file (``camera_name``; None: the file's default).
         image_size: ``(width, height)`` of the first readable image (or video
-            frame), or None when there is none.
+            frame, or bag message), or None when there is none.
+        image_topic: the bag's ``sensor_msgs/Image`` or ``CompressedImage`` topic (None: not a bag).
+        camera_info_topic: the bag's ``sensor_msgs/CameraInfo`` topic the camera came from, or None.
+        stamp: what names and times a bag's frames: ``header`` (``header.stamp``) or ``receive``
+            (the bag's receive time, for drivers that do not stamp their images).
     """
 
     rig: Rig
@@ -84,11 +118,26 @@ class RigSource:
     camera_file: Path | None = None
     camera_name: str | None = None
     image_size: tuple[int, int] | None = None
+    image_topic: str | None = None
+    camera_info_topic: str | None = None
+    stamp: str = "header"
+
+    @property
+    def is_bag(self) -> bool:
+        """True when the frames come from a topic of a ROS bag."""
+        return self.image_topic is not None
 
     @property
     def is_video(self) -> bool:
         """True when the frames come from one video file."""
-        return self.images.is_file()
+        return not self.is_bag and self.images.is_file()
+
+    @property
+    def camera_source(self) -> str:
+        """Where the camera came from, for messages: the file (and camera name), or the topic."""
+        if self.camera_file is not None:
+            return str(self.camera_file) + (f" (camera {self.camera_name!r})" if self.camera_name is not None else "")
+        return f"{self.images}: {self.camera_info_topic} (camera_info)"
 
 
 @dataclass(frozen=True)
@@ -103,6 +152,8 @@ class Dataset:
         mocap: the motion-capture export, or None.
         description: free text.
         extra: ``simulation`` and ``name``, as written.
+        pairing_given: whether ``dataset.yaml`` sets ``pairing`` (else the default: ``stem``,
+            or :data:`BAG_PAIRING` when a rig's images are a bag).
         notes: what was assumed (e.g. an image size taken from the images).
         warnings: what will probably go wrong (e.g. images of another size than
             the calibration's: every frame would be ``wrong_image_size``).
@@ -118,6 +169,12 @@ class Dataset:
     extra: dict = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    pairing_given: bool = True
+
+    @property
+    def has_bag(self) -> bool:
+        """True when a rig's frames come from a ROS bag."""
+        return self.a.is_bag or self.b.is_bag
 
     @property
     def root(self) -> Path:
@@ -174,6 +231,36 @@ def _file(path: Path, key: str, v: Any, must_exist: bool = True, kind: str = "fi
     return p
 
 
+def _bag_or_file(path: Path, key: str, v: Any) -> Path:
+    """A path that must be a file or a ROS 2 bag folder (``mocap``, ``groundtruth`` may be bags)."""
+    from markercl.ros._bag import is_bag_path
+
+    f = _file(path, key, v, kind="file or folder")
+    if f.is_dir() and not is_bag_path(f):
+        raise _err(path, key, f"not a file (nor a ROS 2 bag folder with metadata.yaml): {f}")
+    return f
+
+
+def is_dataset_file(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a dataset description: a folder with ``dataset.yaml``, a file named
+    ``dataset.yaml``, or another ``.yaml`` / ``.yml`` file whose top level has ``rigs`` (such as
+    the ``dataset_bag.yaml`` of ``markercl simulate --bag``). Reads at most the file's text."""
+    p = Path(path)
+    if p.is_dir():
+        return (p / DATASET_FILE).is_file()
+    if p.name == DATASET_FILE:
+        return True
+    if p.suffix.lower() not in (".yaml", ".yml") or not p.is_file():
+        return False
+    try:
+        if p.stat().st_size > 1_000_000:
+            return False
+        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return False
+    return isinstance(doc, dict) and isinstance(doc.get("rigs"), dict)
+
+
 def load_dataset(path: str | os.PathLike) -> Dataset:
     """Load and validate a dataset from its folder or its ``dataset.yaml``.
 
@@ -189,8 +276,11 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
 
     Raises:
         DatasetError: no dataset.yaml, invalid YAML, unknown key, wrong type,
-            missing folder or file. Calibration problems are
-            :class:`~markercl.errors.CalibrationError` naming the calibration file.
+            missing folder or file; for a bag, an unknown topic (the message lists the bag's
+            topics with their types and counts). Calibration problems are
+            :class:`~markercl.errors.CalibrationError` naming the calibration file (or the
+            bag and its camera_info topic).
+        RosbagsMissing: a rig's images are a bag and ``rosbags`` is not installed.
     """
     p = Path(path)
     if p.is_dir():
@@ -220,7 +310,15 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
             raise _err(p, f"rigs.{name}", "missing")
         sources[name] = _load_rig(p, name, rigs[name], notes, warnings)
 
-    pairing = Pairing()
+    if sources["A"].is_bag and sources["B"].is_bag:
+        sa, sb = sources["A"], sources["B"]
+        if sa.images.resolve() == sb.images.resolve() and sa.image_topic == sb.image_topic:
+            raise _err(
+                p,
+                "rigs.B.image_topic",
+                f"the same topic as rig A ({sa.image_topic!r} of {sa.images}): each rig's camera has its own topic",
+            )
+    pairing = BAG_PAIRING if (sources["A"].is_bag or sources["B"].is_bag) else Pairing()
     if "pairing" in doc:
         pv = doc["pairing"]
         if isinstance(pv, str):
@@ -238,8 +336,8 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
         if unit not in _TIME_UNITS:
             raise _err(p, "pairing.unit", f"expected one of {', '.join(_TIME_UNITS)}, got {unit!r}")
         pairing = Pairing(by=by, tolerance=float(tol), unit=unit)
-    gt = _file(p, "groundtruth", doc["groundtruth"]) if doc.get("groundtruth") is not None else None
-    mocap = _file(p, "mocap", doc["mocap"]) if doc.get("mocap") is not None else None
+    gt = _bag_or_file(p, "groundtruth", doc["groundtruth"]) if doc.get("groundtruth") is not None else None
+    mocap = _bag_or_file(p, "mocap", doc["mocap"]) if doc.get("mocap") is not None else None
     desc = doc.get("description", "") or ""
     if not isinstance(desc, str):
         raise _err(p, "description", "expected text")
@@ -255,6 +353,7 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
         extra=extra,
         notes=tuple(notes),
         warnings=tuple(warnings),
+        pairing_given="pairing" in doc,
     )
 
 
@@ -263,25 +362,51 @@ def _load_rig(p: Path, name: str, node: Any, notes: list[str], warnings: list[st
     if not isinstance(node, dict):
         raise _err(p, where, "expected a mapping with camera, images and markers")
     _check_keys(p, node, _RIG_KEYS, where)
-    for k in ("camera", "images", "markers"):
+    for k in ("images", "markers"):
         if k not in node:
             raise _err(p, f"{where}.{k}", "missing")
-    cam_path = _file(p, f"{where}.camera", node["camera"])
+    images = _file(p, f"{where}.images", node["images"], kind="file or folder")
+    bag = _bag_keys(p, where, node, images)
+    if "camera" in node and node.get("camera_info_topic") is not None:
+        raise _err(
+            p,
+            f"{where}.camera_info_topic",
+            "give either camera (a calibration file) or camera_info_topic (the bag's CameraInfo), not both",
+        )
+    if "camera" not in node and node.get("camera_info_topic") is None:
+        raise _err(
+            p,
+            f"{where}.camera",
+            "missing" + (" (or camera_info_topic: the bag's sensor_msgs/CameraInfo topic)" if bag else ""),
+        )
     cam_name = node.get("camera_name")
     if cam_name is not None:
         if isinstance(cam_name, bool) or not isinstance(cam_name, (str, int)):
             raise _err(p, f"{where}.camera_name", f"expected a camera name such as cam0, 1 or left, got {cam_name!r}")
+        if "camera" not in node:
+            raise _err(p, f"{where}.camera_name", "names a camera of the calibration file: give camera too")
         cam_name = str(cam_name)
-    camera = load_camera(cam_path, camera=cam_name, name=name)  # CalibrationError names the file
-    images = _file(p, f"{where}.images", node["images"], kind="file or folder")
-    if images.is_file() and images.suffix.lower() not in VIDEO_EXTENSIONS:
-        raise _err(
-            p,
-            f"{where}.images",
-            f"expected a folder of images or a video file ({', '.join(VIDEO_EXTENSIONS)}), got {images}",
-        )
-    size = _first_image_size(images)
-    camera = _camera_with_image_size(camera, size, f"{where}.camera", cam_path, notes, warnings)
+    cam_path = None
+    if "camera" in node:
+        cam_path = _file(p, f"{where}.camera", node["camera"])
+        camera = load_camera(cam_path, camera=cam_name, name=name)  # CalibrationError names the file
+        cam_label = cam_path.name
+    else:
+        camera = _camera_from_bag(p, f"{where}.camera_info_topic", images, bag["camera_info_topic"], name)
+        cam_label = f"the camera_info of {bag['camera_info_topic']}"
+    if bag:
+        size = _first_bag_image_size(p, where, images, bag)
+    else:
+        if images.is_file() and images.suffix.lower() not in VIDEO_EXTENSIONS:
+            raise _err(
+                p,
+                f"{where}.images",
+                f"expected a folder of images, a video file ({', '.join(VIDEO_EXTENSIONS)}) or a ROS bag "
+                f"(.bag, .mcap, .db3), got {images}",
+            )
+        size = _first_image_size(images)
+    cam_key = f"{where}.camera" if cam_path is not None else f"{where}.camera_info_topic"
+    camera = _camera_with_image_size(camera, size, cam_key, cam_label, notes, warnings)
     markers = node["markers"]
     if not isinstance(markers, dict):
         raise _err(p, f"{where}.markers", "expected a mapping {L: [x, y, z], R: [x, y, z]}")
@@ -299,6 +424,7 @@ def _load_rig(p: Path, name: str, node: Any, notes: list[str], warnings: list[st
     body = node.get("mocap_body")
     if body is not None and not isinstance(body, str):
         raise _err(p, f"{where}.mocap_body", f"expected a rigid body name, got {body!r}")
+    notes.extend(bag.get("notes", ()))
     return RigSource(
         rig=rig,
         images=images,
@@ -307,7 +433,92 @@ def _load_rig(p: Path, name: str, node: Any, notes: list[str], warnings: list[st
         camera_file=cam_path,
         camera_name=cam_name,
         image_size=size,
+        image_topic=bag.get("image_topic"),
+        camera_info_topic=bag.get("camera_info_topic"),
+        stamp=bag.get("stamp", "header"),
     )
+
+
+def _topic(p: Path, key: str, v: Any) -> str:
+    if not isinstance(v, str) or not v.strip():
+        raise _err(p, key, f"expected a topic name such as /camera/image_raw, got {v!r}")
+    v = v.strip()
+    return v if v.startswith("/") else "/" + v
+
+
+def _bag_keys(p: Path, where: str, node: dict, images: Path) -> dict:
+    """The bag keys of a rig (empty for image folders and videos), checked against the bag.
+
+    Raises:
+        DatasetError: bag keys for a folder or video, a bag without ``image_topic`` (the message
+            lists its image topics), a topic the bag does not have (it lists every topic), or
+            ``timestamps`` for a bag.
+        RosbagsMissing: rosbags is not installed.
+    """
+    from markercl.ros._bag import is_bag_path
+
+    given = [k for k in ("image_topic", "camera_info_topic", "stamp") if node.get(k) is not None]
+    if not is_bag_path(images) and node.get("image_topic") is None:
+        if given:
+            raise _err(p, f"{where}.{given[0]}", f"is for a ROS bag, but images is not one: {images}")
+        return {}
+    from markercl.ros import BagError, open_bag
+    from markercl.ros.camera_info import CAMERA_INFO_TYPE
+    from markercl.ros.images import IMAGE_TYPES
+
+    if node.get("timestamps") is not None:
+        raise _err(
+            p,
+            f"{where}.timestamps",
+            "the frames of a bag are timed by their header stamps (or receive times with stamp: receive); "
+            "a timestamps file is for image folders and videos",
+        )
+    stamp = node.get("stamp", "header")
+    if stamp not in _STAMPS:
+        raise _err(p, f"{where}.stamp", f"expected header or receive, got {stamp!r}")
+    out: dict = {"stamp": stamp}
+    key = f"{where}.images"
+    try:
+        with open_bag(images) as bag:
+            out["notes"] = list(bag.notes)
+            if node.get("image_topic") is None:
+                raise _err(
+                    p,
+                    f"{where}.image_topic",
+                    f"missing: {images} is a ROS bag; name the topic of rig {where[-1]}'s camera; its image "
+                    f"topics are: {bag.describe_topics(IMAGE_TYPES)}",
+                )
+            key = f"{where}.image_topic"
+            out["image_topic"] = topic = _topic(p, key, node["image_topic"])
+            bag.connections(topic, IMAGE_TYPES, what="image topic")
+            if node.get("camera_info_topic") is not None:
+                key = f"{where}.camera_info_topic"
+                out["camera_info_topic"] = ci = _topic(p, key, node["camera_info_topic"])
+                bag.connections(ci, (CAMERA_INFO_TYPE,), what="camera_info topic")
+    except BagError as exc:
+        raise _err(p, key, f"{images}: {exc.problem}") from None
+    return out
+
+
+def _camera_from_bag(p: Path, key: str, images: Path, topic: str, name: str) -> Camera:
+    """The camera of the first message of a camera_info topic (later ones are checked when the
+    frames are indexed: :mod:`markercl.ros.source`)."""
+    from markercl.ros import BagError, read_camera_info
+
+    try:
+        return read_camera_info(images, topic, name=name, check=False).camera
+    except BagError as exc:
+        raise _err(p, key, f"{images}: {exc.problem}") from None
+
+
+def _first_bag_image_size(p: Path, where: str, images: Path, bag: dict) -> tuple[int, int] | None:
+    from markercl.ros import BagError
+    from markercl.ros.images import first_image_size
+
+    try:
+        return first_image_size(images, bag["image_topic"], stamp=bag["stamp"])
+    except BagError as exc:
+        raise _err(p, f"{where}.image_topic", f"{images}: {exc.problem}") from None
 
 
 def _first_image_size(images: Path) -> tuple[int, int] | None:
@@ -335,30 +546,31 @@ def _first_image_size(images: Path) -> tuple[int, int] | None:
 
 
 def _camera_with_image_size(
-    camera: Camera, size: tuple[int, int] | None, key: str, cam_path: Path, notes: list[str], warnings: list[str]
+    camera: Camera, size: tuple[int, int] | None, key: str, label: str, notes: list[str], warnings: list[str]
 ) -> Camera:
-    """The camera with the images' size where its file gives none; what does not fit is a warning."""
+    """The camera with the images' size where its calibration gives none; what does not fit is a
+    warning. ``label`` names the calibration in messages (a file name, or a camera_info topic)."""
     if size is None:
         return camera
     w, h = size
     if camera.size is not None:
         if camera.size != size:
             warnings.append(
-                f"{key}: the images are {w}x{h} but {cam_path.name} is a calibration for "
+                f"{key}: the images are {w}x{h} but {label} is a calibration for "
                 f"{camera.width}x{camera.height}: every frame will be wrong_image_size (calibrated at another "
                 "resolution, or the wrong file?)"
             )
         return camera
-    notes.append(f"{key}: {cam_path.name} gives no image size; taken from the images: {w}x{h}")
+    notes.append(f"{key}: {label} gives no image size; taken from the images: {w}x{h}")
     cx, cy = camera.cx, camera.cy
     if not (-0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5):
         warnings.append(
-            f"{key}: the principal point of {cam_path.name} ({cx:.1f}, {cy:.1f}) lies outside the {w}x{h} "
+            f"{key}: the principal point of {label} ({cx:.1f}, {cy:.1f}) lies outside the {w}x{h} "
             "images: this calibration was made at another resolution"
         )
     elif abs(cx - (w - 1) / 2) > w / 4 or abs(cy - (h - 1) / 2) > h / 4:
         warnings.append(
-            f"{key}: the principal point of {cam_path.name} ({cx:.1f}, {cy:.1f}) is far from the centre of "
+            f"{key}: the principal point of {label} ({cx:.1f}, {cy:.1f}) is far from the centre of "
             f"the {w}x{h} images: was this calibration made at another resolution?"
         )
     return replace(camera, width=w, height=h)

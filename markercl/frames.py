@@ -16,8 +16,15 @@ Pairing (``dataset.yaml`` ``pairing``, ``docs/datasets.md``):
 
 Sources: a run walks a :class:`FrameSource`, a stream of :class:`SourceFrame` items (the
 frame's name, each camera's own timestamp, and each image or a reference to read it).
-:class:`DatasetSource` is the source of a ``dataset.yaml`` with image folders or videos;
-another source (a ROS bag, a live camera) yields the same items, and nothing after it changes.
+:class:`DatasetSource` is the source of a ``dataset.yaml`` with image folders, videos or ROS
+bags (any mix: each rig's frames come from its own kind); another source (a live camera)
+yields the same items, and nothing after it changes.
+
+ROS bags (``docs/ros.md``): a rig's frames are the messages of its ``image_topic``, named by
+their header stamp in nanoseconds (``frame`` ``1712345678123456789``), timed by it in seconds.
+An index pass reads every header first (no image decoded, :mod:`markercl.ros.source`); then
+the messages of the frames to do are read in the frames' order, one pass, and handed
+undecoded to whoever processes the frame (the workers decode them).
 
 Reading: images in PNG, JPEG, TIFF, BMP, PNM, 8 or 16 bit, grey or colour;
 videos through OpenCV's ``VideoCapture``. Problems are reported as a
@@ -59,6 +66,7 @@ __all__ = [
     "SourceFrame",
     "FrameSource",
     "DatasetSource",
+    "open_source",
 ]
 
 
@@ -151,16 +159,33 @@ def timestamp_from_stem(stem: str, unit: str = "auto") -> float | None:
 # ------------------------------------------------------------------ pairing
 @dataclass(frozen=True)
 class FrameRef:
-    """Where one camera frame comes from: an image file, or frame ``index`` of a video."""
+    """Where one camera frame comes from: an image file, frame ``index`` of a video, or the
+    message of ``topic`` stamped ``stamp_ns`` in the bag ``path`` (``stem`` is then that stamp
+    in nanoseconds, ``timestamp`` in seconds)."""
 
     path: Path
     stem: str
     index: int | None = None  # video frame index
     timestamp: float | None = None
+    topic: str | None = None  # bag topic
+    stamp_ns: int | None = None  # bag message stamp (header.stamp, or the receive time)
 
     @property
     def is_video(self) -> bool:
         return self.index is not None
+
+    @property
+    def is_bag(self) -> bool:
+        return self.topic is not None
+
+    @property
+    def where(self) -> str:
+        """The frame's place for messages: the file, ``video#index``, or ``bag: topic at stamp``."""
+        if self.is_bag:
+            from markercl.ros._bag import format_time_ns
+
+            return f"{self.path}: {self.topic} at {format_time_ns(self.stamp_ns)}"
+        return f"{self.path}#{self.index}" if self.is_video else str(self.path)
 
 
 @dataclass(frozen=True)
@@ -275,11 +300,24 @@ def _video_warning(src: RigSource, n_decoded: int) -> list[str]:
     ]
 
 
-def pair_frames(ds: Dataset) -> PairingReport:
-    """Pair A's and B's frames as ``ds.pairing`` says. See the module docstring."""
-    refs_a, refs_b = _refs(ds.a, ds.pairing.unit), _refs(ds.b, ds.pairing.unit)
+def pair_frames(ds: Dataset, bags=None) -> PairingReport:
+    """Pair A's and B's frames as ``ds.pairing`` says. See the module docstring.
+
+    Args:
+        ds: the dataset.
+        bags: the :class:`markercl.ros.source.BagRigs` of its bag rigs, when it has any (made
+            here if not given: it reads each bag's image headers once).
+    """
+    if ds.has_bag and bags is None:
+        from markercl.ros.source import BagRigs
+
+        bags = BagRigs(ds)
+    refs_a = bags.refs("A") if ds.a.is_bag else _refs(ds.a, ds.pairing.unit)
+    refs_b = bags.refs("B") if ds.b.is_bag else _refs(ds.b, ds.pairing.unit)
     report = _pair_refs(ds, refs_a, refs_b)
     report.warnings.extend(_video_warning(ds.a, len(refs_a)) + _video_warning(ds.b, len(refs_b)))
+    if bags is not None:
+        report.warnings.extend(bags.warnings)
     return report
 
 
@@ -326,6 +364,8 @@ def _pair(name: str, ra: FrameRef | None, rb: FrameRef | None) -> FramePair:
     ta = ra.timestamp if ra is not None else None
     tb = rb.timestamp if rb is not None else None
     skew = (tb - ta) if (ta is not None and tb is not None) else None
+    if ra is not None and rb is not None and ra.stamp_ns is not None and rb.stamp_ns is not None:
+        skew = (rb.stamp_ns - ra.stamp_ns) * 1e-9  # exact: epoch seconds as floats keep 0.2 us
     return FramePair(frame=name, a=ra, b=rb, timestamp=ta if ta is not None else tb, skew=skew)
 
 
@@ -531,7 +571,9 @@ class SourceFrame:
     sources that must be decoded in order, in the process that reads them) or read later from its
     reference by :meth:`images` (image files: read by the worker that processes the frame).
     ``error_a`` / ``error_b`` hold a decoding failure of the source, reported when the frame is
-    processed.
+    processed. ``message_a`` / ``message_b`` are a bag's undecoded messages
+    (:class:`markercl.ros.ImageMessage`: picklable, decoded by :meth:`images` wherever the frame
+    is processed, with numpy and OpenCV only).
     """
 
     pair: FramePair
@@ -539,6 +581,8 @@ class SourceFrame:
     image_b: np.ndarray | None = None
     error_a: FrameReadError | None = None
     error_b: FrameReadError | None = None
+    message_a: object | None = None
+    message_b: object | None = None
 
     @property
     def frame(self) -> str:
@@ -561,20 +605,26 @@ class SourceFrame:
             FrameReadError: an image is missing, unreadable, empty or of the wrong size.
         """
         return (
-            _one_image("A", self.pair.a, self.image_a, self.error_a, size_a),
-            _one_image("B", self.pair.b, self.image_b, self.error_b, size_b),
+            _one_image("A", self.pair.a, self.image_a, self.error_a, size_a, self.message_a),
+            _one_image("B", self.pair.b, self.image_b, self.error_b, size_b, self.message_b),
         )
 
 
-def _one_image(which: str, ref: FrameRef | None, img, error, size) -> np.ndarray:
+def _one_image(which: str, ref: FrameRef | None, img, error, size, message=None) -> np.ndarray:
     if ref is None:
         raise FrameReadError("missing_image", f"no image from camera {which} for this frame")
     if error is not None:
         raise error
     if img is not None:
-        return check_image(img, f"{ref.path}#{ref.index}" if ref.is_video else ref.path, size)
+        return check_image(img, ref.where, size)
+    if message is not None:
+        from markercl.ros.images import decode_image
+
+        return check_image(decode_image(message), ref.where, size)
     if ref.is_video:
         raise FrameReadError("unreadable_image", f"{ref.path}: frame {ref.index} was not decoded")
+    if ref.is_bag:
+        raise FrameReadError("unreadable_image", f"{ref.where}: the message was not read")
     return read_image(ref.path, size)
 
 
@@ -588,6 +638,9 @@ class FrameSource(ABC):
     """
 
     report: PairingReport
+    #: an error to raise once the run's outputs are finished: the source could not give every
+    #: frame (a damaged bag; read up to the damage). Set by the time :meth:`frames` ends.
+    error: Exception | None = None
 
     def __len__(self) -> int:
         return len(self.report.pairs)
@@ -604,19 +657,32 @@ class FrameSource(ABC):
 
 
 class DatasetSource(FrameSource):
-    """The frames of a ``dataset.yaml``: image folders or videos, paired as ``ds.pairing`` says.
+    """The frames of a ``dataset.yaml``: image folders, videos or ROS bags, paired as
+    ``ds.pairing`` says.
 
     Video frames are decoded here, in order, one reader per video; image files are left to be
-    read by whoever processes the frame.
+    read by whoever processes the frame; a bag's messages are read here, in the frames' order
+    (one pass per bag, both rigs of one bag together), and decoded by whoever processes the
+    frame. A damaged bag gives the frames before the damage, then :attr:`error`.
+
+    Raises:
+        BagError: a bag that cannot be opened, or damaged before its first image.
     """
 
     def __init__(self, ds: Dataset, report: PairingReport | None = None):
         self.dataset = ds
-        self.report = pair_frames(ds) if report is None else report
+        self.bags = None
+        self.error = None
+        if ds.has_bag:
+            from markercl.ros.source import BagRigs
+
+            self.bags = BagRigs(ds)  # the index pass: every image header, no image decoded
+            self.error = self.bags.damage
+        self.report = pair_frames(ds, self.bags) if report is None else report
 
     @property
     def decodes_in_order(self) -> bool:
-        return self.dataset.a.is_video or self.dataset.b.is_video
+        return self.dataset.a.is_video or self.dataset.b.is_video or self.dataset.has_bag
 
     def frames(self, skip: Container[str] = ()) -> Iterator[SourceFrame]:
         if not self.decodes_in_order:
@@ -624,25 +690,54 @@ class DatasetSource(FrameSource):
                 if p.frame not in skip:
                     yield SourceFrame(p)
             return
+        pairs = [p for p in self.report.pairs if p.frame not in skip]
         readers: dict[Path, VideoReader] = {}
+        bag_reader = None if self.bags is None else self.bags.reader(pairs)
         try:
-            for p in self.report.pairs:
-                if p.frame in skip:
-                    continue
+            for p in pairs:
                 decoded = []
                 for ref in (p.a, p.b):
-                    if ref is None or not ref.is_video:
-                        decoded.append((None, None))
-                        continue
-                    r = readers.get(ref.path)
-                    if r is None:
-                        r = readers[ref.path] = VideoReader(ref.path)
-                    try:
-                        decoded.append((r.read(ref.index), None))
-                    except FrameReadError as exc:
-                        decoded.append((None, exc))
-                (ia, ea), (ib, eb) = decoded
-                yield SourceFrame(p, image_a=ia, image_b=ib, error_a=ea, error_b=eb)
+                    if ref is None:
+                        decoded.append((None, None, None))
+                    elif ref.is_bag:
+                        decoded.append((None, *bag_reader.take(ref)))
+                    elif ref.is_video:
+                        r = readers.get(ref.path)
+                        if r is None:
+                            r = readers[ref.path] = VideoReader(ref.path)
+                        try:
+                            decoded.append((r.read(ref.index), None, None))
+                        except FrameReadError as exc:
+                            decoded.append((None, None, exc))
+                    else:
+                        decoded.append((None, None, None))
+                (ia, ma, ea), (ib, mb, eb) = decoded
+                yield SourceFrame(p, image_a=ia, image_b=ib, error_a=ea, error_b=eb, message_a=ma, message_b=mb)
         finally:
             for r in readers.values():
                 r.close()
+            if bag_reader is not None:
+                bag_reader.close()
+                if self.error is None:
+                    self.error = bag_reader.damage
+
+
+def open_source(ds: Dataset) -> DatasetSource:
+    """The frames of a dataset, paired (:class:`DatasetSource`; for bags, after the index pass).
+
+    Raises:
+        DatasetError: a dataset without a single frame.
+        BagError: a bag that cannot be read at all.
+    """
+    source = DatasetSource(ds)
+    if not source.report.pairs:
+        parts = []
+        for k, src in (("A", ds.a), ("B", ds.b)):
+            if src.is_bag:
+                parts.append(f"rig {k}: no message on {src.image_topic} in {src.images}")
+            else:
+                parts.append(f"rig {k}: no images in {src.images}")
+        if source.error is not None:
+            raise source.error
+        raise DatasetError(ds.path, "no frames to solve: " + "; ".join(parts))
+    return source

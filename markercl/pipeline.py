@@ -22,6 +22,10 @@ one output row, failed ones included, with a machine-readable ``status``:
 
 Output files are streamed (``markercl.io.stream``): a run that stops half way
 keeps what it wrote and can be resumed.
+
+An output named ``*.mcap``, ``*.db3`` or ``*.bag`` is a poses bag (``docs/ros.md``): the CSV
+goes beside it (``poses.mcap`` -> ``poses.csv``, every row), and the bag gets one
+``geometry_msgs/PoseWithCovarianceStamped`` per row with a pose to use (:data:`BAG_STATUSES`).
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ import numpy as np
 from markercl.dataset import Dataset
 from markercl.errors import DatasetError
 from markercl.frameloop import run_frames
-from markercl.frames import DatasetSource, FrameReadError, PairingReport, SourceFrame
+from markercl.frames import DatasetSource, FrameReadError, PairingReport, SourceFrame, open_source
 from markercl.geometry import quat_xyzw_from_matrix
 from markercl.io.centroids import CentroidTable
 from markercl.io.poses import POSE_COLUMNS, format_float, pose_row, read_poses, write_tum
@@ -62,7 +66,16 @@ __all__ = [
     "solve_centroids_frame",
     "SolveJob",
     "CentroidJob",
+    "BAG_STATUSES",
+    "bag_output",
 ]
+
+#: the statuses whose pose goes into a poses bag (``--out poses.mcap``): a message on the topic is
+#: a pose a consumer may use, with its covariance: ``ok``, and ``partial`` (``--sequence``: a
+#: smoothed pose of a frame with 1-3 LEDs, its covariance the smoother's). The solver's statuses
+#: that keep a best estimate (``ill_conditioned``, ``not_converged``, ``inconsistent``) stay in
+#: the CSV only: their covariance does not describe their error.
+BAG_STATUSES = ("ok", "partial")
 
 OUTPUT_COLUMNS = POSE_COLUMNS + (
     "timestamp",
@@ -196,6 +209,8 @@ class RunSummary:
     resumed: int = 0
     workers: int = 1
     sequence: SequenceSummary | None = None
+    bag: Path | None = None  # the poses bag, when the output was one
+    bag_text: str = ""  # what went into it
 
     @property
     def n_ok(self) -> int:
@@ -220,6 +235,8 @@ class RunSummary:
         if self.pairing is not None:
             lines.append(f"pairing: {self.pairing.summary()}")
         lines.append(f"output: {self.out}")
+        if self.bag is not None:
+            lines.append(f"poses bag: {self.bag_text or self.bag}")
         return "\n".join(lines)
 
 
@@ -463,9 +480,13 @@ class CentroidJob:
             return FrameResult(frame=item.frame, status="error", detail=repr(exc), **times)
 
 
-def _centroid_frames(table: CentroidTable, ds: Dataset, skip) -> Iterator[CentroidFrame]:
-    ts = _centroid_timestamps(ds)
-    ts_b = _centroid_timestamps(ds, "b")
+def _centroid_frames(table: CentroidTable, ds: Dataset, skip, source=None) -> Iterator[CentroidFrame]:
+    if source is not None:  # a bag dataset: each frame's image times from the pairing of its stamps
+        ts = {p.frame: p.a.timestamp for p in source.report.pairs if p.a is not None}
+        ts_b = {p.frame: p.b.timestamp for p in source.report.pairs if p.b is not None}
+    else:
+        ts = _centroid_timestamps(ds)
+        ts_b = _centroid_timestamps(ds, "b")
     for f in table.order:
         if f not in skip:
             yield CentroidFrame(f, table.frame_uv(f), table.frame_sigma(f), ts.get(f), ts_b.get(f))
@@ -483,12 +504,16 @@ def solve_dataset(
     overwrite: bool = False,
     logger=None,
     progress: Callable[[int, int], None] | None = None,
+    pose_topic: str | None = None,
+    frame_id: str | None = None,
 ) -> RunSummary:
     """Solve every frame pair of ``ds`` and write ``out`` (poses CSV, or TUM with ``fmt="tum"``).
 
     Args:
-        ds: the dataset.
-        out: output path. Rows stream to ``<out>.partial`` and are renamed at the end.
+        ds: the dataset (image folders, videos or ROS bags).
+        out: output path. Rows stream to ``<out>.partial`` and are renamed at the end. A
+            ``.mcap``, ``.db3`` or ``.bag`` path is a poses bag: the CSV goes beside it (same
+            name, ``.csv``) with every row, the bag gets the poses of :data:`BAG_STATUSES`.
         centroids: labelled pixels (``markercl detect`` output): skip detection.
         options: see :class:`SolveOptions`.
         fmt: ``csv`` (poses CSV, every frame) or ``tum`` (TUM, frames with a pose;
@@ -497,14 +522,26 @@ def solve_dataset(
         overwrite: replace an existing ``out``.
         logger: an object with ``log_frame(FrameResult)`` (the rerun logger), or None.
         progress: called with ``(done, total)`` after each frame.
+        pose_topic, frame_id: the poses bag's topic (default ``/markercl/pose``) and
+            ``header.frame_id`` (default ``rig_a_camera``).
 
     Raises:
         MarkerclError: the output exists (without ``resume`` or ``overwrite``), or
             the dataset cannot be paired.
+        BagError: a bag of the dataset is damaged part way: raised after every frame before
+            the damage was solved and the outputs were finished (``exc.summary`` is the
+            :class:`RunSummary` of what was done).
     """
     out = Path(out)
     if fmt not in ("csv", "tum"):
         raise ValueError("fmt must be 'csv' or 'tum'")
+    bag_out, out = bag_output(out)
+    if bag_out is not None and fmt != "csv":
+        from markercl.errors import NotSupportedError
+
+        raise NotSupportedError(f"{bag_out}: a poses bag is written beside a poses CSV: use --format csv with it")
+    if bag_out is not None:
+        _check_bag_output(bag_out, resume=resume, overwrite=overwrite)
     run = RunOutput(
         out,
         _settings(options, centroids, fmt),
@@ -518,17 +555,36 @@ def solve_dataset(
         ),
     )
     t_start = time.perf_counter()
-    source = None if centroids is not None else _image_source(ds)
+    source = None
+    if centroids is None:
+        source = _image_source(ds)
+    elif ds.has_bag and options.sequence is not None:
+        source = _image_source(ds)  # the image times of the frames (the centroids name them by stamp)
     if options.sequence is not None:
         _check_times(ds, source, centroids)
     run.start()
     stream = RowStream(out, SEQUENCE_COLUMNS if options.sequence else OUTPUT_COLUMNS, resume=resume)
+    bag_writer = None
+    try:
+        if bag_out is not None:
+            from markercl.ros.poses import POSE_FRAME_ID, POSE_TOPIC, PoseBagWriter
+
+            bag_writer = PoseBagWriter(
+                bag_out,
+                topic=pose_topic or POSE_TOPIC,
+                frame_id=frame_id or POSE_FRAME_ID,
+                statuses=BAG_STATUSES,
+                resume=resume,
+            )
+    except BaseException:
+        stream.close()
+        raise
     names = list(centroids.order) if centroids is not None else [p.frame for p in source.report.pairs]
-    rows = _Rows(stream, ds, options, names, logger, progress)
+    rows = _Rows(stream, ds, options, names, logger, progress, bag_writer)
     try:
         if centroids is not None:
             job = CentroidJob(ds.rig_a, ds.rig_b, options)
-            items = _centroid_frames(centroids, ds, rows.skip)
+            items = _centroid_frames(centroids, ds, rows.skip, source)
         else:
             job = SolveJob(ds.rig_a, ds.rig_b, options)
             items = source.frames(skip=rows.skip)
@@ -539,10 +595,16 @@ def solve_dataset(
         seconds = time.perf_counter() - t_start
     except BaseException:
         stream.close()  # keep the .partial file: a later --resume continues it
+        if bag_writer is not None:
+            bag_writer.close(keep_journal=True)  # the bag of what was done; the journal to resume
         raise
     final = _finish(stream, out, fmt)
+    bag_text = ""
+    if bag_writer is not None:
+        bag_writer.close()
+        bag_text = bag_writer.summary()
     run.done()
-    return RunSummary(
+    summary = RunSummary(
         out=final,
         n_frames=sum(rows.statuses.values()),
         statuses=rows.statuses,
@@ -551,7 +613,48 @@ def solve_dataset(
         resumed=len(stream.done),
         workers=workers,
         sequence=None if rows.stage is None else rows.stage.summary,
+        bag=bag_out,
+        bag_text=bag_text,
     )
+    error = None if source is None or centroids is not None else source.error
+    if error is not None:  # a damaged bag: every frame before the damage is written; now say so
+        error.summary = summary
+        raise error
+    return summary
+
+
+def bag_output(out: str | Path) -> tuple[Path | None, Path]:
+    """``(poses bag, CSV)`` of an output path: a ``.mcap``, ``.db3`` or ``.bag`` path is a poses bag
+    with its CSV beside it (``poses.mcap`` -> ``poses.csv``); any other path is ``(None, out)``."""
+    out = Path(out)
+    if out.suffix.lower() in (".mcap", ".db3", ".bag"):
+        return out, out.with_suffix(".csv")
+    return None, out
+
+
+def _check_bag_output(bag: Path, *, resume: bool, overwrite: bool) -> None:
+    """The poses bag follows the CSV's rules (:class:`~markercl.io.stream.RunOutput`).
+
+    Raises:
+        MarkerclError: it exists (without ``resume`` or ``overwrite``), is a folder, or an
+            interrupted run's journal exists (without ``resume`` or ``overwrite``).
+    """
+    from markercl.errors import MarkerclError
+
+    journal = bag.with_name(bag.name + ".partial")
+    if bag.is_dir():
+        raise MarkerclError(f"{bag} is a folder: a poses bag is one .mcap, .db3 or .bag file")
+    if bag.exists() and not (resume or overwrite):
+        raise MarkerclError(
+            f"{bag} exists: pass --resume (resume=True) to continue that run or --overwrite (overwrite=True) to "
+            "replace it"
+        )
+    if journal.exists() and not resume:
+        if not overwrite:
+            raise MarkerclError(
+                f"{journal} holds an interrupted run: pass --resume to continue it or --overwrite to start again"
+            )
+        journal.unlink()
 
 
 class _Rows:
@@ -564,8 +667,11 @@ class _Rows:
     (frames without all four LEDs there would otherwise wait for a new track to start).
     """
 
-    def __init__(self, stream: RowStream, ds: Dataset, options: SolveOptions, names: list[str], logger, progress):
+    def __init__(
+        self, stream: RowStream, ds: Dataset, options: SolveOptions, names: list[str], logger, progress, bag=None
+    ):
         self.stream, self.logger, self.progress = stream, logger, progress
+        self.bag = bag  # the poses bag's writer (markercl.ros.PoseBagWriter), or None
         self.statuses: Counter = Counter(row[1] for row in stream.done.values())
         self.total, self.done = len(names), len(stream.done)
         self.sequence = options.sequence is not None
@@ -595,6 +701,8 @@ class _Rows:
             self.write(res)
 
     def write(self, res: FrameResult) -> None:
+        if self.bag is not None:  # the journal first: a row in the CSV always has its pose in the bag
+            self.bag.write(res)
         self.stream.write(res.sequence_row() if self.sequence else res.row())
         self.statuses[res.status] += 1
         self.done += 1
@@ -624,6 +732,8 @@ def _check_times(ds: Dataset, source: DatasetSource | None, centroids: CentroidT
         known = any(p.timestamp is not None for p in source.report.pairs)
     else:
         known = bool(_centroid_timestamps(ds))
+    if ds.has_bag:
+        return  # every frame of a bag has its stamp
     if not known:
         raise DatasetError(
             ds.path,
@@ -634,14 +744,7 @@ def _check_times(ds: Dataset, source: DatasetSource | None, centroids: CentroidT
 
 def _image_source(ds: Dataset) -> DatasetSource:
     """The dataset's frames, paired; a dataset without a single image is an error."""
-    source = DatasetSource(ds)
-    if not source.report.pairs:
-        raise DatasetError(
-            ds.path,
-            "no frames to solve: "
-            + ("; ".join(f"rig {k}: no images in {src.images}" for k, src in (("A", ds.a), ("B", ds.b)))),
-        )
-    return source
+    return open_source(ds)
 
 
 def _finish(stream: RowStream, out: Path, fmt: str) -> Path:

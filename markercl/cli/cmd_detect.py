@@ -55,6 +55,8 @@ def command(
 ):
     """Detect, choose and label the LEDs of every frame pair of DATASET.
 
+    DATASET is a folder with dataset.yaml, or the YAML file itself; its images may be
+    folders, videos or ROS bags (docs/ros.md: frames named by their header stamps in ns).
     Writes one row per labelled LED: frame (file stem), camera (A or B, the
     camera that took the image), marker (L or R, the other rig's LED seen),
     u, v (raw pixels, OpenCV origin), then sigma_px, status, labels_by,
@@ -65,6 +67,7 @@ def command(
     from markercl.cli._progress import progress_bar
     from markercl.dataset import load_dataset
     from markercl.detect.run import detect_dataset
+    from markercl.errors import MarkerclError
     from markercl.io.files import check_output_file
 
     config = detector_config(threshold, centroid, rules, led_colors, roi, distance_range)
@@ -94,5 +97,10 @@ def command(
             err=True,
         )
         raise SystemExit(130) from None
+    except MarkerclError as exc:
+        done = getattr(exc, "summary", None)  # a damaged bag: the frames before the damage are written
+        if done is not None and not quiet:
+            click.echo(done.text(), err=True)
+        raise
     if not quiet:
         click.echo(summary.text(), err=True)

@@ -10,15 +10,23 @@ import click
 @click.command("info")
 @click.argument("path", type=click.Path(path_type=Path))
 def command(path: Path):
-    """Describe PATH: a dataset (folder or dataset.yaml), a camera calibration file (every camera
-    of a Kalibr or stereo file), or a motion-capture file (Motive CSV export, TUM, generic CSV).
+    """Describe PATH: a dataset (folder or dataset.yaml), a ROS bag (.bag, .mcap, .db3 or a ROS 2
+    bag folder: its topics, types, message counts, rates and time span), a camera calibration
+    file (every camera of a Kalibr or stereo file), or a motion-capture file (Motive CSV export,
+    TUM, generic CSV).
 
     The kind of file is recognised from its content.
     """
-    from markercl.dataset import DATASET_FILE
+    from markercl.dataset import is_dataset_file
+    from markercl.ros._bag import is_bag_path
 
-    if path.is_dir() or path.name == DATASET_FILE:
+    if is_dataset_file(path) or (path.is_dir() and not is_bag_path(path)):
         _dataset(path)
+        return
+    if is_bag_path(path):
+        from markercl.ros import bag_topics, format_topics
+
+        click.echo(format_topics(bag_topics(path)))
         return
     for line in _file_lines(path):
         click.echo(line)
@@ -50,7 +58,7 @@ def _file_lines(path: Path) -> list[str]:
 
 def _dataset(path: Path) -> None:
     from markercl.dataset import load_dataset
-    from markercl.frames import pair_frames
+    from markercl.frames import DatasetSource
 
     ds = load_dataset(path)
     click.echo(f"dataset: {ds.path}")
@@ -58,13 +66,19 @@ def _dataset(path: Path) -> None:
         click.echo(f"  {ds.description}")
     for src in (ds.a, ds.b):
         click.echo(f"{src.rig!r}")
-        which = f" (camera {src.camera_name!r})" if src.camera_name is not None else ""
-        click.echo(f"  calibration: {src.camera_file}{which}")
+        click.echo(f"  calibration: {src.camera_source}")
         size = f", {src.image_size[0]}x{src.image_size[1]}" if src.image_size is not None else ""
-        click.echo(f"  images: {src.images}{size}")
+        if src.is_bag:
+            stamp = "" if src.stamp == "header" else f", frames timed by {src.stamp} time"
+            click.echo(f"  images: {src.images}: {src.image_topic}{size}{stamp}")
+        else:
+            click.echo(f"  images: {src.images}{size}")
         if src.mocap_body:
             click.echo(f"  mocap body: {src.mocap_body}")
-    click.echo(f"frames: {pair_frames(ds).summary()}")
+    source = DatasetSource(ds)
+    click.echo(f"frames: {source.report.summary()}")
+    if source.error is not None:
+        click.echo(f"WARNING: {source.error}")
     if ds.groundtruth:
         click.echo(f"ground truth: {ds.groundtruth}")
     if ds.mocap:

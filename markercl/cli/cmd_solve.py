@@ -95,7 +95,9 @@ def _sequence_options(lag, max_gap, motion_noise, smoother):
     "-o",
     type=click.Path(path_type=Path),
     default=None,
-    help="Output file. Default: poses.csv (or poses.tum with --format tum) in the current folder.",
+    help="Output file. Default: poses.csv (or poses.tum with --format tum) in the current folder. A .mcap, .db3 "
+    "(ROS 2) or .bag (ROS 1) file is a poses bag (PoseWithCovarianceStamped), with the CSV of every row beside it "
+    "(poses.mcap -> poses.csv).",
 )
 @click.option(
     "--format",
@@ -171,6 +173,18 @@ def _sequence_options(lag, max_gap, motion_noise, smoother):
     show_default=True,
     help="--sequence: GTSAM's iSAM2 fixed-lag smoother (auto: when gtsam is installed) or scipy least_squares.",
 )
+@click.option(
+    "--pose-topic",
+    default="/markercl/pose",
+    show_default=True,
+    help="With a poses bag (--out poses.mcap): the topic of the poses.",
+)
+@click.option(
+    "--frame-id",
+    default="rig_a_camera",
+    show_default=True,
+    help="With a poses bag: header.frame_id of the poses (rig A's camera frame).",
+)
 @detector_options
 @click.option("--resume", is_flag=True, help="Continue an interrupted run; finished frames are not redone.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
@@ -193,6 +207,8 @@ def command(
     max_gap,
     motion_noise,
     smoother,
+    pose_topic,
+    frame_id,
     threshold,
     centroid,
     rules,
@@ -205,20 +221,29 @@ def command(
 ):
     """Estimate the pose of rig B in rig A's frame for every frame pair of DATASET.
 
-    DATASET is a folder with dataset.yaml (docs/datasets.md). Every frame pair
+    DATASET is a folder with dataset.yaml, or the YAML file itself (docs/datasets.md); its
+    images may be folders, videos or ROS bags (docs/ros.md). Every frame pair
     gets one output row; failed frames get a status instead of a pose
     (docs/solve.md). The run streams its rows to OUT.partial and renames it at
     the end, so an interrupted run keeps what it wrote and --resume continues it.
     """
     from markercl.cli._progress import progress_bar
     from markercl.dataset import load_dataset
+    from markercl.errors import MarkerclError
     from markercl.io.centroids import read_centroids
     from markercl.io.files import check_output_file
     from markercl.io.stream import partial_path
-    from markercl.pipeline import SolveOptions, solve_dataset
+    from markercl.pipeline import SolveOptions, bag_output, solve_dataset
 
     if out is None:
         out = Path("poses.tum" if fmt == "tum" else "poses.csv")
+    bag_out, csv_out = bag_output(out)
+    if bag_out is not None:
+        if fmt != "csv":
+            raise click.BadParameter(
+                "a poses bag is written beside its poses CSV: leave out --format tum", param_hint="'--out'"
+            )
+        check_output_file(csv_out, "--out (its CSV)")
     check_output_file(out, "--out")  # before any work
     if rrd is not None:
         check_output_file(rrd, "--rrd")
@@ -263,14 +288,21 @@ def command(
                 overwrite=overwrite,
                 logger=watch,
                 progress=progress,
+                pose_topic=pose_topic,
+                frame_id=frame_id,
             )
     except KeyboardInterrupt:
         click.echo(
-            f"\ninterrupted: the frames finished so far are kept in {partial_path(Path(out))}; run the "
+            f"\ninterrupted: the frames finished so far are kept in {partial_path(csv_out)}; run the "
             "same command with --resume to continue",
             err=True,
         )
         raise SystemExit(130) from None
+    except MarkerclError as exc:
+        done = getattr(exc, "summary", None)  # a damaged bag: what was read is written; say what, then why not more
+        if done is not None and not quiet:
+            click.echo(done.text(), err=True)
+        raise
     finally:
         if rerun is not None:
             for w in rerun.close():

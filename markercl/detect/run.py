@@ -30,7 +30,7 @@ from markercl.detect.blobs import DetectorConfig
 from markercl.detect.pair import detect_pair
 from markercl.detect.select import LedSelection
 from markercl.frameloop import run_frames
-from markercl.frames import DatasetSource, FrameReadError, SourceFrame
+from markercl.frames import FrameReadError, SourceFrame, open_source
 from markercl.io.centroids import CENTROID_COLUMNS, centroid_rows
 from markercl.io.files import atomic_write_text
 from markercl.io.stream import RowStream, RunOutput, partial_path
@@ -184,6 +184,8 @@ def detect_dataset(
     Raises:
         MarkerclError: ``out`` exists (without ``overwrite``); the dataset cannot be paired; an
             interrupted run exists (without ``resume`` or ``overwrite``) or had other settings.
+        BagError: a bag of the dataset is damaged part way: raised after the frames before the
+            damage were detected and written (``exc.summary`` is the :class:`DetectSummary`).
     """
     out = Path(out)
     run = RunOutput(
@@ -194,7 +196,7 @@ def detect_dataset(
         finished_final="is a finished run: there is nothing to resume (pass --overwrite to redo it)",
     )
     t0 = time.perf_counter()
-    source = DatasetSource(ds)
+    source = open_source(ds)  # image folders, videos or ROS bags
     run.start()
     ledger_path = _ledger_path(out)
     if not run.continuing:
@@ -235,7 +237,7 @@ def detect_dataset(
         atomic_write_text(report, ledger.path.read_text(encoding="utf-8"))
     ledger.path.unlink()
     run.done()
-    return DetectSummary(
+    summary = DetectSummary(
         out=out,
         n_frames=len(source),
         statuses=statuses,
@@ -245,6 +247,10 @@ def detect_dataset(
         pairing=source.report.summary(),
         roi_frames=counts["roi"],
     )
+    if source.error is not None:  # a damaged bag: the frames before the damage are written
+        source.error.summary = summary
+        raise source.error
+    return summary
 
 
 def _data_lines(path: Path):

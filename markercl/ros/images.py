@@ -46,6 +46,7 @@ __all__ = [
     "BagImage",
     "decode_image",
     "iter_images",
+    "first_image_size",
     "RAW_ENCODINGS",
     "IMAGE_TYPES",
 ]
@@ -232,10 +233,13 @@ def decode_image(msg: ImageMessage, *, bayer: str = "bgr") -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------- reading
-def _message_from(bag: Bag, topic: str, msgtype: str, log_ns: int, raw: bytes, stamp: str) -> ImageMessage:
+def _message_from(
+    bag: Bag, topic: str, msgtype: str, log_ns: int, raw: bytes, stamp: str, decoded=None
+) -> ImageMessage:
+    """The :class:`ImageMessage` of one raw message (``decoded``: the message already deserialised)."""
     compressed = normalize_type(msgtype) == "sensor_msgs/msg/CompressedImage"
     try:
-        m = bag.deserialize(raw, msgtype)
+        m = bag.deserialize(raw, msgtype) if decoded is None else decoded
         t = stamp_ns(m.header.stamp) if stamp == "header" else int(log_ns)
         if compressed:
             return ImageMessage(
@@ -281,6 +285,9 @@ class ImageIndex:
         warnings: duplicate or zero stamps, stamps that go back in time.
         error: a damaged bag: the message of the :class:`BagError` the index pass ended with
             (the index then holds the messages before the damage), else "".
+        damage: that :class:`BagError` itself (None if the bag read to its end).
+        camera_info_warnings: what the camera_info topics checked in the same pass say
+            (:meth:`ImageStream.index` with ``camera_info``): later messages that differ.
     """
 
     bag: Path
@@ -293,6 +300,8 @@ class ImageIndex:
     encoding: str = ""
     warnings: tuple[str, ...] = ()
     error: str = ""
+    damage: BagError | None = None
+    camera_info_warnings: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
@@ -315,21 +324,36 @@ class ImageStream:
         topics: image topics (``Image`` or ``CompressedImage``); two rigs in one bag are read
             in one pass.
         stamp: ``"header"`` (default) or ``"receive"``: which time names a frame.
+        camera_info: ``sensor_msgs/CameraInfo`` topics to check in the index pass (their later
+            messages against the first: a recalibration during the recording is a warning in
+            :attr:`ImageIndex.camera_info_warnings`), so that the bag is read once for both.
 
     Raises:
         BagError: a topic is not in the bag (the message lists the topics there are with their
             types and counts) or is not an image topic.
     """
 
-    def __init__(self, path: str | os.PathLike, topics: Sequence[str], *, stamp: str = "header"):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        topics: Sequence[str],
+        *,
+        stamp: str = "header",
+        camera_info: Sequence[str] = (),
+    ):
+        from markercl.ros.camera_info import CAMERA_INFO_TYPE
+
         if stamp not in ("header", "receive"):
             raise ValueError(f"stamp must be 'header' or 'receive', got {stamp!r}")
         self.path = Path(path)
         self.topics = list(dict.fromkeys(topics))
         self.stamp = stamp
+        self.camera_info = list(dict.fromkeys(camera_info))
         with open_bag(self.path) as bag:
             for t in self.topics:
                 bag.connections(t, IMAGE_TYPES, what="image topic")
+            for t in self.camera_info:
+                bag.connections(t, (CAMERA_INFO_TYPE,), what="camera_info topic")
             self.types = {t: bag.topic_types()[t] for t in self.topics}
             self.notes = list(bag.notes)
         self._index: dict[str, ImageIndex] | None = None
@@ -343,14 +367,23 @@ class ImageStream:
         """
         if self._index is not None:
             return self._index
+        from markercl.ros.camera_info import CAMERA_INFO_TYPE, CameraInfoChecker
+
         stamps: dict[str, list[int]] = {t: [] for t in self.topics}
         logs: dict[str, list[int]] = {t: [] for t in self.topics}
         first: dict[str, ImageMessage] = {}
         error = ""
+        damage: BagError | None = None
         with open_bag(self.path) as bag:
             conns = [c for t in self.topics for c in bag.connections(t, IMAGE_TYPES)]
+            checkers = {t: CameraInfoChecker(bag, t) for t in self.camera_info}
+            conns += [c for t in self.camera_info for c in bag.connections(t, (CAMERA_INFO_TYPE,))]
             try:
                 for conn, log_ns, raw in bag.messages(conns):
+                    chk = checkers.get(conn.topic)
+                    if chk is not None:
+                        chk.add(conn.msgtype, raw)
+                        continue
                     t = self._header_time(bag, conn.msgtype, raw, log_ns)
                     stamps[conn.topic].append(t)
                     logs[conn.topic].append(int(log_ns))
@@ -359,19 +392,21 @@ class ImageStream:
                         if not m.error:
                             first[conn.topic] = m
             except BagError as exc:
-                error = str(exc)
+                error, damage = str(exc), exc
             if not error:  # messages the reader skipped without an error (a damaged record in a chunk)
                 counts = bag.topic_counts()
                 short = [(t, counts[t], len(stamps[t])) for t in self.topics if 0 < len(stamps[t]) < counts.get(t, 0)]
                 short += [(t, counts[t], 0) for t in self.topics if not stamps[t] and counts.get(t, 0)]
                 if short:
-                    error = str(
-                        BagError(
-                            self.path,
-                            "damaged: "
-                            + "; ".join(f"its index lists {n} messages on {t}, {m} could be read" for t, n, m in short),
-                        )
+                    last = max((lg[-1] for lg in logs.values() if lg), default=None)
+                    damage = BagError(
+                        self.path,
+                        "damaged: "
+                        + "; ".join(f"its index lists {n} messages on {t}, {m} could be read" for t, n, m in short)
+                        + f" (a record skipped inside the bag; last message read received at {format_time_ns(last)})",
                     )
+                    error = str(damage)
+            ci_warnings = tuple(c.result().warning for c in checkers.values() if c.first is not None and c.n_differ)
         out = {}
         for t in self.topics:
             s = np.array(stamps[t], dtype=np.int64)
@@ -381,16 +416,30 @@ class ImageStream:
             w, h, enc = (0, 0, "") if f is None else (f.width, f.height, f.encoding)
             if f is not None and f.compressed:
                 w = h = 0
-            out[t] = ImageIndex(self.path, t, self.types[t], s, lg, w, h, enc, tuple(warns), error)
+            out[t] = ImageIndex(self.path, t, self.types[t], s, lg, w, h, enc, tuple(warns), error, damage, ci_warnings)
         self._index = out
         return out
 
     def _header_time(self, bag: Bag, msgtype: str, raw: bytes, log_ns: int) -> int:
         if self.stamp == "receive":
             return int(log_ns)
+        return self._time_of(self._deserialize(bag, msgtype, raw), log_ns)
+
+    @staticmethod
+    def _deserialize(bag: Bag, msgtype: str, raw: bytes):
+        """The message, or None if it does not deserialise (its frame then reports the problem)."""
         try:
-            return stamp_ns(bag.deserialize(raw, msgtype).header.stamp)
+            return bag.deserialize(raw, msgtype)
         except Exception:  # a malformed message keeps its receive time; decoding it reports the problem
+            return None
+
+    def _time_of(self, decoded, log_ns: int) -> int:
+        """The frame time of a deserialised message (its receive time if it did not deserialise)."""
+        if self.stamp == "receive" or decoded is None:
+            return int(log_ns)
+        try:
+            return stamp_ns(decoded.header.stamp)
+        except Exception:  # no usable header: as a malformed message
             return int(log_ns)
 
     # -- streaming
@@ -468,12 +517,13 @@ class ImageStream:
                 except BagError as exc:  # yield what was read before the damage, then report it
                     exhausted, damage = True, exc
                     continue
-                t = self._header_time(bag, conn.msgtype, raw, log_ns)
+                decoded = self._deserialize(bag, conn.msgtype, raw)
+                t = self._time_of(decoded, log_ns)
                 k = (conn.topic, t)
                 if k not in rank or k in seen or rank[k] < i:
                     continue
                 seen.add(k)
-                buffer[k] = _message_from(bag, conn.topic, conn.msgtype, log_ns, raw, self.stamp)
+                buffer[k] = _message_from(bag, conn.topic, conn.msgtype, log_ns, raw, self.stamp, decoded)
                 if len(buffer) > max_buffered:
                     far = max(buffer, key=rank.__getitem__)
                     if far != key:
@@ -559,3 +609,31 @@ def iter_images(
             yield BagImage(m.stamp_ns, None, status, str(exc), m.log_ns)
             continue
         yield BagImage(m.stamp_ns, img, "ok", "", m.log_ns)
+
+
+def first_image_size(path: str | os.PathLike, topic: str, *, stamp: str = "header") -> tuple[int, int] | None:
+    """``(width, height)`` of the first of a topic's first three images that decodes, or None.
+
+    Reads only the start of the topic (for ``dataset.yaml`` loading: the image size of a
+    calibration that gives none, and the check of one that does).
+
+    Raises:
+        BagError: no such image topic (the message lists the bag's topics).
+    """
+    from contextlib import closing
+
+    from markercl.frames import FrameReadError
+
+    with closing(ImageStream(path, [topic], stamp=stamp).messages()) as it:
+        try:
+            for k, m in enumerate(it):
+                try:
+                    img = decode_image(m)
+                except FrameReadError:
+                    if k >= 2:
+                        return None
+                    continue
+                return int(img.shape[1]), int(img.shape[0])
+        except BagError:
+            return None
+    return None

@@ -95,11 +95,13 @@ class PoseBagWriter:
         path: ``.mcap`` or ``.db3`` (one ROS 2 storage file) or ``.bag`` (ROS 1).
         topic: the topic (default ``/markercl/pose``).
         frame_id: ``header.frame_id`` (default ``rig_a_camera``).
-        statuses: the row statuses whose pose is written (default ``ok`` only: a message on the
-            topic is a pose a consumer may use; ``ill_conditioned`` and the other statuses that
-            keep an estimate stay in the CSV). ``None`` writes every row with a finite pose.
+        statuses: the row statuses whose pose is written (default ``ok`` and ``partial``, as
+            :data:`markercl.pipeline.BAG_STATUSES`: a message on the topic is a pose a consumer
+            may use; ``ill_conditioned`` and the other statuses that keep an estimate stay in the
+            CSV). ``None`` writes every row with a finite pose.
         resume: continue the journal of an interrupted run (rows of frames already there are
-            not written twice).
+            not written twice); without a journal (a finished run), the poses of the existing
+            bag's topic are kept and the new ones added.
 
     The caller keeps the CSV (every row, with its status); this writer skips rows without a
     pose, with another status, or without a timestamp (counted in :attr:`skipped`).
@@ -111,7 +113,7 @@ class PoseBagWriter:
         *,
         topic: str = POSE_TOPIC,
         frame_id: str = POSE_FRAME_ID,
-        statuses: Collection[str] | None = ("ok",),
+        statuses: Collection[str] | None = ("ok", "partial"),
         resume: bool = False,
     ):
         from markercl.ros._bag import require_rosbags
@@ -132,10 +134,31 @@ class PoseBagWriter:
         if resume and self.journal.exists():
             self._recover()
         else:
+            seed = self._seed_rows() if resume and self.path.exists() else []
             with open(self.journal, "w", newline="", encoding="utf-8") as f:
-                csv.writer(f, lineterminator="\n").writerow(_JOURNAL_HEADER)
+                w = csv.writer(f, lineterminator="\n")
+                w.writerow(_JOURNAL_HEADER)
+                w.writerows(seed)
+            self.done = {r[0] for r in seed}
+            self.written = len(seed)
         self._f = open(self.journal, "a", newline="", encoding="utf-8")
         self._w = csv.writer(self._f, lineterminator="\n")
+
+    def _seed_rows(self) -> list[list[str]]:
+        """Journal rows of the poses already in the bag (resuming a finished run): frames named by
+        their stamps, the covariance as written (ROS order)."""
+        pm = read_pose_messages(self.path, self.topic)
+        rows = []
+        for k in range(len(pm.stamp_ns)):
+            c = pm.covariance[k]
+            if np.all(np.isfinite(c)):
+                c = covariance_to_ros(c)
+            else:
+                c = np.zeros((6, 6))
+                c[0, 0] = -1.0
+            vals = [*pm.t_ab[k], *pm.quat_xyzw[k], *c.reshape(36)]
+            rows.append([str(int(pm.stamp_ns[k])), str(int(pm.stamp_ns[k]))] + [repr(float(v)) for v in vals])
+        return rows
 
     def _recover(self) -> None:
         data = self.journal.read_bytes().decode("utf-8", errors="replace")
@@ -201,6 +224,8 @@ class PoseBagWriter:
                 if len(row) == len(_JOURNAL_HEADER):
                     rows.append((int(row[1]), row))
         rows.sort(key=lambda x: x[0])
+        seen: set[int] = set()
+        rows = [r for r in rows if not (r[0] in seen or seen.add(r[0]))]  # one pose per stamp, the first
         with BagWriter(self.path, overwrite=True) as bw:
             for t_ns, row in rows:
                 v = [float(x) for x in row[2:]]
