@@ -16,12 +16,27 @@ _ASSOC = ("interpolate", "nearest", "space")
 @click.option(
     "--body-b",
     metavar="NAME",
-    help="Rigid body on rig B (required for a Motive export, unless MOCAP is a dataset that names it).",
+    help="Rigid body on rig B (required for a Motive export or a ROS bag, unless MOCAP is a dataset that names "
+    "it). In a bag: a PoseStamped, TransformStamped or Odometry topic, or tf:CHILD_FRAME.",
 )
 @click.option(
     "--body-a",
     metavar="NAME",
     help="Rigid body on rig A, when it is tracked too (else A is static in the mocap world).",
+)
+@click.option(
+    "--pose-topic",
+    default="/markercl/pose",
+    show_default=True,
+    help="When POSES is a poses bag: its topic.",
+)
+@click.option(
+    "--statuses",
+    default="ok,partial",
+    show_default=True,
+    metavar="LIST",
+    help="The POSES rows evaluated, by status (partial: solve --sequence frames with 1-3 LEDs); the errors of "
+    "each status are also reported apart.",
 )
 @click.option(
     "--out",
@@ -117,6 +132,8 @@ def command(
     mocap,
     body_b,
     body_a,
+    pose_topic,
+    statuses,
     out,
     align,
     alignment_path,
@@ -133,14 +150,16 @@ def command(
     spawn,
     connect_addr,
 ):
-    """Evaluate POSES (a `markercl solve` CSV or a TUM file) against MOCAP.
+    """Evaluate POSES (a `markercl solve` CSV, a TUM file or a poses bag) against MOCAP.
 
     MOCAP is an OptiTrack Motive CSV export (name the bodies with --body-b and,
-    if rig A is tracked too, --body-a), a generic CSV or TUM trajectory, a poses
+    if rig A is tracked too, --body-a), a ROS bag (bodies: pose topics or
+    tf:CHILD_FRAME; docs/ros.md), a generic CSV or TUM trajectory, a poses
     CSV of ground truth (e.g. the simulator's groundtruth.csv, with --align none),
     or a dataset (folder or dataset.yaml) whose mocap file and rigs.X.mocap_body
-    are used. Rows of POSES whose status is not ok are counted, not evaluated.
-    Errors are shown and written in mm and degrees. See docs/evaluation.md.
+    are used. Rows of POSES whose status is ok or partial are evaluated (--statuses),
+    the others counted. Errors are shown and written in mm and degrees. See
+    docs/evaluation.md.
     """
     from markercl.errors import NotSupportedError
     from markercl.evaluation.pipeline import check_evaluation_output, evaluate_files, resolve_mocap, write_evaluation
@@ -148,6 +167,9 @@ def command(
 
     if tolerance_s <= 0:
         raise click.BadParameter("must be positive", param_hint="--tolerance")
+    wanted = tuple(dict.fromkeys(x.strip() for x in statuses.split(",") if x.strip()))
+    if not wanted:
+        raise click.BadParameter("name at least one status, e.g. ok,partial", param_hint="--statuses")
     if max_time_offset_s is not None and (max_time_offset_s <= 0 or not estimate_offset):
         raise click.BadParameter(
             "must be positive, and only with --estimate-time-offset", param_hint="--max-time-offset"
@@ -176,6 +198,8 @@ def command(
         estimate_offset=estimate_offset,
         max_time_offset_s=max_time_offset_s,
         robust=not no_robust,
+        pose_topic=pose_topic,
+        statuses=wanted,
     )
     click.echo(result.summary())
     written = write_evaluation(

@@ -34,6 +34,12 @@ def _opt(field: str) -> str:
     help="Write cam_a.yaml/cam_b.yaml here instead of OUT (dataset.yaml points to them).",
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
+@click.option(
+    "--bag",
+    is_flag=True,
+    help="Also write the dataset as one ROS 2 bag, OUT/recording.mcap (mono8 images, camera_info, the mocap "
+    "bodies as PoseStamped), with OUT/dataset_bag.yaml to solve it (docs/ros.md). Needs markercl[ros].",
+)
 # cameras
 @click.option("--resolution", metavar="WxH", help="Image size of the generated cameras [1600x1200].")
 @click.option("--fov", type=float, default=75.0, show_default=True, help="Diagonal field of view, degrees.")
@@ -255,6 +261,7 @@ def command(
     overwrite,
     calib_dir,
     quiet,
+    bag,
     resolution,
     fov,
     distortion,
@@ -316,6 +323,7 @@ def command(
     images, timestamps, groundtruth.csv (true pose of B in A per frame),
     truth_centroids.csv, mocap.csv (OptiTrack Motive) and mocap_truth.yaml.
     Defaults follow the experiments of Dugas et al. (Section 4).
+    With --bag, also recording.mcap and dataset_bag.yaml (the same data as a ROS 2 bag).
     docs/simulator.md describes the model and every option.
     """
     from markercl.io.files import check_output_folder
@@ -323,6 +331,10 @@ def command(
     from markercl.sim.scene import SimConfig, SimOptionError, parse_floats, parse_resolution
 
     check_output_folder(out, "OUT")  # before any rendering
+    if bag:
+        from markercl.ros import require_rosbags
+
+        require_rosbags()  # before any rendering: a missing extra is one line
     if calib_dir is not None:
         check_output_folder(calib_dir, "--calib-dir")
 
@@ -402,3 +414,12 @@ def command(
         opt = "--calib" if calib is not None and exc.option in ("calib_a", "calib_b") else _opt(exc.option)
         raise click.BadParameter(exc.problem, param_hint=f"'{opt}'") from None
     click.echo(result.summary())
+    if bag:
+        from markercl.sim.bag import write_simulation_bag
+
+        def bag_progress(done, total):
+            if not quiet and (done == total or done % max(1, total // 10) == 0):
+                click.echo(f"  {done}/{total} frame pairs into the bag", err=True)
+
+        written = write_simulation_bag(out, Path(out) / "recording.mcap", overwrite=overwrite, progress=bag_progress)
+        click.echo(written.summary())

@@ -10,6 +10,17 @@ The pipeline (``docs/evaluation.md``): optional clock-offset estimation ->
 time association (or, for ``--association space``, nearest positions after an
 ``icp``/``none``/file alignment) -> alignment ``T_ab = X M Y`` -> per-frame
 position and orientation errors -> statistics.
+
+Rows evaluated: those with a pose whose status is in ``statuses`` (default
+:data:`EVALUATED_STATUSES`: ``ok`` and ``partial``, the smoothed poses ``solve --sequence``
+gives frames with 1-3 LEDs). The alignment is fitted on the ``ok`` rows alone when there are
+enough of them (the others are evaluated against it, not fitted to), and the errors are also
+given per status, so that the cost of hidden LEDs is seen.
+
+POSES and MOCAP may be ROS bags (``docs/ros.md``): POSES the poses bag ``markercl solve
+--out poses.mcap`` writes (its topic, ``/markercl/pose`` by default), MOCAP a bag whose pose
+topics or ``/tf`` frames are the bodies (``--body-b /vrpn_client_node/RigB/pose``,
+``--body-b tf:RigB``).
 """
 
 from __future__ import annotations
@@ -53,7 +64,21 @@ from markercl.io.files import atomic_write_text
 from markercl.io.mocap import BodyTrajectory, read_mocap
 from markercl.io.poses import PoseTable, format_float, read_poses
 
-__all__ = ["EvaluationResult", "evaluate", "evaluate_files", "write_evaluation", "ALIGN_CHOICES", "ASSOCIATION_CHOICES"]
+__all__ = [
+    "EvaluationResult",
+    "evaluate",
+    "evaluate_files",
+    "write_evaluation",
+    "read_estimates",
+    "read_body",
+    "ALIGN_CHOICES",
+    "ASSOCIATION_CHOICES",
+    "EVALUATED_STATUSES",
+]
+
+#: the POSES rows evaluated by default: ``ok`` (four LEDs) and ``partial`` (``solve --sequence``:
+#: a smoothed pose of a frame with 1-3 LEDs)
+EVALUATED_STATUSES = ("ok", "partial")
 
 ALIGN_CHOICES = ("auto",) + METHODS
 #: The units of what ``markercl evaluate`` shows and writes (``metrics.json``, ``errors.csv``, figures);
@@ -95,6 +120,10 @@ class EvaluationResult:
             whole mocap trajectory of rig B's camera mapped into rig A's frame (for
             plots and logging).
         poses_source, mocap_source, body_b, body_a: where it came from.
+        frame_status: ``(K,)`` the POSES status of each evaluated frame (``ok``, ``partial``, ...).
+        fit_statuses: the statuses of the rows the alignment was fitted on (``("ok",)`` when
+            the ``ok`` rows were enough; every evaluated status otherwise; ``()`` for an
+            alignment not fitted here).
     """
 
     status: str
@@ -122,11 +151,23 @@ class EvaluationResult:
     mocap_source: str | None = None
     body_b: str | None = None
     body_a: str | None = None
+    frame_status: tuple = ()
+    fit_statuses: tuple = ()
 
     @property
     def n_frames(self) -> int:
         """Frames evaluated."""
         return int(self.row.shape[0])
+
+    def by_status(self) -> dict[str, tuple[ErrorStats, ErrorStats]]:
+        """``{status: (position stats, orientation stats)}`` of the evaluated frames of each status
+        (metres, radians), in the order ``ok``, ``partial``, then the others."""
+        st = np.array(self.frame_status if len(self.frame_status) == self.n_frames else ["ok"] * self.n_frames)
+        order = sorted(set(st.tolist()), key=lambda x: (x != "ok", x != "partial", x))
+        return {
+            k: (error_stats(self.position_error_m[st == k]), error_stats(self.orientation_error_rad[st == k]))
+            for k in order
+        }
 
     def notes(self) -> list[str]:
         """Warnings about the result itself: the alignment's, and errors too large to be the estimator's
@@ -161,6 +202,15 @@ class EvaluationResult:
             "orientation_error_deg": self.orientation.scaled(math.degrees(1.0)).to_dict()
             if self.orientation.n
             else None,
+            "by_status": {
+                k: {
+                    "n_frames": pos.n,
+                    "position_error_mm": pos.scaled(1e3).to_dict(),
+                    "orientation_error_deg": rot.scaled(math.degrees(1.0)).to_dict() if rot.n else None,
+                }
+                for k, (pos, rot) in self.by_status().items()
+            },
+            "alignment_fitted_on": list(self.fit_statuses),
             "alignment": self.alignment.to_dict(),
             "association": self.association.to_dict(),
             "time_offset": None if self.time_offset is None else self.time_offset.to_dict(),
@@ -199,6 +249,20 @@ class EvaluationResult:
                 f"orientation error [deg]: mean {r.mean:.3f}  median {r.median:.3f}  "
                 f"rmse {r.rmse:.3f}  p95 {r.p95:.3f}  max {r.max:.3f}"
             )
+        groups = self.by_status()
+        if len(groups) > 1:  # the rows of each status apart: what the hidden LEDs cost
+            for k, (pos, rot) in groups.items():
+                pm = pos.scaled(1e3)
+                text = (
+                    f"  {k} ({pos.n} frames): position [mm] mean {pm.mean:.3f}  median {pm.median:.3f}  "
+                    f"rmse {pm.rmse:.3f}"
+                )
+                if rot.n:
+                    rd = rot.scaled(math.degrees(1.0))
+                    text += f"; orientation [deg] mean {rd.mean:.3f}  median {rd.median:.3f}  rmse {rd.rmse:.3f}"
+                lines.append(text)
+            if self.fit_statuses:
+                lines.append(f"  (alignment fitted on the {', '.join(self.fit_statuses)} rows)")
         for w in self.notes():
             lines.append(f"note: {w}")
         return "\n".join(lines)
@@ -243,16 +307,29 @@ def _no_association_error(poses: PoseTable, mocap_b: BodyTrajectory, assoc: Asso
 
 
 class _Fitter:
-    """Associates the estimates with the mocap at a clock offset and fits the alignment there."""
+    """Associates the estimates with the mocap at a clock offset and fits the alignment there.
 
-    def __init__(self, poses, mocap_b, mocap_a, method, alignment, reference, association, tolerance_s, robust):
+    ``fit_rows`` (N,) marks the rows the alignment is fitted on when they are enough (the ``ok``
+    rows; the other evaluated rows are then evaluated against it, not fitted to); ``None``: all.
+    """
+
+    def __init__(
+        self, poses, mocap_b, mocap_a, method, alignment, reference, association, tolerance_s, robust, fit_rows=None
+    ):
         self.poses, self.mocap_b, self.mocap_a = poses, mocap_b, mocap_a
         self.method, self.alignment, self.reference = method, alignment, reference
         self.association, self.tolerance_s, self.robust = association, tolerance_s, robust
         self.ok_rows = np.flatnonzero(poses.ok)
+        if fit_rows is not None:
+            fit_rows = fit_rows & poses.ok
+            if bool(np.all(fit_rows[self.ok_rows])) or not np.any(fit_rows):
+                fit_rows = None  # every evaluated row is a fit row, or none is: fit on all
+        self.fit_rows = fit_rows
         self.R_est = poses.R_ab
         self.ref_path = relative_trajectory(mocap_b, mocap_a, tolerance_s=tolerance_s)
         self._fits: dict[float, tuple[Association, Alignment]] = {}
+        # id(alignment) -> the association's rows it was fitted on (None: all of them), when fitted on fit_rows
+        self.subset: dict[int, np.ndarray | None] = {}
 
     def associate(self, offset: float) -> Association:
         a = associate(
@@ -268,24 +345,46 @@ class _Fitter:
         return a
 
     def fit(self, assoc: Association | None) -> Alignment:
+        """The alignment, on the ``fit_rows`` when they alone can fix it, else on every evaluated row."""
+        if self.fit_rows is not None and self.method in ("handeye", "umeyama", "icp"):
+            sel = None if assoc is None or self.method == "icp" else self.fit_rows[assoc.index]
+            if sel is None or 0 < int(sel.sum()) < sel.size:
+                try:
+                    al = self._fit(assoc, sel, True)
+                    self.subset[id(al)] = sel
+                    return al
+                except GeometryError:
+                    pass  # too few ok rows for this alignment: every evaluated row
+        return self._fit(assoc, None, False)
+
+    def fitted_on_subset(self, al: Alignment) -> bool:
+        """Whether ``al`` was fitted on the ``fit_rows`` only."""
+        return id(al) in self.subset
+
+    def _fit(self, assoc: Association | None, sel: np.ndarray | None, on_fit_rows: bool) -> Alignment:
         if self.method == "file":
             return self.alignment
         if self.method == "none":
             return identity_alignment(self.reference)
         if self.method == "icp":
-            return fit_icp(self.ref_path.t_w_body, self.poses.t_ab[self.ok_rows], reference=self.reference)
+            rows = np.flatnonzero(self.fit_rows) if on_fit_rows else self.ok_rows
+            return fit_icp(self.ref_path.t_w_body, self.poses.t_ab[rows], reference=self.reference)
+        use = slice(None) if sel is None else sel
+        idx = assoc.index[use]
         try:
             if self.method == "handeye":
                 return fit_handeye(
-                    assoc.R_ref_bodyb,
-                    assoc.t_ref_bodyb,
-                    self.R_est[assoc.index],
-                    self.poses.t_ab[assoc.index],
+                    assoc.R_ref_bodyb[use],
+                    assoc.t_ref_bodyb[use],
+                    self.R_est[idx],
+                    self.poses.t_ab[idx],
                     reference=self.reference,
                     robust=self.robust,
                 )
-            return fit_umeyama(assoc.t_ref_bodyb, self.poses.t_ab[assoc.index], reference=self.reference)
+            return fit_umeyama(assoc.t_ref_bodyb[use], self.poses.t_ab[idx], reference=self.reference)
         except GeometryError as exc:
+            if sel is not None:
+                raise
             n_pose = int(self.poses.ok.sum())
             if assoc.n_associated >= n_pose:
                 raise
@@ -575,7 +674,9 @@ def _space_association(poses: PoseTable, ref_path: BodyTrajectory, t_track: np.n
     return assoc
 
 
-def _check_request(poses, mocap_b, mocap_a, align, alignment, association, estimate_offset) -> tuple[str, str, bool]:
+def _check_request(
+    poses, mocap_b, mocap_a, align, alignment, association, estimate_offset, statuses=("ok",)
+) -> tuple[str, str, bool]:
     """``(method, reference, has_orientation)``; the combinations that cannot work are refused."""
     if association not in ASSOCIATION_CHOICES:
         raise ValueError(f"association must be one of {ASSOCIATION_CHOICES}, got {association!r}")
@@ -605,11 +706,26 @@ def _check_request(poses, mocap_b, mocap_a, align, alignment, association, estim
         counts = Counter(f"status {s or '(empty)'}" if s != "ok" else "no pose" for s in poses.status)
         raise InputFileError(
             poses.source,
-            "no row has status ok and a pose, nothing to evaluate ("
+            f"no row has status {' or '.join(statuses)} and a pose, nothing to evaluate ("
             + ", ".join(f"{v} {k}" for k, v in counts.most_common())
             + ")",
         )
     return method, reference, has_q
+
+
+def _evaluable(poses: PoseTable, statuses) -> tuple[PoseTable, np.ndarray, list[str]]:
+    """``(table, fit_rows, original statuses)``: the table with status ``ok`` on every row of an
+    evaluated status (what the association and the fits take), the mask of the rows the alignment
+    is fitted on when they are enough (the ``ok`` rows), and each row's own status."""
+    statuses = tuple(statuses)
+    original = list(poses.status)
+    fit_rows = np.array([s == "ok" for s in original], dtype=bool)
+    if "ok" not in statuses:
+        fit_rows = np.array([s in statuses for s in original], dtype=bool)
+    if all(s == "ok" or s not in statuses for s in original):
+        return poses, fit_rows, original
+    table = replace(poses, status=["ok" if s in statuses else s for s in original])
+    return table, fit_rows, original
 
 
 def evaluate(
@@ -625,13 +741,14 @@ def evaluate(
     estimate_offset: bool = False,
     max_time_offset_s: float | None = None,
     robust: bool = True,
+    statuses=EVALUATED_STATUSES,
 ) -> EvaluationResult:
     """Evaluate estimated poses ``T_ab`` against motion capture (evo's ``main_ape.ape`` in spirit).
 
     Args:
-        poses: the estimates (a ``markercl solve`` CSV or a TUM file, read by
-            :func:`markercl.io.poses.read_poses`); rows whose status is not ``ok``
-            are counted, not evaluated.
+        poses: the estimates (a ``markercl solve`` CSV, a TUM file or a poses bag, read by
+            :func:`read_estimates`); rows whose status is not in ``statuses`` are counted,
+            not evaluated.
         mocap_b: rig B's rigid body in the mocap world, ``T_w_bodyb(t)`` (or the
             ground truth ``T_ab`` itself with ``align="none"``).
         mocap_a: rig A's rigid body when rig A moves; None when rig A is static
@@ -653,6 +770,9 @@ def evaluate(
         max_time_offset_s: half-width of that search around ``time_offset_s``
             (default: every offset where the recordings overlap by half).
         robust: robust hand-eye refinement.
+        statuses: the statuses of the rows evaluated (default ``ok`` and ``partial``); the
+            alignment is fitted on the ``ok`` rows when they alone can fix it, and the errors
+            of each status are also given apart (:meth:`EvaluationResult.by_status`).
 
     Returns:
         The :class:`EvaluationResult` (metres and radians).
@@ -663,8 +783,11 @@ def evaluate(
         MocapFormatError: no estimate could be associated (with the reasons).
         NotSupportedError: an option combination that cannot work.
     """
-    method, reference, has_q = _check_request(poses, mocap_b, mocap_a, align, alignment, association, estimate_offset)
-    fitter = _Fitter(poses, mocap_b, mocap_a, method, alignment, reference, association, tolerance_s, robust)
+    poses, fit_rows, row_status = _evaluable(poses, statuses)
+    method, reference, has_q = _check_request(
+        poses, mocap_b, mocap_a, align, alignment, association, estimate_offset, statuses
+    )
+    fitter = _Fitter(poses, mocap_b, mocap_a, method, alignment, reference, association, tolerance_s, robust, fit_rows)
     offset_est = None
     assoc = None
     if estimate_offset:
@@ -674,6 +797,11 @@ def evaluate(
         assoc, al = fitter.associate_and_fit(time_offset_s)
     else:
         al = fitter.fit(None)
+    subset = fitter.subset.get(id(al))
+    fit_statuses: tuple = ()
+    if method in ("handeye", "umeyama", "icp"):
+        rows = np.flatnonzero(fitter.fit_rows) if fitter.fitted_on_subset(al) else fitter.ok_rows
+        fit_statuses = tuple(sorted({row_status[i] for i in rows.tolist()}, key=lambda x: (x != "ok", x)))
     if method != "file":
         al = replace(
             al,
@@ -687,11 +815,16 @@ def evaluate(
     q_track = quat_xyzw_from_matrix(R_track) if ref_path.has_orientation else np.full((len(ref_path), 4), np.nan)
     if association == "space":
         assoc = _space_association(poses, ref_path, t_track, fitter.ok_rows, mocap_b.source)
-    return _result(poses, mocap_b, mocap_a, assoc, al, method, offset_est, ref_path, t_track, q_track)
+        subset = None
+    res = _result(poses, mocap_b, mocap_a, assoc, al, method, offset_est, ref_path, t_track, q_track, subset)
+    return replace(res, frame_status=tuple(row_status[i] for i in assoc.index.tolist()), fit_statuses=fit_statuses)
 
 
-def _result(poses, mocap_b, mocap_a, assoc, al, method, offset_est, ref_path, t_track, q_track) -> EvaluationResult:
-    """The per-frame errors and their statistics, packed read-only."""
+def _result(
+    poses, mocap_b, mocap_a, assoc, al, method, offset_est, ref_path, t_track, q_track, subset=None
+) -> EvaluationResult:
+    """The per-frame errors and their statistics, packed read-only. ``subset``: the association's
+    rows the alignment was fitted on (None: all); the others count as inliers (not fitted)."""
     idx = assoc.index
     R_true, t_true = al.apply(assoc.R_ref_bodyb, assoc.t_ref_bodyb)
     R_est = poses.R_ab[idx]
@@ -699,8 +832,14 @@ def _result(poses, mocap_b, mocap_a, assoc, al, method, offset_est, ref_path, t_
     e_pos = position_errors(t_est, t_true)
     e_rot = orientation_errors(R_est, R_true)
     inlier = np.ones(idx.size, dtype=bool)
-    if al.source == "estimated" and al.inlier is not None and al.inlier.shape == inlier.shape and method != "icp":
-        inlier = al.inlier.copy()
+    fitted = inlier if subset is None or subset.shape != inlier.shape else subset
+    if (
+        al.source == "estimated"
+        and al.inlier is not None
+        and al.inlier.shape == (int(fitted.sum()),)
+        and method != "icp"
+    ):
+        inlier[fitted] = al.inlier
     return EvaluationResult(
         status="ok",
         frame=tuple(poses.frame[i] for i in idx),
@@ -766,11 +905,12 @@ def resolve_mocap(mocap_path: str | os.PathLike, body_b: str | None = None, body
     Raises:
         DatasetError: a dataset without a ``mocap`` file.
     """
-    from markercl.dataset import DATASET_FILE, load_dataset
+    from markercl.dataset import is_dataset_file, load_dataset
     from markercl.errors import DatasetError
+    from markercl.ros._bag import is_bag_path
 
     p = Path(mocap_path)
-    if not (p.is_dir() or p.name == DATASET_FILE):
+    if is_bag_path(p) or not is_dataset_file(p):
         return MocapSource(p, body_b, body_a)
     ds = load_dataset(p)
     if ds.mocap is None:
@@ -783,6 +923,54 @@ def resolve_mocap(mocap_path: str | os.PathLike, body_b: str | None = None, body
     return MocapSource(ds.mocap, body_b or ds.b.mocap_body, body_a or ds.a.mocap_body, ds.path)
 
 
+def read_estimates(path: str | os.PathLike, pose_topic: str | None = None) -> PoseTable:
+    """POSES: a poses CSV, a TUM file, or a poses bag (``markercl solve --out poses.mcap``).
+
+    A bag is read from ``pose_topic`` (default ``/markercl/pose``;
+    ``PoseWithCovarianceStamped`` or ``PoseStamped``): frames named by their stamps in ns,
+    every message a row with a pose (the bag holds no status: evaluate the CSV beside it to
+    see its ``ok`` and ``partial`` rows apart).
+
+    Raises:
+        InputFileError: see :func:`markercl.io.poses.read_poses`; for a bag, an unknown topic
+            (listing the bag's topics) or a damaged bag (BagError).
+    """
+    from markercl.ros._bag import is_bag_path
+
+    if is_bag_path(path):
+        from markercl.ros import POSE_TOPIC, read_poses_bag
+
+        return read_poses_bag(path, pose_topic or POSE_TOPIC)
+    return read_poses(path)
+
+
+def read_body(path: str | os.PathLike, body: str | None, option: str = "--body-b") -> BodyTrajectory:
+    """One body's trajectory from a mocap file (:func:`markercl.io.mocap.read_mocap`) or a ROS bag.
+
+    In a bag, ``body`` is a pose topic (``PoseStamped``, ``TransformStamped``, ``Odometry``,
+    ``PoseWithCovarianceStamped``, ``PointStamped``) or ``tf:CHILD`` (``tf:PARENT/CHILD``)
+    (:func:`markercl.ros.read_bag_trajectory`).
+
+    Raises:
+        MocapFormatError: unreadable file, unknown body (the message lists those there are);
+            a bag without ``body`` (it lists the bag's pose topics and tf frames).
+    """
+    from markercl.ros._bag import is_bag_path
+
+    if not is_bag_path(path):
+        return read_mocap(path, body)
+    from markercl.ros import list_bag_bodies, read_bag_trajectory
+
+    if body is None:
+        names = list_bag_bodies(path)
+        raise MocapFormatError(
+            path,
+            f"a ROS bag: name rig B's body with {option} (a pose topic, or tf:CHILD_FRAME); "
+            f"bodies in this bag: {', '.join(names) if names else 'none'}",
+        )
+    return read_bag_trajectory(path, body)
+
+
 def evaluate_files(
     poses_path: str | os.PathLike,
     mocap_path: str | os.PathLike,
@@ -790,19 +978,23 @@ def evaluate_files(
     body_b: str | None = None,
     body_a: str | None = None,
     alignment_path: str | os.PathLike | None = None,
+    pose_topic: str | None = None,
     **options: object,
 ) -> EvaluationResult:
     """Read POSES and MOCAP (and a saved alignment) and :func:`evaluate` them.
 
     Args:
-        poses_path: a ``markercl solve`` poses CSV or a TUM file.
-        mocap_path: a Motive export, a generic CSV, TUM or poses CSV trajectory, or a
-            dataset whose ``mocap`` and ``rigs.X.mocap_body`` name the file and the bodies
+        poses_path: a ``markercl solve`` poses CSV, a TUM file or a poses bag (:func:`read_estimates`).
+        mocap_path: a Motive export, a generic CSV, TUM or poses CSV trajectory, a ROS bag, or
+            a dataset whose ``mocap`` and ``rigs.X.mocap_body`` name the file and the bodies
             (:func:`resolve_mocap`).
-        body_b, body_a: the rigid bodies of rig B and (when it moves) rig A.
+        body_b, body_a: the rigid bodies of rig B and (when it moves) rig A (for a bag: pose
+            topics or ``tf:CHILD``).
         alignment_path: a saved alignment to apply.
+        pose_topic: the topic of a poses bag (default ``/markercl/pose``).
         **options: those of :func:`evaluate` (``align``, ``association``, ``tolerance_s``,
-            ``time_offset_s``, ``estimate_offset``, ``max_time_offset_s``, ``robust``).
+            ``time_offset_s``, ``estimate_offset``, ``max_time_offset_s``, ``robust``,
+            ``statuses``).
 
     Returns:
         The :class:`EvaluationResult`.
@@ -812,13 +1004,13 @@ def evaluate_files(
             dataset without a mocap file (DatasetError); and those of :func:`evaluate`.
     """
     src = resolve_mocap(mocap_path, body_b, body_a)
-    poses = read_poses(poses_path)
+    poses = read_estimates(poses_path, pose_topic)
     if len(poses) == 0:
         raise InputFileError(poses_path, "no poses in this file")
     if src.body_a is not None and src.body_b is not None and src.body_a == src.body_b:
         raise MocapFormatError(src.path, f"--body-a and --body-b both name {src.body_a!r}")
-    mocap_b = read_mocap(src.path, src.body_b)
-    mocap_a = read_mocap(src.path, src.body_a) if src.body_a is not None else None
+    mocap_b = read_body(src.path, src.body_b, "--body-b")
+    mocap_a = read_body(src.path, src.body_a, "--body-a") if src.body_a is not None else None
     alignment = (
         load_alignment(alignment_path, reference="body_a" if src.body_a is not None else "world")
         if alignment_path is not None
@@ -849,6 +1041,7 @@ _ERROR_COLUMNS = (
     "orientation_error_deg",
     "distance_m",
     "inlier",
+    "status",
 )
 
 #: What :func:`write_evaluation` writes into its folder (besides a saved alignment).
@@ -887,6 +1080,7 @@ def errors_csv_text(result: EvaluationResult) -> str:
                 format_float(math.degrees(result.orientation_error_rad[k]), 9),
                 format_float(result.distance_m[k], 9),
                 int(bool(result.inlier[k])),
+                result.frame_status[k] if k < len(result.frame_status) else "ok",
             ]
         )
     return buf.getvalue()

@@ -82,6 +82,17 @@ def image_message(writer, img: np.ndarray, t_ns: int, frame_id: str = "", encodi
     )
 
 
+def _tolerance(frames: dict[str, dict[str, float]], names: list[str]) -> float:
+    """The pairing tolerance of the bag's dataset: 5 ms, or 1.5 times the largest offset between
+    the two cameras' stamps (``--camera-offset-ms``), below half the frame interval."""
+    skew = max((abs(frames["B"][n] - frames["A"][n]) for n in names), default=0.0)
+    tol = max(0.005, 1.5 * skew)
+    t = sorted(frames["A"][n] for n in names)
+    if len(t) > 1:
+        tol = min(tol, 0.49 * float(np.min(np.diff(t))))
+    return round(float(tol), 6)
+
+
 def _read_timestamps(path: Path) -> dict[str, float]:
     with open(path, newline="", encoding="utf-8") as f:
         r = csv.reader(f)
@@ -194,7 +205,7 @@ def write_simulation_bag(
         "description": "The simulated dataset of dataset.yaml as one ROS bag: frames are named by their header stamps "
         "in nanoseconds.",
         "rigs": {},
-        "pairing": {"by": "timestamp", "tolerance": 0.005},
+        "pairing": {"by": "timestamp", "tolerance": _tolerance(frames, names)},
         "groundtruth": out_gt.name,
     }
     for rig in ("A", "B"):
