@@ -366,7 +366,7 @@ def _load_rig(p: Path, name: str, node: Any, notes: list[str], warnings: list[st
         if k not in node:
             raise _err(p, f"{where}.{k}", "missing")
     images = _file(p, f"{where}.images", node["images"], kind="file or folder")
-    bag = _bag_keys(p, where, node, images)
+    bag = _bag_keys(p, where, node, images, name)
     if "camera" in node and node.get("camera_info_topic") is not None:
         raise _err(
             p,
@@ -392,10 +392,10 @@ def _load_rig(p: Path, name: str, node: Any, notes: list[str], warnings: list[st
         camera = load_camera(cam_path, camera=cam_name, name=name)  # CalibrationError names the file
         cam_label = cam_path.name
     else:
-        camera = _camera_from_bag(p, f"{where}.camera_info_topic", images, bag["camera_info_topic"], name)
+        camera = bag["camera"]
         cam_label = f"the camera_info of {bag['camera_info_topic']}"
     if bag:
-        size = _first_bag_image_size(p, where, images, bag)
+        size = bag["size"]
     else:
         if images.is_file() and images.suffix.lower() not in VIDEO_EXTENSIONS:
             raise _err(
@@ -446,8 +446,11 @@ def _topic(p: Path, key: str, v: Any) -> str:
     return v if v.startswith("/") else "/" + v
 
 
-def _bag_keys(p: Path, where: str, node: dict, images: Path) -> dict:
-    """The bag keys of a rig (empty for image folders and videos), checked against the bag.
+def _bag_keys(p: Path, where: str, node: dict, images: Path, name: str) -> dict:
+    """The bag keys of a rig (empty for image folders and videos), checked against the bag, with
+    what the loader needs from it, read in one opening: ``camera`` (from the first message of
+    ``camera_info_topic``, when given; the later ones are checked when the frames are indexed,
+    :mod:`markercl.ros.source`) and ``size`` (of the first image that decodes).
 
     Raises:
         DatasetError: bag keys for a folder or video, a bag without ``image_topic`` (the message
@@ -463,8 +466,8 @@ def _bag_keys(p: Path, where: str, node: dict, images: Path) -> dict:
             raise _err(p, f"{where}.{given[0]}", f"is for a ROS bag, but images is not one: {images}")
         return {}
     from markercl.ros import BagError, open_bag
-    from markercl.ros.camera_info import CAMERA_INFO_TYPE
-    from markercl.ros.images import IMAGE_TYPES
+    from markercl.ros.camera_info import CAMERA_INFO_TYPE, CameraInfoChecker
+    from markercl.ros.images import IMAGE_TYPES, first_image_size
 
     if node.get("timestamps") is not None:
         raise _err(
@@ -494,31 +497,19 @@ def _bag_keys(p: Path, where: str, node: dict, images: Path) -> dict:
             if node.get("camera_info_topic") is not None:
                 key = f"{where}.camera_info_topic"
                 out["camera_info_topic"] = ci = _topic(p, key, node["camera_info_topic"])
-                bag.connections(ci, (CAMERA_INFO_TYPE,), what="camera_info topic")
+                conns = bag.connections(ci, (CAMERA_INFO_TYPE,), what="camera_info topic")
+                if "camera" not in node:
+                    chk = CameraInfoChecker(bag, ci, name)
+                    for conn, _, raw in bag.messages(conns):
+                        chk.add(conn.msgtype, raw)
+                        if chk.first is not None:
+                            break
+                    out["camera"] = chk.result().camera  # CalibrationError names the bag and topic
+            key = f"{where}.image_topic"
+            out["size"] = first_image_size(bag, topic, stamp)
     except BagError as exc:
         raise _err(p, key, f"{images}: {exc.problem}") from None
     return out
-
-
-def _camera_from_bag(p: Path, key: str, images: Path, topic: str, name: str) -> Camera:
-    """The camera of the first message of a camera_info topic (later ones are checked when the
-    frames are indexed: :mod:`markercl.ros.source`)."""
-    from markercl.ros import BagError, read_camera_info
-
-    try:
-        return read_camera_info(images, topic, name=name, check=False).camera
-    except BagError as exc:
-        raise _err(p, key, f"{images}: {exc.problem}") from None
-
-
-def _first_bag_image_size(p: Path, where: str, images: Path, bag: dict) -> tuple[int, int] | None:
-    from markercl.ros import BagError
-    from markercl.ros.images import first_image_size
-
-    try:
-        return first_image_size(images, bag["image_topic"], stamp=bag["stamp"])
-    except BagError as exc:
-        raise _err(p, f"{where}.image_topic", f"{images}: {exc.problem}") from None
 
 
 def _first_image_size(images: Path) -> tuple[int, int] | None:

@@ -611,29 +611,30 @@ def iter_images(
         yield BagImage(m.stamp_ns, img, "ok", "", m.log_ns)
 
 
-def first_image_size(path: str | os.PathLike, topic: str, *, stamp: str = "header") -> tuple[int, int] | None:
+def first_image_size(bag: Bag, topic: str, stamp: str = "header") -> tuple[int, int] | None:
     """``(width, height)`` of the first of a topic's first three images that decodes, or None.
 
-    Reads only the start of the topic (for ``dataset.yaml`` loading: the image size of a
-    calibration that gives none, and the check of one that does).
+    Reads only the start of the topic, in an open bag (for ``dataset.yaml`` loading: the image
+    size of a calibration that gives none, and the check of one that does).
 
     Raises:
         BagError: no such image topic (the message lists the bag's topics).
     """
-    from contextlib import closing
-
     from markercl.frames import FrameReadError
 
-    with closing(ImageStream(path, [topic], stamp=stamp).messages()) as it:
-        try:
-            for k, m in enumerate(it):
-                try:
-                    img = decode_image(m)
-                except FrameReadError:
-                    if k >= 2:
-                        return None
-                    continue
-                return int(img.shape[1]), int(img.shape[0])
-        except BagError:
-            return None
+    conns = bag.connections(topic, IMAGE_TYPES, what="image topic")
+    it = bag.messages(conns)
+    try:
+        for k, (conn, log_ns, raw) in enumerate(it):
+            try:
+                img = decode_image(_message_from(bag, conn.topic, conn.msgtype, log_ns, raw, stamp))
+            except FrameReadError:
+                if k >= 2:
+                    return None
+                continue
+            return int(img.shape[1]), int(img.shape[0])
+    except BagError:
+        return None
+    finally:
+        it.close()
     return None
