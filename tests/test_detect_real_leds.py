@@ -224,3 +224,22 @@ def test_explain_prints_every_blob_and_rejection(tmp_path):
     rows = list(csv.DictReader(open(rep)))
     assert rows and all(x["status"] != "ok" for x in rows)
     assert any("20-50 m" in x["detail"] and "rejected in" in x["detail"] for x in rows), rows
+
+
+def test_an_led_joined_by_glow_to_two_clipped_lights_is_still_found():
+    """A lamp's glow joins, above the threshold, a clipped LED standing in it, the lamp's own clipped
+    plateau and the other, unclipped LED 90 px away: one component with two clipped plateaus. The two
+    plateaus are split as lights touching; the unclipped LED in the same component is found by the
+    sharp-spot search, not lost with the component (found on a 320x240 simulation, seed 5, frame 5,
+    where the choice was ``one_led``)."""
+    cfg = SimConfig(frames=6, seed=5, width=320, height=240, distractors=(1, 1))
+    cam_a = make_camera(cfg, "A", np.random.default_rng([cfg.seed, 1]))  # as simulate_dataset makes them
+    cam_b = make_camera(cfg, "B", np.random.default_rng([cfg.seed, 1, 1]))
+    scene = build_scene(cfg, cam_a, cam_b, np.random.default_rng([cfg.seed, 2]))
+    fr = render_frame(scene, 5)
+    det = detect_pair(fr.image_a, fr.image_b, scene.rig_a, scene.rig_b)
+    assert "compound" in det.blobs_a.rejected_reason  # the case this test is about
+    for blobs, truth in ((det.blobs_a, fr.uv_px[0]), (det.blobs_b, fr.uv_px[1])):
+        for t in truth:
+            assert np.linalg.norm(blobs.uv - t, axis=1).min() < RIGHT_LED_PX, (t, blobs.uv)
+    assert det.selection.status == "ok" and right(fr, det.selection), det.selection.detail

@@ -151,6 +151,9 @@ def _component(
                 half_k = max(int(config.min_window_px), min(half, int(0.5 * gap), (ext_k + 1) // 2 + PLATEAU_FLANK_PX))
                 r = _measure_centred(ctx, pu, pv, half_k, None)
                 _finish(ctx, r, comp, (pu, pv), p_box, p_area, sharp_search=False, on_lamp=on_lamp)
+            if sharp_search:
+                # the component may also hold an unclipped LED joined to the lights by their glow
+                _sharp_spots(ctx, *box, on_lamp=False)
             return
         cu, cv = plateaus[0][0], plateaus[0][1]
     r = _measure_centred(ctx, cu, cv, half, background)
