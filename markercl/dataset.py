@@ -514,19 +514,10 @@ def _bag_keys(p: Path, where: str, node: dict, images: Path, name: str) -> dict:
 
 def _first_image_size(images: Path) -> tuple[int, int] | None:
     """``(width, height)`` of the first readable image of a folder (of the first few), or of a video."""
-    from markercl.frames import FrameReadError, list_images, read_image
+    from markercl.frames import FrameReadError, VideoReader, list_images, read_image
 
     if images.is_file():
-        import cv2
-
-        cap = cv2.VideoCapture(str(images))
-        try:
-            if not cap.isOpened():
-                return None
-            w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
-        finally:
-            cap.release()
-        return (w, h) if w > 0 and h > 0 else None
+        return VideoReader.frame_size(images)
     for path in list(list_images(images).values())[:3]:
         try:
             img = read_image(path)

@@ -539,6 +539,20 @@ class VideoReader:
             cap.release()
         return int(n) if n and n > 0 else None
 
+    @staticmethod
+    def frame_size(path: Path) -> tuple[int, int] | None:
+        """``(width, height)`` the container's header gives, or ``None`` (not a video OpenCV opens)."""
+        import cv2
+
+        cap = cv2.VideoCapture(str(path))
+        try:
+            if not cap.isOpened():
+                return None
+            w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        finally:
+            cap.release()
+        return (w, h) if w > 0 and h > 0 else None
+
     def read(self, index: int) -> np.ndarray:
         """Frame ``index``; frames must be requested in increasing order (skips forward)."""
         import cv2

@@ -55,8 +55,9 @@ OPENCV_ALLOWED = {
     "markercl.frames": "image and video decoding",
     "markercl.io.calibration": "OpenCV FileStorage calibration files (cv2.FileStorage)",
     "markercl.evaluation.alignment": "OpenCV's hand-eye methods (cv2.calibrateRobotWorldHandEye)",
-    "markercl.pipeline": "one OpenCV thread per worker process (cv2.setNumThreads)",
+    "markercl.frameloop": "one OpenCV thread per worker process (cv2.setNumThreads)",
     "markercl.rerun_log": "JPEG encoding of the images logged to the viewer",
+    "markercl.ros": "decoding of bag images (debayering, compressed images)",
     "markercl.sim": "image encoding of simulated boards",
 }
 # pure numpy (and scipy): no cv2, rerun or matplotlib import anywhere in their source
