@@ -27,7 +27,7 @@ and, for ``markercl evaluate --rrd`` (:func:`log_evaluation`; rig A's frame afte
     world/estimate/rig_b               B at its estimated pose, per evaluated frame
     world/estimate/trajectory/<block>  the estimated positions so far (blocks as above)
     world/error                        a line from the true to the estimated position
-    errors/position_m, errors/orientation_rad, errors/distance_m, errors/inlier   time series
+    errors/position_mm, errors/orientation_deg, errors/distance_m, errors/inlier   time series
     metrics/residual_px, metrics/sigma_pos_m, metrics/sigma_rot_rad, metrics/range_m,
     metrics/ok                         time series
     log/status                         per-frame status text
@@ -86,8 +86,8 @@ ENTITY = {
     "range": "metrics/range_m",
     "ok": "metrics/ok",
     "status": "log/status",
-    "err_pos": "errors/position_m",
-    "err_rot": "errors/orientation_rad",
+    "err_pos": "errors/position_mm",
+    "err_rot": "errors/orientation_deg",
     "err_dist": "errors/distance_m",
     "err_inlier": "errors/inlier",
     "smooth_rig_b": "world/smoothed/rig_b",
@@ -475,8 +475,8 @@ def evaluation_blueprint() -> rrb.Blueprint:
         rrb.Horizontal(
             rrb.Spatial3DView(origin=ENTITY["world"], name="truth (blue) and estimate (orange), rig A's frame"),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin=ENTITY["err_pos"], name="position error (m)"),
-                rrb.TimeSeriesView(origin=ENTITY["err_rot"], name="orientation error (rad)"),
+                rrb.TimeSeriesView(origin=ENTITY["err_pos"], name="position error (mm)"),
+                rrb.TimeSeriesView(origin=ENTITY["err_rot"], name="orientation error (deg)"),
                 rrb.TimeSeriesView(origin=ENTITY["err_dist"], name="true distance (m)"),
             ),
             column_shares=[2, 1],
@@ -526,8 +526,8 @@ def log_evaluation(
     if len(track):  # points, not a line: a mocap track may jump (tripods moved between takes)
         rec.log(ENTITY["truth_track"], rr.Points3D(track, colors=_COL_TRUTH, radii=0.006), static=True)
     for ent, nm in (
-        (ENTITY["err_pos"], "position error m"),
-        (ENTITY["err_rot"], "orientation error rad"),
+        (ENTITY["err_pos"], "position error mm"),
+        (ENTITY["err_rot"], "orientation error deg"),
         (ENTITY["err_dist"], "true distance m"),
         (ENTITY["err_inlier"], "alignment inlier"),
     ):
@@ -547,9 +547,9 @@ def log_evaluation(
         rec.log(ENTITY["est_rig_b"], rr.Transform3D(translation=t_e, mat3x3=R_e))
         rec.log(ENTITY["error_line"], rr.LineStrips3D([[t_t, t_e]], colors=(230, 50, 50), radii=0.003))
         _append_path(rec, est_pts, ENTITY["est_traj"], t_e, _COL_B, radius=0.04)
-        rec.log(ENTITY["err_pos"], rr.Scalars(float(result.position_error_m[k])))
+        rec.log(ENTITY["err_pos"], rr.Scalars(1e3 * float(result.position_error_m[k])))  # mm, as the terminal
         if np.isfinite(result.orientation_error_rad[k]):
-            rec.log(ENTITY["err_rot"], rr.Scalars(float(result.orientation_error_rad[k])))
+            rec.log(ENTITY["err_rot"], rr.Scalars(float(np.degrees(result.orientation_error_rad[k]))))
         rec.log(ENTITY["err_dist"], rr.Scalars(float(result.distance_m[k])))
         rec.log(ENTITY["err_inlier"], rr.Scalars(1.0 if bool(result.inlier[k]) else 0.0))
     return warnings + _close(rec)

@@ -386,8 +386,8 @@ def test_cli_evaluate_rrd_reads_back_with_truth_estimates_and_errors(tmp_path):
         "/world/truth/rig_b:Transform3D:translation",
         "/world/estimate/rig_b:Transform3D:translation",
         "/world/estimate/rig_b:Transform3D:mat3x3",
-        "/errors/position_m:Scalars:scalars",
-        "/errors/orientation_rad:Scalars:scalars",
+        "/errors/position_mm:Scalars:scalars",
+        "/errors/orientation_deg:Scalars:scalars",
         "/world/error:LineStrips3D:strips",
         "/world/truth/track:Points3D:positions",
     ):
@@ -397,8 +397,8 @@ def test_cli_evaluate_rrd_reads_back_with_truth_estimates_and_errors(tmp_path):
     for col, key in (
         ("/world/truth/rig_b:Transform3D:translation", "t_true"),
         ("/world/estimate/rig_b:Transform3D:translation", "t_est"),
-        ("/errors/position_m:Scalars:scalars", "pos"),
-        ("/errors/orientation_rad:Scalars:scalars", "rot"),
+        ("/errors/position_mm:Scalars:scalars", "pos"),
+        ("/errors/orientation_deg:Scalars:scalars", "rot"),
     ):
         for f, v in zip(frames, table.column(col).to_pylist()):
             if f is not None and v is not None:
@@ -408,8 +408,8 @@ def test_cli_evaluate_rrd_reads_back_with_truth_estimates_and_errors(tmp_path):
         got = by_frame[int(row)]
         np.testing.assert_allclose(got["t_true"], res.t_true[k], atol=1e-5)  # float32 in the recording
         np.testing.assert_allclose(got["t_est"], res.t_est[k], atol=1e-5)
-        np.testing.assert_allclose(got["pos"].ravel()[0], res.position_error_m[k], rtol=1e-12)
-        np.testing.assert_allclose(got["rot"].ravel()[0], res.orientation_error_rad[k], rtol=1e-12)
+        np.testing.assert_allclose(got["pos"].ravel()[0], 1e3 * res.position_error_m[k], rtol=1e-12)  # mm
+        np.testing.assert_allclose(got["rot"].ravel()[0], np.degrees(res.orientation_error_rad[k]), rtol=1e-12)  # deg
 
 
 def test_cli_evaluate_out_must_be_a_folder_checked_first(tmp_path):
