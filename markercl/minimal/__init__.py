@@ -33,7 +33,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from markercl.minimal.homotopy_solvers import system8, system9, system10, system11, system12, system13, system14
+from markercl.minimal.homotopy_solvers import system11, system12, system13, system14
 from markercl.minimal.problem import (
     Measurement,
     NotMinimalError,
@@ -54,6 +54,7 @@ from markercl.minimal.system2 import solve_system2, system2
 from markercl.minimal.system3_4 import system3, system4
 from markercl.minimal.system5 import solve_system5, system5
 from markercl.minimal.system6_7 import system6, system7
+from markercl.minimal.system8_10 import system8, system9, system10
 from markercl.minimal.taxonomy import BaseSystem, base_system, base_systems, classify, paper_notation
 
 
@@ -67,7 +68,8 @@ class SolverEntry:
         minimal_data: the measurements in words.
         max_solutions: number of complex solutions for generic data (the real
             ones are at most as many); None for Systems 3, 4 (a circle of poses).
-        method: ``"closed form"``, ``"homotopy"`` or ``"family"``.
+        method: ``"closed form"``, ``"eigenproblem"`` (a small eigenvalue
+            problem, no iteration), ``"homotopy"`` or ``"family"``.
         reference: where the equations come from.
         solve: ``(Problem in base form) -> SolverResult``.
     """
@@ -146,16 +148,28 @@ SOLVERS: dict[int, SolverEntry] = {
         "Table I; eqs. 2-3, 14-16 (markercl.minimal.system6_7)",
         system7,
     ),
-    8: _entry(8, "robot 1's bearing at three steps", 8, "homotopy", "Table I; eqs. 3-6 pattern", system8),
+    8: _entry(
+        8,
+        "robot 1's bearing at three steps",
+        8,
+        "eigenproblem",
+        "Table I; eq. 3 pattern: three congruence quadrics (markercl.minimal.system8_10)",
+        system8,
+    ),
     9: _entry(
-        9, "robot 1's bearing at two steps, robot 2's at a third", 8, "homotopy", "Table I; eqs. 3-6 pattern", system9
+        9,
+        "robot 1's bearing at two steps, robot 2's at a third",
+        8,
+        "eigenproblem",
+        "Table I; eqs. 3-4 pattern: three congruence quadrics (markercl.minimal.system8_10)",
+        system9,
     ),
     10: _entry(
         10,
         "distance + robot 1's bearing, then distances at three steps",
         8,
-        "homotopy",
-        "Table I; eq. 2 pattern",
+        "eigenproblem",
+        "Table I; eq. 2: three quadrics in the quaternion (markercl.minimal.system8_10)",
         system10,
     ),
     11: _entry(

@@ -370,7 +370,7 @@ class PoseEstimator:
             )
         size = {t: sum(len(s) for s in t[1]) for t in templates}
         if auto:
-            closed = [t for t in templates if SOLVERS[t[0]].method == "closed form"]
+            closed = [t for t in templates if SOLVERS[t[0]].method in ("closed form", "eigenproblem")]
             pool = closed or templates
             best = min((size[t], SOLVERS[t[0]].max_solutions) for t in pool)
             templates = [t for t in pool if (size[t], SOLVERS[t[0]].max_solutions) == best]
