@@ -184,18 +184,21 @@ class CompiledSystem:
                     f[i] -= 1
                     self._d_idx[k, i] = index[tuple(f)]
                     self._d_scale[k, i] = e[i]
-        self._feature_nz = [(np.flatnonzero(f), f[np.flatnonzero(f)]) for f in self.features]
+        self._T_real = self.T.real.copy() if not np.any(self.T.imag) else None
 
     # ------------------------------------------------------------------ coefficients
 
     def coefficients(self, P: np.ndarray) -> np.ndarray:
         """``A(P)`` for a batch of parameter vectors ``P (B, n_params)`` -> ``(B, n, M)``."""
         P = np.atleast_2d(P)
-        phi = np.ones((P.shape[0], len(self.features)), dtype=np.complex128)
-        for k, (idx, pw) in enumerate(self._feature_nz):
-            for i, e in zip(idx, pw):
-                phi[:, k] *= P[:, i] ** e
-        return np.einsum("bk,kem->bem", phi, self.T, optimize=True)
+        if self._T_real is not None and not np.iscomplexobj(P):  # real data, real system: real coefficients
+            T = self._T_real
+        else:
+            T, P = self.T, P.astype(np.complex128)
+        # phi_k(P) = prod_i P_i^features[k, i], with P^0 = 1 (also for P = 0)
+        pw = np.where(self.features[None] > 0, P[:, None, :], 1.0) ** self.features[None]
+        phi = np.prod(pw, axis=2)
+        return np.tensordot(phi, T, axes=(1, 0))
 
     def line_coefficients(self, P0: np.ndarray, P1: np.ndarray) -> np.ndarray:
         """Coefficients of ``A(P0 + s (P1 - P0))`` as a polynomial in ``s``: ``(D + 1, n, M)``, low -> high.
