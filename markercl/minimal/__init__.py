@@ -33,7 +33,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from markercl.minimal.homotopy_solvers import system11, system12, system13, system14
+from markercl.minimal.homotopy_solvers import system14
 from markercl.minimal.problem import (
     Measurement,
     NotMinimalError,
@@ -55,6 +55,7 @@ from markercl.minimal.system3_4 import system3, system4
 from markercl.minimal.system5 import solve_system5, system5
 from markercl.minimal.system6_7 import system6, system7
 from markercl.minimal.system8_10 import system8, system9, system10
+from markercl.minimal.system11_13 import system11, system12, system13
 from markercl.minimal.taxonomy import BaseSystem, base_system, base_systems, classify, paper_notation
 
 
@@ -68,8 +69,11 @@ class SolverEntry:
         minimal_data: the measurements in words.
         max_solutions: number of complex solutions for generic data (the real
             ones are at most as many); None for Systems 3, 4 (a circle of poses).
-        method: ``"closed form"``, ``"eigenproblem"`` (a small eigenvalue
-            problem, no iteration), ``"homotopy"`` or ``"family"``.
+        method: ``"closed form"``, ``"eigenproblem"`` (three quadrics, one
+            small eigenvalue problem), ``"template"`` (an elimination template
+            and an action matrix, generated offline) or ``"family"``; the
+            eigenproblem and template solvers fall back to parameter homotopy
+            (:mod:`markercl.minimal.homotopy_solvers`) when their check fails.
         reference: where the equations come from.
         solve: ``(Problem in base form) -> SolverResult``.
     """
@@ -173,19 +177,36 @@ SOLVERS: dict[int, SolverEntry] = {
         system10,
     ),
     11: _entry(
-        11, "robot 1's bearing at two steps, distances at two", 16, "homotopy", "Table I; eqs. 2-3 pattern", system11
+        11,
+        "robot 1's bearing at two steps, distances at two",
+        16,
+        "template",
+        "Table I; eqs. 2-3 pattern (markercl.minimal.template)",
+        system11,
     ),
     12: _entry(
         12,
         "robot 1's bearing, robot 2's bearing, distances at two steps",
         16,
-        "homotopy",
-        "Table I; eqs. 2-3 pattern",
+        "template",
+        "Table I; eqs. 2-3 pattern (markercl.minimal.template)",
         system12,
     ),
-    13: _entry(13, "robot 1's bearing, distances at four steps", 28, "homotopy", "Table I; eq. 2 pattern", system13),
+    13: _entry(
+        13,
+        "robot 1's bearing, distances at four steps",
+        28,
+        "template",
+        "Table I; eq. 2 pattern (markercl.minimal.template)",
+        system13,
+    ),
     14: _entry(
-        14, "distances at six steps (Stewart-Gough forward kinematics)", 40, "homotopy", "Table I; [19], [21]", system14
+        14,
+        "distances at six steps (Stewart-Gough forward kinematics)",
+        40,
+        "homotopy",
+        "Table I; [19], [21] (markercl.minimal.homotopy_solvers)",
+        system14,
     ),
 }
 
