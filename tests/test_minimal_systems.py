@@ -7,8 +7,11 @@ time-reordered forms at non-contiguous steps (through ``solve_minimal``), the
 truth must be among the solutions, every returned solution must satisfy the
 measurements, the count must not exceed the number of complex solutions.
 Systems 1, 2, 5 have 5000 instances each in ``test_minimal_solvers.py``; here
-the instance counts are kept small for the homotopy systems (the study over
-10^4 instances per system is ``scripts/zr_check.py``). Seeded.
+the instance counts are kept small for System 14, the one solved by homotopy
+(0.5-1 s each); the eigenproblems (8-10) and templates (11-13) cost about
+10 ms (the study over many instances per system is ``scripts/zr_check.py``;
+the template-specific checks and fallbacks are in
+``test_minimal_templates.py``). Seeded.
 """
 
 from __future__ import annotations
@@ -27,8 +30,8 @@ from markercl.minimal.taxonomy import swap_robots
 from tests.tolerances import MINIMAL_RESIDUAL, POSE_EXACT_M, POSE_EXACT_RAD
 
 SOLVED = [n for n in range(1, 15) if n not in (3, 4)]
-#: instances per system in base form (closed forms are cheap, homotopy systems cost 5-100 ms each)
-N_BASE = {1: 200, 2: 200, 5: 200, 6: 300, 7: 300, 8: 40, 9: 40, 10: 40, 11: 25, 12: 25, 13: 20, 14: 12}
+#: instances per system in base form (closed forms, eigenproblems and templates are cheap, System 14's homotopy not)
+N_BASE = {1: 200, 2: 200, 5: 200, 6: 300, 7: 300, 8: 40, 9: 40, 10: 40, 11: 60, 12: 60, 13: 60, 14: 12}
 
 
 def _check_solutions(problem, res_solutions, sc, entry):
