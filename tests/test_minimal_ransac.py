@@ -227,9 +227,9 @@ def test_estimator_refuses_data_without_an_allowed_system():
 @pytest.mark.parametrize(
     "pattern, systems",
     [
-        (("d", "b1"), (6,)),  # no mutual bearing: System 6's closed form (4 atoms)
-        (("b1",), (8,)),  # robot 1's bearings only: System 8 by homotopy (3 atoms)
-        (("d",), (14,)),  # distances only: System 14 (Stewart-Gough), 6 atoms
+        (("d", "b1"), (8,)),  # no mutual bearing: System 8, three of robot 1's bearings (3 atoms; System 6 needs 4)
+        (("b1",), (8,)),  # robot 1's bearings only: System 8, three quadrics (3 atoms)
+        (("d",), (14,)),  # distances only: System 14 (Stewart-Gough) by homotopy, 6 atoms
     ],
 )
 def test_ransac_uses_the_new_systems_when_the_data_need_them(pattern, systems):

@@ -334,9 +334,10 @@ class PoseEstimator:
     A sample is a minimal subset of the atoms that forms one of the allowed
     base systems (its step sets placed at distinct steps, either robot as
     robot 1, any order: the reduction handles the rest). With ``systems=None``
-    the choice is automatic: the closed forms (Systems 1, 2, 5, 6, 7) when the
-    data offer one, else the homotopy systems (8-14); among those, the ones
-    with the fewest atoms (an all-inlier sample is likelier), then the fewest
+    the choice is automatic: the systems the data offer that are not solved
+    by homotopy alone (closed forms 1, 2, 5-7, eigenproblems 8-10, templates
+    11-13), else the homotopy's System 14; among those, the ones with the
+    fewest atoms (an all-inlier sample is likelier), then the fewest
     solutions. Systems 3 and 4 never give an isolated pose and are never
     sampled. With explicit ``systems`` every one the data offer is sampled,
     uniformly.
@@ -370,7 +371,7 @@ class PoseEstimator:
             )
         size = {t: sum(len(s) for s in t[1]) for t in templates}
         if auto:
-            closed = [t for t in templates if SOLVERS[t[0]].method in ("closed form", "eigenproblem")]
+            closed = [t for t in templates if SOLVERS[t[0]].method != "homotopy"]
             pool = closed or templates
             best = min((size[t], SOLVERS[t[0]].max_solutions) for t in pool)
             templates = [t for t in pool if (size[t], SOLVERS[t[0]].max_solutions) == best]
