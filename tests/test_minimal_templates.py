@@ -18,6 +18,7 @@ import pytest
 
 import markercl.minimal.system8_10 as s8_10
 import markercl.minimal.system11_13 as s11_13
+import markercl.minimal.template as template
 from markercl.minimal import SOLVERS, base_system, measurement_errors
 from markercl.minimal.homotopy_solvers import HOMOTOPY_SYSTEMS, solve_by_homotopy
 from markercl.minimal.simulate import closest_solution, measure_combination, random_scenario
@@ -99,10 +100,19 @@ def test_second_turn_then_homotopy_when_the_template_check_fails(system, monkeyp
 
 
 def test_template_rejects_a_solution_count_short_of_the_generic_number(monkeypatch):
-    """A 'complete' template answer that lost a solution (here: one dropped) is not trusted."""
+    """An eigen-step that lost a real solution (here: one dropped) is caught by the count, not trusted."""
     sc, problem = _problem(11, 1400)
-    real = s11_13.solve_template
-    monkeypatch.setattr(s11_13, "solve_template", lambda number, A: (lambda X, i: (X[1:], i))(*real(number, A)))
+    f = template_formulation(11)
+    real = template.Template.solve
+
+    def lose_one(self, A):
+        X = real(self, A)
+        qq = f.quaternion(X)
+        keep = np.ones(len(X), dtype=bool)
+        keep[np.argmax(np.abs(np.einsum("ni,ni->n", qq, qq)))] = False  # a point off q^T q = 0
+        return X[keep]
+
+    monkeypatch.setattr(template.Template, "solve", lose_one)
     res = SOLVERS[11].solve(problem)
     assert res.details["method"] == "homotopy"
     assert _truth_found_and_all_valid(problem, res, sc)

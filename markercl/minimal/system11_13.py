@@ -18,7 +18,7 @@ import numpy as np
 
 from markercl.minimal._base import check_base_form
 from markercl.minimal.equations import base_data, finalize
-from markercl.minimal.homotopy_solvers import HOMOTOPY_SYSTEMS, REAL_TOL, solve_by_homotopy
+from markercl.minimal.homotopy_solvers import REAL_TOL, solve_by_homotopy
 from markercl.minimal.problem import Problem
 from markercl.minimal.result import SolverResult
 from markercl.minimal.template import solve_template, template_formulation
@@ -71,15 +71,9 @@ def solve_by_template(number: int, problem: Problem) -> SolverResult:
         P = f.parameters(inst)
         A = f.system.coefficients(P)[0].real
         X, info = solve_template(number, A)
-        if not info["complete"]:
+        if not info["complete"]:  # a solution lost, not converged, or two merged
             continue
-        # the chart's spurious solutions, q^T q = 1 + z^T z = 0 (never a rotation); the others must be all
-        # HOMOTOPY_SYSTEMS[number] solutions of the problem, else a solution was lost or is spurious by error
-        qq = f.quaternion(X)
-        norm2 = np.abs(np.einsum("ni,ni->n", qq, qq)) / np.einsum("ni,ni->n", np.abs(qq), np.abs(qq))
-        X = X[norm2 > 1e-6]
-        if len(X) != HOMOTOPY_SYSTEMS[number]:
-            continue
+        X = X[~info["spurious"]]  # the chart's q^T q = 0: never a rotation
         C, p = f.pose(X, P.astype(complex))
         real = (np.abs(C.imag).max(axis=(1, 2)) <= REAL_TOL) & (
             np.abs(p.imag).max(axis=1) <= REAL_TOL * (1.0 + np.abs(p).max(axis=1))

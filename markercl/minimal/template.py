@@ -21,8 +21,9 @@ with ``lambda`` (``p = lambda b_1``) as the fourth unknown, are solved by the ac
   multiplication by ``x_a`` on ``B`` then has the solutions' monomial vectors
   as eigenvectors, from which every unknown is read;
 * every eigen-solution gets Newton's method on the polynomial system
-  (complex); the answer counts only when all ``|B|`` converge to distinct
-  points (all solutions, none lost). The problem is first turned by a fixed
+  (complex, at most 8 steps); the answer counts only when exactly 16, 16, 28
+  points lie off the chart's spurious ``q^T q = 0`` and those converge to
+  distinct points (all solutions, none lost). The problem is first turned by a fixed
   random rotation of robot 2's frame, so that no solution is likely near the
   chart's exceptional set (rotations by 180 degrees in the turned frame);
   when the check fails, a second rotation is tried, and then the homotopy
@@ -39,12 +40,24 @@ import numpy as np
 from markercl.minimal.formulation import Formulation, formulation
 from markercl.minimal.taxonomy import base_system
 
-__all__ = ["CHART", "TEMPLATE_SYSTEMS", "template_formulation", "Template", "load_template", "solve_template"]
+__all__ = [
+    "CHART",
+    "GENERIC_SOLUTIONS",
+    "TEMPLATE_SYSTEMS",
+    "template_formulation",
+    "Template",
+    "load_template",
+    "solve_template",
+]
 
 #: the quaternion chart of the templates: ``q = (1, x, y, z)`` (real)
 CHART = np.array([1.0, 0.0, 0.0, 0.0])
 #: the systems with a shipped template, and their number of solutions as written (``|B|``)
 TEMPLATE_SYSTEMS = {11: 20, 12: 24, 13: 28}
+#: of those, the solutions of the problem (off the chart's spurious ``q^T q = 1 + z^T z = 0``; docs/minimal.md)
+GENERIC_SOLUTIONS = {11: 16, 12: 16, 13: 28}
+#: a point is spurious when ``|q^T q| / (|q|^T |q|)`` is below this (a real rotation has 1)
+SPURIOUS_TOL = 1e-6
 
 
 def template_formulation(number: int) -> Formulation:
@@ -170,18 +183,24 @@ def load_template(number: int) -> Template:
     return Template(number, _data())
 
 
-def solve_template(number: int, A: np.ndarray, newton_iterations: int = 4) -> tuple[np.ndarray, dict]:
+def solve_template(number: int, A: np.ndarray, newton_iterations: int = 8) -> tuple[np.ndarray, dict]:
     """All solutions of base system ``number``'s template formulation with coefficients ``A (n, M)``.
 
     Args:
         number: 11-13.
         A: the coefficients, ``template_formulation(number).system.coefficients(P)[0]``.
-        newton_iterations: Newton's method on the polynomial system from every eigen-solution.
+        newton_iterations: at most this many steps of Newton's method on the
+            polynomial system from every eigen-solution (it stops when all converged).
 
     Returns:
-        ``(X, info)``: ``X (|B|, n)`` complex; ``info["complete"]`` is True when
-        every one converged (relative step below ``1e-10``) and they are
-        pairwise distinct; ``info["converged"] (|B|,)``, ``info["min_distance"]``.
+        ``(X, info)``: ``X (|B|, n)`` complex; ``info["spurious"] (|B|,)`` marks
+        the chart's spurious points (``q^T q = 0``, never a rotation);
+        ``info["complete"]`` is True when exactly ``GENERIC_SOLUTIONS[number]``
+        points are not spurious, every one of them converged (relative step
+        below ``1e-10``) and they are pairwise distinct (the spurious points
+        are often nearly singular: Newton converges slowly there, and they are
+        never used); ``info["converged"] (|B|,)``, ``info["min_distance"]``
+        (between the non-spurious points, relative).
     """
     t = load_template(number)
     with np.errstate(all="ignore"):
@@ -192,9 +211,12 @@ def solve_template(number: int, A: np.ndarray, newton_iterations: int = 4) -> tu
         if not np.isfinite(X).all():
             return X, {"complete": False}
         X, conv = _newton(t.formulation.system, np.asarray(A), X.astype(complex), newton_iterations)
-    scale = 1.0 + np.linalg.norm(X, axis=1)
-    D = np.linalg.norm(X[:, None] - X[None], axis=2) / scale[:, None]
+        qq = t.formulation.quaternion(X)
+        spurious = ~(np.abs(np.einsum("ni,ni->n", qq, qq)) > SPURIOUS_TOL * np.einsum("ni,ni->n", abs(qq), abs(qq)))
+    Xg = X[~spurious]
+    scale = 1.0 + np.linalg.norm(Xg, axis=1)
+    D = np.linalg.norm(Xg[:, None] - Xg[None], axis=2) / scale[:, None]
     np.fill_diagonal(D, np.inf)
-    dmin = float(D.min()) if len(X) > 1 else np.inf
-    complete = bool(conv.all() and dmin > 1e-6)
-    return X, {"complete": complete, "converged": conv, "min_distance": dmin}
+    dmin = float(D.min()) if len(Xg) > 1 else np.inf
+    complete = bool(len(Xg) == GENERIC_SOLUTIONS[number] and conv[~spurious].all() and dmin > 1e-6)
+    return X, {"complete": complete, "spurious": spurious, "converged": conv, "min_distance": dmin}
