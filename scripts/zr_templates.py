@@ -193,7 +193,7 @@ def prune(M: np.ndarray, nE: int, nR: int, order) -> np.ndarray:
         rows = rows[used]
 
 
-def build(f, A, supp, B, a, max_degree=12, verbose=True):
+def build(f, A, supp, B, a, max_degree=12, orders=4, verbose=True):
     """A pruned template for action variable ``a``: returns a dict or None."""
     n = f.system.n
     Bset = set(B)
@@ -214,7 +214,7 @@ def build(f, A, supp, B, a, max_degree=12, verbose=True):
     base = sorted(range(len(X.rows)), key=lambda r: (sum(X.rows[r][1]), r))
     best_rows = None
     shuffle = np.random.default_rng(0)
-    for attempt in range(4):
+    for attempt in range(orders):
         order = base if attempt == 0 else sorted(base, key=lambda r: (sum(X.rows[r][1]), shuffle.random()))
         rows = prune(M, nE, nR, order)
         if verbose:
@@ -267,7 +267,7 @@ def square(f, A, rows, cols, nE, nR) -> tuple[list, int]:
     return [cols[j] for j in piv] + list(cols[nE:]), len(piv)
 
 
-def generate(number: int, seed: int, actions=None, verbose=True) -> dict:
+def generate(number: int, seed: int, actions=None, orders=4, verbose=True) -> dict:
     f = template_formulation(number)
     rng = np.random.default_rng([seed, number])
     A = modp_coefficients(f, rng)
@@ -278,7 +278,7 @@ def generate(number: int, seed: int, actions=None, verbose=True) -> dict:
     best = None
     n = f.system.n
     for a in sorted({0, n - 1}) if actions is None else actions:
-        t = build(f, A, supp, B, a, verbose=verbose)
+        t = build(f, A, supp, B, a, orders=orders, verbose=verbose)
         if t is None:
             continue
         if verbose:
@@ -312,6 +312,7 @@ def main(argv=None) -> int:
     ap.add_argument("--systems", type=int, nargs="+", default=[11, 12, 13])
     ap.add_argument("--seed", type=int, default=2024)
     ap.add_argument("--actions", type=int, nargs="+", help="action variables to try (default: the first and last)")
+    ap.add_argument("--orders", type=int, default=4, help="row orders tried when pruning (the first is by degree)")
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument(
         "--square-only", action="store_true", help="only drop the non-pivot E columns of the templates already written"
@@ -341,7 +342,7 @@ def main(argv=None) -> int:
         return 0
     for number in args.systems:
         t0 = time.time()
-        t = generate(number, args.seed, args.actions)
+        t = generate(number, args.seed, args.actions, args.orders)
         print(f"System {number}: template {t['shape']}, |B| = {len(t['B'])}, ({time.time() - t0:.0f} s)", flush=True)
         arrays = {k: v for k, v in arrays.items() if not k.startswith(f"s{number}_")}
         arrays.update(to_arrays(number, t))
