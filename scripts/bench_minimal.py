@@ -31,7 +31,7 @@ from markercl.minimal.taxonomy import swap_robots  # noqa: E402
 
 RUNS = 5
 #: problems per run: cheap closed forms get many, the homotopy systems fewer
-PER_RUN = {"closed form": 200, "eigenproblem": 200, "family": 200, "homotopy": 12}
+PER_RUN = {"closed form": 200, "eigenproblem": 200, "template": 100, "family": 200, "homotopy": 12}
 
 
 def _problems(number: int, n: int, rng):

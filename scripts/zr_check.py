@@ -49,7 +49,7 @@ def chunk(args):
     number, seed, n = args
     rng = np.random.default_rng([seed, number])
     comb = base_system(number).combination
-    out = {"found": 0, "n": 0, "worst": 0.0, "status": {}, "n_real": {}, "times": [], "misses": []}
+    out = {"found": 0, "n": 0, "worst": 0.0, "status": {}, "n_real": {}, "used": {}, "times": [], "misses": []}
     for i in range(n):
         pattern, n_steps = _form(rng, comb)
         sc = random_scenario(rng, n_steps)
@@ -60,6 +60,8 @@ def chunk(args):
         out["n"] += 1
         out["status"][res.status] = out["status"].get(res.status, 0) + 1
         out["n_real"][len(res.solutions)] = out["n_real"].get(len(res.solutions), 0) + 1
+        used = res.base.details.get("method", SOLVERS[number].method)  # the fallback (homotopy) when it answered
+        out["used"][used] = out["used"].get(used, 0) + 1
         if res.family is not None:
             rot, pos = res.family.distance_to(sc.R_12, sc.t_12)
             ok = rot <= 1e-8 and pos <= 1e-8
@@ -83,7 +85,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=18)
     args = ap.parse_args(argv)
     print(
-        "| System | method | trials | truth found | largest residual | statuses | real solutions: count "
+        "| System | method used (trials) | trials | truth found | largest residual | statuses | real solutions: count "
         "(trials) | time per solve, median [p90] (ms) |"
     )
     print("|---:|---|---:|---:|---:|---|---|---|")
@@ -95,21 +97,22 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         with ProcessPoolExecutor(args.workers) as ex:
             parts = list(ex.map(chunk, jobs))
-        agg = {"found": 0, "n": 0, "worst": 0.0, "status": {}, "n_real": {}, "times": [], "misses": []}
+        agg = {"found": 0, "n": 0, "worst": 0.0, "status": {}, "n_real": {}, "used": {}, "times": [], "misses": []}
         for p in parts:
             agg["found"] += p["found"]
             agg["n"] += p["n"]
             agg["worst"] = max(agg["worst"], p["worst"])
             agg["times"] += p["times"]
             agg["misses"] += p["misses"]
-            for key in ("status", "n_real"):
+            for key in ("status", "n_real", "used"):
                 for k, v in p[key].items():
                     agg[key][k] = agg[key].get(k, 0) + v
         t = 1e3 * np.array(agg["times"])
         st = ", ".join(f"{k} {v}" for k, v in sorted(agg["status"].items()))
         nr = ", ".join(f"{k}: {v}" for k, v in sorted(agg["n_real"].items()))
+        used = ", ".join(f"{k} {v}" for k, v in sorted(agg["used"].items()))
         print(
-            f"| {number} | {SOLVERS[number].method} | {agg['n']} | "
+            f"| {number} | {used} | {agg['n']} | "
             f"{agg['found']} ({100 * agg['found'] / agg['n']:.2f} %) | "
             f"{agg['worst']:.1e} | {st} | {nr} | {np.median(t):.3g} [{np.percentile(t, 90):.3g}] |",
             flush=True,
