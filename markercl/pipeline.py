@@ -54,7 +54,6 @@ from markercl.rig import Rig
 if TYPE_CHECKING:
     from markercl.detect import DetectorConfig, LedSelection
     from markercl.sequence import SequenceOptions, SequenceSummary
-    from markercl.solver import MutualPoseResult
 
 __all__ = [
     "SolveOptions",
@@ -310,57 +309,42 @@ def _solve_one(
 ) -> FrameResult:
     """Solve one frame from labelled pixels; see :func:`solve_centroids_frame`.
 
-    ``selection`` (the :class:`markercl.detect.LedSelection` of these pixels) hands its rays and
-    closed form to the solver, which then does not compute them again (same result).
+    The one-pose solver (:func:`markercl.solver.solve_one`: row 0 of the batched
+    :func:`markercl.solver.solve`, without the batch machinery). ``selection`` (the
+    :class:`markercl.detect.LedSelection` of these pixels) hands its rays and closed form to the
+    solver, which then does not compute them again (same result).
     """
-    from markercl.solver import solve
+    from markercl.solver import solve_one
 
-    sig = np.asarray(sigma, dtype=np.float64)
-    sig_arg = sig if sig.ndim == 0 else sig.reshape(1, 2, 2)
     extra = {}
     cf = None if selection is None else selection.closed_form
     if cf is not None and cf.method == "exact":
-        extra = dict(closed_form_init=cf, rays=(selection.rays_a[None], selection.rays_b[None]))
-    r = solve(
-        np.asarray(uv_a, dtype=np.float64)[None],
-        np.asarray(uv_b, dtype=np.float64)[None],
-        rig_a,
-        rig_b,
-        sigma_px=sig_arg,
-        refine=refine,
-        **extra,
+        extra = dict(closed_form_init=cf, rays=(selection.rays_a, selection.rays_b))
+    r = solve_one(
+        np.asarray(uv_a, dtype=np.float64), np.asarray(uv_b, dtype=np.float64), rig_a, rig_b, sigma, refine, **extra
     )
-    status = str(r.status[0])
-    n_hyp = _n_hypotheses(r)
-    finite = bool(np.all(np.isfinite(r.t_ab[0])) and np.all(np.isfinite(r.R_ab[0])))
+    status = r.status
+    n_hyp = r.n_hypotheses
+    finite = bool(np.all(np.isfinite(r.t_ab)) and np.all(np.isfinite(r.R_ab)))
     if not finite:
         return FrameResult(
-            frame="", status=status, detail=_detail(r), n_hypotheses=n_hyp, uv_a=np.asarray(uv_a), uv_b=np.asarray(uv_b)
+            frame="", status=status, detail=r.detail, n_hypotheses=n_hyp, uv_a=np.asarray(uv_a), uv_b=np.asarray(uv_b)
         )
     # ok, or a status that keeps its best estimate (ill_conditioned, not_converged, inconsistent)
-    cov = r.covariance[0] if np.all(np.isfinite(r.covariance[0])) else None
-    res_px = float(r.residual_px[0]) if np.isfinite(r.residual_px[0]) else None
+    cov = r.covariance if np.all(np.isfinite(r.covariance)) else None
+    res_px = float(r.residual_px) if np.isfinite(r.residual_px) else None
     return FrameResult(
         frame="",
         status=status,
-        detail=_detail(r) if status != "ok" else "",
-        R_ab=np.array(r.R_ab[0]),
-        t_ab=np.array(r.t_ab[0]),
+        detail=r.detail if status != "ok" else "",
+        R_ab=np.array(r.R_ab),
+        t_ab=np.array(r.t_ab),
         residual_px=res_px,
-        covariance=cov,
+        covariance=None if cov is None else np.array(cov),
         n_hypotheses=n_hyp,
         uv_a=np.asarray(uv_a),
         uv_b=np.asarray(uv_b),
     )
-
-
-def _n_hypotheses(r: MutualPoseResult) -> int:
-    """Candidate poses the geometry admitted (valid hypotheses of the one frame)."""
-    return int(np.asarray(r.hypotheses.valid)[0].sum())
-
-
-def _detail(r: MutualPoseResult) -> str:
-    return str(r.detail[0])
 
 
 def solve_centroids_frame(
