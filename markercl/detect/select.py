@@ -299,8 +299,6 @@ def choose_leds(
         :class:`LedSelection`; ``uv_a`` is A's image of ``[B's L, B's R]``,
         ``uv_b`` B's image of ``[A's L, A's R]``.
     """
-    from markercl.solver import closed_form
-
     nc = (len(blobs_a), len(blobs_b))
     for blobs, which in ((blobs_a, "A"), (blobs_b, "B")):
         st, why = _single(blobs, which)
@@ -309,6 +307,25 @@ def choose_leds(
             if other[0]:
                 why += "; " + other[1]
             return LedSelection(status=st, detail=why, n_candidates=nc)
+    if nc == (2, 2) and config.max_candidates >= 2 and config.max_pairs >= 1:
+        sel = _choose_two_two(blobs_a, blobs_b, rig_a, rig_b, config, prior)
+        if sel is not None:
+            return sel
+    return _choose_general(blobs_a, blobs_b, rig_a, rig_b, config, prior)
+
+
+def _choose_general(
+    blobs_a: Blobs,
+    blobs_b: Blobs,
+    rig_a: Rig,
+    rig_b: Rig,
+    config: DetectorConfig,
+    prior: LedSelection | None,
+) -> LedSelection:
+    """:func:`choose_leds` for any number of blobs (two or more in each image): every pair of pairs in
+    one batched closed form. The reference of :func:`_choose_two_two`."""
+    from markercl.solver import closed_form
+
     ua, ub = _unary(blobs_a), _unary(blobs_b)
     ca = _candidates(blobs_a, ua, config.max_candidates, config)
     cb = _candidates(blobs_b, ub, config.max_candidates, config)
@@ -466,3 +483,143 @@ def _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior) -> 
         separation=sep,
         max_motion_fraction=config.max_motion_fraction,
     )
+
+
+# ------------------------------------------------------------------ two blobs in each image
+def _choose_two_two(
+    blobs_a: Blobs,
+    blobs_b: Blobs,
+    rig_a: Rig,
+    rig_b: Rig,
+    config: DetectorConfig,
+    prior: LedSelection | None,
+) -> LedSelection | None:
+    """:func:`_choose_general` when each image holds exactly two blobs (the common case), on Python
+    floats: one LED set, its four labelings solved by the one-pose closed form
+    (:func:`markercl.solver.closed_form_one`'s kernel), the same tests in the same order.
+
+    The same choice, status, labels and fields as :func:`_choose_general` (poses, scores and rays
+    to rounding: the rays come from :meth:`markercl.camera.Camera.rays_from_few_pixels`, the closed
+    form from the scalar kernel). Returns ``None`` where the answer is not an LED choice (a ray
+    outside the invertible image, the pair excluded by a hard rule, no consistent labeling, a pose
+    at an implausible distance, degenerate input the scalar kernel cannot divide through): the
+    general path then says why, with its full detail.
+    """
+    from markercl.solver import _scalar as S
+    from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
+    from markercl.solver.one import _closed_form_result
+    from markercl.solver.rigs import RigGeometry
+
+    l_min, l_max = distance_range(rig_a, rig_b, config)
+    order, rays, sig = [], [], []  # per image: blob indices in _candidates' order, rays by blob, sigmas
+    ratio_max = 2.0 * math.log(config.flux_ratio_max)
+    for blobs, cam, baseline in ((blobs_a, rig_a.camera, rig_b.baseline), (blobs_b, rig_b.camera, rig_a.baseline)):
+        fl = blobs.flux.tolist()
+        sat, edge = blobs.saturated.tolist(), blobs.at_edge.tolist()
+        sp = blobs.sigma_px.tolist()
+        uv = blobs.uv.tolist()
+        key, wide = [], []
+        for i in range(2):
+            el = sp[i][0] / max(sp[i][1], 1e-12)  # Blobs.elongation
+            shape = 0.0 if sat[i] else -0.5 * math.log(max(el, 1.0)) ** 2  # _unary
+            key.append(math.log(max(fl[i], 1e-300)) + (shape - 4.0 * edge[i]))
+            wide.append((sp[i][1] if sat[i] else sp[i][0]) > config.max_spot_sigma_px)
+        if not (math.isfinite(key[0]) and math.isfinite(key[1])):
+            return None
+        i, j = (1, 0) if wide[0] > wide[1] or (wide[0] == wide[1] and key[1] > key[0]) else (0, 1)  # np.lexsort
+        r = cam.rays_from_few_pixels([uv[i], uv[j]]).tolist()
+        if not all(math.isfinite(x) for ray in r for x in ray):
+            return None
+        # _pairs' hard rules for the one pair (i, j)
+        ang = math.acos(min(max(r[0][0] * r[1][0] + r[0][1] * r[1][1] + r[0][2] * r[1][2], -1.0), 1.0))
+        a_max = 2.0 * math.atan(baseline / (2.0 * l_min))
+        a_min = baseline * math.cos(math.radians(MAX_FORESHORTENING_DEG)) / l_max
+        sep = math.sqrt((uv[i][0] - uv[j][0]) ** 2 + (uv[i][1] - uv[j][1]) ** 2)
+        lr = math.log(max(fl[i], 1e-300) / max(fl[j], 1e-300))
+        if not (
+            sep >= MIN_SEPARATION_PX and sep >= sp[i][0] + sp[j][0] and abs(lr) <= ratio_max and a_min <= ang <= a_max
+        ):
+            return None
+        order.append((i, j))
+        rays.append({i: r[0], j: r[1]})
+        sig.append(blobs.sigma)
+    ga, gb = S.rig_floats(RigGeometry.from_rig(rig_a)), S.rig_floats(RigGeometry.from_rig(rig_b))
+    pa, pb = order
+    f_mean = 0.25 * (rig_a.camera.fx + rig_a.camera.fy + rig_b.camera.fx + rig_b.camera.fy)
+    sa2 = [min(x, MAX_BLOB_SIGMA_PX) ** 2 for x in sig[0].tolist()]
+    sb2 = [min(x, MAX_BLOB_SIGMA_PX) ** 2 for x in sig[1].tolist()]
+    sig2 = 0.25 * (sa2[0] + sa2[1]) + 0.25 * (sb2[0] + sb2[1]) + config.consistency_sigma_px**2
+    lo, hi = l_min / (1.0 + RANGE_SLACK), l_max * (1.0 + RANGE_SLACK)
+    labels, outs, score, chi2, R_all = [], [], [], [], []
+    for swap_a, swap_b in LABELINGS:
+        ia = pa[::-1] if swap_a else pa
+        ib = pb[::-1] if swap_b else pb
+        labels.append((ia, ib))
+        try:
+            out = S.closed_form_one(
+                [rays[0][ia[0]], rays[0][ia[1]]],
+                [rays[1][ib[0]], rays[1][ib[1]]],
+                ga,
+                gb,
+                MIN_SEPARATION_RAD,
+                MAX_BETA_RAD,
+                MAX_ITER,
+                TOL,
+            )
+        except (ArithmeticError, ValueError):
+            return None
+        outs.append(out)
+        cand = out[4][0]
+        sc = math.inf
+        if out[0] in ("ok", "ill_conditioned"):  # a pose (closed_form's R_ab/t_ab are NaN otherwise)
+            R_all.append(cand.R)
+            t = cand.t
+            dist = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
+            if math.isfinite(cand.score) and lo <= dist <= hi:  # outside the plausible range: no choice
+                sc = cand.score
+        else:
+            R_all.append((math.nan,) * 9)
+        score.append(sc)
+        chi2.append(4.0 * (sc * f_mean) ** 2 / sig2)
+    if not min(chi2) <= config.chi2_max:
+        return None  # inconsistent, or no plausible pose: the general path's detail
+    idx = np.array(labels, dtype=np.int64)  # (4 labelings, A/B, L/R)
+    idx_a, idx_b = idx[None, :, 0], idx[None, :, 1]
+    poses = _Poses(np.array(R_all).reshape(4, 3, 3))
+    decision = _identify(0, np.array([chi2]), poses, idx_a, idx_b, blobs_a, blobs_b, config, prior)
+    k = decision.labeling
+    if not chi2[k] <= config.chi2_max:
+        return None
+    i_a, i_b = idx[k, 0], idx[k, 1]
+    cf = _closed_form_result(*outs[k])
+    return LedSelection(
+        status="ambiguous" if decision.ambiguous else "ok",
+        detail=decision.detail,
+        uv_a=blobs_a.uv[i_a],
+        uv_b=blobs_b.uv[i_b],
+        sigma_a=sig[0][i_a],
+        sigma_b=sig[1][i_b],
+        cov_a=blobs_a.cov[i_a],
+        cov_b=blobs_b.cov[i_b],
+        index_a=i_a.copy(),
+        index_b=i_b.copy(),
+        labels_by=decision.labels_by,
+        margin=math.inf,
+        label_margin=float(decision.margin),
+        chi2=chi2[k],
+        residual_px=score[k] * f_mean,
+        R_ab=cf.R_ab[0].copy(),
+        t_ab=cf.t_ab[0].copy(),
+        n_candidates=(2, 2),
+        n_hypotheses=4,
+        rays_a=np.array([rays[0][x] for x in labels[k][0]]),
+        rays_b=np.array([rays[1][x] for x in labels[k][1]]),
+        closed_form=cf,
+    )
+
+
+@dataclass(frozen=True)
+class _Poses:
+    """The ``R_ab`` of the four labelings, where :func:`_identify` reads a closed form's."""
+
+    R_ab: np.ndarray
