@@ -7,8 +7,11 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
   (the yardstick of "one pass of cheap whole-frame operations");
 * ``detect_ms_per_frame``: :func:`markercl.detect.detect_blobs`, full frame,
   default configuration, on a paper-like frame (two LEDs, sensor noise);
-* ``detect_over_threshold``: their ratio (target: at most 3), and
+* ``detect_over_threshold``: their ratio (target: at most 2.5, issue 16), and
   ``detect_over_threshold_cold`` the same with the frame out of the cache;
+* ``detect_refl_over_threshold``: the same on the frame with one floor
+  reflection beside the two LEDs (``detect_refl_ms_per_frame``), against a
+  threshold pass over that frame;
 * ``detect_clutter_ms_per_frame``: the same frame with three distractors
   (a floor reflection, a lamp, a small bright blob) and ten hot pixels;
 * ``detect_roi_ms_per_frame``: detection in a region of interest around the
@@ -21,7 +24,10 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
 * ``detect_weighted_ms_per_frame``: detection with the plain intensity-
   weighted centroid instead of the windowed one (the default);
 * ``choose_leds_ms_per_pair``: LED choice and labels for one pair of frames
-  (two LEDs per image), including the solver's consistency test;
+  (two LEDs per image), including the solver's consistency test (the fast
+  path for two blobs per image; target at most 0.3 ms, issue 16), and
+  ``choose_leds_general_ms_per_pair`` the general path on the same blobs
+  (``markercl.detect.select._choose_general``, timed alternately);
 * ``detect_pair_ms``: two detections plus the choice on a simulated pair
   (the detection part of the per-pair latency budget of 5 ms).
 
@@ -72,6 +78,19 @@ def _frames():
     return clean, clutter, leds.uv_px
 
 
+def _reflection_frame():
+    """The paper-like frame with one floor reflection below the left LED (a tenth of its light)."""
+    from markercl.sim.render import SensorNoise, Spots, render_image
+
+    rng = np.random.default_rng(8)
+    leds = Spots.make([[712.4, 588.3], [851.9, 596.7]], 1.05, peak=0.7)
+    spots = Spots.concat(
+        leds, Spots.make([[716.0, 660.0]], np.array([[3.0, 1.2]]), flux=0.1 * leds.flux[0], angle=np.pi / 2)
+    )
+    noise = SensorNoise(read_noise=1.5 / 255, black_level=2 / 255)
+    return render_image(1600, 1200, spots, background=0.01, noise=noise, rng=rng)
+
+
 def _median_ms(times) -> float:
     return 1e3 * float(np.median(times))
 
@@ -86,6 +105,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
     cv2.setNumThreads(1)
     try:
         clean, clutter, uv = _frames()
+        refl = _reflection_frame()
         cfg = DetectorConfig()
         reps = 60 if quick else 400
         cfg_w = DetectorConfig(centroid="weighted")
@@ -93,6 +113,8 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
         ops = {  # name: (source frame, operation on the freshly written input buffer)
             "thr": (clean, lambda a: cv2.threshold(a, 20, 255, cv2.THRESH_BINARY)),
             "det": (clean, lambda a: detect_blobs(a, cfg)),
+            "thr_refl": (refl, lambda a: cv2.threshold(a, 20, 255, cv2.THRESH_BINARY)),
+            "refl": (refl, lambda a: detect_blobs(a, cfg)),
             "clu": (clutter, lambda a: detect_blobs(a, cfg)),
             "roi": (clean, lambda a: detect_blobs(a, cfg, roi=roi)),
             "pass": (clean, lambda a: _bright_bands(a, cfg)),
@@ -126,7 +148,13 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             (
                 "detect_over_threshold",
                 float(np.median(t["det"] / t["thr"])),
-                "median of paired ratios, same run (target <= 3)",
+                "median of paired ratios, same run (target <= 2.5)",
+            ),
+            ("detect_refl_ms_per_frame", _median_ms(t["refl"]), "detect_blobs, 2 LEDs + one floor reflection"),
+            (
+                "detect_refl_over_threshold",
+                float(np.median(t["refl"] / t["thr_refl"])),
+                "the same frame's threshold pass, paired ratios (target <= 2.5)",
             ),
             (
                 "detect_over_threshold_cold",
@@ -148,6 +176,7 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
 def _pair_rows(cfg, reps):
     """Choice of the LEDs, and the whole detection path, on a simulated 1600x1200 pair (markercl.sim)."""
     from markercl.detect import choose_leds, detect_blobs, detect_pair
+    from markercl.detect.select import _choose_general
     from markercl.sim.dataset import render_frame
     from markercl.sim.scene import SimConfig, build_scene, make_camera
 
@@ -159,17 +188,25 @@ def _pair_rows(cfg, reps):
     ba, bb = detect_blobs(fr.image_a, cfg), detect_blobs(fr.image_b, cfg)
     for _ in range(5):
         choose_leds(ba, bb, scene.rig_a, scene.rig_b, cfg)
-    t_sel, t_pair = [], []
+    t_sel, t_gen, t_pair = [], [], []
     for _ in range(reps):
         t0 = time.perf_counter()
         choose_leds(ba, bb, scene.rig_a, scene.rig_b, cfg)
         t1 = time.perf_counter()
-        detect_pair(fr.image_a, fr.image_b, scene.rig_a, scene.rig_b, cfg)
+        _choose_general(ba, bb, scene.rig_a, scene.rig_b, cfg, None)
         t2 = time.perf_counter()
+        detect_pair(fr.image_a, fr.image_b, scene.rig_a, scene.rig_b, cfg)
+        t3 = time.perf_counter()
         t_sel.append(t1 - t0)
-        t_pair.append(t2 - t1)
+        t_gen.append(t2 - t1)
+        t_pair.append(t3 - t2)
     return [
-        ("choose_leds_ms_per_pair", _median_ms(t_sel), "2 blobs per image: consistency (closed form) + labels"),
+        (
+            "choose_leds_ms_per_pair",
+            _median_ms(t_sel),
+            "2 blobs per image: consistency (closed form) + labels, fast path (target <= 0.3)",
+        ),
+        ("choose_leds_general_ms_per_pair", _median_ms(t_gen), "the same blobs, the general path"),
         ("detect_pair_ms", _median_ms(t_pair), "two 1600x1200 detections + choice (simulated pair)"),
     ]
 
