@@ -8,6 +8,9 @@ Metrics, measured in one run on the same simulated pairs:
 ``decode_pairs_per_s``     only reading the same PNG pairs with ``cv2.imread``, one process
 ``latency_ms_per_pair``    one pair already in memory: both detections, LED choice, solve,
                            refine (``process_pair``), one core; median over pairs and repeats
+                           (target at most 2 ms, issue 16)
+``latency_cpu_ms_per_pair`` the same in the thread's CPU time (``time.thread_time``): on a loaded
+                           machine a call of milliseconds is often descheduled part way
 ``solve_vs_decode``        solve_pairs_per_s / decode_pairs_per_s (target >= 1)
 
 Usage: ``python scripts/bench.py solve`` (``--quick`` for fewer frames).
@@ -73,13 +76,15 @@ def run(quick: bool = False):
         imgs = [(read_image(p.image_a), read_image(p.image_b)) for p in pairs]
         cv2.setNumThreads(1)
         process_pair(*imgs[0], ds.rig_a, ds.rig_b)  # warm up
-        lat = []
+        lat, lat_cpu = [], []
         for _ in range(reps):
             for a, b in imgs:
-                t0 = time.perf_counter()
+                c0, t0 = time.thread_time(), time.perf_counter()
                 process_pair(a, b, ds.rig_a, ds.rig_b)
                 lat.append(1e3 * (time.perf_counter() - t0))
+                lat_cpu.append(1e3 * (time.thread_time() - c0))
         latency = statistics.median(lat)
+        latency_cpu = statistics.median(lat_cpu)
     ncpu = os.cpu_count()
     return [
         (
@@ -93,6 +98,11 @@ def run(quick: bool = False):
         (
             "latency_ms_per_pair",
             latency,
-            "pair in memory: 2 detections + choice + solve + refine, one core (target <= 5)",
+            "pair in memory: 2 detections + choice + solve + refine, one core (target <= 2)",
+        ),
+        (
+            "latency_cpu_ms_per_pair",
+            latency_cpu,
+            "the same in the thread's CPU time (without the time it waited for a core on a loaded machine)",
         ),
     ]

@@ -16,6 +16,10 @@ image, as in ``scripts/bench_detect.py``):
 Prints, for ``--runs`` runs (default 5) of ``--reps`` repetitions, each run's medians, then the
 median over the runs with the lowest and highest run: the before/after table of issue 16. On a
 shared machine only what is timed alternately compares; the load average is printed beside it.
+``process_pair`` and ``choose_leds`` are also timed in CPU time of the thread
+(``time.thread_time``, the ``*_cpu_ms_*`` rows): with more runnable processes than cores a call
+of several milliseconds is often descheduled part way, which wall-clock time counts and CPU time
+does not.
 
 Usage::
 
@@ -102,24 +106,29 @@ def one_run(old, new, reps: int) -> dict[str, float]:
         ops[f"thr_{fname}"] = (frame, lambda a: cv2.threshold(a, 20, 255, cv2.THRESH_BINARY))
     names = list(ops)
     t = {n: [] for n in names}
+    cpu = {n: [] for n in names}
     for i in range(10 + reps):
         for n in names if i % 2 == 0 else names[::-1]:
             frame, op = ops[n]
             if frame is not None:  # the frame alone in the cache, as after decoding
                 evict.max()
                 frame.max()
-                t0 = time.perf_counter()
+                c0, t0 = time.thread_time(), time.perf_counter()
                 op(frame)
             else:
-                t0 = time.perf_counter()
+                c0, t0 = time.thread_time(), time.perf_counter()
                 op()
             if i >= 10:
                 t[n].append(time.perf_counter() - t0)
+                cpu[n].append(time.thread_time() - c0)
     t = {n: np.asarray(v) for n, v in t.items()}
+    cpu = {n: np.asarray(v) for n, v in cpu.items()}
     out = {}
     for tag in ("old", "new"):
         out[f"process_pair_ms_{tag}"] = 1e3 * float(np.median(t[f"pair_{tag}"]))
+        out[f"process_pair_cpu_ms_{tag}"] = 1e3 * float(np.median(cpu[f"pair_{tag}"]))
         out[f"choose_leds_ms_{tag}"] = 1e3 * float(np.median(t[f"choose_{tag}"]))
+        out[f"choose_leds_cpu_ms_{tag}"] = 1e3 * float(np.median(cpu[f"choose_{tag}"]))
         for fname in ("clean", "refl"):
             out[f"detect_{fname}_ms_{tag}"] = 1e3 * float(np.median(t[f"det_{fname}_{tag}"]))
             out[f"detect_{fname}_over_threshold_{tag}"] = float(np.median(t[f"det_{fname}_{tag}"] / t[f"thr_{fname}"]))
