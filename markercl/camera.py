@@ -37,6 +37,7 @@ from markercl.geometry import as_points
 __all__ = ["Camera", "MODELS"]
 
 MODELS = ("radtan", "fisheye")
+_FISHEYE_STEPS = 60  # Newton steps (bisection where a step leaves the bracket) of the fisheye inverse
 
 # Termination criteria for cv2.undistortPoints: iterate to convergence (the
 # default is five fixed iterations with no convergence test).
@@ -627,11 +628,17 @@ class Camera:
         """:meth:`_fisheye_solve_theta` for one radius on Python floats."""
         k1, k2, k3, k4 = self._coeffs[:4]
         theta = min(rd, self._max_radius if math.isfinite(self._max_radius) else math.pi)
-        for _ in range(50):
+        lo, hi = 0.0, min(self._max_radius, math.pi)
+        for _ in range(_FISHEYE_STEPS):
             t2 = theta * theta
             td = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
             dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
-            theta_new = min(max(theta - (td - rd) / (dtd if dtd > 1e-12 else 1e-12), 0.0), math.pi)
+            if td < rd:
+                lo = max(lo, theta)
+            else:
+                hi = min(hi, theta)
+            raw = theta - (td - rd) / (dtd if dtd > 1e-12 else 1e-12)
+            theta_new = min(max(raw, 0.0), math.pi) if lo <= raw <= hi else 0.5 * (lo + hi)
             done = abs(theta_new - theta) < 1e-16 * (1 + theta)
             theta = theta_new
             if done:
@@ -722,12 +729,20 @@ class Camera:
         return xy_d * scale[:, None]
 
     def _fisheye_solve_theta(self, rd: np.ndarray) -> np.ndarray:
-        """Solve theta_d(theta) = rd for theta in [0, max_radius] (Newton, bracketed)."""
+        """Solve theta_d(theta) = rd for theta in [0, max_radius]: Newton's method, bisection of the
+        bracket where a step would leave it (near ``max_radius`` the derivative vanishes and a plain
+        Newton step from ``theta = rd`` overshoots to 0 and back, for ever)."""
         theta = np.minimum(rd, self._max_radius if np.isfinite(self._max_radius) else np.pi)
-        for _ in range(50):
+        lo = np.zeros_like(theta)
+        hi = np.full_like(theta, min(self._max_radius, np.pi))
+        for _ in range(_FISHEYE_STEPS):
             td, dtd = self._fisheye_theta_d(theta, derivative=True)
-            step = (td - rd) / np.where(dtd > 1e-12, dtd, 1e-12)
-            theta_new = np.clip(theta - step, 0.0, np.pi)
+            below = td < rd
+            lo = np.where(below, np.maximum(lo, theta), lo)
+            hi = np.where(below, hi, np.minimum(hi, theta))
+            raw = theta - (td - rd) / np.where(dtd > 1e-12, dtd, 1e-12)
+            inside = (raw >= lo) & (raw <= hi)
+            theta_new = np.where(inside, np.clip(raw, 0.0, np.pi), 0.5 * (lo + hi))
             if np.all(np.abs(theta_new - theta) < 1e-16 * (1 + theta)):
                 theta = theta_new
                 break

@@ -201,3 +201,26 @@ def test_a_pixel_beyond_the_fold_gives_nan_not_an_error():
     rays = cam.rays_from_pixels([[799.5, 599.5], [300.0, 400.0], [310.0, 420.0]])
     assert np.all(np.isnan(rays[0])) and np.all(np.isfinite(rays[1:]))
     np.testing.assert_array_equal(cam.rays_from_few_pixels([[799.5, 599.5], [300.0, 400.0]]), rays[:2])
+
+
+@pytest.mark.parametrize("deg", [89.0, 95.0, 110.0])
+def test_fisheye_pixels_far_off_axis_near_the_fold_get_their_rays(deg):
+    """Where the fisheye map flattens (its derivative vanishes at max_radius, here 124 degrees), a plain
+    Newton step from ``theta = r_d`` overshot to 0 and back for ever: pixels of rays at 89-110 degrees
+    got NaN for 4 % of random fisheye cameras (found by tests/test_properties.py). Bracketed, they are
+    exact; the one-pixel path agrees."""
+    f = 266.3431960005529
+    cam = Camera(
+        K=[[f, 0, 640.0], [0, f, 480.0], [0, 0, 1]],
+        dist=[0.06534638459113518, 0.03009011709823957, -0.0033451294274968405, -0.0006388720036387832],
+        model="fisheye",
+        width=1280,
+        height=960,
+    )
+    assert np.degrees(cam.max_radius) > deg + 10
+    th = np.radians(deg)
+    rays = np.array([[np.sin(th), 0.0, np.cos(th)], [0.0, -np.sin(th), np.cos(th)]])
+    back = cam.rays_from_pixels(cam.pixels_from_rays(rays))
+    np.testing.assert_allclose(back, rays, rtol=0, atol=1e-12)
+    few = cam.rays_from_few_pixels(cam.pixels_from_rays(rays))
+    np.testing.assert_allclose(few, rays, rtol=0, atol=1e-12)
