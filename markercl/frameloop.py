@@ -66,7 +66,9 @@ class FrameJob(Protocol):
         """The job needs every frame in order in one process (its prior must never restart)."""
         ...
 
-    def process(self, item: Any, prior: Any) -> Any: ...
+    def process(self, item: Any, prior: Any) -> Any:
+        """Process one item given the prior from the previous frame (``None`` at the start or after a failure)."""
+        ...
 
 
 _JOB: FrameJob | None = None

@@ -44,11 +44,15 @@ from abc import ABC, abstractmethod
 from collections.abc import Container, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from markercl.dataset import IMAGE_EXTENSIONS, Dataset, RigSource
 from markercl.errors import DatasetError
+
+if TYPE_CHECKING:
+    from markercl.ros.source import BagRigs
 
 __all__ = [
     "FrameRef",
@@ -74,7 +78,7 @@ __all__ = [
 _NUM = re.compile(r"(\d+)")
 
 
-def natural_key(s: str):
+def natural_key(s: str) -> list[tuple[int, int, str]]:
     """Sort key that orders ``frame2`` before ``frame10``."""
     return [(0, int(t), "") if t.isdigit() else (1, 0, t.lower()) for t in _NUM.split(s)]
 
@@ -172,10 +176,12 @@ class FrameRef:
 
     @property
     def is_video(self) -> bool:
+        """True when the frame is one of a video's frames (it has an ``index``)."""
         return self.index is not None
 
     @property
     def is_bag(self) -> bool:
+        """True when the frame is a message of a bag's image topic."""
         return self.topic is not None
 
     @property
@@ -200,10 +206,12 @@ class FramePair:
 
     @property
     def image_a(self) -> Path | None:
+        """Rig A's image file of this pair (the video or bag for those), or None when A has no frame."""
         return None if self.a is None else self.a.path
 
     @property
     def image_b(self) -> Path | None:
+        """Rig B's image file of this pair (the video or bag for those), or None when B has no frame."""
         return None if self.b is None else self.b.path
 
 
@@ -220,6 +228,7 @@ class PairingReport:
 
     @property
     def n_complete(self) -> int:
+        """The number of pairs with both images."""
         return sum(1 for p in self.pairs if p.a is not None and p.b is not None)
 
     def skew_stats(self) -> dict | None:
@@ -230,6 +239,7 @@ class PairingReport:
         return {"median_abs_s": float(np.median(s)), "max_abs_s": float(np.max(s)), "n": int(s.size)}
 
     def summary(self) -> str:
+        """One line on the pairing (frames, unmatched, skew), then one line per warning."""
         parts = [f"{len(self.pairs)} frames by {self.mode}, {self.n_complete} with both images"]
         if self.unmatched_a or self.unmatched_b:
             parts.append(f"unmatched: {len(self.unmatched_a)} of A, {len(self.unmatched_b)} of B")
@@ -300,7 +310,7 @@ def _video_warning(src: RigSource, n_decoded: int) -> list[str]:
     ]
 
 
-def pair_frames(ds: Dataset, bags=None) -> PairingReport:
+def pair_frames(ds: Dataset, bags: BagRigs | None = None) -> PairingReport:
     """Pair A's and B's frames as ``ds.pairing`` says. See the module docstring.
 
     Args:
@@ -448,7 +458,7 @@ def read_image(path: Path, expected_size: tuple[int, int] | None = None) -> np.n
     return check_image(img, p, expected_size)
 
 
-def check_image(img: np.ndarray, where, expected_size: tuple[int, int] | None) -> np.ndarray:
+def check_image(img: np.ndarray, where: Path | str, expected_size: tuple[int, int] | None) -> np.ndarray:
     """Normalise channels (drop alpha) and check depth and size; see :func:`read_image`."""
     if img.dtype not in (np.uint8, np.uint16):
         if img.dtype == np.float32 or img.dtype == np.float64:
@@ -570,7 +580,8 @@ class VideoReader:
             raise FrameReadError("unreadable_image", f"{self.path}: cannot decode frame {index}")
         return img
 
-    def close(self):
+    def close(self) -> None:
+        """Release the video file."""
         self._cap.release()
 
 
@@ -600,6 +611,7 @@ class SourceFrame:
 
     @property
     def frame(self) -> str:
+        """The frame's name (the pair's ``frame``)."""
         return self.pair.frame
 
     @property
@@ -696,9 +708,11 @@ class DatasetSource(FrameSource):
 
     @property
     def decodes_in_order(self) -> bool:
+        """True when a rig reads a video or a bag: those frames are decoded here, in order."""
         return self.dataset.a.is_video or self.dataset.b.is_video or self.dataset.has_bag
 
     def frames(self, skip: Container[str] = ()) -> Iterator[SourceFrame]:
+        """The frame pairs not in ``skip``, in order."""
         if not self.decodes_in_order:
             for p in self.report.pairs:
                 if p.frame not in skip:

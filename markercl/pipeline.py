@@ -53,6 +53,7 @@ from markercl.rig import Rig
 
 if TYPE_CHECKING:
     from markercl.detect import DetectorConfig, LedSelection
+    from markercl.rerun_log import RerunLogger
     from markercl.sequence import SequenceOptions, SequenceSummary
 
 __all__ = [
@@ -152,16 +153,19 @@ class FrameResult:
 
     @property
     def ok(self) -> bool:
+        """True when the frame was solved (status ``ok`` and a pose)."""
         return self.status == "ok" and self.t_ab is not None
 
     @property
     def sigma_pos_m(self) -> float | None:
+        """The 1-sigma position uncertainty ``sqrt(trace(cov_t))``, metres; None without a finite covariance."""
         if self.covariance is None or not np.all(np.isfinite(self.covariance)):
             return None
         return float(math.sqrt(max(np.trace(self.covariance[3:, 3:]), 0.0)))
 
     @property
     def sigma_rot_rad(self) -> float | None:
+        """The 1-sigma rotation uncertainty ``sqrt(trace(cov_R))``, radians; None without a finite covariance."""
         if self.covariance is None or not np.all(np.isfinite(self.covariance)):
             return None
         return float(math.sqrt(max(np.trace(self.covariance[:3, :3]), 0.0)))
@@ -173,6 +177,7 @@ class FrameResult:
         return self.t_ab is not None and self.R_ab is not None and bool(np.all(np.isfinite(self.t_ab)))
 
     def row(self) -> list[str]:
+        """The frame's row of the POSES CSV (the columns of :data:`markercl.io.poses.POSE_COLUMNS`)."""
         q = quat_xyzw_from_matrix(self.R_ab) if self.has_pose else None
         cells = pose_row(self.frame, self.status, self.t_ab if self.has_pose else None, q)
         rng = float(np.linalg.norm(self.t_ab)) if self.has_pose else None
@@ -213,9 +218,11 @@ class RunSummary:
 
     @property
     def n_ok(self) -> int:
+        """The number of frames solved with status ``ok``."""
         return self.statuses.get("ok", 0)
 
     def text(self) -> str:
+        """A human-readable summary of the run: counts by status, timing, sequence, pairing, outputs."""
         lines = [
             f"frames: {self.n_frames}" + (f" ({self.resumed} already done, resumed)" if self.resumed else ""),
             f"ok: {self.n_ok}",
@@ -410,12 +417,14 @@ class SolveJob:
 
     @property
     def sequential(self) -> bool:
+        """True when temporal identification is on: the frames must be processed in order."""
         # the temporal L/R rule carries the labels from frame to frame: one process, in order, so
         # that no chunk starts without its previous frame (and falls back to another rule)
         det = self.options.detector
         return det is not None and "temporal" in tuple(det.identify)
 
     def process(self, item: SourceFrame, prior: LedSelection | None) -> FrameResult:
+        """Detect and solve one frame pair; never raises (a failure is the frame's status)."""
         pair = item.pair
         t0 = time.perf_counter()
         stamp = dict(timestamp=pair.timestamp, skew=pair.skew, time_a=item.time_a, time_b=item.time_b)
@@ -454,6 +463,7 @@ class CentroidJob:
     sequential: bool = True  # a solve from pixels costs less than handing it to a worker
 
     def process(self, item: CentroidFrame, prior: LedSelection | None) -> FrameResult:
+        """Solve one frame from its labelled centroids; never raises (a failure is the frame's status)."""
         times = dict(timestamp=item.timestamp, time_a=item.timestamp, time_b=item.time_b)
         try:
             res = solve_centroids_frame(
@@ -486,7 +496,7 @@ def solve_dataset(
     fmt: str = "csv",
     resume: bool = False,
     overwrite: bool = False,
-    logger=None,
+    logger: RerunLogger | None = None,
     progress: Callable[[int, int], None] | None = None,
     pose_topic: str | None = None,
     frame_id: str | None = None,

@@ -47,12 +47,17 @@ Timelines: ``frame`` (sequence: the row number) and, where timestamps exist,
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
 from markercl.rig import Rig
+
+if TYPE_CHECKING:
+    from markercl.evaluation.pipeline import EvaluationResult
+    from markercl.pipeline import FrameResult
 
 __all__ = ["RerunLogger", "ENTITY", "APP_ID", "log_evaluation", "evaluation_blueprint"]
 
@@ -372,7 +377,7 @@ class RerunLogger:
         if timestamp is not None and np.isfinite(timestamp):
             self.rec.set_time("time", duration=float(timestamp))
 
-    def log_frame(self, res) -> None:
+    def log_frame(self, res: FrameResult) -> None:
         """Log one :class:`markercl.pipeline.FrameResult` (nothing when no sink could be opened)."""
         if self.rec is None:
             return
@@ -429,7 +434,7 @@ class RerunLogger:
             rr.LineStrips3D([[t, p] for p in self.rig_a.markers], colors=[_COL_L, _COL_R], radii=0.004),
         )
 
-    def log_smoothed(self, res) -> None:
+    def log_smoothed(self, res: FrameResult) -> None:
         """Log a smoothed :class:`markercl.pipeline.FrameResult` (``--sequence``) at its frame's row and
         time: B's pose, the path so far, and the 3-sigma ellipsoid of the position covariance."""
         row = self._rows.pop(res.frame, self._row)
@@ -494,7 +499,7 @@ def _axes(rec: rr.RecordingStream, ent: str, length: float) -> None:
 
 
 def log_evaluation(
-    result,
+    result: EvaluationResult,
     *,
     rrd: str | Path | None = None,
     spawn: bool = False,

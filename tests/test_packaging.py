@@ -139,3 +139,46 @@ def test_cli_help_does_not_import_heavy_modules():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.stdout.strip().splitlines()[-1] == "HEAVY:"
+
+
+def _check_annotations():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        from check_annotations import check
+    finally:
+        sys.path.remove(str(ROOT / "scripts"))
+    return check
+
+
+def test_public_functions_are_annotated_and_documented():
+    # every public function and method outside cli/ and minimal/ has annotated parameters, a
+    # return annotation and a docstring (scripts/check_annotations.py prints the same list)
+    assert len(list((ROOT / "markercl").rglob("*.py"))) > 50
+    assert _check_annotations()(ROOT / "markercl") == []
+
+
+def test_the_annotation_check_finds_what_is_missing(tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "cli").mkdir(parents=True)
+    (pkg / "cli" / "c.py").write_text("def skipped(x): pass\n")
+    src = [
+        "def ok(x: int) -> int:",
+        '    """Doc."""',
+        "    return x",
+        "def bad(x, *a, **k: int):",
+        "    return x",
+        "def _private(x): pass",
+        "class _Hidden:",
+        "    def f(self, x): pass",
+        "class C:",
+        "    def __init__(self, y): pass",
+        "    @property",
+        "    def p(self) -> int:",
+        "        return 1",
+    ]
+    (pkg / "m.py").write_text("\n".join(src) + "\n")
+    assert _check_annotations()(pkg) == [
+        "pkg/m.py:4 bad miss=['x', 'a'] ret=- doc=-",
+        "pkg/m.py:10 C.__init__ miss=['y'] ret=ok doc=ok",
+        "pkg/m.py:12 C.p miss=[] ret=ok doc=-",
+    ]

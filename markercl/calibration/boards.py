@@ -26,8 +26,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import cv2
 
 __all__ = ["Board", "BOARD_KINDS", "DEFAULT_DICTIONARY", "aruco_dictionary_names"]
 
@@ -131,6 +135,7 @@ class Board:
 
     @property
     def n_corners(self) -> int:
+        """The number of inner corners, ``cols * rows``."""
         return self.cols * self.rows
 
     @property
@@ -168,6 +173,7 @@ class Board:
         return text
 
     def to_dict(self) -> dict:
+        """The board's parameters as a plain dict (kind, size, square; marker and dictionary for ChArUco), for the report."""
         d = {"kind": self.kind, "cols": self.cols, "rows": self.rows, "square": self.square}
         if self.kind == "charuco":
             d.update(marker=self.marker, dictionary=self.dictionary, legacy=self.legacy)
@@ -177,7 +183,7 @@ class Board:
     def _dictionary_size(self) -> int:
         return int(self.cv_dictionary().bytesList.shape[0])
 
-    def cv_dictionary(self):
+    def cv_dictionary(self) -> cv2.aruco.Dictionary:
         """The ``cv2.aruco.Dictionary`` of a ChArUco board."""
         import cv2
 
@@ -185,7 +191,7 @@ class Board:
             raise ValueError("a checkerboard has no ArUco dictionary")
         return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
 
-    def cv_charuco_board(self):
+    def cv_charuco_board(self) -> cv2.aruco.CharucoBoard:
         """The equivalent ``cv2.aruco.CharucoBoard`` (OpenCV >= 4.7 API).
 
         OpenCV's ChArUco corner ``k`` is our corner ``k``; OpenCV puts it at

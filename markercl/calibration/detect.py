@@ -86,6 +86,7 @@ class BoardDetection:
 
     @property
     def ok(self) -> bool:
+        """True when the board was found (``status == "ok"``)."""
         return self.status == "ok"
 
 

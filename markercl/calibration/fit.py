@@ -34,12 +34,18 @@ biased corners.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from markercl.camera import Camera
 from markercl.errors import MarkerclError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
 
 __all__ = ["CameraFit", "FitError", "MODELS", "RADTAN_COEFFS", "fit_camera", "param_names", "projection_std_px"]
 
@@ -97,6 +103,7 @@ class CameraFit:
 
     @property
     def std_by_name(self) -> dict[str, float]:
+        """The 1-sigma uncertainty of each intrinsic parameter, by name (pixels for ``fx fy cx cy``)."""
         return {n: float(s) for n, s in zip(self.param_names, self.std)}
 
     @property
@@ -124,7 +131,12 @@ def _check_views(object_points, uv_px) -> tuple[list[np.ndarray], list[np.ndarra
 
 
 def fit_camera(
-    object_points, uv_px, image_size: tuple[int, int], model: str = "radtan", n_coeffs: int = 5, name: str = ""
+    object_points: Sequence[ArrayLike],
+    uv_px: Sequence[ArrayLike],
+    image_size: tuple[int, int],
+    model: str = "radtan",
+    n_coeffs: int = 5,
+    name: str = "",
 ) -> CameraFit:
     """Calibrate a camera from board views.
 
@@ -256,7 +268,7 @@ def _assess(camera: Camera, objs, uvs, rvecs, tvecs, n_coeffs: int) -> CameraFit
     )
 
 
-def projection_std_px(fit: CameraFit, rays) -> np.ndarray:
+def projection_std_px(fit: CameraFit, rays: ArrayLike) -> np.ndarray:
     """Standard deviation of where the fitted camera puts fixed rays, pixels.
 
     Propagates the intrinsics' covariance through the projection:

@@ -122,6 +122,7 @@ class ImageResult:
 
     @property
     def name(self) -> str:
+        """The image's file name (without its folder)."""
         return Path(self.path).name
 
     @property
@@ -218,18 +219,22 @@ class CalibrationReport:
 
     @property
     def rms_px(self) -> float:
+        """The RMS reprojection error of the fit over the used views, pixels."""
         return self.fit.rms_px
 
     @property
     def used(self) -> tuple[ImageResult, ...]:
+        """The images whose views went into the fit."""
         return tuple(r for r in self.images if r.status == USED)
 
     @property
     def skipped(self) -> tuple[ImageResult, ...]:
+        """The images not in the final fit (board not found, too few corners, unreadable, wrong size, dropped outlier)."""
         return tuple(r for r in self.images if r.status not in (USED,))
 
     @property
     def outliers(self) -> tuple[ImageResult, ...]:
+        """The images whose reprojection error is an outlier among the used images (dropped or not)."""
         return tuple(r for r in self.images if r.outlier)
 
     def to_dict(self) -> dict:

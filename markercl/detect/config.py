@@ -9,8 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from typing import Any
 
 __all__ = ["DetectorConfig", "CENTROID_METHODS", "BACKGROUND_MODELS", "IDENTIFY_RULES"]
 
@@ -252,7 +256,7 @@ class DetectorConfig:
         if "color" in ident and self.led_colors is None:
             raise ValueError("DetectorConfig.identify has 'color' but led_colors is not given")
 
-    def replace(self, **changes) -> DetectorConfig:
+    def replace(self, **changes: Any) -> DetectorConfig:
         """A copy with ``changes`` (field names and values), validated again."""
         return replace(self, **changes)
 

@@ -24,8 +24,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from markercl.detect.config import DetectorConfig
+
+if TYPE_CHECKING:
+    from markercl.camera import Camera
+    from markercl.rig import Rig
 
 __all__ = ["ImageLimits", "distance_range", "image_limits", "MIN_SEPARATION_PX", "MAX_FORESHORTENING_DEG"]
 
@@ -62,7 +67,7 @@ def _diagonal(camera) -> float:
     return math.hypot(float(size[0]), float(size[1]))
 
 
-def distance_range(rig_a, rig_b, config: DetectorConfig = DetectorConfig()) -> tuple[float, float]:
+def distance_range(rig_a: Rig, rig_b: Rig, config: DetectorConfig = DetectorConfig()) -> tuple[float, float]:
     """The plausible camera-to-camera distances ``(l_min, l_max)``, metres.
 
     ``config.distance_range_m`` when given; else the widest range the
@@ -91,7 +96,7 @@ def distance_range(rig_a, rig_b, config: DetectorConfig = DetectorConfig()) -> t
     return (lo, hi)
 
 
-def image_limits(camera, baseline: float, l_range: tuple[float, float], config: DetectorConfig) -> ImageLimits:
+def image_limits(camera: Camera, baseline: float, l_range: tuple[float, float], config: DetectorConfig) -> ImageLimits:
     """The sizes and separations of a rig's LEDs of ``baseline`` in ``camera``'s image, from ``l_range``.
 
     The configured blob limits (``max_spot_sigma_px``, ``max_extent_px``,

@@ -66,9 +66,11 @@ class DetectSummary:
 
     @property
     def n_ok(self) -> int:
+        """The number of frames detected with status ``ok``."""
         return self.statuses.get("ok", 0)
 
     def text(self, max_problems: int = 10) -> str:
+        """A human-readable summary: counts by status and up to ``max_problems`` problems."""
         lines = [f"frames: {self.n_frames}, ok: {self.n_ok}"]
         for k, v in sorted(self.statuses.items(), key=lambda kv: (-kv[1], kv[0])):
             if k != "ok":
@@ -112,6 +114,7 @@ class DetectedFrame:
     selection: LedSelection | None = None
 
     def report_row(self) -> list[str]:
+        """The frame's row of the detection report: frame, status, detail, blobs in A, blobs in B."""
         return [self.frame, self.status, self.detail, str(self.n_blobs[0]), str(self.n_blobs[1])]
 
 
@@ -126,9 +129,11 @@ class DetectJob:
 
     @property
     def sequential(self) -> bool:
+        """True when temporal identification is on: the frames must be processed in order."""
         return "temporal" in tuple(self.config.identify)  # labels carried through the whole run
 
     def process(self, item: SourceFrame, prior: LedSelection | None) -> DetectedFrame:
+        """Detect the LEDs in one frame pair; never raises (a failure is the frame's status)."""
         frame = item.frame
         try:
             img_a, img_b = item.images(self.rig_a.camera.size, self.rig_b.camera.size)

@@ -32,6 +32,7 @@ import math
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -63,6 +64,9 @@ from markercl.geometry import quat_xyzw_from_matrix, so3_log
 from markercl.io.files import atomic_write_text
 from markercl.io.mocap import BodyTrajectory, read_mocap
 from markercl.io.poses import PoseTable, format_float, read_poses
+
+if TYPE_CHECKING:
+    from collections.abc import Collection
 
 __all__ = [
     "EvaluationResult",
@@ -741,7 +745,7 @@ def evaluate(
     estimate_offset: bool = False,
     max_time_offset_s: float | None = None,
     robust: bool = True,
-    statuses=EVALUATED_STATUSES,
+    statuses: Collection[str] = EVALUATED_STATUSES,
 ) -> EvaluationResult:
     """Evaluate estimated poses ``T_ab`` against motion capture (evo's ``main_ape.ape`` in spirit).
 

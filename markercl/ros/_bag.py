@@ -37,9 +37,15 @@ import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from markercl.errors import InputFileError, MarkerclError
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import Connection
 
 __all__ = [
     "BagError",
@@ -250,6 +256,7 @@ class Bag:
 
     # -- lifetime
     def open(self) -> Bag:
+        """Open the bag for reading (also used by ``with``); returns ``self``."""
         from rosbags.highlevel import AnyReader
 
         try:
@@ -322,6 +329,7 @@ class Bag:
             ts.register(add)
 
     def close(self) -> None:
+        """Close the reader; safe to call twice (a damaged bag that fails to close again is ignored)."""
         if self._reader is not None:
             reader, self._reader = self._reader, None
             try:
@@ -340,7 +348,8 @@ class Bag:
 
     # -- contents
     @property
-    def reader(self):
+    def reader(self) -> AnyReader:
+        """The open rosbags reader; raises ``RuntimeError`` when the bag is not open."""
         if self._reader is None:
             raise RuntimeError("the bag is not open")
         return self._reader
@@ -353,6 +362,7 @@ class Bag:
         return dict(sorted(out.items()))
 
     def topic_counts(self) -> dict[str, int]:
+        """The number of messages on each topic, from the bag's index."""
         out: dict[str, int] = {}
         for c in self.reader.connections:
             out[c.topic] = out.get(c.topic, 0) + max(int(c.msgcount), 0)
@@ -390,14 +400,16 @@ class Bag:
                 )
         return conns
 
-    def deserialize(self, raw: bytes, msgtype: str):
+    def deserialize(self, raw: bytes, msgtype: str) -> Any:
         """A message object (rosbags' dataclass) from its raw bytes; raises on malformed data."""
         ts = self.reader.typestore
         if self.is_ros1:
             return ts.deserialize_ros1(raw, msgtype)
         return ts.deserialize_cdr(raw, msgtype)
 
-    def messages(self, connections: Sequence, start_ns: int | None = None, stop_ns: int | None = None):
+    def messages(
+        self, connections: Sequence[Connection], start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[tuple[Connection, int, bytes]]:
         """``(connection, log_ns, raw)`` in receive-time order, from ``start_ns`` (inclusive, receive time).
 
         Raises:
@@ -432,10 +444,12 @@ class Bag:
 
     @property
     def start_ns(self) -> int:
+        """The receive time of the bag's first message, nanoseconds."""
         return int(self.reader.start_time)
 
     @property
     def end_ns(self) -> int:
+        """The bag's end time (rosbags' ``end_time``), nanoseconds."""
         return int(self.reader.end_time)
 
 
@@ -474,12 +488,14 @@ class TopicInfo:
 
     @property
     def span_s(self) -> float:
+        """Seconds from the first to the last message; NaN when unknown."""
         if self.first_ns is None or self.last_ns is None:
             return math.nan
         return (self.last_ns - self.first_ns) * 1e-9
 
     @property
     def rate_hz(self) -> float:
+        """The mean message rate, ``(count - 1) / span_s``, Hz; NaN with fewer than 2 messages."""
         span = self.span_s
         if self.count < 2 or not span > 0:
             return math.nan
@@ -650,7 +666,7 @@ class BagWriter:
         self.count = 0
         self._closed = False
 
-    def msg(self, msgtype: str, **fields):
+    def msg(self, msgtype: str, **fields: Any) -> Any:
         """A message of ``msgtype`` (``geometry_msgs/msg/PoseStamped``) for this bag's ROS version.
 
         Fields not given get ROS's defaults (zeros, empty strings and sequences, default
@@ -685,7 +701,7 @@ class BagWriter:
             return np.zeros(n if kind == 3 else 0, dtype=_NP_TYPES.get(sub[1][0], "float64"))
         return [self._default(sub) for _ in range(n if kind == 3 else 0)]
 
-    def header(self, t_ns: int, frame_id: str = ""):
+    def header(self, t_ns: int, frame_id: str = "") -> Any:
         """A ``std_msgs/Header`` with ``stamp = t_ns``."""
         if t_ns < 0:
             raise ValueError(f"a ROS time cannot be negative: {t_ns} ns")
@@ -693,7 +709,7 @@ class BagWriter:
         stamp = self.msg("builtin_interfaces/msg/Time", sec=sec, nanosec=nsec)
         return self.msg("std_msgs/msg/Header", stamp=stamp, frame_id=frame_id)
 
-    def write(self, topic: str, log_ns: int, message) -> None:
+    def write(self, topic: str, log_ns: int, message: Any) -> None:
         """Serialise ``message`` and write it on ``topic`` with receive time ``log_ns``."""
         msgtype = message.__msgtype__
         conn = self._conns.get(topic)

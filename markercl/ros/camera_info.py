@@ -20,12 +20,16 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from markercl.errors import CalibrationError
 from markercl.ros._bag import Bag, BagError, format_time_ns, open_bag, stamp_ns
+
+if TYPE_CHECKING:
+    from markercl.camera import Camera
+    from markercl.ros._bag import BagWriter
 
 __all__ = ["CameraInfoResult", "camera_from_camera_info", "read_camera_info", "camera_info_fields", "CAMERA_INFO_TYPE"]
 
@@ -42,7 +46,7 @@ def _field(msg: Any, name: str):
     return v
 
 
-def camera_from_camera_info(msg: Any, *, name: str = "", where: str = "", rectified: bool = False):
+def camera_from_camera_info(msg: Any, *, name: str = "", where: str = "", rectified: bool = False) -> Camera:
     """A :class:`~markercl.camera.Camera` from one CameraInfo message (either ROS version).
 
     Args:
@@ -149,6 +153,7 @@ class CameraInfoChecker:
         self.first_differ: int | None = None
 
     def add(self, msgtype: str, raw: bytes) -> None:
+        """Take one raw CameraInfo message: the first gives the camera, later ones are compared with it."""
         try:
             m = self.bag.deserialize(raw, msgtype)
         except Exception:  # noqa: S112 - a malformed later message is not a calibration change
@@ -165,6 +170,7 @@ class CameraInfoChecker:
                 self.first_differ = stamp_ns(m.header.stamp)
 
     def result(self) -> CameraInfoResult:
+        """The camera of the first message and how many later ones differed; raises ``BagError`` with none."""
         where = f"{self.bag.path}: {self.topic}"
         if self.first is None:
             raise BagError(self.bag.path, f"camera_info topic {self.topic!r} has no readable message")
@@ -214,7 +220,7 @@ def read_camera_info(
         return chk.result()
 
 
-def camera_info_message(writer, cam, t_ns: int, frame_id: str = ""):
+def camera_info_message(writer: BagWriter, cam: Camera, t_ns: int, frame_id: str = "") -> Any:
     """A CameraInfo message of ``cam`` for a :class:`~markercl.ros.BagWriter` (the inverse of
     :func:`camera_from_camera_info`, for test and simulated bags)."""
     if cam.model == "fisheye":

@@ -140,6 +140,7 @@ class ImageMessage:
 
     @property
     def where(self) -> str:
+        """Where the message is, for error messages: bag, topic and stamp."""
         return f"{self.bag}: {self.topic} at {format_time_ns(self.stamp_ns)}"
 
 
@@ -308,6 +309,7 @@ class ImageIndex:
 
     @property
     def names(self) -> list[str]:
+        """The frame names: each message's stamp in nanoseconds, as text."""
         return [str(int(t)) for t in self.stamp_ns]
 
     @property
@@ -579,10 +581,12 @@ class BagImage:
 
     @property
     def name(self) -> str:
+        """The frame's name: its stamp in nanoseconds, as text."""
         return str(self.stamp_ns)
 
     @property
     def timestamp(self) -> float:
+        """The stamp in seconds."""
         return self.stamp_ns * 1e-9
 
 

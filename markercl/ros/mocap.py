@@ -21,11 +21,15 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from markercl.errors import MocapFormatError
 from markercl.ros._bag import BagError, normalize_type, open_bag, stamp_ns
+
+if TYPE_CHECKING:
+    from markercl.io.trajectory import BodyTrajectory
 
 __all__ = ["read_bag_trajectory", "list_bag_bodies", "POSE_TYPES", "TF_TOPICS"]
 
@@ -94,7 +98,7 @@ def _bodies(bag) -> list[str]:
     return out
 
 
-def read_bag_trajectory(path: str | os.PathLike, body: str):
+def read_bag_trajectory(path: str | os.PathLike, body: str) -> BodyTrajectory:
     """One body's trajectory from a bag (see the module docstring).
 
     Args:

@@ -34,10 +34,17 @@ import os
 from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from markercl.ros._bag import BagError, BagWriter, open_bag, stamp_ns
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from markercl.io.poses import PoseTable
+    from markercl.pipeline import FrameResult
 
 __all__ = [
     "covariance_to_ros",
@@ -58,14 +65,14 @@ POSE_TYPE = "geometry_msgs/msg/PoseWithCovarianceStamped"
 _SWAP = np.block([[np.zeros((3, 3)), np.eye(3)], [np.eye(3), np.zeros((3, 3))]])
 
 
-def covariance_to_ros(cov) -> np.ndarray:
+def covariance_to_ros(cov: ArrayLike) -> np.ndarray:
     """markercl's ``(dtheta, dt)`` covariance ``(..., 6, 6)`` to ROS's ``(x, y, z, rx, ry, rz)``
     (module docstring): the block swap, exact (a permutation of the entries)."""
     c = np.asarray(cov, dtype=np.float64)
     return _SWAP @ c @ _SWAP.T
 
 
-def covariance_from_ros(cov) -> np.ndarray:
+def covariance_from_ros(cov: ArrayLike) -> np.ndarray:
     """The inverse of :func:`covariance_to_ros` (the swap is its own inverse)."""
     return covariance_to_ros(cov)
 
@@ -171,7 +178,7 @@ class PoseBagWriter:
         self.done = {r[0] for r in rows[1:] if r}
         self.written = len(self.done)
 
-    def write(self, row) -> bool:
+    def write(self, row: FrameResult) -> bool:
         """Write one result row (a :class:`markercl.pipeline.FrameResult` or anything with
         ``frame``, ``status``, ``timestamp``, ``R_ab``, ``t_ab``, ``covariance``); returns
         whether it went into the bag."""
@@ -183,7 +190,14 @@ class PoseBagWriter:
             return self._skip(status)
         return self.write_pose(str(row.frame), getattr(row, "timestamp", None), R, t, getattr(row, "covariance", None))
 
-    def write_pose(self, frame: str, timestamp: float | None, R_ab, t_ab, covariance=None) -> bool:
+    def write_pose(
+        self,
+        frame: str,
+        timestamp: float | None,
+        R_ab: np.ndarray,
+        t_ab: np.ndarray,
+        covariance: np.ndarray | None = None,
+    ) -> bool:
         """Write one pose; ``covariance`` in markercl's ``(dtheta, dt)`` order (None: unknown,
         written as ROS's "unknown", ``-1`` in the first diagonal entry)."""
         if frame in self.done:
@@ -241,6 +255,7 @@ class PoseBagWriter:
         return self.path
 
     def summary(self) -> str:
+        """One line: the poses written, the topic and the frames left out (by reason)."""
         skipped = ", ".join(f"{n} {why}" for why, n in sorted(self.skipped.items()))
         return f"{self.path}: {self.written} poses on {self.topic}" + (
             f" (not in the bag: {skipped})" if skipped else ""
@@ -307,7 +322,7 @@ def read_pose_messages(path: str | os.PathLike, topic: str = POSE_TOPIC) -> Pose
     )
 
 
-def read_poses_bag(path: str | os.PathLike, topic: str = POSE_TOPIC):
+def read_poses_bag(path: str | os.PathLike, topic: str = POSE_TOPIC) -> PoseTable:
     """A poses bag as markercl's :class:`~markercl.io.poses.PoseTable` (``evaluate`` POSES).
 
     Frames are named by their stamps in nanoseconds, ``timestamp`` is the stamp in seconds,

@@ -18,9 +18,13 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from markercl.ros._bag import BagError, format_time_ns
 from markercl.ros.images import ImageIndex, ImageMessage, ImageStream
+
+if TYPE_CHECKING:
+    from markercl.dataset import Dataset
 
 __all__ = ["BagRigs"]
 
@@ -42,7 +46,7 @@ class BagRigs:
         BagError: a bag that cannot be opened.
     """
 
-    def __init__(self, ds):
+    def __init__(self, ds: Dataset):
         rigs = {name: src for name, src in (("A", ds.a), ("B", ds.b)) if src.is_bag}
         groups: dict[tuple[Path, str], list[str]] = {}
         for name, src in rigs.items():

@@ -112,6 +112,7 @@ class GtsamSmoother:
 
     @property
     def last_time(self) -> float | None:
+        """The time of the newest node, seconds; None before the first."""
         return self.window[-1][2] if self.window else None
 
     def _state(self, values, k: int):

@@ -86,13 +86,24 @@ def wnoa_sqrt_information(dt: np.ndarray, q: float) -> np.ndarray:
     return W
 
 
-def retract(R, p, w, v, delta: np.ndarray):
+def retract(
+    R: np.ndarray, p: np.ndarray, w: np.ndarray, v: np.ndarray, delta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The nodes moved by ``delta (K, 12)``: ``R Exp(dtheta), p + dp, w + dw, v + dv``."""
     d = np.asarray(delta).reshape(-1, NODE_DIM)
     return R @ so3_exp(d[:, 0:3]), p + d[:, 3:6], w + d[:, 6:9], v + d[:, 9:12]
 
 
-def motion_residuals(R, p, w, v, dt: np.ndarray, q_rot: float, q_pos: float, jacobian: bool = False):
+def motion_residuals(
+    R: np.ndarray,
+    p: np.ndarray,
+    w: np.ndarray,
+    v: np.ndarray,
+    dt: np.ndarray,
+    q_rot: float,
+    q_pos: float,
+    jacobian: bool = False,
+) -> np.ndarray | tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """Whitened motion-prior residuals between consecutive nodes ``k`` and ``k + 1``.
 
     Args:
@@ -156,10 +167,10 @@ def motion_residuals(R, p, w, v, dt: np.ndarray, q_rot: float, q_pos: float, jac
 
 
 def led_residuals(
-    R,
-    p,
-    w,
-    v,
+    R: np.ndarray,
+    p: np.ndarray,
+    w: np.ndarray,
+    v: np.ndarray,
     node: np.ndarray,
     dtime: np.ndarray,
     camera: int,
@@ -168,7 +179,7 @@ def led_residuals(
     sigma: np.ndarray,
     cam: Camera,
     jacobian: bool = False,
-):
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Whitened pixel residuals of LED observations in one camera's images.
 
     Args:

@@ -87,6 +87,7 @@ class SmoothedNode:
 
     @property
     def n_inliers(self) -> int:
+        """The number of LED observations the robust loss kept as inliers."""
         return int(np.sum(self.inlier))
 
     def pose_covariance_left(self) -> np.ndarray:
@@ -152,6 +153,7 @@ class FixedLagSmoother:
 
     @property
     def last_time(self) -> float | None:
+        """The time of the newest node, seconds; None before the first."""
         return self.times[-1] if self.times else None
 
     def predict(self, t: float) -> tuple[np.ndarray, np.ndarray]:

@@ -28,12 +28,17 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from markercl.errors import MarkerclError
 from markercl.rig import Rig
 from markercl.sequence.smoother import FixedLagSmoother, Observation, SmoothedNode
+
+if TYPE_CHECKING:
+    from markercl.pipeline import FrameResult
+    from markercl.sequence.gtsam_smoother import GtsamSmoother
 
 __all__ = [
     "SequenceOptions",
@@ -95,7 +100,9 @@ class SequenceOptions:
         )
 
 
-def make_smoother(rig_a: Rig, rig_b: Rig, options: SequenceOptions, q_rot: float, q_pos: float):
+def make_smoother(
+    rig_a: Rig, rig_b: Rig, options: SequenceOptions, q_rot: float, q_pos: float
+) -> FixedLagSmoother | GtsamSmoother:
     """A fresh smoother for one track: GTSAM's when asked for (or installed, with ``auto``), else scipy's."""
     from markercl.sequence.gtsam_smoother import GtsamSmoother, gtsam_available
 
@@ -121,6 +128,7 @@ class SequenceSummary:
     smoother: str = ""
 
     def text(self) -> str:
+        """One line: tracks, frames carried (partial), the smoother and the motion noise."""
         mn = self.motion_noise
         src = "estimated from the data" if self.motion_noise_estimated else "given"
         mn_text = (
@@ -179,7 +187,7 @@ class SequenceStage:
             self._set_noise(tuple(self.options.motion_noise), estimated=False)
 
     # ------------------------------------------------------------ in and out
-    def push(self, res) -> None:
+    def push(self, res: FrameResult) -> None:
         """The next frame's per-pair :class:`~markercl.pipeline.FrameResult` (frame order)."""
         if self._warmup is not None:
             self._warmup.append(res)

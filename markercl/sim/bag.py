@@ -26,11 +26,18 @@ import csv
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import yaml
 
 from markercl.errors import DatasetError
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from typing import Any
+
+    from markercl.ros._bag import BagWriter
 
 __all__ = ["write_simulation_bag", "SimBagResult", "image_message", "IMAGE_TOPIC", "CAMERA_INFO_TOPIC", "MOCAP_TOPIC"]
 
@@ -51,13 +58,16 @@ class SimBagResult:
     bytes_written: int
 
     def summary(self) -> str:
+        """One line: the bag, its frame pairs and mocap poses, its size and the dataset file."""
         return (
             f"{self.bag}: {self.frames} frame pairs, {self.mocap_messages} mocap poses, "
             f"{self.bytes_written / 1e6:.1f} MB; dataset: {self.dataset_yaml}"
         )
 
 
-def image_message(writer, img: np.ndarray, t_ns: int, frame_id: str = "", encoding: str | None = None):
+def image_message(
+    writer: BagWriter, img: np.ndarray, t_ns: int, frame_id: str = "", encoding: str | None = None
+) -> Any:
     """A ``sensor_msgs/Image`` of an array as markercl reads it: ``(H, W)`` uint8 -> ``mono8``,
     uint16 -> ``mono16``, ``(H, W, 3)`` uint8 -> ``bgr8`` (``encoding`` overrides the name)."""
     img = np.ascontiguousarray(img)
@@ -105,7 +115,7 @@ def write_simulation_bag(
     bag: str | os.PathLike | None = None,
     *,
     overwrite: bool = False,
-    progress=None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> SimBagResult:
     """Write the simulated dataset in ``sim_dir`` as one bag (see the module docstring).
 

@@ -207,7 +207,9 @@ class BoardRenderer:
             self._rays = rays
         return self._rays
 
-    def board_outline_px(self, board: Board, R_cb, t_cb, margin: float | None = None, n: int = 64) -> np.ndarray:
+    def board_outline_px(
+        self, board: Board, R_cb: np.ndarray, t_cb: np.ndarray, margin: float | None = None, n: int = 64
+    ) -> np.ndarray:
         """``(4 n, 2)`` pixels of the board plate's outline (NaN where it does not project)."""
         m = board.square if margin is None else margin
         x0, x1, y0, y1 = board.extent
@@ -227,8 +229,8 @@ class BoardRenderer:
     def render(
         self,
         board: Board,
-        R_cb,
-        t_cb,
+        R_cb: np.ndarray,
+        t_cb: np.ndarray,
         *,
         blur_px: float = 0.0,
         noise: float = 0.0,

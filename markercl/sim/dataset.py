@@ -103,6 +103,7 @@ class SimulationResult:
     bytes_written: int
 
     def summary(self) -> str:
+        """One line: the folder, frame pairs, LED spots rendered (dropped, out of view), size, mocap samples."""
         mb = self.bytes_written / 1e6
         s = (
             f"{self.path}: {self.frames} frame pairs, {self.leds_visible} LED spots rendered "

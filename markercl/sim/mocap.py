@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,6 +38,11 @@ from markercl.geometry import (
     transform_points,
 )
 from markercl.io.motive import MotiveBody
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from markercl.sim.scene import Trajectory
 
 __all__ = [
     "RigidBodyMount",
@@ -102,6 +108,8 @@ class MocapTruth:
     bodies: tuple = BODY_NAMES
 
     def to_dict(self) -> dict:
+        """The truth as a plain dict, each transform as ``t``, ``quat_xyzw`` and a nested-list matrix."""
+
         def pose(T):
             if T is None:
                 return None
@@ -185,7 +193,7 @@ def mocap_sample_count(frame_times: np.ndarray, rate: float, time_offset: float)
 
 
 def simulate_mocap(
-    trajectory,
+    trajectory: Trajectory,
     mount_a: RigidBodyMount,
     mount_b: RigidBodyMount,
     *,
@@ -196,7 +204,7 @@ def simulate_mocap(
     dropout: float,
     time_offset: float,
     seed: int,
-):
+) -> Iterator[tuple[np.ndarray, list[MotiveBody]]]:
     """Sample both rigid bodies over the camera time span, chunk by chunk.
 
     Args:
@@ -249,7 +257,13 @@ def simulate_mocap(
 
 
 def mocap_truth(
-    trajectory, mount_a: RigidBodyMount, mount_b: RigidBodyMount, *, time_offset: float, rate: float, a_moving: bool
+    trajectory: Trajectory,
+    mount_a: RigidBodyMount,
+    mount_b: RigidBodyMount,
+    *,
+    time_offset: float,
+    rate: float,
+    a_moving: bool,
 ) -> MocapTruth:
     """The true fixed transforms (``T_a_w`` from rig A's pose at the first frame; ``None`` if A moves)."""
     R_wa, t_wa, _, _ = trajectory.poses_at(np.array([trajectory.t0]))

@@ -74,10 +74,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.ndimage import convolve1d
 from scipy.special import erf
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "Spots",
@@ -260,15 +266,15 @@ class Spots:
     @classmethod
     def make(
         cls,
-        uv_px,
-        sigma_px=1.0,
+        uv_px: ArrayLike,
+        sigma_px: ArrayLike = 1.0,
         *,
-        flux=None,
-        peak=None,
-        angle=0.0,
-        color_bgr=(1.0, 1.0, 1.0),
-        label=(),
-        **extended,
+        flux: ArrayLike | None = None,
+        peak: ArrayLike | None = None,
+        angle: ArrayLike = 0.0,
+        color_bgr: ArrayLike = (1.0, 1.0, 1.0),
+        label: Sequence[str] = (),
+        **extended: ArrayLike,
     ) -> Spots:
         """Spots from broadcastable inputs.
 
@@ -310,6 +316,7 @@ class Spots:
 
     @classmethod
     def empty(cls) -> Spots:
+        """No spots (every array with 0 rows)."""
         return cls(
             uv_px=np.zeros((0, 2)),
             sigma_px=np.ones((0, 2)),
@@ -321,6 +328,7 @@ class Spots:
 
     @classmethod
     def concat(cls, *parts: Spots) -> Spots:
+        """The spots of all ``parts`` in order (None and empty parts skipped)."""
         parts = [p for p in parts if p is not None and len(p)]
         if not parts:
             return cls.empty()
@@ -430,7 +438,13 @@ def _rotated(u, v, s1, s2, angle, i0, i1, j0, j1) -> np.ndarray:
 
 
 def render_signal(
-    width: int, height: int, spots: Spots, *, background=0.0, color: bool = False, hot_pixels: HotPixels | None = None
+    width: int,
+    height: int,
+    spots: Spots,
+    *,
+    background: ArrayLike = 0.0,
+    color: bool = False,
+    hot_pixels: HotPixels | None = None,
 ) -> np.ndarray:
     """Noise-free expected signal: background + pixel-integrated spots + hot pixels.
 
@@ -742,7 +756,7 @@ def render_image(
     height: int,
     spots: Spots,
     *,
-    background=0.0,
+    background: ArrayLike = 0.0,
     noise: SensorNoise | None = None,
     bit_depth: int | None = 8,
     color: bool = False,
@@ -836,9 +850,9 @@ def random_distractors(
     count: int,
     *,
     kinds: tuple[str, ...] = DISTRACTOR_KINDS,
-    led_uv_px=None,
-    led_flux=None,
-    led_color_bgr=None,
+    led_uv_px: ArrayLike | None = None,
+    led_flux: ArrayLike | None = None,
+    led_color_bgr: ArrayLike | None = None,
 ) -> Spots:
     """``count`` distractor blobs of randomly chosen kinds.
 

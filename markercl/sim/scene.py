@@ -35,6 +35,7 @@ import math
 import re
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -42,6 +43,11 @@ from markercl.camera import Camera
 from markercl.errors import MarkerclError
 from markercl.geometry import compose_poses, invert_pose, normalize, transform_points
 from markercl.rig import Rig
+
+if TYPE_CHECKING:
+    from typing import Any
+
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "SimOptionError",
@@ -94,7 +100,7 @@ _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _RANGE = re.compile(rf"^\s*({_NUM})\s*(?:,|:|\.\.|-)\s*({_NUM})\s*$")
 
 
-def parse_range(text, option: str = "range", *, integer: bool = False) -> tuple[float, float]:
+def parse_range(text: object, option: str = "range", *, integer: bool = False) -> tuple[float, float]:
     """``"3.5-6.5"``, ``"3.5,6.5"``, ``"-20:20"``, ``"-20,20"`` or ``"4"`` -> ``(lo, hi)``.
 
     A pair given as a tuple or list is accepted too. Raises
@@ -130,7 +136,7 @@ def parse_range(text, option: str = "range", *, integer: bool = False) -> tuple[
     return (lo, hi)
 
 
-def parse_resolution(text, option: str = "width") -> tuple[int, int]:
+def parse_resolution(text: object, option: str = "width") -> tuple[int, int]:
     """``"1600x1200"`` -> ``(1600, 1200)``."""
     m = re.fullmatch(r"\s*(\d+)\s*[xX*,]\s*(\d+)\s*", str(text))
     if not m:
@@ -138,7 +144,7 @@ def parse_resolution(text, option: str = "width") -> tuple[int, int]:
     return int(m.group(1)), int(m.group(2))
 
 
-def parse_floats(text, option: str) -> tuple[float, ...]:
+def parse_floats(text: object, option: str) -> tuple[float, ...]:
     """``"-0.08,0.02,0,0,0"`` -> floats; ``"none"`` or ``""`` -> ``()``."""
     s = str(text).strip().lower()
     if s in ("", "none", "0"):
@@ -152,7 +158,7 @@ def parse_floats(text, option: str) -> tuple[float, ...]:
     return vals
 
 
-def parse_color(text, option: str = "led_colors") -> tuple[float, float, float]:
+def parse_color(text: object, option: str = "led_colors") -> tuple[float, float, float]:
     """A colour name (``COLORS_BGR``) or ``B/G/R`` triple in [0, 1] -> BGR, maximum 1."""
     s = str(text).strip().lower()
     if s in COLORS_BGR:
@@ -415,6 +421,7 @@ class SimConfig:
     # -------------------------------------------------------------- derived
     @property
     def frame_rate(self) -> float:
+        """Camera frames per second: ``fps``, else 1 for a static scene and 15 for a moving one."""
         if self.fps is not None:
             return float(self.fps)
         return 1.0 if self.motion == "static" else 15.0
@@ -426,6 +433,7 @@ class SimConfig:
 
     @property
     def is_color(self) -> bool:
+        """True for colour images: ``color`` when given, else whether any LED is not white."""
         if self.color is not None:
             return self.color
         return any(c != "white" for c in self.led_colors)
@@ -442,7 +450,8 @@ class SimConfig:
             out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
 
-    def replace(self, **changes) -> SimConfig:
+    def replace(self, **changes: Any) -> SimConfig:
+        """A copy with ``changes`` applied (:func:`dataclasses.replace`)."""
         return replace(self, **changes)
 
 
@@ -460,7 +469,7 @@ def _rot(axis: int, angle) -> np.ndarray:
     return R
 
 
-def look_rotation(forward_w, up_w=UP_W) -> np.ndarray:
+def look_rotation(forward_w: ArrayLike, up_w: ArrayLike = UP_W) -> np.ndarray:
     """Camera-to-world rotations ``R_wc`` of upright cameras looking along ``forward_w``.
 
     Columns are the camera's x (right), y (down) and z (forward) axes in the
@@ -601,7 +610,7 @@ class Trajectory:
             return np.stack([lo, w], axis=1)
         return ((t - self.t0) / self.period)[:, None]
 
-    def params_at(self, t) -> tuple[np.ndarray, np.ndarray]:
+    def params_at(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(N, 6)`` parameters of A and of B at camera times ``t (N,)``."""
         kn = self._knots(t)
         if self.kind == "static":
@@ -615,19 +624,19 @@ class Trajectory:
         s = kn[:, 0]
         return _bspline(self.a_params, s), _bspline(self.b_params, s)
 
-    def poses_at(self, t):
+    def poses_at(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """World poses at camera times ``t (N,)``: ``R_wa, t_wa, R_wb, t_wb`` ``(N,3,3), (N,3)``."""
         pa, pb = self.params_at(t)
         return poses_from_params(pa, pb)
 
-    def relative_at(self, t):
+    def relative_at(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """``(R_ab, t_ab)`` at camera times ``t (N,)``."""
         R_wa, t_wa, R_wb, t_wb = self.poses_at(t)
         R_aw, t_aw = invert_pose(R_wa, t_wa)
         return compose_poses(R_aw, t_aw, R_wb, t_wb)
 
 
-def poses_from_params(pa: np.ndarray, pb: np.ndarray):
+def poses_from_params(pa: np.ndarray, pb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """World poses of both rigs from the parameters (module docstring). Batched ``(N, 6)``."""
     pa = np.atleast_2d(pa)
     pb = np.atleast_2d(pb)
@@ -661,6 +670,7 @@ class Scene:
 
     @property
     def cameras(self) -> tuple[Camera, Camera]:
+        """The two rigs' cameras ``(A, B)``."""
         return self.rig_a.camera, self.rig_b.camera
 
     @property
@@ -694,10 +704,11 @@ class LedView:
 
     @property
     def in_view(self) -> np.ndarray:
+        """``(2, 2)`` ``[camera A/B, marker L/R]``: whether the LED projects into the image (``reason == "ok"``)."""
         return self.reason == "ok"
 
 
-def project_leds(rig_a: Rig, rig_b: Rig, R_ab, t_ab, margin_px: float = 0.0) -> LedView:
+def project_leds(rig_a: Rig, rig_b: Rig, R_ab: np.ndarray, t_ab: np.ndarray, margin_px: float = 0.0) -> LedView:
     """Project B's LEDs into A's camera and A's LEDs into B's camera for one pose.
 
     Args:
@@ -740,7 +751,7 @@ def project_leds(rig_a: Rig, rig_b: Rig, R_ab, t_ab, margin_px: float = 0.0) -> 
     return LedView(uv_px=uv, reason=reason, distance=dist, off_axis=ang, depth=depth)
 
 
-def led_relative_intensity(off_axis, viewing_angle_deg: float = 140.0) -> np.ndarray:
+def led_relative_intensity(off_axis: ArrayLike, viewing_angle_deg: float = 140.0) -> np.ndarray:
     """Relative radiant intensity ``cos(theta)^m``, half at half the viewing angle, 0 beyond 90 deg.
 
     ``m = ln(0.5) / ln(cos(viewing_angle / 2))``; for the paper's 140 degree

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import weakref
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -35,6 +35,11 @@ from markercl.solver.closedform import (
 )
 from markercl.solver.refinement import LAMBDA0
 from markercl.solver.rigs import RigGeometry
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from markercl.rig import Rig
 
 nan = math.nan
 inf = math.inf
@@ -117,7 +122,7 @@ def rig_floats(g: RigGeometry) -> Rig1:
 _LEDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def leds(rig) -> tuple[Vec, Vec]:
+def leds(rig: Rig) -> tuple[Vec, Vec]:
     """A :class:`markercl.rig.Rig`'s LEDs ``(L, R)`` as float tuples (cached: rigs are immutable)."""
     try:
         return _LEDS[rig]
@@ -359,7 +364,16 @@ def _ray_pair(r) -> tuple[Vec, Vec, bool]:
     return out[0], out[1], ok
 
 
-def closed_form_one(rays_a, rays_b, ga: Rig1, gb: Rig1, min_separation: float, max_beta: float, max_iter, tol):
+def closed_form_one(
+    rays_a: Sequence[Sequence[float]],
+    rays_b: Sequence[Sequence[float]],
+    ga: Rig1,
+    gb: Rig1,
+    min_separation: float,
+    max_beta: float,
+    max_iter: int,
+    tol: float,
+) -> tuple[str, str, float, float, list[Candidate]]:
     """The exact closed form of one pose, as :func:`markercl.solver.closedform.closed_form` computes row 0.
 
     Returns ``(status, detail, sep_a, sep_b, [candidate, candidate])``, the candidates best first.
@@ -566,7 +580,7 @@ class Refined(NamedTuple):
     finite: bool
 
 
-def refine_one(R, t, P: Problem, max_iter: int, tol: float) -> Refined:
+def refine_one(R: Sequence[float], t: Sequence[float], P: Problem, max_iter: int, tol: float) -> Refined:
     """:func:`markercl.solver.refinement.refine` of one pose (the same Levenberg-Marquardt steps)."""
     e = _evaluate(R, t, P, True)
     if e is None:
