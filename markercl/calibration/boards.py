@@ -173,7 +173,7 @@ class Board:
         return text
 
     def to_dict(self) -> dict:
-        """The board's parameters as a plain dict (kind, size, square; marker and dictionary for ChArUco), for the report."""
+        """The board's parameters as a plain dict (kind, size, square; ChArUco: marker, dictionary)."""
         d = {"kind": self.kind, "cols": self.cols, "rows": self.rows, "square": self.square}
         if self.kind == "charuco":
             d.update(marker=self.marker, dictionary=self.dictionary, legacy=self.legacy)

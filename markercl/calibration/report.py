@@ -229,7 +229,7 @@ class CalibrationReport:
 
     @property
     def skipped(self) -> tuple[ImageResult, ...]:
-        """The images not in the final fit (board not found, too few corners, unreadable, wrong size, dropped outlier)."""
+        """The images not in the final fit (not found, too few corners, unreadable, wrong size, dropped)."""
         return tuple(r for r in self.images if r.status not in (USED,))
 
     @property
