@@ -65,7 +65,7 @@ GAMMAS = tuple(np.exp(1j * a) for a in (0.9, 2.3, -1.1))
 #: An endpoint is a candidate real solution when ``|Im C| <= REAL_TOL`` and ``|Im p| <= REAL_TOL (1 + |p|)``
 #: (scaled units); Newton in real arithmetic then decides.
 REAL_TOL = 1e-6
-_OPTIONS = TrackOptions(predictor_tol=1e-3, h_max=0.5)
+_OPTIONS = TrackOptions(predictor_tol=1e-3, h_max=0.5, corrector_tol=1e-4)
 #: paths that failed or coincided are tracked again along the same route, more closely (close
 #: solutions of the target need small steps to stay apart)
 _RETRY_OPTIONS = (

@@ -173,7 +173,9 @@ class CompiledSystem:
                         parents.append(index[tuple(e)])
                         vars_.append(int(i))
                         break
-            self._layers.append((ks, np.array(parents), np.array(vars_)))
+            # the monomials of one degree are consecutive (sorted by degree): a slice, not a scatter
+            dest = slice(int(ks[0]), int(ks[-1]) + 1) if ks[-1] - ks[0] + 1 == len(ks) else ks
+            self._layers.append((dest, np.array(parents), np.array(vars_)))
         # dm_k/dx_i = E[k, i] * m[k - e_i]; index M points at a zero column
         self._d_idx = np.full((self.M, self.n), self.M, dtype=np.int64)
         self._d_scale = np.zeros((self.M, self.n))
