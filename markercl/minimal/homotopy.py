@@ -148,9 +148,9 @@ class _Homotopy:
         """
         sys_ = self.system
         N, n, M, D = x.shape[0], self.n, sys_.M, self.D
-        den = t + self.gamma * (1.0 - t)
-        s = (t / den)[:, None]
-        ds = (self.gamma / (den * den))[:, None]
+        den = (self.gamma + (1.0 - self.gamma) * t)[:, None]  # s = t / (t + gamma (1 - t))
+        s = t[:, None] / den
+        ds = self.gamma / (den * den)
         m = sys_.monomials(x)
         RF = (m[:, :M] @ self.A_T).reshape(N, D + 1, n)  # A_j m
         RJ = (m[:, : self.kJ] @ self.B_T).reshape(N, D + 1, n * n)  # B_j m
@@ -179,8 +179,10 @@ def _solve(J, b):
     """Batched ``J^{-1} b`` for ``b (N, n)`` or ``(N, n, k)``; a singular matrix gives nan/inf (its path stops)."""
     vec = b.ndim == 2
     B = b[..., None] if vec else b
-    J = np.asarray(J, dtype=complex)
-    B = np.asarray(B, dtype=complex)
+    if J.dtype != complex:
+        J = J.astype(complex)
+    if B.dtype != complex:
+        B = B.astype(complex)
     if _raw_solve is not None:
         with np.errstate(all="ignore"):
             out = _raw_solve(J, B)

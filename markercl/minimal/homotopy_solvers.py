@@ -115,11 +115,15 @@ def _isolated(X: np.ndarray, ok: np.ndarray, tol: float = 1e-6) -> np.ndarray:
 
 
 def _n_distinct(X: np.ndarray, tol: float = 1e-6) -> int:
-    """Number of distinct rows of ``X`` (relative tolerance)."""
-    kept: list[np.ndarray] = []
-    for x in X:
-        if all(np.linalg.norm(x - y) > tol * (1.0 + np.linalg.norm(x)) for y in kept):
-            kept.append(x)
+    """Number of distinct rows of ``X`` (relative tolerance): greedy, in order, as a loop over rows would count."""
+    if len(X) == 0:
+        return 0
+    scale = 1.0 + np.linalg.norm(X, axis=1)
+    close = np.linalg.norm(X[:, None, :] - X[None, :, :], axis=2) <= tol * scale[:, None]
+    kept: list[int] = []
+    for i in range(len(X)):
+        if not any(close[i, j] for j in kept):
+            kept.append(i)
     return len(kept)
 
 

@@ -175,7 +175,10 @@ class CompiledSystem:
                         break
             # the monomials of one degree are consecutive (sorted by degree): a slice, not a scatter
             dest = slice(int(ks[0]), int(ks[-1]) + 1) if ks[-1] - ks[0] + 1 == len(ks) else ks
-            self._layers.append((dest, np.array(parents), np.array(vars_)))
+            parents, vars_ = np.array(parents), np.array(vars_)
+            if isinstance(dest, slice) and d == 1 and np.all(parents == 0) and np.array_equal(vars_, np.arange(self.n)):
+                parents = vars_ = None  # m[k] = x_k: a copy
+            self._layers.append((dest, parents, vars_))
         # dm_k/dx_i = E[k, i] * m[k - e_i]; index M points at a zero column
         self._d_idx = np.full((self.M, self.n), self.M, dtype=np.int64)
         self._d_scale = np.zeros((self.M, self.n))
@@ -224,7 +227,12 @@ class CompiledSystem:
         m[:, 0] = 1.0  # exponents are sorted by degree: the constant comes first
         m[:, self.M] = 0.0
         for ks, parents, vars_ in self._layers:
-            m[:, ks] = m[:, parents] * x[:, vars_]
+            if isinstance(ks, slice) and parents is None:  # the unknowns themselves
+                m[:, ks] = x
+            elif isinstance(ks, slice):
+                np.multiply(m[:, parents], x[:, vars_], out=m[:, ks])
+            else:
+                m[:, ks] = m[:, parents] * x[:, vars_]
         return m
 
     def monomial_jacobian(self, m: np.ndarray) -> np.ndarray:
