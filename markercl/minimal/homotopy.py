@@ -73,11 +73,6 @@ class TrackOptions:
         max_final: Newton iterations at ``t = 1``.
         x_max: ``|x|`` beyond which a path has diverged.
         max_steps: attempted steps per path before it is declared failed.
-        predictor: ``"rk4"`` (classical Runge-Kutta, three evaluations per
-            step) or ``"hermite"`` (the cubic Hermite extrapolation through the
-            last two accepted points and their tangents, which the corrector
-            already computed: no evaluation; Euler's step on a path's first
-            step).
     """
 
     h0: float = 0.05
@@ -91,7 +86,6 @@ class TrackOptions:
     max_final: int = 8
     x_max: float = 1e7
     max_steps: int = 2000
-    predictor: str = "rk4"
 
 
 @dataclass(frozen=True)
@@ -112,8 +106,9 @@ class _Homotopy:
     """``H(x, t) = sum_j s(t)^j A_j m(x)`` with ``s(t) = t / (t + gamma (1 - t))``.
 
     ``F = A(s) m`` and ``H_x = B(s) m`` with ``B`` the coefficients of the
-    Jacobian in the same monomials (``dm_k/dx_i = e_ki m_{k - e_i}``), so one
-    batched product gives ``F`` and ``H_x``, another ``H_t``.
+    Jacobian in the same monomials (``dm_k/dx_i = e_ki m_{k - e_i}``): one
+    batched product per block gives the coefficients of ``F`` (and so of
+    ``H_t``) and of ``H_x`` in powers of ``s``.
     """
 
     def __init__(self, system: CompiledSystem, A: np.ndarray, gamma: complex):
@@ -126,12 +121,9 @@ class _Homotopy:
         idx, sc = system._d_idx, system._d_scale  # (M, n)
         for i in range(n):
             np.add.at(B[:, :, i, :], (slice(None), slice(None), idx[:, i]), A * sc[:, i])
-        B = B[..., :M]
-        FJ = np.concatenate([A, B.reshape(D1, n * n, M)], axis=1)  # (D + 1, n + n^2, M)
-        self.FJ_T = np.ascontiguousarray(FJ.transpose(2, 0, 1).reshape(M, D1 * (n + n * n)))
-        # two smaller products: F needs every monomial, the Jacobian only those of lower degree (the
-        # first kJ, the monomials being sorted by degree), half the arithmetic for a cubic system
-        B = B.reshape(D1, n * n, M)
+        # two products: F needs every monomial, the Jacobian only those of lower degree (the first kJ,
+        # the monomials being sorted by degree): half the arithmetic of one product for a cubic system
+        B = B[..., :M].reshape(D1, n * n, M)
         used = np.flatnonzero(np.any(B != 0, axis=(0, 1)))
         self.kJ = int(used.max()) + 1 if len(used) else 1
         self.A_T = np.ascontiguousarray(A.transpose(2, 0, 1).reshape(M, D1 * n))
@@ -141,7 +133,7 @@ class _Homotopy:
     def evaluate(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``F (N, n)``, ``J (N, n, n)``, ``H_t (N, n)`` at points ``x (N, n)``, times ``t (N,)``.
 
-        One product ``m(x) [A_j | B_j]`` for every power ``j`` of ``s``, then
+        Two products, ``m(x) A_j`` and ``m_low(x) B_j`` for every power ``j`` of ``s``, then
         Horner's scheme in ``s`` for ``(F, J)`` and for ``dH/ds`` (a handful
         of array operations: for a few tens of paths the cost is numpy's
         per-call overhead, so the count of operations is what matters).
@@ -245,12 +237,6 @@ def track(
         # the working set: the paths still running, compacted when half of them have stopped
         W = np.arange(N)
         x, t, h = X.copy(), np.zeros(N), np.full(N, o.h0)
-        hermite = o.predictor == "hermite"
-        if o.predictor not in ("rk4", "hermite"):
-            raise ValueError(f"unknown predictor {o.predictor!r}")
-        # the previous accepted point of each path and its tangent (Hermite); tp = nan: none yet
-        xq, vq, tq = x.copy(), np.zeros_like(x), np.full(N, np.nan)
-        order = 4.0 if hermite else 5.0
         _, J, Ht = H.evaluate(x, t)
         v = -_solve(J, Ht)  # the tangent at the current point (RK4's first stage)
         st = np.zeros(N, dtype=np.int64)
@@ -264,7 +250,6 @@ def track(
                 X[W], status[W], steps[W], T[W] = x, st, nst, t
                 keep = np.flatnonzero(run)
                 W, x, t, h, v, st, nst = W[keep], x[keep], t[keep], h[keep], v[keep], st[keep], nst[keep]
-                xq, vq, tq = xq[keep], vq[keep], tq[keep]
                 run = np.ones(len(W), dtype=bool)
             iterations += 1
             nst += run
@@ -272,31 +257,14 @@ def track(
             dt = t1 - t
             hh = dt[:, None]
             tm = t + 0.5 * dt
-            if hermite:
-                # cubic Hermite through (tq, xq, vq) and (t, x, v), evaluated at t1 (extrapolation)
-                D = t - tq
-                has = np.isfinite(D) & (D > 0)
-                Ds = np.where(has, D, 1.0)
-                tau = ((t1 - tq) / Ds)[:, None]
-                tau2 = tau * tau
-                tau3 = tau2 * tau
-                Dc = Ds[:, None]
-                xh = (
-                    (2 * tau3 - 3 * tau2 + 1) * xq
-                    + (tau3 - 2 * tau2 + tau) * Dc * vq
-                    + (3 * tau2 - 2 * tau3) * x
-                    + (tau3 - tau2) * Dc * v
-                )
-                xp = np.where(has[:, None], xh, x + hh * v)
-            else:
-                k1 = v
-                _, J, Ht = H.evaluate(x + 0.5 * hh * k1, tm)
-                k2 = -_solve(J, Ht)
-                _, J, Ht = H.evaluate(x + 0.5 * hh * k2, tm)
-                k3 = -_solve(J, Ht)
-                _, J, Ht = H.evaluate(x + hh * k3, t1)
-                k4 = -_solve(J, Ht)
-                xp = x + hh / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            k1 = v
+            _, J, Ht = H.evaluate(x + 0.5 * hh * k1, tm)
+            k2 = -_solve(J, Ht)
+            _, J, Ht = H.evaluate(x + 0.5 * hh * k2, tm)
+            k3 = -_solve(J, Ht)
+            _, J, Ht = H.evaluate(x + hh * k3, t1)
+            k4 = -_solve(J, Ht)
+            xp = x + hh / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             scale = 1.0 + _norm(xp)
             ok = run & np.isfinite(xp).all(axis=1)
             xc = np.where(ok[:, None], xp, x)
@@ -331,13 +299,9 @@ def track(
                     break
             ok &= conv & run
             err = first / (o.predictor_tol * scale)
-            factor = np.clip(0.9 * np.maximum(err, 1e-300) ** (-1.0 / order), 0.25, 2.0)
+            factor = np.clip(0.9 * np.maximum(err, 1e-300) ** -0.2, 0.25, 2.0)
             factor = np.where(np.isfinite(factor), factor, 0.25)
             rej = run & ~ok
-            if hermite:
-                xq = np.where(ok[:, None], x, xq)
-                vq = np.where(ok[:, None], v, vq)
-                tq = np.where(ok, t, tq)
             x = np.where(ok[:, None], xc, x)
             v = np.where(ok[:, None], vc, v)
             t = np.where(ok, t1, t)
