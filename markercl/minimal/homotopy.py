@@ -121,39 +121,37 @@ class _Homotopy:
         idx, sc = system._d_idx, system._d_scale  # (M, n)
         for i in range(n):
             np.add.at(B[:, :, i, :], (slice(None), slice(None), idx[:, i]), A * sc[:, i])
-        # two products: F needs every monomial, the Jacobian only those of lower degree (the first kJ,
-        # the monomials being sorted by degree): half the arithmetic of one product for a cubic system
+        # F and dH/ds = sum_j j s^(j-1) A_j m from one product with [m, s m, ..., s^D m] (every monomial);
+        # the Jacobian from one with the same powers times the monomials of lower degree only (the
+        # first kJ, sorted by degree): half the arithmetic of a single product for a cubic system
         B = B[..., :M].reshape(D1, n * n, M)
         used = np.flatnonzero(np.any(B != 0, axis=(0, 1)))
         self.kJ = int(used.max()) + 1 if len(used) else 1
-        self.A_T = np.ascontiguousarray(A.transpose(2, 0, 1).reshape(M, D1 * n))
-        self.B_T = np.ascontiguousarray(B[:, :, : self.kJ].transpose(2, 0, 1).reshape(self.kJ, D1 * n * n))
+        AD = np.zeros_like(A)  # AD[j] = (j + 1) A[j + 1]: the coefficients of dF/ds
+        AD[:-1] = np.arange(1, D1)[:, None, None] * A[1:]
+        self.AFD = np.ascontiguousarray(np.concatenate([A, AD], axis=1).transpose(0, 2, 1).reshape(D1 * M, 2 * n))
+        self.BJ = np.ascontiguousarray(B[:, :, : self.kJ].transpose(0, 2, 1).reshape(D1 * self.kJ, n * n))
         self.gamma = complex(gamma)
 
     def evaluate(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``F (N, n)``, ``J (N, n, n)``, ``H_t (N, n)`` at points ``x (N, n)``, times ``t (N,)``.
 
-        Two products, ``m(x) A_j`` and ``m_low(x) B_j`` for every power ``j`` of ``s``, then
-        Horner's scheme in ``s`` for ``(F, J)`` and for ``dH/ds`` (a handful
-        of array operations: for a few tens of paths the cost is numpy's
-        per-call overhead, so the count of operations is what matters).
+        Two products, ``[m, s m, s^2 m, ...] [A_j; ...]`` (``F`` and ``dF/ds``
+        side by side) and the same with the monomials of lower degree and the
+        ``B_j`` (``H_x``): a dozen array operations in all (for a few tens of
+        paths the cost is numpy's per-call overhead and these two products).
         """
         sys_ = self.system
-        N, n, M, D = x.shape[0], self.n, sys_.M, self.D
+        N, n, M, kJ = x.shape[0], self.n, sys_.M, self.kJ
         den = (self.gamma + (1.0 - self.gamma) * t)[:, None]  # s = t / (t + gamma (1 - t))
         s = t[:, None] / den
-        ds = self.gamma / (den * den)
-        m = sys_.monomials(x)
-        RF = (m[:, :M] @ self.A_T).reshape(N, D + 1, n)  # A_j m
-        RJ = (m[:, : self.kJ] @ self.B_T).reshape(N, D + 1, n * n)  # B_j m
-        F, J = RF[:, D], RJ[:, D]
-        dF = D * RF[:, D] if D > 0 else np.zeros((N, n), dtype=complex)
-        for j in range(D - 1, -1, -1):
-            F = F * s + RF[:, j]
-            J = J * s + RJ[:, j]
-            if j > 0:
-                dF = dF * s + j * RF[:, j]
-        return F, J.reshape(N, n, n), dF * ds
+        m = sys_.monomials(x)[:, :M]
+        powers = [m]
+        for _ in range(self.D):
+            powers.append(powers[-1] * s)
+        FD = np.concatenate(powers, axis=1) @ self.AFD  # (F, dF/ds)
+        J = np.concatenate([p[:, :kJ] for p in powers], axis=1) @ self.BJ
+        return FD[:, :n], J.reshape(N, n, n), FD[:, n:] * (self.gamma / (den * den))
 
 
 try:  # numpy's own batched LAPACK solver without the per-call checks of np.linalg.solve (a third faster)
