@@ -8,7 +8,7 @@ truth must be among the solutions, every returned solution must satisfy the
 measurements, the count must not exceed the number of complex solutions.
 Systems 1, 2, 5 have 5000 instances each in ``test_minimal_solvers.py``; here
 the instance counts are kept small for System 14, the one solved by homotopy
-(0.5-1 s each); the eigenproblems (8-10) and templates (11-13) cost about
+(0.2-0.5 s each); the eigenproblems (8-10) and templates (11-13) cost about
 10 ms (the study over many instances per system is ``scripts/zr_check.py``;
 the template-specific checks and fallbacks are in
 ``test_minimal_templates.py``). Seeded.
