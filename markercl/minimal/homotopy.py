@@ -106,8 +106,9 @@ class _Homotopy:
     """``H(x, t) = sum_j s(t)^j A_j m(x)`` with ``s(t) = t / (t + gamma (1 - t))``.
 
     ``F = A(s) m`` and ``H_x = B(s) m`` with ``B`` the coefficients of the
-    Jacobian in the same monomials (``dm_k/dx_i = e_ki m_{k - e_i}``), so one
-    batched product gives ``F`` and ``H_x``, another ``H_t``.
+    Jacobian in the same monomials (``dm_k/dx_i = e_ki m_{k - e_i}``): one
+    batched product per block gives the coefficients of ``F`` (and so of
+    ``H_t``) and of ``H_x`` in powers of ``s``.
     """
 
     def __init__(self, system: CompiledSystem, A: np.ndarray, gamma: complex):
@@ -120,28 +121,37 @@ class _Homotopy:
         idx, sc = system._d_idx, system._d_scale  # (M, n)
         for i in range(n):
             np.add.at(B[:, :, i, :], (slice(None), slice(None), idx[:, i]), A * sc[:, i])
-        B = B[..., :M]
-        FJ = np.concatenate([A, B.reshape(D1, n * n, M)], axis=1)  # (D + 1, n + n^2, M)
-        self.FJ_T = np.ascontiguousarray(FJ.transpose(2, 0, 1).reshape(M, D1 * (n + n * n)))
+        # F and dH/ds = sum_j j s^(j-1) A_j m from one product with [m, s m, ..., s^D m] (every monomial);
+        # the Jacobian from one with the same powers times the monomials of lower degree only (the
+        # first kJ, sorted by degree): half the arithmetic of a single product for a cubic system
+        B = B[..., :M].reshape(D1, n * n, M)
+        used = np.flatnonzero(np.any(B != 0, axis=(0, 1)))
+        self.kJ = int(used.max()) + 1 if len(used) else 1
+        AD = np.zeros_like(A)  # AD[j] = (j + 1) A[j + 1]: the coefficients of dF/ds
+        AD[:-1] = np.arange(1, D1)[:, None, None] * A[1:]
+        self.AFD = np.ascontiguousarray(np.concatenate([A, AD], axis=1).transpose(0, 2, 1).reshape(D1 * M, 2 * n))
+        self.BJ = np.ascontiguousarray(B[:, :, : self.kJ].transpose(0, 2, 1).reshape(D1 * self.kJ, n * n))
         self.gamma = complex(gamma)
 
     def evaluate(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``F (N, n)``, ``J (N, n, n)``, ``H_t (N, n)`` at points ``x (N, n)``, times ``t (N,)``."""
+        """``F (N, n)``, ``J (N, n, n)``, ``H_t (N, n)`` at points ``x (N, n)``, times ``t (N,)``.
+
+        Two products, ``[m, s m, s^2 m, ...] [A_j; ...]`` (``F`` and ``dF/ds``
+        side by side) and the same with the monomials of lower degree and the
+        ``B_j`` (``H_x``): a dozen array operations in all (for a few tens of
+        paths the cost is numpy's per-call overhead and these two products).
+        """
         sys_ = self.system
-        N, n, M, D = x.shape[0], self.n, sys_.M, self.D
-        den = t + self.gamma * (1.0 - t)
-        s = t / den
-        ds = self.gamma / (den * den)
-        sp = np.empty((N, D + 1, 1), dtype=complex)
-        sp[:, 0] = 1.0
-        dsp = np.zeros((N, D + 1, 1), dtype=complex)
-        for j in range(1, D + 1):
-            sp[:, j, 0] = sp[:, j - 1, 0] * s
-            dsp[:, j, 0] = j * sp[:, j - 1, 0] * ds
-        R = (sys_.monomials(x)[:, :M] @ self.FJ_T).reshape(N, D + 1, n + n * n)  # (A_j m, B_j m)
-        FJ = (R * sp).sum(axis=1)
-        Ht = (R[:, :, :n] * dsp).sum(axis=1)
-        return FJ[:, :n], FJ[:, n:].reshape(N, n, n), Ht
+        N, n, M, kJ = x.shape[0], self.n, sys_.M, self.kJ
+        den = (self.gamma + (1.0 - self.gamma) * t)[:, None]  # s = t / (t + gamma (1 - t))
+        s = t[:, None] / den
+        m = sys_.monomials(x)[:, :M]
+        powers = [m]
+        for _ in range(self.D):
+            powers.append(powers[-1] * s)
+        FD = np.concatenate(powers, axis=1) @ self.AFD  # (F, dF/ds)
+        J = np.concatenate([p[:, :kJ] for p in powers], axis=1) @ self.BJ
+        return FD[:, :n], J.reshape(N, n, n), FD[:, n:] * (self.gamma / (den * den))
 
 
 try:  # numpy's own batched LAPACK solver without the per-call checks of np.linalg.solve (a third faster)
@@ -159,8 +169,10 @@ def _solve(J, b):
     """Batched ``J^{-1} b`` for ``b (N, n)`` or ``(N, n, k)``; a singular matrix gives nan/inf (its path stops)."""
     vec = b.ndim == 2
     B = b[..., None] if vec else b
-    J = np.asarray(J, dtype=complex)
-    B = np.asarray(B, dtype=complex)
+    if J.dtype != complex:
+        J = J.astype(complex)
+    if B.dtype != complex:
+        B = B.astype(complex)
     if _raw_solve is not None:
         with np.errstate(all="ignore"):
             out = _raw_solve(J, B)
