@@ -3,8 +3,8 @@
 Public: a module-level function, or a method of a module-level class, whose name (and whose
 class's name) has no leading underscore; ``__init__`` counts for its parameters' annotations
 only. Each needs an annotation on every parameter (``self`` and ``cls`` aside), a return
-annotation and a docstring. ``markercl/cli/`` (click commands, documented by their help) and
-``markercl/minimal/`` are not checked. The check reads the source (``ast``), it imports nothing.
+annotation and a docstring. ``markercl/cli/`` (click commands, documented by their help) is not
+checked. The check reads the source (``ast``), it imports nothing.
 
 Usage: ``python scripts/check_annotations.py`` from the repository root; prints one line per
 missing item and exits 1 when there is any (``tests/test_packaging.py`` runs :func:`check`).
@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-EXCLUDED = ("cli", "minimal")
+EXCLUDED = ("cli",)
 
 
 def _public_functions(tree: ast.Module) -> list[tuple[ast.FunctionDef | ast.AsyncFunctionDef, str | None]]:

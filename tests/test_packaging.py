@@ -151,7 +151,7 @@ def _check_annotations():
 
 
 def test_public_functions_are_annotated_and_documented():
-    # every public function and method outside cli/ and minimal/ has annotated parameters, a
+    # every public function and method outside cli/ has annotated parameters, a
     # return annotation and a docstring (scripts/check_annotations.py prints the same list)
     assert len(list((ROOT / "markercl").rglob("*.py"))) > 50
     assert _check_annotations()(ROOT / "markercl") == []

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from markercl.minimal.problem import Problem, ProblemError
 from markercl.minimal.taxonomy import base_system, paper_notation
@@ -37,6 +38,6 @@ def bearing2_initial(problem: Problem, i: int) -> np.ndarray:
     return problem.R2_k[m.step] @ m.b2
 
 
-def finite(*xs) -> bool:
+def finite(*xs: ArrayLike) -> bool:
     """Whether every entry of every argument (scalars or arrays) is finite."""
     return bool(np.isfinite(np.concatenate([np.ravel(np.asarray(x, dtype=np.float64)) for x in xs])).all())

@@ -65,6 +65,7 @@ class BaseData:
 
     @property
     def kinds(self) -> list[frozenset]:
+        """The measured kinds of each step, in order (the combination as a list)."""
         return list(self.combination)
 
     def finite(self) -> bool:

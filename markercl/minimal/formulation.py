@@ -167,6 +167,7 @@ class Formulation:
 
     @property
     def notation(self) -> str:
+        """The system's combination in the paper's notation (Table I)."""
         return paper_notation(self.combination)
 
     def quaternion(self, x: np.ndarray) -> np.ndarray:

@@ -79,7 +79,7 @@ class MutualBasis:
 
     __slots__ = ("E", "beta0", "b2x", "b2z", "Ry0", "b2x_zero", "parallel")
 
-    def __init__(self, E, beta0, b2x, b2z, parallel):
+    def __init__(self, E: np.ndarray, beta0: float, b2x: float, b2z: float, parallel: bool):
         self.E = E
         self.beta0 = beta0
         self.b2x = b2x
@@ -89,6 +89,7 @@ class MutualBasis:
         self.parallel = parallel
 
     def as_dict(self) -> dict:
+        """``E``, ``beta0``, ``b2x``, ``b2z`` by name (for the solvers' ``details``)."""
         return {"E": self.E, "beta0": self.beta0, "b2x": self.b2x, "b2z": self.b2z}
 
 

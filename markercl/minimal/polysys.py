@@ -24,6 +24,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["Poly", "PolyBuilder", "CompiledSystem", "compile_system"]
 
@@ -145,7 +146,7 @@ class CompiledSystem:
         unknowns: names of the unknowns.
     """
 
-    def __init__(self, exponents, features, T, blocks, unknowns):
+    def __init__(self, exponents: ArrayLike, features: ArrayLike, T: ArrayLike, blocks: dict, unknowns: Sequence[str]):
         self.exponents = np.asarray(exponents, dtype=np.int64)
         self.features = np.asarray(features, dtype=np.int64)
         self.T = np.asarray(T, dtype=np.complex128)

@@ -125,6 +125,7 @@ class Measurement:
 
     @property
     def n_constraints(self) -> int:
+        """Scalar constraints of this step: 1 per distance, 2 per bearing."""
         return sum(WEIGHT[k] for k in self.kinds)
 
 
@@ -146,6 +147,7 @@ class Problem:
 
     @property
     def steps(self) -> tuple[int, ...]:
+        """The time step of each measurement, in order."""
         return tuple(m.step for m in self.measurements)
 
     @property
@@ -155,6 +157,7 @@ class Problem:
 
     @property
     def n_constraints(self) -> int:
+        """Scalar constraints of all measurements (6 for a minimal problem)."""
         return sum(m.n_constraints for m in self.measurements)
 
     @property
@@ -165,6 +168,7 @@ class Problem:
         )
 
     def measurement(self, step: int) -> Measurement | None:
+        """The measurement taken at time step ``step``, or ``None``."""
         for m in self.measurements:
             if m.step == step:
                 return m

@@ -28,7 +28,7 @@ those units.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -68,11 +68,17 @@ class Estimator(Protocol):
     num_data: int
     sample_size: int
 
-    def generate_models(self, sample: np.ndarray) -> Sequence[Any]: ...
+    def generate_models(self, sample: np.ndarray) -> Sequence[Any]:
+        """The models (possibly several, possibly none) that a minimal sample of data indices fits."""
+        ...
 
-    def residuals(self, model: Any) -> np.ndarray: ...
+    def residuals(self, model: Any) -> np.ndarray:
+        """``(num_data,)`` residual of every datum under ``model``, in units of its noise."""
+        ...
 
-    def refine(self, model: Any, inliers: np.ndarray) -> Any: ...
+    def refine(self, model: Any, inliers: np.ndarray) -> Any:
+        """``model`` refined on the data flagged in ``inliers``, or ``None`` when they do not determine it."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,7 @@ class RansacResult:
 
     @property
     def n_inliers(self) -> int:
+        """How many data are inliers of the best model."""
         return int(np.count_nonzero(self.inliers))
 
 
@@ -343,7 +350,7 @@ class PoseEstimator:
     uniformly.
     """
 
-    def __init__(self, problem: Problem, sigma_b: float, sigma_d: float, systems=None):
+    def __init__(self, problem: Problem, sigma_b: float, sigma_d: float, systems: Collection[int] | None = None):
         from markercl.minimal import SOLVERS, base_system
         from markercl.minimal.taxonomy import swap_robots
 
@@ -401,6 +408,7 @@ class PoseEstimator:
         return np.array([self._idx[a] for a in atoms])
 
     def generate_models(self, sample: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The feasible poses ``(R_12, t_12)`` of the minimal problem made of the sampled measurements."""
         from markercl.minimal.solve import solve_minimal
 
         sub = self.problem.select([self.atoms[j] for j in sample])
@@ -408,6 +416,7 @@ class PoseEstimator:
         return [(s.R_12, s.t_12) for s in res.feasible]
 
     def residuals(self, model: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """Each measurement's error under ``model``: distance error / sigma_d, bearing angle / sigma_b."""
         R, t = model
         r = t + self.problem.p2_k[self._steps] @ R.T - self.problem.p1_k[self._steps]
         rho = np.linalg.norm(r, axis=1)
@@ -421,6 +430,7 @@ class PoseEstimator:
         return np.where(self._is_d, np.abs(rho - self._dval) / self.sigma_d, ang / self.sigma_b)
 
     def refine(self, model: tuple[np.ndarray, np.ndarray], inliers: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``model`` refined on the inlier measurements (``None`` when they hold fewer than 6 constraints)."""
         atoms = [a for a, keep in zip(self.atoms, inliers) if keep]
         if sum(1 if k == "d" else 2 for _, k in atoms) < 6:
             return None

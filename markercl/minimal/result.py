@@ -155,12 +155,15 @@ class SolverResult:
 
     @property
     def n_real(self) -> int:
+        """Number of real solutions returned."""
         return len(self.solutions)
 
     @property
     def feasible(self) -> tuple:
+        """The solutions whose feasibility flag is set (positive distances, bearings in front)."""
         return tuple(s for s in self.solutions if s.feasible)
 
     @property
     def message(self) -> str:
+        """The status in words."""
         return STATUSES[self.status]

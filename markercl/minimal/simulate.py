@@ -52,6 +52,7 @@ class Scenario:
 
     @property
     def n_steps(self) -> int:
+        """Number of time steps."""
         return len(self.R1_k)
 
 

@@ -38,6 +38,7 @@ class MinimalResult:
 
     @property
     def status(self) -> str:
+        """The base solver's status."""
         return self.base.status
 
     @property

@@ -241,6 +241,7 @@ class TreeNode:
 
     @property
     def notation(self) -> str:
+        """The combination in the paper's notation (Table I)."""
         return paper_notation(self.combination)
 
     def walk(self) -> Iterator[TreeNode]:
@@ -261,10 +262,12 @@ class BaseSystem:
 
     @property
     def notation(self) -> str:
+        """The combination in the paper's notation (Table I)."""
         return paper_notation(self.combination)
 
     @property
     def n_steps(self) -> int:
+        """Number of time steps of the system."""
         return len(self.combination)
 
     def __repr__(self) -> str:
