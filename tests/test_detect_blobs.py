@@ -375,3 +375,19 @@ def test_centroids_on_simulator_frames_meet_the_issue_targets():
     e = np.concatenate(errs)
     assert e.size == 160
     assert e.mean() < CENTROID_MEAN_PX and np.percentile(e, 95) < CENTROID_P95_PX, (e.mean(), np.percentile(e, 95))
+
+
+def test_a_glow_whose_box_holds_another_lights_clipped_pixel_is_measured_not_a_crash():
+    """A C-shaped glow round a clipped pixel that does not touch it: the glow's bounding box holds a
+    clipped pixel, none of its own is clipped. Its window is centred on its own peak instead of the
+    mean of no pixels (a NaN centre and a ValueError for the whole image, found in the clutter study's
+    ``real_clutter`` run, frame 368)."""
+    rng = np.random.default_rng(0)
+    img = np.clip(rng.normal(10.0, 1.5, (240, 320)), 0, 255)
+    yy, xx = np.mgrid[0:240, 0:320]
+    r, ang = np.hypot(yy - 120, xx - 160), np.arctan2(yy - 120, xx - 160)
+    img[(np.abs(r - 6) < 1.2) & (np.abs(ang) > 0.6)] = 100.0  # a C open to the right
+    img[120, 160] = 255.0  # clipped, inside the C, not touching it
+    blobs = detect_blobs(img.astype(np.uint8))
+    assert np.all(np.isfinite(blobs.uv))
+    assert len(blobs.uv) >= 1 and np.linalg.norm(blobs.uv - [160.0, 120.0], axis=1).min() < 6.0

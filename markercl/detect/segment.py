@@ -249,7 +249,8 @@ def _plateaus(ctx: _Ctx, patch: np.ndarray, mine: np.ndarray, px0: int, py0: int
     background to the saturation level or above (JPEG's ringing leaves a plateau whole at that level), of at
     least ``MIN_PLATEAU_PX``; ``(u, v, box, area)`` each, the largest first (the component's clipped
     pixels' centre when none is that large). ``patch`` is the component's box, ``mine`` its pixels, ``(px0,
-    py0)`` the box's first pixel."""
+    py0)`` the box's first pixel. The box may hold another light's clipped pixels (a glow curving round
+    a clipped spot): a component with none of its own is centred on its own peak."""
     import cv2
 
     st = ctx.stats
@@ -263,6 +264,8 @@ def _plateaus(ctx: _Ctx, patch: np.ndarray, mine: np.ndarray, px0: int, py0: int
             out.append((px0 + cen[k][0], py0 + cen[k][1], (py0 + top, py0 + top + h, px0 + left, px0 + left + w), area))
     if not out:
         ys, xs = np.nonzero((patch >= st.saturation_level) & mine)
+        if not ys.size:  # the clipped pixel in the box is another light's (a C-shaped glow around it): own peak
+            ys, xs = np.nonzero(mine & (patch >= patch[mine].max()))
         return [(px0 + float(xs.mean()), py0 + float(ys.mean()), None, int(ys.size))]
     return sorted(out, key=lambda t: -t[3])
 
