@@ -69,14 +69,15 @@ BLOB_FIELDS = (
 SELECTION_FIELDS = ("status", "uv_a", "uv_b", "sigma_a", "sigma_b", "index_a", "index_b", "labels_by", "margin", "chi2")
 
 
-def _load_revision(rev: str):
-    """``markercl.detect`` of revision ``rev``, imported from an archive of its ``markercl`` package.
+def _load_revision(rev: str, names: tuple[str, ...] = ("markercl.detect",)) -> list:
+    """The modules ``names`` of revision ``rev``, imported from an archive of its ``markercl`` package.
 
     The checkout's modules are set aside while the revision's are imported and put back after, so
     both live in the process (the revision's functions keep their own module globals).
+    ``scripts/compare_speed.py`` uses it too.
     """
-    import markercl.detect  # noqa: F401  (the checkout's, imported first)
-
+    for n in names:
+        importlib.import_module(n)  # the checkout's, first
     tmp = tempfile.mkdtemp(prefix="markercl_rev_")
     archive = subprocess.run(
         ["git", "-C", str(ROOT), "archive", rev, "markercl"], capture_output=True, check=True
@@ -87,13 +88,13 @@ def _load_revision(rev: str):
         del sys.modules[k]
     sys.path.insert(0, tmp)
     try:
-        mod = importlib.import_module("markercl.detect")
+        mods = [importlib.import_module(n) for n in names]
     finally:
         for k in [k for k in sys.modules if k == "markercl" or k.startswith("markercl.")]:
             del sys.modules[k]
         sys.path.remove(tmp)
         sys.modules.update(mine)
-    return mod
+    return mods
 
 
 def _same(a, b) -> bool:
@@ -215,7 +216,7 @@ def main(argv=None) -> int:
     ARGS = ap.parse_args(argv)
     import markercl.detect as new
 
-    old = _load_revision(ARGS.rev)
+    (old,) = _load_revision(ARGS.rev)
     if ARGS.check:
         return 1 if check(old, new) else 0
     timing(old, new, ARGS.reps)

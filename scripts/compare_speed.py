@@ -34,11 +34,8 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse
-import importlib
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -47,29 +44,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
-
-def _load_revision(rev: str, names: tuple[str, ...]):
-    """The modules ``names`` of revision ``rev``, imported from an archive of its ``markercl`` package
-    (the checkout's modules set aside meanwhile and put back after)."""
-    for n in names:
-        importlib.import_module(n)  # the checkout's, first
-    tmp = tempfile.mkdtemp(prefix="markercl_rev_")
-    archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", rev, "markercl"], capture_output=True, check=True
-    ).stdout
-    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-    mine = {k: v for k, v in sys.modules.items() if k == "markercl" or k.startswith("markercl.")}
-    for k in mine:
-        del sys.modules[k]
-    sys.path.insert(0, tmp)
-    try:
-        mods = [importlib.import_module(n) for n in names]
-    finally:
-        for k in [k for k in sys.modules if k == "markercl" or k.startswith("markercl.")]:
-            del sys.modules[k]
-        sys.path.remove(tmp)
-        sys.modules.update(mine)
-    return mods
+from compare_detect import _load_revision  # noqa: E402
 
 
 def _pair():
@@ -152,7 +127,7 @@ def main(argv=None) -> int:
     import markercl.pipeline
 
     new = (markercl.pipeline, markercl.detect)
-    old = tuple(_load_revision(args.rev, names))
+    old = tuple(_load_revision(args.rev, names))  # compare_detect's
     load0 = " ".join(f"{x:.2f}" for x in os.getloadavg())
     runs = []
     for k in range(args.runs):
