@@ -628,15 +628,25 @@ def _opencv_text(cam: Camera) -> str:
     return body
 
 
-def _ros_text(cam: Camera) -> str:
+def ros_distortion(cam: Camera) -> tuple[str, np.ndarray]:
+    """``(distortion_model, D)`` of ``cam`` as ROS's camera_info writes them: ``equidistant`` for
+    fisheye, ``rational_polynomial`` for 8 radtan coefficients, ``plumb_bob`` (5, zero-padded) for
+    0, 4 or 5.
+
+    Raises:
+        ValueError: a radtan model with another number of coefficients (ROS has none for it).
+    """
     if cam.model == "fisheye":
-        dm, D = "equidistant", cam.dist
-    elif cam.dist.size == 8:
-        dm, D = "rational_polynomial", cam.dist
-    elif cam.dist.size in (0, 4, 5):
-        dm, D = "plumb_bob", np.pad(cam.dist, (0, 5 - cam.dist.size))
-    else:
-        raise ValueError(f"ROS camera_info has no model for {cam.dist.size} radtan coefficients")
+        return "equidistant", cam.dist
+    if cam.dist.size == 8:
+        return "rational_polynomial", cam.dist
+    if cam.dist.size in (0, 4, 5):
+        return "plumb_bob", np.pad(cam.dist, (0, 5 - cam.dist.size))
+    raise ValueError(f"ROS camera_info has no model for {cam.dist.size} radtan coefficients")
+
+
+def _ros_text(cam: Camera) -> str:
+    dm, D = ros_distortion(cam)
     P = np.hstack([cam.K, np.zeros((3, 1))])
     doc = {
         "image_width": cam.width or 0,

@@ -223,14 +223,9 @@ def read_camera_info(
 def camera_info_message(writer: BagWriter, cam: Camera, t_ns: int, frame_id: str = "") -> Any:
     """A CameraInfo message of ``cam`` for a :class:`~markercl.ros.BagWriter` (the inverse of
     :func:`camera_from_camera_info`, for test and simulated bags)."""
-    if cam.model == "fisheye":
-        dm, D = "equidistant", cam.dist
-    elif cam.dist.size == 8:
-        dm, D = "rational_polynomial", cam.dist
-    elif cam.dist.size in (0, 4, 5):
-        dm, D = "plumb_bob", np.pad(cam.dist, (0, 5 - cam.dist.size))
-    else:
-        raise ValueError(f"ROS camera_info has no model for {cam.dist.size} radtan coefficients")
+    from markercl.io.calibration import ros_distortion
+
+    dm, D = ros_distortion(cam)
     P = np.hstack([cam.K, np.zeros((3, 1))])
     roi = writer.msg("sensor_msgs/msg/RegionOfInterest", x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
     return writer.msg(
