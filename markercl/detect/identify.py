@@ -127,11 +127,18 @@ class LabelDecision:
     detail: str = ""
 
 
-def _upright(R_ab: np.ndarray, cand: list[int], margin: float):
-    s = np.array([R_ab[k][1, 1] if np.all(np.isfinite(R_ab[k])) else -np.inf for k in cand])
-    order = np.argsort(-s)
-    best = cand[int(order[0])]
-    gap = float(s[order[0]] - s[order[1]]) if len(cand) > 1 else math.inf
+def _r11(R_ab) -> list[float]:
+    """``R_ab[k][1, 1]`` of each labeling, ``-inf`` where its pose is not finite."""
+    return [float(R[1, 1]) if np.all(np.isfinite(R)) else -math.inf for R in R_ab]
+
+
+def _upright(r11: list[float], cand: list[int], margin: float):
+    """The upright rule on ``r11`` (:func:`_r11`), on Python floats: ``np.argsort`` of a few
+    elements is stable, as ``sorted`` is."""
+    s = [r11[k] for k in cand]
+    order = sorted(range(len(s)), key=lambda i: -s[i])
+    best = cand[order[0]]
+    gap = s[order[0]] - s[order[1]] if len(cand) > 1 else math.inf
     return (
         best,
         gap,
@@ -196,20 +203,48 @@ def identify_labels(
         :class:`LabelDecision`: the labeling, what decided it, and whether
         it stays ambiguous.
     """
-    chi2 = np.where(np.isfinite(chi2), chi2, np.inf)
-    best_chi2 = float(np.min(chi2))
+    return _decide(
+        [float(c) for c in np.asarray(chi2, dtype=np.float64).tolist()],
+        _r11(R_ab),
+        rules,
+        chi2_max=chi2_max,
+        min_margin=min_margin,
+        upright_margin=upright_margin,
+        color_cost=color_cost,
+        displacement=displacement,
+        separation=separation,
+        max_motion_fraction=max_motion_fraction,
+    )
+
+
+def _decide(
+    chi2: list[float],
+    r11: list[float],
+    rules: tuple,
+    *,
+    chi2_max: float,
+    min_margin: float,
+    upright_margin: float,
+    color_cost: np.ndarray | None = None,
+    displacement: np.ndarray | None = None,
+    separation: np.ndarray | None = None,
+    max_motion_fraction: float = 0.4,
+) -> LabelDecision:
+    """:func:`identify_labels` on Python floats: ``chi2`` (4 floats), ``r11`` (:func:`_r11`)."""
+    chi2 = [c if math.isfinite(c) else math.inf for c in chi2]
+    best_chi2 = min(chi2)
     # labelings about as consistent as the best one (within 2 * min_margin of chi-square)
     cand = [k for k in range(4) if chi2[k] <= best_chi2 + 2.0 * min_margin and chi2[k] <= chi2_max]
     if not cand:
-        cand = [int(np.argmin(chi2))]
+        cand = [chi2.index(best_chi2)]  # np.argmin: the first
     if len(cand) == 1:
-        others = np.sort(chi2)[1]
-        gap = float(0.5 * (others - chi2[cand[0]])) if np.isfinite(chi2[cand[0]]) else math.nan
+        others = sorted(chi2)[1]
+        gap = 0.5 * (others - chi2[cand[0]]) if math.isfinite(chi2[cand[0]]) else math.nan
         return LabelDecision(cand[0], "consistency", False, gap, "the other labelings are inconsistent")
     guess = None
     for rule in rules:
         if rule == "upright":
-            best, gap, decisive, why = _upright(R_ab, cand, upright_margin)
+            best, gap, decisive, why = _upright(r11, cand, upright_margin)
         elif rule == "color" and color_cost is not None:
             best, gap, decisive, why = _color(color_cost, cand, min_margin)
         elif rule == "temporal" and displacement is not None and separation is not None:
@@ -220,7 +255,7 @@ def identify_labels(
             guess = best
         if decisive:
             return LabelDecision(best, rule, False, gap, why)
+    u = _upright(r11, cand, upright_margin)
     if guess is None or "upright" not in rules:
-        guess = _upright(R_ab, cand, upright_margin)[0]
-    u = _upright(R_ab, cand, upright_margin)
+        guess = u[0]
     return LabelDecision(guess, "none", True, 0.0, "no rule decides the L/R labels (" + u[3] + ")")

@@ -59,7 +59,9 @@ Statuses of :class:`LedSelection` (``SELECT_STATUSES``):
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -485,6 +487,68 @@ def _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior) -> 
     )
 
 
+# ------------------------------------------------------------------ constants of the rigs
+class _RigConst(NamedTuple):
+    """What the selection reads of one rig, as Python floats (see :func:`_rig_const`)."""
+
+    L: list
+    R: list
+    camera: object
+    baseline: float  # Rig.baseline
+    geometry: object  # markercl.solver._scalar.Rig1 of RigGeometry.from_markers(L, R)
+
+
+_RIG_CONST: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _rig_const(rig: Rig) -> _RigConst:
+    """The floats of ``rig`` the selection needs, computed once per rig object: cached on the object's
+    identity and used only while its camera is the same object and its LED positions the same values
+    (a rig is immutable, but its arrays could be made writeable again)."""
+    c = _RIG_CONST.get(rig)
+    L, R = rig.L.tolist(), rig.R.tolist()
+    if c is not None and c.camera is rig.camera and c.L == L and c.R == R:
+        return c
+    from markercl.solver import _scalar as S
+    from markercl.solver.rigs import RigGeometry
+
+    c = _RigConst(L, R, rig.camera, rig.baseline, S.rig_floats(RigGeometry.from_markers(rig.L, rig.R)))
+    try:
+        _RIG_CONST[rig] = c
+    except TypeError:  # not weak-referenceable: no cache
+        pass
+    return c
+
+
+class _PairConst(NamedTuple):
+    """What detection and selection derive from two rigs and a configuration alone."""
+
+    const_a: _RigConst
+    const_b: _RigConst
+    config: DetectorConfig
+    l_range: tuple  # distance_range(rig_a, rig_b, config)
+    f_mean: float  # mean focal length of the two cameras
+
+
+_PAIR_CONST: list = []  # the last few _PairConst (strong references: an identity is not reused while held)
+_PAIR_CONST_SIZE = 4
+
+
+def _pair_const(rig_a: Rig, rig_b: Rig, config: DetectorConfig) -> _PairConst:
+    """:class:`_PairConst` of two rigs and a configuration (``DetectorConfig`` is frozen), cached."""
+    ca, cb = _rig_const(rig_a), _rig_const(rig_b)
+    for pc in _PAIR_CONST:
+        if pc.config is config and pc.const_a is ca and pc.const_b is cb:
+            return pc
+    cam_a, cam_b = rig_a.camera, rig_b.camera
+    pc = _PairConst(
+        ca, cb, config, distance_range(rig_a, rig_b, config), 0.25 * (cam_a.fx + cam_a.fy + cam_b.fx + cam_b.fy)
+    )
+    _PAIR_CONST.insert(0, pc)
+    del _PAIR_CONST[_PAIR_CONST_SIZE:]
+    return pc
+
+
 # ------------------------------------------------------------------ two blobs in each image
 def _choose_two_two(
     blobs_a: Blobs,
@@ -508,49 +572,60 @@ def _choose_two_two(
     from markercl.solver import _scalar as S
     from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
     from markercl.solver.one import _closed_form_result
-    from markercl.solver.rigs import RigGeometry
 
-    l_min, l_max = distance_range(rig_a, rig_b, config)
+    pc = _pair_const(rig_a, rig_b, config)
+    l_min, l_max = pc.l_range
     order, rays, sig = [], [], []  # per image: blob indices in _candidates' order, rays by blob, sigmas
     ratio_max = 2.0 * math.log(config.flux_ratio_max)
-    for blobs, cam, baseline in ((blobs_a, rig_a.camera, rig_b.baseline), (blobs_b, rig_b.camera, rig_a.baseline)):
-        fl = blobs.flux.tolist()
-        sat, edge = blobs.saturated.tolist(), blobs.at_edge.tolist()
-        sp = blobs.sigma_px.tolist()
+    max_spot = config.max_spot_sigma_px
+    cos_fore = math.cos(math.radians(MAX_FORESHORTENING_DEG))
+    for blobs, cam, baseline in (
+        (blobs_a, rig_a.camera, pc.const_b.baseline),
+        (blobs_b, rig_b.camera, pc.const_a.baseline),
+    ):
+        (f0, f1), (s0, s1), (e0, e1) = blobs.flux.tolist(), blobs.saturated.tolist(), blobs.at_edge.tolist()
+        sp0, sp1 = blobs.sigma_px.tolist()
         uv = blobs.uv.tolist()
-        key, wide = [], []
-        for i in range(2):
-            el = sp[i][0] / max(sp[i][1], 1e-12)  # Blobs.elongation
-            shape = 0.0 if sat[i] else -0.5 * math.log(max(el, 1.0)) ** 2  # _unary
-            key.append(math.log(max(fl[i], 1e-300)) + (shape - 4.0 * edge[i]))
-            wide.append((sp[i][1] if sat[i] else sp[i][0]) > config.max_spot_sigma_px)
-        if not (math.isfinite(key[0]) and math.isfinite(key[1])):
+        # _unary and _candidates' key (Blobs.elongation: major / max(minor, 1e-12))
+        k0 = math.log(max(f0, 1e-300)) + (
+            (0.0 if s0 else -0.5 * math.log(max(sp0[0] / max(sp0[1], 1e-12), 1.0)) ** 2) - 4.0 * e0
+        )
+        k1 = math.log(max(f1, 1e-300)) + (
+            (0.0 if s1 else -0.5 * math.log(max(sp1[0] / max(sp1[1], 1e-12), 1.0)) ** 2) - 4.0 * e1
+        )
+        if not (math.isfinite(k0) and math.isfinite(k1)):
             return None
-        i, j = (1, 0) if wide[0] > wide[1] or (wide[0] == wide[1] and key[1] > key[0]) else (0, 1)  # np.lexsort
+        w0 = (sp0[1] if s0 else sp0[0]) > max_spot
+        w1 = (sp1[1] if s1 else sp1[0]) > max_spot
+        if w0 > w1 or (w0 == w1 and k1 > k0):  # np.lexsort((-key, wide))
+            i, j, fi, fj, spi, spj = 1, 0, f1, f0, sp1, sp0
+        else:
+            i, j, fi, fj, spi, spj = 0, 1, f0, f1, sp0, sp1
         r = cam.rays_from_few_pixels([uv[i], uv[j]]).tolist()
-        if not all(math.isfinite(x) for ray in r for x in ray):
+        (x0, y0, z0), (x1, y1, z1) = r
+        if not math.isfinite(x0 + y0 + z0 + x1 + y1 + z1):
             return None
         # _pairs' hard rules for the one pair (i, j)
-        ang = math.acos(min(max(r[0][0] * r[1][0] + r[0][1] * r[1][1] + r[0][2] * r[1][2], -1.0), 1.0))
+        ang = math.acos(min(max(x0 * x1 + y0 * y1 + z0 * z1, -1.0), 1.0))
         a_max = 2.0 * math.atan(baseline / (2.0 * l_min))
-        a_min = baseline * math.cos(math.radians(MAX_FORESHORTENING_DEG)) / l_max
-        sep = math.sqrt((uv[i][0] - uv[j][0]) ** 2 + (uv[i][1] - uv[j][1]) ** 2)
-        lr = math.log(max(fl[i], 1e-300) / max(fl[j], 1e-300))
-        if not (
-            sep >= MIN_SEPARATION_PX and sep >= sp[i][0] + sp[j][0] and abs(lr) <= ratio_max and a_min <= ang <= a_max
-        ):
+        a_min = baseline * cos_fore / l_max
+        du, dv = uv[i][0] - uv[j][0], uv[i][1] - uv[j][1]
+        sep = math.sqrt(du * du + dv * dv)
+        lr = math.log(max(fi, 1e-300) / max(fj, 1e-300))
+        if not (sep >= MIN_SEPARATION_PX and sep >= spi[0] + spj[0] and abs(lr) <= ratio_max and a_min <= ang <= a_max):
             return None
         order.append((i, j))
         rays.append({i: r[0], j: r[1]})
-        sig.append(blobs.sigma)
-    ga, gb = S.rig_floats(RigGeometry.from_rig(rig_a)), S.rig_floats(RigGeometry.from_rig(rig_b))
+        cv0, cv1 = blobs.cov.tolist()
+        sig.append((math.sqrt(0.5 * (cv0[0][0] + cv0[1][1])), math.sqrt(0.5 * (cv1[0][0] + cv1[1][1]))))  # Blobs.sigma
+    ga, gb = pc.const_a.geometry, pc.const_b.geometry
     pa, pb = order
-    f_mean = 0.25 * (rig_a.camera.fx + rig_a.camera.fy + rig_b.camera.fx + rig_b.camera.fy)
-    sa2 = [min(x, MAX_BLOB_SIGMA_PX) ** 2 for x in sig[0].tolist()]
-    sb2 = [min(x, MAX_BLOB_SIGMA_PX) ** 2 for x in sig[1].tolist()]
+    f_mean = pc.f_mean
+    sa2 = [min(x, MAX_BLOB_SIGMA_PX) ** 2 for x in sig[0]]
+    sb2 = [min(x, MAX_BLOB_SIGMA_PX) ** 2 for x in sig[1]]
     sig2 = 0.25 * (sa2[0] + sa2[1]) + 0.25 * (sb2[0] + sb2[1]) + config.consistency_sigma_px**2
     lo, hi = l_min / (1.0 + RANGE_SLACK), l_max * (1.0 + RANGE_SLACK)
-    labels, outs, score, chi2, R_all = [], [], [], [], []
+    labels, outs, score, chi2, r11, R_all = [], [], [], [], [], []
     for swap_a, swap_b in LABELINGS:
         ia = pa[::-1] if swap_a else pa
         ib = pb[::-1] if swap_b else pb
@@ -572,37 +647,38 @@ def _choose_two_two(
         cand = out[4][0]
         sc = math.inf
         if out[0] in ("ok", "ill_conditioned"):  # a pose (closed_form's R_ab/t_ab are NaN otherwise)
-            R_all.append(cand.R)
+            R = cand.R
+            R_all.append(R)
+            r11.append(R[4] if math.isfinite(sum(R)) else -math.inf)  # identify._r11
             t = cand.t
             dist = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
             if math.isfinite(cand.score) and lo <= dist <= hi:  # outside the plausible range: no choice
                 sc = cand.score
         else:
             R_all.append((math.nan,) * 9)
+            r11.append(-math.inf)
         score.append(sc)
         chi2.append(4.0 * (sc * f_mean) ** 2 / sig2)
     if not min(chi2) <= config.chi2_max:
         return None  # inconsistent, or no plausible pose: the general path's detail
-    idx = np.array(labels, dtype=np.int64)  # (4 labelings, A/B, L/R)
-    idx_a, idx_b = idx[None, :, 0], idx[None, :, 1]
-    poses = _Poses(np.array(R_all).reshape(4, 3, 3))
-    decision = _identify(0, np.array([chi2]), poses, idx_a, idx_b, blobs_a, blobs_b, config, prior)
+    decision = _identify_two(chi2, r11, R_all, labels, blobs_a, blobs_b, config, prior)
     k = decision.labeling
     if not chi2[k] <= config.chi2_max:
         return None
-    i_a, i_b = idx[k, 0], idx[k, 1]
+    (ia, ib) = labels[k]
+    i_a, i_b = np.array(ia, dtype=np.int64), np.array(ib, dtype=np.int64)
     cf = _closed_form_result(*outs[k])
     return LedSelection(
         status="ambiguous" if decision.ambiguous else "ok",
         detail=decision.detail,
         uv_a=blobs_a.uv[i_a],
         uv_b=blobs_b.uv[i_b],
-        sigma_a=sig[0][i_a],
-        sigma_b=sig[1][i_b],
+        sigma_a=np.array([sig[0][x] for x in ia]),
+        sigma_b=np.array([sig[1][x] for x in ib]),
         cov_a=blobs_a.cov[i_a],
         cov_b=blobs_b.cov[i_b],
-        index_a=i_a.copy(),
-        index_b=i_b.copy(),
+        index_a=i_a,
+        index_b=i_b,
         labels_by=decision.labels_by,
         margin=math.inf,
         label_margin=float(decision.margin),
@@ -612,9 +688,32 @@ def _choose_two_two(
         t_ab=cf.t_ab[0].copy(),
         n_candidates=(2, 2),
         n_hypotheses=4,
-        rays_a=np.array([rays[0][x] for x in labels[k][0]]),
-        rays_b=np.array([rays[1][x] for x in labels[k][1]]),
+        rays_a=np.array([rays[0][x] for x in ia]),
+        rays_b=np.array([rays[1][x] for x in ib]),
         closed_form=cf,
+    )
+
+
+def _identify_two(chi2, r11, R_all, labels, blobs_a, blobs_b, config, prior) -> LabelDecision:
+    """:func:`_identify` of the one LED set of :func:`_choose_two_two`: ``chi2`` and ``r11``
+    (:func:`markercl.detect.identify._r11`) 4 floats, ``R_all`` the 4 poses (9 floats each),
+    ``labels`` per labeling the blob indices ``([L, R] in A, [L, R] in B)``."""
+    from markercl.detect.identify import _decide
+
+    color = config.led_colors is not None and blobs_a.color_bgr is not None and blobs_b.color_bgr is not None
+    temporal = prior is not None and getattr(prior, "status", "") == "ok" and "temporal" in config.identify
+    if color or temporal:  # the rarer rules: the general path's arrays
+        idx = np.array(labels, dtype=np.int64)  # (4 labelings, A/B, L/R)
+        poses = _Poses(np.array(R_all).reshape(4, 3, 3))
+        return _identify(0, np.array([chi2]), poses, idx[None, :, 0], idx[None, :, 1], blobs_a, blobs_b, config, prior)
+    return _decide(
+        chi2,
+        r11,
+        config.identify,
+        chi2_max=config.chi2_max,
+        min_margin=config.min_margin,
+        upright_margin=config.upright_margin,
+        max_motion_fraction=config.max_motion_fraction,
     )
 
 
