@@ -267,10 +267,10 @@ def process_pair(
             ``temporal`` L/R rule and the region of interest (the rule: :mod:`markercl.frameloop`).
         frame, timestamp: the frame's name and time, copied to the result.
     """
-    from markercl.detect import DetectorConfig, detect_pair
+    from markercl.detect import detect_pair
 
     t0 = time.perf_counter()
-    cfg = options.detector or DetectorConfig()
+    cfg = options.detector if options.detector is not None else _default_detector()
     if isinstance(prior, FrameResult):
         prior = prior.selection
     # both detections (in a region of interest around the previous LEDs with use_roi) and the choice
@@ -299,10 +299,21 @@ def process_pair(
     if sigma is None:
         sigma = np.stack([sel.sigma_a, sel.sigma_b])  # (2 cameras, 2 LEDs)
     # the selection already has the rays and the closed form of the chosen LEDs: not redone
-    res = _solve_one(sel.uv_a, sel.uv_b, rig_a, rig_b, sigma, options.refine, selection=sel)
-    return replace(
-        res, time_ms=1e3 * (time.perf_counter() - t0), **{k: v for k, v in base.items() if k != "frame"}, frame=frame
-    )
+    fields = _solve_fields(sel.uv_a, sel.uv_b, rig_a, rig_b, sigma, options.refine, selection=sel)
+    fields.update(base)
+    return FrameResult(time_ms=1e3 * (time.perf_counter() - t0), **fields)
+
+
+_DEFAULT_DETECTOR: list = []
+
+
+def _default_detector() -> DetectorConfig:
+    """``DetectorConfig()``, built once (it is frozen; its checks cost more than a pair's LED choice)."""
+    if not _DEFAULT_DETECTOR:
+        from markercl.detect import DetectorConfig
+
+        _DEFAULT_DETECTOR.append(DetectorConfig())
+    return _DEFAULT_DETECTOR[0]
 
 
 def _solve_one(
@@ -321,6 +332,19 @@ def _solve_one(
     :class:`markercl.detect.LedSelection` of these pixels) hands its rays and closed form to the
     solver, which then does not compute them again (same result).
     """
+    return FrameResult(frame="", **_solve_fields(uv_a, uv_b, rig_a, rig_b, sigma, refine, selection))
+
+
+def _solve_fields(
+    uv_a: np.ndarray,
+    uv_b: np.ndarray,
+    rig_a: Rig,
+    rig_b: Rig,
+    sigma: float | np.ndarray,
+    refine: bool,
+    selection: LedSelection | None = None,
+) -> dict:
+    """The :class:`FrameResult` fields of :func:`_solve_one` (all but ``frame``)."""
     from markercl.solver import solve_one
 
     extra = {}
@@ -334,14 +358,11 @@ def _solve_one(
     n_hyp = r.n_hypotheses
     finite = bool(np.all(np.isfinite(r.t_ab)) and np.all(np.isfinite(r.R_ab)))
     if not finite:
-        return FrameResult(
-            frame="", status=status, detail=r.detail, n_hypotheses=n_hyp, uv_a=np.asarray(uv_a), uv_b=np.asarray(uv_b)
-        )
+        return dict(status=status, detail=r.detail, n_hypotheses=n_hyp, uv_a=np.asarray(uv_a), uv_b=np.asarray(uv_b))
     # ok, or a status that keeps its best estimate (ill_conditioned, not_converged, inconsistent)
     cov = r.covariance if np.all(np.isfinite(r.covariance)) else None
     res_px = float(r.residual_px) if np.isfinite(r.residual_px) else None
-    return FrameResult(
-        frame="",
+    return dict(
         status=status,
         detail=r.detail if status != "ok" else "",
         R_ab=np.array(r.R_ab),

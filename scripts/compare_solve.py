@@ -131,7 +131,7 @@ def main(argv=None) -> int:
 
     pairs = _pairs(args.frames, args.data, args.sim_dir)
     cfg = new_det.DetectorConfig()
-    for name, img_a, img_b, rig_a, rig_b in pairs:
+    for _name, img_a, img_b, rig_a, rig_b in pairs:
         det = new_det.detect_pair(img_a, img_b, rig_a, rig_b, cfg)
         ba, bb = det.blobs_a, det.blobs_b
         sels = [m.choose_leds(ba, bb, rig_a, rig_b) for m in (old_det, new_det)]

@@ -19,10 +19,9 @@ import numpy as np
 
 from markercl.detect.blobs import detect_blobs
 from markercl.detect.config import DetectorConfig
-from markercl.detect.limits import distance_range, image_limits
 from markercl.detect.results import Blobs
 from markercl.detect.roi import roi_around
-from markercl.detect.select import LedSelection, choose_leds
+from markercl.detect.select import LedSelection, _pair_const, choose_leds
 from markercl.rig import Rig
 
 __all__ = ["PairDetection", "detect_pair"]
@@ -69,9 +68,8 @@ def detect_pair(
     """
     usable_prior = prior is not None and getattr(prior, "status", "") == "ok"
     # the sizes the other rig's LEDs can have in each image (A's image shows B's LEDs)
-    l_range = distance_range(rig_a, rig_b, config)
-    lim_a = image_limits(rig_a.camera, rig_b.baseline, l_range, config)
-    lim_b = image_limits(rig_b.camera, rig_a.baseline, l_range, config)
+    pc = _pair_const(rig_a, rig_b, config)  # distance_range and image_limits, once per rigs and config
+    lim_a, lim_b = pc.limits_a, pc.limits_b
     if config.use_roi and usable_prior:
         ha, wa = image_a.shape[:2]
         hb, wb = image_b.shape[:2]

@@ -67,7 +67,7 @@ import numpy as np
 
 from markercl.detect.config import DetectorConfig
 from markercl.detect.identify import LABELINGS, LabelDecision, identify_labels
-from markercl.detect.limits import MAX_FORESHORTENING_DEG, MIN_SEPARATION_PX, distance_range
+from markercl.detect.limits import MAX_FORESHORTENING_DEG, MIN_SEPARATION_PX, distance_range, image_limits
 from markercl.detect.results import Blobs
 from markercl.rig import Rig
 
@@ -528,6 +528,8 @@ class _PairConst(NamedTuple):
     config: DetectorConfig
     l_range: tuple  # distance_range(rig_a, rig_b, config)
     f_mean: float  # mean focal length of the two cameras
+    limits_a: object  # image_limits of A's image (it shows B's LEDs)
+    limits_b: object
 
 
 _PAIR_CONST: list = []  # the last few _PairConst (strong references: an identity is not reused while held)
@@ -541,8 +543,15 @@ def _pair_const(rig_a: Rig, rig_b: Rig, config: DetectorConfig) -> _PairConst:
         if pc.config is config and pc.const_a is ca and pc.const_b is cb:
             return pc
     cam_a, cam_b = rig_a.camera, rig_b.camera
+    l_range = distance_range(rig_a, rig_b, config)
     pc = _PairConst(
-        ca, cb, config, distance_range(rig_a, rig_b, config), 0.25 * (cam_a.fx + cam_a.fy + cam_b.fx + cam_b.fy)
+        ca,
+        cb,
+        config,
+        l_range,
+        0.25 * (cam_a.fx + cam_a.fy + cam_b.fx + cam_b.fy),
+        image_limits(cam_a, cb.baseline, l_range, config),
+        image_limits(cam_b, ca.baseline, l_range, config),
     )
     _PAIR_CONST.insert(0, pc)
     del _PAIR_CONST[_PAIR_CONST_SIZE:]
