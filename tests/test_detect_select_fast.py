@@ -75,7 +75,9 @@ def _compare(fast, ref, where):
     assert fast.n_candidates == ref.n_candidates and fast.n_hypotheses == ref.n_hypotheses, where
     for f in ("uv_a", "uv_b", "sigma_a", "sigma_b", "cov_a", "cov_b", "index_a", "index_b"):
         np.testing.assert_array_equal(getattr(fast, f), getattr(ref, f), err_msg=f"{where}: {f}")
-    assert fast.margin == ref.margin or (math.isnan(fast.margin) and math.isnan(ref.margin)), where
+    assert (fast.margin == ref.margin or (math.isnan(fast.margin) and math.isnan(ref.margin))) or (
+        fast.n_candidates != (2, 2) and math.isclose(fast.margin, ref.margin, rel_tol=1e-7, abs_tol=1e-9)
+    ), where  # exact for two blobs per image (inf), to rounding for more (row-by-row closed forms)
     for f in ("label_margin", "chi2", "residual_px"):
         np.testing.assert_allclose(getattr(fast, f), getattr(ref, f), rtol=1e-7, atol=1e-9, err_msg=f"{where}: {f}")
     if ref.closed_form is None:
@@ -93,18 +95,33 @@ def _compare(fast, ref, where):
     np.testing.assert_array_equal(cf.hypotheses.valid, cr.hypotheses.valid, err_msg=where)
 
 
+def _reference(monkeypatch):
+    """``select._choose_general`` with the batched closed form and ``rays_from_pixels`` throughout (the
+    reference: the general path solves small batches row by row with the one-pose kernel)."""
+    general = select._choose_general
+
+    def ref(*args, **kw):
+        with monkeypatch.context() as m:
+            m.setattr(select, "SCALAR_ROWS_MAX", 0)
+            m.setattr(select, "FEW_PIXELS_MAX", 0)
+            return general(*args, **kw)
+
+    return ref
+
+
 @pytest.fixture
 def counted(monkeypatch):
-    """Counts the calls that reach the general path through choose_leds."""
+    """Counts the calls that reach the general path through choose_leds; the reference general path."""
     calls = []
     general = select._choose_general
+    ref = _reference(monkeypatch)
 
     def spy(*args, **kw):
         calls.append(1)
         return general(*args, **kw)
 
     monkeypatch.setattr(select, "_choose_general", spy)
-    return calls, general
+    return calls, ref
 
 
 def _both(ba, bb, rigs, config, prior, counted, where):
@@ -208,3 +225,62 @@ def test_rejections_are_the_general_path_s(counted):
     assert seen["implausible distance"] == {"inconsistent"}
     assert "inconsistent" in seen["no pose fits"]  # (six of the eight coordinates fix the pose: some fit)
     assert "ok" not in seen["outside the image model"]
+
+
+def test_general_path_row_by_row_is_the_batched_one(monkeypatch):
+    """More than two blobs per image: the general path's one-pose closed forms (small batches) and
+    few-pixel rays give the batched reference's choice, status, labels and margins (to rounding), on
+    seeded pairs with distractors, a reflection beside an LED (near-ambiguous) and an unlike lamp."""
+    ref = _reference(monkeypatch)
+    rng = np.random.default_rng(163)
+    seen = set()
+    for family, rigs in sorted(RIGS.items()):
+        n = 24
+        _, uv_a, uv_b = visible_problems(
+            rng, n, *rigs, distance=(2.0, 15.0), cone_a=0.3, cone_b=0.3, roll=np.radians(40)
+        )
+        for i in range(n):
+            a = uv_a[i] + rng.normal(scale=0.2, size=(2, 2))
+            b = uv_b[i] + rng.normal(scale=0.2, size=(2, 2))
+            kind = i % 4
+            extra_a = [rng.uniform([100, 100], [1500, 1100])]  # a distractor anywhere
+            extra_b = [] if kind == 0 else [rng.uniform([100, 100], [1500, 1100])]
+            if kind == 2:  # a reflection a few pixels from an LED, as bright: two LED sets fit about equally
+                extra_a = [a[0] + rng.normal(scale=3.0, size=2)]
+            if kind == 3:  # one image's LEDs swapped and shifted: no consistent set but the distractors'
+                b = b[::-1] + [[0, 30.0], [0, -30.0]]
+            ba = _blobs_n(rng, np.vstack([a, *extra_a]))
+            bb = _blobs_n(rng, np.vstack([b, *extra_b]))
+            cfg = DetectorConfig()
+            fast = choose_leds(ba, bb, *rigs, cfg)
+            r = ref(ba, bb, *rigs, cfg, None)
+            _compare(fast, r, f"{family} {i}")
+            seen.add(r.status)
+    assert {"ok", "inconsistent"} <= seen
+    assert "ambiguous" in seen
+
+
+def _blobs_n(rng, uv):
+    """Blobs at ``uv`` (M, 2) in a random order, alike in flux and shape (M >= 2)."""
+    m = len(uv)
+    perm = rng.permutation(m)
+    sig = rng.uniform(0.05, 0.3, size=m)
+    cov = np.zeros((m, 2, 2))
+    cov[:, 0, 0] = cov[:, 1, 1] = sig**2
+    major = rng.uniform(0.9, 1.3, size=m)
+    return Blobs(
+        uv=np.asarray(uv, dtype=np.float64)[perm],
+        cov=cov,
+        flux=1000.0 * rng.uniform(0.8, 1.25, size=m),
+        peak=np.full(m, 200.0),
+        area=np.full(m, 12),
+        saturated=np.zeros(m, dtype=bool),
+        at_edge=np.zeros(m, dtype=bool),
+        sigma_px=np.stack([major, major / rng.uniform(1.0, 1.3, size=m)], axis=1),
+        angle=rng.uniform(0, np.pi, size=m),
+        background=np.full(m, 2.0),
+        bbox=np.zeros((m, 4), dtype=np.int64),
+        color_bgr=None,
+        stats=None,
+        image_size=(1600, 1200),
+    )

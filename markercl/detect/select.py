@@ -331,11 +331,12 @@ def _choose_general(
     ua, ub = _unary(blobs_a), _unary(blobs_b)
     ca = _candidates(blobs_a, ua, config.max_candidates, config)
     cb = _candidates(blobs_b, ub, config.max_candidates, config)
-    l_range = distance_range(rig_a, rig_b, config)
+    pc = _pair_const(rig_a, rig_b, config)
+    l_range = pc.l_range
     rays_a_all = np.full((len(blobs_a), 3), np.nan)
     rays_b_all = np.full((len(blobs_b), 3), np.nan)
-    rays_a_all[ca] = rig_a.camera.rays_from_pixels(blobs_a.uv[ca])
-    rays_b_all[cb] = rig_b.camera.rays_from_pixels(blobs_b.uv[cb])
+    rays_a_all[ca] = _rays(rig_a.camera, blobs_a.uv[ca])
+    rays_b_all[cb] = _rays(rig_b.camera, blobs_b.uv[cb])
     ca = ca[np.all(np.isfinite(rays_a_all[ca]), axis=1)]
     cb = cb[np.all(np.isfinite(rays_b_all[cb]), axis=1)]
     for c, which in ((ca, "A"), (cb, "B")):
@@ -370,7 +371,11 @@ def _choose_general(
         idx_b[:, k] = pb[ib][:, ::-1] if swap_b else pb[ib]
     fa = idx_a.reshape(-1, 2)
     fb = idx_b.reshape(-1, 2)
-    cf = closed_form(rays_a_all[fa], rays_b_all[fb], rig_a, rig_b)
+    cf = None
+    if len(fa) <= SCALAR_ROWS_MAX:
+        cf = _closed_form_rows(rays_a_all[fa], rays_b_all[fb], pc)
+    if cf is None:
+        cf = closed_form(rays_a_all[fa], rays_b_all[fb], rig_a, rig_b)
     score = np.where(np.isfinite(cf.score), cf.score, np.inf)
     has_pose = np.all(np.isfinite(cf.R_ab), axis=(1, 2))
     score = np.where(has_pose, score, np.inf)
@@ -379,7 +384,7 @@ def _choose_general(
     plausible = (dist >= l_range[0] / (1.0 + RANGE_SLACK)) & (dist <= l_range[1] * (1.0 + RANGE_SLACK))
     implausible_best = float(dist[int(np.argmin(score))]) if np.any(np.isfinite(score)) else math.nan
     score = np.where(plausible, score, np.inf)
-    f_mean = 0.25 * (rig_a.camera.fx + rig_a.camera.fy + rig_b.camera.fx + rig_b.camera.fy)
+    f_mean = pc.f_mean
     # the blobs' own sigmas, capped: a vague blob must not make any hypothesis look consistent
     sa2 = np.minimum(blobs_a.sigma, MAX_BLOB_SIGMA_PX) ** 2
     sb2 = np.minimum(blobs_b.sigma, MAX_BLOB_SIGMA_PX) ** 2
@@ -450,6 +455,65 @@ def _choose_general(
         rays_b=rays_b_all[i_b] if got else np.full((2, 3), np.nan),
         closed_form=cf.take(np.array([row])) if got else None,
     )
+
+
+#: hypotheses (LED sets x 4 labelings) up to which the general path solves each with the one-pose
+#: closed form (:func:`_closed_form_rows`) instead of one batched call: below about 40 rows the
+#: scalar kernel is faster (numpy's cost per call dominates a small batch). 0: always batched.
+SCALAR_ROWS_MAX = 40
+#: candidates per image up to which their rays come from ``rays_from_few_pixels``
+FEW_PIXELS_MAX = 4
+
+
+def _rays(camera, uv: np.ndarray) -> np.ndarray:
+    """``(k, 3)`` unit rays of ``(k, 2)`` pixels: :meth:`~markercl.camera.Camera.rays_from_few_pixels`
+    for a few (the same rays to a few units in the last place), else ``rays_from_pixels``."""
+    if len(uv) <= FEW_PIXELS_MAX:
+        return camera.rays_from_few_pixels(uv)
+    return camera.rays_from_pixels(uv)
+
+
+class _RowsClosedForm:
+    """The fields of a batched :class:`~markercl.solver.ClosedFormResult` that :func:`_choose_general`
+    reads (``score``, ``R_ab``, ``t_ab``, ``take`` of one row), from one-pose closed forms."""
+
+    def __init__(self, outs: list):
+        from markercl.solver.one import _NAN3, _NAN9
+
+        self.outs = outs
+        score, R, t = [], [], []
+        for st, _, _, _, cands in outs:
+            c = cands[0]
+            finite = st in ("ok", "ill_conditioned")  # one._closed_form_result
+            score.append(c.score if finite else math.inf)
+            R.append(c.R if finite and c.R is not None else _NAN9)
+            t.append(c.t if finite and c.t is not None else _NAN3)
+        self.score = np.array(score)
+        self.R_ab = np.array(R).reshape(-1, 3, 3)
+        self.t_ab = np.array(t).reshape(-1, 3)
+
+    def take(self, rows: np.ndarray):
+        from markercl.solver.one import _closed_form_result
+
+        (row,) = rows.tolist()
+        return _closed_form_result(*self.outs[row])
+
+
+def _closed_form_rows(rays_a: np.ndarray, rays_b: np.ndarray, pc: _PairConst) -> _RowsClosedForm | None:
+    """The exact closed form of each row of ``rays_a``, ``rays_b`` ``(n, 2, 3)`` by the one-pose kernel
+    (:func:`markercl.solver.closed_form_one`'s: the batched result to rounding); None where the kernel
+    cannot divide through (degenerate rows: the caller's batched call then says what they are)."""
+    from markercl.solver import _scalar as S
+    from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
+
+    ga, gb = pc.const_a.geometry, pc.const_b.geometry
+    outs = []
+    try:
+        for ra, rb in zip(rays_a.tolist(), rays_b.tolist()):
+            outs.append(S.closed_form_one(ra, rb, ga, gb, MIN_SEPARATION_RAD, MAX_BETA_RAD, MAX_ITER, TOL))
+    except (ArithmeticError, ValueError):
+        return None
+    return _RowsClosedForm(outs)
 
 
 def _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior) -> LabelDecision:
