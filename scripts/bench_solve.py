@@ -11,6 +11,8 @@ Metrics, measured in one run on the same simulated pairs:
                            (target at most 2 ms, issue 16)
 ``latency_cpu_ms_per_pair`` the same in the thread's CPU time (``time.thread_time``): on a loaded
                            machine a call of milliseconds is often descheduled part way
+``nodetect_cpu_ms_per_pair`` ``latency_cpu_ms_per_pair`` without the two detections (``detect_blobs``
+                           answered from a table): LED choice, solve, refine, result
 ``solve_vs_decode``        solve_pairs_per_s / decode_pairs_per_s (target >= 1)
 
 Usage: ``python scripts/bench.py solve`` (``--quick`` for fewer frames).
@@ -85,6 +87,7 @@ def run(quick: bool = False):
                 lat_cpu.append(1e3 * (time.thread_time() - c0))
         latency = statistics.median(lat)
         latency_cpu = statistics.median(lat_cpu)
+        nodetect_cpu = _latency_without_detection(imgs, ds.rig_a, ds.rig_b, reps)
     ncpu = os.cpu_count()
     return [
         (
@@ -105,4 +108,39 @@ def run(quick: bool = False):
             latency_cpu,
             "the same in the thread's CPU time (without the time it waited for a core on a loaded machine)",
         ),
+        (
+            "nodetect_cpu_ms_per_pair",
+            nodetect_cpu,
+            "process_pair minus the two detect_blobs calls (LED choice, solve, refine, result), CPU time",
+        ),
     ]
+
+
+def _latency_without_detection(imgs, rig_a, rig_b, reps: int) -> float:
+    """Median CPU time (ms) of ``process_pair`` with ``detect_blobs`` answered from a table of each
+    image's blobs (detected once before): what the pair costs besides its two detections."""
+    import markercl.detect.pair as pair_mod
+    from markercl.pipeline import process_pair
+
+    real = pair_mod.detect_blobs
+    table = {}
+
+    def looked_up(image, config, roi=None, limits=None):
+        key = (id(image), roi)
+        if key not in table:
+            table[key] = real(image, config, roi=roi, limits=limits)
+        return table[key]
+
+    pair_mod.detect_blobs = looked_up
+    try:
+        for a, b in imgs:
+            process_pair(a, b, rig_a, rig_b)  # fills the table
+        cpu = []
+        for _ in range(reps):
+            for a, b in imgs:
+                c0 = time.thread_time()
+                process_pair(a, b, rig_a, rig_b)
+                cpu.append(1e3 * (time.thread_time() - c0))
+    finally:
+        pair_mod.detect_blobs = real
+    return statistics.median(cpu)

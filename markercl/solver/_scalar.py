@@ -252,21 +252,30 @@ def _vector_step(c: Vec, l_prev, C, ga: Rig1, gb: Rig1, root: int, first: bool):
     v2 = _unit((ga.R[0] - t[0], ga.R[1] - t[1], ga.R[2] - t[2]))
     m = _cross(v1, v2)
     k1, k2, k3 = ku
-    w = tuple(k1 * v1[i] + k2 * v2[i] + k3 * m[i] for i in range(3))
+    w0 = k1 * v1[0] + k2 * v2[0] + k3 * m[0]
+    w1 = k1 * v1[1] + k2 * v2[1] + k3 * m[1]
+    w2 = k1 * v1[2] + k2 * v2[2] + k3 * m[2]
+    dL, dR = gb.d_L, gb.d_R
     if gb.collinear:
-        X1 = tuple(t[i] - gb.d_L * w[i] for i in range(3))
-        X2 = tuple(t[i] + gb.d_R * w[i] for i in range(3))
+        X1 = (t[0] - dL * w0, t[1] - dL * w1, t[2] - dL * w2)
+        X2 = (t[0] + dR * w0, t[1] + dR * w1, t[2] + dR * w2)
     else:
         k1, k2, k3 = kS
-        sB = tuple(k1 * v1[i] + k2 * v2[i] + k3 * m[i] for i in range(3))
-        tF = tuple(t[i] - sB[i] for i in range(3))
-        X1 = tuple(tF[i] - gb.d_L * w[i] for i in range(3))
-        X2 = tuple(tF[i] + gb.d_R * w[i] for i in range(3))
+        sB = (
+            k1 * v1[0] + k2 * v2[0] + k3 * m[0],
+            k1 * v1[1] + k2 * v2[1] + k3 * m[1],
+            k1 * v1[2] + k2 * v2[2] + k3 * m[2],
+        )
+        tF0, tF1, tF2 = t[0] - sB[0], t[1] - sB[1], t[2] - sB[2]
+        X1 = (tF0 - dL * w0, tF1 - dL * w1, tF2 - dL * w2)
+        X2 = (tF0 + dR * w0, tF1 + dR * w1, tF2 + dR * w2)
     lam1 = _dot(a1, X1)
     lam2 = _dot(a2, X2)
-    F = tuple((gb.d_R * lam1) * a1[i] + (gb.d_L * lam2) * a2[i] for i in range(3))
+    k1, k2 = dR * lam1, dL * lam2
+    F = (k1 * a1[0] + k2 * a2[0], k1 * a1[1] + k2 * a2[1], k1 * a1[2] + k2 * a2[2])
     if not gb.collinear:
-        F = tuple(F[i] / gb.d + sB[i] for i in range(3))
+        d = gb.d
+        F = (F[0] / d + sB[0], F[1] / d + sB[1], F[2] / d + sB[2])
     cn = _unit(F)
     dc = (cn[0] - c[0], cn[1] - c[1], cn[2] - c[2])
     return l, cn, _dot(dc, dc), l_err
@@ -314,7 +323,7 @@ def _exact_root(root, l0, c0, a1, a2, ga, gb, Cp, Cv, Eb, cot, max_iter, tol):
             break
         prev = delta
     if plane:
-        c = tuple(p * a1[i] + q * a2[i] for i in range(3))
+        c = (p * a1[0] + q * a2[0], p * a1[1] + q * a2[1], p * a1[2] + q * a2[2])
     if not ok:
         return (False, None, None, c, iters)
     ld, lerr = _distance(c, None if ga.collinear else l_fin, cot, ga, root, ga.collinear)
@@ -325,7 +334,17 @@ def _exact_root(root, l0, c0, a1, a2, ga, gb, Cp, Cv, Eb, cot, max_iter, tol):
     e2 = _unit((v1[0] - v2[0], v1[1] - v2[1], v1[2] - v2[2]))
     e3 = _cross(e1, e2)
     f1, f2, f3 = Eb
-    R = tuple(e1[i] * f1[j] + e2[i] * f2[j] + e3[i] * f3[j] for i in range(3) for j in range(3))
+    R = (
+        e1[0] * f1[0] + e2[0] * f2[0] + e3[0] * f3[0],
+        e1[0] * f1[1] + e2[0] * f2[1] + e3[0] * f3[1],
+        e1[0] * f1[2] + e2[0] * f2[2] + e3[0] * f3[2],
+        e1[1] * f1[0] + e2[1] * f2[0] + e3[1] * f3[0],
+        e1[1] * f1[1] + e2[1] * f2[1] + e3[1] * f3[1],
+        e1[1] * f1[2] + e2[1] * f2[2] + e3[1] * f3[2],
+        e1[2] * f1[0] + e2[2] * f2[0] + e3[2] * f3[0],
+        e1[2] * f1[1] + e2[2] * f2[1] + e3[2] * f3[1],
+        e1[2] * f1[2] + e2[2] * f2[2] + e3[2] * f3[2],
+    )
     okd = ld > 0 and (lerr is None or lerr <= 1e-12)
     return (okd, R, t, c, iters)
 
@@ -333,14 +352,26 @@ def _exact_root(root, l0, c0, a1, a2, ga, gb, Cp, Cv, Eb, cot, max_iter, tol):
 def _score(R, t: Vec, a1: Vec, a2: Vec, gb: Rig1) -> tuple[float, bool]:
     """:func:`markercl.solver.closedform._score` with B's rays exact by construction."""
     if gb.collinear:
-        u = gb.u
-        w = tuple(R[3 * i] * u[0] + R[3 * i + 1] * u[1] + R[3 * i + 2] * u[2] for i in range(3))
-        X1 = tuple(t[i] - gb.d_L * w[i] for i in range(3))
-        X2 = tuple(t[i] + gb.d_R * w[i] for i in range(3))
+        u0, u1, u2 = gb.u
+        w0 = R[0] * u0 + R[1] * u1 + R[2] * u2
+        w1 = R[3] * u0 + R[4] * u1 + R[5] * u2
+        w2 = R[6] * u0 + R[7] * u1 + R[8] * u2
+        dL, dR = gb.d_L, gb.d_R
+        X1 = (t[0] - dL * w0, t[1] - dL * w1, t[2] - dL * w2)
+        X2 = (t[0] + dR * w0, t[1] + dR * w1, t[2] + dR * w2)
     else:
-        L, Rb = gb.L, gb.R
-        X1 = tuple(R[3 * i] * L[0] + R[3 * i + 1] * L[1] + R[3 * i + 2] * L[2] + t[i] for i in range(3))
-        X2 = tuple(R[3 * i] * Rb[0] + R[3 * i + 1] * Rb[1] + R[3 * i + 2] * Rb[2] + t[i] for i in range(3))
+        L0, L1, L2 = gb.L
+        R0, R1, R2 = gb.R
+        X1 = (
+            R[0] * L0 + R[1] * L1 + R[2] * L2 + t[0],
+            R[3] * L0 + R[4] * L1 + R[5] * L2 + t[1],
+            R[6] * L0 + R[7] * L1 + R[8] * L2 + t[2],
+        )
+        X2 = (
+            R[0] * R0 + R[1] * R1 + R[2] * R2 + t[0],
+            R[3] * R0 + R[4] * R1 + R[5] * R2 + t[1],
+            R[6] * R0 + R[7] * R1 + R[8] * R2 + t[2],
+        )
     u1 = _unit(X1)
     u2 = _unit(X2)
     d1 = (u1[0] - a1[0], u1[1] - a1[1], u1[2] - a1[2])
@@ -393,7 +424,8 @@ def closed_form_one(
     sb2 = _dot(mb, mb)
     cot = _dot(b1, b2) / math.sqrt(sb2)
     ku = _b_coefficients(gb.u, b1, b2, mb, sb2)
-    c0 = _unit(tuple(gb.d_R * a1[i] + gb.d_L * a2[i] for i in range(3)))
+    dR, dL = gb.d_R, gb.d_L
+    c0 = _unit((dR * a1[0] + dL * a2[0], dR * a1[1] + dL * a2[1], dR * a1[2] + dL * a2[2]))
     lb0, ls0 = _distance_roots(c0, cot, ga)
     Cp = Cv = None
     if ga.collinear and gb.collinear:
