@@ -1,8 +1,10 @@
 #!/usr/bin/env python
 """The per-pair latency of this checkout against an earlier revision, timed alternately in one process.
 
-Loads ``markercl.pipeline`` and ``markercl.detect`` of git revision ``REV`` beside the checkout's
-(as ``scripts/compare_detect.py`` does) and times, alternately call by call (the order reversed
+Loads every module of git revision ``REV``'s ``markercl`` beside the checkout's, and makes a
+call's own revision the ``markercl`` of ``sys.modules`` before it is timed (the functions import
+others at call time: with only ``markercl.pipeline`` and ``markercl.detect`` loaded, the old
+``process_pair`` ran the checkout's LED choice and solver), and times, alternately call by call (the order reversed
 every other repetition), on one simulated 1600x1200 pair (``markercl.sim``, seed 3, two LEDs per
 image, as in ``scripts/bench_detect.py``):
 
@@ -44,7 +46,61 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from compare_detect import _load_revision  # noqa: E402
+
+def _load_revision(rev: str) -> dict:
+    """Every module of revision ``rev``'s ``markercl`` package (imported from a ``git archive`` of it),
+    by name, with the checkout's put back in ``sys.modules`` after.
+
+    All of them, not just ``markercl.pipeline`` and ``markercl.detect``: their functions import
+    others at call time (``from markercl.solver import ...`` inside a function), which resolves in
+    ``sys.modules``; :func:`_modules` puts a revision's set there before each timed call.
+    """
+    import importlib
+    import pkgutil
+    import subprocess
+    import tempfile
+
+    import markercl
+
+    mine_names = [m.name for m in pkgutil.walk_packages(markercl.__path__, "markercl.") if "__main__" not in m.name]
+    for n in mine_names:
+        try:
+            importlib.import_module(n)
+        except Exception:  # an optional part that does not import here (e.g. a missing extra)
+            pass
+    tmp = tempfile.mkdtemp(prefix="markercl_rev_")
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "markercl"], capture_output=True, check=True)
+    subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+    mine = _markercl_modules()
+    for k in mine:
+        del sys.modules[k]
+    sys.path.insert(0, tmp)
+    try:
+        import markercl as old_pkg
+
+        for m in pkgutil.walk_packages(old_pkg.__path__, "markercl."):
+            if "__main__" in m.name:  # a command line entry point runs on import
+                continue
+            try:
+                importlib.import_module(m.name)
+            except Exception:
+                pass
+        old = _markercl_modules()
+    finally:
+        for k in _markercl_modules():
+            del sys.modules[k]
+        sys.path.remove(tmp)
+        sys.modules.update(mine)
+    return old
+
+
+def _markercl_modules() -> dict:
+    return {k: v for k, v in sys.modules.items() if k == "markercl" or k.startswith("markercl.")}
+
+
+def _modules(mods: dict) -> None:
+    """Make ``mods`` (a revision's, or the checkout's) the ``markercl`` modules of ``sys.modules``."""
+    sys.modules.update(mods)
 
 
 def _pair():
@@ -64,7 +120,8 @@ def one_run(old, new, reps: int) -> dict[str, float]:
     import bench_detect
     import cv2
 
-    (old_pipe, old_det), (new_pipe, new_det) = old, new
+    (old_pipe, old_det, old_mods), (new_pipe, new_det, new_mods) = old, new
+    mods = {"old": old_mods, "new": new_mods}
     img_a, img_b, rig_a, rig_b = _pair()
     clean, _, _ = bench_detect._frames()
     refl = bench_detect._reflection_frame()
@@ -73,18 +130,19 @@ def one_run(old, new, reps: int) -> dict[str, float]:
     evict = np.ones(8 << 20, dtype=np.uint8)
     ops = {}
     for tag, pipe, det in (("old", old_pipe, old_det), ("new", new_pipe, new_det)):
-        ops[f"pair_{tag}"] = (None, lambda p=pipe: p.process_pair(img_a, img_b, rig_a, rig_b))
-        ops[f"choose_{tag}"] = (None, lambda d=det: d.choose_leds(ba, bb, rig_a, rig_b))
+        ops[f"pair_{tag}"] = (None, lambda p=pipe: p.process_pair(img_a, img_b, rig_a, rig_b), tag)
+        ops[f"choose_{tag}"] = (None, lambda d=det: d.choose_leds(ba, bb, rig_a, rig_b), tag)
         for fname, frame in (("clean", clean), ("refl", refl)):
-            ops[f"det_{fname}_{tag}"] = (frame, lambda a, d=det: d.detect_blobs(a))
+            ops[f"det_{fname}_{tag}"] = (frame, lambda a, d=det: d.detect_blobs(a), tag)
     for fname, frame in (("clean", clean), ("refl", refl)):
-        ops[f"thr_{fname}"] = (frame, lambda a: cv2.threshold(a, 20, 255, cv2.THRESH_BINARY))
+        ops[f"thr_{fname}"] = (frame, lambda a: cv2.threshold(a, 20, 255, cv2.THRESH_BINARY), "new")
     names = list(ops)
     t = {n: [] for n in names}
     cpu = {n: [] for n in names}
     for i in range(10 + reps):
         for n in names if i % 2 == 0 else names[::-1]:
-            frame, op = ops[n]
+            frame, op, tag = ops[n]
+            _modules(mods[tag])  # the call's own revision behind its imports at call time (not timed)
             if frame is not None:  # the frame alone in the cache, as after decoding
                 evict.max()
                 frame.max()
@@ -96,6 +154,7 @@ def one_run(old, new, reps: int) -> dict[str, float]:
             if i >= 10:
                 t[n].append(time.perf_counter() - t0)
                 cpu[n].append(time.thread_time() - c0)
+    _modules(new_mods)
     t = {n: np.asarray(v) for n, v in t.items()}
     cpu = {n: np.asarray(v) for n, v in cpu.items()}
     out = {}
@@ -122,12 +181,12 @@ def main(argv=None) -> int:
     import cv2
 
     cv2.setNumThreads(1)
-    names = ("markercl.pipeline", "markercl.detect")
     import markercl.detect
     import markercl.pipeline
 
-    new = (markercl.pipeline, markercl.detect)
-    old = tuple(_load_revision(args.rev, names))  # compare_detect's
+    old_mods = _load_revision(args.rev)
+    new = (markercl.pipeline, markercl.detect, _markercl_modules())
+    old = (old_mods["markercl.pipeline"], old_mods["markercl.detect"], old_mods)
     load0 = " ".join(f"{x:.2f}" for x in os.getloadavg())
     runs = []
     for k in range(args.runs):
