@@ -243,3 +243,39 @@ def test_an_led_joined_by_glow_to_two_clipped_lights_is_still_found():
         for t in truth:
             assert np.linalg.norm(blobs.uv - t, axis=1).min() < RIGHT_LED_PX, (t, blobs.uv)
     assert det.selection.status == "ok" and right(fr, det.selection), det.selection.detail
+
+
+def _clipped_led_joined_to_a_light(seed: int) -> tuple[np.ndarray, tuple[float, float]]:
+    """A clipped LED (a disc of radius 3.5 px, pixel coverage from 8 x 8 samples, blurred by 1 px, 20 x
+    the clipping level) and, 13-16 px below it, an unclipped light (peak 120 of 255, sigma 2.2 px),
+    joined to it by a strip of glow above the detection threshold but below a tenth of the way to
+    clipping: one component, one clipped plateau (the clutter study's ``real_clutter`` frame 186)."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    H, W = 240, 320
+    c = (160.0 + rng.uniform(-0.5, 0.5), 100.0 + rng.uniform(-0.5, 0.5))
+    d = (c[0] + rng.uniform(-2.0, 2.0), c[1] + rng.uniform(13.0, 16.0))
+    yy, xx = np.mgrid[0:H, 0:W].astype(float)
+    s = 8
+    ys, xs = np.mgrid[0 : H * s, 0 : W * s]
+    disc = np.hypot((xs + 0.5) / s - 0.5 - c[0], (ys + 0.5) / s - 0.5 - c[1]) < 3.5
+    led = cv2.GaussianBlur(disc.reshape(H, s, W, s).mean(axis=(1, 3)), (0, 0), 1.0) * 5000.0
+    light = 120.0 * np.exp(-0.5 * (np.hypot(xx - d[0], yy - d[1]) / 2.2) ** 2)
+    glow = 16.0 * ((np.abs(xx - 0.5 * (c[0] + d[0])) < 2.5) & (yy > c[1] + 6) & (yy < d[1] - 3))
+    img = 10.0 + led + light + glow + rng.normal(0.0, 1.5, (H, W))
+    return np.clip(np.round(img), 0, 255).astype(np.uint8), c
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_clipped_led_joined_by_faint_glow_to_a_light_is_centred_on_its_own_footprint(seed):
+    """The centroid window of a component with one clipped plateau is sized from the plateau's footprint
+    (its pixels above a tenth of the way to clipping, connected to it), not from the whole component:
+    sized from the component, it reached into the joined light, whose pixels above that level pulled
+    the footprint's centre 1-2.5 px towards it (about 1 px here, 2.4 px in the study's frame)."""
+    img, c = _clipped_led_joined_to_a_light(seed)
+    blobs = detect_blobs(img)
+    near = np.linalg.norm(blobs.uv - c, axis=1)
+    k = int(np.argmin(near))
+    assert blobs.saturated[k] and blobs.area[k] > 100  # one component holding both lights, as in the study
+    assert near[k] < 0.05, (blobs.uv[k], c)

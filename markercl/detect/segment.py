@@ -132,14 +132,15 @@ def _component(
             _sharp_spots(ctx, *box)
         return
     patch = seg[top : top + hgt, left : left + w]
-    pk_raw = float(patch.max())
+    mine = lab[top : top + hgt, left : left + w] == f
+    pk_raw = float(patch[mine].max())  # its own peak: the box may hold another light's pixels
     pk = pk_raw - (0.0 if background else ctx.stats.background)
     half = _window_half(area, ext, pk, t_rel, config, lim)
     cu, cv = bu, bv
     if background is None and pk_raw >= ctx.stats.saturation_level:
         # a clipped plateau: centre the window on it, not on the component (which may hold a halo's or
         # JPEG's ringing fragments on one side); two plateaus in one component are two lights touching
-        plateaus = _plateaus(ctx, patch, lab[top : top + hgt, left : left + w] == f, x0 + left, y0 + top)
+        plateaus = _plateaus(ctx, patch, mine, x0 + left, y0 + top)
         if len(plateaus) > 1:
             ctx.rejected.append(
                 (bu, bv, "compound", f"{len(plateaus)} clipped plateaus in one blob: lights touching, split")
@@ -156,6 +157,12 @@ def _component(
                 _sharp_spots(ctx, *box, on_lamp=False)
             return
         cu, cv = plateaus[0][0], plateaus[0][1]
+        if plateaus[0][2] is not None:
+            # the window just around the plateau's footprint (a light joined to it by faint glow stays out)
+            half = max(
+                int(config.min_window_px),
+                min(half, _footprint_half(ctx, patch, mine, plateaus[0], x0 + left, y0 + top)),
+            )
     r = _measure_centred(ctx, cu, cv, half, background)
     _finish(ctx, r, comp, (bu, bv), box, area, sharp_search, background, parent, on_lamp)
 
@@ -249,8 +256,8 @@ def _plateaus(ctx: _Ctx, patch: np.ndarray, mine: np.ndarray, px0: int, py0: int
     background to the saturation level or above (JPEG's ringing leaves a plateau whole at that level), of at
     least ``MIN_PLATEAU_PX``; ``(u, v, box, area)`` each, the largest first (the component's clipped
     pixels' centre when none is that large). ``patch`` is the component's box, ``mine`` its pixels, ``(px0,
-    py0)`` the box's first pixel. The box may hold another light's clipped pixels (a glow curving round
-    a clipped spot): a component with none of its own is centred on its own peak."""
+    py0)`` the box's first pixel; the component has clipped pixels of its own (its box may hold another
+    light's too: a glow curving round a clipped spot)."""
     import cv2
 
     st = ctx.stats
@@ -264,10 +271,30 @@ def _plateaus(ctx: _Ctx, patch: np.ndarray, mine: np.ndarray, px0: int, py0: int
             out.append((px0 + cen[k][0], py0 + cen[k][1], (py0 + top, py0 + top + h, px0 + left, px0 + left + w), area))
     if not out:
         ys, xs = np.nonzero((patch >= st.saturation_level) & mine)
-        if not ys.size:  # the clipped pixel in the box is another light's (a C-shaped glow around it): own peak
-            ys, xs = np.nonzero(mine & (patch >= patch[mine].max()))
         return [(px0 + float(xs.mean()), py0 + float(ys.mean()), None, int(ys.size))]
     return sorted(out, key=lambda t: -t[3])
+
+
+def _footprint_half(ctx: _Ctx, patch: np.ndarray, mine: np.ndarray, plateau: tuple, px0: int, py0: int) -> int:
+    """Half-size of a window that holds a clipped plateau's footprint and no more: the farthest pixel,
+    from the plateau's centre, of the connected set of the component's pixels at or above
+    ``PLATEAU_BAND[0]`` of the way from the background to the saturation level (the pixels
+    :func:`~markercl.detect.centroid._plateau_centroid` counts) that holds the plateau, plus one pixel.
+    A light joined to the plateau by glow fainter than that (a distractor a dozen pixels away, in one
+    component with it) is left out of the window, where its pixels above ``PLATEAU_BAND[0]`` would
+    pull the footprint's centre towards it. ``plateau = (u, v, box, area)`` from :func:`_plateaus`
+    (``box`` in image rows and columns), ``patch``, ``mine``, ``(px0, py0)`` as there."""
+    import cv2
+
+    st = ctx.stats
+    lo = st.background + PLATEAU_BAND[0] * (st.saturation_level - st.background)
+    n, lab, sts, _ = cv2.connectedComponentsWithStats(((patch >= lo) & mine).astype(np.uint8), connectivity=8)
+    pu, pv, (r0, r1, c0, c1), _ = plateau
+    inside = lab[r0 - py0 : r1 - py0, c0 - px0 : c1 - px0]
+    k = int(np.argmax(np.bincount(inside.ravel(), minlength=n)[1:])) + 1
+    left, top, w, h = (int(x) for x in sts[k, :4])
+    reach = max(pu - (px0 + left), px0 + left + w - 1 - pu, pv - (py0 + top), py0 + top + h - 1 - pv)
+    return int(math.ceil(reach)) + 1
 
 
 def _window_half(area: int, ext: int, pk: float, t_rel: float, config: DetectorConfig, lim: ImageLimits) -> int:
