@@ -132,14 +132,20 @@ def _component(
             _sharp_spots(ctx, *box)
         return
     patch = seg[top : top + hgt, left : left + w]
-    mine = lab[top : top + hgt, left : left + w] == f
-    pk_raw = float(patch[mine].max())  # its own peak: the box may hold another light's pixels
+    if background is None and st.shape[0] == 2:
+        # the window's only component: no other pixel of its box is above the threshold, its box's peak is its own
+        mine, pk_raw = None, float(patch.max())
+    else:  # its own peak: the box may hold another light's pixels
+        mine = lab[top : top + hgt, left : left + w] == f
+        pk_raw = float(patch[mine].max())
     pk = pk_raw - (0.0 if background else ctx.stats.background)
     half = _window_half(area, ext, pk, t_rel, config, lim)
     cu, cv = bu, bv
     if background is None and pk_raw >= ctx.stats.saturation_level:
         # a clipped plateau: centre the window on it, not on the component (which may hold a halo's or
         # JPEG's ringing fragments on one side); two plateaus in one component are two lights touching
+        if mine is None:
+            mine = lab[top : top + hgt, left : left + w] == f
         plateaus = _plateaus(ctx, patch, mine, x0 + left, y0 + top)
         if len(plateaus) > 1:
             ctx.rejected.append(
