@@ -39,10 +39,7 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse
-import importlib
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -50,6 +47,10 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+
+from _revision import load_revision, markercl_modules, use  # noqa: E402
+
 BLOB_FIELDS = (
     "uv",
     "cov",
@@ -67,34 +68,6 @@ BLOB_FIELDS = (
     "rejected_reason",
 )
 SELECTION_FIELDS = ("status", "uv_a", "uv_b", "sigma_a", "sigma_b", "index_a", "index_b", "labels_by", "margin", "chi2")
-
-
-def _load_revision(rev: str, names: tuple[str, ...] = ("markercl.detect",)) -> list:
-    """The modules ``names`` of revision ``rev``, imported from an archive of its ``markercl`` package.
-
-    The checkout's modules are set aside while the revision's are imported and put back after, so
-    both live in the process (the revision's functions keep their own module globals).
-    ``scripts/compare_speed.py`` uses it too.
-    """
-    for n in names:
-        importlib.import_module(n)  # the checkout's, first
-    tmp = tempfile.mkdtemp(prefix="markercl_rev_")
-    archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", rev, "markercl"], capture_output=True, check=True
-    ).stdout
-    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-    mine = {k: v for k, v in sys.modules.items() if k == "markercl" or k.startswith("markercl.")}
-    for k in mine:
-        del sys.modules[k]
-    sys.path.insert(0, tmp)
-    try:
-        mods = [importlib.import_module(n) for n in names]
-    finally:
-        for k in [k for k in sys.modules if k == "markercl" or k.startswith("markercl.")]:
-            del sys.modules[k]
-        sys.path.remove(tmp)
-        sys.modules.update(mine)
-    return mods
 
 
 def _same(a, b) -> bool:
@@ -148,7 +121,9 @@ def check(old, new) -> int:
         for which, img in (("A", img_a), ("B", img_b)):
             n_img += 1
             for m in methods:
+                use(OLD)
                 bo = old.detect_blobs(img, old.DetectorConfig(centroid=m))
+                use(NEW)
                 bn = new.detect_blobs(img, new.DetectorConfig(centroid=m))
                 for f in BLOB_FIELDS:
                     if not _same(getattr(bo, f), getattr(bn, f)):
@@ -157,7 +132,9 @@ def check(old, new) -> int:
                             print(f"DIFFERENT {name} image {which} centroid={m}: {f}")
                             print(f"   old {getattr(bo, f)}\n   new {getattr(bn, f)}")
         if rigs is not None:
+            use(OLD)
             so = old.detect_pair(img_a, img_b, *rigs).selection
+            use(NEW)
             sn = new.detect_pair(img_a, img_b, *rigs).selection
             for f in SELECTION_FIELDS:
                 if not _same(getattr(so, f), getattr(sn, f)):
@@ -179,17 +156,18 @@ def timing(old, new, reps: int) -> None:
     evict = np.ones(8 << 20, dtype=np.uint8)
     cfg_old, cfg_new = old.DetectorConfig(), new.DetectorConfig()
     ops = {
-        "old": (clean, lambda a: old.detect_blobs(a, cfg_old)),
-        "new": (clean, lambda a: new.detect_blobs(a, cfg_new)),
-        "old_clutter": (clutter, lambda a: old.detect_blobs(a, cfg_old)),
-        "new_clutter": (clutter, lambda a: new.detect_blobs(a, cfg_new)),
+        "old": (clean, lambda a: old.detect_blobs(a, cfg_old), OLD),
+        "new": (clean, lambda a: new.detect_blobs(a, cfg_new), NEW),
+        "old_clutter": (clutter, lambda a: old.detect_blobs(a, cfg_old), OLD),
+        "new_clutter": (clutter, lambda a: new.detect_blobs(a, cfg_new), NEW),
     }
     t = {k: [] for k in ops}
     names = list(ops)
     for i in range(20 + reps):
         # the order of the four calls reversed every other repetition: neither revision always goes first
         for k in names if i % 2 == 0 else names[::-1]:
-            src, op = ops[k]
+            src, op, mods = ops[k]
+            use(mods)  # the call's own revision behind its imports at call time (not timed)
             evict.max()
             src.max()
             t0 = time.perf_counter()
@@ -214,16 +192,24 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="compare outputs bit for bit instead of timing")
     ap.add_argument("--frames", type=int, default=6, help="--check: frame pairs per study variant")
     ARGS = ap.parse_args(argv)
+    global OLD, NEW
     import markercl.detect as new
 
-    (old,) = _load_revision(ARGS.rev)
-    if ARGS.check:
-        return 1 if check(old, new) else 0
-    timing(old, new, ARGS.reps)
+    OLD = load_revision(ARGS.rev)
+    NEW = markercl_modules()
+    old = OLD["markercl.detect"]
+    try:
+        if ARGS.check:
+            return 1 if check(old, new) else 0
+        timing(old, new, ARGS.reps)
+    finally:
+        use(NEW)
     return 0
 
 
 ARGS = None
+OLD: dict = {}  # the revision's markercl modules, by name
+NEW: dict = {}  # the checkout's
 
 if __name__ == "__main__":
     raise SystemExit(main())

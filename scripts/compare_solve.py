@@ -2,7 +2,7 @@
 """The LED choice and the solve of this checkout against an earlier revision, field by field, on the same blobs.
 
 Loads ``markercl.detect`` and ``markercl.pipeline`` of git revision ``REV`` beside the checkout's
-(``scripts/compare_detect.py``'s loader), detects the blobs of every image pair once (with the
+(``scripts/_revision.py``, every module, each revision's put in ``sys.modules`` before its calls), detects the blobs of every image pair once (with the
 checkout's detector), and gives both revisions the same blobs: ``choose_leds`` (every field of the
 :class:`~markercl.detect.LedSelection`) and the solve of the chosen pixels (``pipeline._solve_one``:
 status, detail, pose, covariance, residual). It prints, per field, the number of pairs where the
@@ -36,7 +36,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from compare_detect import _load_revision  # noqa: E402
+from _revision import load_revision, markercl_modules, use  # noqa: E402
 
 SELECTION_FIELDS = (
     "status",
@@ -121,7 +121,17 @@ def main(argv=None) -> int:
     import markercl.detect as new_det
     import markercl.pipeline as new_pipe
 
-    old_pipe, old_det = _load_revision(args.rev, ("markercl.pipeline", "markercl.detect"))
+    old_mods, new_mods = load_revision(args.rev), markercl_modules()
+    old_pipe, old_det = old_mods["markercl.pipeline"], old_mods["markercl.detect"]
+    mods = {id(old_det): old_mods, id(new_det): new_mods, id(old_pipe): old_mods, id(new_pipe): new_mods}
+
+    def run(module, fn, *a, **k):  # a revision's function, with its own modules behind its imports at call time
+        use(mods[id(module)])
+        try:
+            return getattr(module, fn)(*a, **k)
+        finally:
+            use(new_mods)
+
     stats: dict[str, list] = {}
 
     def record(name, d):
@@ -134,7 +144,7 @@ def main(argv=None) -> int:
     for _name, img_a, img_b, rig_a, rig_b in pairs:
         det = new_det.detect_pair(img_a, img_b, rig_a, rig_b, cfg)
         ba, bb = det.blobs_a, det.blobs_b
-        sels = [m.choose_leds(ba, bb, rig_a, rig_b) for m in (old_det, new_det)]
+        sels = [run(m, "choose_leds", ba, bb, rig_a, rig_b) for m in (old_det, new_det)]
         for f in SELECTION_FIELDS:
             record(f"choose_leds.{f}", _diff(getattr(sels[0], f), getattr(sels[1], f)))
         if not sels[0].ok or not sels[1].ok:
@@ -142,7 +152,7 @@ def main(argv=None) -> int:
         res = []
         for pipe, sel in zip((old_pipe, new_pipe), sels):
             sigma = np.stack([sel.sigma_a, sel.sigma_b])
-            res.append(pipe._solve_one(sel.uv_a, sel.uv_b, rig_a, rig_b, sigma, True, selection=sel))
+            res.append(run(pipe, "_solve_one", sel.uv_a, sel.uv_b, rig_a, rig_b, sigma, True, selection=sel))
         for f in SOLVE_FIELDS:
             record(f"solve.{f}", _diff(getattr(res[0], f), getattr(res[1], f)))
     print(f"{args.rev} (old) against this checkout (new), {len(pairs)} image pairs, the same blobs")

@@ -47,60 +47,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
 
-def _load_revision(rev: str) -> dict:
-    """Every module of revision ``rev``'s ``markercl`` package (imported from a ``git archive`` of it),
-    by name, with the checkout's put back in ``sys.modules`` after.
-
-    All of them, not just ``markercl.pipeline`` and ``markercl.detect``: their functions import
-    others at call time (``from markercl.solver import ...`` inside a function), which resolves in
-    ``sys.modules``; :func:`_modules` puts a revision's set there before each timed call.
-    """
-    import importlib
-    import pkgutil
-    import subprocess
-    import tempfile
-
-    import markercl
-
-    mine_names = [m.name for m in pkgutil.walk_packages(markercl.__path__, "markercl.") if "__main__" not in m.name]
-    for n in mine_names:
-        try:
-            importlib.import_module(n)
-        except Exception:  # an optional part that does not import here (e.g. a missing extra)
-            pass
-    tmp = tempfile.mkdtemp(prefix="markercl_rev_")
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "markercl"], capture_output=True, check=True)
-    subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
-    mine = _markercl_modules()
-    for k in mine:
-        del sys.modules[k]
-    sys.path.insert(0, tmp)
-    try:
-        import markercl as old_pkg
-
-        for m in pkgutil.walk_packages(old_pkg.__path__, "markercl."):
-            if "__main__" in m.name:  # a command line entry point runs on import
-                continue
-            try:
-                importlib.import_module(m.name)
-            except Exception:
-                pass
-        old = _markercl_modules()
-    finally:
-        for k in _markercl_modules():
-            del sys.modules[k]
-        sys.path.remove(tmp)
-        sys.modules.update(mine)
-    return old
-
-
-def _markercl_modules() -> dict:
-    return {k: v for k, v in sys.modules.items() if k == "markercl" or k.startswith("markercl.")}
-
-
-def _modules(mods: dict) -> None:
-    """Make ``mods`` (a revision's, or the checkout's) the ``markercl`` modules of ``sys.modules``."""
-    sys.modules.update(mods)
+from _revision import load_revision as _load_revision  # noqa: E402
+from _revision import markercl_modules as _markercl_modules  # noqa: E402
+from _revision import use as _modules  # noqa: E402
 
 
 def _pair():
