@@ -12,11 +12,17 @@ Standalone::
 
     python scripts/bench_minimal.py            # all systems, 5 runs, prints a Markdown table
     python scripts/bench_minimal.py --runs 7 --systems 13 14
+    python scripts/bench_minimal.py --systems 14 --backend numba numpy   # both trackers, same problems
+
+``--backend``: the path tracker of the homotopy solvers
+(:data:`markercl.minimal.homotopy.BACKEND`); with two, each run times both on
+the same problems, one after the other, and the table gets a row per backend.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -25,6 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import markercl.minimal.homotopy as homotopy  # noqa: E402
 from markercl.minimal import SOLVERS, base_system, solve_minimal  # noqa: E402
 from markercl.minimal.simulate import measure, random_scenario  # noqa: E402
 from markercl.minimal.taxonomy import swap_robots  # noqa: E402
@@ -54,22 +61,30 @@ def _median_ms(fn, items) -> float:
     return 1e3 * float(np.median(times))
 
 
-def measure_system(number: int, runs: int, quick: bool, seed: int = 0) -> dict:
+def measure_system(number: int, runs: int, quick: bool, seed: int = 0, backends=(None,)) -> list[dict]:
+    """Per backend: the run medians of ``solve_minimal`` and of the base solver (ms)."""
     entry = SOLVERS[number]
     n = PER_RUN[entry.method] // (4 if quick else 1)
     rng = np.random.default_rng([seed, number])
-    api, base = [], []
-    for _ in range(runs):
-        b, o = _problems(number, max(n, 4), rng)
-        api.append(_median_ms(solve_minimal, o))
-        base.append(_median_ms(entry.solve, b))
-    return {"system": number, "method": entry.method, "n": n, "api": api, "base": base}
+    out = [{"system": number, "method": entry.method, "n": n, "api": [], "base": [], "backend": b} for b in backends]
+    default = homotopy.BACKEND
+    try:
+        for _ in range(runs):
+            b, o = _problems(number, max(n, 4), rng)
+            for r in out:
+                homotopy.BACKEND = default if r["backend"] is None else r["backend"]
+                solve_minimal(o[0])  # a compiled tracker loads its code on its first call
+                r["api"].append(_median_ms(solve_minimal, o))
+                r["base"].append(_median_ms(entry.solve, b))
+    finally:
+        homotopy.BACKEND = default
+    return out
 
 
 def run(quick: bool) -> list[tuple[str, float, str]]:
     rows = []
     for number in sorted(SOLVERS):
-        r = measure_system(number, 2 if quick else RUNS, quick)
+        (r,) = measure_system(number, 2 if quick else RUNS, quick)
         for key, what in (("api", "solve_minimal, swapped + reordered form"), ("base", "base solver, base form")):
             v = r[key]
             rows.append(
@@ -87,21 +102,32 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=RUNS)
     ap.add_argument("--systems", type=int, nargs="+", default=sorted(SOLVERS))
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--backend", nargs="+", choices=("numba", "numpy"), default=None)
     args = ap.parse_args(argv)
+    backends = tuple(args.backend) if args.backend else (None,)
     print(
-        "| System | method | problems per run | solve_minimal (ms): median of run medians [lowest, highest] | "
-        "base solver (ms) |"
+        f"homotopy tracker: {' / '.join(b or homotopy.BACKEND for b in backends)}; "
+        f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}\n"
     )
-    print("|---:|---|---:|---|---|")
+    print(
+        "| System | method | tracker | problems per run | solve_minimal (ms): median of run medians "
+        "[lowest, highest] | base solver (ms) |"
+    )
+    print("|---:|---|---|---:|---|---|")
     for number in args.systems:
-        r = measure_system(number, args.runs, args.quick)
-        a, b = r["api"], r["base"]
-        print(
-            f"| {number} | {r['method']} | {r['n']} | {np.median(a):.3g} [{min(a):.3g}, {max(a):.3g}] | "
-            f"{np.median(b):.3g} [{min(b):.3g}, {max(b):.3g}] |",
-            flush=True,
-        )
-    print(f"\n(command: python scripts/bench_minimal.py --runs {args.runs}; {args.runs} runs per system)")
+        for r in measure_system(number, args.runs, args.quick, backends=backends):
+            a, b = r["api"], r["base"]
+            tracker = (r["backend"] or homotopy.BACKEND) if r["method"] == "homotopy" or number >= 8 else "-"
+            print(
+                f"| {number} | {r['method']} | {tracker} | {r['n']} | "
+                f"{np.median(a):.3g} [{min(a):.3g}, {max(a):.3g}] | "
+                f"{np.median(b):.3g} [{min(b):.3g}, {max(b):.3g}] |",
+                flush=True,
+            )
+    print(
+        f"\n(command: python scripts/bench_minimal.py --runs {args.runs}; {args.runs} runs per system; "
+        f"load average at the end {' '.join(f'{x:.2f}' for x in os.getloadavg())})"
+    )
     return 0
 
 

@@ -11,6 +11,8 @@ real solutions and the truth among them. Seeded; a few seconds.
 from __future__ import annotations
 
 import dataclasses
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +20,7 @@ import pytest
 import markercl.minimal.homotopy_solvers as hs
 from markercl.minimal import measurement_errors
 from markercl.minimal.equations import base_data
-from markercl.minimal.homotopy import SUCCESS, TrackOptions, _Homotopy, solve_parameter_homotopy
+from markercl.minimal.homotopy import DIVERGED, SUCCESS, TrackOptions, _Homotopy, solve_parameter_homotopy
 from markercl.minimal.simulate import closest_solution, measure_combination, random_scenario
 from markercl.minimal.taxonomy import base_system
 from tests.tolerances import MINIMAL_RESIDUAL, POSE_EXACT_M, POSE_EXACT_RAD
@@ -85,3 +87,107 @@ def test_solver_options_find_every_path_and_the_reference_real_solutions(seed, m
         assert measurement_errors(problem, s.R_12, s.t_12, up_to_sign=not s.feasible).max() <= MINIMAL_RESIDUAL
     best, err = closest_solution(res_fast.solutions, sc)
     assert best is not None and err[0] <= POSE_EXACT_RAD and err[1] <= POSE_EXACT_M
+
+
+# --------------------------------------------------------------------------- the compiled tracker
+
+
+def _both(f, P0, X0, P1, gamma, options):
+    pytest.importorskip("numba")
+    a = solve_parameter_homotopy(f.system, P0, X0, P1, gamma, options, backend="numpy")
+    b = solve_parameter_homotopy(f.system, P0, X0, P1, gamma, options, backend="numba")
+    return a, b
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_tracker_takes_the_steps_of_the_numpy_tracker(seed):
+    """Same algorithm path by path: same statuses, steps, endpoints to rounding.
+
+    The step control decides on computed errors, so a rounding-level difference (the compiled sums
+    are ordered differently) can flip a decision at a threshold now and then: a few paths may take a
+    step or two more or less along the tight retry options, never along the solver's.
+    """
+    _, _, f, P0, X0, P1 = _instance(10 + seed)
+    gamma = hs.GAMMAS[seed % len(hs.GAMMAS)]
+    for options, exact in ((hs._OPTIONS, True), (hs._RETRY_OPTIONS[0], False)):
+        a, b = _both(f, P0, X0, P1, gamma, options)
+        np.testing.assert_array_equal(a.status, b.status)
+        assert np.all(b.status == SUCCESS)
+        if exact:
+            np.testing.assert_array_equal(a.steps, b.steps)
+            assert a.iterations == b.iterations
+        else:
+            assert np.mean(a.steps == b.steps) >= 0.9
+            assert np.abs(a.steps - b.steps).max() <= 0.05 * a.steps.max()
+        np.testing.assert_allclose(b.t, a.t, rtol=0, atol=1e-9)
+        assert np.abs(a.x - b.x).max() <= 1e-9 * (1 + np.abs(a.x).max())
+        H = _Homotopy(f.system, f.system.line_coefficients(P0, P1), gamma)
+        F, _, _ = H.evaluate(b.x, np.ones(len(b.x)))
+        assert np.abs(F).max() <= 1e-10 * (1 + np.abs(b.x).max())
+
+
+def test_compiled_tracker_fails_and_diverges_where_the_numpy_tracker_does():
+    """Paths cut short (few steps allowed) or stopped at a small |x| bound: the same statuses and stops."""
+    _, _, f, P0, X0, P1 = _instance(20)
+    gamma = hs.GAMMAS[1]
+    short = dataclasses.replace(hs._OPTIONS, max_steps=30)
+    a, b = _both(f, P0, X0, P1, gamma, short)
+    assert np.any(a.status != SUCCESS) and np.any(a.status == SUCCESS)
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.steps, b.steps)
+    np.testing.assert_allclose(b.t, a.t, rtol=0, atol=1e-9)  # steps summed in a different rounding
+    bound = dataclasses.replace(hs._OPTIONS, x_max=float(np.median(np.abs(X0).max(axis=1))))
+    a, b = _both(f, P0, X0, P1, gamma, bound)
+    assert np.any(a.status == DIVERGED)
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.steps, b.steps)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_solver_gives_the_same_solutions_with_either_tracker(seed, monkeypatch):
+    pytest.importorskip("numba")
+    import markercl.minimal.homotopy as hm
+
+    sc, problem, *_ = _instance(30 + seed)
+    monkeypatch.setattr(hm, "BACKEND", "numba")
+    fast = hs.solve_by_homotopy(14, problem)
+    monkeypatch.setattr(hm, "BACKEND", "numpy")
+    ref = hs.solve_by_homotopy(14, problem)
+    assert fast.status == ref.status == "ok"
+    assert len(fast.solutions) == len(ref.solutions) >= 1
+    for a in ref.solutions:  # the same real solutions (the order may differ)
+        d = [np.abs(a.R_12 - b.R_12).max() + np.abs(a.t_12 - b.t_12).max() for b in fast.solutions]
+        assert min(d) <= 1e-9
+    best, err = closest_solution(fast.solutions, sc)
+    assert best is not None and err[0] <= POSE_EXACT_RAD and err[1] <= POSE_EXACT_M
+
+
+def test_without_numba_the_numpy_tracker_solves():
+    """numba missing (its import blocked) or switched off: the numpy tracker, same answers."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['numba'] = None\n"
+        "import markercl.minimal.homotopy as hm\n"
+        "assert hm.BACKEND == 'numpy' and hm._numba_track is None, hm.BACKEND\n"
+        "from tests.test_minimal_homotopy import _instance\n"
+        "import markercl.minimal.homotopy_solvers as hs\n"
+        "sc, problem, *_ = _instance(0)\n"
+        "res = hs.solve_by_homotopy(14, problem)\n"
+        "assert res.status == 'ok' and res.solutions, res.status\n"
+        "try:\n"
+        "    hm.track(hs.start_system(14)[0].system, hm.np.zeros((3, 7, 54)), hm.np.zeros((1, 7)), backend='numba')\n"
+        "except ValueError as e:\n"
+        "    assert 'numba' in str(e)\n"
+        "else:\n"
+        "    raise AssertionError('no error')\n"
+        "print('ok')\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    env = dict(os.environ, MARKERCL_NUMBA="0")
+    probe = "import markercl.minimal.homotopy as hm; print(hm.BACKEND)"
+    out = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True, env=env)
+    assert out.stdout.strip() == "numpy", out.stderr

@@ -1,4 +1,4 @@
-"""Parameter homotopy continuation, vectorised over all paths in numpy.
+"""Parameter homotopy continuation: a path tracker, compiled (numba) or batched in numpy.
 
 Used by the solvers of the systems without a closed form (Systems 11-14,
 :mod:`markercl.minimal.homotopy_solvers`) and, offline, by
@@ -24,12 +24,20 @@ and sets the next step (the 5th root of the ratio to a tolerance, halving on
 a failure); at ``t = 1`` Newton on the target system to full precision. A
 path fails when its step falls below ``h_min`` (it met a near-singularity),
 and diverges when ``|x|`` exceeds ``x_max`` (a solution at infinity, which a
-non-generic target can have). All paths advance together; each keeps its own
-``t`` and step.
+non-generic target can have). Each path keeps its own ``t`` and step.
+
+Two implementations of the same tracker (``backend`` of :func:`track`): the
+compiled one of :mod:`markercl.minimal._track_numba` (numba, the ``fast``
+extra; path by path, System 14's 40 paths in about 20 ms), used when numba is
+installed, and the numpy one (all paths advance together in batched array
+operations; about 3 times slower, the cost being numpy's per-call overhead
+for arrays of a few tens of rows). They take the same steps and reach the
+same endpoints to rounding (tests/test_minimal_homotopy.py).
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +48,7 @@ __all__ = [
     "TrackOptions",
     "TrackResult",
     "track",
+    "BACKEND",
     "solve_parameter_homotopy",
     "newton",
     "monodromy",
@@ -51,6 +60,15 @@ __all__ = [
 ]
 
 RUNNING, SUCCESS, FAILED, DIVERGED = 0, 1, 2, 3
+
+try:  # the optional compiled tracker (the ``fast`` extra)
+    from markercl.minimal._track_numba import track_paths as _numba_track
+except ImportError:  # pragma: no cover - without numba
+    _numba_track = None
+
+#: The default backend of :func:`track`: ``"numba"`` when numba is installed (and the environment
+#: variable ``MARKERCL_NUMBA`` is not ``0``), else ``"numpy"``.
+BACKEND = "numba" if _numba_track is not None and os.environ.get("MARKERCL_NUMBA", "1") != "0" else "numpy"
 
 
 @dataclass(frozen=True)
@@ -125,6 +143,7 @@ class _Homotopy:
         # the Jacobian from one with the same powers times the monomials of lower degree only (the
         # first kJ, sorted by degree): half the arithmetic of a single product for a cubic system
         B = B[..., :M].reshape(D1, n * n, M)
+        self.B = B
         used = np.flatnonzero(np.any(B != 0, axis=(0, 1)))
         self.kJ = int(used.max()) + 1 if len(used) else 1
         AD = np.zeros_like(A)  # AD[j] = (j + 1) A[j + 1]: the coefficients of dF/ds
@@ -132,6 +151,45 @@ class _Homotopy:
         self.AFD = np.ascontiguousarray(np.concatenate([A, AD], axis=1).transpose(0, 2, 1).reshape(D1 * M, 2 * n))
         self.BJ = np.ascontiguousarray(B[:, :, : self.kJ].transpose(0, 2, 1).reshape(D1 * self.kJ, n * n))
         self.gamma = complex(gamma)
+        self.A = A
+
+    def sparse(self) -> tuple[np.ndarray, ...]:
+        """The homotopy for the compiled tracker: ``(parent, var, fc, fpos, jsrc, jscale, jpos, kJ)``.
+
+        ``m[k] = m[parent[k]] x[var[k]]`` (``k >= 1``, in order) builds the
+        monomials; the non-zero terms ``r`` of ``F`` have the coefficients
+        ``c_r(s) = sum_j fc[j, r] s^j`` at the flat places ``fpos_r = e M + k``
+        of the ``(n, M)`` coefficient matrix; the terms of ``H_x`` (flat
+        index ``q = e n + i`` times ``kJ`` plus the monomial) are terms
+        ``jsrc`` of ``F`` differentiated, ``c_{jsrc} jscale``, at ``jpos``.
+        """
+        sys_, n = self.system, self.n
+        parent = np.zeros(sys_.M, dtype=np.int64)
+        var = np.zeros(sys_.M, dtype=np.int64)
+        for dest, parents, vars_ in sys_._layers:
+            ks = np.arange(sys_.M)[dest]
+            if parents is None:  # m[k] = x_k = m[0] x_k
+                parent[ks], var[ks] = 0, np.arange(n)
+            else:
+                parent[ks], var[ks] = parents, vars_
+        fe, fk = np.nonzero(np.any(self.A != 0, axis=0))  # row-major: sorted by row
+        fc = np.ascontiguousarray(self.A[:, fe, fk])
+        je, jk = np.nonzero(np.any(self.B != 0, axis=0))
+        # each Jacobian term is one term of F differentiated: c_J = c_F[jsrc] * jscale
+        # (dm_k/dx_i = E_ki m[d_idx[k, i]]): the term (e, k) of F gives the terms (e n + i, d_idx[k, i])
+        e_, i_ = np.divmod(je, n)
+        dmap = np.full((n, sys_.M + 1), -1, dtype=np.int64)  # dmap[i, k'] = k with d_idx[k, i] = k'
+        for i in range(n):
+            ks = np.flatnonzero(sys_._d_scale[:, i] > 0)
+            dmap[i, sys_._d_idx[ks, i]] = ks
+        k_ = dmap[i_, jk]
+        term = np.full((n, sys_.M), -1, dtype=np.int64)
+        term[fe, fk] = np.arange(len(fe))
+        jsrc = term[e_, k_]
+        jscale = sys_._d_scale[k_, i_]
+        fpos = (fe * sys_.M + fk).astype(np.int64)  # places in the dense (n, M) and (n n, kJ) arrays
+        jpos = (je * self.kJ + jk).astype(np.int64)
+        return parent, var, fc, fpos, jsrc.astype(np.int64), jscale, jpos, self.kJ
 
     def evaluate(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``F (N, n)``, ``J (N, n, n)``, ``H_t (N, n)`` at points ``x (N, n)``, times ``t (N,)``.
@@ -199,6 +257,7 @@ def track(
     x0: np.ndarray,
     gamma: complex = 1.0,
     options: TrackOptions = TrackOptions(),
+    backend: str | None = None,
 ) -> TrackResult:
     """Track the paths of ``H(x, t) = sum_j s(t)^j A_j m(x)`` from ``t = 0`` (solutions ``x0``) to ``t = 1``.
 
@@ -219,12 +278,51 @@ def track(
         x0: ``(N, n)`` complex start solutions (solutions at ``s = 0``).
         gamma: the complex constant of ``s(t)``; 1 gives ``s = t``.
         options: step control.
+        backend: ``"numba"`` (the compiled tracker of
+            :mod:`markercl.minimal._track_numba`, the same algorithm path by
+            path, ~20 times faster), ``"numpy"`` (all paths at once in numpy)
+            or None: :data:`BACKEND` (numba when it is installed, the ``fast``
+            extra, unless ``MARKERCL_NUMBA=0`` is set).
 
     Returns:
         A :class:`TrackResult`; endpoints of failed or diverged paths are where they stopped.
+
+    Raises:
+        ValueError: for an unknown backend, or ``"numba"`` without numba.
     """
-    o = options
     H = _Homotopy(system, np.asarray(A, dtype=complex), gamma)
+    backend = BACKEND if backend is None else backend
+    if backend == "numba":
+        if _numba_track is None:
+            raise ValueError("the numba backend needs numba (pip install 'markercl[fast]')")
+        return _track_compiled(H, np.asarray(x0, dtype=complex), options)
+    if backend != "numpy":
+        raise ValueError(f"unknown backend {backend!r} (numba or numpy)")
+    return _track_numpy(H, x0, options)
+
+
+def _track_compiled(H: _Homotopy, x0: np.ndarray, o: TrackOptions) -> TrackResult:
+    X, status, steps, T = _numba_track(
+        np.ascontiguousarray(x0),
+        H.gamma,
+        *H.sparse(),
+        float(o.h0),
+        float(o.h_max),
+        float(o.h_min),
+        float(o.predictor_tol),
+        float(o.corrector_tol),
+        float(o.stall_tol),
+        int(o.max_corrector),
+        float(o.final_tol),
+        int(o.max_final),
+        float(o.x_max),
+        int(o.max_steps),
+    )
+    return TrackResult(X, status, steps, int(steps.max()) if len(steps) else 0, T)
+
+
+def _track_numpy(H: _Homotopy, x0: np.ndarray, o: TrackOptions) -> TrackResult:
+    """:func:`track` in numpy: every path at once (finished ones are dropped as they accumulate)."""
     X = np.array(x0, dtype=complex)
     N, n = X.shape
     status = np.zeros(N, dtype=np.int64)
@@ -345,10 +443,11 @@ def solve_parameter_homotopy(
     P1: np.ndarray,
     gamma: complex,
     options: TrackOptions = TrackOptions(),
+    backend: str | None = None,
 ) -> TrackResult:
-    """All paths from the start solutions ``X0`` at parameters ``P0`` to the target parameters ``P1``."""
+    """All paths from the start solutions ``X0`` at parameters ``P0`` to the target ``P1`` (:func:`track`)."""
     A = system.line_coefficients(np.asarray(P0, complex), np.asarray(P1, complex))
-    return track(system, A, X0, gamma, options)
+    return track(system, A, X0, gamma, options, backend)
 
 
 # --------------------------------------------------------------------------- monodromy (offline)

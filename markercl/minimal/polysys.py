@@ -191,6 +191,13 @@ class CompiledSystem:
                     self._d_idx[k, i] = index[tuple(f)]
                     self._d_scale[k, i] = e[i]
         self._T_real = self.T.real.copy() if not np.any(self.T.imag) else None
+        # phi_k(P) = prod_i P_i^features[k, i] as a product of gathered factors (each parameter index
+        # repeated by its exponent, padded with index n_params, a column of ones): no complex power
+        width = max(1, self.param_degree)
+        self._phi_idx = np.full((len(self.features), width), self.n_params, dtype=np.int64)
+        for k, f in enumerate(self.features):
+            idx = np.repeat(np.arange(self.n_params), f)
+            self._phi_idx[k, : len(idx)] = idx
 
     # ------------------------------------------------------------------ coefficients
 
@@ -202,8 +209,8 @@ class CompiledSystem:
         else:
             T, P = self.T, P.astype(np.complex128)
         # phi_k(P) = prod_i P_i^features[k, i], with P^0 = 1 (also for P = 0)
-        pw = np.where(self.features[None] > 0, P[:, None, :], 1.0) ** self.features[None]
-        phi = np.prod(pw, axis=2)
+        Pext = np.concatenate([P, np.ones((len(P), 1), dtype=P.dtype)], axis=1)
+        phi = np.prod(Pext[:, self._phi_idx], axis=2)
         return np.tensordot(phi, T, axes=(1, 0))
 
     def line_coefficients(self, P0: np.ndarray, P1: np.ndarray) -> np.ndarray:
