@@ -65,6 +65,8 @@ GAMMAS = tuple(np.exp(1j * a) for a in (0.9, 2.3, -1.1))
 #: An endpoint is a candidate real solution when ``|Im C| <= REAL_TOL`` and ``|Im p| <= REAL_TOL (1 + |p|)``
 #: (scaled units); Newton in real arithmetic then decides.
 REAL_TOL = 1e-6
+#: Newton's last update (relative to ``1 + |x|``) below which an endgame endpoint is a candidate
+ENDGAME_TOL = 1e-8
 _OPTIONS = TrackOptions(predictor_tol=1e-3, h_max=0.5, corrector_tol=1e-4)
 #: paths that failed or coincided are tracked again along the same route, more closely (close
 #: solutions of the target need small steps to stay apart)
@@ -190,11 +192,14 @@ def solve_by_homotopy(number: int, problem: Problem) -> SolverResult:
     _, X, ok, tstop, gamma = best
     if not ok.all():
         # endgame for paths that stopped close to the end (near a nearly singular solution, e.g. two
-        # real solutions about to merge): Newton on the target from where they stopped
+        # real solutions about to merge): Newton on the target from where they stopped. At a
+        # near-double root Newton's updates stall at about eps / sigma_min (1e-9 for a Jacobian with
+        # sigma_min / sigma_max ~ 1e-7), above the 1e-10 of a regular endpoint: accept ENDGAME_TOL
+        # (the real polish and its residual check decide what is returned)
         late = np.flatnonzero(~ok & (tstop > 0.8))
         if len(late):
             H = _Homotopy(f.system, f.system.line_coefficients(P0, P1), gamma)
-            xe, conv = newton(H, X[late], np.ones(len(late)), 1e-13, 30)
+            xe, conv = newton(H, X[late], np.ones(len(late)), ENDGAME_TOL / 1e3, 30)
             X[late[conv]] = xe[conv]
             ok[late[conv]] = True
     # every endpoint reached is a candidate, coinciding ones too: two close solutions of the target
