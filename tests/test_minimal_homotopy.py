@@ -191,3 +191,33 @@ def test_without_numba_the_numpy_tracker_solves():
     probe = "import markercl.minimal.homotopy as hm; print(hm.BACKEND)"
     out = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True, env=env)
     assert out.stdout.strip() == "numpy", out.stderr
+
+
+def test_a_near_double_root_is_returned_by_the_endgame():
+    """System 14 with the truth 1.6e-5 from another real solution (Jacobian sigma_min / sigma_max 2.6e-7).
+
+    Trial 81 of chunk 1800009 of ``scripts/zr_check.py``: the two paths reaching the pair stall at
+    ``t = 1 - 1e-7`` along every route; the endgame's Newton stalls at ~1e-9 (eps / sigma_min), and
+    before it accepted that, the solver returned no solution at all. The truth is now among the
+    solutions to the accuracy such a root allows in double precision (1.1e-9 m measured).
+    """
+    from markercl.minimal import solve_minimal
+    from markercl.minimal.simulate import measure
+    from markercl.minimal.taxonomy import swap_robots
+
+    number = 14
+    rng = np.random.default_rng([1800009, number])
+    comb = base_system(number).combination
+    for _ in range(82):  # scripts/zr_check.py's draws: the form, then the scenario
+        c = swap_robots(comb) if rng.random() < 0.5 else comb
+        c = [c[i] for i in rng.permutation(len(c))]
+        steps = np.sort(rng.choice(len(c) + 2, len(c), replace=False))
+        sc = random_scenario(rng, len(c) + 2)
+    problem = measure(sc, dict(zip(steps.tolist(), c)))
+    res = solve_minimal(problem)
+    assert res.status == "ok" and len(res.solutions) == 2
+    for s in res.solutions:
+        assert measurement_errors(problem, s.R_12, s.t_12, up_to_sign=not s.feasible).max() <= MINIMAL_RESIDUAL
+    best, err = closest_solution(res.solutions, sc)
+    near_double = 1e-8  # ten times the 1.1e-9 m measured: the root's conditioning, not the solver, limits it
+    assert best is not None and err[0] <= near_double and err[1] <= near_double
