@@ -20,6 +20,8 @@ Usage::
 
     python scripts/zr_fig4_fig5.py      # 10^4 trials (closed forms), 500 (homotopy); docs/img/zr_fig4.png, zr_fig5.png
     python scripts/zr_fig4_fig5.py --trials 500 --trials-homotopy 50 --no-plots   # quick look
+    python scripts/zr_fig4_fig5.py --trials 2000 --trials-homotopy 2000 --json out.json   # keep the numbers
+    python scripts/zr_fig4_fig5.py --from-json out.json      # tables and figures again, no trials
 """
 
 from __future__ import annotations
@@ -126,6 +128,10 @@ def tables(results) -> str:
     return "\n".join(lines)
 
 
+#: Fig. 4's two columns: the closed forms, and the systems solved by eigenproblems, templates, homotopy
+GROUPS = ((1, 2, 5, 6, 7), (8, 9, 10, 11, 12, 13, 14))
+
+
 def plots(results, outdir: Path):
     import matplotlib
 
@@ -134,58 +140,81 @@ def plots(results, outdir: Path):
 
     outdir.mkdir(parents=True, exist_ok=True)
     systems = sorted({r["system"] for r in results})
-    cmap = plt.get_cmap("tab20")
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
-    for ax, key, label in (
-        (axes[0], "rot_q25_50_75", "orientation error |δθ| (rad)"),
-        (axes[1], "pos_q25_50_75", "position error (m)"),
-    ):
-        for k, system in enumerate(systems):
-            rs = [r for r in results if r["system"] == system and r["sigma_b"] > 0]
-            x = np.array([r["sigma_b"] for r in rs]) * (1.0 + 0.025 * (k - len(systems) / 2))
-            q = np.array([r[key] for r in rs])
-            ax.errorbar(
-                x,
-                q[:, 1],
-                yerr=[q[:, 1] - q[:, 0], q[:, 2] - q[:, 1]],
-                marker="os^dv<>ph*XP"[k % 12],
-                ms=4,
-                capsize=2,
-                color=cmap(k),
-                label=f"System {system}",
-            )
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("bearing noise σ_b (rad), σ_d = 10 σ_b (m)")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3, which="both")
-    axes[1].legend(fontsize=7, ncol=2)
-    fig.suptitle("Zhou & Roumeliotis Fig. 4 (markercl, every system): median, 25-75% quartiles")
+    groups = [g for g in ([n for n in grp if n in systems] for grp in GROUPS) if g]
+    groups += (
+        [[n for n in systems if not any(n in g for g in GROUPS)]]
+        if any(not any(n in g for g in GROUPS) for n in systems)
+        else []
+    )
+    colors = plt.get_cmap("tab10")
+    trials = {r["system"]: r["trials"] for r in results}
+    fig, axes = plt.subplots(2, len(groups), figsize=(6.2 * len(groups), 8.4), sharey="row", squeeze=False)
+    for col, group in enumerate(groups):
+        for row, (key, label) in enumerate(
+            (("rot_q25_50_75", "orientation error |δθ| (rad)"), ("pos_q25_50_75", "position error |δp| (m)"))
+        ):
+            ax = axes[row, col]
+            for k, system in enumerate(group):
+                rs = [r for r in results if r["system"] == system and r["sigma_b"] > 0]
+                x = np.array([r["sigma_b"] for r in rs]) * (1.0 + 0.04 * (k - (len(group) - 1) / 2))
+                q = np.array([r[key] for r in rs])
+                ax.errorbar(
+                    x,
+                    q[:, 1],
+                    yerr=[q[:, 1] - q[:, 0], q[:, 2] - q[:, 1]],
+                    marker="os^dv<>"[k % 7],
+                    ms=5,
+                    capsize=2.5,
+                    lw=1.4,
+                    color=colors(k),
+                    label=f"System {system} ({trials[system]} trials/level)",
+                )
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.grid(alpha=0.3, which="both")
+            if row == 1:
+                ax.set_xlabel("bearing noise σ_b (rad); distance noise σ_d = 10 σ_b (m)")
+            if col == 0:
+                ax.set_ylabel(label)
+            if row == 0:
+                kind = "closed forms" if set(group) <= set(GROUPS[0]) else "eigenproblems, templates, homotopy"
+                ax.set_title(f"Systems {group[0]}-{group[-1]}: {kind}", fontsize=10)
+                ax.legend(fontsize=8, loc="upper left")
+    fig.suptitle("Zhou & Roumeliotis Fig. 4 for every system (markercl): median, bars 25-75 % quartiles")
     fig.tight_layout()
-    fig.savefig(outdir / "zr_fig4.png", dpi=110)
+    fig.savefig(outdir / "zr_fig4.png", dpi=100)
     plt.close(fig)
 
+    ks_all = sorted({int(k) for r in results for k, v in r["real_pct"].items() if v > 0})
+    kcolor = {k: plt.get_cmap("tab10")(i % 10) for i, k in enumerate(ks_all)}
     ncol = 4
     nrow = -(-len(systems) // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 3.0 * nrow), sharey=True)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 2.9 * nrow + 0.8), sharey=True, squeeze=False)
     for ax, system in zip(axes.flat, systems):
         rs = [r for r in results if r["system"] == system]
-        kmax = max(int(k) for r in rs for k in r["real_pct"])
-        ks = [k for k in range(kmax + 1) if any(r["real_pct"].get(str(k), 0) > 0 for r in rs)]
+        ks = [k for k in ks_all if any(r["real_pct"].get(str(k), 0) > 0 for r in rs)]
         x = np.arange(len(rs))
         width = 0.8 / max(1, len(ks))
         for j, k in enumerate(ks):
-            ax.bar(x + (j - len(ks) / 2 + 0.5) * width, [r["real_pct"].get(str(k), 0) for r in rs], width, label=f"{k}")
-        ax.set_xticks(x, [f"{r['sigma_b']:g}" for r in rs], rotation=45, fontsize=7)
-        ax.set_title(f"System {system}", fontsize=9)
+            ax.bar(
+                x + (j - len(ks) / 2 + 0.5) * width,
+                [r["real_pct"].get(str(k), 0) for r in rs],
+                width,
+                color=kcolor[k],
+            )
+        ax.set_xticks(x, [f"{r['sigma_b']:g}" for r in rs], fontsize=8)
+        ax.set_ylim(0, 103)
+        ax.set_title(f"System {system} ({rs[0]['trials']} trials/level)", fontsize=9)
         ax.grid(axis="y", alpha=0.3)
-        ax.legend(fontsize=6, ncol=3, title="real", title_fontsize=6)
     for ax in list(axes.flat)[len(systems) :]:
         ax.axis("off")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=kcolor[k]) for k in ks_all]
+    fig.legend(
+        handles, [str(k) for k in ks_all], title="real solutions", ncol=len(ks_all), loc="lower center", fontsize=8
+    )
     fig.supylabel("% of trials")
-    fig.supxlabel("σ_b (rad)")
-    fig.suptitle("Zhou & Roumeliotis Fig. 5 (markercl, every system): number of real solutions")
-    fig.tight_layout()
+    fig.suptitle("Zhou & Roumeliotis Fig. 5 for every system (markercl): number of real solutions vs σ_b (rad)")
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     fig.savefig(outdir / "zr_fig5.png", dpi=100)
     plt.close(fig)
 
@@ -201,7 +230,15 @@ def main(argv=None) -> int:
     ap.add_argument("--outdir", type=Path, default=ROOT / "docs" / "img")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--json", type=Path, help="write the numbers here")
+    ap.add_argument("--from-json", type=Path, help="no trials: tables and figures from the numbers of a --json run")
     args = ap.parse_args(argv)
+    if args.from_json:
+        results = json.loads(args.from_json.read_text())
+        print(tables(results))
+        if not args.no_plots:
+            plots(results, args.outdir)
+            print(f"figures: {args.outdir / 'zr_fig4.png'}, {args.outdir / 'zr_fig5.png'}")
+        return 0
     t0 = time.perf_counter()
     results = collect(args.systems, args.trials, args.trials_homotopy, tuple(args.sigmas), args.seed, args.workers)
     print(tables(results))
