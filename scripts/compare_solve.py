@@ -2,8 +2,9 @@
 """The LED choice and the solve of this checkout against an earlier revision, field by field, on the same blobs.
 
 Loads ``markercl.detect`` and ``markercl.pipeline`` of git revision ``REV`` beside the checkout's
-(``scripts/_revision.py``, every module, each revision's put in ``sys.modules`` before its calls), detects the blobs of every image pair once (with the
-checkout's detector), and gives both revisions the same blobs: ``choose_leds`` (every field of the
+(``scripts/_revision.py``: every module, each revision's put in ``sys.modules`` before its calls),
+detects the blobs of every image pair once (with the checkout's detector), and gives both
+revisions the same blobs: ``choose_leds`` (every field of the
 :class:`~markercl.detect.LedSelection`) and the solve of the chosen pixels (``pipeline._solve_one``:
 status, detail, pose, covariance, residual). It prints, per field, the number of pairs where the
 two differ at all and the largest absolute difference: the check that a change of the fast paths
