@@ -30,6 +30,7 @@ goes beside it (``poses.mcap`` -> ``poses.csv``, every row), and the bag gets on
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import traceback
@@ -304,16 +305,12 @@ def process_pair(
     return FrameResult(time_ms=1e3 * (time.perf_counter() - t0), **fields)
 
 
-_DEFAULT_DETECTOR: list = []
-
-
+@functools.cache
 def _default_detector() -> DetectorConfig:
     """``DetectorConfig()``, built once (it is frozen; its checks cost more than a pair's LED choice)."""
-    if not _DEFAULT_DETECTOR:
-        from markercl.detect import DetectorConfig
+    from markercl.detect import DetectorConfig
 
-        _DEFAULT_DETECTOR.append(DetectorConfig())
-    return _DEFAULT_DETECTOR[0]
+    return DetectorConfig()
 
 
 def _solve_one(
