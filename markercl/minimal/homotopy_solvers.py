@@ -27,6 +27,10 @@ are polished by Newton's method on the measurement equations in real
 arithmetic and kept only when the equations hold to
 :data:`markercl.minimal.equations.RESIDUAL_TOL`
 (:func:`markercl.minimal.equations.finalize`).
+
+System 14 is solved here (:func:`system14`); Systems 8-13 have their own solvers
+(:mod:`markercl.minimal.system8_10`, :mod:`markercl.minimal.system11_13`), which call
+:func:`solve_by_homotopy` as their fallback.
 """
 
 from __future__ import annotations
@@ -48,12 +52,6 @@ __all__ = [
     "HOMOTOPY_SYSTEMS",
     "start_system",
     "solve_by_homotopy",
-    "system8",
-    "system9",
-    "system10",
-    "system11",
-    "system12",
-    "system13",
     "system14",
 ]
 
@@ -224,36 +222,6 @@ def solve_by_homotopy(number: int, problem: Problem) -> SolverResult:
     else:
         status = "ok"
     return SolverResult(number, status, sols, details)
-
-
-def system8(problem: Problem) -> SolverResult:
-    """System 8 ``{b1; b3; b5}`` in base form, by homotopy (8 complex solutions)."""
-    return solve_by_homotopy(8, problem)
-
-
-def system9(problem: Problem) -> SolverResult:
-    """System 9 ``{b1; b3; b6}`` in base form, by homotopy (8 complex solutions)."""
-    return solve_by_homotopy(9, problem)
-
-
-def system10(problem: Problem) -> SolverResult:
-    """System 10 ``{d12, b1; d34; d56; d78}`` in base form, by homotopy (8 complex solutions)."""
-    return solve_by_homotopy(10, problem)
-
-
-def system11(problem: Problem) -> SolverResult:
-    """System 11 ``{b1; b3; d56; d78}`` in base form, by homotopy (16 complex solutions)."""
-    return solve_by_homotopy(11, problem)
-
-
-def system12(problem: Problem) -> SolverResult:
-    """System 12 ``{b1; b4; d56; d78}`` in base form, by homotopy (16 complex solutions)."""
-    return solve_by_homotopy(12, problem)
-
-
-def system13(problem: Problem) -> SolverResult:
-    """System 13 ``{b1; d34; d56; d78; d9,10}`` in base form, by homotopy (28 complex solutions)."""
-    return solve_by_homotopy(13, problem)
 
 
 def system14(problem: Problem) -> SolverResult:
