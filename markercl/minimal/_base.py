@@ -1,6 +1,9 @@
-"""Helpers shared by the solver adapters: check a base-form problem, read its data."""
+"""Helpers shared by the solver adapters: check a base-form problem, read its data, load shipped arrays."""
 
 from __future__ import annotations
+
+from functools import cache
+from importlib import resources
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -41,3 +44,12 @@ def bearing2_initial(problem: Problem, i: int) -> np.ndarray:
 def finite(*xs: ArrayLike) -> bool:
     """Whether every entry of every argument (scalars or arrays) is finite."""
     return bool(np.isfinite(np.concatenate([np.ravel(np.asarray(x, dtype=np.float64)) for x in xs])).all())
+
+
+@cache
+def shipped_arrays(name: str) -> dict[str, np.ndarray]:
+    """The arrays of ``markercl/minimal/data/<name>`` (an ``.npz`` shipped with the package), by key,
+    read once per process."""
+    with resources.files("markercl.minimal").joinpath(f"data/{name}").open("rb") as fh:
+        with np.load(fh) as z:
+            return {k: z[k] for k in z.files}

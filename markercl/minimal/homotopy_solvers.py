@@ -36,11 +36,10 @@ System 14 is solved here (:func:`system14`); Systems 8-13 have their own solvers
 from __future__ import annotations
 
 from functools import cache
-from importlib import resources
 
 import numpy as np
 
-from markercl.minimal._base import check_base_form
+from markercl.minimal._base import check_base_form, shipped_arrays
 from markercl.minimal.equations import base_data, finalize
 from markercl.minimal.formulation import Formulation, formulation
 from markercl.minimal.homotopy import SUCCESS, TrackOptions, _Homotopy, newton, solve_parameter_homotopy
@@ -75,13 +74,6 @@ _RETRY_OPTIONS = (
 
 
 @cache
-def _data() -> dict:
-    with resources.files("markercl.minimal").joinpath("data/zr_start.npz").open("rb") as fh:
-        with np.load(fh) as z:
-            return {k: z[k] for k in z.files}
-
-
-@cache
 def start_system(number: int) -> tuple[Formulation, np.ndarray, np.ndarray]:
     """``(formulation, P0, X0)``: the shipped start instance of a homotopy system and all its solutions.
 
@@ -90,7 +82,7 @@ def start_system(number: int) -> tuple[Formulation, np.ndarray, np.ndarray]:
     """
     if number not in HOMOTOPY_SYSTEMS:
         raise KeyError(f"System {number} is not solved by homotopy")
-    z = _data()
+    z = shipped_arrays("zr_start.npz")
     patch = z.get(f"s{number}_patch")
     f = formulation(base_system(number).combination, z[f"s{number}_chart"], patch)
     return f, z[f"s{number}_P0"], z[f"s{number}_X0"]

@@ -33,10 +33,10 @@ with ``lambda`` (``p = lambda b_1``) as the fourth unknown, are solved by the ac
 from __future__ import annotations
 
 from functools import cache
-from importlib import resources
 
 import numpy as np
 
+from markercl.minimal._base import shipped_arrays
 from markercl.minimal.formulation import Formulation, formulation
 from markercl.minimal.taxonomy import base_system
 
@@ -165,13 +165,6 @@ def _newton(system, A: np.ndarray, X: np.ndarray, iterations: int, tol: float = 
 
 
 @cache
-def _data() -> dict:
-    with resources.files("markercl.minimal").joinpath("data/zr_templates.npz").open("rb") as fh:
-        with np.load(fh) as z:
-            return {k: z[k] for k in z.files}
-
-
-@cache
 def load_template(number: int) -> Template:
     """The shipped template of base system ``number`` (11-13).
 
@@ -180,7 +173,7 @@ def load_template(number: int) -> Template:
     """
     if number not in TEMPLATE_SYSTEMS:
         raise KeyError(f"System {number} has no elimination template")
-    return Template(number, _data())
+    return Template(number, shipped_arrays("zr_templates.npz"))
 
 
 def solve_template(number: int, A: np.ndarray, newton_iterations: int = 8) -> tuple[np.ndarray, dict]:
