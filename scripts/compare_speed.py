@@ -46,10 +46,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
-
-from _revision import load_revision as _load_revision  # noqa: E402
-from _revision import markercl_modules as _markercl_modules  # noqa: E402
-from _revision import use as _modules  # noqa: E402
+from _revision import load_revision, markercl_modules, use  # noqa: E402
 
 
 def _pair():
@@ -91,7 +88,7 @@ def one_run(old, new, reps: int) -> dict[str, float]:
     for i in range(10 + reps):
         for n in names if i % 2 == 0 else names[::-1]:
             frame, op, tag = ops[n]
-            _modules(mods[tag])  # the call's own revision behind its imports at call time (not timed)
+            use(mods[tag])  # the call's own revision behind its imports at call time (not timed)
             if frame is not None:  # the frame alone in the cache, as after decoding
                 evict.max()
                 frame.max()
@@ -103,7 +100,7 @@ def one_run(old, new, reps: int) -> dict[str, float]:
             if i >= 10:
                 t[n].append(time.perf_counter() - t0)
                 cpu[n].append(time.thread_time() - c0)
-    _modules(new_mods)
+    use(new_mods)
     t = {n: np.asarray(v) for n, v in t.items()}
     cpu = {n: np.asarray(v) for n, v in cpu.items()}
     out = {}
@@ -133,8 +130,8 @@ def main(argv=None) -> int:
     import markercl.detect
     import markercl.pipeline
 
-    old_mods = _load_revision(args.rev)
-    new = (markercl.pipeline, markercl.detect, _markercl_modules())
+    old_mods = load_revision(args.rev)
+    new = (markercl.pipeline, markercl.detect, markercl_modules())
     old = (old_mods["markercl.pipeline"], old_mods["markercl.detect"], old_mods)
     load0 = " ".join(f"{x:.2f}" for x in os.getloadavg())
     runs = []
