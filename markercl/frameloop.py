@@ -86,19 +86,22 @@ def _one_cv2_thread() -> None:
         pass
 
 
-def _init_worker(job: FrameJob) -> None:
+def _init_worker(job: FrameJob, compiled: bool | None = None) -> None:
     global _JOB
     _JOB = job
     _one_cv2_thread()
+    from markercl.solver import _scalar
+
+    _scalar.set_compiled(compiled)
 
 
-def _init_pool_worker(job: FrameJob) -> None:
+def _init_pool_worker(job: FrameJob, compiled: bool | None = None) -> None:
     """A pool worker: Ctrl-C is the main process's to handle (it stops the pool, keeping the rows
     written so far), so the workers ignore it instead of each printing a traceback."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _init_worker(job)
+    _init_worker(job, compiled)
 
 
 def _process_chunk(items: list, tracker: PriorTracker | None = None) -> list:
@@ -162,17 +165,27 @@ def run_frames(
     """
     nw = 1 if job.sequential else n_workers(workers, n_items)
     size = max(1, min(chunk, -(-n_items // (4 * nw))))
-    if nw <= 1:
-        _init_worker(job)
-        tracker = PriorTracker()  # one process sees every frame in order: the prior is never restarted
-        for ch in _chunks(items, size):
-            for res in _process_chunk(ch, tracker):
-                emit(res)
-        return 1
-    _one_cv2_thread()
-    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    with ctx.Pool(nw, initializer=_init_pool_worker, initargs=(job,)) as pool:
-        for batch in pool.imap(_process_chunk, _chunks(items, size)):
-            for res in batch:
-                emit(res)
-    return nw
+    from markercl.solver import _scalar
+
+    # the compiled closed form only where it pays for numba's import (a long run; MARKERCL_NUMBA decides)
+    compiled = _scalar.batch_choice(n_items / nw)
+    before = _scalar.set_compiled(compiled)
+    try:
+        if nw <= 1:
+            _init_worker(job, compiled)
+            tracker = PriorTracker()  # one process sees every frame in order: the prior is never restarted
+            for ch in _chunks(items, size):
+                for res in _process_chunk(ch, tracker):
+                    emit(res)
+            return 1
+        _one_cv2_thread()
+        if compiled is not False:
+            _scalar._compiled()  # loaded once here: forked workers inherit it
+        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        with ctx.Pool(nw, initializer=_init_pool_worker, initargs=(job, compiled)) as pool:
+            for batch in pool.imap(_process_chunk, _chunks(items, size)):
+                for res in batch:
+                    emit(res)
+        return nw
+    finally:
+        _scalar.set_compiled(before)

@@ -19,7 +19,9 @@ camera-point change of exactly zero) use :func:`_sqrt` and :func:`_div`, which b
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 import weakref
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -478,6 +480,167 @@ def closed_form_one(
 _DETAIL_INVALID = "a ray is not finite or zero (pixel outside the invertible image, or missing)"
 _DETAIL_BEHIND = "every candidate puts an LED behind a camera"
 _DETAIL_NO_ROOT = "the distance equation has no positive root (or the camera point did not converge)"
+
+
+@functools.cache
+def _load_compiled():
+    """:mod:`markercl.solver._closed_numba` when numba is installed (the ``fast`` extra) and the
+    environment variable ``MARKERCL_NUMBA`` is not ``0``, else None. Imported at the first call: numba
+    takes a few tenths of a second to import, which a command that never solves should not pay."""
+    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
+        return None
+    try:
+        from markercl.solver import _closed_numba
+    except ImportError:
+        return None
+    return _closed_numba
+
+
+_USE_COMPILED: list = [None]  # set_compiled's choice: None (the default), True, False
+
+
+def set_compiled(use: bool | None) -> bool | None:
+    """Whether the one-pose closed form runs compiled (:mod:`markercl.solver._closed_numba`): ``True``
+    (when numba is installed), ``False`` (the Python kernel: the same numbers), ``None`` (the default:
+    compiled when numba is installed). Returns the previous choice. A short batch run chooses
+    ``False``: numba's import costs more than it saves there (:func:`markercl.frameloop.run_frames`)."""
+    old = _USE_COMPILED[0]
+    _USE_COMPILED[0] = use
+    return old
+
+
+#: frame pairs per process from which a batch run uses the compiled closed form: numba's import and
+#: the kernel's load (0.3-0.9 s per process) against about 0.15 ms saved per frame pair
+COMPILED_MIN_FRAMES = 5000
+
+
+def batch_choice(frames_per_process: float) -> bool | None:
+    """:func:`set_compiled`'s choice for a batch run of ``frames_per_process`` frame pairs per process:
+    ``MARKERCL_NUMBA=1`` compiled, ``0`` not; otherwise compiled from ``COMPILED_MIN_FRAMES`` pairs."""
+    env = os.environ.get("MARKERCL_NUMBA")
+    if env == "1":
+        return True
+    if env == "0":
+        return False
+    return None if frames_per_process >= COMPILED_MIN_FRAMES else False
+
+
+def _compiled():
+    """The compiled kernel's module if it is to be used (:func:`set_compiled`), else None."""
+    if _USE_COMPILED[0] is False:
+        return None
+    return _load_compiled()
+
+
+_GEO: dict = {}  # id(Rig1) -> (Rig1, its packed array) for the compiled kernel
+
+
+def _geo(g: Rig1) -> np.ndarray:
+    """A :class:`Rig1` packed as the compiled kernel's ``(16,)`` array (cached per object)."""
+    hit = _GEO.get(id(g))
+    if hit is not None and hit[0] is g:
+        return hit[1]
+    a = np.array((*g.L, *g.R, *g.u, *g.S, g.d, g.d_L, g.d_R, 1.0 if g.collinear else 0.0), dtype=np.float64)
+    if len(_GEO) > 64:
+        _GEO.clear()
+    _GEO[id(g)] = (g, a)
+    return a
+
+
+def _candidate(v: list, o: int) -> Candidate:
+    """Candidate ``o`` of a compiled row (``_closed_numba.CAND`` values from ``o``)."""
+    if v[o + 16] != 0.0:
+        return Candidate(
+            tuple(v[o : o + 9]),
+            tuple(v[o + 9 : o + 12]),
+            v[o + 15],
+            True,
+            v[o + 17],
+            tuple(v[o + 12 : o + 15]),
+            int(v[o + 18]),
+            v[o + 19] != 0.0,
+            v[o + 20] != 0.0,
+        )
+    return Candidate(None, None, v[o + 15], False, v[o + 17], None, int(v[o + 18]), v[o + 19] != 0.0, v[o + 20] != 0.0)
+
+
+def closed_form_rows(
+    rays_a: Sequence,
+    rays_b: Sequence,
+    ga: Rig1,
+    gb: Rig1,
+    min_separation: float,
+    max_beta: float,
+    max_iter: int,
+    tol: float,
+) -> list[list[float]] | None:
+    """The compiled closed form (:mod:`markercl.solver._closed_numba`) of each row of ``rays_a``,
+    ``rays_b`` (``n`` pairs of two rays, nested sequences or ``(n, 2, 3)`` arrays) as its packed rows
+    (:func:`unpack_row` makes each what :func:`closed_form_one` returns; ``row[0]`` is the status code of
+    ``STATUS``, ``row[3:]`` the best candidate: ``R`` 9, ``t`` 3, camera point 3, score, ...), or
+    ``None`` without numba. Raises as :func:`closed_form_one` does."""
+    k = _compiled()
+    if k is None:
+        return None
+    ra = np.asarray(rays_a, dtype=np.float64).reshape(-1, 6)
+    rb = np.asarray(rays_b, dtype=np.float64).reshape(-1, 6)
+    return k.closed_forms(
+        ra, rb, _geo(ga), _geo(gb), float(min_separation), float(max_beta), int(max_iter), float(tol)
+    ).tolist()
+
+
+def unpack_row(
+    v: list[float], min_separation: float, max_beta: float
+) -> tuple[str, str, float, float, list[Candidate]]:
+    """A packed row of :func:`closed_form_rows` as :func:`closed_form_one` returns it (the same
+    status, detail and candidates)."""
+    status = STATUS[int(v[0])]
+    sep_a, sep_b = v[1], v[2]
+    c0, c1 = _candidate(v, 3), _candidate(v, 3 + _CAND)
+    if status == "ok":
+        detail = ""
+    elif status == "behind_camera":
+        detail = _DETAIL_BEHIND
+    elif status == "no_solution":
+        detail = _DETAIL_NO_ROOT
+    elif status == "ill_conditioned":
+        detail = (
+            f"sharp beta: B seen {math.degrees(abs(c0.beta)):.1f} deg off the normal of A's rod "
+            f"(limit {math.degrees(max_beta):.1f})"
+        )
+    elif status == "degenerate":
+        which = "A" if sep_a <= sep_b else "B"
+        detail = f"LED images {min(sep_a, sep_b):.2e} rad apart in {which}'s image (limit {min_separation:.1e})"
+    else:
+        detail = _DETAIL_INVALID
+    return status, detail, sep_a, sep_b, [c0, c1]
+
+
+def closed_forms(
+    rays_a: Sequence,
+    rays_b: Sequence,
+    ga: Rig1,
+    gb: Rig1,
+    min_separation: float,
+    max_beta: float,
+    max_iter: int,
+    tol: float,
+) -> list[tuple[str, str, float, float, list[Candidate]]]:
+    """:func:`closed_form_one` of each row of ``rays_a``, ``rays_b`` (``n`` pairs of two rays each),
+    compiled by numba when it is installed (:func:`closed_form_rows`: the same arithmetic, bit for
+    bit), else by :func:`closed_form_one` row by row. Raises as :func:`closed_form_one` does
+    (``ArithmeticError``, ``ValueError``) on input it cannot divide through."""
+    rows = closed_form_rows(rays_a, rays_b, ga, gb, min_separation, max_beta, max_iter, tol)
+    if rows is None:
+        return [
+            closed_form_one(ra, rb, ga, gb, min_separation, max_beta, max_iter, tol) for ra, rb in zip(rays_a, rays_b)
+        ]
+    return [unpack_row(v, min_separation, max_beta) for v in rows]
+
+
+#: the status of each code of a packed row (:func:`closed_form_rows`; ``_closed_numba.STATUS``)
+STATUS = ("ok", "ill_conditioned", "behind_camera", "no_solution", "degenerate", "invalid_input")
+_CAND = 21  # _closed_numba.CAND
 
 
 # ------------------------------------------------------------------ refinement

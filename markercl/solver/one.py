@@ -112,8 +112,15 @@ def closed_form_one(
     ga, gb = _geometry(rig_a, "rig_a"), _geometry(rig_b, "rig_b")
     if method == "exact":
         try:
-            out = S.closed_form_one(
-                ra.tolist(), rb.tolist(), S.rig_floats(ga), S.rig_floats(gb), min_separation, max_beta, max_iter, tol
+            (out,) = S.closed_forms(
+                [ra.tolist()],
+                [rb.tolist()],
+                S.rig_floats(ga),
+                S.rig_floats(gb),
+                min_separation,
+                max_beta,
+                max_iter,
+                tol,
             )
             return _closed_form_result(*out)
         except _FALLBACK:
@@ -235,8 +242,8 @@ def solve_one(
     ga, gb = RigGeometry.from_rig(rig_a), RigGeometry.from_rig(rig_b)
     try:
         if closed_form_init is None:
-            out = S.closed_form_one(
-                ra.tolist(), rb.tolist(), S.rig_floats(ga), S.rig_floats(gb), 0.0, max_beta, MAX_ITER, TOL
+            (out,) = S.closed_forms(
+                [ra.tolist()], [rb.tolist()], S.rig_floats(ga), S.rig_floats(gb), 0.0, max_beta, MAX_ITER, TOL
             )
             cf = _closed_form_result(*out)
         else:

@@ -1,0 +1,186 @@
+"""The compiled one-pose closed form (``markercl.solver._closed_numba``) against the Python kernel.
+
+The compiled kernel must give :func:`markercl.solver._scalar.closed_form_one`'s results bit for bit
+(statuses, details, every candidate's pose, score, angle, iterations and flags), raise where it
+raises, and change nothing in the LED choice; without numba the Python kernel runs.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from markercl.solver import _scalar as S
+from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
+from markercl.solver.problems import random_problems
+
+pytest.importorskip("numba")
+
+FAMILIES = {
+    "paper": dict(),
+    "asymmetric": dict(foot_range=(0.2, 0.8)),  # d_L != d_R
+    "beyond": dict(foot_range=(-0.3, 1.3)),  # cameras beyond an LED: two roots
+    "offsets": dict(max_offset=0.35, foot_range=(0.2, 0.8), axis_tilt=0.3),  # the vector iteration
+    "far_sharp": dict(distance=(20.0, 60.0), cone_a=np.radians(80)),  # long range, sharp beta
+}
+ARGS = (MIN_SEPARATION_RAD, MAX_BETA_RAD, MAX_ITER, TOL)
+
+
+def _identical(x, y) -> bool:
+    """Equal to the last bit (NaN equal to NaN, signed zeros told apart), and of the same types."""
+    if isinstance(x, float) and isinstance(y, float):
+        return (x != x and y != y) or (x == y and math.copysign(1.0, x) == math.copysign(1.0, y))
+    if isinstance(x, (tuple, list)) and isinstance(y, (tuple, list)):
+        return type(x) is type(y) and len(x) == len(y) and all(_identical(a, b) for a, b in zip(x, y))
+    return type(x) is type(y) and x == y
+
+
+def _python(ra, rb, ga, gb, args=ARGS):
+    try:
+        return S.closed_form_one(ra, rb, ga, gb, *args)
+    except (ArithmeticError, ValueError) as exc:
+        return type(exc)
+
+
+def _compiled(ra, rb, ga, gb, args=ARGS):
+    try:
+        rows = S.closed_form_rows([ra], [rb], ga, gb, *args)
+        return S.unpack_row(rows[0], args[0], args[1])
+    except (ArithmeticError, ValueError) as exc:
+        return type(exc)
+
+
+@pytest.mark.parametrize("family", list(FAMILIES))
+def test_the_compiled_closed_form_is_the_python_kernel_bit_for_bit(family):
+    """Noisy, degenerate, garbage and non-finite rows, each with its own rig geometry."""
+    assert S._compiled() is not None
+    rng = np.random.default_rng(list(FAMILIES).index(family) + 40)
+    P = random_problems(rng, 300, **FAMILIES[family])
+    ra = P.rays_a + rng.normal(scale=3e-4, size=P.rays_a.shape)
+    rb = P.rays_b + rng.normal(scale=3e-4, size=P.rays_b.shape)
+    ra[::25, 1] = ra[::25, 0] + 1e-5  # degenerate (min_separation)
+    rb[1::25] = rng.normal(size=rb[1::25].shape)  # garbage
+    ra[2::25, 0] = np.nan  # invalid_input
+    ra[3::25] = -ra[3::25]  # behind the camera
+    rb[4::25, 0] = 0.0  # a zero ray
+    statuses = set()
+    for i in range(P.n):
+        ga, gb = S.rig_floats(P.rig_a.take([i])), S.rig_floats(P.rig_b.take([i]))
+        ref = _python(ra[i].tolist(), rb[i].tolist(), ga, gb)
+        got = _compiled(ra[i].tolist(), rb[i].tolist(), ga, gb)
+        assert _identical(got, ref) if not isinstance(ref, type) else got is ref, f"{family}, row {i}:\n{ref}\n{got}"
+        statuses.add(ref if isinstance(ref, type) else ref[0])
+    assert {"ok", "degenerate", "invalid_input"} <= statuses, statuses
+
+
+def test_several_rows_in_one_call_are_the_rows_one_by_one():
+    rng = np.random.default_rng(3)
+    P = random_problems(rng, 6, max_offset=0.2)
+    ga, gb = S.rig_floats(P.rig_a.take([0])), S.rig_floats(P.rig_b.take([0]))
+    ra, rb = P.rays_a.tolist(), P.rays_b.tolist()
+    many = S.closed_forms(ra, rb, ga, gb, *ARGS)
+    assert len(many) == 6
+    for i in range(6):
+        assert _identical(many[i], _python(ra[i], rb[i], ga, gb)), i
+
+
+def test_where_the_python_kernel_divides_by_zero_the_compiled_one_raises_too():
+    """A rig whose LEDs are both at its camera (d_L = d_R = 0): the camera-point start divides by zero."""
+    rng = np.random.default_rng(5)
+    P = random_problems(rng, 1)
+    ga = S.rig_floats(P.rig_a.take([0]))
+    flat = S.Rig1((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, True)
+    ra, rb = P.rays_a[0].tolist(), P.rays_b[0].tolist()
+    ref = _python(ra, rb, ga, flat)
+    assert ref is ZeroDivisionError
+    assert _compiled(ra, rb, ga, flat) is ZeroDivisionError
+
+
+def test_the_led_choice_is_the_same_with_and_without_the_compiled_kernel():
+    """Every field of choose_leds on simulated pairs (the two-blob fast path and the general path)."""
+    from markercl.detect import DetectorConfig, choose_leds, detect_blobs
+    from markercl.sim.dataset import render_frame
+    from markercl.sim.scene import SimConfig, build_scene, make_camera
+
+    sc = SimConfig(frames=6, seed=11, distractors=(0, 1))
+    rng = np.random.default_rng(sc.seed)
+    cam_a, cam_b = make_camera(sc, "A", rng), make_camera(sc, "B", rng)
+    scene = build_scene(sc, cam_a, cam_b, rng)
+    cfg = DetectorConfig()
+    frames = [render_frame(scene, k) for k in range(sc.frames)]
+    blobs = [(detect_blobs(f.image_a, cfg), detect_blobs(f.image_b, cfg)) for f in frames]
+    fast = [choose_leds(ba, bb, scene.rig_a, scene.rig_b, cfg) for ba, bb in blobs]
+    before = S.set_compiled(False)
+    try:
+        assert S._compiled() is None
+        slow = [choose_leds(ba, bb, scene.rig_a, scene.rig_b, cfg) for ba, bb in blobs]
+    finally:
+        S.set_compiled(before)
+    assert sum(s.ok for s in slow) >= 4
+    assert any(len(ba) > 2 or len(bb) > 2 for ba, bb in blobs)  # the general path too
+    for k, (f, s) in enumerate(zip(fast, slow)):
+        for name in ("status", "detail", "labels_by", "margin", "label_margin", "chi2", "residual_px", "n_hypotheses"):
+            assert _identical(getattr(f, name), getattr(s, name)), (k, name)
+        for name in ("uv_a", "uv_b", "R_ab", "t_ab", "rays_a", "rays_b", "index_a", "index_b"):
+            np.testing.assert_array_equal(getattr(f, name), getattr(s, name), err_msg=f"{k} {name}")
+
+
+def test_without_numba_the_python_kernel_solves():
+    """numba missing (its import blocked) or switched off: the Python kernel, and numba is not imported by
+    importing the solver."""
+    code = (
+        "import sys; sys.modules['numba'] = None\n"
+        "import numpy as np\n"
+        "from markercl.solver import _scalar as S\n"
+        "from markercl.solver.problems import random_problems\n"
+        "from markercl.solver import closed_form_one\n"
+        "assert S._compiled() is None\n"
+        "P = random_problems(np.random.default_rng(1), 1)\n"
+        "cf = closed_form_one(P.rays_a[0], P.rays_b[0], P.rig_a, P.rig_b)\n"
+        "assert cf.status[0] == 'ok', cf.status\n"
+        "print('ok')\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    probe = (
+        "import sys\n"
+        "import markercl.solver, markercl.detect, markercl.pipeline\n"
+        "from markercl.solver import _scalar as S\n"
+        "print('numba' in sys.modules, S._compiled() is None)\n"
+    )
+    env = dict(os.environ, MARKERCL_NUMBA="0")
+    out = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True, env=env, timeout=120)
+    assert out.stdout.split() == ["False", "True"], out.stderr
+
+
+def test_a_batch_run_compiles_only_when_it_is_long_enough(monkeypatch):
+    """numba's import is paid back only over thousands of frame pairs; MARKERCL_NUMBA overrides."""
+    from markercl import frameloop
+
+    monkeypatch.delenv("MARKERCL_NUMBA", raising=False)
+    assert S.batch_choice(S.COMPILED_MIN_FRAMES - 1) is False
+    assert S.batch_choice(S.COMPILED_MIN_FRAMES) is None  # the default: compiled when installed
+    monkeypatch.setenv("MARKERCL_NUMBA", "1")
+    assert S.batch_choice(10) is True
+    monkeypatch.setenv("MARKERCL_NUMBA", "0")
+    assert S.batch_choice(10**6) is False
+    monkeypatch.delenv("MARKERCL_NUMBA")
+
+    class Job:
+        sequential = True
+
+        def process(self, item, prior):
+            return type("R", (), {"frame": item, "selection": None, "compiled": S._compiled() is not None})()
+
+    seen = []
+    assert S.set_compiled(None) is None
+    frameloop.run_frames(range(3), 3, Job(), seen.append, workers=1)
+    assert [r.compiled for r in seen] == [False] * 3  # a short run: the Python kernel
+    assert S._USE_COMPILED[0] is None and S._compiled() is not None  # the setting is restored
