@@ -7,6 +7,7 @@ raises, and change nothing in the LED choice; without numba the Python kernel ru
 
 from __future__ import annotations
 
+import csv
 import math
 import os
 import subprocess
@@ -184,3 +185,22 @@ def test_a_batch_run_compiles_only_when_it_is_long_enough(monkeypatch):
     frameloop.run_frames(range(3), 3, Job(), seen.append, workers=1)
     assert [r.compiled for r in seen] == [False] * 3  # a short run: the Python kernel
     assert S._USE_COMPILED[0] is None and S._compiled() is not None  # the setting is restored
+
+
+def test_a_forked_batch_run_with_the_compiled_kernel_writes_the_same_poses(tmp_path, monkeypatch):
+    """Two forked workers using the kernel the main process loaded: the bundled sample's poses, every field
+    but the time, to the last digit written."""
+    from markercl.dataset import load_dataset
+    from markercl.pipeline import SolveOptions, solve_dataset
+
+    ds = load_dataset(Path(__file__).resolve().parents[1] / "data" / "sample")
+    texts = []
+    for flag in ("1", "0"):
+        monkeypatch.setenv("MARKERCL_NUMBA", flag)
+        out = tmp_path / f"poses_{flag}.csv"
+        s = solve_dataset(ds, out, options=SolveOptions(workers=2))
+        assert s.n_ok > 0
+        rows = list(csv.reader(out.open()))
+        drop = rows[0].index("time_ms")  # each frame's own time
+        texts.append([r[:drop] + r[drop + 1 :] for r in rows])
+    assert texts[0] == texts[1]
