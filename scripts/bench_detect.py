@@ -29,7 +29,11 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
   ``choose_leds_general_ms_per_pair`` the general path on the same blobs
   (``markercl.detect.select._choose_general``, timed alternately);
 * ``detect_pair_ms``: two detections plus the choice on a simulated pair
-  (the detection part of the per-pair latency budget of 5 ms).
+  (the detection part of the per-pair latency budget of 5 ms);
+* ``choose_leds_python_ms_per_pair`` (when numba is installed, the ``fast``
+  extra): ``choose_leds`` with the closed form's Python kernel instead of the
+  compiled one (``markercl.solver._scalar.set_compiled(False)``), timed
+  alternately with the rest.
 
 Every timed call starts from the same state: 8 MB of other data read
 through the cache, then the frame read once (in cache and clean, as after
@@ -179,6 +183,7 @@ def _pair_rows(cfg, reps):
     from markercl.detect.select import _choose_general
     from markercl.sim.dataset import render_frame
     from markercl.sim.scene import SimConfig, build_scene, make_camera
+    from markercl.solver import _scalar as S
 
     sc = SimConfig(frames=1, seed=3)
     rng = np.random.default_rng(sc.seed)
@@ -188,7 +193,8 @@ def _pair_rows(cfg, reps):
     ba, bb = detect_blobs(fr.image_a, cfg), detect_blobs(fr.image_b, cfg)
     for _ in range(5):
         choose_leds(ba, bb, scene.rig_a, scene.rig_b, cfg)
-    t_sel, t_gen, t_pair = [], [], []
+    compiled = S._compiled() is not None  # the closed forms compiled by numba (the fast extra)
+    t_sel, t_gen, t_pair, t_py = [], [], [], []
     for _ in range(reps):
         t0 = time.perf_counter()
         choose_leds(ba, bb, scene.rig_a, scene.rig_b, cfg)
@@ -200,6 +206,12 @@ def _pair_rows(cfg, reps):
         t_sel.append(t1 - t0)
         t_gen.append(t2 - t1)
         t_pair.append(t3 - t2)
+        if compiled:  # the same choice with the Python kernel of the closed form
+            before = S.set_compiled(False)
+            t4 = time.perf_counter()
+            choose_leds(ba, bb, scene.rig_a, scene.rig_b, cfg)
+            t_py.append(time.perf_counter() - t4)
+            S.set_compiled(before)
     return [
         (
             "choose_leds_ms_per_pair",
@@ -208,7 +220,11 @@ def _pair_rows(cfg, reps):
         ),
         ("choose_leds_general_ms_per_pair", _median_ms(t_gen), "the same blobs, the general path"),
         ("detect_pair_ms", _median_ms(t_pair), "two 1600x1200 detections + choice (simulated pair)"),
-    ]
+    ] + (
+        [("choose_leds_python_ms_per_pair", _median_ms(t_py), "choose_leds with the closed form's Python kernel")]
+        if compiled
+        else []
+    )
 
 
 if __name__ == "__main__":
