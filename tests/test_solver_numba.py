@@ -52,7 +52,7 @@ def _python(ra, rb, ga, gb, args=ARGS):
 def _compiled(ra, rb, ga, gb, args=ARGS):
     try:
         rows = S.closed_form_rows([ra], [rb], ga, gb, *args)
-        return S.unpack_row(rows[0].tolist(), args[0], args[1])
+        return S.unpack_row(rows[0], args[0], args[1])
     except (ArithmeticError, ValueError) as exc:
         return type(exc)
 
@@ -204,32 +204,3 @@ def test_a_forked_batch_run_with_the_compiled_kernel_writes_the_same_poses(tmp_p
         drop = rows[0].index("time_ms")  # each frame's own time
         texts.append([r[:drop] + r[drop + 1 :] for r in rows])
     assert texts[0] == texts[1]
-
-
-def test_the_closed_form_result_built_from_a_packed_row_is_the_one_built_from_its_candidates():
-    """Every array of the one-row ClosedFormResult, bit for bit, over every status."""
-    from markercl.solver.one import _closed_form_result, _packed_closed_form_result
-
-    rng = np.random.default_rng(8)
-    P = random_problems(rng, 200, foot_range=(-0.3, 1.3), cone_a=np.radians(70))
-    ra = P.rays_a + rng.normal(scale=3e-4, size=P.rays_a.shape)
-    rb = P.rays_b.copy()
-    ra[::20, 1] = ra[::20, 0] + 1e-5
-    ra[1::20, 0] = np.nan
-    ra[2::20] = -ra[2::20]
-    rb[3::20] = rng.normal(size=rb[3::20].shape)
-    ga, gb = S.rig_floats(P.rig_a.take([0])), S.rig_floats(P.rig_b.take([0]))
-    rows = S.closed_form_rows(ra, rb, ga, gb, *ARGS)
-    statuses = set()
-    for i, row in enumerate(rows):
-        a = _packed_closed_form_result(row, ARGS[0], ARGS[1])
-        b = _closed_form_result(*S.unpack_row(row.tolist(), ARGS[0], ARGS[1]))
-        statuses.add(str(b.status[0]))
-        for name in ("R_ab", "t_ab", "status", "detail", "score", "alpha", "separation_a", "separation_b"):
-            x, y = getattr(a, name), getattr(b, name)
-            assert x.dtype == y.dtype and x.shape == y.shape, (i, name)
-            assert x.tobytes() == y.tobytes() if x.dtype != object else list(x) == list(y), (i, name)
-        for name in ("R_ab", "t_ab", "score", "valid", "beta", "camera_point_a", "iterations", "in_front"):
-            x, y = getattr(a.hypotheses, name), getattr(b.hypotheses, name)
-            assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), (i, name)
-    assert {"ok", "degenerate", "invalid_input"} <= statuses, statuses

@@ -641,6 +641,7 @@ def _choose_two_two(
     at an implausible distance, degenerate input the scalar kernel cannot divide through): the
     general path then says why, with its full detail.
     """
+    from markercl.solver.one import _closed_form_result
 
     pc = _pair_const(rig_a, rig_b, config)
     l_min, l_max = pc.l_range
@@ -726,7 +727,7 @@ def _choose_two_two(
         return None
     (ia, ib) = labels[k]
     i_a, i_b = np.array(ia, dtype=np.int64), np.array(ib, dtype=np.int64)
-    cf = full(k)
+    cf = _closed_form_result(*full(k))
     return LedSelection(
         status="ambiguous" if decision.ambiguous else "ok",
         detail=decision.detail,
@@ -760,25 +761,24 @@ def _four_closed_forms(rows_a: list, rows_b: list, ga, gb) -> tuple[list, Callab
 
     Returns:
         ``(summaries, full)``: per labeling ``(status, score, R, t)`` of its best candidate (``R`` 9
-        floats and ``t`` 3 where the status has a pose), and ``full(k)``, the one-row
-        :class:`~markercl.solver.ClosedFormResult` of labeling ``k``.
+        floats and ``t`` 3 where the status has a pose), and ``full(k)``, what
+        :func:`markercl.solver._scalar.closed_form_one` returns for labeling ``k``.
 
     Raises:
         ArithmeticError, ValueError: as the kernels do on input they cannot divide through.
     """
     from markercl.solver import _scalar as S
     from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
-    from markercl.solver.one import _closed_form_result, _packed_closed_form_result
 
     rows = S.closed_form_rows(rows_a, rows_b, ga, gb, MIN_SEPARATION_RAD, MAX_BETA_RAD, MAX_ITER, TOL)
     if rows is not None:  # packed: status code, the two separations, then the best candidate's R, t, ..., score
-        summaries = [(S.STATUS[int(v[0])], v[18], v[3:12], v[12:15]) for v in rows.tolist()]
-        return summaries, lambda k: _packed_closed_form_result(rows[k], MIN_SEPARATION_RAD, MAX_BETA_RAD)
+        summaries = [(S.STATUS[int(v[0])], v[18], v[3:12], v[12:15]) for v in rows]
+        return summaries, lambda k: S.unpack_row(rows[k], MIN_SEPARATION_RAD, MAX_BETA_RAD)
     outs = [
         S.closed_form_one([a[:3], a[3:]], [b[:3], b[3:]], ga, gb, MIN_SEPARATION_RAD, MAX_BETA_RAD, MAX_ITER, TOL)
         for a, b in zip(rows_a, rows_b)
     ]
-    return [(o[0], o[4][0].score, o[4][0].R, o[4][0].t) for o in outs], lambda k: _closed_form_result(*outs[k])
+    return [(o[0], o[4][0].score, o[4][0].R, o[4][0].t) for o in outs], outs.__getitem__
 
 
 def _identify_two(chi2, r11, R_all, labels, blobs_a, blobs_b, config, prior) -> LabelDecision:

@@ -573,48 +573,47 @@ def closed_form_rows(
     max_beta: float,
     max_iter: int,
     tol: float,
-) -> np.ndarray | None:
+) -> list[list[float]] | None:
     """The compiled closed form (:mod:`markercl.solver._closed_numba`) of each row of ``rays_a``,
-    ``rays_b`` (``n`` pairs of two rays, nested sequences or ``(n, 2, 3)`` arrays) as its packed rows,
-    ``(n, ROW)``, or ``None`` without numba. :func:`unpack_row` makes a row (as a list) what
-    :func:`closed_form_one` returns; ``row[0]`` is the status code of ``STATUS``, ``row[3:]`` the best
-    candidate: ``R`` 9, ``t`` 3, camera point 3, score, ... Raises as :func:`closed_form_one` does."""
+    ``rays_b`` (``n`` pairs of two rays, nested sequences or ``(n, 2, 3)`` arrays) as its packed rows
+    (:func:`unpack_row` makes each what :func:`closed_form_one` returns; ``row[0]`` is the status code of
+    ``STATUS``, ``row[3:]`` the best candidate: ``R`` 9, ``t`` 3, camera point 3, score, ...), or
+    ``None`` without numba. Raises as :func:`closed_form_one` does."""
     k = _compiled()
     if k is None:
         return None
     ra = np.asarray(rays_a, dtype=np.float64).reshape(-1, 6)
     rb = np.asarray(rays_b, dtype=np.float64).reshape(-1, 6)
-    return k.closed_forms(ra, rb, _geo(ga), _geo(gb), float(min_separation), float(max_beta), int(max_iter), float(tol))
+    return k.closed_forms(
+        ra, rb, _geo(ga), _geo(gb), float(min_separation), float(max_beta), int(max_iter), float(tol)
+    ).tolist()
 
 
 def unpack_row(
     v: list[float], min_separation: float, max_beta: float
 ) -> tuple[str, str, float, float, list[Candidate]]:
-    """A packed row of :func:`closed_form_rows` (as a list) as :func:`closed_form_one` returns it (the
-    same status, detail and candidates)."""
+    """A packed row of :func:`closed_form_rows` as :func:`closed_form_one` returns it (the same
+    status, detail and candidates)."""
     status = STATUS[int(v[0])]
+    sep_a, sep_b = v[1], v[2]
     c0, c1 = _candidate(v, 3), _candidate(v, 3 + _CAND)
-    return status, row_detail(status, v[1], v[2], c0.beta, min_separation, max_beta), v[1], v[2], [c0, c1]
-
-
-def row_detail(status: str, sep_a: float, sep_b: float, beta: float, min_separation: float, max_beta: float) -> str:
-    """The detail :func:`closed_form_one` gives with ``status``, from the rays' separations and the best
-    candidate's ``beta``."""
     if status == "ok":
-        return ""
-    if status == "behind_camera":
-        return _DETAIL_BEHIND
-    if status == "no_solution":
-        return _DETAIL_NO_ROOT
-    if status == "ill_conditioned":
-        return (
-            f"sharp beta: B seen {math.degrees(abs(beta)):.1f} deg off the normal of A's rod "
+        detail = ""
+    elif status == "behind_camera":
+        detail = _DETAIL_BEHIND
+    elif status == "no_solution":
+        detail = _DETAIL_NO_ROOT
+    elif status == "ill_conditioned":
+        detail = (
+            f"sharp beta: B seen {math.degrees(abs(c0.beta)):.1f} deg off the normal of A's rod "
             f"(limit {math.degrees(max_beta):.1f})"
         )
-    if status == "degenerate":
+    elif status == "degenerate":
         which = "A" if sep_a <= sep_b else "B"
-        return f"LED images {min(sep_a, sep_b):.2e} rad apart in {which}'s image (limit {min_separation:.1e})"
-    return _DETAIL_INVALID
+        detail = f"LED images {min(sep_a, sep_b):.2e} rad apart in {which}'s image (limit {min_separation:.1e})"
+    else:
+        detail = _DETAIL_INVALID
+    return status, detail, sep_a, sep_b, [c0, c1]
 
 
 def closed_forms(
@@ -636,7 +635,7 @@ def closed_forms(
         return [
             closed_form_one(ra, rb, ga, gb, min_separation, max_beta, max_iter, tol) for ra, rb in zip(rays_a, rays_b)
         ]
-    return [unpack_row(v, min_separation, max_beta) for v in rows.tolist()]
+    return [unpack_row(v, min_separation, max_beta) for v in rows]
 
 
 #: the status of each code of a packed row (:func:`closed_form_rows`; ``_closed_numba.STATUS``)

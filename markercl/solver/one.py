@@ -169,47 +169,6 @@ def _closed_form_result(status, detail, sep_a, sep_b, cands) -> ClosedFormResult
     )
 
 
-# where the fields of both candidates lie in a packed closed-form row (markercl.solver._scalar.closed_form_rows)
-_PK = [3, 3 + S._CAND]
-_PK_R = np.array([o + k for o in _PK for k in range(9)])
-_PK_T = np.array([o + 9 + k for o in _PK for k in range(3)])
-_PK_CP = np.array([o + 12 + k for o in _PK for k in range(3)])
-_PK_SCORE, _PK_VALID, _PK_BETA, _PK_ITER, _PK_FRONT = (np.array([o + f for o in _PK]) for f in (15, 16, 17, 18, 19))
-
-
-def _packed_closed_form_result(row: np.ndarray, min_separation: float, max_beta: float) -> ClosedFormResult:
-    """:func:`_closed_form_result` of a packed row ``(ROW,)`` of
-    :func:`markercl.solver._scalar.closed_form_rows`, from the array itself (the same arrays, bit for
-    bit, without the candidates as Python objects)."""
-    status = S.STATUS[int(row[0])]
-    sep_a, sep_b = float(row[1]), float(row[2])
-    beta = row[_PK_BETA]
-    hyp = Hypotheses(
-        R_ab=row[_PK_R].reshape(1, 2, 3, 3),
-        t_ab=row[_PK_T].reshape(1, 2, 3),
-        score=row[_PK_SCORE].reshape(1, 2),
-        valid=(row[_PK_VALID] != 0.0).reshape(1, 2),
-        beta=beta.reshape(1, 2),
-        camera_point_a=row[_PK_CP].reshape(1, 2, 3),
-        iterations=row[_PK_ITER].astype(np.int64).reshape(1, 2),
-        in_front=(row[_PK_FRONT] != 0.0).reshape(1, 2),
-    )
-    finite = status in ("ok", "ill_conditioned")
-    detail = S.row_detail(status, sep_a, sep_b, float(beta[0]), min_separation, max_beta)
-    return ClosedFormResult(
-        method="exact",
-        R_ab=hyp.R_ab[:, 0].copy() if finite else np.full((1, 3, 3), math.nan),
-        t_ab=hyp.t_ab[:, 0].copy() if finite else np.full((1, 3), math.nan),
-        status=np.array([status], dtype=STATUS_DTYPE),
-        detail=np.array([detail], dtype=object),
-        score=np.array([float(row[_PK_SCORE[0]]) if finite else math.inf]),
-        alpha=np.array([sep_b]),
-        separation_a=np.array([sep_a]),
-        separation_b=np.array([sep_b]),
-        hypotheses=hyp,
-    )
-
-
 def solve_one(
     uv_a: ArrayLike,
     uv_b: ArrayLike,
