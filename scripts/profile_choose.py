@@ -1,0 +1,138 @@
+#!/usr/bin/env python
+"""Where the LED choice of a two-blob pair spends its time: its parts timed in a hot loop (issue 16).
+
+On the simulated pair of ``scripts/bench_detect.py`` (``SimConfig(frames=1, seed=3)``, two blobs per
+image, one core), each part called ``--reps`` times in a row:
+
+* ``choose_leds`` whole, with the closed form compiled (numba, the ``fast`` extra) and with its
+  Python kernel (``markercl.solver._scalar.set_compiled(False)``);
+* the two ray computations (``Camera.rays_from_few_pixels`` of each image's two blobs);
+* the four labelings' closed forms: one call of the compiled kernel
+  (``_scalar.closed_form_rows``) and four calls of the Python kernel (``_scalar.closed_form_one``);
+* the chosen labeling's one-row ``ClosedFormResult`` from its candidates (both kernels' candidates
+  are the same; the compiled row is first unpacked into them, ``_scalar.unpack_row``);
+* the rest: the whole choice minus its rays, closed forms and result (the hard rules, sigmas,
+  chi-squares, labels, the ``LedSelection``).
+
+Each figure is the median over ``--runs`` runs of the per-run medians, with the lowest and highest
+run. Without numba the compiled rows are left out. Usage::
+
+    python scripts/profile_choose.py [--runs 5] [--reps 2000]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+
+def _median_us(f, reps: int) -> float:
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return 1e6 * statistics.median(ts)
+
+
+def _pair():
+    from markercl.detect import DetectorConfig, detect_blobs
+    from markercl.sim.dataset import render_frame
+    from markercl.sim.scene import SimConfig, build_scene, make_camera
+
+    sc = SimConfig(frames=1, seed=3)
+    rng = np.random.default_rng(sc.seed)
+    cam_a, cam_b = make_camera(sc, "A", rng), make_camera(sc, "B", rng)
+    scene = build_scene(sc, cam_a, cam_b, rng)
+    fr = render_frame(scene, 0)
+    cfg = DetectorConfig()
+    return detect_blobs(fr.image_a, cfg), detect_blobs(fr.image_b, cfg), scene.rig_a, scene.rig_b, cfg
+
+
+def one_run(reps: int) -> dict[str, float]:
+    from markercl.detect import choose_leds
+    from markercl.detect.identify import LABELINGS
+    from markercl.detect.select import _pair_const
+    from markercl.solver import _scalar as S
+    from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
+    from markercl.solver.one import _closed_form_result
+
+    ba, bb, rig_a, rig_b, cfg = _pair()
+    sel = choose_leds(ba, bb, rig_a, rig_b, cfg)
+    assert sel.ok and sel.n_hypotheses == 4, sel.status
+    pc = _pair_const(rig_a, rig_b, cfg)
+    ga, gb = pc.const_a.geometry, pc.const_b.geometry
+    ra, rb = sel.rays_a.tolist(), sel.rays_b.tolist()
+    # the four labelings' rays, as the choice orders them
+    rows_a = [(ra[::-1] if sa else ra) for sa, _ in LABELINGS]
+    rows_b = [(rb[::-1] if sb else rb) for _, sb in LABELINGS]
+    uv_a, uv_b = ba.uv.tolist(), bb.uv.tolist()
+    args = (MIN_SEPARATION_RAD, MAX_BETA_RAD, MAX_ITER, TOL)
+    compiled = S._compiled() is not None
+    out: dict[str, float] = {}
+    if compiled:
+        out["choose_leds_compiled_us"] = _median_us(lambda: choose_leds(ba, bb, rig_a, rig_b, cfg), reps)
+    before = S.set_compiled(False)
+    try:
+        out["choose_leds_python_us"] = _median_us(lambda: choose_leds(ba, bb, rig_a, rig_b, cfg), reps)
+    finally:
+        S.set_compiled(before)
+    out["two_ray_computations_us"] = _median_us(
+        lambda: (rig_a.camera.rays_from_few_pixels(uv_a), rig_b.camera.rays_from_few_pixels(uv_b)), reps
+    )
+    out["four_closed_forms_python_us"] = _median_us(
+        lambda: [S.closed_form_one(a, b, ga, gb, *args) for a, b in zip(rows_a, rows_b)], reps
+    )
+    py = S.closed_form_one(rows_a[0], rows_b[0], ga, gb, *args)
+    out["result_from_candidates_us"] = _median_us(lambda: _closed_form_result(*py), reps)
+    out["rest_python_us"] = (
+        out["choose_leds_python_us"]
+        - out["two_ray_computations_us"]
+        - out["four_closed_forms_python_us"]
+        - out["result_from_candidates_us"]
+    )
+    if compiled:
+        out["four_closed_forms_compiled_us"] = _median_us(
+            lambda: S.closed_form_rows(rows_a, rows_b, ga, gb, *args), reps
+        )
+        row = S.closed_form_rows(rows_a[:1], rows_b[:1], ga, gb, *args)[0]
+        out["unpack_row_us"] = _median_us(lambda: S.unpack_row(row, args[0], args[1]), reps)
+        out["rest_compiled_us"] = (
+            out["choose_leds_compiled_us"]
+            - out["two_ray_computations_us"]
+            - out["four_closed_forms_compiled_us"]
+            - out["unpack_row_us"]
+            - out["result_from_candidates_us"]
+        )
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--reps", type=int, default=2000)
+    args = ap.parse_args(argv)
+    load0 = os.getloadavg()
+    one_run(20)  # numba's import and the kernel's load, the caches of the rigs
+    runs = [one_run(args.reps) for _ in range(args.runs)]
+    load1 = os.getloadavg()
+    print(f"command: python scripts/profile_choose.py --runs {args.runs} --reps {args.reps}")
+    print(f"load average {load0[0]:.2f} before, {load1[0]:.2f} after")
+    print("| part | median µs | lowest-highest run |")
+    print("|---|---|---|")
+    for key in runs[0]:
+        v = sorted(r[key] for r in runs)
+        print(f"| {key} | {statistics.median(v):.1f} | {v[0]:.1f}-{v[-1]:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
