@@ -204,3 +204,27 @@ def test_a_forked_batch_run_with_the_compiled_kernel_writes_the_same_poses(tmp_p
         drop = rows[0].index("time_ms")  # each frame's own time
         texts.append([r[:drop] + r[drop + 1 :] for r in rows])
     assert texts[0] == texts[1]
+
+
+def test_a_compiler_that_fails_falls_back_to_the_python_kernel_with_a_warning(monkeypatch):
+    """numba installed but unable to compile (a version clash, an unwritable cache that then fails):
+    one warning, and every closed form by the Python kernel, instead of every frame failing."""
+    from markercl.solver import _closed_numba
+
+    def broken(*args):
+        raise RuntimeError("no LLVM today")
+
+    monkeypatch.setattr(_closed_numba, "closed_forms", broken)
+    S._load_compiled.cache_clear()
+    try:
+        with pytest.warns(UserWarning, match="Python kernel"):
+            assert S._compiled() is None
+        rng = np.random.default_rng(2)
+        P = random_problems(rng, 1)
+        ga, gb = S.rig_floats(P.rig_a), S.rig_floats(P.rig_b)
+        got = S.closed_forms(P.rays_a.tolist(), P.rays_b.tolist(), ga, gb, *ARGS)
+        assert _identical(got[0], _python(P.rays_a[0].tolist(), P.rays_b[0].tolist(), ga, gb))
+    finally:
+        monkeypatch.undo()
+        S._load_compiled.cache_clear()
+    assert S._compiled() is not None

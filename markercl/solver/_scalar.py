@@ -493,6 +493,16 @@ def _load_compiled():
         from markercl.solver import _closed_numba
     except ImportError:
         return None
+    try:  # compiled (or loaded from numba's cache) here, once: a numba that cannot must not fail every frame
+        z6, z16 = np.zeros((1, 6)), np.zeros(16)
+        _closed_numba.closed_forms(z6, z6, z16, z16, 0.0, 0.0, 1, 0.0)
+    except Exception as exc:  # any failure of the compiler: the Python kernel, said once
+        import warnings
+
+        warnings.warn(
+            f"markercl: the compiled closed form is not available ({exc!r}); using the Python kernel", stacklevel=3
+        )
+        return None
     return _closed_numba
 
 
