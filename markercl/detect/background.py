@@ -19,6 +19,8 @@ __all__ = ["BACKGROUND_GAP_PX", "fit_background"]
 
 BACKGROUND_GAP_PX = 2  # the background ring lies this many pixels outside the centroid window
 
+_amax = np.maximum.reduce  # ndarray.max without its Python wrapper (the same reduction)
+
 
 def _robust_ring(Gb: np.ndarray, xa: int, ya: int, noise: float):
     """Ring sums ``(sum I, sum I x, sum I y, N)`` of the border of ``Gb`` with outliers dropped.
@@ -59,9 +61,9 @@ def _ring_cached(n: int, m: int):
 
 @functools.lru_cache(maxsize=1024)
 def _ring(n: int, m: int, xa: int, ya: int):
-    """Border mask of an ``(n, m)`` frame whose first pixel is at ``(xa, ya)``, the border pixels'
-    coordinates (in mask order), the normal matrix of a plane fit on them (nested lists) and its
-    inverse (``None`` if singular)."""
+    """Flat indices of the border of an ``(n, m)`` frame whose first pixel is at ``(xa, ya)`` (row-major
+    order), the border pixels' coordinates (in that order), the normal matrix of a plane fit on them
+    (nested lists) and its inverse (``None`` if singular)."""
     mask, xs0, ys0 = _ring_cached(n, m)
     xs, ys = xs0 + xa, ys0 + ya
     k = float(xs.size)
@@ -69,7 +71,9 @@ def _ring(n: int, m: int, xa: int, ya: int):
     sxx, syy, sxy = float(xs @ xs), float(ys @ ys), float(xs @ ys)
     basis = np.stack([np.ones_like(xs), xs, ys], axis=1)  # ring @ basis = (sum I, sum I x, sum I y) in one call
     N = [[k, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]]
-    return mask, basis, N, _inv3(N)
+    index = np.flatnonzero(mask)  # the border pixels' flat indices, in mask order (take is cheaper than a mask)
+    index.flags.writeable = False
+    return index, basis, N, _inv3(N)
 
 
 def fit_background(
@@ -94,12 +98,12 @@ def fit_background(
         constant), and the number of ring pixels used.
     """
     # the background ring: the border of the frame Gb, with its (cached) coordinates
-    rmask, basis, N, Ni = _ring(Gb.shape[0], Gb.shape[1], xa, ya)
-    ring = Gb[rmask]
+    ridx, basis, N, Ni = _ring(Gb.shape[0], Gb.shape[1], xa, ya)
+    ring = Gb.take(ridx)
     r0, r1, r2 = np.dot(ring, basis).tolist()  # ring sums of I, I x, I y
     # outliers on the ring (a hot pixel, the edge of another light): the brightest ring pixel against the
     # ring mean; beyond 5 noise sigmas (plus what the largest plausible slope explains) clip them
-    ring_max = float(ring.max())
+    ring_max = float(_amax(ring))
     if ring_max - r0 / N[0][0] > 5.0 * noise + 0.25 * (ring_max - level):
         got = _robust_ring(Gb, xa, ya, noise)
         if got is not None:
@@ -109,7 +113,12 @@ def fit_background(
     Ninv = None
     if model != "constant":
         if Ni is not None:
-            sol = tuple(Ni[k][0] * r0 + Ni[k][1] * r1 + Ni[k][2] * r2 for k in range(3))
+            n0, n1, n2 = Ni
+            sol = (
+                n0[0] * r0 + n0[1] * r1 + n0[2] * r2,
+                n1[0] * r0 + n1[1] * r1 + n1[2] * r2,
+                n2[0] * r0 + n2[1] * r1 + n2[2] * r2,
+            )
             use = model == "plane"
             if not use:  # chi-square of the slope against its noise: 9 = 3 sigma (2 dof: ~1 % false alarms)
                 a11, a12, a22 = Ni[1][1], Ni[1][2], Ni[2][2]

@@ -251,12 +251,11 @@ def _assemble(
     the rest rejected as ``too_many``), in full-image pixels (``(ox, oy)`` the view's origin), with the
     covariances inflated for saturated spots and spots cut by the border, and floored."""
     W, H = image_size
-    # order by flux, cap
-    kept = [(item, item[5], item[6], item[7]) for item in found]
-    kept.sort(key=lambda t: -t[0][0]["flux"])
-    for t in kept[config.max_blobs :]:
+    # order by flux (a stable sort: equal fluxes keep their order), cap
+    kept = sorted(found, key=lambda item: -item[0]["flux"])
+    for item in kept[config.max_blobs :]:
         rejected.append(
-            (t[0][0]["u"], t[0][0]["v"], "too_many", f"beyond the {config.max_blobs} brightest (max_blobs)")
+            (item[0]["u"], item[0]["v"], "too_many", f"beyond the {config.max_blobs} brightest (max_blobs)")
         )
     kept = kept[: config.max_blobs]
     rej_uv = np.array([(x[0] + ox, x[1] + oy) for x in rejected], dtype=np.float64).reshape(-1, 2)
@@ -265,17 +264,20 @@ def _assemble(
     if not kept:
         return Blobs.empty((W, H), stats, roi, rej_uv, rej_reason, color=color, rejected_detail=rej_detail)
     method = config.centroid
-    # one table, one array: u v flux peak background s_maj s_min angle saturated edge area bbox (and the covariances)
+    own_uv = method in ("weighted", "windowed")
+    # one table of floats (u v flux peak background s_maj s_min angle area, the covariances' 4 entries),
+    # one of integers (saturated at_edge bbox): two arrays, the fields their columns
     rows = []
-    covs = []
+    ints = []
     floor = config.min_sigma_px**2
-    for item, s_maj, s_min, ang in kept:
+    sat_scale = config.saturated_inflation
+    for item in kept:
         r = item[0]
-        u, v = (r["u"], r["v"]) if method in ("weighted", "windowed") else (item[3] if method == "binary" else item[4])
-        c = r["cov"]
+        u, v = (r["u"], r["v"]) if own_uv else (item[3] if method == "binary" else item[4])
+        c0, c1, c2 = r["cov"]
+        saturated, at_edge = r["saturated"], r["at_edge"]
         # saturated spots and spots cut by the image border: inflated; the floor for what the model does not know
-        scale = (config.saturated_inflation if r["saturated"] else 1.0) * (100.0 if r["at_edge"] else 1.0)
-        covs.append(((c[0] * scale + floor, c[1] * scale), (c[1] * scale, c[2] * scale + floor)))
+        scale = (sat_scale if saturated else 1.0) * (100.0 if at_edge else 1.0)
         rows.append(
             (
                 u + ox,
@@ -283,34 +285,32 @@ def _assemble(
                 r["flux"],
                 r["peak"],
                 r["background"],
-                s_maj,
-                s_min,
-                ang,
-                r["saturated"],
-                r["at_edge"],
-                item[1],
-                item[2][0] + ox,
-                item[2][1] + oy,
-                item[2][2] + ox,
-                item[2][3] + oy,
+                item[5],
+                item[6],
+                item[7],
+                c0 * scale + floor,
+                c1 * scale,
+                c1 * scale,
+                c2 * scale + floor,
             )
         )
+        x0, y0, x1, y1 = item[2]
+        ints.append((saturated, at_edge, item[1], x0 + ox, y0 + oy, x1 + ox, y1 + oy))
     T = np.array(rows, dtype=np.float64)
-    cov = np.array(covs, dtype=np.float64)
-    sat, edge = T[:, 8] > 0, T[:, 9] > 0
-    colour = np.array([t[0][0]["color"] for t in kept], dtype=np.float64) if color else None
+    I = np.array(ints, dtype=np.int64)
+    colour = np.array([item[0]["color"] for item in kept], dtype=np.float64) if color else None
     return Blobs(
         uv=T[:, 0:2],
-        cov=cov,
+        cov=T[:, 8:12].reshape(-1, 2, 2),
         flux=T[:, 2],
         peak=T[:, 3],
-        area=T[:, 10].astype(np.int64),
-        saturated=sat,
-        at_edge=edge,
+        area=I[:, 2],
+        saturated=I[:, 0] > 0,
+        at_edge=I[:, 1] > 0,
         sigma_px=T[:, 5:7],
         angle=T[:, 7],
         background=T[:, 4],
-        bbox=T[:, 11:15].astype(np.int64),
+        bbox=I[:, 3:7],
         color_bgr=colour,
         stats=stats,
         image_size=(W, H),

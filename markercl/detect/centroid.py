@@ -26,6 +26,8 @@ from markercl.detect.background import BACKGROUND_GAP_PX, fit_background
 from markercl.detect.moments import _moments, _powers, _psum
 from markercl.detect.stats import ImageStats
 
+_amax = np.maximum.reduce  # ndarray.max without its Python wrapper (the same reduction)
+
 WINDOWED_EVALUATIONS = 1
 # s_w^2 / spread^2 of the Gaussian window: a little wider than the matched window (1), for 5 % more
 # noise and four times less sampling (aliasing) bias on sharp spots (sigma 0.8 px: 0.002 px)
@@ -65,7 +67,7 @@ def _window_signal(P: np.ndarray, Pb: np.ndarray, di: int, dj: int, stats: Image
         return G, Gb, noise, shot, colour, float(P.max()), float(G.max())
     Gb = Pb.astype(np.float64)
     G = Gb[di : di + P.shape[0], dj : dj + P.shape[1]]  # the window inside the background frame (a view)
-    raw_max = float(P.max())
+    raw_max = float(_amax(P, None))
     return G, Gb, stats.noise, 1.0, None, raw_max, raw_max
 
 
@@ -404,11 +406,19 @@ def _windowed(
     for it in range(WINDOWED_EVALUATIONS + extra):
         # the window's exponent -e^T Sw^-1 e / 2 as a polynomial sum_{p,q} C[q][p] x^p y^q, evaluated on the
         # pixel grid by two small matrix products
-        C = [
-            [-0.5 * (A11 * cx * cx + 2.0 * A12 * cx * cy + A22 * cy * cy), A11 * cx + A12 * cy, -0.5 * A11],
-            [A22 * cy + A12 * cx, -A12, 0.0],
-            [-0.5 * A22, 0.0, 0.0],
-        ]
+        C = np.array(
+            (
+                -0.5 * (A11 * cx * cx + 2.0 * A12 * cx * cy + A22 * cy * cy),
+                A11 * cx + A12 * cy,
+                -0.5 * A11,
+                A22 * cy + A12 * cx,
+                -A12,
+                0.0,
+                -0.5 * A22,
+                0.0,
+                0.0,
+            )
+        ).reshape(3, 3)
         W = np.exp(np.dot(np.dot(PyT, C), Px))
         w00, w10, w01, w20, w11, w02 = _moments(S * W, xa, ya)
         if not w00 > 0:

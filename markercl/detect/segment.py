@@ -134,7 +134,7 @@ def _component(
     patch = seg[top : top + hgt, left : left + w]
     if background is None and st.shape[0] == 2:
         # the window's only component: no other pixel of its box is above the threshold, its box's peak is its own
-        mine, pk_raw = None, float(patch.max())
+        mine, pk_raw = None, float(np.maximum.reduce(patch, None))
     else:  # its own peak: the box may hold another light's pixels
         mine = lab[top : top + hgt, left : left + w] == f
         pk_raw = float(patch[mine].max())

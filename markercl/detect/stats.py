@@ -53,22 +53,30 @@ def _full_scale(image: np.ndarray, config: DetectorConfig, image_max: float) -> 
     return 1.0
 
 
-def _hist_quantile(hist, total: float, p: float, first_half_width: bool = False) -> float:
-    """The ``p`` quantile of integer data from their histogram (a list, bin ``i`` = value ``i``),
-    each level spread uniformly over its width ``[i - 1/2, i + 1/2]`` so that quantiles are continuous
-    (no half-level steps at 8 bits). ``first_half_width``: bin 0 covers ``[0, 1/2]`` (absolute values).
+HIST_CHUNK = 32  # bins converted to Python numbers at a time by the quantile scan
 
-    Scans from the low end and stops at the quantile (backgrounds and noise are low values).
+
+def _hist_quantile(hist, total: float, p: float, first_half_width: bool = False) -> float:
+    """The ``p`` quantile of integer data from their histogram (a 1-D array or a list, bin ``i`` = value
+    ``i``), each level spread uniformly over its width ``[i - 1/2, i + 1/2]`` so that quantiles are
+    continuous (no half-level steps at 8 bits). ``first_half_width``: bin 0 covers ``[0, 1/2]`` (absolute
+    values).
+
+    Scans from the low end and stops at the quantile (backgrounds and noise are low values), converting
+    ``HIST_CHUNK`` bins to Python numbers at a time (most of a 256-bin histogram is never read).
     """
     target = p * total
     acc = 0.0
-    for i, h in enumerate(hist):
-        if acc + h >= target and h > 0:
-            if i == 0 and first_half_width:
-                return 0.5 * (target - acc) / h
-            return i - 0.5 + (target - acc) / h
-        acc += h
-    return float(len(hist) - 1)
+    n = len(hist)
+    for c0 in range(0, n, HIST_CHUNK):
+        chunk = hist[c0 : c0 + HIST_CHUNK]
+        for i, h in enumerate(chunk.tolist() if isinstance(chunk, np.ndarray) else chunk, c0):
+            if acc + h >= target and h > 0:
+                if i == 0 and first_half_width:
+                    return 0.5 * (target - acc) / h
+                return i - 0.5 + (target - acc) / h
+            acc += h
+    return float(n - 1)
 
 
 def _median_level(values: np.ndarray, integer: bool) -> float:
@@ -79,9 +87,9 @@ def _median_level(values: np.ndarray, integer: bool) -> float:
         if values.dtype == np.uint8:
             import cv2
 
-            hist = cv2.calcHist([values], [0], None, [256], [0, 256]).reshape(-1).tolist()
+            hist = cv2.calcHist([values], [0], None, [256], [0, 256]).reshape(-1)
         else:
-            hist = np.bincount(values.reshape(-1).astype(np.int64, copy=False)).tolist()
+            hist = np.bincount(values.reshape(-1).astype(np.int64, copy=False))
         return _hist_quantile(hist, float(values.size), 0.5)
     return float(np.median(values.reshape(-1)))
 
@@ -97,9 +105,9 @@ def _diff_noise(a: np.ndarray, b: np.ndarray, integer: bool) -> float:
         if a.dtype == np.uint8:
             import cv2
 
-            hist = cv2.calcHist([cv2.absdiff(a, b)], [0], None, [256], [0, 256]).reshape(-1).tolist()
+            hist = cv2.calcHist([cv2.absdiff(a, b)], [0], None, [256], [0, 256]).reshape(-1)
         else:
-            hist = np.bincount(np.abs(a.astype(np.int32) - b.astype(np.int32)).reshape(-1)).tolist()
+            hist = np.bincount(np.abs(a.astype(np.int32) - b.astype(np.int32)).reshape(-1))
         med = _hist_quantile(hist, float(a.size), 0.5, first_half_width=True)
     else:
         med = float(np.median(np.abs(a.astype(np.float64) - b).reshape(-1)))

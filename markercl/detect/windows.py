@@ -136,10 +136,10 @@ def _bright_bands(image: np.ndarray, config: DetectorConfig) -> tuple[ImageStats
         band_max = flat[:Hf].max(axis=1).reshape(Hf // k, k).max(axis=1)
     if Hf < H:
         band_max = np.append(band_max, flat[Hf:].max())
-    levels = band_max.tolist()
-    stats = image_statistics(image, config, image_max=float(max(levels)))
-    thr = stats.threshold
-    return stats, [i for i, v in enumerate(levels) if v > thr], flat
+    stats = image_statistics(image, config, image_max=float(np.maximum.reduce(band_max)))
+    # the bright bands by one comparison, in float64 (a numpy scalar: a float32 image's levels are not
+    # compared in float32, NEP 50), as exact as Python's comparison of the levels with the threshold
+    return stats, np.flatnonzero(band_max > np.float64(stats.threshold)).tolist(), flat
 
 
 def _many_bands(
