@@ -114,6 +114,23 @@ def _diff_noise(a: np.ndarray, b: np.ndarray, integer: bool) -> float:
     return med / (0.674490 * math.sqrt(2.0))
 
 
+def _grey_u8_levels(sub: np.ndarray, nbr: np.ndarray, far_a: np.ndarray, far_b: np.ndarray) -> tuple[float, float]:
+    """``(background, noise)`` of a grey ``uint8`` sample: ``_median_level(sub)`` and the larger
+    :func:`_diff_noise` of the neighbours ``(sub, nbr)`` and of the pixels ``(far_a, far_b)`` apart, the
+    same operations in the same order without their checks and calls (the statistics of every frame;
+    ``tests/test_detect_blobs.py`` holds them equal bit for bit)."""
+    import cv2
+
+    sigma = 0.674490 * math.sqrt(2.0)
+    hist = cv2.calcHist([sub], [0], None, [256], [0, 256]).reshape(-1)
+    bg = _hist_quantile(hist, float(sub.size), 0.5) if sub.size else 0.0
+    hist = cv2.calcHist([cv2.absdiff(sub, nbr)], [0], None, [256], [0, 256]).reshape(-1)
+    near = _hist_quantile(hist, float(sub.size), 0.5, first_half_width=True) / sigma
+    hist = cv2.calcHist([cv2.absdiff(far_a, far_b)], [0], None, [256], [0, 256]).reshape(-1)
+    far = _hist_quantile(hist, float(far_a.size), 0.5, first_half_width=True) / sigma
+    return bg, max(near, far)
+
+
 def _value_grid(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float] | None:
     """``(base, unit)`` when the sampled ``rows`` hold only values ``base + k unit`` (integer ``k``) with a
     unit coarser than one level of the data type: 16-bit files of 8-bit data (``x 257``, ``<< 8``) or of
@@ -212,6 +229,8 @@ def image_statistics(
             for c in range(image.shape[2])
         )
         noise = max(noise_ch)
+    elif image.dtype == np.uint8:  # the common frame: the same as below, in fewer calls
+        bg, noise = _grey_u8_levels(sub, nbr, far_a, far_b)
     else:
         bg = _median_level(sub, integer)
         noise = max(_diff_noise(sub, nbr, integer), _diff_noise(far_a, far_b, integer))

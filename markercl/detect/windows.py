@@ -139,7 +139,7 @@ def _bright_bands(image: np.ndarray, config: DetectorConfig) -> tuple[ImageStats
     stats = image_statistics(image, config, image_max=float(np.maximum.reduce(band_max)))
     # the bright bands by one comparison, in float64 (a numpy scalar: a float32 image's levels are not
     # compared in float32, NEP 50), as exact as Python's comparison of the levels with the threshold
-    return stats, np.flatnonzero(band_max > np.float64(stats.threshold)).tolist(), flat
+    return stats, (band_max > np.float64(stats.threshold)).nonzero()[0].tolist(), flat
 
 
 def _many_bands(
@@ -234,7 +234,7 @@ def _band_windows(flat: np.ndarray, bands: list, thr: float, k: int, C: int) -> 
         col = flat[y0:y1].max(axis=0)
         if C > 1:
             col = col.reshape(-1, C).max(axis=1)
-        cols = np.flatnonzero(col > thr).tolist()
+        cols = (col > thr).nonzero()[0].tolist()
         if not cols:
             continue
         rows = (b1 - b0 - 1) * k + 2  # the bright pixels span at least this many rows of the bands
