@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from markercl.detect.background import BACKGROUND_GAP_PX, fit_background
-from markercl.detect.moments import _moments, _powers, _psum
+from markercl.detect.moments import _moments, _powers, _powers_t, _psum
 from markercl.detect.stats import ImageStats
 
 _amax = np.maximum.reduce  # ndarray.max without its Python wrapper (the same reduction)
@@ -34,11 +34,14 @@ WINDOWED_EVALUATIONS = 1
 WINDOW_SPREAD = 1.5
 
 
-def _window_signal(P: np.ndarray, Pb: np.ndarray, di: int, dj: int, stats: ImageStats):
-    """The signal to centroid in the window ``P`` and in the background frame ``Pb`` around it.
+def _window_signal(
+    view: np.ndarray, i0: int, i1: int, j0: int, j1: int, bi0: int, bi1: int, bj0: int, bj1: int, stats: ImageStats
+):
+    """The signal to centroid in the window ``P = view[i0:i1, j0:j1]`` and in the background frame
+    ``Pb = view[bi0:bi1, bj0:bj1]`` around it (``Pb`` holds ``P``).
 
-    ``P`` is ``Pb[di : di + n, dj : dj + m]``. Grey: the values as float64
-    (``G`` a view into ``Gb``). Colour: each channel's background-subtracted
+    Grey: the values as float64 (``G`` a view into ``Gb``; the window's largest raw value is ``G``'s,
+    converted exactly). Colour: each channel's background-subtracted
     flux in the window gives the blob's colour, and the channels are mixed
     with the weights ``w = colour / |colour|^2`` (``w . colour = 1``: the
     matched combination for that LED, in units of its strongest channel).
@@ -49,7 +52,8 @@ def _window_signal(P: np.ndarray, Pb: np.ndarray, di: int, dj: int, stats: Image
         ``sum w^2 colour``, the colour (``None`` for grey), the largest raw
         value in the window (for saturation) and the largest of ``G``.
     """
-    if P.ndim == 3:
+    if view.ndim == 3:
+        P, Pb = view[i0:i1, j0:j1], view[bi0:bi1, bj0:bj1]
         n, m = P.shape[:2]
         Pbf = Pb.astype(np.float64)
         ring_c = Pbf.sum(axis=(0, 1)) - Pbf[1:-1, 1:-1].sum(axis=(0, 1))
@@ -65,9 +69,9 @@ def _window_signal(P: np.ndarray, Pb: np.ndarray, di: int, dj: int, stats: Image
         noise = float(np.sqrt((w * w * nch * nch).sum()))
         shot = float((w * w * colour).sum())
         return G, Gb, noise, shot, colour, float(P.max()), float(G.max())
-    Gb = Pb.astype(np.float64)
-    G = Gb[di : di + P.shape[0], dj : dj + P.shape[1]]  # the window inside the background frame (a view)
-    raw_max = float(_amax(P, None))
+    Gb = view[bi0:bi1, bj0:bj1].astype(np.float64)
+    G = Gb[i0 - bi0 : i1 - bi0, j0 - bj0 : j1 - bj0]  # the window inside the background frame (a view)
+    raw_max = float(_amax(G, None))
     return G, Gb, stats.noise, 1.0, None, raw_max, raw_max
 
 
@@ -114,9 +118,7 @@ def _measure_one(
     at_edge = n != 2 * h + 1 or m != 2 * h + 1
     xa, xb, ya, yb = j0 - cj, j1 - 1 - cj, i0 - ci, i1 - 1 - ci  # window, centre coordinates
     bxa, bya = bj0 - cj, bi0 - ci  # background frame
-    G, Gb, noise, shot, colour, raw_max, g_max = _window_signal(
-        view[i0:i1, j0:j1], view[bi0:bi1, bj0:bj1], i0 - bi0, j0 - bj0, stats
-    )
+    G, Gb, noise, shot, colour, raw_max, g_max = _window_signal(view, i0, i1, j0, j1, bi0, bi1, bj0, bj1, stats)
     saturated = raw_max >= stats.saturation_level
     M00, M10, M01, M20, M11, M02 = _moments(G, xa, ya)
     X0, X1, X2, X3 = _psum(xa, xb)  # geometric sums over the window: sum x^p y^q = X[p] Y[q]
@@ -402,7 +404,7 @@ def _windowed(
     f = (1.0 + WINDOW_SPREAD) / WINDOW_SPREAD
     cx, cy = xc, yc
     n, m = S.shape
-    Px, PyT = _powers(xa, m), _powers(ya, n).T
+    Px, PyT = _powers(xa, m), _powers_t(ya, n)
     for it in range(WINDOWED_EVALUATIONS + extra):
         # the window's exponent -e^T Sw^-1 e / 2 as a polynomial sum_{p,q} C[q][p] x^p y^q, evaluated on the
         # pixel grid by two small matrix products

@@ -54,9 +54,16 @@ def _powers(a: int, n: int) -> np.ndarray:
     return p
 
 
+@functools.lru_cache(maxsize=1024)
+def _powers_t(a: int, n: int) -> np.ndarray:
+    """``(n, 3)``: :func:`_powers` transposed (the same view a ``.T`` gives, cached: one numpy call less per
+    use, the same memory layout for the matrix products)."""
+    return _powers(a, n).T
+
+
 def _moments(img: np.ndarray, xa: int, ya: int) -> tuple:
     """``sum I``, ``sum I x``, ``sum I y``, ``sum I x^2``, ``sum I x y``, ``sum I y^2`` of a float64 window
     whose first pixel has coordinates ``(xa, ya)``: two small matrix products ``[1 y y^2] I [1 x x^2]^T``."""
     n, m = img.shape
-    M = np.dot(np.dot(_powers(ya, n), img), _powers(xa, m).T).tolist()  # M[q][p] = sum I x^p y^q
+    M = np.dot(np.dot(_powers(ya, n), img), _powers_t(xa, m)).tolist()  # M[q][p] = sum I x^p y^q
     return M[0][0], M[0][1], M[1][0], M[0][2], M[1][1], M[2][0]
