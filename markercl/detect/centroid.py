@@ -410,17 +410,11 @@ def _windowed(
         # pixel grid by two small matrix products
         C = np.array(
             (
-                -0.5 * (A11 * cx * cx + 2.0 * A12 * cx * cy + A22 * cy * cy),
-                A11 * cx + A12 * cy,
-                -0.5 * A11,
-                A22 * cy + A12 * cx,
-                -A12,
-                0.0,
-                -0.5 * A22,
-                0.0,
-                0.0,
+                (-0.5 * (A11 * cx * cx + 2.0 * A12 * cx * cy + A22 * cy * cy), A11 * cx + A12 * cy, -0.5 * A11),
+                (A22 * cy + A12 * cx, -A12, 0.0),
+                (-0.5 * A22, 0.0, 0.0),
             )
-        ).reshape(3, 3)
+        )
         W = np.exp(np.dot(np.dot(PyT, C), Px))
         w00, w10, w01, w20, w11, w02 = _moments(S * W, xa, ya)
         if not w00 > 0:
