@@ -126,3 +126,13 @@ def test_bright_bands_compare_float32_levels_in_float64():
     # and a level at the threshold is not above it
     _, bands, _ = _bright_bands(img, DetectorConfig(threshold=0.5))
     assert bands == []
+
+
+def test_config_limits_kept_per_configuration_object():
+    from markercl.detect.blobs import _config_limits
+    from markercl.detect.limits import config_limits
+
+    a, b = DetectorConfig(), DetectorConfig(max_extent_px=17, max_area=90)
+    for cfg in (a, b, a, a, b, DetectorConfig(max_extent_px=18)):
+        assert _config_limits(cfg) == config_limits(cfg)
+    assert _config_limits(b).max_extent_px == 17 and _config_limits(a).max_extent_px != 17

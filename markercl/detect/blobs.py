@@ -90,6 +90,20 @@ JPEG_MCU_PX = 16  # a JPEG's minimum coded unit with 4:2:0 chroma: how far from 
 _GATHER_BANDS_FRACTION = _windows.GATHER_BANDS_FRACTION
 
 
+_LAST_LIMITS: tuple = (None, None)  # (configuration, its limits): the last configuration detect_blobs saw
+
+
+def _config_limits(config: DetectorConfig) -> ImageLimits:
+    """:func:`~markercl.detect.limits.config_limits` of ``config``, kept for the last configuration object
+    (a frozen one: its limits cannot change; checked by identity, not by hashing its forty fields; one
+    tuple, rebound whole, so that threads detecting with different configurations never mix them up)."""
+    global _LAST_LIMITS
+    last = _LAST_LIMITS
+    if last[0] is not config:
+        last = _LAST_LIMITS = (config, config_limits(config))
+    return last[1]
+
+
 def _many_bands(bands: list, image: np.ndarray, config: DetectorConfig) -> bool:
     """More than ``_GATHER_BANDS_FRACTION`` of the bands are bright (a bright scene, big lights)."""
     return _windows._many_bands(bands, image, config, _GATHER_BANDS_FRACTION)
@@ -145,7 +159,7 @@ def detect_blobs(
         gain=0.0 if not config.full_well_e else stats.full_scale / float(config.full_well_e),
         found=[],
         rejected=rejected,
-        limits=limits if limits is not None else config_limits(config),
+        limits=limits if limits is not None else _config_limits(config),
     )
     if _many_bands(bands, view, config):  # a bright scene, big lights: windows from groups of bright blocks
         windows = _block_windows(view, thr, k)
