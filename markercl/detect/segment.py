@@ -72,11 +72,12 @@ def _segment_window(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, owner: tuple 
     if seg.dtype == np.float64:
         seg = seg.astype(np.float32)
     ncomp, lab, st, cen = cv2.connectedComponentsWithStats(cv2.compare(seg, ctx.thr, cv2.CMP_GT), connectivity=8)
+    st, cen = st.tolist(), cen.tolist()  # Python numbers for the per-component steps (two calls per window)
     t_rel = ctx.thr - ctx.stats.background
     for f in range(1, ncomp):
         if owner is not None:
             glab, g, gr0, gc0 = owner
-            left, top, w = int(st[f, 0]), int(st[f, 1]), int(st[f, 2])
+            left, top, w = st[f][0], st[f][1], st[f][2]
             jj = int(np.argmax(lab[top, left : left + w] == f))
             if glab[(y0 + top) // k - gr0, (x0 + left + jj) // k - gc0] != g:
                 continue
@@ -87,8 +88,8 @@ def _component(
     ctx: _Ctx,
     seg: np.ndarray,
     lab: np.ndarray,
-    st: np.ndarray,
-    cen: np.ndarray,
+    st: list,
+    cen: list,
     f: int,
     y0: int,
     x0: int,
@@ -101,8 +102,10 @@ def _component(
     """Filter and measure component ``f`` of a labelled window at ``(y0, x0)``; append to ``ctx``.
 
     ``seg`` is the window's (grey or channel-maximum, or high-passed) image
-    the component was thresholded on, ``t_rel`` that threshold above the
-    background. A component too large or too wide to be an LED spot (beyond
+    the component was thresholded on, ``lab``, ``st``, ``cen`` its labels and
+    the labelling's statistics and centroids (``cv2.connectedComponentsWithStats``'s,
+    the last two as lists), ``t_rel`` that threshold above the background.
+    A component too large or too wide to be an LED spot (beyond
     ``ctx.limits``) is rejected and, if ``sharp_search``, searched for
     sharp spots on it (:func:`_sharp_spots`); so is one wider than a compact
     spot (a lamp), which stays a candidate unless sharp spots are found on an
@@ -115,8 +118,8 @@ def _component(
     then not taken for a fragment of a compact blob for being faint).
     """
     config, lim = ctx.config, ctx.limits
-    left, top, w, hgt, area = st[f].tolist()
-    bu, bv = cen[f].tolist()
+    left, top, w, hgt, area = st[f]
+    bu, bv = cen[f]
     bu, bv = x0 + bu, y0 + bv
     box = (y0 + top, y0 + top + hgt, x0 + left, x0 + left + w)
     comp = (lab, f, top, left, hgt, w, y0, x0)
@@ -132,7 +135,7 @@ def _component(
             _sharp_spots(ctx, *box)
         return
     patch = seg[top : top + hgt, left : left + w]
-    if background is None and st.shape[0] == 2:
+    if background is None and len(st) == 2:
         # the window's only component: no other pixel of its box is above the threshold, its box's peak is its own
         mine, pk_raw = None, float(np.maximum.reduce(patch, None))
     else:  # its own peak: the box may hold another light's pixels
@@ -463,6 +466,7 @@ def _sharp_spots(
     mask = ((D > cfg.k_sigma * local) & (D > t_abs)).astype(np.uint8)
     mask[: m - 1, :] = 0  # the frame's margin only carries the blur's edge effects
     ncomp, lab, st, cen = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    st, cen = st.tolist(), cen.tolist()
     t_rel = max(cfg.k_sigma * stats.noise, t_abs, 1e-12 * stats.full_scale)
     if parent is not None and parent["saturated"] and ncomp > 1:
         # the parent's plateau: the largest connected set of clipped pixels in the rectangle
