@@ -14,10 +14,18 @@ the parts' own costs, to see which matter):
 * the rest: the whole detection minus the band pass and the two measurements (windows,
   segmentation and filters, the assembled result).
 
+With ``--bench-start`` the stages are timed inside whole ``detect_blobs`` calls instead, each
+call from the bench's start (8 MB of other data read, then the frame; the threshold pass timed
+from the same start), by timers wrapped round the stages' functions (a few tenths of a
+microsecond each): the band pass (``_bright_bands``) and within it the statistics, the windows,
+each LED's segmentation (``_segment_window``: labelling, measurement, filters) and within it its
+measurement (``_measure_one``), the fragments' merge and the assembled result. Where the time goes
+in the bench, where the code and data of each call are no longer in the cache.
+
 Each figure is the median over ``--runs`` runs of the per-run medians, with the lowest and
 highest run. Usage::
 
-    python scripts/profile_detect.py [--runs 5] [--reps 2000]
+    python scripts/profile_detect.py [--runs 5] [--reps 2000] [--bench-start]
 """
 
 from __future__ import annotations
@@ -84,18 +92,95 @@ def one_run(reps: int) -> dict[str, float]:
     return out
 
 
+def bench_start_run(reps: int) -> dict[str, float]:
+    """The stages of ``reps`` detections of the two-LED frame, each from the bench's start (medians, µs)."""
+    import bench_detect
+    import cv2
+
+    from markercl.detect import DetectorConfig, blobs, detect_blobs, segment, windows
+
+    clean, _, _ = bench_detect._frames()
+    cfg = DetectorConfig()
+    evict = np.ones(32 << 20, dtype=np.uint8)
+    spent: dict[str, list[float]] = {}
+
+    def timed(module, name, key):
+        f = getattr(module, name)
+
+        def wrapper(*a, **kw):
+            n0 = len(spent.get("measurement", ()))
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **kw)
+            finally:
+                spent.setdefault(key, []).append(time.perf_counter() - t0)
+                if key == "led":  # the measurements (one, or two when re-centred) made inside this LED's
+                    spent.setdefault("led_measurement", []).append(sum(spent.get("measurement", [])[n0:]))
+
+        return f, wrapper
+
+    stages = [
+        (blobs, "_bright_bands", "band_pass"),
+        (windows, "image_statistics", "statistics"),
+        (blobs, "_band_windows", "windows"),
+        (blobs, "_segment_window", "led"),
+        (segment, "_measure_one", "measurement"),
+        (blobs, "_merge_fragments", "merge"),
+        (blobs, "_assemble", "assemble"),
+    ]
+    saved = []
+    for module, name, key in stages:
+        f, wrapper = timed(module, name, key)
+        saved.append((module, name, f))
+        setattr(module, name, wrapper)
+    rows: dict[str, list[float]] = {}
+    try:
+        for i in range(20 + reps):
+            evict[: 8 << 20].max()
+            clean.max()
+            t0 = time.perf_counter()
+            cv2.threshold(clean, 20, 255, cv2.THRESH_BINARY)
+            t_thr = time.perf_counter() - t0
+            evict[: 8 << 20].max()
+            clean.max()
+            spent.clear()
+            t0 = time.perf_counter()
+            detect_blobs(clean, cfg)
+            t_det = time.perf_counter() - t0
+            if i < 20 or len(spent.get("led", ())) != 2:
+                continue
+            row = {"threshold_us": t_thr, "detect_us": t_det}
+            row["band_maxima_us"] = spent["band_pass"][0] - spent["statistics"][0]
+            row["statistics_us"] = spent["statistics"][0]
+            row["windows_us"] = spent["windows"][0]
+            for k in range(2):
+                row[f"led{k + 1}_us"] = spent["led"][k]
+                row[f"led{k + 1}_measurement_us"] = spent["led_measurement"][k]
+            row["merge_us"] = sum(spent.get("merge", [0.0]))
+            row["assemble_us"] = spent["assemble"][0]
+            for key, v in row.items():
+                rows.setdefault(key, []).append(v)
+    finally:
+        for module, name, f in saved:
+            setattr(module, name, f)
+    return {key: 1e6 * statistics.median(v) for key, v in rows.items()}
+
+
 def main(argv=None) -> int:
     import cv2
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--reps", type=int, default=2000)
+    ap.add_argument("--bench-start", action="store_true", help="stages inside detections from the bench's start")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     load0 = os.getloadavg()
-    runs = [one_run(args.reps) for _ in range(args.runs)]
+    run = bench_start_run if args.bench_start else one_run
+    runs = [run(args.reps) for _ in range(args.runs)]
     load1 = os.getloadavg()
-    print(f"command: python scripts/profile_detect.py --runs {args.runs} --reps {args.reps}")
+    flag = " --bench-start" if args.bench_start else ""
+    print(f"command: python scripts/profile_detect.py --runs {args.runs} --reps {args.reps}{flag}")
     print(f"load average {load0[0]:.2f} before, {load1[0]:.2f} after")
     print("| part | median µs | lowest-highest run |")
     print("|---|---|---|")
