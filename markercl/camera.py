@@ -26,6 +26,7 @@ distortion is monotonic) come back as NaN rays, never as a wrong ray.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -57,11 +58,21 @@ def _cv_undistort(uv: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray
     OpenCV 5 takes ``criteria`` in ``undistortPoints`` (and dropped
     ``undistortPointsIter``); OpenCV 4 needs ``undistortPointsIter`` for it.
     """
+    undistort_iter = _cv_undistort_iter()
+    if undistort_iter is not None:
+        return undistort_iter(uv, K, dist, None, None, _CV_CRITERIA)
     import cv2
 
-    if hasattr(cv2, "undistortPointsIter"):
-        return cv2.undistortPointsIter(uv, K, dist, None, None, _CV_CRITERIA)
     return cv2.undistortPoints(uv, K, dist, criteria=_CV_CRITERIA)
+
+
+@functools.cache
+def _cv_undistort_iter():
+    """OpenCV 4's ``cv2.undistortPointsIter``, or None (OpenCV 5): looked up once, since ``hasattr`` on
+    the ``cv2`` module costs about 2 microseconds (a tenth of the undistortion of two LEDs)."""
+    import cv2
+
+    return getattr(cv2, "undistortPointsIter", None)
 
 
 def _radtan_coeffs(dist: np.ndarray) -> np.ndarray:
