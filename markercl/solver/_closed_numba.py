@@ -25,8 +25,6 @@ import math
 import numpy as np
 from numba import njit
 
-from markercl.solver.closedform import ACCEPT_TOL, FLOOR_TOL, MIN_ITER, NEWTON_FIRST, NEWTON_NEXT
-
 # no fastmath: the arithmetic is _scalar's, rounding for rounding
 _JIT = {"cache": True, "error_model": "python", "nogil": True}
 
@@ -149,15 +147,15 @@ def _distance_newton(l, c, cot, u, S, d, d_L, d_R, steps):
 
 
 @njit(**_JIT)
-def _distance(c, l_prev, cot, L, R, u, S, d, d_L, d_R, collinear, root, first):
+def _distance(c, l_prev, cot, L, R, u, S, d, d_L, d_R, collinear, root, first, n_first, n_next):
     """``(l, l_err)``; ``l_err`` NaN where the Python kernel gives None (a collinear rig)."""
     if collinear:
         lb, ls = _distance_roots(c, cot, L, R, u, S, d, d_L, d_R, collinear)
         return (lb if root == 0 else ls), nan
     if first:
         lb, ls = _distance_roots(c, cot, L, R, u, S, d, d_L, d_R, collinear)
-        return _distance_newton(lb if root == 0 else ls, c, cot, u, S, d, d_L, d_R, NEWTON_FIRST)
-    return _distance_newton(l_prev, c, cot, u, S, d, d_L, d_R, NEWTON_NEXT)
+        return _distance_newton(lb if root == 0 else ls, c, cot, u, S, d, d_L, d_R, n_first)
+    return _distance_newton(l_prev, c, cot, u, S, d, d_L, d_R, n_next)
 
 
 @njit(**_JIT)
@@ -206,12 +204,14 @@ def _plane_step(p, q, Cp, gA, gB, root):
 
 
 @njit(**_JIT)
-def _vector_step(c, l_prev, a1, a2, cot, ku, kS, gA, gB, root, first):
+def _vector_step(c, l_prev, a1, a2, cot, ku, kS, gA, gB, root, first, n_first, n_next):
     LA = (gA[0], gA[1], gA[2])
     RA = (gA[3], gA[4], gA[5])
     uA = (gA[6], gA[7], gA[8])
     SA = (gA[9], gA[10], gA[11])
-    l, l_err = _distance(c, l_prev, cot, LA, RA, uA, SA, gA[12], gA[13], gA[14], gA[15] != 0.0, root, first)
+    l, l_err = _distance(
+        c, l_prev, cot, LA, RA, uA, SA, gA[12], gA[13], gA[14], gA[15] != 0.0, root, first, n_first, n_next
+    )
     t = (l * c[0], l * c[1], l * c[2])
     v1 = _unit((LA[0] - t[0], LA[1] - t[1], LA[2] - t[2]))
     v2 = _unit((RA[0] - t[0], RA[1] - t[1], RA[2] - t[2]))
@@ -248,7 +248,7 @@ def _vector_step(c, l_prev, a1, a2, cot, ku, kS, gA, gB, root, first):
 
 
 @njit(**_JIT)
-def _exact_root(root, l0, c0, a1, a2, gA, gB, plane, Cp, ku, kS, Eb, cot, max_iter, tol, out, o):
+def _exact_root(root, l0, c0, a1, a2, gA, gB, plane, Cp, ku, kS, Eb, cot, max_iter, tol, consts, out, o):
     """One root of the exact core, written into ``out[o : o + CAND]`` (candidate layout, no score yet).
 
     Returns ``(state, c)``: state 0 no start (``None`` in Python), 1 not converged (``(False, ...)``),
@@ -263,7 +263,9 @@ def _exact_root(root, l0, c0, a1, a2, gA, gB, plane, Cp, ku, kS, Eb, cot, max_it
         P0, Q0 = gB[14] + 0.0 * g, gB[13] + 0.0 * g
         nrm = _msqrt(P0 * P0 + Q0 * Q0 + 2.0 * g * P0 * Q0)
         p, q = P0 / nrm, Q0 / nrm
-    tol2, floor2, acc2 = tol * tol, FLOOR_TOL * FLOOR_TOL, ACCEPT_TOL * ACCEPT_TOL
+    accept_tol, floor_tol = consts[0], consts[1]
+    min_iter, n_first, n_next = int(consts[2]), int(consts[3]), int(consts[4])
+    tol2, floor2, acc2 = tol * tol, floor_tol * floor_tol, accept_tol * accept_tol
     l = nan
     prev = nan
     first_fail = False
@@ -275,10 +277,10 @@ def _exact_root(root, l0, c0, a1, a2, gA, gB, plane, Cp, ku, kS, Eb, cot, max_it
         if plane:
             l, p, q, delta = _plane_step(p, q, Cp, gA, gB, root)
         else:
-            l, c, delta, l_err = _vector_step(c, l, a1, a2, cot, ku, kS, gA, gB, root, it == 1)
+            l, c, delta, l_err = _vector_step(c, l, a1, a2, cot, ku, kS, gA, gB, root, it == 1, n_first, n_next)
         if it == 1 and not plane and gA[15] == 0.0:  # an offset rig's first Newton solve
             first_fail = l_err > 1e-10
-        if it < MIN_ITER:
+        if it < min_iter:
             prev = delta
             continue
         rate = _div(delta, prev)
@@ -302,7 +304,9 @@ def _exact_root(root, l0, c0, a1, a2, gA, gB, plane, Cp, ku, kS, Eb, cot, max_it
     uA = (gA[6], gA[7], gA[8])
     SA = (gA[9], gA[10], gA[11])
     collinear = gA[15] != 0.0
-    ld, lerr = _distance(c, l_fin, cot, LA, RA, uA, SA, gA[12], gA[13], gA[14], collinear, root, collinear)
+    ld, lerr = _distance(
+        c, l_fin, cot, LA, RA, uA, SA, gA[12], gA[13], gA[14], collinear, root, collinear, n_first, n_next
+    )
     t = (ld * c[0], ld * c[1], ld * c[2])
     v1 = _unit((LA[0] - t[0], LA[1] - t[1], LA[2] - t[2]))
     v2 = _unit((RA[0] - t[0], RA[1] - t[1], RA[2] - t[2]))
@@ -364,7 +368,7 @@ def _ray(r, k):
 
 
 @njit(**_JIT)
-def _row(ra, rb, gA, gB, min_separation, max_beta, max_iter, tol, out):
+def _row(ra, rb, gA, gB, min_separation, max_beta, max_iter, tol, consts, out):
     """One row of :func:`closed_forms` into ``out`` (``ROW`` values)."""
     a1, fa1 = _ray(ra, 0)
     a2, fa2 = _ray(ra, 1)
@@ -414,7 +418,7 @@ def _row(ra, rb, gA, gB, min_separation, max_beta, max_iter, tol, out):
     for root in range(2):
         o = o0 if root == 0 else o1
         l0 = lb0 if root == 0 else ls0
-        state, c = _exact_root(root, l0, c0, a1, a2, gA, gB, plane, Cp, ku, kS, Eb, cot, max_iter, tol, out, o)
+        state, c = _exact_root(root, l0, c0, a1, a2, gA, gB, plane, Cp, ku, kS, Eb, cot, max_iter, tol, consts, out, o)
         if state != 2:  # EMPTY: no start, not converged, or the final distance failed
             _clear(out, o)
             continue
@@ -492,11 +496,15 @@ def closed_forms(
     max_beta: float,
     max_iter: int,
     tol: float,
+    consts: np.ndarray,
 ) -> np.ndarray:
     """The exact closed form of each row: ``rays_a``, ``rays_b`` ``(n, 6)`` (two rays per row),
-    ``geo_a``, ``geo_b`` ``(GEO,)`` the rigs; returns ``(n, ROW)``."""
+    ``geo_a``, ``geo_b`` ``(GEO,)`` the rigs, ``consts`` the iteration's constants of
+    :mod:`markercl.solver.closedform` (``ACCEPT_TOL, FLOOR_TOL, MIN_ITER, NEWTON_FIRST, NEWTON_NEXT``:
+    passed, not read as globals, which numba would compile in and its cache keep after they change);
+    returns ``(n, ROW)``."""
     n = rays_a.shape[0]
     out = np.empty((n, ROW))
     for k in range(n):
-        _row(rays_a[k], rays_b[k], geo_a, geo_b, min_separation, max_beta, max_iter, tol, out[k])
+        _row(rays_a[k], rays_b[k], geo_a, geo_b, min_separation, max_beta, max_iter, tol, consts, out[k])
     return out

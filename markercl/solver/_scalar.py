@@ -495,7 +495,7 @@ def _load_compiled():
         return None
     try:  # compiled (or loaded from numba's cache) here, once: a numba that cannot must not fail every frame
         z6, z16 = np.zeros((1, 6)), np.zeros(16)
-        _closed_numba.closed_forms(z6, z6, z16, z16, 0.0, 0.0, 1, 0.0)
+        _closed_numba.closed_forms(z6, z6, z16, z16, 0.0, 0.0, 1, 0.0, _KERNEL_CONSTS)
     except Exception as exc:  # any failure of the compiler: the Python kernel, said once
         import warnings
 
@@ -541,6 +541,9 @@ def _compiled():
         return None
     return _load_compiled()
 
+
+# the iteration's constants as this module uses them (imported from closedform), for the compiled kernel
+_KERNEL_CONSTS = np.array([ACCEPT_TOL, FLOOR_TOL, MIN_ITER, NEWTON_FIRST, NEWTON_NEXT], dtype=np.float64)
 
 _GEO: dict = {}  # id(Rig1) -> (Rig1, its packed array) for the compiled kernel
 
@@ -594,9 +597,10 @@ def closed_form_rows(
         return None
     ra = np.asarray(rays_a, dtype=np.float64).reshape(-1, 6)
     rb = np.asarray(rays_b, dtype=np.float64).reshape(-1, 6)
-    return k.closed_forms(
-        ra, rb, _geo(ga), _geo(gb), float(min_separation), float(max_beta), int(max_iter), float(tol)
-    ).tolist()
+    out = k.closed_forms(
+        ra, rb, _geo(ga), _geo(gb), float(min_separation), float(max_beta), int(max_iter), float(tol), _KERNEL_CONSTS
+    )
+    return out.tolist()
 
 
 def unpack_row(
