@@ -80,6 +80,15 @@ def test_the_compiled_closed_form_is_the_python_kernel_bit_for_bit(family):
     assert {"ok", "degenerate", "invalid_input"} <= statuses, statuses
 
 
+def test_the_packed_layout_is_the_one_the_python_side_reads():
+    """_scalar reads packed rows without importing numba: its copy of the layout must be the kernel's."""
+    from markercl.solver import _closed_numba
+
+    assert S.STATUS == _closed_numba.STATUS
+    assert S._CAND == _closed_numba.CAND and _closed_numba.ROW == 3 + 2 * S._CAND
+    assert S._geo(S.rig_floats(random_problems(np.random.default_rng(0), 1).rig_a)).shape == (_closed_numba.GEO,)
+
+
 def test_several_rows_in_one_call_are_the_rows_one_by_one():
     rng = np.random.default_rng(3)
     P = random_problems(rng, 6, max_offset=0.2)

@@ -418,9 +418,13 @@ def closed_form_one(
     if not (fa and fb):
         return "invalid_input", _DETAIL_INVALID, sep_a, sep_b, [EMPTY, EMPTY]
     if not (sep_a >= min_separation and sep_b >= min_separation):
-        which = "A" if sep_a <= sep_b else "B"
-        detail = f"LED images {min(sep_a, sep_b):.2e} rad apart in {which}'s image (limit {min_separation:.1e})"
-        return "degenerate", detail, sep_a, sep_b, [EMPTY, EMPTY]
+        return (
+            "degenerate",
+            _detail("degenerate", sep_a, sep_b, nan, min_separation, max_beta),
+            sep_a,
+            sep_b,
+            [EMPTY, EMPTY],
+        )
     # exact_core
     mb = _cross(b1, b2)
     sb2 = _dot(mb, mb)
@@ -465,16 +469,26 @@ def closed_form_one(
     if c1_.score < c0_.score:
         c0_, c1_ = c1_, c0_
     if not c0_.valid:
-        if c0_.computed or c1_.computed:
-            return "behind_camera", _DETAIL_BEHIND, sep_a, sep_b, [c0_, c1_]
-        return "no_solution", _DETAIL_NO_ROOT, sep_a, sep_b, [c0_, c1_]
-    if abs(c0_.beta) > max_beta:
-        detail = (
-            f"sharp beta: B seen {math.degrees(abs(c0_.beta)):.1f} deg off the normal of A's rod "
+        status = "behind_camera" if c0_.computed or c1_.computed else "no_solution"
+    else:
+        status = "ill_conditioned" if abs(c0_.beta) > max_beta else "ok"
+    return status, _detail(status, sep_a, sep_b, c0_.beta, min_separation, max_beta), sep_a, sep_b, [c0_, c1_]
+
+
+def _detail(status: str, sep_a: float, sep_b: float, beta: float, min_separation: float, max_beta: float) -> str:
+    """The detail of a closed form's ``status`` (:func:`closed_form_one`, :func:`unpack_row`), from the
+    rays' separations and the best candidate's ``beta``."""
+    if status == "ok":
+        return ""
+    if status == "ill_conditioned":
+        return (
+            f"sharp beta: B seen {math.degrees(abs(beta)):.1f} deg off the normal of A's rod "
             f"(limit {math.degrees(max_beta):.1f})"
         )
-        return "ill_conditioned", detail, sep_a, sep_b, [c0_, c1_]
-    return "ok", "", sep_a, sep_b, [c0_, c1_]
+    if status == "degenerate":
+        which = "A" if sep_a <= sep_b else "B"
+        return f"LED images {min(sep_a, sep_b):.2e} rad apart in {which}'s image (limit {min_separation:.1e})"
+    return {"behind_camera": _DETAIL_BEHIND, "no_solution": _DETAIL_NO_ROOT}.get(status, _DETAIL_INVALID)
 
 
 _DETAIL_INVALID = "a ray is not finite or zero (pixel outside the invertible image, or missing)"
@@ -609,25 +623,8 @@ def unpack_row(
     """A packed row of :func:`closed_form_rows` as :func:`closed_form_one` returns it (the same
     status, detail and candidates)."""
     status = STATUS[int(v[0])]
-    sep_a, sep_b = v[1], v[2]
     c0, c1 = _candidate(v, 3), _candidate(v, 3 + _CAND)
-    if status == "ok":
-        detail = ""
-    elif status == "behind_camera":
-        detail = _DETAIL_BEHIND
-    elif status == "no_solution":
-        detail = _DETAIL_NO_ROOT
-    elif status == "ill_conditioned":
-        detail = (
-            f"sharp beta: B seen {math.degrees(abs(c0.beta)):.1f} deg off the normal of A's rod "
-            f"(limit {math.degrees(max_beta):.1f})"
-        )
-    elif status == "degenerate":
-        which = "A" if sep_a <= sep_b else "B"
-        detail = f"LED images {min(sep_a, sep_b):.2e} rad apart in {which}'s image (limit {min_separation:.1e})"
-    else:
-        detail = _DETAIL_INVALID
-    return status, detail, sep_a, sep_b, [c0, c1]
+    return status, _detail(status, v[1], v[2], c0.beta, min_separation, max_beta), v[1], v[2], [c0, c1]
 
 
 def closed_forms(
