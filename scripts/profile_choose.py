@@ -28,19 +28,14 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse
-import statistics
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-def _median_us(f, reps: int) -> float:
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t0)
-    return 1e6 * statistics.median(ts)
+from _parts import median_us, report  # noqa: E402
 
 
 def _pair():
@@ -79,20 +74,20 @@ def one_run(reps: int) -> dict[str, float]:
     compiled = S._compiled() is not None
     out: dict[str, float] = {}
     if compiled:
-        out["choose_leds_compiled_us"] = _median_us(lambda: choose_leds(ba, bb, rig_a, rig_b, cfg), reps)
+        out["choose_leds_compiled_us"] = median_us(lambda: choose_leds(ba, bb, rig_a, rig_b, cfg), reps)
     before = S.set_compiled(False)
     try:
-        out["choose_leds_python_us"] = _median_us(lambda: choose_leds(ba, bb, rig_a, rig_b, cfg), reps)
+        out["choose_leds_python_us"] = median_us(lambda: choose_leds(ba, bb, rig_a, rig_b, cfg), reps)
     finally:
         S.set_compiled(before)
-    out["two_ray_computations_us"] = _median_us(
+    out["two_ray_computations_us"] = median_us(
         lambda: (rig_a.camera.rays_from_few_pixels(uv_a), rig_b.camera.rays_from_few_pixels(uv_b)), reps
     )
-    out["four_closed_forms_python_us"] = _median_us(
+    out["four_closed_forms_python_us"] = median_us(
         lambda: [S.closed_form_one(a, b, ga, gb, *args) for a, b in zip(rows_a, rows_b)], reps
     )
     py = S.closed_form_one(rows_a[0], rows_b[0], ga, gb, *args)
-    out["result_from_candidates_us"] = _median_us(lambda: _closed_form_result(*py), reps)
+    out["result_from_candidates_us"] = median_us(lambda: _closed_form_result(*py), reps)
     out["rest_python_us"] = (
         out["choose_leds_python_us"]
         - out["two_ray_computations_us"]
@@ -100,11 +95,11 @@ def one_run(reps: int) -> dict[str, float]:
         - out["result_from_candidates_us"]
     )
     if compiled:
-        out["four_closed_forms_compiled_us"] = _median_us(
+        out["four_closed_forms_compiled_us"] = median_us(
             lambda: S.closed_form_rows(rows_a, rows_b, ga, gb, *args), reps
         )
         row = S.closed_form_rows(rows_a[:1], rows_b[:1], ga, gb, *args)[0]
-        out["unpack_row_us"] = _median_us(lambda: S.unpack_row(row, args[0], args[1]), reps)
+        out["unpack_row_us"] = median_us(lambda: S.unpack_row(row, args[0], args[1]), reps)
         out["rest_compiled_us"] = (
             out["choose_leds_compiled_us"]
             - out["two_ray_computations_us"]
@@ -124,13 +119,7 @@ def main(argv=None) -> int:
     one_run(20)  # numba's import and the kernel's load, the caches of the rigs
     runs = [one_run(args.reps) for _ in range(args.runs)]
     load1 = os.getloadavg()
-    print(f"command: python scripts/profile_choose.py --runs {args.runs} --reps {args.reps}")
-    print(f"load average {load0[0]:.2f} before, {load1[0]:.2f} after")
-    print("| part | median µs | lowest-highest run |")
-    print("|---|---|---|")
-    for key in runs[0]:
-        v = sorted(r[key] for r in runs)
-        print(f"| {key} | {statistics.median(v):.1f} | {v[0]:.1f}-{v[-1]:.1f} |")
+    report(f"python scripts/profile_choose.py --runs {args.runs} --reps {args.reps}", runs, load0[0], load1[0])
     return 0
 
 

@@ -45,14 +45,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-
-def _median_us(f, reps: int) -> float:
-    ts = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t0)
-    return 1e6 * statistics.median(ts)
+from _parts import median_us, report  # noqa: E402
 
 
 def one_run(reps: int) -> dict[str, float]:
@@ -80,11 +73,11 @@ def one_run(reps: int) -> dict[str, float]:
     gain = 0.0 if not cfg.full_well_e else stats.full_scale / float(cfg.full_well_e)
     method = "windowed" if cfg.centroid == "windowed" else "weighted"
     out = {
-        "threshold_us": _median_us(lambda: cv2.threshold(clean, 20, 255, cv2.THRESH_BINARY), reps),
-        "detect_us": _median_us(lambda: detect_blobs(clean, cfg), reps),
-        "band_maxima_us": _median_us(lambda: bands.max(axis=1), reps),
-        "statistics_us": _median_us(lambda: image_statistics(clean, cfg, image_max), reps),
-        "one_led_measurement_us": _median_us(
+        "threshold_us": median_us(lambda: cv2.threshold(clean, 20, 255, cv2.THRESH_BINARY), reps),
+        "detect_us": median_us(lambda: detect_blobs(clean, cfg), reps),
+        "band_maxima_us": median_us(lambda: bands.max(axis=1), reps),
+        "statistics_us": median_us(lambda: image_statistics(clean, cfg, image_max), reps),
+        "one_led_measurement_us": median_us(
             lambda: _measure_one(clean, ci, cj, half, stats, cfg.background, gain, method), reps
         ),
     }
@@ -180,13 +173,7 @@ def main(argv=None) -> int:
     runs = [run(args.reps) for _ in range(args.runs)]
     load1 = os.getloadavg()
     flag = " --bench-start" if args.bench_start else ""
-    print(f"command: python scripts/profile_detect.py --runs {args.runs} --reps {args.reps}{flag}")
-    print(f"load average {load0[0]:.2f} before, {load1[0]:.2f} after")
-    print("| part | median µs | lowest-highest run |")
-    print("|---|---|---|")
-    for key in runs[0]:
-        v = sorted(r[key] for r in runs)
-        print(f"| {key} | {statistics.median(v):.1f} | {v[0]:.1f}-{v[-1]:.1f} |")
+    report(f"python scripts/profile_detect.py --runs {args.runs} --reps {args.reps}{flag}", runs, load0[0], load1[0])
     return 0
 
 
