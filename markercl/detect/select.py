@@ -60,7 +60,6 @@ from __future__ import annotations
 
 import math
 import weakref
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -641,6 +640,8 @@ def _choose_two_two(
     at an implausible distance, degenerate input the scalar kernel cannot divide through): the
     general path then says why, with its full detail.
     """
+    from markercl.solver import _scalar as S
+    from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
     from markercl.solver.one import _closed_form_result
 
     pc = _pair_const(rig_a, rig_b, config)
@@ -696,24 +697,29 @@ def _choose_two_two(
     sig2 = 0.25 * (sa2[0] + sa2[1]) + 0.25 * (sb2[0] + sb2[1]) + config.consistency_sigma_px**2
     lo, hi = l_min / (1.0 + RANGE_SLACK), l_max * (1.0 + RANGE_SLACK)
     labels = [((pa[::-1] if sa else pa), (pb[::-1] if sb else pb)) for sa, sb in LABELINGS]
-    try:
-        outs, full = _four_closed_forms(
-            [rays[0][ia[0]] + rays[0][ia[1]] for ia, _ in labels],
-            [rays[1][ib[0]] + rays[1][ib[1]] for _, ib in labels],
+    try:  # the four labelings in one call (compiled when numba is installed, else row by row: the same numbers)
+        outs = S.closed_forms(
+            [[rays[0][ia[0]], rays[0][ia[1]]] for ia, _ in labels],
+            [[rays[1][ib[0]], rays[1][ib[1]]] for _, ib in labels],
             ga,
             gb,
+            MIN_SEPARATION_RAD,
+            MAX_BETA_RAD,
+            MAX_ITER,
+            TOL,
         )
     except (ArithmeticError, ValueError):
         return None
     score, chi2, r11, R_all = [], [], [], []
-    for status, cand_score, R, t in outs:
+    for status, _, _, _, (best, _) in outs:
         sc = math.inf
         if status in ("ok", "ill_conditioned"):  # a pose (closed_form's R_ab/t_ab are NaN otherwise)
+            R, t = best.R, best.t
             R_all.append(R)
             r11.append(R[4] if math.isfinite(sum(R)) else -math.inf)  # identify._r11
             dist = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
-            if math.isfinite(cand_score) and lo <= dist <= hi:  # outside the plausible range: no choice
-                sc = cand_score
+            if math.isfinite(best.score) and lo <= dist <= hi:  # outside the plausible range: no choice
+                sc = best.score
         else:
             R_all.append((math.nan,) * 9)
             r11.append(-math.inf)
@@ -727,7 +733,7 @@ def _choose_two_two(
         return None
     (ia, ib) = labels[k]
     i_a, i_b = np.array(ia, dtype=np.int64), np.array(ib, dtype=np.int64)
-    cf = _closed_form_result(*full(k))
+    cf = _closed_form_result(*outs[k])
     return LedSelection(
         status="ambiguous" if decision.ambiguous else "ok",
         detail=decision.detail,
@@ -752,33 +758,6 @@ def _choose_two_two(
         rays_b=np.array([rays[1][x] for x in ib]),
         closed_form=cf,
     )
-
-
-def _four_closed_forms(rows_a: list, rows_b: list, ga, gb) -> tuple[list, Callable[[int], tuple]]:
-    """The exact closed forms of the four labelings of :func:`_choose_two_two` (``rows_a``, ``rows_b``:
-    per labeling its two rays, 6 floats), in one call of the compiled kernel when numba is installed
-    (:func:`markercl.solver._scalar.closed_form_rows`), else by the Python kernel (the same numbers).
-
-    Returns:
-        ``(summaries, full)``: per labeling ``(status, score, R, t)`` of its best candidate (``R`` 9
-        floats and ``t`` 3 where the status has a pose), and ``full(k)``, what
-        :func:`markercl.solver._scalar.closed_form_one` returns for labeling ``k``.
-
-    Raises:
-        ArithmeticError, ValueError: as the kernels do on input they cannot divide through.
-    """
-    from markercl.solver import _scalar as S
-    from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
-
-    rows = S.closed_form_rows(rows_a, rows_b, ga, gb, MIN_SEPARATION_RAD, MAX_BETA_RAD, MAX_ITER, TOL)
-    if rows is not None:  # packed: status code, the two separations, then the best candidate's R, t, ..., score
-        summaries = [(S.STATUS[int(v[0])], v[18], v[3:12], v[12:15]) for v in rows]
-        return summaries, lambda k: S.unpack_row(rows[k], MIN_SEPARATION_RAD, MAX_BETA_RAD)
-    outs = [
-        S.closed_form_one([a[:3], a[3:]], [b[:3], b[3:]], ga, gb, MIN_SEPARATION_RAD, MAX_BETA_RAD, MAX_ITER, TOL)
-        for a, b in zip(rows_a, rows_b)
-    ]
-    return [(o[0], o[4][0].score, o[4][0].R, o[4][0].t) for o in outs], outs.__getitem__
 
 
 def _identify_two(chi2, r11, R_all, labels, blobs_a, blobs_b, config, prior) -> LabelDecision:
