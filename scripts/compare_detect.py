@@ -21,14 +21,19 @@ covariances, fluxes, shapes, boxes, rejected candidates and their reasons),
 for every centroid estimator, on the images of ``data/sample``, on frames of
 the centroid and clutter studies (``scripts/study_centroids.py``,
 ``scripts/study_clutter.py``: every variant and run, ``--frames`` each, their
-seeds), and on the benchmark frames; and the LED choice of ``detect_pair`` on
+seeds), on pairs of every kind of ``scripts/study_real_leds.py`` (saturated, bloomed, JPEG;
+``--frames`` each, its seed), and on the benchmark frames; and the LED choice of ``detect_pair`` on
 each frame pair. Prints the first differences and exits 1 if there are any:
-what a pure refactoring must leave unchanged.
+what a pure refactoring must leave unchanged. With ``--tolerance T`` the floating-point fields
+may differ by a relative ``T`` (absolute ``T / 1000``), for a change that sums in another order
+(the compiled window pass): every decision (counts, areas, boxes, flags, rejection reasons, the
+chosen LEDs and their labels) must still be the same, and the largest difference of each float
+field is printed.
 
 Usage::
 
     python scripts/compare_detect.py REV [--reps 400]
-    python scripts/compare_detect.py REV --check [--frames 6]
+    python scripts/compare_detect.py REV --check [--frames 6] [--tolerance 1e-9]
 """
 
 from __future__ import annotations
@@ -70,13 +75,26 @@ BLOB_FIELDS = (
 SELECTION_FIELDS = ("status", "uv_a", "uv_b", "sigma_a", "sigma_b", "index_a", "index_b", "labels_by", "margin", "chi2")
 
 
-def _same(a, b) -> bool:
+LARGEST: dict = {}  # field: the largest absolute difference of a float field seen (--tolerance)
+
+
+def _same(a, b, field: str = "") -> bool:
     if a is None or b is None:
         return a is None and b is None
     if isinstance(a, (str, tuple)) or isinstance(b, (str, tuple)):
         return a == b
     a, b = np.asarray(a), np.asarray(b)
-    return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+    if a.shape != b.shape or a.dtype != b.dtype:
+        return False
+    if a.dtype.kind != "f":
+        return np.array_equal(a, b)
+    tol = ARGS.tolerance if ARGS is not None else 0.0
+    if tol > 0 and a.size:
+        fin = np.isfinite(a) & np.isfinite(b)
+        if fin.any():
+            LARGEST[field] = max(LARGEST.get(field, 0.0), float(np.max(np.abs(a[fin] - b[fin]))))
+        return np.array_equal(np.isfinite(a), np.isfinite(b)) and np.allclose(a[fin], b[fin], rtol=tol, atol=tol * 1e-3)
+    return np.array_equal(a, b, equal_nan=True)
 
 
 def _images():
@@ -111,6 +129,12 @@ def _images():
         for k in range(ARGS.frames):
             fr = render_frame(scene, k, hot)
             yield f"{name} frame {k}", fr.image_a, fr.image_b, (scene.rig_a, scene.rig_b)
+    import study_real_leds
+
+    for kind in study_real_leds.KINDS:
+        for i in range(ARGS.frames):
+            scene, fr = study_real_leds.render_pair(kind, 19, i)
+            yield f"real LEDs {kind} pair {i}", fr.image_a, fr.image_b, (scene.rig_a, scene.rig_b)
 
 
 def check(old, new) -> int:
@@ -126,7 +150,7 @@ def check(old, new) -> int:
                 use(NEW)
                 bn = new.detect_blobs(img, new.DetectorConfig(centroid=m))
                 for f in BLOB_FIELDS:
-                    if not _same(getattr(bo, f), getattr(bn, f)):
+                    if not _same(getattr(bo, f), getattr(bn, f), f):
                         n_diff += 1
                         if n_diff <= 20:
                             print(f"DIFFERENT {name} image {which} centroid={m}: {f}")
@@ -137,11 +161,15 @@ def check(old, new) -> int:
             use(NEW)
             sn = new.detect_pair(img_a, img_b, *rigs).selection
             for f in SELECTION_FIELDS:
-                if not _same(getattr(so, f), getattr(sn, f)):
+                if not _same(getattr(so, f), getattr(sn, f), "selection " + f):
                     n_diff += 1
                     if n_diff <= 20:
                         print(f"DIFFERENT {name} selection: {f}: old {getattr(so, f)} new {getattr(sn, f)}")
     print(f"{n_img} images x {len(methods)} estimators, their pairs' LED choices: {n_diff} differences")
+    if LARGEST:
+        print(f"largest absolute differences (within the relative tolerance {ARGS.tolerance:g}):")
+        for f, d in LARGEST.items():
+            print(f"  {f:22s} {d:.3g}")
     return n_diff
 
 
@@ -191,6 +219,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reps", type=int, default=400)
     ap.add_argument("--check", action="store_true", help="compare outputs bit for bit instead of timing")
     ap.add_argument("--frames", type=int, default=6, help="--check: frame pairs per study variant")
+    ap.add_argument("--tolerance", type=float, default=0.0, help="--check: relative difference allowed in float fields")
     ARGS = ap.parse_args(argv)
     global OLD, NEW
     import markercl.detect as new

@@ -63,7 +63,7 @@ from markercl.detect.config import BACKGROUND_MODELS, CENTROID_METHODS, IDENTIFY
 from markercl.detect.limits import ImageLimits, config_limits
 from markercl.detect.results import REJECT_REASONS, Blobs, hue_from_bgr
 from markercl.detect.roi import Roi
-from markercl.detect.segment import _Ctx, _segment_window, _sharp_spots
+from markercl.detect.segment import _Ctx, _kernel_params, _segment_window, _sharp_spots, _window_kernel
 from markercl.detect.stats import ImageStats, image_statistics
 from markercl.detect.windows import _band_windows, _block_windows, _bright_bands, block_max, bright_blocks
 
@@ -161,6 +161,9 @@ def detect_blobs(
         rejected=rejected,
         limits=limits if limits is not None else _config_limits(config),
     )
+    kernel = _window_kernel(view, config)
+    if kernel is not None:  # the common window in one compiled call (segment._segment_window)
+        ctx.kernel, ctx.kparams = kernel, _kernel_params(ctx)
     if _many_bands(bands, view, config):  # a bright scene, big lights: windows from groups of bright blocks
         windows = _block_windows(view, thr, k)
     else:  # LEDs on a dark background: windows cut from the few bright bands, disjoint

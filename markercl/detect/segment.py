@@ -19,11 +19,14 @@ window (:mod:`markercl.detect.windows`) is thresholded and labelled
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
+from markercl.detect import centroid as _centroid
 from markercl.detect.background import BACKGROUND_GAP_PX
 from markercl.detect.centroid import MIN_PLATEAU_PX, PLATEAU_BAND, _measure_one
 from markercl.detect.config import DetectorConfig
@@ -58,12 +61,119 @@ class _Ctx:
     rejected: list
     limits: ImageLimits
     sharp_found: bool = False
+    kernel: object | None = None  # the compiled window pass (_window_numba) when it applies, else None
+    kparams: np.ndarray | None = None  # its parameters (_kernel_params)
+
+
+@functools.cache
+def _load_window_kernel():
+    """:mod:`markercl.detect._window_numba` when numba is installed (the ``fast`` extra) and
+    ``MARKERCL_NUMBA`` is not ``0``, compiled (or loaded from numba's cache) for 8- and 16-bit
+    images, whole or cut to a region of interest; else None (and one warning when numba is there but
+    cannot compile). Imported at the first call: numba's import costs a few tenths of a second."""
+    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
+        return None
+    try:
+        from markercl.detect import _window_numba
+    except ImportError:
+        return None
+    try:
+        p = np.zeros(_window_numba.N_PARAMS)
+        for dtype in (np.uint8, np.uint16):
+            z = np.zeros((4, 4), dtype=dtype)
+            _window_numba.segment_window(z, 0, 2, 0, 2, 0.5, p)
+            _window_numba.segment_window(z[1:, 1:], 0, 2, 0, 2, 0.5, p)
+    except Exception as exc:  # any failure of the compiler: the Python pass, said once
+        import warnings
+
+        warnings.warn(
+            f"markercl: the compiled window pass is not available ({exc!r}); using the Python one", stacklevel=3
+        )
+        return None
+    return _window_numba
+
+
+def _window_kernel(view: np.ndarray, config: DetectorConfig):
+    """The compiled window pass for ``view`` under ``config``, or None: a grey 8- or 16-bit image, a
+    centroid the pass computes (not ``contour``, which needs the labels), numba installed, and
+    compiled kernels not switched off (:func:`markercl.solver._scalar.set_compiled`)."""
+    if view.ndim != 2 or view.dtype not in (np.uint8, np.uint16) or config.centroid == "contour":
+        return None
+    from markercl.solver import _scalar
+
+    if _scalar._USE_COMPILED[0] is False:
+        return None
+    return _load_window_kernel()
+
+
+_MODEL_CODES = {"constant": 0, "plane": 1, "auto": 2}  # _window_numba.MODEL_*
+
+
+def _kernel_params(ctx: _Ctx) -> np.ndarray:
+    """The compiled window pass's parameters (``_window_numba.P_*``, in that order)."""
+    c, st, lim = ctx.config, ctx.stats, ctx.limits
+    return np.array(
+        (
+            st.background,
+            st.noise,
+            st.saturation_level,
+            ctx.gain,
+            c.min_area,
+            lim.max_area,
+            lim.max_extent_px,
+            c.min_window_px,
+            c.window_sigmas,
+            1.0 if c.centroid == "windowed" else 0.0,
+            _MODEL_CODES[c.background],
+            BACKGROUND_GAP_PX,
+            _centroid.ROBUST_MOMENTS_HALF_PX,
+            _centroid.ROBUST_EVALUATIONS,
+            _centroid.WINDOW_SPREAD,
+            _centroid.WINDOWED_EVALUATIONS,
+            _centroid.WINDOWED_TOLERANCE_PX,
+        ),
+        dtype=np.float64,
+    )
+
+
+def _from_kernel(ctx: _Ctx, o: list) -> None:
+    """What :func:`_segment_window` does with a window the compiled pass did (``o``: its output as a
+    list; ``_window_numba.segment_window``): the rejection of a too small component, or the
+    measurement judged by :func:`_finish`."""
+    code = o[0]
+    if code == 0:  # EMPTY
+        return
+    bu, bv = o[1], o[2]
+    left, top, w, hgt, area = int(o[3]), int(o[4]), int(o[5]), int(o[6]), int(o[7])
+    if code == 1:  # TOO_SMALL
+        ctx.rejected.append((bu, bv, "too_small", f"{area} px above the threshold < min_area {ctx.config.min_area}"))
+        return
+    r = dict(
+        u=o[8],
+        v=o[9],
+        cov=(o[10], o[11], o[12]),
+        flux=o[13],
+        peak=o[14],
+        mom=(o[15], o[16], o[17]),
+        saturated=False,
+        at_edge=o[18] > 0,
+        background=o[19],
+        color=None,
+        snr=o[20],
+        plateau=0,
+    )
+    _finish(ctx, r, None, (bu, bv), (top, top + hgt, left, left + w), area, sharp_search=True)
 
 
 def _segment_window(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, owner: tuple | None = None) -> None:
     """Threshold the window ``[y0, y1) x [x0, x1)``, label it, and measure each component
     (:func:`_component`). ``owner = (glab, g, gr0, gc0)``: keep only the components whose first pixel
     lies in block group ``g`` of the block labels ``glab`` (whose origin is block ``(gr0, gc0)``)."""
+    if ctx.kernel is not None and owner is None:
+        o = ctx.kernel.segment_window(ctx.view, y0, y1, x0, x1, ctx.thr, ctx.kparams).tolist()
+        if o[0] != 3:  # not FALLBACK: done
+            _from_kernel(ctx, o)
+            return
     import cv2
 
     k = int(ctx.config.block)
@@ -179,7 +289,7 @@ def _component(
 def _finish(
     ctx: _Ctx,
     r: dict | None,
-    comp: tuple,
+    comp: tuple | None,
     at: tuple[float, float],
     box: tuple,
     area: int,
