@@ -167,7 +167,7 @@ def run_frames(
     size = max(1, min(chunk, -(-n_items // (4 * nw))))
     from markercl.solver import _scalar
 
-    # the compiled closed form only where it pays for numba's import (a long run; MARKERCL_NUMBA decides)
+    # the compiled kernels only where they pay for numba's import (a long run; MARKERCL_NUMBA decides)
     compiled = _scalar.batch_choice(n_items / nw)
     before = _scalar.set_compiled(compiled)
     try:
@@ -179,8 +179,11 @@ def run_frames(
                     emit(res)
             return 1
         _one_cv2_thread()
-        if compiled is not False:
-            _scalar._compiled()  # loaded once here: forked workers inherit it
+        if compiled is not False:  # loaded once here: forked workers inherit them
+            from markercl.detect.segment import _load_window_kernel
+
+            _scalar._compiled()
+            _load_window_kernel()
         ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         with ctx.Pool(nw, initializer=_init_pool_worker, initargs=(job, compiled)) as pool:
             for batch in pool.imap(_process_chunk, _chunks(items, size)):

@@ -33,7 +33,12 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
 * ``choose_leds_python_ms_per_pair`` (when numba is installed, the ``fast``
   extra): ``choose_leds`` with the closed form's Python kernel instead of the
   compiled one (``markercl.solver._scalar.set_compiled(False)``), timed
-  alternately with the rest.
+  alternately with the rest;
+* ``detect_python_ms_per_frame``, ``detect_python_over_threshold`` (when numba
+  is installed): the two-LED detection with the Python window pass instead of
+  the compiled one (``markercl.detect._window_numba``), interleaved with the
+  rest, and ``compiled_window_speedup`` the median of the paired ratios
+  Python / compiled.
 
 Every timed call starts from the same state: 8 MB of other data read
 through the cache, then the frame read once (in cache and clean, as after
@@ -104,6 +109,8 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
 
     from markercl.detect import DetectorConfig, detect_blobs, roi_around
     from markercl.detect.blobs import _bright_bands
+    from markercl.detect.segment import _window_kernel
+    from markercl.solver import _scalar
 
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
@@ -124,6 +131,17 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             "pass": (clean, lambda a: _bright_bands(a, cfg)),
             "w": (clean, lambda a: detect_blobs(a, cfg_w)),
         }
+        compiled = _window_kernel(clean, cfg) is not None  # the window pass compiled (the fast extra)
+        if compiled:
+
+            def python_pass(a):  # the same detection with the Python window pass
+                before = _scalar.set_compiled(False)
+                try:
+                    return detect_blobs(a, cfg)
+                finally:
+                    _scalar.set_compiled(before)
+
+            ops["py"] = (clean, python_pass)
         evict = np.ones(32 << 20, dtype=np.uint8)  # more than the L2 cache of any current CPU
         t = {name: [] for name in ops}
         t_cold = {"thr": [], "det": []}
@@ -171,6 +189,20 @@ def run(quick: bool = False) -> list[tuple[str, float, str]]:
             ("whole_frame_pass_over_threshold", float(np.median(t["pass"] / t["thr"])), "median of paired ratios"),
             ("detect_weighted_ms_per_frame", _median_ms(t["w"]), "plain weighted centroid instead of windowed"),
         ]
+        if compiled:
+            rows += [
+                ("detect_python_ms_per_frame", _median_ms(t["py"]), "detect_blobs with the Python window pass"),
+                (
+                    "detect_python_over_threshold",
+                    float(np.median(t["py"] / t["thr"])),
+                    "the same against the threshold pass, paired ratios",
+                ),
+                (
+                    "compiled_window_speedup",
+                    float(np.median(t["py"] / t["det"])),
+                    "Python / compiled window pass, paired ratios",
+                ),
+            ]
         rows += _pair_rows(cfg, reps // 2)
         return rows
     finally:

@@ -14,6 +14,14 @@ Metrics, measured in one run on the same simulated pairs:
 ``nodetect_cpu_ms_per_pair`` ``latency_cpu_ms_per_pair`` without the two detections (``detect_blobs``
                            answered from a table): LED choice, solve, refine, result
 ``solve_vs_decode``        solve_pairs_per_s / decode_pairs_per_s (target >= 1)
+``latency_python_ms_per_pair`` (numba installed: the ``fast`` extra) ``latency_ms_per_pair`` with
+                           markercl's compiled kernels switched off (the window pass of detection,
+                           the closed forms: ``markercl.solver._scalar.set_compiled(False)``), each
+                           pair timed right after its compiled call; ``compiled_latency_speedup``
+                           the median of those paired ratios, Python / compiled
+
+The whole-path rows (``solve_*``) are short batch runs: they use the compiled kernels only from
+``COMPILED_MIN_FRAMES`` pairs per process (``markercl.frameloop``), that is not here.
 
 Usage: ``python scripts/bench.py solve`` (``--quick`` for fewer frames).
 """
@@ -38,8 +46,11 @@ def run(quick: bool = False):
     import cv2
 
     from markercl.dataset import load_dataset
+    from markercl.detect import DetectorConfig
+    from markercl.detect.segment import _window_kernel
     from markercl.frames import pair_frames, read_image
     from markercl.pipeline import SolveOptions, process_pair, solve_dataset
+    from markercl.solver import _scalar as S
 
     frames = 12 if quick else 48
     reps = 1 if quick else 3
@@ -78,17 +89,34 @@ def run(quick: bool = False):
         imgs = [(read_image(p.image_a), read_image(p.image_b)) for p in pairs]
         cv2.setNumThreads(1)
         process_pair(*imgs[0], ds.rig_a, ds.rig_b)  # warm up
-        lat, lat_cpu = [], []
+        compiled = S._compiled() is not None and _window_kernel(imgs[0][0], DetectorConfig()) is not None
+        lat, lat_cpu, lat_py = [], [], []
         for _ in range(reps):
             for a, b in imgs:
                 c0, t0 = time.thread_time(), time.perf_counter()
                 process_pair(a, b, ds.rig_a, ds.rig_b)
                 lat.append(1e3 * (time.perf_counter() - t0))
                 lat_cpu.append(1e3 * (time.thread_time() - c0))
+                if compiled:
+                    before = S.set_compiled(False)
+                    t0 = time.perf_counter()
+                    process_pair(a, b, ds.rig_a, ds.rig_b)
+                    lat_py.append(1e3 * (time.perf_counter() - t0))
+                    S.set_compiled(before)
         latency = statistics.median(lat)
         latency_cpu = statistics.median(lat_cpu)
         nodetect_cpu = _latency_without_detection(imgs, ds.rig_a, ds.rig_b, reps)
     ncpu = os.cpu_count()
+    python_rows = []
+    if lat_py:
+        python_rows = [
+            ("latency_python_ms_per_pair", statistics.median(lat_py), "the same with the compiled kernels off"),
+            (
+                "compiled_latency_speedup",
+                statistics.median([p / c for p, c in zip(lat_py, lat)]),
+                "Python / compiled, paired ratios",
+            ),
+        ]
     return [
         (
             "solve_pairs_per_s",
@@ -113,7 +141,7 @@ def run(quick: bool = False):
             nodetect_cpu,
             "process_pair minus the two detect_blobs calls (LED choice, solve, refine, result), CPU time",
         ),
-    ]
+    ] + python_rows
 
 
 def _latency_without_detection(imgs, rig_a, rig_b, reps: int) -> float:

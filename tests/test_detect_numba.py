@@ -136,7 +136,7 @@ def test_each_outcome_of_the_compiled_pass_occurs_and_agrees_with_python():
     rng = np.random.default_rng(7)
     codes = {K.EMPTY: 0, K.TOO_SMALL: 0, K.MEASURED: 0, K.FALLBACK: 0}
     for img, (y0, y1, x0, x1), thr, ctx in _windows(rng, 40):
-        o = K.segment_window(img, y0, y1, x0, x1, thr, seg._kernel_params(ctx))
+        o = K.segment_window(img, 0, 0, *img.shape, y0, y1, x0, x1, thr, seg._kernel_params(ctx))
         codes[int(o[0])] += 1
         py = seg._Ctx(**{**ctx.__dict__, "found": [], "rejected": []})
         seg._segment_window(py, y0, y1, x0, x1)
@@ -171,10 +171,20 @@ def test_clipped_spot_and_two_lights_are_handed_back():
         view=img, stats=stats, config=cfg, thr=30.0, gain=0.0, found=[], rejected=[], limits=config_limits(cfg)
     )
     p = seg._kernel_params(ctx)
-    assert K.segment_window(img, 15, 30, 15, 30, 30.0, p)[0] == K.FALLBACK
-    assert K.segment_window(img, 35, 48, 45, 65, 30.0, p)[0] == K.FALLBACK
-    assert K.segment_window(img, 35, 48, 45, 55, 30.0, p)[0] == K.MEASURED
-    assert K.segment_window(img, 0, 10, 0, 10, 30.0, p)[0] == K.EMPTY
+
+    def code(*window):
+        return K.segment_window(img, 0, 0, 60, 80, *window, 30.0, p)[0]
+
+    assert code(15, 30, 15, 30) == K.FALLBACK
+    assert code(35, 48, 45, 65) == K.FALLBACK
+    assert code(35, 48, 45, 55) == K.MEASURED
+    assert code(0, 10, 0, 10) == K.EMPTY
+    # the same light seen through a view (a region of interest): the same numbers, in view pixels
+    o = K.segment_window(img, 0, 0, 60, 80, 35, 48, 45, 55, 30.0, p)
+    ov = K.segment_window(img, 30, 40, 30, 40, 5, 18, 5, 15, 30.0, p)
+    assert ov[0] == K.MEASURED
+    np.testing.assert_allclose(ov[[1, 2, 8, 9]], o[[1, 2, 8, 9]] - [40, 30, 40, 30], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(ov[10:], o[10:])
 
 
 def test_threshold_comparison_as_cv2_compare():
@@ -199,3 +209,4 @@ def test_switched_off_with_the_closed_form():
     assert seg._window_kernel(np.zeros((4, 4, 3), np.uint8), DetectorConfig()) is None  # colour: Python
     assert seg._window_kernel(np.zeros((4, 4), np.float32), DetectorConfig()) is None
     assert seg._window_kernel(np.zeros((4, 4), np.uint8), DetectorConfig(centroid="contour")) is None
+    assert seg._window_kernel(np.zeros((4, 8), np.uint8)[:, ::2], DetectorConfig()) is None  # strided: Python

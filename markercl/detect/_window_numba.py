@@ -261,10 +261,10 @@ def _windowed(S, xa, ya, xc, yc, mxx, myy, mxy, h, noise, gain_shot, evals, firs
 
 
 @njit(**_JIT)
-def _measure(view, ci, cj, h, p, out):
-    """:func:`markercl.detect.centroid._measure_one` of a grey view into ``out[8:21]``: 1 measured, 0 no
-    signal (the Python code's ``None``), -1 not handled here (a clipped pixel, a ring outlier)."""
-    Hv, Wv = view.shape
+def _measure(image, oy, ox, Hv, Wv, ci, cj, h, p, out):
+    """:func:`markercl.detect.centroid._measure_one` in the ``(Hv, Wv)`` view at ``(oy, ox)`` of a grey
+    image, into ``out[8:21]``: 1 measured, 0 no signal (the Python code's ``None``), -1 not handled here
+    (a clipped pixel, a ring outlier)."""
     i0, i1 = max(ci - h, 0), min(ci + h + 1, Hv)
     j0, j1 = max(cj - h, 0), min(cj + h + 1, Wv)
     n, m = i1 - i0, j1 - j0
@@ -275,7 +275,7 @@ def _measure(view, ci, cj, h, p, out):
     bj0, bj1 = max(cj - hb, 0), min(cj + hb + 1, Wv)
     at_edge = n != 2 * h + 1 or m != 2 * h + 1
     xa, xb, ya, yb = j0 - cj, j1 - 1 - cj, i0 - ci, i1 - 1 - ci
-    Gb = view[bi0:bi1, bj0:bj1].astype(np.float64)
+    Gb = image[oy + bi0 : oy + bi1, ox + bj0 : ox + bj1].astype(np.float64)
     G = Gb[i0 - bi0 : i1 - bi0, j0 - bj0 : j1 - bj0]
     g_max = -math.inf
     for i in range(n):
@@ -387,8 +387,12 @@ def _measure(view, ci, cj, h, p, out):
 
 
 @njit(**_JIT)
-def segment_window(view: np.ndarray, y0: int, y1: int, x0: int, x1: int, thr: float, p: np.ndarray) -> np.ndarray:
-    """The window ``view[y0:y1, x0:x1]`` of a grey image (module docstring): ``(OUT,)`` float64.
+def segment_window(
+    image: np.ndarray, oy: int, ox: int, Hv: int, Wv: int, y0: int, y1: int, x0: int, x1: int, thr: float, p: np.ndarray
+) -> np.ndarray:
+    """The window ``[y0, y1) x [x0, x1)`` of the view ``image[oy : oy + Hv, ox : ox + Wv]`` of a grey
+    image (module docstring; the whole image, C-contiguous, and the view's origin are passed, so that
+    a region of interest needs no other compiled version): ``(OUT,)`` float64, in view pixels.
 
     ``out[0]``: :data:`EMPTY` (no pixel above ``thr``), :data:`TOO_SMALL` (one component of fewer than
     ``min_area`` pixels), :data:`MEASURED`, or :data:`FALLBACK` (the Python code must do the window).
@@ -402,7 +406,7 @@ def segment_window(view: np.ndarray, y0: int, y1: int, x0: int, x1: int, thr: fl
     fi = fj = -1
     for i in range(n):
         for j in range(m):
-            if view[y0 + i, x0 + j] > thr:
+            if image[oy + y0 + i, ox + x0 + j] > thr:
                 mask[i, j] = 1
                 nfg += 1
                 if fi < 0:
@@ -424,7 +428,7 @@ def segment_window(view: np.ndarray, y0: int, y1: int, x0: int, x1: int, thr: fl
         seen += 1
         sx += j
         sy += i
-        v = float(view[y0 + i, x0 + j])
+        v = float(image[oy + y0 + i, ox + x0 + j])
         if v > pk:
             pk = v
         top, bottom, left, right = min(top, i), max(bottom, i), min(left, j), max(right, j)
@@ -469,14 +473,14 @@ def segment_window(view: np.ndarray, y0: int, y1: int, x0: int, x1: int, thr: fl
     half = min(half, int(p[P_MAX_EXTENT]))
     # segment._measure_centred
     ci, cj = _round(bv), _round(bu)
-    got = _measure(view, ci, cj, half, p, out)
+    got = _measure(image, oy, ox, Hv, Wv, ci, cj, half, p, out)
     if got <= 0:
         out[0] = FALLBACK
         return out
     ci2, cj2 = _round(out[9]), _round(out[8])
     if 1 < max(abs(ci2 - ci), abs(cj2 - cj)) <= half:
         keep = out[8:21].copy()
-        got = _measure(view, ci2, cj2, half, p, out)
+        got = _measure(image, oy, ox, Hv, Wv, ci2, cj2, half, p, out)
         if got < 0:
             out[0] = FALLBACK
             return out

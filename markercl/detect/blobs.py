@@ -161,9 +161,9 @@ def detect_blobs(
         rejected=rejected,
         limits=limits if limits is not None else _config_limits(config),
     )
-    kernel = _window_kernel(view, config)
+    kernel = _window_kernel(image, config)
     if kernel is not None:  # the common window in one compiled call (segment._segment_window)
-        ctx.kernel, ctx.kparams = kernel, _kernel_params(ctx)
+        ctx.kernel, ctx.kparams, ctx.frame, ctx.origin = kernel, _kernel_params(ctx), image, (oy, ox)
     if _many_bands(bands, view, config):  # a bright scene, big lights: windows from groups of bright blocks
         windows = _block_windows(view, thr, k)
     else:  # LEDs on a dark background: windows cut from the few bright bands, disjoint

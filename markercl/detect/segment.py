@@ -63,6 +63,8 @@ class _Ctx:
     sharp_found: bool = False
     kernel: object | None = None  # the compiled window pass (_window_numba) when it applies, else None
     kparams: np.ndarray | None = None  # its parameters (_kernel_params)
+    frame: np.ndarray | None = None  # for it: the whole image (C-contiguous) whose view ``view`` is
+    origin: tuple = (0, 0)  # the view's first pixel in it (row, column)
 
 
 @functools.cache
@@ -70,7 +72,8 @@ def _load_window_kernel():
     """:mod:`markercl.detect._window_numba` when numba is installed (the ``fast`` extra) and
     ``MARKERCL_NUMBA`` is not ``0``, compiled (or loaded from numba's cache) for 8- and 16-bit
     images, whole or cut to a region of interest; else None (and one warning when numba is there but
-    cannot compile). Imported at the first call: numba's import costs a few tenths of a second."""
+    cannot compile). Imported at the first call: numba's import costs a few tenths of a second; the
+    first call after installation compiles the pass (10-30 s), later ones load it from numba's cache."""
     if os.environ.get("MARKERCL_NUMBA", "1") == "0":
         return None
     try:
@@ -80,9 +83,7 @@ def _load_window_kernel():
     try:
         p = np.zeros(_window_numba.N_PARAMS)
         for dtype in (np.uint8, np.uint16):
-            z = np.zeros((4, 4), dtype=dtype)
-            _window_numba.segment_window(z, 0, 2, 0, 2, 0.5, p)
-            _window_numba.segment_window(z[1:, 1:], 0, 2, 0, 2, 0.5, p)
+            _window_numba.segment_window(np.zeros((4, 4), dtype=dtype), 0, 0, 4, 4, 0, 2, 0, 2, 0.5, p)
     except Exception as exc:  # any failure of the compiler: the Python pass, said once
         import warnings
 
@@ -93,11 +94,17 @@ def _load_window_kernel():
     return _window_numba
 
 
-def _window_kernel(view: np.ndarray, config: DetectorConfig):
-    """The compiled window pass for ``view`` under ``config``, or None: a grey 8- or 16-bit image, a
-    centroid the pass computes (not ``contour``, which needs the labels), numba installed, and
-    compiled kernels not switched off (:func:`markercl.solver._scalar.set_compiled`)."""
-    if view.ndim != 2 or view.dtype not in (np.uint8, np.uint16) or config.centroid == "contour":
+def _window_kernel(image: np.ndarray, config: DetectorConfig):
+    """The compiled window pass for ``image`` under ``config``, or None: a grey 8- or 16-bit image in
+    one C-contiguous block (as decoders give), a centroid the pass computes (not ``contour``, which
+    needs the labels), numba installed, and compiled kernels not switched off
+    (:func:`markercl.solver._scalar.set_compiled`)."""
+    if (
+        image.ndim != 2
+        or image.dtype not in (np.uint8, np.uint16)
+        or not image.flags.c_contiguous
+        or config.centroid == "contour"
+    ):
         return None
     from markercl.solver import _scalar
 
@@ -170,7 +177,9 @@ def _segment_window(ctx: _Ctx, y0: int, y1: int, x0: int, x1: int, owner: tuple 
     (:func:`_component`). ``owner = (glab, g, gr0, gc0)``: keep only the components whose first pixel
     lies in block group ``g`` of the block labels ``glab`` (whose origin is block ``(gr0, gc0)``)."""
     if ctx.kernel is not None and owner is None:
-        o = ctx.kernel.segment_window(ctx.view, y0, y1, x0, x1, ctx.thr, ctx.kparams).tolist()
+        Hv, Wv = ctx.view.shape
+        oy, ox = ctx.origin
+        o = ctx.kernel.segment_window(ctx.frame, oy, ox, Hv, Wv, y0, y1, x0, x1, ctx.thr, ctx.kparams).tolist()
         if o[0] != 3:  # not FALLBACK: done
             _from_kernel(ctx, o)
             return

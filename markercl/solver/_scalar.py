@@ -524,18 +524,23 @@ _USE_COMPILED: list = [None]  # set_compiled's choice: None (the default), True,
 
 
 def set_compiled(use: bool | None) -> bool | None:
-    """Whether the one-pose closed form runs compiled (:mod:`markercl.solver._closed_numba`): ``True``
-    (when numba is installed), ``False`` (the Python kernel: the same numbers), ``None`` (the default:
-    compiled when numba is installed). Returns the previous choice. A short batch run chooses
-    ``False``: numba's import costs more than it saves there (:func:`markercl.frameloop.run_frames`)."""
+    """Whether markercl's compiled kernels run: the one-pose closed form
+    (:mod:`markercl.solver._closed_numba`) and detection's window pass
+    (:mod:`markercl.detect._window_numba`). ``True`` (when numba is installed), ``False`` (the Python
+    code: the closed form's numbers bit for bit, the window pass's to rounding), ``None`` (the
+    default: compiled when numba is installed). Returns the previous choice. A short batch run
+    chooses ``False``: numba's import costs more than it saves there
+    (:func:`markercl.frameloop.run_frames`)."""
     old = _USE_COMPILED[0]
     _USE_COMPILED[0] = use
     return old
 
 
-#: frame pairs per process from which a batch run uses the compiled closed form: numba's import and
-#: the kernel's load (0.3-0.9 s per process) against about 0.15 ms saved per frame pair
-COMPILED_MIN_FRAMES = 5000
+#: frame pairs per process from which a batch run uses the compiled kernels (the closed form, the
+#: detection's window pass): numba's import and the kernels' load (0.8-1.2 s per process, measured
+#: at load 2) against 0.6-1.4 ms saved per frame pair (scripts/bench_solve.py's paired
+#: compiled_latency_speedup); break-even at 700-2000 pairs
+COMPILED_MIN_FRAMES = 2000
 
 
 def batch_choice(frames_per_process: float) -> bool | None:
