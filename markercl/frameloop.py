@@ -183,6 +183,7 @@ def run_frames(
             from markercl.detect.segment import _load_window_kernel
 
             _scalar._compiled()
+            _scalar._compiled_refine()
             _load_window_kernel()
         ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         with ctx.Pool(nw, initializer=_init_pool_worker, initargs=(job, compiled)) as pool:

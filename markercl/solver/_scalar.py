@@ -792,7 +792,12 @@ class Refined(NamedTuple):
 
 
 def refine_one(R: Sequence[float], t: Sequence[float], P: Problem, max_iter: int, tol: float) -> Refined:
-    """:func:`markercl.solver.refinement.refine` of one pose (the same Levenberg-Marquardt steps)."""
+    """:func:`markercl.solver.refinement.refine` of one pose (the same Levenberg-Marquardt steps), by the
+    compiled kernel (:mod:`markercl.solver._refine_numba`, the same numbers to rounding) when numba is
+    installed and compiled kernels are on (:func:`set_compiled`), else in Python."""
+    k = _compiled_refine()
+    if k is not None:
+        return _refine_compiled(k, R, t, P, max_iter, tol)
     e = _evaluate(R, t, P, True)
     if e is None:
         return Refined(None, None, nan, None, 0, False, False)
@@ -836,3 +841,78 @@ def refine_one(R: Sequence[float], t: Sequence[float], P: Problem, max_iter: int
         s += (ri / wi) ** 2
     cov = cholesky_inverse_6(cholesky_6(out_JTJ))
     return Refined(R, t, math.sqrt(s / 8.0), cov, it, conv, True)
+
+
+# ------------------------------------------------------------------ the compiled refinement
+@functools.cache
+def _load_refine():
+    """:mod:`markercl.solver._refine_numba` when numba is installed and ``MARKERCL_NUMBA`` is not ``0``,
+    compiled (or loaded from numba's cache) at the first call; else None (one warning when numba is
+    there but cannot compile: the Python kernel then runs)."""
+    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
+        return None
+    try:
+        from markercl.solver import _refine_numba
+    except ImportError:
+        return None
+    try:
+        z3, z8 = np.zeros((2, 3)), np.ones(8)
+        cam = np.zeros(_refine_numba.CAM)
+        _refine_numba.refine(np.eye(3).ravel(), np.zeros(3), z3, z3, 0, cam, 1, cam, z8, z8, 1, 1e-4, LAMBDA0)
+    except Exception as exc:  # any failure of the compiler: the Python kernel, said once
+        import warnings
+
+        warnings.warn(
+            f"markercl: the compiled refinement is not available ({exc!r}); using the Python kernel", stacklevel=3
+        )
+        return None
+    return _refine_numba
+
+
+def _compiled_refine():
+    """The compiled refinement's module if it is to be used (:func:`set_compiled`), else None."""
+    if _USE_COMPILED[0] is False:
+        return None
+    return _load_refine()
+
+
+_CAMERA_PARAMS: dict = {}  # id(camera): (camera, model code, parameters) for the compiled refinement
+
+
+def _camera_params(cam) -> tuple[int, np.ndarray]:
+    """A camera's model code and parameters as :mod:`markercl.solver._refine_numba` takes them, kept per
+    camera object (cameras are frozen: their parameters cannot change)."""
+    got = _CAMERA_PARAMS.get(id(cam))
+    if got is None or got[0] is not cam:
+        if len(_CAMERA_PARAMS) > 64:
+            _CAMERA_PARAMS.clear()
+        coeffs = tuple(cam._coeffs) + (0.0,) * (12 - len(cam._coeffs))
+        model = 0 if cam.model == "radtan" else 1
+        got = _CAMERA_PARAMS[id(cam)] = (cam, model, np.array((*cam._intrinsics, cam._max_radius, *coeffs)))
+    return got[1], got[2]
+
+
+def _refine_compiled(k, R, t, P: Problem, max_iter: int, tol: float) -> Refined:
+    """:func:`refine_one` by the compiled kernel ``k``."""
+    ma, ca = _camera_params(P.cam_a)
+    mb, cb = _camera_params(P.cam_b)
+    o = k.refine(
+        np.array(R, dtype=np.float64),
+        np.array(t, dtype=np.float64),
+        np.array(P.XB, dtype=np.float64),
+        np.array(P.XA, dtype=np.float64),
+        ma,
+        ca,
+        mb,
+        cb,
+        np.array(P.obs, dtype=np.float64),
+        np.array(P.w, dtype=np.float64),
+        int(max_iter),
+        float(tol),
+        LAMBDA0,
+    ).tolist()
+    it = int(o[49])
+    if not o[51]:
+        return Refined(None, None, nan, None, it, False, False)
+    cov = [o[13 + 6 * i : 19 + 6 * i] for i in range(6)]
+    return Refined(tuple(o[0:9]), tuple(o[9:12]), o[12], cov, it, bool(o[50]), True)
