@@ -197,8 +197,9 @@ def test_a_batch_run_compiles_only_when_it_is_long_enough(monkeypatch):
 
 
 def test_a_forked_batch_run_with_the_compiled_kernel_writes_the_same_poses(tmp_path, monkeypatch):
-    """Two forked workers using the kernel the main process loaded: the bundled sample's poses, every field
-    but the time, to the last digit written."""
+    """Two forked workers using the kernels the main process loaded: the bundled sample's poses, every field
+    but the time, the same as with the Python code (the statuses and every text exactly, the numbers to
+    1e-9: the compiled window pass and refinement sum in another order than numpy)."""
     from markercl.dataset import load_dataset
     from markercl.pipeline import SolveOptions, solve_dataset
 
@@ -212,7 +213,16 @@ def test_a_forked_batch_run_with_the_compiled_kernel_writes_the_same_poses(tmp_p
         rows = list(csv.reader(out.open()))
         drop = rows[0].index("time_ms")  # each frame's own time
         texts.append([r[:drop] + r[drop + 1 :] for r in rows])
-    assert texts[0] == texts[1]
+    assert len(texts[0]) == len(texts[1])
+    for i, (r1, r0) in enumerate(zip(*texts)):
+        assert len(r1) == len(r0), i
+        for c, (x1, x0) in enumerate(zip(r1, r0)):
+            try:
+                f1, f0 = float(x1), float(x0)
+            except ValueError:
+                assert x1 == x0, (i, texts[0][0][c])
+                continue
+            assert f1 == pytest.approx(f0, rel=1e-9, abs=1e-12, nan_ok=True), (i, texts[0][0][c])
 
 
 def test_a_compiler_that_fails_falls_back_to_the_python_kernel_with_a_warning(monkeypatch):
