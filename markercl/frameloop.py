@@ -180,11 +180,11 @@ def run_frames(
             return 1
         _one_cv2_thread()
         if compiled is not False:  # loaded once here: forked workers inherit them
-            from markercl.detect.segment import _load_window_kernel
+            from markercl.detect import _kernels
 
             _scalar._compiled()
             _scalar._compiled_refine()
-            _load_window_kernel()
+            _kernels.load()
         ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         with ctx.Pool(nw, initializer=_init_pool_worker, initargs=(job, compiled)) as pool:
             for batch in pool.imap(_process_chunk, _chunks(items, size)):

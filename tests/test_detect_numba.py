@@ -16,14 +16,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from markercl.detect import DetectorConfig, Roi, detect_blobs
+from markercl.detect import DetectorConfig, Roi, _kernels, detect_blobs
 from markercl.detect import segment as seg
 from markercl.sim.render import Spots, render_signal
 from markercl.solver import _scalar
 
 pytest.importorskip("numba")
 
-K = seg._load_window_kernel()
+K = _kernels.load()
 
 
 def _frame(rng, H=150, W=200, bits=8):
@@ -210,3 +210,22 @@ def test_switched_off_with_the_closed_form():
     assert seg._window_kernel(np.zeros((4, 4), np.float32), DetectorConfig()) is None
     assert seg._window_kernel(np.zeros((4, 4), np.uint8), DetectorConfig(centroid="contour")) is None
     assert seg._window_kernel(np.zeros((4, 8), np.uint8)[:, ::2], DetectorConfig()) is None  # strided: Python
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_compiled_grey_statistics_are_the_python_ones_bit_for_bit(seed):
+    """The background and noise of a grey 8-bit frame's sampled rows: counts and scans, no rounding to differ."""
+    from markercl.detect.stats import NOISE_LAG_PX, _grey_u8_levels
+
+    rng = np.random.default_rng(500 + seed)
+    H, W = int(rng.integers(3, 200)), int(rng.integers(2, 500))
+    img = np.clip(
+        rng.uniform(0, 220) + rng.choice([0.0, 0.4, 2.0, 9.0, 60.0]) * rng.standard_normal((H, W)), 0, 255
+    ).astype(np.uint8)
+    if seed % 4 == 0:
+        img[:, : W // 3] = 255  # a clipped band: medians in the histogram's last chunk
+    step = int(rng.integers(1, 5))
+    rows = img[step // 2 :: step]
+    lag = NOISE_LAG_PX if W > 2 * NOISE_LAG_PX else 1
+    ref = _grey_u8_levels(rows[:, : W - 1], rows[:, 1:], rows[:, : W - lag], rows[:, lag:])
+    assert K.grey_u8_levels(rows, lag) == ref

@@ -1,4 +1,5 @@
-"""One detection window of a grey image, segmented and measured in one compiled call (numba, optional).
+"""Detection's compiled kernels (numba, optional): one window of a grey image segmented and measured in
+one call, and the grey 8-bit image statistics.
 
 :func:`segment_window` does for the common window what
 :func:`markercl.detect.segment._segment_window` does in Python: the pixels above the threshold,
@@ -19,7 +20,13 @@ code's; the numbers agree with it to rounding (the sums run in another order tha
 products, and ``exp`` is libm's, not numpy's): ``tests/test_detect_numba.py`` holds the two
 together on seeded windows.
 
-Importing this module needs numba (the ``fast`` extra); compiled code is cached on disk.
+:func:`grey_u8_levels` is :func:`markercl.detect.stats._grey_u8_levels` (the background and noise
+of the sampled rows of a grey 8-bit frame: three histograms and their median scans) in one pass:
+the histograms are counts and the scans the same operations in the same order, so its results
+are the Python code's bit for bit.
+
+Importing this module needs numba (the ``fast`` extra); compiled code is cached on disk
+(:mod:`markercl.detect._kernels` loads it).
 """
 
 from __future__ import annotations
@@ -488,3 +495,43 @@ def segment_window(
             out[8:21] = keep
     out[0] = MEASURED
     return out
+
+
+@njit(**_JIT)
+def _quantile(hist, total, p, first_half_width):
+    """:func:`markercl.detect.stats._hist_quantile` (the same operations in the same order)."""
+    target = p * total
+    acc = 0.0
+    n = hist.size
+    for i in range(n):
+        h = hist[i]
+        if acc + h >= target and h > 0:
+            if i == 0 and first_half_width:
+                return 0.5 * (target - acc) / h
+            return i - 0.5 + (target - acc) / h
+        acc += h
+    return float(n - 1)
+
+
+@njit(**_JIT)
+def grey_u8_levels(rows: np.ndarray, lag: int) -> tuple[float, float]:
+    """``(background, noise)`` of the sampled ``rows`` (a row-strided view of a grey ``uint8`` frame):
+    :func:`markercl.detect.stats._grey_u8_levels` of ``sub = rows[:, :-1]``, ``nbr = rows[:, 1:]``,
+    ``far_a = rows[:, :W - lag]``, ``far_b = rows[:, lag:]``, bit for bit."""
+    n, W = rows.shape
+    h_sub = np.zeros(256)
+    h_near = np.zeros(256)
+    h_far = np.zeros(256)
+    for i in range(n):  # (signed: numba's int() of an unsigned value stays unsigned, and a - b would wrap)
+        for j in range(W - 1):
+            a = np.int64(rows[i, j])
+            h_sub[a] += 1.0
+            h_near[abs(a - np.int64(rows[i, j + 1]))] += 1.0
+        for j in range(W - lag):
+            h_far[abs(np.int64(rows[i, j]) - np.int64(rows[i, j + lag]))] += 1.0
+    n_sub = float(n * (W - 1))
+    sigma = 0.674490 * math.sqrt(2.0)
+    bg = _quantile(h_sub, n_sub, 0.5, False) if n_sub else 0.0
+    near = _quantile(h_near, n_sub, 0.5, True) / sigma
+    far = _quantile(h_far, float(n * (W - lag)), 0.5, True) / sigma
+    return bg, max(near, far)

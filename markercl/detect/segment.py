@@ -19,13 +19,12 @@ window (:mod:`markercl.detect.windows`) is thresholded and labelled
 
 from __future__ import annotations
 
-import functools
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
 
+from markercl.detect import _kernels
 from markercl.detect import centroid as _centroid
 from markercl.detect.background import BACKGROUND_GAP_PX
 from markercl.detect.centroid import MIN_PLATEAU_PX, PLATEAU_BAND, _measure_one
@@ -67,33 +66,6 @@ class _Ctx:
     origin: tuple = (0, 0)  # the view's first pixel in it (row, column)
 
 
-@functools.cache
-def _load_window_kernel():
-    """:mod:`markercl.detect._window_numba` when numba is installed (the ``fast`` extra) and
-    ``MARKERCL_NUMBA`` is not ``0``, compiled (or loaded from numba's cache) for 8- and 16-bit
-    images, whole or cut to a region of interest; else None (and one warning when numba is there but
-    cannot compile). Imported at the first call: numba's import costs a few tenths of a second; the
-    first call after installation compiles the pass (10-30 s), later ones load it from numba's cache."""
-    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
-        return None
-    try:
-        from markercl.detect import _window_numba
-    except ImportError:
-        return None
-    try:
-        p = np.zeros(_window_numba.N_PARAMS)
-        for dtype in (np.uint8, np.uint16):
-            _window_numba.segment_window(np.zeros((4, 4), dtype=dtype), 0, 0, 4, 4, 0, 2, 0, 2, 0.5, p)
-    except Exception as exc:  # any failure of the compiler: the Python pass, said once
-        import warnings
-
-        warnings.warn(
-            f"markercl: the compiled window pass is not available ({exc!r}); using the Python one", stacklevel=3
-        )
-        return None
-    return _window_numba
-
-
 def _window_kernel(image: np.ndarray, config: DetectorConfig):
     """The compiled window pass for ``image`` under ``config``, or None: a grey 8- or 16-bit image in
     one C-contiguous block (as decoders give), a centroid the pass computes (not ``contour``, which
@@ -106,11 +78,7 @@ def _window_kernel(image: np.ndarray, config: DetectorConfig):
         or config.centroid == "contour"
     ):
         return None
-    from markercl.solver import _scalar
-
-    if _scalar._USE_COMPILED[0] is False:
-        return None
-    return _load_window_kernel()
+    return _kernels.active()
 
 
 _MODEL_CODES = {"constant": 0, "plane": 1, "auto": 2}  # _window_numba.MODEL_*

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from markercl.detect import _kernels
 from markercl.detect.config import DetectorConfig
 
 __all__ = ["ImageStats", "image_statistics"]
@@ -229,8 +230,12 @@ def image_statistics(
             for c in range(image.shape[2])
         )
         noise = max(noise_ch)
-    elif image.dtype == np.uint8:  # the common frame: the same as below, in fewer calls
-        bg, noise = _grey_u8_levels(sub, nbr, far_a, far_b)
+    elif image.dtype == np.uint8:  # the common frame: the same as below, in fewer calls (or compiled)
+        k = _kernels.active()
+        if k is not None and W > 1:
+            bg, noise = k.grey_u8_levels(rows, lag)
+        else:
+            bg, noise = _grey_u8_levels(sub, nbr, far_a, far_b)
     else:
         bg = _median_level(sub, integer)
         noise = max(_diff_noise(sub, nbr, integer), _diff_noise(far_a, far_b, integer))
