@@ -519,19 +519,21 @@ def grey_u8_levels(rows: np.ndarray, lag: int) -> tuple[float, float]:
     :func:`markercl.detect.stats._grey_u8_levels` of ``sub = rows[:, :-1]``, ``nbr = rows[:, 1:]``,
     ``far_a = rows[:, :W - lag]``, ``far_b = rows[:, lag:]``, bit for bit."""
     n, W = rows.shape
-    h_sub = np.zeros(256)
-    h_near = np.zeros(256)
-    h_far = np.zeros(256)
+    h_sub = np.zeros(256, dtype=np.int64)
+    h_near = np.zeros(256, dtype=np.int64)
+    h_far = np.zeros(256, dtype=np.int64)
     for i in range(n):  # (signed: numba's int() of an unsigned value stays unsigned, and a - b would wrap)
+        row = rows[i]
         for j in range(W - 1):
-            a = np.int64(rows[i, j])
-            h_sub[a] += 1.0
-            h_near[abs(a - np.int64(rows[i, j + 1]))] += 1.0
+            a = np.int64(row[j])
+            h_sub[a] += 1
+            h_near[abs(a - np.int64(row[j + 1]))] += 1
         for j in range(W - lag):
-            h_far[abs(np.int64(rows[i, j]) - np.int64(rows[i, j + lag]))] += 1.0
+            h_far[abs(np.int64(row[j]) - np.int64(row[j + lag]))] += 1
     n_sub = float(n * (W - 1))
     sigma = 0.674490 * math.sqrt(2.0)
-    bg = _quantile(h_sub, n_sub, 0.5, False) if n_sub else 0.0
-    near = _quantile(h_near, n_sub, 0.5, True) / sigma
-    far = _quantile(h_far, float(n * (W - lag)), 0.5, True) / sigma
+    # (counts as float64: exact, as cv2.calcHist's float32 counts are in the Python scan)
+    bg = _quantile(h_sub.astype(np.float64), n_sub, 0.5, False) if n_sub else 0.0
+    near = _quantile(h_near.astype(np.float64), n_sub, 0.5, True) / sigma
+    far = _quantile(h_far.astype(np.float64), float(n * (W - lag)), 0.5, True) / sigma
     return bg, max(near, far)
