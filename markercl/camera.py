@@ -28,11 +28,13 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from markercl import _compiled as _switch
 from markercl.geometry import as_points
 
 __all__ = ["Camera", "MODELS"]
@@ -73,6 +75,38 @@ def _cv_undistort_iter():
     import cv2
 
     return getattr(cv2, "undistortPointsIter", None)
+
+
+@functools.cache
+def _load_rays_kernel():
+    """:mod:`markercl._camera_numba` when numba is installed and ``MARKERCL_NUMBA`` is not ``0``,
+    compiled at the first call (or loaded from numba's cache); else None (one warning when numba is
+    there but cannot compile: the Python code then runs)."""
+    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
+        return None
+    try:
+        from markercl import _camera_numba
+    except ImportError:
+        return None
+    try:
+        z = np.zeros((1, 2))
+        _camera_numba.rays_radtan(z, z, z, np.ones(_camera_numba.CAM), 1, 1e-6)
+    except Exception as exc:  # any failure of the compiler: the Python code, said once
+        import warnings
+
+        warnings.warn(
+            f"markercl: the compiled camera model is not available ({exc!r}); using the Python code", stacklevel=3
+        )
+        return None
+    return _camera_numba
+
+
+def _rays_kernel():
+    """The compiled rays (:func:`markercl._camera_numba.rays_radtan`) if they are to be used
+    (:func:`markercl._compiled.set_compiled`), else None."""
+    if _switch.switched_off():
+        return None
+    return _load_rays_kernel()
 
 
 def _radtan_coeffs(dist: np.ndarray) -> np.ndarray:
@@ -116,6 +150,8 @@ class Camera:
     _max_radius: float = field(default=np.inf, init=False, repr=False)
     _coeffs: tuple = field(default=(), init=False, repr=False)  # radtan: 12 Python floats
     _intrinsics: tuple = field(default=(), init=False, repr=False)  # fx, skew, cx, fy, cy as Python floats
+    # the same and the coefficients as one array, for the compiled kernels (markercl._camera_numba.CAM)
+    _kernel_params: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         K = np.array(self.K, dtype=np.float64).reshape(3, 3)
@@ -152,6 +188,9 @@ class Camera:
             self, "_intrinsics", tuple(float(K[i, j]) for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2)))
         )
         object.__setattr__(self, "_max_radius", self._compute_max_radius())
+        kp = np.array((*self._intrinsics, self._max_radius, *self._coeffs), dtype=np.float64)
+        kp.setflags(write=False)
+        object.__setattr__(self, "_kernel_params", kp)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -549,6 +588,21 @@ class Camera:
             return self.rays_from_pixels(uv)
         fx, sk, cx, fy, cy = self._intrinsics
         xy_d = [((u - cx - sk * ((v - cy) / fy)) / fx, (v - cy) / fy) for u, v in pts]
+        if self.model == "radtan" and (k := _rays_kernel()) is not None:  # compiled: the same rays
+            distorted = self._coeffs != (0.0,) * 12
+            first = _cv_undistort(flat.reshape(-1, 1, 2), self.K, self.dist).reshape(-1, 2) if distorted else None
+            xy0 = np.array(xy_d)
+            rays = k.rays_radtan(
+                xy0 if first is None else first,
+                xy0,
+                flat,
+                self._kernel_params,
+                _NEWTON_STEPS if distorted else 0,
+                _ROUNDTRIP_TOL_PX,
+            )
+            if rays.shape[0] != flat.shape[0]:
+                return self.rays_from_pixels(uv)
+            return rays.reshape(uv.shape[:-1] + (3,))
         if self.model == "radtan":
             if self._coeffs == (0.0,) * 12:
                 xy = xy_d

@@ -2,7 +2,7 @@
 
 :func:`load` imports and compiles them once (or loads them from numba's cache); :func:`active` is
 what the stages call: the kernels, or None when numba is missing, ``MARKERCL_NUMBA=0``, or the
-compiled kernels are switched off (:func:`markercl.solver._scalar.set_compiled`, the one switch
+compiled kernels are switched off (:func:`markercl._compiled.set_compiled`, the one switch
 of markercl's compiled code). A stage with None runs its Python code, the reference.
 """
 
@@ -13,6 +13,8 @@ import os
 from types import ModuleType
 
 import numpy as np
+
+from markercl import _compiled as _switch
 
 
 @functools.cache
@@ -45,8 +47,6 @@ def load() -> ModuleType | None:
 
 def active() -> ModuleType | None:
     """The compiled kernels if they are to be used, else None (module docstring)."""
-    from markercl.solver import _scalar
-
-    if _scalar._USE_COMPILED[0] is False:
+    if _switch.switched_off():
         return None
     return load()

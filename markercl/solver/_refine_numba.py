@@ -4,10 +4,11 @@
 :func:`markercl.solver.refinement.refine` for one pose: the four LED images' weighted residuals,
 Dugas et al. eq. 26, their Jacobian in the pose's tangent space, the damped normal equations, the
 covariance ``(J^T J)^-1`` at the optimum) with the cameras' projection
-(:meth:`markercl.camera.Camera._project_one`: radtan with its rational and thin-prism terms, and
-fisheye) written out for numba. The operations are the Python kernel's, in its order, except the
-normal matrix ``J^T J`` and ``J^T r``: the Python kernel takes them from numpy's BLAS, whose
-summation order is its own, so the results agree to rounding, not to the bit
+(:func:`markercl._camera_numba.project`: :meth:`markercl.camera.Camera._project_one`, radtan with its
+rational and thin-prism terms, and fisheye) written out for numba. The operations are the Python
+kernel's, in its order, except the normal matrix ``J^T J`` and ``J^T r``: the Python kernel takes
+them from numpy's BLAS, whose summation order is its own, so the results agree to rounding, not to
+the bit
 (``tests/test_solver_refine_numba.py`` holds the two together on seeded problems). Where the
 Python kernel raises (a division by zero), this one raises too (``error_model="python"``).
 
@@ -21,114 +22,14 @@ import math
 import numpy as np
 from numba import njit
 
+from markercl._camera_numba import project as _project
+
 _JIT = {"cache": True, "error_model": "python", "nogil": True}
 
-#: a camera's parameters: fx, skew, cx, fy, cy, max_radius, then the 12 radtan coefficients
-#: (k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4) or the 4 fisheye ones
+#: a camera's parameters (``Camera._kernel_params``, :data:`markercl._camera_numba.CAM` floats)
 CAM = 18
-#: camera models (``Camera.model``)
-RADTAN, FISHEYE = 0, 1
 #: the output of :func:`refine`: R (9), t (3), residual, covariance (36), iterations, converged, finite
 OUT = 9 + 3 + 1 + 36 + 3
-
-
-@njit(**_JIT)
-def _project(model, c, x, y, z, jac, o):
-    """:meth:`markercl.camera.Camera._project_one` into ``o`` (``u, v`` and, with ``jac``, the six
-    derivatives); False where the point does not project."""
-    fx, sk, cx, fy, cy, max_radius = c[0], c[1], c[2], c[3], c[4], c[5]
-    if model == RADTAN:
-        if not z > 0.0:
-            return False
-        xn = x / z
-        yn = y / z
-        if not math.hypot(xn, yn) <= max_radius:
-            return False
-        k1, k2, p1, p2, k3, k4, k5, k6 = c[6], c[7], c[8], c[9], c[10], c[11], c[12], c[13]
-        s1, s2, s3, s4 = c[14], c[15], c[16], c[17]
-        r2 = xn * xn + yn * yn
-        r4 = r2 * r2
-        num = 1 + k1 * r2 + k2 * r4 + k3 * (r4 * r2)
-        rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
-        den = 1.0
-        if rational:
-            den = 1 + k4 * r2 + k5 * r4 + k6 * (r4 * r2)
-            rad = num / den
-        else:
-            rad = num
-        xd = xn * rad + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)
-        yd = yn * rad + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
-        prism = s1 != 0.0 or s2 != 0.0 or s3 != 0.0 or s4 != 0.0
-        if prism:
-            xd = xd + s1 * r2 + s2 * r4
-            yd = yd + s3 * r2 + s4 * r4
-        o[0] = fx * xd + sk * yd + cx
-        o[1] = fy * yd + cy
-        if not jac:
-            return True
-        dnum = k1 + 2 * k2 * r2 + 3 * k3 * r4
-        if rational:
-            drad = (dnum * den - num * (k4 + 2 * k5 * r2 + 3 * k6 * r4)) / (den * den)
-        else:
-            drad = dnum
-        a = rad + xn * drad * 2 * xn + 2 * p1 * yn + p2 * 6 * xn
-        b = xn * drad * 2 * yn + 2 * p1 * xn + p2 * 2 * yn
-        cc = yn * drad * 2 * xn + p1 * 2 * xn + 2 * p2 * yn
-        d = rad + yn * drad * 2 * yn + p1 * 6 * yn + 2 * p2 * xn
-        if prism:
-            e = s1 + 2 * s2 * r2
-            f = s3 + 2 * s4 * r2
-            a += e * 2 * xn
-            b += e * 2 * yn
-            cc += f * 2 * xn
-            d += f * 2 * yn
-        m00, m01 = fx * a + sk * cc, fx * b + sk * d
-        m10, m11 = fy * cc, fy * d
-        iz = 1 / z
-        ex = -x / (z * z)
-        ey = -y / (z * z)
-        o[2], o[3], o[4] = m00 * iz, m01 * iz, m00 * ex + m01 * ey
-        o[5], o[6], o[7] = m10 * iz, m11 * iz, m10 * ex + m11 * ey
-        return True
-    rho = math.hypot(x, y)
-    theta = math.atan2(rho, z)
-    if not (theta <= max_radius and abs(x) + abs(y) + abs(z) > 0):
-        return False
-    k1, k2, k3, k4 = c[6], c[7], c[8], c[9]
-    t2 = theta * theta
-    td = theta * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
-    if not jac:
-        if rho < 1e-12 * max(abs(z), 1e-300):
-            if not z > 0.0:
-                return False
-            g = 1.0 / z
-        else:
-            g = td / rho
-        o[0] = fx * (g * x) + sk * (g * y) + cx
-        o[1] = fy * (g * y) + cy
-        return True
-    dtd = 1 + t2 * (3 * k1 + t2 * (5 * k2 + t2 * (7 * k3 + t2 * 9 * k4)))
-    if rho < 1e-12 * max(abs(z), 1e-300):
-        if not z > 0.0:
-            return False
-        g = 1.0 / z
-        j00, j01, j02, j10, j11, j12 = g, 0.0, 0.0, 0.0, g, 0.0
-    else:
-        g = td / rho
-        n2 = rho * rho + z * z
-        rn = rho * n2
-        r2 = rho * rho
-        dgx = (dtd * (z * x / rn) * rho - td * (x / rho)) / r2
-        dgy = (dtd * (z * y / rn) * rho - td * (y / rho)) / r2
-        dgz = (dtd * (-rho / n2) * rho - td * 0.0) / r2
-        j00, j01, j02 = x * dgx + g, x * dgy, x * dgz
-        j10, j11, j12 = y * dgx, y * dgy + g, y * dgz
-    xd, yd = g * x, g * y
-    o[0] = fx * xd + sk * yd + cx
-    o[1] = fy * yd + cy
-    o[2], o[3], o[4] = fx * j00 + sk * j10, fx * j01 + sk * j11, fx * j02 + sk * j12
-    o[5], o[6], o[7] = fy * j10, fy * j11, fy * j12
-    return True
 
 
 @njit(**_JIT)

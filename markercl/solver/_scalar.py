@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from markercl import _compiled as _switch
 from markercl.solver._vec import cholesky_6, cholesky_inverse_6, cholesky_solve_6
 from markercl.solver.closedform import (
     ACCEPT_TOL,
@@ -520,43 +521,16 @@ def _load_compiled():
     return _closed_numba
 
 
-_USE_COMPILED: list = [None]  # set_compiled's choice: None (the default), True, False
-
-
-def set_compiled(use: bool | None) -> bool | None:
-    """Whether markercl's compiled kernels run: the one-pose closed form
-    (:mod:`markercl.solver._closed_numba`) and detection's window pass
-    (:mod:`markercl.detect._window_numba`). ``True`` (when numba is installed), ``False`` (the Python
-    code: the closed form's numbers bit for bit, the window pass's to rounding), ``None`` (the
-    default: compiled when numba is installed). Returns the previous choice. A short batch run
-    chooses ``False``: numba's import costs more than it saves there
-    (:func:`markercl.frameloop.run_frames`)."""
-    old = _USE_COMPILED[0]
-    _USE_COMPILED[0] = use
-    return old
-
-
-#: frame pairs per process from which a batch run uses the compiled kernels (the closed form, the
-#: detection's window pass): numba's import and the kernels' load (0.8-1.2 s per process, measured
-#: at load 2) against 0.6-1.4 ms saved per frame pair (scripts/bench_solve.py's paired
-#: compiled_latency_speedup); break-even at 700-2000 pairs
-COMPILED_MIN_FRAMES = 2000
-
-
-def batch_choice(frames_per_process: float) -> bool | None:
-    """:func:`set_compiled`'s choice for a batch run of ``frames_per_process`` frame pairs per process:
-    ``MARKERCL_NUMBA=1`` compiled, ``0`` not; otherwise compiled from ``COMPILED_MIN_FRAMES`` pairs."""
-    env = os.environ.get("MARKERCL_NUMBA")
-    if env == "1":
-        return True
-    if env == "0":
-        return False
-    return None if frames_per_process >= COMPILED_MIN_FRAMES else False
+# the switch (one for all of markercl's compiled kernels) and the batch rule live in markercl._compiled
+_USE_COMPILED = _switch._USE_COMPILED
+set_compiled = _switch.set_compiled
+batch_choice = _switch.batch_choice
+COMPILED_MIN_FRAMES = _switch.COMPILED_MIN_FRAMES
 
 
 def _compiled():
     """The compiled kernel's module if it is to be used (:func:`set_compiled`), else None."""
-    if _USE_COMPILED[0] is False:
+    if _switch.switched_off():
         return None
     return _load_compiled()
 
@@ -871,40 +845,23 @@ def _load_refine():
 
 def _compiled_refine():
     """The compiled refinement's module if it is to be used (:func:`set_compiled`), else None."""
-    if _USE_COMPILED[0] is False:
+    if _switch.switched_off():
         return None
     return _load_refine()
 
 
-_CAMERA_PARAMS: dict = {}  # id(camera): (camera, model code, parameters) for the compiled refinement
-
-
-def _camera_params(cam) -> tuple[int, np.ndarray]:
-    """A camera's model code and parameters as :mod:`markercl.solver._refine_numba` takes them, kept per
-    camera object (cameras are frozen: their parameters cannot change)."""
-    got = _CAMERA_PARAMS.get(id(cam))
-    if got is None or got[0] is not cam:
-        if len(_CAMERA_PARAMS) > 64:
-            _CAMERA_PARAMS.clear()
-        coeffs = tuple(cam._coeffs) + (0.0,) * (12 - len(cam._coeffs))
-        model = 0 if cam.model == "radtan" else 1
-        got = _CAMERA_PARAMS[id(cam)] = (cam, model, np.array((*cam._intrinsics, cam._max_radius, *coeffs)))
-    return got[1], got[2]
-
-
 def _refine_compiled(k, R, t, P: Problem, max_iter: int, tol: float) -> Refined:
     """:func:`refine_one` by the compiled kernel ``k``."""
-    ma, ca = _camera_params(P.cam_a)
-    mb, cb = _camera_params(P.cam_b)
+    ca, cb = P.cam_a, P.cam_b
     o = k.refine(
         np.array(R, dtype=np.float64),
         np.array(t, dtype=np.float64),
         np.array(P.XB, dtype=np.float64),
         np.array(P.XA, dtype=np.float64),
-        ma,
-        ca,
-        mb,
-        cb,
+        0 if ca.model == "radtan" else 1,
+        ca._kernel_params,
+        0 if cb.model == "radtan" else 1,
+        cb._kernel_params,
         np.array(P.obs, dtype=np.float64),
         np.array(P.w, dtype=np.float64),
         int(max_iter),
