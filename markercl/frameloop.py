@@ -86,6 +86,19 @@ def _one_cv2_thread() -> None:
         pass
 
 
+def _load_kernels() -> None:
+    """Load every compiled kernel (:mod:`markercl._compiled`; compiled, or read from numba's cache), so
+    that workers forked after this inherit them instead of each paying numba's import."""
+    from markercl.camera import _load_rays_kernel
+    from markercl.detect import _kernels
+    from markercl.solver import _scalar
+
+    _scalar._load_compiled()
+    _scalar._load_refine()
+    _load_rays_kernel()
+    _kernels.load()
+
+
 def _init_worker(job: FrameJob, compiled: bool | None = None) -> None:
     global _JOB
     _JOB = job
@@ -180,11 +193,7 @@ def run_frames(
             return 1
         _one_cv2_thread()
         if compiled is not False:  # loaded once here: forked workers inherit them
-            from markercl.detect import _kernels
-
-            _scalar._compiled()
-            _scalar._compiled_refine()
-            _kernels.load()
+            _load_kernels()
         ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         with ctx.Pool(nw, initializer=_init_pool_worker, initargs=(job, compiled)) as pool:
             for batch in pool.imap(_process_chunk, _chunks(items, size)):
