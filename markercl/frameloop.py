@@ -86,17 +86,22 @@ def _one_cv2_thread() -> None:
         pass
 
 
-def _load_kernels() -> None:
-    """Load every compiled kernel (:mod:`markercl._compiled`; compiled, or read from numba's cache), so
-    that workers forked after this inherit them instead of each paying numba's import."""
+def load_kernels() -> bool:
+    """Load markercl's compiled kernels now (:mod:`markercl._compiled`: compiled at the first call after
+    installing the ``fast`` extra, about a minute once, then read from numba's cache in about a second),
+    instead of at the first frame that needs them: a live loop calls this before its first
+    :func:`markercl.pipeline.process_pair`; a batch run before forking its workers, which inherit them.
+
+    Returns:
+        True if every kernel is available (numba installed, ``MARKERCL_NUMBA`` not ``0``, each one
+        compiled); False otherwise (the Python code then runs where a kernel is missing).
+    """
     from markercl.camera import _load_rays_kernel
     from markercl.detect import _kernels
     from markercl.solver import _scalar
 
-    _scalar._load_compiled()
-    _scalar._load_refine()
-    _load_rays_kernel()
-    _kernels.load()
+    got = (_scalar._load_compiled(), _scalar._load_refine(), _load_rays_kernel(), _kernels.load())
+    return all(k is not None for k in got)
 
 
 def _init_worker(job: FrameJob, compiled: bool | None = None) -> None:
@@ -193,7 +198,7 @@ def run_frames(
             return 1
         _one_cv2_thread()
         if compiled is not False:  # loaded once here: forked workers inherit them
-            _load_kernels()
+            load_kernels()
         ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         with ctx.Pool(nw, initializer=_init_pool_worker, initargs=(job, compiled)) as pool:
             for batch in pool.imap(_process_chunk, _chunks(items, size)):

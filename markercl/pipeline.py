@@ -44,7 +44,7 @@ import numpy as np
 
 from markercl.dataset import Dataset
 from markercl.errors import DatasetError
-from markercl.frameloop import run_frames
+from markercl.frameloop import load_kernels, run_frames
 from markercl.frames import DatasetSource, FrameReadError, PairingReport, SourceFrame, open_source
 from markercl.geometry import quat_xyzw_from_matrix
 from markercl.io.centroids import CentroidTable
@@ -63,6 +63,7 @@ __all__ = [
     "RunSummary",
     "OUTPUT_COLUMNS",
     "process_pair",
+    "load_kernels",
     "solve_dataset",
     "solve_centroids_frame",
     "SolveJob",

@@ -142,8 +142,8 @@ def test_the_led_choice_is_the_same_with_and_without_the_compiled_kernel():
 
 
 def test_without_numba_the_python_kernel_solves():
-    """numba missing (its import blocked) or switched off: the Python kernel, and numba is not imported by
-    importing the solver."""
+    """numba missing (its import blocked) or switched off: the Python kernels (a pair detected and solved
+    end to end), and numba is not imported by importing the solver, detection or the pipeline."""
     code = (
         "import sys; sys.modules['numba'] = None\n"
         "import numpy as np\n"
@@ -154,6 +154,16 @@ def test_without_numba_the_python_kernel_solves():
         "P = random_problems(np.random.default_rng(1), 1)\n"
         "cf = closed_form_one(P.rays_a[0], P.rays_b[0], P.rig_a, P.rig_b)\n"
         "assert cf.status[0] == 'ok', cf.status\n"
+        "from markercl.pipeline import load_kernels, process_pair\n"
+        "assert load_kernels() is False\n"
+        "from markercl.sim.dataset import render_frame\n"
+        "from markercl.sim.scene import SimConfig, build_scene, make_camera\n"
+        "c = SimConfig(frames=1, seed=3); rng = np.random.default_rng(3)\n"
+        "sc = build_scene(c, make_camera(c, 'A', rng), make_camera(c, 'B', rng), rng)\n"
+        "fr = render_frame(sc, 0)\n"
+        "r = process_pair(fr.image_a, fr.image_b, sc.rig_a, sc.rig_b)\n"
+        "assert r.status == 'ok', (r.status, r.detail)\n"
+        "assert 'numba' not in sys.modules or sys.modules['numba'] is None\n"
         "print('ok')\n"
     )
     root = Path(__file__).resolve().parents[1]
@@ -247,3 +257,14 @@ def test_a_compiler_that_fails_falls_back_to_the_python_kernel_with_a_warning(mo
         monkeypatch.undo()
         S._load_compiled.cache_clear()
     assert S._compiled() is not None
+
+
+def test_load_kernels_loads_every_compiled_kernel():
+    from markercl.pipeline import load_kernels
+
+    assert load_kernels() is True
+    from markercl import camera
+    from markercl.detect import _kernels
+
+    assert S._load_compiled() is not None and S._load_refine() is not None
+    assert camera._load_rays_kernel() is not None and _kernels.load() is not None
