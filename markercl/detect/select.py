@@ -181,69 +181,123 @@ class LedSelection:
 
 
 # ------------------------------------------------------------------ scores
-def _unary(blobs: Blobs) -> np.ndarray:
+class _Image(NamedTuple):
+    """What the general path reads of one image's blobs, as Python lists (one ``tolist`` each)."""
+
+    uv: list  # (M,) [u, v]
+    flux: list
+    sp: list  # (M,) [major, minor] spread sigma_px
+    sat: list
+    el: list  # Blobs.elongation
+    sigma: list  # Blobs.sigma
+    unary: list  # _unary
+
+
+def _image(blobs: Blobs) -> tuple[_Image, list]:
+    """The blobs of one image as :class:`_Image`, and the ``(M,)`` key of :func:`_candidates`."""
+    sp = blobs.sigma_px.tolist()
+    flux = blobs.flux.tolist()
+    el = [s0 / max(s1, 1e-12) for s0, s1 in sp]  # Blobs.elongation: major / max(minor, 1e-12)
+    m = len(el)
+    # one np.log (not math.log: numpy's may differ in the last place on some CPUs) for _unary and the key
+    lg = np.log([max(e, 1.0) for e in el] + [max(f, 1e-300) for f in flux]).tolist()
+    sat = blobs.saturated.tolist()
+    unary = _unary(lg[:m], sat, blobs.at_edge.tolist())
+    key = [a + u for a, u in zip(lg[m:], unary)]
+    return _Image(blobs.uv.tolist(), flux, sp, sat, el, blobs.sigma.tolist(), unary), key
+
+
+def _unary(log_el: list, saturated: list, at_edge: list) -> list:
     """(M,) log-likelihood that a blob is an LED, from its own shape (<= 0): mildly against elongated
     unsaturated blobs (a motion streak is an elongated LED; that the two LEDs of a rig are alike is the
-    pair's term), strongly against blobs cut by the image border."""
-    el = blobs.elongation
-    shape = np.where(blobs.saturated, 0.0, -0.5 * np.log(np.maximum(el, 1.0)) ** 2)
-    return shape - 4.0 * blobs.at_edge
+    pair's term), strongly against blobs cut by the image border. ``log_el``: ``ln max(elongation, 1)``."""
+    return [(0.0 if s else -0.5 * (g * g)) - 4.0 * e for g, s, e in zip(log_el, saturated, at_edge)]
 
 
-def _candidates(blobs: Blobs, unary: np.ndarray, k: int, config: DetectorConfig) -> np.ndarray:
+def _nan_last(x: float) -> tuple:
+    """A sort key that orders floats as ``np.argsort`` does: ascending, NaN last (stable among NaN)."""
+    return (True, 0.0) if x != x else (False, x)
+
+
+def _candidates(img: _Image, key: list, k: int, config: DetectorConfig) -> list:
     """Indices of the ``k`` most LED-like blobs: compact ones (spread within ``max_spot_sigma_px``) before
     wider ones (a lamp, or a clipped LED very near: the rigs allow them, they must not crowd the compact
-    ones out), bright and well-shaped first in each group."""
-    key = np.log(np.maximum(blobs.flux, 1e-300)) + unary
-    wide = np.where(blobs.saturated, blobs.sigma_px[:, 1], blobs.sigma_px[:, 0]) > config.max_spot_sigma_px
-    return np.lexsort((-key, wide))[:k]
+    ones out), bright and well-shaped first in each group (``key``: log flux + unary).
+
+    The order of ``np.lexsort((-key, wide))``: stable, NaN keys last in their group."""
+    big = config.max_spot_sigma_px
+    wide = [(s[1] if t else s[0]) > big for s, t in zip(img.sp, img.sat)]
+    return sorted(range(len(key)), key=lambda i: (wide[i], *_nan_last(-key[i])))[:k]
+
+
+_TRIU: dict = {}  # m -> np.triu_indices(m, 1)
 
 
 def _pairs(
-    blobs: Blobs,
-    idx: np.ndarray,
+    img: _Image,
+    idx: list,
     rays: np.ndarray,
-    unary: np.ndarray,
     baseline: float,
     l_range: tuple[float, float],
     config: DetectorConfig,
     k: int,
-):
-    """The best ``k`` unordered pairs of candidates of one image: ``(P, 2)`` blob indices, ``(P,)`` scores,
-    and the number of pairs the hard rules excluded (``(too close, too unlike, wrong angle)``).
+) -> tuple[list, list, tuple[int, int, int]]:
+    """The best ``k`` unordered pairs of candidates ``idx`` of one image (``rays`` ``(m, 3)`` theirs):
+    the pairs' blob indices ``[(i, j), ...]``, their scores, and the number of pairs the hard rules
+    excluded (``(too close, too unlike, wrong angle)``).
 
     Hard rules, each a physical impossibility for the two LEDs of one rig: the two blobs closer than the
     sum of their spreads or than ``MIN_SEPARATION_PX`` (one light: LEDs a pixel apart, a fragment), a
     flux ratio beyond ``flux_ratio_max ** 2`` (the LEDs of a rig are alike; a fragment of a bloomed or
     compressed LED carries a few percent of its light), an angle apart that the other rig's baseline
     cannot subtend from ``l_range``. Soft scores: the flux ratio, the sizes and the elongations alike.
+
+    Python floats, but the angles from one ``np.einsum`` as before (its sums of three products are
+    fused multiply-adds in some positions of a batch) and the logarithms from one ``np.log``: the same
+    numbers as the batched arithmetic of the pairs, bit for bit.
     """
-    m = idx.size
+    m = len(idx)
     if m < 2:
-        return np.zeros((0, 2), dtype=np.int64), np.zeros(0), (0, 0, 0)
-    ii, jj = np.triu_indices(m, 1)
-    bi, bj = idx[ii], idx[jj]
-    with np.errstate(invalid="ignore"):
-        ang = np.arccos(np.clip(np.einsum("pk,pk->p", rays[ii], rays[jj]), -1.0, 1.0))
+        return [], [], (0, 0, 0)
+    tri = _TRIU.get(m)
+    if tri is None:
+        tri = _TRIU[m] = (*np.triu_indices(m, 1), [(a, b) for a in range(m) for b in range(a + 1, m)])
+    ii, jj, ab = tri
+    # np.clip's NaN and signed zeros are min/max's: the rays are finite, the clamp only trims rounding
+    ang = np.arccos([min(max(c, -1.0), 1.0) for c in np.einsum("pk,pk->p", rays[ii], rays[jj]).tolist()]).tolist()
     l_min, l_max = l_range
     a_max = 2.0 * math.atan(baseline / (2.0 * l_min))
     a_min = baseline * math.cos(math.radians(MAX_FORESHORTENING_DEG)) / l_max
-    sep = np.linalg.norm(blobs.uv[bi] - blobs.uv[bj], axis=1)
-    apart = (sep >= MIN_SEPARATION_PX) & (sep >= blobs.sigma_px[bi, 0] + blobs.sigma_px[bj, 0])
-    lr = np.log(np.maximum(blobs.flux[bi], 1e-300) / np.maximum(blobs.flux[bj], 1e-300))
-    alike = np.abs(lr) <= 2.0 * math.log(config.flux_ratio_max)
-    angle_ok = np.isfinite(ang) & (ang <= a_max) & (ang >= a_min)
-    ok = apart & alike & angle_ok
-    excluded = (int(np.sum(~apart)), int(np.sum(apart & ~alike)), int(np.sum(apart & alike & ~angle_ok)))
+    uv, flux, sp, el, sat, un = img.uv, img.flux, img.sp, img.el, img.sat, img.unary
+    args = []
+    for a, b in ab:
+        i, j = idx[a], idx[b]
+        args.append(max(flux[i], 1e-300) / max(flux[j], 1e-300))
+        args.append(max(sp[i][0], 1e-3) / max(sp[j][0], 1e-3))
+        args.append(max(el[i], 1.0) / max(el[j], 1.0))
+    lg = np.log(args).tolist()
+    ratio_max = 2.0 * math.log(config.flux_ratio_max)
     s_flux = math.log(config.flux_ratio_max) / 2.0
-    any_sat = blobs.saturated[bi] | blobs.saturated[bj]
-    size = np.log(np.maximum(blobs.sigma_px[bi, 0], 1e-3) / np.maximum(blobs.sigma_px[bj, 0], 1e-3))
-    el = np.log(np.maximum(blobs.elongation[bi], 1.0) / np.maximum(blobs.elongation[bj], 1.0))
-    shape = np.where(any_sat, 0.0, 0.5 * (size / 0.4) ** 2 + 0.5 * (el / 0.35) ** 2)
-    score = -0.5 * (lr / s_flux) ** 2 - shape + unary[bi] + unary[bj]
-    keep = np.flatnonzero(ok)
-    keep = keep[np.argsort(-score[keep], kind="stable")[:k]]
-    return np.stack([bi[keep], bj[keep]], axis=1), score[keep], excluded
+    close = unlike = angle = 0
+    keep, score = [], []
+    for p, (a, b) in enumerate(ab):
+        i, j = idx[a], idx[b]
+        du, dv = uv[i][0] - uv[j][0], uv[i][1] - uv[j][1]
+        sep = math.sqrt(du * du + dv * dv)
+        lr, size, e = lg[3 * p], lg[3 * p + 1], lg[3 * p + 2]
+        if not (sep >= MIN_SEPARATION_PX and sep >= sp[i][0] + sp[j][0]):
+            close += 1
+        elif not abs(lr) <= ratio_max:
+            unlike += 1
+        elif not (math.isfinite(ang[p]) and ang[p] <= a_max and ang[p] >= a_min):
+            angle += 1
+        else:
+            x, y, q = size / 0.4, e / 0.35, lr / s_flux
+            shape = 0.0 if sat[i] or sat[j] else 0.5 * (x * x) + 0.5 * (y * y)
+            keep.append((i, j))
+            score.append(-0.5 * (q * q) - shape + un[i] + un[j])
+    order = sorted(range(len(keep)), key=lambda p: _nan_last(-score[p]))[:k]  # np.argsort(kind="stable")
+    return [keep[p] for p in order], [score[p] for p in order], (close, unlike, angle)
 
 
 def _color_cost(blobs: Blobs, index: np.ndarray, expected: np.ndarray) -> float:
@@ -324,34 +378,38 @@ def _choose_general(
     config: DetectorConfig,
     prior: LedSelection | None,
 ) -> LedSelection:
-    """:func:`choose_leds` for any number of blobs (two or more in each image): every pair of pairs in
-    one batched closed form. The reference of :func:`_choose_two_two`."""
-    from markercl.solver import closed_form
+    """:func:`choose_leds` for any number of blobs (two or more in each image): every pair of pairs
+    solved by the exact closed form (one compiled call, or one batched call for many). The reference
+    of :func:`_choose_two_two`.
 
-    ua, ub = _unary(blobs_a), _unary(blobs_b)
-    ca = _candidates(blobs_a, ua, config.max_candidates, config)
-    cb = _candidates(blobs_b, ub, config.max_candidates, config)
+    The arithmetic per hypothesis is on Python floats; the logarithms, arc cosines and the rays' dot
+    products are numpy's batched calls, so that the numbers are the batched numpy arithmetic's
+    bit for bit (``tests/test_select_general_fast.py`` checks it against that formulation)."""
     pc = _pair_const(rig_a, rig_b, config)
     l_range = pc.l_range
-    rays_a_all = np.full((len(blobs_a), 3), np.nan)
-    rays_b_all = np.full((len(blobs_b), 3), np.nan)
-    rays_a_all[ca] = _rays(rig_a.camera, blobs_a.uv[ca])
-    rays_b_all[cb] = _rays(rig_b.camera, blobs_b.uv[cb])
-    ca = ca[np.all(np.isfinite(rays_a_all[ca]), axis=1)]
-    cb = cb[np.all(np.isfinite(rays_b_all[cb]), axis=1)]
+    img_a, key_a = _image(blobs_a)
+    img_b, key_b = _image(blobs_b)
+    ca = _candidates(img_a, key_a, config.max_candidates, config)
+    cb = _candidates(img_b, key_b, config.max_candidates, config)
+    ray_a = _finite_rays(rig_a.camera, blobs_a, ca)  # {blob index: ray} of the candidates it can invert
+    ray_b = _finite_rays(rig_b.camera, blobs_b, cb)
+    ca = [i for i in ca if i in ray_a]
+    cb = [i for i in cb if i in ray_b]
     for c, which in ((ca, "A"), (cb, "B")):
-        if c.size < 2:
+        if len(c) < 2:
             return LedSelection(
-                status="leds_not_found" if c.size == 0 else "one_led",
-                n_candidates=(ca.size, cb.size),
-                detail=f"{c.size} blob(s) of {which}'s image inside the part of the image the camera model can invert",
+                status="leds_not_found" if len(c) == 0 else "one_led",
+                n_candidates=(len(ca), len(cb)),
+                detail=f"{len(c)} blob(s) of {which}'s image inside the part of the image the camera model can invert",
             )
     # A's image shows B's rod (baseline of B), B's image shows A's
-    pa, sa, xa = _pairs(blobs_a, ca, rays_a_all[ca], ua, rig_b.baseline, l_range, config, config.max_pairs)
-    pb, sb, xb = _pairs(blobs_b, cb, rays_b_all[cb], ub, rig_a.baseline, l_range, config, config.max_pairs)
-    nc = (int(ca.size), int(cb.size))
-    if len(pa) == 0 or len(pb) == 0:
-        which, blobs, (close, unlike, angle) = ("A", blobs_a, xa) if len(pa) == 0 else ("B", blobs_b, xb)
+    arr_a = np.array([ray_a[i] for i in ca])
+    arr_b = np.array([ray_b[i] for i in cb])
+    pa, sa, xa = _pairs(img_a, ca, arr_a, pc.const_b.baseline, l_range, config, config.max_pairs)
+    pb, sb, xb = _pairs(img_b, cb, arr_b, pc.const_a.baseline, l_range, config, config.max_pairs)
+    nc = (len(ca), len(cb))
+    if not pa or not pb:
+        which, blobs, (close, unlike, angle) = ("A", blobs_a, xa) if not pa else ("B", blobs_b, xb)
         return LedSelection(
             status="one_led" if angle == 0 and (close or unlike) else "inconsistent",
             n_candidates=nc,
@@ -362,58 +420,78 @@ def _choose_general(
         )
     # every (pair in A, pair in B, labeling): rows ordered set-major, labeling-minor
     P, Q = len(pa), len(pb)
-    ia = np.repeat(np.arange(P), Q)
-    ib = np.tile(np.arange(Q), P)
-    idx_a = np.empty((P * Q, 4, 2), dtype=np.int64)  # [set, labeling, L/R] blob indices
-    idx_b = np.empty((P * Q, 4, 2), dtype=np.int64)
-    for k, (swap_a, swap_b) in enumerate(LABELINGS):
-        idx_a[:, k] = pa[ia][:, ::-1] if swap_a else pa[ia]
-        idx_b[:, k] = pb[ib][:, ::-1] if swap_b else pb[ib]
-    fa = idx_a.reshape(-1, 2)
-    fb = idx_b.reshape(-1, 2)
-    cf = None
-    if len(fa) <= SCALAR_ROWS_MAX:
-        cf = _closed_form_rows(rays_a_all[fa], rays_b_all[fb], pc)
+    labels = [
+        [((a[::-1] if swap_a else a), (b[::-1] if swap_b else b)) for swap_a, swap_b in LABELINGS]
+        for a in pa
+        for b in pb
+    ]  # [set][labeling] = ((A's L, A's R), (B's L, B's R)) blob indices
+    rows = [lab for set_labels in labels for lab in set_labels]
+    # each row's two rays, (n, 2, 3), by indexing the candidates' rays (faster than arrays of nested lists)
+    pos_a, pos_b = {i: p for p, i in enumerate(ca)}, {i: p for p, i in enumerate(cb)}
+    rows_a = arr_a[np.array([pos_a[i] for ab, _ in rows for i in ab])].reshape(-1, 2, 3)
+    rows_b = arr_b[np.array([pos_b[i] for _, ab in rows for i in ab])].reshape(-1, 2, 3)
+    cf = _closed_form_rows(rows_a, rows_b, pc) if len(rows) <= SCALAR_ROWS_MAX else None
     if cf is None:
-        cf = closed_form(rays_a_all[fa], rays_b_all[fb], rig_a, rig_b)
-    score = np.where(np.isfinite(cf.score), cf.score, np.inf)
-    has_pose = np.all(np.isfinite(cf.R_ab), axis=(1, 2))
-    score = np.where(has_pose, score, np.inf)
-    # the distance each pose implies: outside the plausible range (10 % of slack for the noise), not a choice
-    dist = np.linalg.norm(cf.t_ab, axis=1)
-    plausible = (dist >= l_range[0] / (1.0 + RANGE_SLACK)) & (dist <= l_range[1] * (1.0 + RANGE_SLACK))
-    implausible_best = float(dist[int(np.argmin(score))]) if np.any(np.isfinite(score)) else math.nan
-    score = np.where(plausible, score, np.inf)
+        cf = _BatchRows(rows_a, rows_b, rig_a, rig_b)
     f_mean = pc.f_mean
+    lo, hi = l_range[0] / (1.0 + RANGE_SLACK), l_range[1] * (1.0 + RANGE_SLACK)
     # the blobs' own sigmas, capped: a vague blob must not make any hypothesis look consistent
-    sa2 = np.minimum(blobs_a.sigma, MAX_BLOB_SIGMA_PX) ** 2
-    sb2 = np.minimum(blobs_b.sigma, MAX_BLOB_SIGMA_PX) ** 2
-    var_blob = 0.25 * sa2[fa].sum(axis=1) + 0.25 * sb2[fb].sum(axis=1)
-    sig2 = var_blob + config.consistency_sigma_px**2
-    chi2 = 4.0 * (score * f_mean) ** 2 / sig2
-    loglik = -0.5 * chi2 + (sa[ia] + sb[ib]).repeat(4)
-    L = loglik.reshape(P * Q, 4)
-    chi2_4 = chi2.reshape(P * Q, 4)
-    set_best = np.max(L, axis=1)
-    order = np.argsort(-set_best, kind="stable")
-    s0 = int(order[0])
-    margin = float(set_best[s0] - set_best[order[1]]) if order.size > 1 else math.inf
-    if not np.isfinite(set_best[s0]):
+    sa2 = [x * x for x in (min(s, MAX_BLOB_SIGMA_PX) for s in img_a.sigma)]
+    sb2 = [x * x for x in (min(s, MAX_BLOB_SIGMA_PX) for s in img_b.sigma)]
+    cs2 = config.consistency_sigma_px**2
+    # the same for the four labelings of a set (a sum of two is the same either way round)
+    sig2 = [0.25 * (sa2[i] + sa2[j]) + 0.25 * (sb2[u] + sb2[w]) + cs2 for ((i, j), (u, w)), *_ in labels]
+    # per hypothesis, on Python floats (numpy's per-call cost exceeds the arithmetic of a few dozen rows)
+    score, chi2, r11, pose = [], [], [], []
+    best_any, implausible_best, any_plausible = math.inf, math.nan, False
+    for r, v in enumerate(cf.rows):  # v: a packed row (_PackedRows)
+        R, sc = v[3:12], v[18]
+        has_pose = (v[0] == 0.0 or v[0] == 1.0) and v[19] != 0.0 and all(map(math.isfinite, R))
+        if has_pose:
+            # the distance the pose implies: outside the plausible range (10 % of slack for the noise), not a choice
+            dist = math.sqrt(v[12] * v[12] + v[13] * v[13] + v[14] * v[14])  # np.linalg.norm
+            plausible = lo <= dist <= hi
+            any_plausible = any_plausible or plausible
+            if not math.isfinite(sc):
+                sc = math.inf
+            elif sc < best_any:  # np.argmin of the scores: the first of the least finite one
+                best_any, implausible_best = sc, dist
+            if not plausible:
+                sc = math.inf
+        else:
+            sc = math.inf
+        score.append(sc)
+        pose.append(has_pose)
+        x = sc * f_mean
+        g = sig2[r >> 2]
+        chi2.append(4.0 * (x * x) / g if g > 0.0 else _np_div(4.0 * (x * x), g))
+        r11.append(R[4] if has_pose else -math.inf)  # identify._r11
+    set_best = []
+    for s in range(P * Q):
+        pair_score = sa[s // Q] + sb[s % Q]
+        L = [-0.5 * c + pair_score for c in chi2[4 * s : 4 * s + 4]]
+        set_best.append(math.nan if any(v != v for v in L) else max(L))  # np.max: NaN wins
+    order = sorted(range(P * Q), key=lambda s: _nan_last(-set_best[s]))  # np.argsort(kind="stable")
+    s0 = order[0]
+    margin = set_best[s0] - set_best[order[1]] if len(order) > 1 else math.inf
+    if not math.isfinite(set_best[s0]):
         margin = math.nan
-    decision = _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior)
+    rs = slice(4 * s0, 4 * s0 + 4)
+    R4 = [cf.rows[r][3:12] if pose[r] else _NAN9 for r in range(rs.start, rs.stop)]  # NaN without a pose
+    decision = _identify_two(chi2[rs], r11[rs], R4, labels[s0], blobs_a, blobs_b, config, prior)
     k = decision.labeling
     row = s0 * 4 + k
-    i_a, i_b = idx_a[s0, k], idx_b[s0, k]
-    best_chi2 = float(chi2_4[s0, k])
+    ia, ib = labels[s0][k]
+    best_chi2 = chi2[row]
     status, detail = "ok", decision.detail
     if not best_chi2 <= config.chi2_max:
         status = "inconsistent"
-        if np.isfinite(best_chi2):
+        if math.isfinite(best_chi2):
             detail = (
                 f"best choice of LEDs leaves {score[row] * f_mean:.3g} px RMS (chi2 {best_chi2:.3g} > "
                 f"{config.chi2_max:g})" + _rejected_detail(blobs_a, "A", 2) + _rejected_detail(blobs_b, "B", 2)
             )
-        elif not np.any(plausible & has_pose):
+        elif not any_plausible:
             detail = (
                 f"every choice of LEDs implies a distance outside {l_range[0]:.3g}-{l_range[1]:.3g} m "
                 f"(the most consistent: {implausible_best:.3g} m)"
@@ -421,40 +499,56 @@ def _choose_general(
         else:
             detail = "no choice of LEDs has a mutual-bearing pose"
     elif margin < config.min_margin:
-        other = int(order[1])
+        other = order[1]
         status = "ambiguous"
         detail = (
             f"two LED choices fit about equally well (margin {margin:.2f} < {config.min_margin:g}): blobs "
-            f"A{pa[s0 // Q].tolist()} B{pb[s0 % Q].tolist()} vs A{pa[other // Q].tolist()} "
-            f"B{pb[other % Q].tolist()}"
+            f"A{list(pa[s0 // Q])} B{list(pb[s0 % Q])} vs A{list(pa[other // Q])} B{list(pb[other % Q])}"
         )
     elif decision.ambiguous:
         status = "ambiguous"
-    got = status in ("ok", "ambiguous")
+    if status not in ("ok", "ambiguous"):
+        return LedSelection(
+            status=status,
+            detail=detail,
+            margin=margin,
+            label_margin=float(decision.margin),
+            chi2=best_chi2,
+            residual_px=score[row] * f_mean,
+            n_candidates=nc,
+            n_hypotheses=P * Q * 4,
+        )
+    i_a, i_b = np.array(ia, dtype=np.int64), np.array(ib, dtype=np.int64)
     return LedSelection(
         status=status,
         detail=detail,
-        uv_a=blobs_a.uv[i_a] if got else _NAN22.copy(),
-        uv_b=blobs_b.uv[i_b] if got else _NAN22.copy(),
-        sigma_a=blobs_a.sigma[i_a] if got else np.full(2, np.nan),
-        sigma_b=blobs_b.sigma[i_b] if got else np.full(2, np.nan),
-        cov_a=blobs_a.cov[i_a] if got else np.full((2, 2, 2), np.nan),
-        cov_b=blobs_b.cov[i_b] if got else np.full((2, 2, 2), np.nan),
-        index_a=i_a.copy() if got else np.full(2, -1),
-        index_b=i_b.copy() if got else np.full(2, -1),
-        labels_by=decision.labels_by if got else "",
+        uv_a=blobs_a.uv[i_a],
+        uv_b=blobs_b.uv[i_b],
+        sigma_a=np.array([img_a.sigma[x] for x in ia]),
+        sigma_b=np.array([img_b.sigma[x] for x in ib]),
+        cov_a=blobs_a.cov[i_a],
+        cov_b=blobs_b.cov[i_b],
+        index_a=i_a,
+        index_b=i_b,
+        labels_by=decision.labels_by,
         margin=margin,
         label_margin=float(decision.margin),
         chi2=best_chi2,
-        residual_px=float(score[row] * f_mean),
-        R_ab=np.array(cf.R_ab[row]) if got else np.full((3, 3), np.nan),
-        t_ab=np.array(cf.t_ab[row]) if got else np.full(3, np.nan),
+        residual_px=score[row] * f_mean,
+        R_ab=np.array(cf.rows[row][3:12]).reshape(3, 3),
+        t_ab=np.array(cf.rows[row][12:15]),
         n_candidates=nc,
-        n_hypotheses=int(P * Q * 4),
-        rays_a=rays_a_all[i_a] if got else np.full((2, 3), np.nan),
-        rays_b=rays_b_all[i_b] if got else np.full((2, 3), np.nan),
-        closed_form=cf.take(np.array([row])) if got else None,
+        n_hypotheses=P * Q * 4,
+        rays_a=np.array([ray_a[x] for x in ia]),
+        rays_b=np.array([ray_b[x] for x in ib]),
+        closed_form=cf.take(row),
     )
+
+
+def _np_div(a: float, b: float) -> float:
+    """``a / b`` as numpy divides (``inf`` or NaN by zero, no exception)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return float(np.float64(a) / np.float64(b))
 
 
 #: hypotheses (LED sets x 4 labelings) up to which the general path solves each with the one-pose
@@ -473,45 +567,96 @@ def _rays(camera, uv: np.ndarray) -> np.ndarray:
     return camera.rays_from_pixels(uv)
 
 
-class _RowsClosedForm:
-    """The fields of a batched :class:`~markercl.solver.ClosedFormResult` that :func:`_choose_general`
-    reads (``score``, ``R_ab``, ``t_ab``, ``take`` of one row), from one-pose closed forms."""
+def _finite_rays(camera, blobs: Blobs, idx: list) -> dict:
+    """``{blob index: [x, y, z]}``: the unit ray of each blob ``idx`` whose ray is finite (the pixel
+    inside the part of the image the camera model can invert), by :func:`_rays`."""
+    rays = _rays(camera, blobs.uv[idx]).tolist()
+    return {i: r for i, r in zip(idx, rays) if all(map(math.isfinite, r))}
 
-    def __init__(self, outs: list):
-        from markercl.solver.one import _NAN3, _NAN9
 
-        self.outs = outs
-        score, R, t = [], [], []
-        for st, _, _, _, cands in outs:
-            c = cands[0]
-            finite = st in ("ok", "ill_conditioned")  # one._closed_form_result
-            score.append(c.score if finite else math.inf)
-            R.append(c.R if finite and c.R is not None else _NAN9)
-            t.append(c.t if finite and c.t is not None else _NAN3)
-        self.score = np.array(score)
-        self.R_ab = np.array(R).reshape(-1, 3, 3)
-        self.t_ab = np.array(t).reshape(-1, 3)
+_NAN9 = [math.nan] * 9
 
-    def take(self, rows: np.ndarray):
+
+class _PackedRows:
+    """The closed forms of :func:`_choose_general`'s rows from the compiled kernel's packed rows
+    (:func:`markercl.solver._scalar.closed_form_packed`).
+
+    ``rows``: per row its first 20 packed values as a list: the status code (``_scalar.STATUS``), the
+    two separations, then the best candidate's ``R`` (9), ``t`` (3), camera point (3), score and
+    ``valid`` flag (``_scalar._candidate``'s layout); :meth:`take` the one-row
+    :class:`~markercl.solver.ClosedFormResult` of a row (unpacked as the one-pose solver unpacks it).
+    """
+
+    def __init__(self, packed: np.ndarray):
+        self.packed = packed
+        self.rows = packed[:, :20].tolist()
+
+    def take(self, row: int):
+        from markercl.solver import _scalar as S
+        from markercl.solver.closedform import MAX_BETA_RAD, MIN_SEPARATION_RAD
         from markercl.solver.one import _closed_form_result
 
-        (row,) = rows.tolist()
+        return _closed_form_result(*S.unpack_row(self.packed[row].tolist(), MIN_SEPARATION_RAD, MAX_BETA_RAD))
+
+
+def _row(code: float, R, t, score: float) -> list:
+    """A row in :class:`_PackedRows`' layout (``valid`` where ``R`` is given; NaN for what is not read)."""
+    nan = math.nan
+    if R is None:
+        return [code, nan, nan, *_NAN9, nan, nan, nan, nan, nan, nan, score, 0.0]
+    return [code, nan, nan, *R, *t, nan, nan, nan, score, 1.0]
+
+
+class _RowsClosedForm:
+    """:class:`_PackedRows` from the Python kernel's one-pose closed forms
+    (:func:`markercl.solver._scalar.closed_form_one` of each row)."""
+
+    def __init__(self, outs: list):
+        from markercl.solver._scalar import STATUS
+
+        self.outs = outs
+        self.rows = [_row(float(STATUS.index(st)), c[0].R, c[0].t, c[0].score) for st, _, _, _, c in outs]
+
+    def take(self, row: int):
+        from markercl.solver.one import _closed_form_result
+
         return _closed_form_result(*self.outs[row])
 
 
-def _closed_form_rows(rays_a: np.ndarray, rays_b: np.ndarray, pc: _PairConst) -> _RowsClosedForm | None:
+class _BatchRows:
+    """:class:`_PackedRows` from one batched :func:`markercl.solver.closed_form` (many rows, or rows
+    the one-pose kernel cannot divide through: the batched call says what they are). Its ``R_ab`` is
+    NaN where a row has no pose: the code ``0`` here, the finiteness of ``R`` decides."""
+
+    def __init__(self, rays_a: np.ndarray, rays_b: np.ndarray, rig_a: Rig, rig_b: Rig):
+        from markercl.solver import closed_form
+
+        self.cf = closed_form(rays_a, rays_b, rig_a, rig_b)
+        R, t = self.cf.R_ab.reshape(-1, 9).tolist(), self.cf.t_ab.tolist()
+        self.rows = [_row(0.0, r, tt, sc) for r, tt, sc in zip(R, t, self.cf.score.tolist())]
+
+    def take(self, row: int):
+        return self.cf.take(np.array([row]))
+
+
+def _closed_form_rows(rays_a: np.ndarray, rays_b: np.ndarray, pc: _PairConst) -> _PackedRows | _RowsClosedForm | None:
     """The exact closed form of each row of ``rays_a``, ``rays_b`` ``(n, 2, 3)`` by the one-pose kernel
-    (:func:`markercl.solver.closed_form_one`'s: the batched result to rounding); None where the kernel
-    cannot divide through (degenerate rows: the caller's batched call then says what they are)."""
+    (:func:`markercl.solver.closed_form_one`'s: the batched result to rounding), compiled in one call
+    when numba is installed, else row by row (the same numbers); None where the kernel cannot divide
+    through (degenerate rows: the caller's batched call then says what they are)."""
     from markercl.solver import _scalar as S
     from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
 
     ga, gb = pc.const_a.geometry, pc.const_b.geometry
-    try:  # compiled in one call when numba is installed, else row by row: the same numbers
-        outs = S.closed_forms(rays_a.tolist(), rays_b.tolist(), ga, gb, MIN_SEPARATION_RAD, MAX_BETA_RAD, MAX_ITER, TOL)
+    args = (ga, gb, MIN_SEPARATION_RAD, MAX_BETA_RAD, MAX_ITER, TOL)
+    try:
+        packed = S.closed_form_packed(rays_a, rays_b, *args)
+        if packed is not None:
+            return _PackedRows(packed)
+        rows = zip(rays_a.tolist(), rays_b.tolist())
+        return _RowsClosedForm([S.closed_form_one(ra, rb, *args) for ra, rb in rows])
     except (ArithmeticError, ValueError):
         return None
-    return _RowsClosedForm(outs)
 
 
 def _identify(s0, chi2_4, cf, idx_a, idx_b, blobs_a, blobs_b, config, prior) -> LabelDecision:

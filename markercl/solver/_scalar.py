@@ -606,15 +606,32 @@ def closed_form_rows(
     (:func:`unpack_row` makes each what :func:`closed_form_one` returns; ``row[0]`` is the status code of
     ``STATUS``, ``row[3:]`` the best candidate: ``R`` 9, ``t`` 3, camera point 3, score, ...), or
     ``None`` without numba. Raises as :func:`closed_form_one` does."""
+    out = closed_form_packed(rays_a, rays_b, ga, gb, min_separation, max_beta, max_iter, tol)
+    return None if out is None else out.tolist()
+
+
+def closed_form_packed(
+    rays_a: Sequence,
+    rays_b: Sequence,
+    ga: Rig1,
+    gb: Rig1,
+    min_separation: float,
+    max_beta: float,
+    max_iter: int,
+    tol: float,
+) -> np.ndarray | None:
+    """:func:`closed_form_rows` as the compiled kernel returns them: one ``(n, 3 + 2 * 21)`` float64
+    array (row ``r`` is packed row ``r``: status code, the two separations, then the two candidates
+    of ``_closed_numba.CAND`` values each), for a caller that reads a few columns of every row
+    without unpacking each; ``None`` without numba. Raises as :func:`closed_form_one` does."""
     k = _compiled()
     if k is None:
         return None
     ra = np.asarray(rays_a, dtype=np.float64).reshape(-1, 6)
     rb = np.asarray(rays_b, dtype=np.float64).reshape(-1, 6)
-    out = k.closed_forms(
+    return k.closed_forms(
         ra, rb, _geo(ga), _geo(gb), float(min_separation), float(max_beta), int(max_iter), float(tol), _KERNEL_CONSTS
     )
-    return out.tolist()
 
 
 def unpack_row(
