@@ -15,9 +15,19 @@ image, one core), each part called ``--reps`` times in a row:
   chi-squares, labels, the ``LedSelection``).
 
 Each figure is the median over ``--runs`` runs of the per-run medians, with the lowest and highest
-run. Without numba the compiled rows are left out. Usage::
+run. Without numba the compiled rows are left out.
+
+``--general REV``: the general path instead (more than two blobs in an image), timed against git
+revision ``REV`` alternately pass by pass in one process (``scripts/_revision.py``): the pairs of
+``scripts/bench_solve.py``'s simulated dataset (48 frames, seed 5, zero or one distractor per image)
+whose blobs, detected as ``process_pair`` detects them (``markercl.detect.pair.detect_pair``), are
+not two per image. Each repetition calls ``choose_leds`` on every such pair, once with each
+revision (the order reversed every other repetition), in CPU time of the thread; per run: the median
+microseconds per call of each, and the median of the paired ratios new / old. The outputs of the
+two are checked to be the same, field by field, first. Usage::
 
     python scripts/profile_choose.py [--runs 5] [--reps 2000]
+    python scripts/profile_choose.py --general 21f9b11 [--runs 5] [--reps 200]
 """
 
 from __future__ import annotations
@@ -110,11 +120,101 @@ def one_run(reps: int) -> dict[str, float]:
     return out
 
 
+def _general_pairs(tmp: Path) -> tuple[list, object, object, object]:
+    """The blobs of the bench's simulated pairs that take the general path, with the rigs and config."""
+    import bench_solve
+
+    from markercl.dataset import load_dataset
+    from markercl.detect import DetectorConfig
+    from markercl.detect.pair import detect_pair
+    from markercl.frames import pair_frames, read_image
+
+    bench_solve._simulate(tmp / "ds", 48)
+    ds = load_dataset(tmp / "ds")
+    cfg = DetectorConfig()
+    out = []
+    for p in pair_frames(ds).pairs:
+        d = detect_pair(read_image(p.image_a), read_image(p.image_b), ds.rig_a, ds.rig_b, cfg)
+        if (len(d.blobs_a), len(d.blobs_b)) != (2, 2) and min(len(d.blobs_a), len(d.blobs_b)) >= 2:
+            out.append((d.blobs_a, d.blobs_b))
+    return out, ds.rig_a, ds.rig_b, cfg
+
+
+def _differing_field(x, y) -> str | None:
+    """The first field of two ``LedSelection`` that differs (arrays bit for bit, NaN equal), or None."""
+    for f in x.__dataclass_fields__:
+        u, v = getattr(x, f), getattr(y, f)
+        if f == "closed_form":
+            if (u is None) != (v is None) or (u is not None and not np.array_equal(u.R_ab, v.R_ab, equal_nan=True)):
+                return f
+        elif isinstance(u, np.ndarray):
+            if not (u.shape == v.shape and np.array_equal(u, v, equal_nan=True)):
+                return f
+        elif u != v and not (isinstance(u, float) and u != u and v != v):
+            return f
+    return None
+
+
+def general_against(rev: str, runs: int, reps: int) -> int:
+    """``--general REV``: the general path's paired timing against ``rev`` (module docstring)."""
+    import statistics
+    import tempfile
+    import time
+
+    from _revision import load_revision, markercl_modules, use
+
+    import markercl.detect
+
+    load0 = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="markercl-profile-choose-") as tmp:
+        pairs, rig_a, rig_b, cfg = _general_pairs(Path(tmp))
+    old_mods, new_mods = load_revision(rev), markercl_modules()
+    revs = {"old": (old_mods["markercl.detect"], old_mods), "new": (markercl.detect, new_mods)}
+    for a, b in pairs:  # the same outputs first (and numba's load, the rigs' caches)
+        sel = {}
+        for tag, (det, mods) in revs.items():
+            use(mods)
+            sel[tag] = det.choose_leds(a, b, rig_a, rig_b, cfg)
+        use(new_mods)
+        bad = _differing_field(sel["old"], sel["new"])
+        if bad:
+            print(f"outputs differ ({bad}) on a pair of {len(a)}+{len(b)} blobs")
+            return 1
+    rows = []
+    for _ in range(runs):
+        t = {"old": [], "new": []}
+        for i in range(reps):
+            for tag in ("old", "new") if i % 2 == 0 else ("new", "old"):
+                det, mods = revs[tag]
+                use(mods)
+                c0 = time.thread_time()
+                for a, b in pairs:
+                    det.choose_leds(a, b, rig_a, rig_b, cfg)
+                t[tag].append(1e6 * (time.thread_time() - c0) / len(pairs))
+        use(new_mods)
+        rows.append(
+            {
+                f"choose_leds_general_{rev}_us": statistics.median(t["old"]),
+                "choose_leds_general_new_us": statistics.median(t["new"]),
+                "new_over_old": statistics.median([n / o for n, o in zip(t["new"], t["old"])]),
+            }
+        )
+        print(", ".join(f"{k} {v:.3f}" for k, v in rows[-1].items()), flush=True)
+    load1 = os.getloadavg()
+    print(f"{len(pairs)} pairs with more than two blobs in an image, {reps} alternating repetitions per run")
+    report(f"python scripts/profile_choose.py --general {rev} --runs {runs} --reps {reps}", rows, load0[0], load1[0])
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--reps", type=int, default=2000)
+    ap.add_argument("--reps", type=int, default=None, help="default 2000 (200 with --general)")
+    ap.add_argument("--general", metavar="REV", help="time the general path against git revision REV")
     args = ap.parse_args(argv)
+    if args.general:
+        return general_against(args.general, args.runs, args.reps or 200)
+    args.reps = args.reps or 2000
     load0 = os.getloadavg()
     one_run(20)  # numba's import and the kernel's load, the caches of the rigs
     runs = [one_run(args.reps) for _ in range(args.runs)]
