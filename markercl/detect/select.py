@@ -653,7 +653,7 @@ def _closed_form_rows(rays_a: np.ndarray, rays_b: np.ndarray, pc: _PairConst) ->
         packed = S.closed_form_packed(rays_a, rays_b, *args)
         if packed is not None:
             return _PackedRows(packed)
-        rows = zip(rays_a.tolist(), rays_b.tolist())
+        rows = zip(*(r.tolist() if isinstance(r, np.ndarray) else r for r in (rays_a, rays_b)))
         return _RowsClosedForm([S.closed_form_one(ra, rb, *args) for ra, rb in rows])
     except (ArithmeticError, ValueError):
         return None
@@ -785,10 +785,6 @@ def _choose_two_two(
     at an implausible distance, degenerate input the scalar kernel cannot divide through): the
     general path then says why, with its full detail.
     """
-    from markercl.solver import _scalar as S
-    from markercl.solver.closedform import MAX_BETA_RAD, MAX_ITER, MIN_SEPARATION_RAD, TOL
-    from markercl.solver.one import _closed_form_result
-
     pc = _pair_const(rig_a, rig_b, config)
     l_min, l_max = pc.l_range
     order, rays, sig = [], [], []  # per image: blob indices in _candidates' order, rays by blob, sigmas
@@ -834,7 +830,6 @@ def _choose_two_two(
         rays.append({i: r[0], j: r[1]})
         cv0, cv1 = blobs.cov.tolist()
         sig.append((math.sqrt(0.5 * (cv0[0][0] + cv0[1][1])), math.sqrt(0.5 * (cv1[0][0] + cv1[1][1]))))  # Blobs.sigma
-    ga, gb = pc.const_a.geometry, pc.const_b.geometry
     pa, pb = order
     f_mean = pc.f_mean
     sa2 = [min(x, MAX_BLOB_SIGMA_PX) ** 2 for x in sig[0]]
@@ -842,29 +837,24 @@ def _choose_two_two(
     sig2 = 0.25 * (sa2[0] + sa2[1]) + 0.25 * (sb2[0] + sb2[1]) + config.consistency_sigma_px**2
     lo, hi = l_min / (1.0 + RANGE_SLACK), l_max * (1.0 + RANGE_SLACK)
     labels = [((pa[::-1] if sa else pa), (pb[::-1] if sb else pb)) for sa, sb in LABELINGS]
-    try:  # the four labelings in one call (compiled when numba is installed, else row by row: the same numbers)
-        outs = S.closed_forms(
-            [[rays[0][ia[0]], rays[0][ia[1]]] for ia, _ in labels],
-            [[rays[1][ib[0]], rays[1][ib[1]]] for _, ib in labels],
-            ga,
-            gb,
-            MIN_SEPARATION_RAD,
-            MAX_BETA_RAD,
-            MAX_ITER,
-            TOL,
-        )
-    except (ArithmeticError, ValueError):
+    # the four labelings in one call (compiled when numba is installed, else row by row: the same numbers)
+    cf = _closed_form_rows(
+        [[rays[0][ia[0]], rays[0][ia[1]]] for ia, _ in labels],
+        [[rays[1][ib[0]], rays[1][ib[1]]] for _, ib in labels],
+        pc,
+    )
+    if cf is None:
         return None
     score, chi2, r11, R_all = [], [], [], []
-    for status, _, _, _, (best, _) in outs:
+    for v in cf.rows:  # a packed row (_PackedRows): the status code, then the best candidate at 3
         sc = math.inf
-        if status in ("ok", "ill_conditioned"):  # a pose (closed_form's R_ab/t_ab are NaN otherwise)
-            R, t = best.R, best.t
+        if v[0] == 0.0 or v[0] == 1.0:  # ok, ill_conditioned: a pose (closed_form's R_ab/t_ab are NaN otherwise)
+            R = v[3:12]
             R_all.append(R)
             r11.append(R[4] if math.isfinite(sum(R)) else -math.inf)  # identify._r11
-            dist = math.sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2])
-            if math.isfinite(best.score) and lo <= dist <= hi:  # outside the plausible range: no choice
-                sc = best.score
+            dist = math.sqrt(v[12] * v[12] + v[13] * v[13] + v[14] * v[14])
+            if math.isfinite(v[18]) and lo <= dist <= hi:  # outside the plausible range: no choice
+                sc = v[18]
         else:
             R_all.append((math.nan,) * 9)
             r11.append(-math.inf)
@@ -878,7 +868,7 @@ def _choose_two_two(
         return None
     (ia, ib) = labels[k]
     i_a, i_b = np.array(ia, dtype=np.int64), np.array(ib, dtype=np.int64)
-    cf = _closed_form_result(*outs[k])
+    cf = cf.take(k)
     return LedSelection(
         status="ambiguous" if decision.ambiguous else "ok",
         detail=decision.detail,
