@@ -252,9 +252,11 @@ def _pairs(
     compressed LED carries a few percent of its light), an angle apart that the other rig's baseline
     cannot subtend from ``l_range``. Soft scores: the flux ratio, the sizes and the elongations alike.
 
-    Python floats, but the angles from one ``np.einsum`` as before (its sums of three products are
-    fused multiply-adds in some positions of a batch) and the logarithms from one ``np.log``: the same
-    numbers as the batched arithmetic of the pairs, bit for bit.
+    Python floats, but the rays' dot products from one ``np.einsum`` of the same shapes as before
+    (its sums of three products are not Python's left-to-right sums: they differ in the last place
+    for some rows, and with the batch's length) and the logarithms and arc cosines from one ``np.log``
+    and one ``np.arccos`` (numpy's may differ from :mod:`math`'s on some CPUs): the same numbers as the
+    batched arithmetic, bit for bit.
     """
     m = len(idx)
     if m < 2:
@@ -639,8 +641,11 @@ class _BatchRows:
         return self.cf.take(np.array([row]))
 
 
-def _closed_form_rows(rays_a: np.ndarray, rays_b: np.ndarray, pc: _PairConst) -> _PackedRows | _RowsClosedForm | None:
-    """The exact closed form of each row of ``rays_a``, ``rays_b`` ``(n, 2, 3)`` by the one-pose kernel
+def _closed_form_rows(
+    rays_a: np.ndarray | list, rays_b: np.ndarray | list, pc: _PairConst
+) -> _PackedRows | _RowsClosedForm | None:
+    """The exact closed form of each row of ``rays_a``, ``rays_b`` (``(n, 2, 3)``, an array or nested
+    lists) by the one-pose kernel
     (:func:`markercl.solver.closed_form_one`'s: the batched result to rounding), compiled in one call
     when numba is installed, else row by row (the same numbers); None where the kernel cannot divide
     through (degenerate rows: the caller's batched call then says what they are)."""
