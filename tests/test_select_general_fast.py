@@ -143,6 +143,7 @@ def _cases(family: str, n: int, seed: int):
         DetectorConfig(distance_range_m=(0.5, 1.5)),  # every pose beyond the range
         DetectorConfig(min_margin=40.0),  # ambiguous LED choices
         DetectorConfig(max_candidates=3, max_pairs=2),
+        DetectorConfig(flux_ratio_max=1.0),  # a zero flux-ratio sigma: NaN scores, as numpy divides
     ]
     prior = None
     for i in range(n):
@@ -159,7 +160,7 @@ def _cases(family: str, n: int, seed: int):
 
 
 MODES = ["compiled", "python", "batched"]
-pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # the reference's inf - inf
+pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning:tests.select_reference")  # its inf - inf, x / 0
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -294,7 +294,8 @@ def _pairs(
         elif not (math.isfinite(ang[p]) and ang[p] <= a_max and ang[p] >= a_min):
             angle += 1
         else:
-            x, y, q = size / 0.4, e / 0.35, lr / s_flux
+            x, y = size / 0.4, e / 0.35
+            q = lr / s_flux if s_flux != 0.0 else _np_div(lr, s_flux)  # flux_ratio_max 1: NaN, as numpy
             shape = 0.0 if sat[i] or sat[j] else 0.5 * (x * x) + 0.5 * (y * y)
             keep.append((i, j))
             score.append(-0.5 * (q * q) - shape + un[i] + un[j])
