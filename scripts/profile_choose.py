@@ -24,10 +24,17 @@ whose blobs, detected as ``process_pair`` detects them (``markercl.detect.pair.d
 not two per image. Each repetition calls ``choose_leds`` on every such pair, once with each
 revision (the order reversed every other repetition), in CPU time of the thread; per run: the median
 microseconds per call of each, and the median of the paired ratios new / old. The outputs of the
-two are checked to be the same, field by field, first. Usage::
+two are checked to be the same, field by field, first.
+
+``--process-pair REV``: ``process_pair`` on all 48 of those pairs (images in memory) with the
+detections taken out (``detect_blobs`` looked up from a table filled by the first call, in both
+revisions), alternately with ``REV`` pair by pair (the order reversed every other time), in CPU time
+of the thread: per run the median over the pairs of each pair's median, for all pairs, those with two
+blobs per image and those with more, and the median of the pairs' paired ratios. Usage::
 
     python scripts/profile_choose.py [--runs 5] [--reps 2000]
     python scripts/profile_choose.py --general 21f9b11 [--runs 5] [--reps 200]
+    python scripts/profile_choose.py --process-pair 21f9b11 [--runs 5] [--reps 20]
 """
 
 from __future__ import annotations
@@ -120,6 +127,19 @@ def one_run(reps: int) -> dict[str, float]:
     return out
 
 
+def _table(command: str, runs: list[dict[str, float]], load_before: float, load_after: float) -> None:
+    """:func:`_parts.report` with three decimals (milliseconds and ratios)."""
+    import statistics
+
+    print(f"command: {command}")
+    print(f"load average {load_before:.2f} before, {load_after:.2f} after")
+    print("| figure | median | lowest-highest run |")
+    print("|---|---|---|")
+    for key in runs[0]:
+        v = sorted(r[key] for r in runs)
+        print(f"| {key} | {statistics.median(v):.3f} | {v[0]:.3f}-{v[-1]:.3f} |")
+
+
 def _general_pairs(tmp: Path) -> tuple[list, object, object, object]:
     """The blobs of the bench's simulated pairs that take the general path, with the rigs and config."""
     import bench_solve
@@ -202,18 +222,103 @@ def general_against(rev: str, runs: int, reps: int) -> int:
         print(", ".join(f"{k} {v:.3f}" for k, v in rows[-1].items()), flush=True)
     load1 = os.getloadavg()
     print(f"{len(pairs)} pairs with more than two blobs in an image, {reps} alternating repetitions per run")
-    report(f"python scripts/profile_choose.py --general {rev} --runs {runs} --reps {reps}", rows, load0[0], load1[0])
+    _table(f"python scripts/profile_choose.py --general {rev} --runs {runs} --reps {reps}", rows, load0[0], load1[0])
+    return 0
+
+
+def process_pair_against(rev: str, runs: int, reps: int) -> int:
+    """``--process-pair REV``: ``process_pair`` without its detections, paired against ``rev`` (module
+    docstring)."""
+    import statistics
+    import tempfile
+    import time
+
+    import bench_solve
+    import cv2
+    from _revision import load_revision, markercl_modules, use
+
+    from markercl.dataset import load_dataset
+    from markercl.frames import pair_frames, read_image
+
+    cv2.setNumThreads(1)
+    load0 = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="markercl-profile-choose-") as tmp:
+        bench_solve._simulate(Path(tmp) / "ds", 48)
+        ds = load_dataset(Path(tmp) / "ds")
+        imgs = [(read_image(p.image_a), read_image(p.image_b)) for p in pair_frames(ds).pairs]
+    revs = {"old": load_revision(rev), "new": markercl_modules()}
+    for mods in revs.values():  # each revision's detect_blobs looked up (the same blobs for both)
+        pair_mod = mods["markercl.detect.pair"]
+        real, table = pair_mod.detect_blobs, {}
+
+        def looked_up(image, config, roi=None, limits=None, real=real, table=table):
+            key = (id(image), roi)
+            if key not in table:
+                table[key] = real(image, config, roi=roi, limits=limits)
+            return table[key]
+
+        pair_mod.detect_blobs = looked_up
+    process = {tag: mods["markercl.pipeline"].process_pair for tag, mods in revs.items()}
+    n_blobs = []
+    for a, b in imgs:  # fills the tables, loads numba, checks the results agree
+        res = {}
+        for tag in ("old", "new"):
+            use(revs[tag])
+            res[tag] = process[tag](a, b, ds.rig_a, ds.rig_b)
+        use(revs["new"])
+        if res["old"].status != res["new"].status or not np.array_equal(
+            res["old"].t_ab, res["new"].t_ab, equal_nan=True
+        ):
+            print("the two revisions' results differ")
+            return 1
+        n_blobs.append((len(res["new"].blobs_a), len(res["new"].blobs_b)))
+    groups = {
+        "all": list(range(len(imgs))),
+        "2+2": [k for k, n in enumerate(n_blobs) if n == (2, 2)],
+        "more": [k for k, n in enumerate(n_blobs) if n != (2, 2)],
+    }
+    rows = []
+    for _ in range(runs):
+        t = {"old": [[] for _ in imgs], "new": [[] for _ in imgs]}
+        for i in range(reps):
+            for k, (a, b) in enumerate(imgs):
+                for tag in ("old", "new") if (i + k) % 2 == 0 else ("new", "old"):
+                    use(revs[tag])
+                    c0 = time.thread_time()
+                    process[tag](a, b, ds.rig_a, ds.rig_b)
+                    t[tag][k].append(1e3 * (time.thread_time() - c0))
+        use(revs["new"])
+        med = {tag: [statistics.median(x) for x in v] for tag, v in t.items()}
+        ratio = [statistics.median([n / o for n, o in zip(t["new"][k], t["old"][k])]) for k in range(len(imgs))]
+        row = {}
+        for name, ks in groups.items():
+            row[f"{name}_{rev}_ms"] = statistics.median([med["old"][k] for k in ks])
+            row[f"{name}_new_ms"] = statistics.median([med["new"][k] for k in ks])
+            row[f"{name}_new_over_old"] = statistics.median([ratio[k] for k in ks])
+        rows.append(row)
+        print(", ".join(f"{k} {v:.3f}" for k, v in row.items()), flush=True)
+    load1 = os.getloadavg()
+    print(
+        f"{len(imgs)} pairs ({len(groups['2+2'])} with two blobs per image, {len(groups['more'])} with more), "
+        f"{reps} alternating repetitions per run"
+    )
+    _table(
+        f"python scripts/profile_choose.py --process-pair {rev} --runs {runs} --reps {reps}", rows, load0[0], load1[0]
+    )
     return 0
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--reps", type=int, default=None, help="default 2000 (200 with --general)")
+    ap.add_argument("--reps", type=int, default=None, help="default 2000 (200 with --general, 20 with --process-pair)")
     ap.add_argument("--general", metavar="REV", help="time the general path against git revision REV")
+    ap.add_argument("--process-pair", metavar="REV", help="time process_pair without detections against REV")
     args = ap.parse_args(argv)
     if args.general:
         return general_against(args.general, args.runs, args.reps or 200)
+    if args.process_pair:
+        return process_pair_against(args.process_pair, args.runs, args.reps or 20)
     args.reps = args.reps or 2000
     load0 = os.getloadavg()
     one_run(20)  # numba's import and the kernel's load, the caches of the rigs
