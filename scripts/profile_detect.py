@@ -10,9 +10,12 @@ the parts' own costs, to see which matter):
   (:func:`markercl.detect.stats.image_statistics` on the sampled rows), which make up
   :func:`markercl.detect.blobs._bright_bands`;
 * one LED's measurement, :func:`markercl.detect.centroid._measure_one` at the first LED with
-  the window half-size detection gives it;
-* the rest: the whole detection minus the band pass and the two measurements (windows,
-  segmentation and filters, the assembled result).
+  the window half-size detection gives it (the Python pass's);
+* with numba installed (the ``fast`` extra), one LED's window through the compiled pass
+  (``markercl.detect._window_numba.segment_window``: segmentation, measurement, re-centring), which
+  detection then uses instead (the statistics are compiled too);
+* the rest: the whole detection minus the band pass and the two LEDs' windows (compiled) or
+  measurements (Python): windows, segmentation and filters, the assembled result.
 
 With ``--bench-start`` the stages are timed inside whole ``detect_blobs`` calls instead, each
 call from the bench's start (8 MB of other data read, then the frame; the threshold pass timed
@@ -55,7 +58,10 @@ def one_run(reps: int) -> dict[str, float]:
     from markercl.detect import DetectorConfig, detect_blobs
     from markercl.detect.blobs import _bright_bands
     from markercl.detect.centroid import _measure_one
+    from markercl.detect.limits import config_limits
+    from markercl.detect.segment import _Ctx, _kernel_params, _window_kernel
     from markercl.detect.stats import image_statistics
+    from markercl.detect.windows import _band_windows
 
     clean, _, uv = bench_detect._frames()
     cfg = DetectorConfig()
@@ -81,7 +87,22 @@ def one_run(reps: int) -> dict[str, float]:
             lambda: _measure_one(clean, ci, cj, half, stats, cfg.background, gain, method), reps
         ),
     }
-    out["rest_us"] = out["detect_us"] - out["band_maxima_us"] - out["statistics_us"] - 2 * out["one_led_measurement_us"]
+    led = out["one_led_measurement_us"]
+    kernel = _window_kernel(clean, cfg)
+    if kernel is not None:
+        # the compiled window pass (the fast extra): the first LED's window as detection cuts it
+        # (segmented, measured, re-centred), instead of the Python measurement above
+        ctx = _Ctx(view=clean, stats=stats, config=cfg, thr=stats.threshold, gain=gain, found=[], rejected=[],
+                   limits=config_limits(cfg))  # fmt: skip
+        p = _kernel_params(ctx)
+        _, bands_list, flat = _bright_bands(clean, cfg)
+        wins = _band_windows(flat, bands_list, stats.threshold, k, 1)
+        y0w, y1w, x0w, x1w = next(w[:4] for w in wins if w[2] <= uv[0][0] < w[3] and w[0] <= uv[0][1] < w[1])
+        out["one_window_pass_us"] = median_us(
+            lambda: kernel.segment_window(clean, 0, 0, H, W, y0w, y1w, x0w, x1w, stats.threshold, p), reps
+        )
+        led = out["one_window_pass_us"]
+    out["rest_us"] = out["detect_us"] - out["band_maxima_us"] - out["statistics_us"] - 2 * led
     return out
 
 
