@@ -108,9 +108,9 @@ def _init_worker(job: FrameJob, compiled: bool | None = None) -> None:
     global _JOB
     _JOB = job
     _one_cv2_thread()
-    from markercl.solver import _scalar
+    from markercl import _compiled
 
-    _scalar.set_compiled(compiled)
+    _compiled.set_compiled(compiled)
 
 
 def _init_pool_worker(job: FrameJob, compiled: bool | None = None) -> None:
@@ -183,11 +183,11 @@ def run_frames(
     """
     nw = 1 if job.sequential else n_workers(workers, n_items)
     size = max(1, min(chunk, -(-n_items // (4 * nw))))
-    from markercl.solver import _scalar
+    from markercl import _compiled
 
     # the compiled kernels only where they pay for numba's import (a long run; MARKERCL_NUMBA decides)
-    compiled = _scalar.batch_choice(n_items / nw)
-    before = _scalar.set_compiled(compiled)
+    compiled = _compiled.batch_choice(n_items / nw)
+    before = _compiled.set_compiled(compiled)
     try:
         if nw <= 1:
             _init_worker(job, compiled)
@@ -206,4 +206,4 @@ def run_frames(
                     emit(res)
         return nw
     finally:
-        _scalar.set_compiled(before)
+        _compiled.set_compiled(before)

@@ -32,7 +32,7 @@ Metrics, medians over interleaved repetitions of the same frame in one run:
   (the detection part of the per-pair latency budget of 5 ms);
 * ``choose_leds_python_ms_per_pair`` (when numba is installed, the ``fast``
   extra): ``choose_leds`` with the closed form's Python kernel instead of the
-  compiled one (``markercl.solver._scalar.set_compiled(False)``), timed
+  compiled one (``markercl._compiled.set_compiled(False)``), timed
   alternately with the rest;
 * ``detect_python_ms_per_frame``, ``detect_python_over_threshold`` (when numba
   is installed): the two-LED detection with the Python window pass instead of

@@ -16,7 +16,7 @@ Metrics, measured in one run on the same simulated pairs:
 ``solve_vs_decode``        solve_pairs_per_s / decode_pairs_per_s (target >= 1)
 ``latency_python_ms_per_pair`` (numba installed: the ``fast`` extra) ``latency_ms_per_pair`` with
                            markercl's compiled kernels switched off (the window pass of detection,
-                           the closed forms: ``markercl.solver._scalar.set_compiled(False)``), each
+                           the closed forms: ``markercl._compiled.set_compiled(False)``), each
                            pair timed right after its compiled call; ``compiled_latency_speedup``
                            the median of those paired ratios, Python / compiled
 

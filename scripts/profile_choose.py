@@ -5,7 +5,7 @@ On the simulated pair of ``scripts/bench_detect.py`` (``SimConfig(frames=1, seed
 image, one core), each part called ``--reps`` times in a row:
 
 * ``choose_leds`` whole, with the closed form compiled (numba, the ``fast`` extra) and with its
-  Python kernel (``markercl.solver._scalar.set_compiled(False)``);
+  Python kernel (``markercl._compiled.set_compiled(False)``);
 * the two ray computations (``Camera.rays_from_few_pixels`` of each image's two blobs);
 * the four labelings' closed forms: one call of the compiled kernel
   (``_scalar.closed_form_rows``) and four calls of the Python kernel (``_scalar.closed_form_one``);

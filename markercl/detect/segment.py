@@ -70,7 +70,7 @@ def _window_kernel(image: np.ndarray, config: DetectorConfig):
     """The compiled window pass for ``image`` under ``config``, or None: a grey 8- or 16-bit image in
     one C-contiguous block (as decoders give), a centroid the pass computes (not ``contour``, which
     needs the labels), numba installed, and compiled kernels not switched off
-    (:func:`markercl.solver._scalar.set_compiled`)."""
+    (:func:`markercl._compiled.set_compiled`)."""
     if (
         image.ndim != 2
         or image.dtype not in (np.uint8, np.uint16)
