@@ -90,7 +90,9 @@ def _load_rays_kernel():
         return None
     try:
         z = np.zeros((1, 2))
-        _camera_numba.rays_radtan(z, z, z, np.ones(_camera_numba.CAM), 1, 1e-6)
+        cam = np.ones(_camera_numba.CAM)
+        cam.flags.writeable = False  # as Camera._kernel_params: numba compiles read-only arrays apart
+        _camera_numba.rays_radtan(z, z, z, cam, 1, 1e-6)
     except Exception as exc:  # any failure of the compiler: the Python code, said once
         import warnings
 
@@ -595,7 +597,7 @@ class Camera:
             rays = k.rays_radtan(
                 xy0 if first is None else first,
                 xy0,
-                flat,
+                np.array(pts),  # (a fresh array: the caller's may be read-only or strided, another compilation)
                 self._kernel_params,
                 _NEWTON_STEPS if distorted else 0,
                 _ROUNDTRIP_TOL_PX,

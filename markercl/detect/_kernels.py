@@ -20,7 +20,7 @@ from markercl import _compiled as _switch
 @functools.cache
 def load() -> ModuleType | None:
     """:mod:`markercl.detect._window_numba` when numba is installed and ``MARKERCL_NUMBA`` is not ``0``,
-    compiled for 8- and 16-bit images; else None (and one warning when numba is there but cannot
+    compiled for 8- and 16-bit images, writable or read-only; else None (and one warning when numba is there but cannot
     compile). Imported at the first call: numba's import costs a few tenths of a second; the first call
     after installation compiles the kernels (10-30 s), later ones load them from numba's cache."""
     if os.environ.get("MARKERCL_NUMBA", "1") == "0":
@@ -30,10 +30,19 @@ def load() -> ModuleType | None:
     except ImportError:
         return None
     try:
+        # every version a frame can need, compiled here rather than in the middle of a run: 8 and 16
+        # bits, writable and read-only (np.frombuffer, a camera driver's buffer: numba types those apart)
         p = np.zeros(_window_numba.N_PARAMS)
         for dtype in (np.uint8, np.uint16):
-            _window_numba.segment_window(np.zeros((4, 4), dtype=dtype), 0, 0, 4, 4, 0, 2, 0, 2, 0.5, p)
-        _window_numba.grey_u8_levels(np.zeros((8, 12), dtype=np.uint8)[::2], 4)
+            for writeable in (True, False):
+                z = np.zeros((4, 4), dtype=dtype)
+                z.flags.writeable = writeable
+                _window_numba.segment_window(z, 0, 0, 4, 4, 0, 2, 0, 2, 0.5, p)
+        for writeable in (True, False):  # the sampled rows: a strided view, or the whole (small) frame
+            z = np.zeros((8, 12), dtype=np.uint8)
+            z.flags.writeable = writeable
+            _window_numba.grey_u8_levels(z[::2], 4)
+            _window_numba.grey_u8_levels(z, 4)
     except Exception as exc:  # any failure of the compiler: the Python code, said once
         import warnings
 

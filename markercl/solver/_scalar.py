@@ -849,6 +849,7 @@ def _load_refine():
     try:
         z3, z8 = np.zeros((2, 3)), np.ones(8)
         cam = np.zeros(_refine_numba.CAM)
+        cam.flags.writeable = False  # as Camera._kernel_params: numba compiles read-only arrays apart
         _refine_numba.refine(np.eye(3).ravel(), np.zeros(3), z3, z3, 0, cam, 1, cam, z8, z8, 1, 1e-4, LAMBDA0)
     except Exception as exc:  # any failure of the compiler: the Python kernel, said once
         import warnings
