@@ -268,3 +268,36 @@ def test_load_kernels_loads_every_compiled_kernel():
 
     assert S._load_compiled() is not None and S._load_refine() is not None
     assert camera._load_rays_kernel() is not None and _kernels.load() is not None
+
+
+def test_after_load_kernels_no_frame_needs_another_compiled_version():
+    """numba compiles a version per argument type (8/16 bits, read-only or writable, strided or not):
+    load_kernels must compile every version frames need, so that none is compiled in the middle of a
+    run (15 s for the window pass). In a fresh process, frames of every kind after load_kernels: no
+    dispatcher gains a version."""
+    code = (
+        "import numpy as np\n"
+        "from markercl.pipeline import load_kernels, process_pair\n"
+        "assert load_kernels()\n"
+        "from markercl import _camera_numba as C\n"
+        "from markercl.detect import _window_numba as W, Roi, detect_blobs\n"
+        "from markercl.solver import _closed_numba as CF, _refine_numba as R\n"
+        "disp = [W.segment_window, W.grey_u8_levels, C.rays_radtan, R.refine, CF.closed_forms]\n"
+        "before = [len(d.signatures) for d in disp]\n"
+        "from markercl.sim.dataset import render_frame\n"
+        "from markercl.sim.scene import SimConfig, build_scene, make_camera\n"
+        "for seed, extra in ((3, {}), (4, dict(distractors=(1, 2)))):\n"
+        "    c = SimConfig(frames=1, seed=seed, **extra); rng = np.random.default_rng(seed)\n"
+        "    sc = build_scene(c, make_camera(c, 'A', rng), make_camera(c, 'B', rng), rng)\n"
+        "    fr = render_frame(sc, 0)\n"
+        "    assert process_pair(fr.image_a, fr.image_b, sc.rig_a, sc.rig_b).status == 'ok'\n"
+        "    ro = fr.image_a.copy(); ro.flags.writeable = False\n"
+        "    for img in (ro, fr.image_a[:5], fr.image_a.astype(np.uint16) * 16):\n"
+        "        detect_blobs(img)\n"
+        "    detect_blobs(fr.image_a, roi=Roi(100, 100, 900, 700))\n"
+        "after = [len(d.signatures) for d in disp]\n"
+        "print(before == after, before, after)\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0 and out.stdout.startswith("True"), (out.stdout, out.stderr)
