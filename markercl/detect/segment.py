@@ -15,6 +15,11 @@ window (:mod:`markercl.detect.windows`) is thresholded and labelled
    core on a broader base), is searched for sharp spots (an LED in front of a
    lamp, an LED touching a reflection) with a high-pass
    (:func:`_sharp_spots`), whose components go through the same steps.
+
+With numba installed (the ``fast`` extra), a window of a grey 8- or 16-bit frame first goes to the
+compiled pass (:mod:`markercl.detect._window_numba`: steps 1 and 2 for a window with one component,
+unclipped, with a clean background ring); every other window it hands back to the Python code
+here, the reference. Step 3 on is Python for both (:func:`_finish`).
 """
 
 from __future__ import annotations
