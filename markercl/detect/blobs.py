@@ -44,6 +44,11 @@ each blob's colour (background-subtracted flux per channel) is measured and
 its centroid taken on the channels weighted by that colour (the matched
 combination for that LED, so a red LED keeps the red channel's SNR).
 
+With numba installed (the ``fast`` extra), a grey 8- or 16-bit frame's statistics and its common
+windows (one unclipped component, a clean background ring) run compiled
+(:mod:`markercl.detect._window_numba`): the same decisions, the numbers bit for bit or to
+rounding (``docs/solve.md``, "The compiled kernels").
+
 Pixel convention: raw pixels, OpenCV origin at the centre of the top-left
 pixel (``docs/conventions.md``).
 
