@@ -5,13 +5,18 @@ The kernels: the one-pose closed form (:mod:`markercl.solver._closed_numba`) and
 (:mod:`markercl._camera_numba`), detection's window pass and grey statistics
 (:mod:`markercl.detect._window_numba`). Each has Python code beside it, its reference in the tests;
 each is used where numba is installed, ``MARKERCL_NUMBA`` is not ``0`` and :func:`set_compiled`
-has not switched them off. Batch runs choose by their length (:func:`batch_choice`). This module
-imports nothing: the layers that use the switch (camera, detection, solver) all sit above it.
+has not switched them off. Batch runs choose by their length (:func:`batch_choice`). Each layer
+loads its kernels with :func:`load_kernel`. This module imports no other part of markercl: the
+layers that use it (camera, detection, solver) all sit above it.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
+import warnings
+from collections.abc import Callable
+from types import ModuleType
 
 _USE_COMPILED: list = [None]  # set_compiled's choice: None (the default), True, False
 
@@ -47,3 +52,24 @@ def batch_choice(frames_per_process: float) -> bool | None:
     if env == "0":
         return False
     return None if frames_per_process >= COMPILED_MIN_FRAMES else False
+
+
+def load_kernel(module: str, smoke: Callable[[ModuleType], object], what: str, instead: str) -> ModuleType | None:
+    """The compiled kernels' module ``module`` (e.g. ``"markercl._camera_numba"``) when numba is
+    installed and ``MARKERCL_NUMBA`` is not ``0``, after ``smoke(module)`` has compiled (or loaded
+    from numba's cache) every version the frames need; else None, with one warning naming ``what``
+    and ``instead`` when numba is there but cannot compile (a numba that cannot must not fail every
+    frame). Each caller keeps the answer (``functools.cache``): numba's import, a few tenths of a
+    second, is paid at the first use, not by a command that never needs the kernels."""
+    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
+        return None
+    try:
+        mod = importlib.import_module(module)
+    except ImportError:
+        return None
+    try:
+        smoke(mod)
+    except Exception as exc:  # any failure of the compiler: the Python code, said once
+        warnings.warn(f"markercl: {what} is not available ({exc!r}); using {instead}", stacklevel=4)
+        return None
+    return mod

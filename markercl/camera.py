@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -77,30 +76,18 @@ def _cv_undistort_iter():
     return getattr(cv2, "undistortPointsIter", None)
 
 
+def _smoke_rays(k) -> None:
+    """Compile :func:`markercl._camera_numba.rays_radtan` for the arguments ``rays_from_few_pixels`` passes."""
+    z = np.zeros((1, 2))
+    cam = np.ones(k.CAM)
+    cam.flags.writeable = False  # as Camera._kernel_params: numba compiles read-only arrays apart
+    k.rays_radtan(z, z, z, cam, 1, 1e-6)
+
+
 @functools.cache
 def _load_rays_kernel():
-    """:mod:`markercl._camera_numba` when numba is installed and ``MARKERCL_NUMBA`` is not ``0``,
-    compiled at the first call (or loaded from numba's cache); else None (one warning when numba is
-    there but cannot compile: the Python code then runs)."""
-    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
-        return None
-    try:
-        from markercl import _camera_numba
-    except ImportError:
-        return None
-    try:
-        z = np.zeros((1, 2))
-        cam = np.ones(_camera_numba.CAM)
-        cam.flags.writeable = False  # as Camera._kernel_params: numba compiles read-only arrays apart
-        _camera_numba.rays_radtan(z, z, z, cam, 1, 1e-6)
-    except Exception as exc:  # any failure of the compiler: the Python code, said once
-        import warnings
-
-        warnings.warn(
-            f"markercl: the compiled camera model is not available ({exc!r}); using the Python code", stacklevel=3
-        )
-        return None
-    return _camera_numba
+    """:mod:`markercl._camera_numba`, compiled, or None (:func:`markercl._compiled.load_kernel`)."""
+    return _switch.load_kernel("markercl._camera_numba", _smoke_rays, "the compiled camera model", "the Python code")
 
 
 def _rays_kernel():

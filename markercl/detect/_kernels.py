@@ -9,7 +9,6 @@ of markercl's compiled code). A stage with None runs its Python code, the refere
 from __future__ import annotations
 
 import functools
-import os
 from types import ModuleType
 
 import numpy as np
@@ -17,41 +16,31 @@ import numpy as np
 from markercl import _compiled as _switch
 
 
+def _smoke(k) -> None:
+    """Compile every version a frame can need, here rather than in the middle of a run: 8 and 16 bits,
+    writable and read-only (np.frombuffer, a camera driver's buffer: numba types those apart), the
+    sampled rows as a strided view or as the whole (small) frame."""
+    p = np.zeros(k.N_PARAMS)
+    for dtype in (np.uint8, np.uint16):
+        for writeable in (True, False):
+            z = np.zeros((4, 4), dtype=dtype)
+            z.flags.writeable = writeable
+            k.segment_window(z, 0, 0, 4, 4, 0, 2, 0, 2, 0.5, p)
+    for writeable in (True, False):
+        z = np.zeros((8, 12), dtype=np.uint8)
+        z.flags.writeable = writeable
+        k.grey_u8_levels(z[::2], 4)
+        k.grey_u8_levels(z, 4)
+
+
 @functools.cache
 def load() -> ModuleType | None:
-    """:mod:`markercl.detect._window_numba` when numba is installed and ``MARKERCL_NUMBA`` is not ``0``,
-    compiled for 8- and 16-bit images, writable or read-only; else None (and one warning when numba is there but cannot
-    compile). Imported at the first call: numba's import costs a few tenths of a second; the first call
-    after installation compiles the kernels (10-30 s), later ones load them from numba's cache."""
-    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
-        return None
-    try:
-        from markercl.detect import _window_numba
-    except ImportError:
-        return None
-    try:
-        # every version a frame can need, compiled here rather than in the middle of a run: 8 and 16
-        # bits, writable and read-only (np.frombuffer, a camera driver's buffer: numba types those apart)
-        p = np.zeros(_window_numba.N_PARAMS)
-        for dtype in (np.uint8, np.uint16):
-            for writeable in (True, False):
-                z = np.zeros((4, 4), dtype=dtype)
-                z.flags.writeable = writeable
-                _window_numba.segment_window(z, 0, 0, 4, 4, 0, 2, 0, 2, 0.5, p)
-        for writeable in (True, False):  # the sampled rows: a strided view, or the whole (small) frame
-            z = np.zeros((8, 12), dtype=np.uint8)
-            z.flags.writeable = writeable
-            _window_numba.grey_u8_levels(z[::2], 4)
-            _window_numba.grey_u8_levels(z, 4)
-    except Exception as exc:  # any failure of the compiler: the Python code, said once
-        import warnings
-
-        warnings.warn(
-            f"markercl: the compiled detection kernels are not available ({exc!r}); using the Python code",
-            stacklevel=3,
-        )
-        return None
-    return _window_numba
+    """:mod:`markercl.detect._window_numba`, compiled for every frame it takes, or None
+    (:func:`markercl._compiled.load_kernel`). The first call after installation compiles the kernels
+    (about a minute with the rest), later ones load them from numba's cache."""
+    return _switch.load_kernel(
+        "markercl.detect._window_numba", _smoke, "the compiled detection code", "the Python code"
+    )
 
 
 def active() -> ModuleType | None:

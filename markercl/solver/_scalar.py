@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 import weakref
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -497,28 +496,18 @@ _DETAIL_BEHIND = "every candidate puts an LED behind a camera"
 _DETAIL_NO_ROOT = "the distance equation has no positive root (or the camera point did not converge)"
 
 
+def _smoke_closed(k) -> None:
+    """Compile :func:`markercl.solver._closed_numba.closed_forms` for what :func:`closed_form_packed` passes."""
+    z6, z16 = np.zeros((1, 6)), np.zeros(16)
+    k.closed_forms(z6, z6, z16, z16, 0.0, 0.0, 1, 0.0, _KERNEL_CONSTS)
+
+
 @functools.cache
 def _load_compiled():
-    """:mod:`markercl.solver._closed_numba` when numba is installed (the ``fast`` extra) and the
-    environment variable ``MARKERCL_NUMBA`` is not ``0``, else None. Imported at the first call: numba
-    takes a few tenths of a second to import, which a command that never solves should not pay."""
-    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
-        return None
-    try:
-        from markercl.solver import _closed_numba
-    except ImportError:
-        return None
-    try:  # compiled (or loaded from numba's cache) here, once: a numba that cannot must not fail every frame
-        z6, z16 = np.zeros((1, 6)), np.zeros(16)
-        _closed_numba.closed_forms(z6, z6, z16, z16, 0.0, 0.0, 1, 0.0, _KERNEL_CONSTS)
-    except Exception as exc:  # any failure of the compiler: the Python kernel, said once
-        import warnings
-
-        warnings.warn(
-            f"markercl: the compiled closed form is not available ({exc!r}); using the Python kernel", stacklevel=3
-        )
-        return None
-    return _closed_numba
+    """:mod:`markercl.solver._closed_numba`, compiled, or None (:func:`markercl._compiled.load_kernel`)."""
+    return _switch.load_kernel(
+        "markercl.solver._closed_numba", _smoke_closed, "the compiled closed form", "the Python kernel"
+    )
 
 
 # the switch (one for all of markercl's compiled kernels) and the batch rule live in markercl._compiled
@@ -835,30 +824,20 @@ def refine_one(R: Sequence[float], t: Sequence[float], P: Problem, max_iter: int
 
 
 # ------------------------------------------------------------------ the compiled refinement
+def _smoke_refine(k) -> None:
+    """Compile :func:`markercl.solver._refine_numba.refine` for the arguments :func:`_refine_compiled` passes."""
+    z3, z8 = np.zeros((2, 3)), np.ones(8)
+    cam = np.zeros(k.CAM)
+    cam.flags.writeable = False  # as Camera._kernel_params: numba compiles read-only arrays apart
+    k.refine(np.eye(3).ravel(), np.zeros(3), z3, z3, 0, cam, 1, cam, z8, z8, 1, 1e-4, LAMBDA0)
+
+
 @functools.cache
 def _load_refine():
-    """:mod:`markercl.solver._refine_numba` when numba is installed and ``MARKERCL_NUMBA`` is not ``0``,
-    compiled (or loaded from numba's cache) at the first call; else None (one warning when numba is
-    there but cannot compile: the Python kernel then runs)."""
-    if os.environ.get("MARKERCL_NUMBA", "1") == "0":
-        return None
-    try:
-        from markercl.solver import _refine_numba
-    except ImportError:
-        return None
-    try:
-        z3, z8 = np.zeros((2, 3)), np.ones(8)
-        cam = np.zeros(_refine_numba.CAM)
-        cam.flags.writeable = False  # as Camera._kernel_params: numba compiles read-only arrays apart
-        _refine_numba.refine(np.eye(3).ravel(), np.zeros(3), z3, z3, 0, cam, 1, cam, z8, z8, 1, 1e-4, LAMBDA0)
-    except Exception as exc:  # any failure of the compiler: the Python kernel, said once
-        import warnings
-
-        warnings.warn(
-            f"markercl: the compiled refinement is not available ({exc!r}); using the Python kernel", stacklevel=3
-        )
-        return None
-    return _refine_numba
+    """:mod:`markercl.solver._refine_numba`, compiled, or None (:func:`markercl._compiled.load_kernel`)."""
+    return _switch.load_kernel(
+        "markercl.solver._refine_numba", _smoke_refine, "the compiled refinement", "the Python kernel"
+    )
 
 
 def _compiled_refine():
