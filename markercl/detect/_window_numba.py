@@ -199,6 +199,7 @@ def _windowed(S, xa, ya, xc, yc, mxx, myy, mxy, h, noise, gain_shot, evals, firs
     f = (1.0 + spread) / spread
     cx, cy = xc, yc
     n, m = S.shape
+    SW = np.empty((n, m))  # the window-weighted signal S * W of each evaluation
     w00 = w10 = w01 = w20 = w11 = w02 = 0.0
     dx = dy = 0.0
     for it in range(evals):
@@ -208,24 +209,14 @@ def _windowed(S, xa, ya, xc, yc, mxx, myy, mxy, h, noise, gain_shot, evals, firs
         c10 = A22 * cy + A12 * cx
         c11 = -A12
         c20 = -0.5 * A22
-        w00 = w10 = w01 = w20 = w11 = w02 = 0.0
-        for i in range(n):
+        for i in range(n):  # the window's exponent -e^T Sw^-1 e / 2, a quadratic in x and y
             y = float(ya + i)
             e0 = c00 + c10 * y + c20 * (y * y)
             e1 = c01 + c11 * y
-            r0 = r1 = r2 = 0.0
             for j in range(m):
                 x = float(xa + j)
-                s = S[i, j] * math.exp(e0 + e1 * x + c02 * (x * x))
-                r0 += s
-                r1 += s * x
-                r2 += s * (x * x)
-            w00 += r0
-            w10 += r1
-            w20 += r2
-            w01 += y * r0
-            w11 += y * r1
-            w02 += (y * y) * r0
+                SW[i, j] = S[i, j] * math.exp(e0 + e1 * x + c02 * (x * x))
+        w00, w10, w01, w20, w11, w02 = _moments(SW, xa, ya)
         if not w00 > 0:
             return False, 0.0, 0.0, (0.0, 0.0, 0.0)
         dx, dy = w10 / w00 - cx, w01 / w00 - cy
