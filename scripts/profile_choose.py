@@ -56,17 +56,14 @@ from _parts import median_us, report  # noqa: E402
 
 
 def _pair():
-    from markercl.detect import DetectorConfig, detect_blobs
-    from markercl.sim.dataset import render_frame
-    from markercl.sim.scene import SimConfig, build_scene, make_camera
+    """The blobs of compare_speed's simulated pair (two LEDs per image), its rigs and the configuration."""
+    import compare_speed
 
-    sc = SimConfig(frames=1, seed=3)
-    rng = np.random.default_rng(sc.seed)
-    cam_a, cam_b = make_camera(sc, "A", rng), make_camera(sc, "B", rng)
-    scene = build_scene(sc, cam_a, cam_b, rng)
-    fr = render_frame(scene, 0)
+    from markercl.detect import DetectorConfig, detect_blobs
+
+    img_a, img_b, rig_a, rig_b = compare_speed._pair()
     cfg = DetectorConfig()
-    return detect_blobs(fr.image_a, cfg), detect_blobs(fr.image_b, cfg), scene.rig_a, scene.rig_b, cfg
+    return detect_blobs(img_a, cfg), detect_blobs(img_b, cfg), rig_a, rig_b, cfg
 
 
 def one_run(reps: int) -> dict[str, float]:
@@ -129,15 +126,7 @@ def one_run(reps: int) -> dict[str, float]:
 
 def _table(command: str, runs: list[dict[str, float]], load_before: float, load_after: float) -> None:
     """:func:`_parts.report` with three decimals (milliseconds and ratios)."""
-    import statistics
-
-    print(f"command: {command}")
-    print(f"load average {load_before:.2f} before, {load_after:.2f} after")
-    print("| figure | median | lowest-highest run |")
-    print("|---|---|---|")
-    for key in runs[0]:
-        v = sorted(r[key] for r in runs)
-        print(f"| {key} | {statistics.median(v):.3f} | {v[0]:.3f}-{v[-1]:.3f} |")
+    report(command, runs, load_before, load_after, head=("figure", "median"), digits=3)
 
 
 def _general_pairs(tmp: Path) -> tuple[list, object, object, object]:
