@@ -141,6 +141,7 @@ class Camera:
     _intrinsics: tuple = field(default=(), init=False, repr=False)  # fx, skew, cx, fy, cy as Python floats
     # the same and the coefficients as one array, for the compiled kernels (markercl._camera_numba.CAM)
     _kernel_params: np.ndarray | None = field(default=None, init=False, repr=False)
+    _kernel_model: int = field(default=0, init=False, repr=False)  # MODELS.index: _camera_numba.RADTAN, FISHEYE
 
     def __post_init__(self) -> None:
         K = np.array(self.K, dtype=np.float64).reshape(3, 3)
@@ -180,6 +181,7 @@ class Camera:
         kp = np.array((*self._intrinsics, self._max_radius, *self._coeffs), dtype=np.float64)
         kp.setflags(write=False)
         object.__setattr__(self, "_kernel_params", kp)
+        object.__setattr__(self, "_kernel_model", MODELS.index(self.model))
 
     # ------------------------------------------------------------------ basics
     @property

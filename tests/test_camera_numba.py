@@ -78,3 +78,13 @@ def test_rays_of_a_region_and_of_one_pixel_keep_their_shape():
     cam = CAMERAS["c905"]
     assert cam.rays_from_few_pixels([800.0, 600.0]).shape == (3,)
     assert cam.rays_from_few_pixels(np.full((2, 2, 2), 700.0)).shape == (2, 2, 3)
+
+
+def test_the_kernels_model_codes_are_cameras_ones():
+    """Camera._kernel_model (the index in MODELS) is the code the compiled projection reads."""
+    from markercl import _camera_numba
+    from markercl.camera import MODELS
+
+    assert (_camera_numba.RADTAN, _camera_numba.FISHEYE) == (MODELS.index("radtan"), MODELS.index("fisheye"))
+    assert CAMERAS["c905"]._kernel_model == _camera_numba.RADTAN
+    assert len(CAMERAS["c905"]._kernel_params) == _camera_numba.CAM

@@ -22,12 +22,11 @@ import math
 import numpy as np
 from numba import njit
 
+from markercl._camera_numba import CAM  # noqa: F401  (a camera's parameters: Camera._kernel_params)
 from markercl._camera_numba import project as _project
 
 _JIT = {"cache": True, "error_model": "python", "nogil": True}
 
-#: a camera's parameters (``Camera._kernel_params``, :data:`markercl._camera_numba.CAM` floats)
-CAM = 18
 #: the output of :func:`refine`: R (9), t (3), residual, covariance (36), iterations, converged, finite
 OUT = 9 + 3 + 1 + 36 + 3
 
