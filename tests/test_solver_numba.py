@@ -141,6 +141,18 @@ def test_the_led_choice_is_the_same_with_and_without_the_compiled_kernel():
             np.testing.assert_array_equal(getattr(f, name), getattr(s, name), err_msg=f"{k} {name}")
 
 
+# for the subprocess tests: a simulated 1600x1200 pair (scene and frame 0) from a seed
+_SIM_PAIR = (
+    "import numpy as np\n"
+    "from markercl.sim.dataset import render_frame\n"
+    "from markercl.sim.scene import SimConfig, build_scene, make_camera\n"
+    "def sim_pair(seed, **extra):\n"
+    "    c = SimConfig(frames=1, seed=seed, **extra); rng = np.random.default_rng(seed)\n"
+    "    sc = build_scene(c, make_camera(c, 'A', rng), make_camera(c, 'B', rng), rng)\n"
+    "    return sc, render_frame(sc, 0)\n"
+)
+
+
 def test_without_numba_the_python_kernel_solves():
     """numba missing (its import blocked) or switched off: the Python kernels (a pair detected and solved
     end to end), and numba is not imported by importing the solver, detection or the pipeline."""
@@ -155,12 +167,7 @@ def test_without_numba_the_python_kernel_solves():
         "cf = closed_form_one(P.rays_a[0], P.rays_b[0], P.rig_a, P.rig_b)\n"
         "assert cf.status[0] == 'ok', cf.status\n"
         "from markercl.pipeline import load_kernels, process_pair\n"
-        "assert load_kernels() is False\n"
-        "from markercl.sim.dataset import render_frame\n"
-        "from markercl.sim.scene import SimConfig, build_scene, make_camera\n"
-        "c = SimConfig(frames=1, seed=3); rng = np.random.default_rng(3)\n"
-        "sc = build_scene(c, make_camera(c, 'A', rng), make_camera(c, 'B', rng), rng)\n"
-        "fr = render_frame(sc, 0)\n"
+        "assert load_kernels() is False\n" + _SIM_PAIR + "sc, fr = sim_pair(3)\n"
         "r = process_pair(fr.image_a, fr.image_b, sc.rig_a, sc.rig_b)\n"
         "assert r.status == 'ok', (r.status, r.detail)\n"
         "assert 'numba' not in sys.modules or sys.modules['numba'] is None\n"
@@ -284,12 +291,9 @@ def test_after_load_kernels_no_frame_needs_another_compiled_version():
         "from markercl.solver import _closed_numba as CF, _refine_numba as R\n"
         "disp = [W.segment_window, W.grey_u8_levels, C.rays_radtan, R.refine, CF.closed_forms]\n"
         "before = [len(d.signatures) for d in disp]\n"
-        "from markercl.sim.dataset import render_frame\n"
-        "from markercl.sim.scene import SimConfig, build_scene, make_camera\n"
-        "for seed, extra in ((3, {}), (4, dict(distractors=(1, 2)))):\n"
-        "    c = SimConfig(frames=1, seed=seed, **extra); rng = np.random.default_rng(seed)\n"
-        "    sc = build_scene(c, make_camera(c, 'A', rng), make_camera(c, 'B', rng), rng)\n"
-        "    fr = render_frame(sc, 0)\n"
+        + _SIM_PAIR
+        + "for seed, extra in ((3, {}), (4, dict(distractors=(1, 2)))):\n"
+        "    sc, fr = sim_pair(seed, **extra)\n"
         "    assert process_pair(fr.image_a, fr.image_b, sc.rig_a, sc.rig_b).status == 'ok'\n"
         "    ro = fr.image_a.copy(); ro.flags.writeable = False\n"
         "    for img in (ro, fr.image_a[:5], fr.image_a.astype(np.uint16) * 16):\n"
